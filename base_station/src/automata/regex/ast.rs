@@ -1,0 +1,110 @@
+//! The abstract syntax of tasks, stored in an arena.
+//!
+//! Nodes live in one vector and refer to their children by [`NodeId`]; every
+//! child has a smaller id than its parent. Algorithms walk the arena in index
+//! order (children before parents) and dropping an AST frees one vector, so
+//! no operation recurses, however deep the nesting.
+
+use std::ops::Range;
+
+use crate::automata::ids::Symbol;
+
+/// The index of a node in its [`Ast`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct NodeId(u32);
+
+impl NodeId {
+    /// The node's index in [`Ast::nodes`].
+    pub fn index(self) -> usize {
+        self.0 as usize
+    }
+}
+
+/// What a node denotes.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum NodeKind {
+    /// One request.
+    Symbol(Symbol),
+    /// The empty word, written `()` or `ε`.
+    Empty,
+    /// Juxtaposition: the operands one after the other (two or more).
+    Concat(Vec<NodeId>),
+    /// `+` or `|`: any one operand (two or more).
+    Union(Vec<NodeId>),
+    /// `&`: all operands, interleaved in any order (two or more).
+    Shuffle(Vec<NodeId>),
+    /// `*`: zero or more repetitions.
+    Star(NodeId),
+    /// `?`: zero or one occurrence.
+    Optional(NodeId),
+}
+
+/// A node and the byte range of the source it was parsed from.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Node {
+    kind: NodeKind,
+    span: Range<usize>,
+}
+
+impl Node {
+    /// What the node denotes.
+    pub fn kind(&self) -> &NodeKind {
+        &self.kind
+    }
+
+    /// The bytes of the source the node covers.
+    pub fn span(&self) -> Range<usize> {
+        self.span.clone()
+    }
+}
+
+/// A parsed task: an arena of nodes and the root.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Ast {
+    nodes: Vec<Node>,
+    root: NodeId,
+}
+
+impl Ast {
+    /// Every node; children come before their parents.
+    pub fn nodes(&self) -> &[Node] {
+        &self.nodes
+    }
+
+    /// The root node.
+    pub fn root(&self) -> NodeId {
+        self.root
+    }
+
+    /// The node `id`.
+    pub fn node(&self, id: NodeId) -> &Node {
+        &self.nodes[id.index()]
+    }
+
+    /// The number of request occurrences in the task.
+    pub fn symbol_count(&self) -> usize {
+        self.nodes.iter().filter(|n| matches!(n.kind, NodeKind::Symbol(_))).count()
+    }
+}
+
+/// Builds an [`Ast`] bottom-up.
+#[derive(Debug, Default)]
+pub(crate) struct AstBuilder {
+    nodes: Vec<Node>,
+}
+
+impl AstBuilder {
+    pub(crate) fn push(&mut self, kind: NodeKind, span: Range<usize>) -> NodeId {
+        let id = NodeId(u32::try_from(self.nodes.len()).expect("task sources are below 4 GiB"));
+        self.nodes.push(Node { kind, span });
+        id
+    }
+
+    pub(crate) fn span(&self, id: NodeId) -> Range<usize> {
+        self.nodes[id.index()].span.clone()
+    }
+
+    pub(crate) fn finish(self, root: NodeId) -> Ast {
+        Ast { nodes: self.nodes, root }
+    }
+}

@@ -1,0 +1,64 @@
+//! The `rule-station` command line: argument definitions in [`args`], one
+//! module per subcommand in [`cmd`] (regex-cli's layout).
+//!
+//! Exit codes: 0 success, 1 a failure that is not the input's fault, 2 bad
+//! input (a located message on standard error).
+
+pub mod args;
+pub mod cmd;
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+use crate::diagnostic::InputError;
+
+/// Why a command failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum CliError {
+    /// The user's input is wrong: exit code 2.
+    #[error(transparent)]
+    Input(#[from] InputError),
+    /// Something else went wrong: exit code 1.
+    #[error("{0}")]
+    Failed(String),
+}
+
+impl CliError {
+    /// The process exit code for this error.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            CliError::Input(_) => 2,
+            CliError::Failed(_) => 1,
+        }
+    }
+}
+
+/// Parses the process arguments and runs the command.
+///
+/// # Errors
+/// Whatever the command reports; clap's own usage errors exit with code 2
+/// before this returns.
+pub fn run() -> Result<ExitCode, CliError> {
+    let cli = args::Cli::parse();
+    match cli.command {
+        args::Command::Dfa(a) => cmd::dfa::run(&a),
+    }
+}
+
+/// Prints an error as a report on standard error and returns its exit code.
+pub fn report(err: &CliError) -> ExitCode {
+    let handler = miette::GraphicalReportHandler::new_themed(miette::GraphicalTheme::ascii());
+    let mut out = String::new();
+    let rendered = match err {
+        CliError::Input(e) => handler.render_report(&mut out, e).is_ok(),
+        CliError::Failed(_) => false,
+    };
+    if rendered {
+        eprint!("{out}");
+    } else {
+        eprintln!("error: {err}");
+    }
+    ExitCode::from(err.exit_code())
+}

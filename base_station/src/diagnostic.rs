@@ -1,0 +1,169 @@
+//! Errors in user input, located in their file.
+//!
+//! Every problem with a task or a mission becomes an [`InputError`]: a
+//! message that starts with `path:line:column`, and, when the source is text,
+//! a snippet with a caret under the offending text (miette). The CLI exits
+//! with code 2 on any of them.
+
+use std::ops::Range;
+use std::path::Path;
+
+use miette::{NamedSource, SourceSpan};
+
+/// A problem with user input.
+#[derive(Debug, thiserror::Error, miette::Diagnostic)]
+#[error("{location}: {message}")]
+pub struct InputError {
+    message: String,
+    location: String,
+    line: Option<usize>,
+    column: Option<usize>,
+    #[source_code]
+    src: Option<NamedSource<String>>,
+    #[label("{label}")]
+    span: Option<SourceSpan>,
+    label: String,
+    #[help]
+    help: Option<String>,
+}
+
+/// The 1-based line and column (in characters) of byte `offset` of `src`.
+pub fn line_col(src: &str, offset: usize) -> (usize, usize) {
+    let mut offset = offset.min(src.len());
+    while !src.is_char_boundary(offset) {
+        offset -= 1;
+    }
+    let before = &src[..offset];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, col)
+}
+
+impl InputError {
+    /// An error about the text `src` of `path`, at bytes `span`.
+    pub fn at(
+        path: &Path,
+        src: &str,
+        span: Range<usize>,
+        message: impl Into<String>,
+        label: impl Into<String>,
+        help: Option<String>,
+    ) -> Self {
+        let (line, column) = line_col(src, span.start);
+        let shown = path.display().to_string();
+        InputError {
+            message: message.into(),
+            location: format!("{shown}:{line}:{column}"),
+            line: Some(line),
+            column: Some(column),
+            src: Some(NamedSource::new(shown, src.to_owned())),
+            span: Some((span.start, span.end.saturating_sub(span.start)).into()),
+            label: label.into(),
+            help,
+        }
+    }
+
+    /// An error about the file `path` as a whole.
+    pub fn file(path: &Path, message: impl Into<String>) -> Self {
+        InputError {
+            message: message.into(),
+            location: path.display().to_string(),
+            line: None,
+            column: None,
+            src: None,
+            span: None,
+            label: String::new(),
+            help: None,
+        }
+    }
+
+    /// Adds advice to the error.
+    pub fn with_help(mut self, help: impl Into<String>) -> Self {
+        self.help = Some(help.into());
+        self
+    }
+
+    /// The message without its location.
+    pub fn message(&self) -> &str {
+        &self.message
+    }
+
+    /// The 1-based line, when the error has a position.
+    pub fn line(&self) -> Option<usize> {
+        self.line
+    }
+
+    /// The 1-based column, when the error has a position.
+    pub fn column(&self) -> Option<usize> {
+        self.column
+    }
+
+    /// The advice, if any.
+    pub fn help(&self) -> Option<&str> {
+        self.help.as_deref()
+    }
+}
+
+/// Reads a text file, refusing empty, binary and non-UTF-8 files.
+///
+/// # Errors
+/// The file cannot be read, is empty, holds a NUL byte, or is not UTF-8;
+/// the error names the position of the first offending byte.
+pub fn read_text(path: &Path) -> Result<String, InputError> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| InputError::file(path, format!("cannot read the file: {e}")))?;
+    decode_text(path, bytes)
+}
+
+/// Decodes the bytes of a text file; see [`read_text`].
+///
+/// # Errors
+/// As for [`read_text`].
+pub fn decode_text(path: &Path, bytes: Vec<u8>) -> Result<String, InputError> {
+    if bytes.is_empty() {
+        return Err(InputError::file(path, "the file is empty"));
+    }
+    let bad = |at: usize, what: &str| {
+        let shown = String::from_utf8_lossy(&bytes[..at]).into_owned();
+        let (line, column) = line_col(&shown, shown.len());
+        InputError {
+            message: format!("{what} (byte {at}); expected a text file"),
+            location: format!("{}:{line}:{column}", path.display()),
+            line: Some(line),
+            column: Some(column),
+            src: None,
+            span: None,
+            label: String::new(),
+            help: Some("is this the right file?".into()),
+        }
+    };
+    if let Some(at) = bytes.iter().position(|&b| b == 0) {
+        return Err(bad(at, "binary file: NUL byte"));
+    }
+    String::from_utf8(bytes.clone()).map_err(|e| bad(e.utf8_error().valid_up_to(), "not UTF-8"))
+}
+
+#[cfg(test)]
+mod test {
+    use super::*;
+
+    #[test]
+    fn line_col_counts_characters() {
+        assert_eq!(line_col("ab\ncεd", 0), (1, 1));
+        assert_eq!(line_col("ab\ncεd", 3), (2, 1));
+        assert_eq!(line_col("ab\ncεd", 6), (2, 3));
+        assert_eq!(line_col("ab", 99), (1, 3));
+    }
+
+    #[test]
+    fn refuses_empty_binary_and_non_utf8() {
+        let p = Path::new("t.re");
+        assert_eq!(decode_text(p, vec![]).unwrap_err().message(), "the file is empty");
+        let e = decode_text(p, b"L1\nL2\0x".to_vec()).unwrap_err();
+        assert_eq!((e.line(), e.column()), (Some(2), Some(3)));
+        assert!(e.to_string().starts_with("t.re:2:3: binary file"), "{e}");
+        let e = decode_text(p, vec![b'L', 0xff]).unwrap_err();
+        assert!(e.to_string().starts_with("t.re:1:2: not UTF-8"), "{e}");
+        assert_eq!(decode_text(p, b"L1".to_vec()).unwrap(), "L1");
+    }
+}

@@ -1,0 +1,54 @@
+//! Loading a task file (`task.re`) against a mission's alphabet.
+
+use std::path::Path;
+
+use crate::automata::regex::{Ast, ParseError, parse};
+use crate::automata::{Alphabet, Dfa};
+use crate::diagnostic::{InputError, read_text};
+
+/// A parsed task and its source.
+#[derive(Clone, Debug)]
+pub struct Task {
+    /// The text of the task.
+    pub source: String,
+    /// The parsed expression.
+    pub ast: Ast,
+}
+
+/// Turns a parse error into an input error located in `path`.
+pub fn parse_error(path: &Path, src: &str, e: &ParseError) -> InputError {
+    InputError::at(path, src, e.span(), e.to_string(), e.label(), e.help())
+}
+
+impl Task {
+    /// Parses the task `src`, read from `path`, over `alphabet`.
+    ///
+    /// # Errors
+    /// A syntax error or an unknown request, located in `path`.
+    pub fn parse(path: &Path, src: String, alphabet: &Alphabet) -> Result<Task, InputError> {
+        match parse(&src, alphabet) {
+            Ok(ast) => Ok(Task { source: src, ast }),
+            Err(e) => Err(parse_error(path, &src, &e)),
+        }
+    }
+
+    /// Reads and parses the task file `path`.
+    ///
+    /// # Errors
+    /// An unreadable, empty or binary file, or a parse error.
+    pub fn load(path: &Path, alphabet: &Alphabet) -> Result<Task, InputError> {
+        let src = read_text(path)?;
+        Task::parse(path, src, alphabet)
+    }
+
+    /// The minimal DFA of the task over the whole alphabet.
+    ///
+    /// # Errors
+    /// The task's automaton exceeds the determinization limit.
+    pub fn min_dfa(
+        &self,
+        alphabet: &Alphabet,
+    ) -> Result<Dfa, crate::automata::determinize::DeterminizeError> {
+        crate::automata::regex::ast_to_min_dfa(&self.ast, alphabet)
+    }
+}
