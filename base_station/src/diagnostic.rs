@@ -10,10 +10,14 @@ use std::path::Path;
 
 use miette::{NamedSource, SourceSpan};
 
-/// A problem with user input.
+/// A problem with user input: a message located in its file, with the
+/// source snippet when there is one.
+#[derive(Debug)]
+pub struct InputError(Box<Inner>);
+
 #[derive(Debug, thiserror::Error, miette::Diagnostic)]
 #[error("{location}: {message}")]
-pub struct InputError {
+struct Inner {
     message: String,
     location: String,
     line: Option<usize>,
@@ -51,7 +55,7 @@ impl InputError {
     ) -> Self {
         let (line, column) = line_col(src, span.start);
         let shown = path.display().to_string();
-        InputError {
+        InputError(Box::new(Inner {
             message: message.into(),
             location: format!("{shown}:{line}:{column}"),
             line: Some(line),
@@ -60,12 +64,12 @@ impl InputError {
             span: Some((span.start, span.end.saturating_sub(span.start)).into()),
             label: label.into(),
             help,
-        }
+        }))
     }
 
     /// An error about the file `path` as a whole.
     pub fn file(path: &Path, message: impl Into<String>) -> Self {
-        InputError {
+        InputError(Box::new(Inner {
             message: message.into(),
             location: path.display().to_string(),
             line: None,
@@ -74,33 +78,55 @@ impl InputError {
             span: None,
             label: String::new(),
             help: None,
-        }
+        }))
     }
 
     /// Adds advice to the error.
     pub fn with_help(mut self, help: impl Into<String>) -> Self {
-        self.help = Some(help.into());
+        self.0.help = Some(help.into());
         self
     }
 
     /// The message without its location.
     pub fn message(&self) -> &str {
-        &self.message
+        &self.0.message
     }
 
     /// The 1-based line, when the error has a position.
     pub fn line(&self) -> Option<usize> {
-        self.line
+        self.0.line
     }
 
     /// The 1-based column, when the error has a position.
     pub fn column(&self) -> Option<usize> {
-        self.column
+        self.0.column
     }
 
     /// The advice, if any.
     pub fn help(&self) -> Option<&str> {
-        self.help.as_deref()
+        self.0.help.as_deref()
+    }
+}
+
+impl std::fmt::Display for InputError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl std::error::Error for InputError {}
+
+impl miette::Diagnostic for InputError {
+    fn help<'a>(&'a self) -> Option<Box<dyn std::fmt::Display + 'a>> {
+        self.0.help()
+    }
+
+    fn source_code(&self) -> Option<&dyn miette::SourceCode> {
+        self.0.source_code()
+    }
+
+    fn labels(&self) -> Option<Box<dyn Iterator<Item = miette::LabeledSpan> + '_>> {
+        self.0.labels()
     }
 }
 
@@ -126,7 +152,7 @@ pub fn decode_text(path: &Path, bytes: Vec<u8>) -> Result<String, InputError> {
     let bad = |at: usize, what: &str| {
         let shown = String::from_utf8_lossy(&bytes[..at]).into_owned();
         let (line, column) = line_col(&shown, shown.len());
-        InputError {
+        InputError(Box::new(Inner {
             message: format!("{what} (byte {at}); expected a text file"),
             location: format!("{}:{line}:{column}", path.display()),
             line: Some(line),
@@ -135,7 +161,7 @@ pub fn decode_text(path: &Path, bytes: Vec<u8>) -> Result<String, InputError> {
             span: None,
             label: String::new(),
             help: Some("is this the right file?".into()),
-        }
+        }))
     };
     if let Some(at) = bytes.iter().position(|&b| b == 0) {
         return Err(bad(at, "binary file: NUL byte"));
@@ -158,7 +184,10 @@ mod test {
     #[test]
     fn refuses_empty_binary_and_non_utf8() {
         let p = Path::new("t.re");
-        assert_eq!(decode_text(p, vec![]).unwrap_err().message(), "the file is empty");
+        assert_eq!(
+            decode_text(p, vec![]).unwrap_err().message(),
+            "the file is empty"
+        );
         let e = decode_text(p, b"L1\nL2\0x".to_vec()).unwrap_err();
         assert_eq!((e.line(), e.column()), (Some(2), Some(3)));
         assert!(e.to_string().starts_with("t.re:2:3: binary file"), "{e}");

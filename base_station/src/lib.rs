@@ -21,5 +21,6 @@
 pub mod automata;
 pub mod cli;
 pub mod diagnostic;
+pub mod generate;
 pub mod mission;
 pub mod task;

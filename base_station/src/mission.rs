@@ -60,8 +60,10 @@ impl MissionAlphabet {
     pub fn parse(path: &Path, src: &str) -> Result<Self, InputError> {
         let raw: RawMission = toml::from_str(src).map_err(|e| toml_error(path, src, &e))?;
         let Some(requests) = raw.requests else {
-            return Err(InputError::file(path, "the mission has no [requests] table")
-                .with_help("declare every request under [requests], e.g. `L1 = \"P1\"`"));
+            return Err(
+                InputError::file(path, "the mission has no [requests] table")
+                    .with_help("declare every request under [requests], e.g. `L1 = \"P1\"`"),
+            );
         };
         if requests.get_ref().is_empty() {
             return Err(InputError::at(
@@ -80,7 +82,10 @@ impl MissionAlphabet {
                     path,
                     src,
                     value.span(),
-                    format!("the location of request `{}` must be a vertex name or a list of them", name.get_ref()),
+                    format!(
+                        "the location of request `{}` must be a vertex name or a list of them",
+                        name.get_ref()
+                    ),
                     "expected a string or a list of strings",
                     None,
                 )
@@ -93,14 +98,25 @@ impl MissionAlphabet {
                 InputError::at(path, src, name.span(), e.to_string(), label, None)
             })?;
         }
-        Ok(MissionAlphabet { name: raw.name, alphabet, path: path.to_owned() })
+        Ok(MissionAlphabet {
+            name: raw.name,
+            alphabet,
+            path: path.to_owned(),
+        })
     }
 }
 
 /// A TOML error located in `path`.
 pub fn toml_error(path: &Path, src: &str, e: &toml::de::Error) -> InputError {
     let span = e.span().unwrap_or(0..0);
-    InputError::at(path, src, span, format!("invalid TOML: {}", e.message()), "here", None)
+    InputError::at(
+        path,
+        src,
+        span,
+        format!("invalid TOML: {}", e.message()),
+        "here",
+        None,
+    )
 }
 
 /// The mission file that goes with `task`: `mission.toml` beside it.
@@ -118,8 +134,9 @@ mod test {
 
     #[test]
     fn requests_in_declaration_order() {
-        let m = parse("name = \"x\"\n[requests]\nL4 = \"P4\"\nH1 = [\"P4\", \"P5\"]\nL1 = \"P1\"\n")
-            .unwrap();
+        let m =
+            parse("name = \"x\"\n[requests]\nL4 = \"P4\"\nH1 = [\"P4\", \"P5\"]\nL1 = \"P1\"\n")
+                .unwrap();
         assert_eq!(m.alphabet.names(), &["L4", "H1", "L1"]);
         assert_eq!(m.name.as_deref(), Some("x"));
     }
@@ -134,7 +151,17 @@ mod test {
         let e = parse("[requests\n").unwrap_err();
         assert!(e.message().starts_with("invalid TOML"), "{e}");
         assert_eq!(e.line(), Some(1));
-        assert!(parse("name = \"x\"\n").unwrap_err().message().contains("no [requests]"));
-        assert!(parse("[requests]\n").unwrap_err().message().contains("empty"));
+        assert!(
+            parse("name = \"x\"\n")
+                .unwrap_err()
+                .message()
+                .contains("no [requests]")
+        );
+        assert!(
+            parse("[requests]\n")
+                .unwrap_err()
+                .message()
+                .contains("empty")
+        );
     }
 }

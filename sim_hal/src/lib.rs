@@ -43,7 +43,10 @@ mod test {
     fn clock_advances_only_when_told() {
         let mut clock = VirtualClock::new();
         assert_eq!(clock.now(), Instant::ZERO);
-        assert_eq!(clock.advance(Duration::from_millis(250)).total_millis(), 250);
+        assert_eq!(
+            clock.advance(Duration::from_millis(250)).total_millis(),
+            250
+        );
         assert_eq!(clock.now().total_millis(), 250);
     }
 }

@@ -131,7 +131,11 @@ impl Alphabet {
 
     /// `word` as space-separated names (`ε` for the empty word).
     pub fn format_word(&self, word: &[Symbol]) -> String {
-        if word.is_empty() { "ε".to_owned() } else { self.word_names(word).join(" ") }
+        if word.is_empty() {
+            "ε".to_owned()
+        } else {
+            self.word_names(word).join(" ")
+        }
     }
 }
 
@@ -156,11 +160,15 @@ impl SymbolSet {
                 *m = true;
             }
         }
-        let mut set = SymbolSet { symbols: Vec::new(), column_of: vec![NO_COLUMN; universe] };
+        let mut set = SymbolSet {
+            symbols: Vec::new(),
+            column_of: vec![NO_COLUMN; universe],
+        };
         for (i, m) in member.into_iter().enumerate() {
             if m {
                 set.column_of[i] = set.symbols.len() as u32;
-                set.symbols.push(Symbol::new(i).expect("universe is bounded by Symbol::LIMIT"));
+                set.symbols
+                    .push(Symbol::new(i).expect("universe is bounded by Symbol::LIMIT"));
             }
         }
         set
@@ -226,7 +234,9 @@ impl SymbolSet {
 
 impl fmt::Debug for SymbolSet {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.debug_set().entries(self.symbols.iter().map(|s| s.index())).finish()
+        f.debug_set()
+            .entries(self.symbols.iter().map(|s| s.index()))
+            .finish()
     }
 }
 
@@ -278,7 +288,9 @@ impl Distribution {
             }
         }
         if let Some(s) = owners.iter().position(Vec::is_empty) {
-            return Err(DistributionError::Uncovered(Symbol::new(s).expect("in universe")));
+            return Err(DistributionError::Uncovered(
+                Symbol::new(s).expect("in universe"),
+            ));
         }
         Ok(Distribution { parts, owners })
     }
@@ -324,7 +336,10 @@ mod test {
             Alphabet::new(["L1", "a+b"]).unwrap_err(),
             AlphabetError::BadChar { ch: '+', .. }
         ));
-        assert!(matches!(Alphabet::new(["ε"]).unwrap_err(), AlphabetError::BadChar { .. }));
+        assert!(matches!(
+            Alphabet::new(["ε"]).unwrap_err(),
+            AlphabetError::BadChar { .. }
+        ));
         assert_eq!(
             Alphabet::new(["L1", "L1"]).unwrap_err(),
             AlphabetError::Duplicate("L1".into())

@@ -68,9 +68,8 @@ pub fn minimize(dfa: &Dfa) -> Dfa {
         for b in touched.drain(..) {
             if let Some(new) = p.split(b) {
                 for d in 0..k {
-                    if waiting.contains(b, d) {
-                        waiting.push(new, d);
-                    } else if p.size(new) <= p.size(b) {
+                    // If (b, d) waits, both halves must; otherwise the smaller does.
+                    if waiting.contains(b, d) || p.size(new) <= p.size(b) {
                         waiting.push(new, d);
                     } else {
                         waiting.push(b, d);
@@ -100,7 +99,9 @@ pub fn minimize(dfa: &Dfa) -> Dfa {
             builder.set(from, c, to);
         }
     }
-    builder.build(id_of[p.block_of(dfa.start().index())]).canonical()
+    builder
+        .build(id_of[p.block_of(dfa.start().index())])
+        .canonical()
 }
 
 /// A refinable partition of `0..n`.
@@ -208,7 +209,11 @@ struct Worklist {
 
 impl Worklist {
     fn new(k: usize) -> Self {
-        Worklist { k, stack: Vec::new(), member: Vec::new() }
+        Worklist {
+            k,
+            stack: Vec::new(),
+            member: Vec::new(),
+        }
     }
 
     fn contains(&self, b: usize, c: usize) -> bool {

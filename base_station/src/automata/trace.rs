@@ -46,7 +46,9 @@ pub fn check_trace_closed(dfa: &Dfa, dist: &Distribution) -> Result<(), TraceWit
     // States in breadth-first order (the canonical numbering), so the witness
     // prefix is as short as any.
     for q in dfa.states() {
-        let Some(u) = &access[q.index()] else { continue };
+        let Some(u) = &access[q.index()] else {
+            continue;
+        };
         for &(i, j) in &pairs {
             let ab = dfa.next_by_column(dfa.next_by_column(q, i), j);
             let ba = dfa.next_by_column(dfa.next_by_column(q, j), i);
@@ -62,9 +64,16 @@ pub fn check_trace_closed(dfa: &Dfa, dist: &Distribution) -> Result<(), TraceWit
                 w
             };
             let (w_ab, w_ba) = (build(a, b), build(b, a));
-            let (word, swapped) =
-                if dfa.accepts(&w_ab) { (w_ab, w_ba) } else { (w_ba, w_ab) };
-            return Err(TraceWitness { word, swapped, at: u.len() });
+            let (word, swapped) = if dfa.accepts(&w_ab) {
+                (w_ab, w_ba)
+            } else {
+                (w_ba, w_ab)
+            };
+            return Err(TraceWitness {
+                word,
+                swapped,
+                at: u.len(),
+            });
         }
     }
     Ok(())
@@ -74,6 +83,8 @@ pub fn check_trace_closed(dfa: &Dfa, dist: &Distribution) -> Result<(), TraceWit
 /// every part of `dist`.
 pub fn trace_equivalent(w1: &[Symbol], w2: &[Symbol], dist: &Distribution) -> bool {
     dist.parts().iter().all(|part| {
-        w1.iter().filter(|&&s| part.contains(s)).eq(w2.iter().filter(|&&s| part.contains(s)))
+        w1.iter()
+            .filter(|&&s| part.contains(s))
+            .eq(w2.iter().filter(|&&s| part.contains(s)))
     })
 }

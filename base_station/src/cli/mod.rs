@@ -49,7 +49,19 @@ pub fn run() -> Result<ExitCode, CliError> {
 
 /// Prints an error as a report on standard error and returns its exit code.
 pub fn report(err: &CliError) -> ExitCode {
-    let handler = miette::GraphicalReportHandler::new_themed(miette::GraphicalTheme::ascii());
+    use std::io::IsTerminal;
+    let styles = if std::io::stderr().is_terminal() {
+        miette::ThemeStyles::ansi()
+    } else {
+        miette::ThemeStyles::none()
+    };
+    // ASCII art with a caret under the offending text, also for one-character spans.
+    let characters = miette::ThemeCharacters {
+        underbar: '^',
+        ..miette::ThemeCharacters::ascii()
+    };
+    let theme = miette::GraphicalTheme { characters, styles };
+    let handler = miette::GraphicalReportHandler::new_themed(theme);
     let mut out = String::new();
     let rendered = match err {
         CliError::Input(e) => handler.render_report(&mut out, e).is_ok(),

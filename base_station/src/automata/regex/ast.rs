@@ -83,7 +83,10 @@ impl Ast {
 
     /// The number of request occurrences in the task.
     pub fn symbol_count(&self) -> usize {
-        self.nodes.iter().filter(|n| matches!(n.kind, NodeKind::Symbol(_))).count()
+        self.nodes
+            .iter()
+            .filter(|n| matches!(n.kind, NodeKind::Symbol(_)))
+            .count()
     }
 }
 
@@ -105,6 +108,9 @@ impl AstBuilder {
     }
 
     pub(crate) fn finish(self, root: NodeId) -> Ast {
-        Ast { nodes: self.nodes, root }
+        Ast {
+            nodes: self.nodes,
+            root,
+        }
     }
 }
