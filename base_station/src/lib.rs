@@ -23,4 +23,5 @@ pub mod cli;
 pub mod diagnostic;
 pub mod generate;
 pub mod mission;
+pub mod synthesis;
 pub mod task;

@@ -1,18 +1,23 @@
 //! The mission file (`mission.toml`).
 //!
-//! The task language needs only the mission's alphabet: the keys of its
-//! `[requests]` table, in the order they are written. Each value names where
-//! the request occurs, a vertex or a list of vertices; the rest of the
-//! mission (city, robots, communication) is read by the synthesis.
+//! [`MissionAlphabet`] reads only what the task language needs: the keys of
+//! the `[requests]` table, in the order they are written. [`Mission`] reads
+//! and validates the whole file for the synthesis: the city graph (vertices,
+//! edges, and roads expanded into lanes and lots), where each request occurs,
+//! the robots with their starts, capabilities and forbidden vertices, and
+//! where robots can communicate. The format is documented in the README.
 
+use std::collections::HashMap;
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use indexmap::IndexMap;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
+use shared_proto::table::MAX_TEAM;
 use toml::Spanned;
 
-use crate::automata::Alphabet;
-use crate::automata::alphabet::AlphabetError;
+use crate::automata::alphabet::{AlphabetError, DistributionError};
+use crate::automata::{Alphabet, Distribution, Symbol, SymbolSet};
 use crate::diagnostic::{InputError, read_text};
 
 /// Where a request occurs: one vertex, or several (paper, Remark 3).
@@ -103,6 +108,640 @@ impl MissionAlphabet {
             alphabet,
             path: path.to_owned(),
         })
+    }
+}
+
+/// What a vertex of the environment graph is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum VertexKind {
+    /// A road intersection with traffic lights.
+    Intersection,
+    /// One lane of a road (one direction of travel).
+    Lane,
+    /// A parking lot beside a lane.
+    Lot,
+    /// A region of a general partitioned environment.
+    Region,
+}
+
+impl VertexKind {
+    /// The name used in mission files.
+    pub fn name(self) -> &'static str {
+        match self {
+            VertexKind::Intersection => "intersection",
+            VertexKind::Lane => "lane",
+            VertexKind::Lot => "lot",
+            VertexKind::Region => "region",
+        }
+    }
+}
+
+/// A vertex of the city, by index in declaration order (roads' lanes and
+/// lots that are not declared come after the declared vertices).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Vertex(u16);
+
+impl Vertex {
+    /// The most vertices a city may have (the strategy table stores u16 ids).
+    pub const LIMIT: usize = u16::MAX as usize;
+
+    /// The vertex's index.
+    pub fn index(self) -> usize {
+        usize::from(self.0)
+    }
+
+    /// The id as stored in strategy tables.
+    pub fn to_u16(self) -> u16 {
+        self.0
+    }
+
+    fn from_index(i: usize) -> Self {
+        debug_assert!(i < Self::LIMIT);
+        Vertex(i as u16)
+    }
+
+    /// The vertex with index `i`, which must be below the city's size.
+    pub(crate) fn from_usize(i: usize) -> Self {
+        Self::from_index(i)
+    }
+}
+
+/// The environment graph E = (V, ->_E) with kinds and positions.
+#[derive(Clone, Debug, Default)]
+pub struct City {
+    names: Vec<String>,
+    index: HashMap<String, Vertex>,
+    kinds: Vec<VertexKind>,
+    at: Vec<Option<[f64; 2]>>,
+    succ: Vec<Vec<Vertex>>,
+}
+
+impl City {
+    /// The number of vertices.
+    pub fn len(&self) -> usize {
+        self.names.len()
+    }
+
+    /// `true` for a city without vertices.
+    pub fn is_empty(&self) -> bool {
+        self.names.is_empty()
+    }
+
+    /// Every vertex, in index order.
+    pub fn vertices(&self) -> impl ExactSizeIterator<Item = Vertex> + use<> {
+        (0..self.names.len()).map(Vertex::from_index)
+    }
+
+    /// The vertex called `name`.
+    pub fn lookup(&self, name: &str) -> Option<Vertex> {
+        self.index.get(name).copied()
+    }
+
+    /// The name of `v`.
+    pub fn name(&self, v: Vertex) -> &str {
+        &self.names[v.index()]
+    }
+
+    /// The kind of `v`.
+    pub fn kind(&self, v: Vertex) -> VertexKind {
+        self.kinds[v.index()]
+    }
+
+    /// The position of `v` in metres, if the mission gives one.
+    pub fn position(&self, v: Vertex) -> Option<[f64; 2]> {
+        self.at[v.index()]
+    }
+
+    /// The successors of `v` along directed edges (staying put is always
+    /// allowed as well and is not listed).
+    pub fn successors(&self, v: Vertex) -> &[Vertex] {
+        &self.succ[v.index()]
+    }
+
+    /// The number of directed edges (self-loops not counted).
+    pub fn edge_count(&self) -> usize {
+        self.succ.iter().map(Vec::len).sum()
+    }
+
+    /// `true` when the edge `u -> v` exists or `u == v` (T_i is reflexive).
+    pub fn has_move(&self, u: Vertex, v: Vertex) -> bool {
+        u == v || self.succ[u.index()].binary_search(&v).is_ok()
+    }
+
+    /// The length of the edge `u -> v`: the Euclidean distance between their
+    /// positions, 1 when either has none, 0 for staying put.
+    pub fn edge_length(&self, u: Vertex, v: Vertex) -> f64 {
+        if u == v {
+            return 0.0;
+        }
+        match (self.at[u.index()], self.at[v.index()]) {
+            (Some(a), Some(b)) => (a[0] - b[0]).hypot(a[1] - b[1]),
+            _ => 1.0,
+        }
+    }
+
+    fn add(&mut self, name: String, kind: VertexKind, at: Option<[f64; 2]>) -> Option<Vertex> {
+        if self.names.len() >= Vertex::LIMIT {
+            return None;
+        }
+        let v = Vertex::from_index(self.names.len());
+        self.index.insert(name.clone(), v);
+        self.names.push(name);
+        self.kinds.push(kind);
+        self.at.push(at);
+        self.succ.push(Vec::new());
+        Some(v)
+    }
+
+    fn add_edge(&mut self, u: Vertex, v: Vertex) {
+        if u != v {
+            self.succ[u.index()].push(v);
+        }
+    }
+
+    fn finish_edges(&mut self) {
+        for s in &mut self.succ {
+            s.sort_unstable();
+            s.dedup();
+        }
+    }
+}
+
+/// One robot of the team.
+#[derive(Clone, Debug)]
+pub struct Robot {
+    /// Its name.
+    pub name: String,
+    /// Where it starts (v_0i).
+    pub start: Vertex,
+    /// The requests it can serve (Sigma_i).
+    pub serves: SymbolSet,
+    /// `avoid[v]` is `true` for vertices it may not enter.
+    pub avoid: Vec<bool>,
+}
+
+impl Robot {
+    /// `true` when the robot may be at `v`.
+    pub fn may_enter(&self, v: Vertex) -> bool {
+        !self.avoid[v.index()]
+    }
+}
+
+/// A validated mission: city, requests with their locations, robots and
+/// where they can communicate.
+#[derive(Clone, Debug)]
+pub struct Mission {
+    /// The mission's name (the `name` key, or the file's stem).
+    pub name: String,
+    /// The file it was read from.
+    pub path: PathBuf,
+    /// The file's text (hashed into the strategy tables).
+    pub source: String,
+    /// The requests, in declaration order.
+    pub alphabet: Alphabet,
+    /// The environment graph.
+    pub city: City,
+    /// `locations[r]`: the vertices where request r occurs, a(r).
+    pub locations: Vec<Vec<Vertex>>,
+    /// The team, in declaration order.
+    pub robots: Vec<Robot>,
+    /// `comm[v]`: robots at v can talk.
+    pub comm: Vec<bool>,
+    /// Sigma_i of every robot.
+    pub distribution: Distribution,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFull {
+    name: Option<String>,
+    city: Option<RawCity>,
+    requests: Option<Spanned<IndexMap<Spanned<String>, Spanned<Location>>>>,
+    robot: Option<Vec<Spanned<RawRobot>>>,
+    comm: Option<RawComm>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCity {
+    vertices: Option<IndexMap<Spanned<String>, Spanned<RawVertex>>>,
+    edges: Option<Vec<(Spanned<String>, Spanned<String>)>>,
+    road: Option<Vec<RawRoad>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawVertex {
+    kind: VertexKind,
+    at: Option<[f64; 2]>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRoad {
+    name: Spanned<String>,
+    from: Spanned<String>,
+    to: Spanned<String>,
+    lots: Option<RawLots>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLots {
+    l: Option<Vec<Spanned<String>>>,
+    r: Option<Vec<Spanned<String>>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRobot {
+    name: Spanned<String>,
+    start: Spanned<String>,
+    serves: Vec<Spanned<String>>,
+    avoid: Option<Vec<Spanned<String>>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawComm {
+    at: Vec<Spanned<String>>,
+}
+
+impl Mission {
+    /// Reads and validates the mission file `path`.
+    ///
+    /// # Errors
+    /// An unreadable file, a TOML error, or any inconsistency: unknown
+    /// vertices, requests or robots, duplicate names, a request nobody
+    /// serves, a start that does not exist or that `avoid` forbids, a shared
+    /// request that occurs where robots cannot communicate.
+    pub fn load(path: &Path) -> Result<Mission, InputError> {
+        let src = read_text(path)?;
+        Mission::parse(path, src)
+    }
+
+    /// Validates the mission text `src`, read from `path`.
+    ///
+    /// # Errors
+    /// As for [`Mission::load`].
+    pub fn parse(path: &Path, src: String) -> Result<Mission, InputError> {
+        let raw: RawFull = toml::from_str(&src).map_err(|e| toml_error(path, &src, &e))?;
+        let at = |span: Range<usize>, msg: String, label: &str| {
+            InputError::at(path, &src, span, msg, label, None)
+        };
+
+        // The city: declared vertices, then roads' lanes and lots, then edges.
+        let mut city = City::default();
+        let raw_city = raw.city.ok_or_else(|| {
+            InputError::file(path, "the mission has no [city] (vertices and edges)").with_help(
+                "declare the vertices under [city.vertices] and the edges in [city] edges = [...]",
+            )
+        })?;
+        for (name, v) in raw_city.vertices.iter().flatten() {
+            if name.get_ref().is_empty() {
+                return Err(at(
+                    name.span(),
+                    "a vertex name cannot be empty".into(),
+                    "here",
+                ));
+            }
+            city.add(name.get_ref().clone(), v.get_ref().kind, v.get_ref().at)
+                .ok_or_else(|| {
+                    at(
+                        name.span(),
+                        format!("too many vertices (the limit is {})", Vertex::LIMIT),
+                        "here",
+                    )
+                })?;
+        }
+        let mut road_names = HashMap::new();
+        for road in raw_city.road.iter().flatten() {
+            let rname = road.name.get_ref();
+            if road_names.insert(rname.clone(), ()).is_some() {
+                return Err(at(
+                    road.name.span(),
+                    format!("road `{rname}` is declared twice"),
+                    "declared again here",
+                ));
+            }
+            let end = |s: &Spanned<String>| -> Result<Vertex, InputError> {
+                let v = city.lookup(s.get_ref()).ok_or_else(|| {
+                    at(
+                        s.span(),
+                        format!("road `{rname}` ends at unknown vertex `{}`", s.get_ref()),
+                        "not a vertex of the city",
+                    )
+                })?;
+                if city.kind(v) != VertexKind::Intersection {
+                    return Err(at(
+                        s.span(),
+                        format!(
+                            "road `{rname}` ends at `{}`, a {}, not an intersection",
+                            s.get_ref(),
+                            city.kind(v).name()
+                        ),
+                        "roads join intersections",
+                    ));
+                }
+                Ok(v)
+            };
+            let (from, to) = (end(&road.from)?, end(&road.to)?);
+            let mid = match (city.position(from), city.position(to)) {
+                (Some(a), Some(b)) if from != to => {
+                    Some([(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0])
+                }
+                _ => None,
+            };
+            let mut lane = |suffix: &str| -> Result<Vertex, InputError> {
+                let lname = format!("{rname}{suffix}");
+                match city.lookup(&lname) {
+                    Some(v) if city.kind(v) == VertexKind::Lane => Ok(v),
+                    Some(v) => Err(at(
+                        road.name.span(),
+                        format!(
+                            "road `{rname}` needs lane `{lname}`, but `{lname}` is a {}",
+                            city.kind(v).name()
+                        ),
+                        "this road",
+                    )),
+                    None => city.add(lname, VertexKind::Lane, mid).ok_or_else(|| {
+                        at(
+                            road.name.span(),
+                            format!("too many vertices (the limit is {})", Vertex::LIMIT),
+                            "here",
+                        )
+                    }),
+                }
+            };
+            let (l, r) = (lane("l")?, lane("r")?);
+            city.add_edge(from, l);
+            city.add_edge(l, to);
+            city.add_edge(to, r);
+            city.add_edge(r, from);
+            let lots = road.lots.as_ref();
+            for (lane_v, names) in [
+                (l, lots.and_then(|x| x.l.as_ref())),
+                (r, lots.and_then(|x| x.r.as_ref())),
+            ] {
+                for lot in names.into_iter().flatten() {
+                    let v = match city.lookup(lot.get_ref()) {
+                        Some(v) if city.kind(v) == VertexKind::Lot => v,
+                        Some(v) => {
+                            return Err(at(
+                                lot.span(),
+                                format!(
+                                    "`{}` is a {}, not a lot",
+                                    lot.get_ref(),
+                                    city.kind(v).name()
+                                ),
+                                "lots hang off lanes",
+                            ));
+                        }
+                        None => city
+                            .add(
+                                lot.get_ref().clone(),
+                                VertexKind::Lot,
+                                city.position(lane_v),
+                            )
+                            .ok_or_else(|| at(lot.span(), "too many vertices".into(), "here"))?,
+                    };
+                    city.add_edge(lane_v, v);
+                    city.add_edge(v, lane_v);
+                }
+            }
+        }
+        for (u, v) in raw_city.edges.iter().flatten() {
+            let get = |s: &Spanned<String>| {
+                city.lookup(s.get_ref()).ok_or_else(|| {
+                    at(
+                        s.span(),
+                        format!("edge names unknown vertex `{}`", s.get_ref()),
+                        "not a vertex of the city",
+                    )
+                })
+            };
+            let (a, b) = (get(u)?, get(v)?);
+            city.add_edge(a, b);
+        }
+        city.finish_edges();
+        if city.is_empty() {
+            return Err(InputError::file(path, "the city has no vertices"));
+        }
+        let vertex = |s: &Spanned<String>, what: &str| {
+            city.lookup(s.get_ref()).ok_or_else(|| {
+                at(
+                    s.span(),
+                    format!("{what} names unknown vertex `{}`", s.get_ref()),
+                    "not a vertex of the city",
+                )
+            })
+        };
+
+        // Requests and their locations.
+        let Some(requests) = raw.requests else {
+            return Err(
+                InputError::file(path, "the mission has no [requests] table")
+                    .with_help("declare every request under [requests], e.g. `L1 = \"P1\"`"),
+            );
+        };
+        if requests.get_ref().is_empty() {
+            return Err(at(
+                requests.span(),
+                "the [requests] table is empty".into(),
+                "no requests declared",
+            ));
+        }
+        let mut alphabet = Alphabet::default();
+        let mut locations = Vec::new();
+        let mut request_spans = Vec::new();
+        for (name, loc) in requests.get_ref() {
+            alphabet
+                .push(name.get_ref().clone())
+                .map_err(|e| at(name.span(), e.to_string(), "not a valid request name"))?;
+            let names: Vec<&String> = match loc.get_ref() {
+                Location::One(v) => vec![v],
+                Location::Many(vs) => vs.iter().collect(),
+            };
+            if names.is_empty() {
+                return Err(at(
+                    loc.span(),
+                    format!("request `{}` occurs nowhere", name.get_ref()),
+                    "empty list",
+                ));
+            }
+            let mut vs = Vec::new();
+            for n in names {
+                let v = city.lookup(n).ok_or_else(|| {
+                    at(
+                        loc.span(),
+                        format!(
+                            "request `{}` occurs at unknown vertex `{n}`",
+                            name.get_ref()
+                        ),
+                        "not a vertex of the city",
+                    )
+                })?;
+                if !vs.contains(&v) {
+                    vs.push(v);
+                }
+            }
+            locations.push(vs);
+            request_spans.push(name.span());
+        }
+
+        // Robots.
+        let raw_robots = raw.robot.unwrap_or_default();
+        if raw_robots.is_empty() {
+            return Err(
+                InputError::file(path, "the mission has no robots").with_help(
+                    "add a [[robot]] with a name, a start vertex and the requests it serves",
+                ),
+            );
+        }
+        if raw_robots.len() > MAX_TEAM {
+            return Err(at(
+                raw_robots[MAX_TEAM].span(),
+                format!("too many robots (the limit is {MAX_TEAM})"),
+                "here",
+            ));
+        }
+        let mut robots: Vec<Robot> = Vec::new();
+        for raw_robot in &raw_robots {
+            let r = raw_robot.get_ref();
+            let name = r.name.get_ref();
+            if name.is_empty() {
+                return Err(at(
+                    r.name.span(),
+                    "a robot name cannot be empty".into(),
+                    "here",
+                ));
+            }
+            if robots.iter().any(|x| &x.name == name) {
+                return Err(at(
+                    r.name.span(),
+                    format!("robot `{name}` is declared twice"),
+                    "declared again here",
+                ));
+            }
+            let start = city.lookup(r.start.get_ref()).ok_or_else(|| {
+                at(
+                    r.start.span(),
+                    format!(
+                        "robot `{name}` starts at unknown vertex `{}`",
+                        r.start.get_ref()
+                    ),
+                    "not a vertex of the city",
+                )
+            })?;
+            let mut serves = Vec::new();
+            for s in &r.serves {
+                let sym = alphabet.lookup(s.get_ref()).ok_or_else(|| {
+                    at(
+                        s.span(),
+                        format!("robot `{name}` serves unknown request `{}`", s.get_ref()),
+                        "not declared under [requests]",
+                    )
+                })?;
+                serves.push(sym);
+            }
+            let mut avoid = vec![false; city.len()];
+            for a in r.avoid.iter().flatten() {
+                let v = vertex(a, &format!("the avoid list of robot `{name}`"))?;
+                if v == start {
+                    return Err(at(
+                        a.span(),
+                        format!(
+                            "robot `{name}` starts at `{}`, which its avoid list forbids",
+                            a.get_ref()
+                        ),
+                        "the start vertex",
+                    ));
+                }
+                avoid[v.index()] = true;
+            }
+            robots.push(Robot {
+                name: name.clone(),
+                start,
+                serves: SymbolSet::new(alphabet.len(), serves),
+                avoid,
+            });
+        }
+        let parts: Vec<SymbolSet> = robots.iter().map(|r| r.serves.clone()).collect();
+        let distribution = match Distribution::new(alphabet.len(), parts) {
+            Ok(d) => d,
+            Err(DistributionError::Uncovered(s)) => {
+                return Err(at(
+                    request_spans[s.index()].clone(),
+                    format!("request `{}` is served by no robot", alphabet.name(s)),
+                    "declared here",
+                )
+                .with_help("add it to the `serves` list of a robot that can do it"));
+            }
+            Err(e) => return Err(InputError::file(path, e.to_string())),
+        };
+
+        // Communication.
+        let mut comm = vec![false; city.len()];
+        match &raw.comm {
+            Some(c) => {
+                for v in &c.at {
+                    comm[vertex(v, "[comm] at")?.index()] = true;
+                }
+            }
+            None => {
+                for s in alphabet.symbols().filter(|&s| distribution.is_shared(s)) {
+                    for v in &locations[s.index()] {
+                        comm[v.index()] = true;
+                    }
+                }
+            }
+        }
+        for s in alphabet.symbols().filter(|&s| distribution.is_shared(s)) {
+            if let Some(v) = locations[s.index()].iter().find(|v| !comm[v.index()]) {
+                return Err(at(
+                    request_spans[s.index()].clone(),
+                    format!(
+                        "request `{}` is shared, but it occurs at `{}`, where robots cannot communicate",
+                        alphabet.name(s),
+                        city.name(*v)
+                    ),
+                    "shared request",
+                )
+                .with_help("add the vertex to [comm] at, or leave [comm] out"));
+            }
+        }
+
+        let name = raw.name.unwrap_or_else(|| {
+            path.file_stem()
+                .map_or_else(|| "mission".into(), |s| s.to_string_lossy().into_owned())
+        });
+        Ok(Mission {
+            name,
+            path: path.to_owned(),
+            source: src,
+            alphabet,
+            city,
+            locations,
+            robots,
+            comm,
+            distribution,
+        })
+    }
+
+    /// The vertices where request `sym` occurs.
+    pub fn locations(&self, sym: Symbol) -> &[Vertex] {
+        &self.locations[sym.index()]
+    }
+
+    /// `true` when request `sym` occurs at `v` ((v, sym) in |=).
+    pub fn occurs_at(&self, sym: Symbol, v: Vertex) -> bool {
+        self.locations[sym.index()].contains(&v)
+    }
+
+    /// The robot called `name`.
+    pub fn robot(&self, name: &str) -> Option<usize> {
+        self.robots.iter().position(|r| r.name == name)
     }
 }
 

@@ -3,9 +3,8 @@
 //!
 //! This crate is `no_std` and allocation-free so that the firmware can use it
 //! on a Cortex-M microcontroller. It holds the identifiers that cross the
-//! boundary between the host and the robots. The strategy-table format and the
-//! wait-and-leave messages are specified in `docs/wire-format.md` and land here
-//! with the synthesis and firmware work.
+//! boundary between the host and the robots and the strategy-table format
+//! ([`table`], specified byte by byte in `docs/wire-format.md`).
 //!
 //! ```text
 //! base_station (std) --strategy table bytes--> robot_fw (no_std)
@@ -16,6 +15,11 @@
 #![deny(missing_docs)]
 #![warn(missing_debug_implementations)]
 #![deny(unsafe_code)]
+
+#[cfg(feature = "alloc")]
+extern crate alloc;
+
+pub mod table;
 
 /// Index of a robot in its team, in the order the mission declares robots.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]

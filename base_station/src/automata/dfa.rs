@@ -78,6 +78,24 @@ impl Dfa {
         DfaBuilder::new(alphabet).build(StateId::DEAD)
     }
 
+    /// The automaton accepting exactly `word` over `alphabet` (empty when a
+    /// symbol of the word is outside the alphabet).
+    pub fn word(alphabet: SymbolSet, word: &[Symbol]) -> Dfa {
+        let mut b = DfaBuilder::new(alphabet);
+        if word.iter().any(|&s| !b.alphabet.contains(s)) {
+            return b.build(StateId::DEAD);
+        }
+        let start = b.add_state(word.is_empty());
+        let mut cur = start;
+        for (i, &s) in word.iter().enumerate() {
+            let next = b.add_state(i + 1 == word.len());
+            let col = b.alphabet.column(s).expect("checked above");
+            b.set(cur, col, next);
+            cur = next;
+        }
+        b.build(start)
+    }
+
     /// The symbols this automaton reads.
     pub fn alphabet(&self) -> &SymbolSet {
         &self.alphabet

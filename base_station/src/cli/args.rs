@@ -16,8 +16,12 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Synthesize per-robot plans and strategy tables (the main job).
+    Compile(CompileArgs),
     /// Print the minimal DFA of a task.
     Dfa(DfaArgs),
+    /// Decode a strategy table and print its steps.
+    Inspect(InspectArgs),
 }
 
 /// `rule-station dfa TASK.re [--mission M.toml] [--json | --dot]`.
@@ -34,4 +38,39 @@ pub struct DfaArgs {
     /// Print the automaton as Graphviz DOT.
     #[arg(long)]
     pub dot: bool,
+}
+
+/// `rule-station compile TASK.re [--mission M.toml] [--out DIR] [--json] [--dot DIR]`.
+#[derive(Debug, Args)]
+pub struct CompileArgs {
+    /// The task: a regular expression over the mission's requests.
+    pub task: PathBuf,
+    /// The mission (default: mission.toml beside the task).
+    #[arg(long, value_name = "M.toml")]
+    pub mission: Option<PathBuf>,
+    /// Where to write `<robot>.strat` (default: out/ beside the task).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Print one JSON object instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+    /// Write every automaton of the pipeline as Graphviz DOT into DIR.
+    #[arg(long, value_name = "DIR")]
+    pub dot: Option<PathBuf>,
+    /// The longest word the exact search examines when A_G is empty.
+    #[arg(long, value_name = "N", default_value_t = 16)]
+    pub search_depth: usize,
+    /// The most words the exact search examines.
+    #[arg(long, value_name = "N", default_value_t = 100_000)]
+    pub search_words: usize,
+}
+
+/// `rule-station inspect FILE.strat [--mission M.toml]`.
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// A strategy table written by `compile`.
+    pub table: PathBuf,
+    /// The mission, to print names instead of ids.
+    #[arg(long, value_name = "M.toml")]
+    pub mission: Option<PathBuf>,
 }

@@ -43,7 +43,9 @@ impl CliError {
 pub fn run() -> Result<ExitCode, CliError> {
     let cli = args::Cli::parse();
     match cli.command {
+        args::Command::Compile(a) => cmd::compile::run(&a),
         args::Command::Dfa(a) => cmd::dfa::run(&a),
+        args::Command::Inspect(a) => cmd::inspect::run(&a),
     }
 }
 

@@ -1,3 +1,5 @@
 //! One module per subcommand.
 
+pub mod compile;
 pub mod dfa;
+pub mod inspect;

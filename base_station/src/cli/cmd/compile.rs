@@ -1,0 +1,315 @@
+//! `rule-station compile`: plans and strategy tables for every robot.
+
+use std::fmt::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use serde::Serialize;
+use serde_json::{Value, json};
+
+use crate::automata::dot::dfa_to_dot;
+use crate::automata::{Alphabet, Symbol};
+use crate::cli::CliError;
+use crate::cli::args::CompileArgs;
+use crate::diagnostic::InputError;
+use crate::mission::{Mission, default_mission_path};
+use crate::synthesis::motion::{MsEntry, motion_plan};
+use crate::synthesis::strategy::describe;
+use crate::synthesis::{Config, Status, Synthesis, synthesize};
+use crate::task::Task;
+
+fn names(alpha: &Alphabet, w: &[Symbol]) -> Vec<String> {
+    alpha.word_names(w)
+}
+
+/// The MS plan as the paper writes it: vertex and request names.
+pub fn ms_names(mission: &Mission, plan: &[MsEntry]) -> Vec<String> {
+    plan.iter()
+        .map(|e| match *e {
+            MsEntry::Visit(v) => mission.city.name(v).to_owned(),
+            MsEntry::Serve(s) => mission.alphabet.name(s).to_owned(),
+        })
+        .collect()
+}
+
+#[derive(Serialize)]
+struct TableJson {
+    path: String,
+    bytes: usize,
+    steps: usize,
+}
+
+fn table_path(out: &Path, robot: &str) -> PathBuf {
+    out.join(format!("{robot}.strat"))
+}
+
+/// The stable JSON report of a synthesis.
+pub fn to_json(mission: &Mission, s: &Synthesis, out: &Path) -> Value {
+    let alpha = &mission.alphabet;
+    let robots: Vec<Value> = mission
+        .robots
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let mut o = json!({
+                "name": r.name,
+                "alphabet": names(alpha, r.serves.symbols()),
+                "projected_states": s.automata.projected[i].live_state_count(),
+                "implementable_states": s.automata.implementable[i].live_state_count(),
+            });
+            if let Some(p) = s.robots.get(i) {
+                o["service_plan"] = json!(names(alpha, &p.service_plan));
+                o["ms_plan"] = json!(ms_names(mission, &p.ms_plan));
+                o["distance_m"] = json!(p.distance);
+                o["table"] = json!(TableJson {
+                    path: table_path(out, &r.name).display().to_string(),
+                    bytes: p.table.len(),
+                    steps: p.steps.len(),
+                });
+            }
+            o
+        })
+        .collect();
+    let mut timings = serde_json::Map::new();
+    let mut total = 0u128;
+    for (name, d) in &s.timings {
+        timings.insert((*name).to_owned(), json!(d.as_micros()));
+        total += d.as_micros();
+    }
+    timings.insert("total".into(), json!(total));
+    json!({
+        "status": s.status,
+        "reason": s.reason,
+        "method": s.method,
+        "mission": mission.name,
+        "mission_hash": format!("{:016x}", s.mission_hash),
+        "alphabet": alpha.names(),
+        "global_dfa_states": s.automata.global.live_state_count(),
+        "trace_closed": s.trace_closed,
+        "trace_witness": s.trace_witness.as_ref().map(|w| json!({
+            "word": names(alpha, &w.word),
+            "swapped": names(alpha, &w.swapped),
+        })),
+        "product_states": s.automata.product.as_ref().map(|d| d.live_state_count()),
+        "ag_states": s.automata.ag.as_ref().map(|d| d.live_state_count()),
+        "search": s.search,
+        "word": s.word.as_ref().map(|w| names(alpha, w)),
+        "robots": robots,
+        "timings_us": timings,
+    })
+}
+
+/// The readable summary of a synthesis.
+pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> String {
+    let alpha = &mission.alphabet;
+    let mut t = String::new();
+    let _ = writeln!(
+        t,
+        "{}: mission {} ({} robots, {} requests, {} vertices, {} edges)",
+        task.display(),
+        mission.name,
+        mission.robots.len(),
+        alpha.len(),
+        mission.city.len(),
+        mission.city.edge_count()
+    );
+    let timing = |name: &str| {
+        s.timings
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map_or(String::new(), |(_, d)| {
+                format!("{:>9.1} µs", d.as_secs_f64() * 1e6)
+            })
+    };
+    let _ = writeln!(t, "\nautomata (states, dead state not counted):");
+    let _ = writeln!(
+        t,
+        "  A (task)              {:>6}  {}",
+        s.automata.global.live_state_count(),
+        timing("global_dfa")
+    );
+    for (i, r) in mission.robots.iter().enumerate() {
+        let _ = writeln!(
+            t,
+            "  A_{:<8} A^E_{:<8} {:>4} / {:<4}",
+            r.name,
+            r.name,
+            s.automata.projected[i].live_state_count(),
+            s.automata.implementable[i].live_state_count()
+        );
+    }
+    let _ = writeln!(
+        t,
+        "  projections                   {}",
+        timing("projections")
+    );
+    let _ = writeln!(
+        t,
+        "  P_i = T_i x Â_i               {}",
+        timing("motion_products")
+    );
+    let _ = writeln!(
+        t,
+        "  A_i^E                         {}",
+        timing("implementable")
+    );
+    if let Some(p) = &s.automata.product {
+        let _ = writeln!(
+            t,
+            "  ||A_i^E               {:>6}  {}",
+            p.live_state_count(),
+            timing("synchronous_product")
+        );
+    }
+    if let Some(ag) = &s.automata.ag {
+        let _ = writeln!(
+            t,
+            "  A_G                   {:>6}  {}",
+            ag.live_state_count(),
+            timing("ag")
+        );
+    }
+    match (s.trace_closed, &s.trace_witness) {
+        (Some(true), _) => {
+            let _ = writeln!(t, "\ntrace-closed: yes");
+        }
+        (Some(false), Some(w)) => {
+            let _ = writeln!(
+                t,
+                "\ntrace-closed: no ({} accepted, {} not)",
+                alpha.format_word(&w.word),
+                alpha.format_word(&w.swapped)
+            );
+        }
+        _ => {}
+    }
+    if let Some(r) = &s.search {
+        let _ = writeln!(
+            t,
+            "exact search: {} words checked, up to length {}{}",
+            r.words_checked,
+            r.depth_reached,
+            if r.bounded { " (bounded)" } else { "" }
+        );
+    }
+    match s.status {
+        Status::Ok => {
+            let _ = writeln!(t, "method: {}", s.method.map_or("?", |m| m.name()));
+            if let Some(w) = &s.word {
+                let _ = writeln!(t, "word w_g: {}", alpha.format_word(w));
+            }
+            for (r, p) in mission.robots.iter().zip(&s.robots) {
+                let _ = writeln!(
+                    t,
+                    "\nrobot {} (starts at {}):",
+                    r.name,
+                    mission.city.name(r.start)
+                );
+                let _ = writeln!(t, "  service plan: {}", alpha.format_word(&p.service_plan));
+                let _ = writeln!(
+                    t,
+                    "  MS plan:      {}",
+                    ms_names(mission, &p.ms_plan).join(" ")
+                );
+                let _ = writeln!(
+                    t,
+                    "  motion:       {} vertices, {:.2} m",
+                    motion_plan(&p.ms_plan).len(),
+                    p.distance
+                );
+                let _ = writeln!(
+                    t,
+                    "  table:        {} ({} bytes, {} steps)",
+                    table_path(out, &r.name).display(),
+                    p.table.len(),
+                    p.steps.len()
+                );
+                for (k, step) in p.steps.iter().enumerate() {
+                    let _ = writeln!(t, "    {k:>3}  {}", describe(mission, step));
+                }
+            }
+        }
+        Status::NoSolutionExists | Status::NoSolutionFound => {
+            let what = if s.status == Status::NoSolutionExists {
+                "no solution exists"
+            } else {
+                "no solution found"
+            };
+            let _ = writeln!(t, "\n{what}: {}", s.reason.as_deref().unwrap_or("?"));
+        }
+    }
+    let total: f64 = s.timings.iter().map(|(_, d)| d.as_secs_f64()).sum();
+    let _ = writeln!(t, "\ntotal synthesis time: {:.3} ms", total * 1e3);
+    t
+}
+
+fn write_dots(dir: &Path, mission: &Mission, s: &Synthesis) -> Result<(), CliError> {
+    let io =
+        |e: std::io::Error| CliError::Input(InputError::file(dir, format!("cannot write: {e}")));
+    std::fs::create_dir_all(dir).map_err(io)?;
+    let alpha = &mission.alphabet;
+    let mut files = vec![("A".to_owned(), &s.automata.global)];
+    for (i, r) in mission.robots.iter().enumerate() {
+        files.push((format!("A_{}", r.name), &s.automata.projected[i]));
+        files.push((format!("AE_{}", r.name), &s.automata.implementable[i]));
+    }
+    if let Some(p) = &s.automata.product {
+        files.push(("product".into(), p));
+    }
+    if let Some(ag) = &s.automata.ag {
+        files.push(("AG".into(), ag));
+    }
+    for (name, dfa) in files {
+        std::fs::write(
+            dir.join(format!("{name}.dot")),
+            dfa_to_dot(dfa, alpha, &name),
+        )
+        .map_err(io)?;
+    }
+    Ok(())
+}
+
+/// Runs the command.
+///
+/// # Errors
+/// Bad input (exit 2) or an automaton too large (exit 1). No plan is exit 1
+/// with the report printed.
+pub fn run(args: &CompileArgs) -> Result<ExitCode, CliError> {
+    let mission_path = args
+        .mission
+        .clone()
+        .unwrap_or_else(|| default_mission_path(&args.task));
+    let mission = Mission::load(&mission_path)?;
+    let task = Task::load(&args.task, &mission.alphabet)?;
+    let config = Config {
+        search_depth: args.search_depth,
+        search_words: args.search_words,
+    };
+    let s = synthesize(&mission, &task, &config).map_err(|e| CliError::Failed(e.to_string()))?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| args.task.parent().unwrap_or(Path::new(".")).join("out"));
+    if s.status == Status::Ok {
+        let io = |e: std::io::Error| {
+            CliError::Input(InputError::file(&out, format!("cannot write: {e}")))
+        };
+        std::fs::create_dir_all(&out).map_err(io)?;
+        for (r, p) in mission.robots.iter().zip(&s.robots) {
+            std::fs::write(table_path(&out, &r.name), &p.table).map_err(io)?;
+        }
+    }
+    if let Some(dir) = &args.dot {
+        write_dots(dir, &mission, &s)?;
+    }
+    if args.json {
+        println!("{}", to_json(&mission, &s, &out));
+    } else {
+        print!("{}", to_text(&mission, &args.task, &s, &out));
+    }
+    Ok(if s.status == Status::Ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}

@@ -1,0 +1,91 @@
+//! `rule-station inspect`: decode a strategy table and print its steps.
+
+use std::fmt::Write;
+use std::process::ExitCode;
+
+use shared_proto::table::{Action, StrategyTable};
+
+use crate::cli::CliError;
+use crate::cli::args::InspectArgs;
+use crate::diagnostic::InputError;
+use crate::mission::Mission;
+use crate::synthesis::strategy::describe;
+
+/// Runs the command.
+///
+/// # Errors
+/// An unreadable or corrupt table, or a bad mission (exit 2).
+pub fn run(args: &InspectArgs) -> Result<ExitCode, CliError> {
+    let bytes = std::fs::read(&args.table)
+        .map_err(|e| InputError::file(&args.table, format!("cannot read the file: {e}")))?;
+    let table = StrategyTable::from_bytes(&bytes)
+        .map_err(|e| InputError::file(&args.table, format!("refused: {e}")))?;
+    let mission = args.mission.as_deref().map(Mission::load).transpose()?;
+    let h = table.header();
+    if let Some(m) = &mission {
+        if usize::from(h.vertices) != m.city.len() || usize::from(h.requests) != m.alphabet.len() {
+            return Err(InputError::file(
+                &args.table,
+                format!(
+                    "the table does not belong to mission {} (its city or requests differ)",
+                    m.name
+                ),
+            )
+            .into());
+        }
+    }
+    let mut t = String::new();
+    let robot = mission
+        .as_ref()
+        .and_then(|m| m.robots.get(usize::from(h.robot)))
+        .map_or_else(|| format!("#{}", h.robot), |r| r.name.clone());
+    let _ = writeln!(
+        t,
+        "{}: strategy table, format version {}",
+        args.table.display(),
+        shared_proto::table::FORMAT_VERSION
+    );
+    let _ = writeln!(
+        t,
+        "  mission hash {:016x}, robot {robot} of {}",
+        h.mission_hash, h.team
+    );
+    let _ = writeln!(
+        t,
+        "  {} requests, {} vertices, {} steps, {} bytes",
+        h.requests,
+        h.vertices,
+        h.steps,
+        bytes.len()
+    );
+    for (k, step) in table.steps().enumerate() {
+        let line = match &mission {
+            Some(m) => describe(m, &step),
+            None => {
+                let action = match step.action {
+                    Action::None => String::new(),
+                    Action::Serve { request } => format!(", serve request #{request}"),
+                    Action::WaitAndLeave {
+                        request,
+                        occurrence,
+                        peers,
+                    } => {
+                        let p: Vec<String> = peers.iter().map(|i| format!("#{i}")).collect();
+                        format!(
+                            ", wait-and-leave request #{request} (occurrence {}) with {}",
+                            occurrence + 1,
+                            p.join(", ")
+                        )
+                    }
+                };
+                format!(
+                    "vertex #{}: {} until {}{action}",
+                    step.vertex, step.primitive, step.until
+                )
+            }
+        };
+        let _ = writeln!(t, "  {k:>3}  {line}");
+    }
+    print!("{t}");
+    Ok(ExitCode::SUCCESS)
+}

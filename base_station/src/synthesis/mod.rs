@@ -1,0 +1,641 @@
+//! Synthesis of per-robot plans from the global task: the paper's
+//! Algorithm 1, every step real, and an exact search where it gives up.
+//!
+//! ```text
+//! 1  A = minimal DFA of the task;  A_i = A|Sigma_i                  (projection)
+//! 2  P_i = T_i (x) Â_i                                              (motion::implementation_product)
+//! 3  A_i^E = minimize(determinize(P_i))                             (implementable local tasks)
+//! 4  ||A_i^E                                                        (synchronous product)
+//! 5  empty?  -> no solution exists, with a reason
+//! 6  L(A) trace-closed?  A_G = A x ||A_i^E
+//!                  else  A_G = not(||_i B_i) x ||A_i^E,  B = ||A_i^E x not A,  B_i = B|Sigma_i
+//! 7  empty?  -> exact search (below), else no solution found
+//! 8  w_g = a shortest word of A_G;  w_i = w_g|Sigma_i
+//! 9-11 shortest runs of P_i^loc = T_i (x) Â_i^loc -> MS plans ms_i
+//! ```
+//!
+//! The construction of A_G is sufficient but not complete when L(A) is not
+//! trace-closed (paper, Remark 4). When A_G is empty the exact search
+//! enumerates the words of L(A) ∩ L(||A_i^E) by length, up to a bound, and
+//! takes the first word w whose whole trace class is in L(A), checked
+//! exactly: ||_i {w|Sigma_i} x not A is empty. Any such w is a solution
+//! (Theorem 1's argument applies to the single trace [w]).
+//!
+//! Limitation: for a shared request with several locations, the owners must
+//! meet at one of them for each occurrence; the location of every occurrence
+//! is chosen by a bounded backtracking search after w_g is fixed, and a
+//! choice of w_g whose meetings cannot be arranged is reported, not retried.
+
+pub mod explain;
+pub mod motion;
+pub mod strategy;
+
+use std::time::{Duration, Instant};
+
+use shared_proto::table::{self, Header, Step};
+
+use crate::automata::product::ProductError;
+use crate::automata::trace::TraceWitness;
+use crate::automata::{
+    Dfa, Symbol, check_trace_closed, determinize, intersection, minimize, project,
+    synchronous_product,
+};
+use crate::mission::{Mission, Vertex};
+use crate::task::Task;
+use motion::MsEntry;
+
+/// Knobs of the synthesis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Config {
+    /// The longest word the exact search examines.
+    pub search_depth: usize,
+    /// The most words the exact search examines.
+    pub search_words: usize,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            search_depth: 16,
+            search_words: 100_000,
+        }
+    }
+}
+
+/// Whether a plan was found.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// Plans were found.
+    Ok,
+    /// No set of plans can satisfy the task (the method is complete here).
+    NoSolutionExists,
+    /// None was found; one may exist beyond what the methods can decide.
+    NoSolutionFound,
+}
+
+/// Which method found the plans.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum Method {
+    /// L(A) is trace-closed: A_G = A x ||A_i^E.
+    #[serde(rename = "trace-closed")]
+    TraceClosed,
+    /// L(A) is not trace-closed and the paper's A_G is not empty.
+    #[serde(rename = "ag")]
+    Ag,
+    /// A_G is empty; the exact bounded search found a word.
+    #[serde(rename = "exact-search")]
+    ExactSearch,
+}
+
+impl Method {
+    /// The name used in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::TraceClosed => "trace-closed",
+            Method::Ag => "ag",
+            Method::ExactSearch => "exact-search",
+        }
+    }
+}
+
+/// What the exact search did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct SearchReport {
+    /// The words of L(A) ∩ L(||A_i^E) examined.
+    pub words_checked: usize,
+    /// The length reached.
+    pub depth_reached: usize,
+    /// `true` when the search stopped at a bound (depth or word count)
+    /// rather than exhausting the language.
+    pub bounded: bool,
+}
+
+/// The plan of one robot.
+#[derive(Clone, Debug)]
+pub struct RobotPlan {
+    /// States of A_i = A|Sigma_i (dead state not counted).
+    pub projected_states: usize,
+    /// States of A_i^E (dead state not counted).
+    pub implementable_states: usize,
+    /// The service plan s_i = w_g|Sigma_i.
+    pub service_plan: Vec<Symbol>,
+    /// The MS plan ms_i (Definition 5).
+    pub ms_plan: Vec<MsEntry>,
+    /// The length of the motion plan in metres.
+    pub distance: f64,
+    /// The strategy.
+    pub steps: Vec<Step>,
+    /// The encoded strategy table.
+    pub table: Vec<u8>,
+}
+
+/// Every automaton of the pipeline, for reports and `--dot`.
+#[derive(Clone, Debug)]
+pub struct Automata {
+    /// A.
+    pub global: Dfa,
+    /// A_i per robot.
+    pub projected: Vec<Dfa>,
+    /// A_i^E per robot.
+    pub implementable: Vec<Dfa>,
+    /// ||A_i^E (minimized).
+    pub product: Option<Dfa>,
+    /// A_G (minimized), when it was built.
+    pub ag: Option<Dfa>,
+}
+
+/// The outcome of a synthesis.
+#[derive(Clone, Debug)]
+pub struct Synthesis {
+    /// Whether plans were found.
+    pub status: Status,
+    /// Why not, when not.
+    pub reason: Option<String>,
+    /// The method that found the plans.
+    pub method: Option<Method>,
+    /// `Some(true)` when L(A) is trace-closed (`None` if not checked).
+    pub trace_closed: Option<bool>,
+    /// Why L(A) is not trace-closed.
+    pub trace_witness: Option<TraceWitness>,
+    /// The exact search, when it ran.
+    pub search: Option<SearchReport>,
+    /// The chosen global word w_g.
+    pub word: Option<Vec<Symbol>>,
+    /// One plan per robot, when the status is ok.
+    pub robots: Vec<RobotPlan>,
+    /// The automata.
+    pub automata: Automata,
+    /// The time each step took, in pipeline order.
+    pub timings: Vec<(&'static str, Duration)>,
+    /// The mission hash in every table.
+    pub mission_hash: u64,
+}
+
+/// A synthesis that could not run to an answer.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SynthesisError {
+    /// An automaton exceeded its size limit.
+    #[error("{0}")]
+    TooLarge(String),
+    /// A strategy does not fit the table format.
+    #[error("robot {robot}: {reason}")]
+    Table {
+        /// The robot.
+        robot: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+impl From<crate::automata::determinize::DeterminizeError> for SynthesisError {
+    fn from(e: crate::automata::determinize::DeterminizeError) -> Self {
+        SynthesisError::TooLarge(e.to_string())
+    }
+}
+
+impl From<ProductError> for SynthesisError {
+    fn from(e: ProductError) -> Self {
+        SynthesisError::TooLarge(e.to_string())
+    }
+}
+
+struct Clock {
+    timings: Vec<(&'static str, Duration)>,
+    last: Instant,
+}
+
+impl Clock {
+    fn new() -> Self {
+        Clock {
+            timings: Vec::new(),
+            last: Instant::now(),
+        }
+    }
+
+    fn lap(&mut self, name: &'static str) {
+        let now = Instant::now();
+        self.timings.push((name, now - self.last));
+        self.last = now;
+    }
+}
+
+/// The language of the team for service plans `plans`: ||_i {s_i}, as a DFA
+/// over Sigma (Eq. 3).
+///
+/// # Errors
+/// The product exceeds its size limit.
+pub fn team_language(mission: &Mission, plans: &[Vec<Symbol>]) -> Result<Dfa, ProductError> {
+    let words: Vec<Dfa> = mission
+        .distribution
+        .parts()
+        .iter()
+        .zip(plans)
+        .map(|(part, s)| Dfa::word(part.clone(), s))
+        .collect();
+    let refs: Vec<&Dfa> = words.iter().collect();
+    synchronous_product(&refs)
+}
+
+/// `true` when the whole trace class of `w` is in L(A): every interleaving
+/// the team can produce from the plans w|Sigma_i is accepted.
+fn trace_class_inside(
+    mission: &Mission,
+    global_not: &Dfa,
+    w: &[Symbol],
+) -> Result<bool, ProductError> {
+    let plans: Vec<Vec<Symbol>> = mission
+        .distribution
+        .parts()
+        .iter()
+        .map(|p| w.iter().copied().filter(|&s| p.contains(s)).collect())
+        .collect();
+    let team = team_language(mission, &plans)?;
+    Ok(intersection(&team, global_not)?.is_empty())
+}
+
+/// The exact search: words of `space` by length, the first whose trace class
+/// stays in L(A).
+fn exact_search(
+    mission: &Mission,
+    global: &Dfa,
+    space: &Dfa,
+    config: &Config,
+) -> Result<(Option<Vec<Symbol>>, SearchReport), ProductError> {
+    let not_a = global.complement();
+    let mut report = SearchReport {
+        words_checked: 0,
+        depth_reached: 0,
+        bounded: false,
+    };
+    // Breadth-first over (state, word); a minimal DFA's live states all reach
+    // an accepting state, so no branch is wasted.
+    let mut layer = vec![(space.start(), Vec::new())];
+    if space.start().is_dead() {
+        return Ok((None, report));
+    }
+    for depth in 0..=config.search_depth {
+        report.depth_reached = depth;
+        let mut next = Vec::new();
+        for (q, w) in &layer {
+            if space.is_accepting(*q) {
+                report.words_checked += 1;
+                if trace_class_inside(mission, &not_a, w)? {
+                    return Ok((Some(w.clone()), report));
+                }
+                if report.words_checked >= config.search_words {
+                    report.bounded = true;
+                    return Ok((None, report));
+                }
+            }
+            if depth < config.search_depth {
+                for (c, &s) in space.alphabet().symbols().iter().enumerate() {
+                    let r = space.next_by_column(*q, c);
+                    if !r.is_dead() {
+                        let mut v = w.clone();
+                        v.push(s);
+                        next.push((r, v));
+                    }
+                }
+            }
+        }
+        if next.is_empty() {
+            return Ok((None, report));
+        }
+        if depth == config.search_depth {
+            report.bounded = true;
+        }
+        layer = next;
+    }
+    report.bounded = true;
+    Ok((None, report))
+}
+
+/// Runs Algorithm 1 (and the exact search) on a mission and a task.
+///
+/// # Errors
+/// An automaton too large to build, or a strategy that does not fit the
+/// table format. "No plan" is not an error: it is a [`Status`].
+pub fn synthesize(
+    mission: &Mission,
+    task: &Task,
+    config: &Config,
+) -> Result<Synthesis, SynthesisError> {
+    let mut clock = Clock::new();
+    let dist = &mission.distribution;
+    let global = task.min_dfa(&mission.alphabet)?;
+    clock.lap("global_dfa");
+    let projected: Vec<Dfa> = dist
+        .parts()
+        .iter()
+        .map(|p| project(&global, p))
+        .collect::<Result<_, _>>()?;
+    clock.lap("projections");
+    let products: Vec<_> = (0..mission.robots.len())
+        .map(|i| motion::implementation_product(mission, i, &projected[i]))
+        .collect();
+    clock.lap("motion_products");
+    let implementable: Vec<Dfa> = products
+        .iter()
+        .map(|p| determinize(p).map(|d| minimize(&d)))
+        .collect::<Result<_, _>>()?;
+    drop(products);
+    clock.lap("implementable");
+    let refs: Vec<&Dfa> = implementable.iter().collect();
+    let product = minimize(&synchronous_product(&refs)?);
+    clock.lap("synchronous_product");
+    let hash = strategy::mission_hash(&mission.source, &task.source);
+    let mut out = Synthesis {
+        status: Status::NoSolutionExists,
+        reason: None,
+        method: None,
+        trace_closed: None,
+        trace_witness: None,
+        search: None,
+        word: None,
+        robots: Vec::new(),
+        automata: Automata {
+            global,
+            projected,
+            implementable,
+            product: None,
+            ag: None,
+        },
+        timings: Vec::new(),
+        mission_hash: hash,
+    };
+    if product.is_empty() {
+        out.reason = Some(explain::why_product_empty(
+            mission,
+            &out.automata.projected,
+            &out.automata.implementable,
+        ));
+        out.automata.product = Some(product);
+        out.timings = clock.timings;
+        return Ok(out);
+    }
+    let global = &out.automata.global;
+    let witness = check_trace_closed(global, dist).err();
+    out.trace_closed = Some(witness.is_none());
+    clock.lap("trace_check");
+    let ag = match &witness {
+        None => minimize(&intersection(global, &product)?),
+        Some(_) => {
+            let b = intersection(&product, &global.complement())?;
+            let b_parts: Vec<Dfa> = dist
+                .parts()
+                .iter()
+                .map(|p| project(&b, p))
+                .collect::<Result<_, _>>()?;
+            let b_refs: Vec<&Dfa> = b_parts.iter().collect();
+            let b_prod = synchronous_product(&b_refs)?;
+            minimize(&intersection(&b_prod.complement(), &product)?)
+        }
+    };
+    clock.lap("ag");
+    let mut word = ag.shortest_word();
+    let mut method = if witness.is_none() {
+        Method::TraceClosed
+    } else {
+        Method::Ag
+    };
+    if word.is_none() {
+        if let Some(w) = &witness {
+            let space = minimize(&intersection(global, &product)?);
+            let (found, report) = exact_search(mission, global, &space, config)?;
+            out.search = Some(report);
+            word = found;
+            method = Method::ExactSearch;
+            if word.is_none() {
+                out.status = Status::NoSolutionFound;
+                let limit = if report.bounded {
+                    format!(
+                        "the exact search was bounded: {} words up to length {} checked (raise --search-depth)",
+                        report.words_checked, report.depth_reached
+                    )
+                } else {
+                    format!(
+                        "the exact search checked all {} words of the implementable part",
+                        report.words_checked
+                    )
+                };
+                out.reason = Some(format!(
+                    "the task is not trace-closed ({} accepted, {} not) and no trace-closed part of it is \
+                     implementable; {limit}",
+                    mission.alphabet.format_word(&w.word),
+                    mission.alphabet.format_word(&w.swapped)
+                ));
+                if !report.bounded && space.is_empty() {
+                    out.status = Status::NoSolutionExists;
+                }
+            }
+            clock.lap("exact_search");
+        } else {
+            // Trace-closed: the method is complete, so no plan exists.
+            let shortest = global.shortest_word().unwrap_or_default();
+            let why = (0..mission.robots.len())
+                .find_map(|i| {
+                    let s: Vec<Symbol> = shortest
+                        .iter()
+                        .copied()
+                        .filter(|&x| dist.parts()[i].contains(x))
+                        .collect();
+                    explain::why_robot_cannot(mission, i, &s)
+                })
+                .unwrap_or_else(|| "the robots cannot agree on the shared requests".into());
+            out.reason = Some(format!(
+                "no word of the task can be carried out by the team; e.g. for {}: {why}",
+                mission.alphabet.format_word(&shortest)
+            ));
+        }
+    }
+    out.trace_witness = witness;
+    out.automata.product = Some(product);
+    out.automata.ag = Some(ag);
+    let Some(word) = word else {
+        out.timings = clock.timings;
+        return Ok(out);
+    };
+    clock.lap("word");
+    match plans(mission, &word) {
+        Ok(ms) => {
+            for (i, (ms_plan, distance, occurrences)) in ms.into_iter().enumerate() {
+                let steps = strategy::steps(mission, dist, i, &ms_plan, &occurrences);
+                let header = Header {
+                    mission_hash: hash,
+                    robot: i as u8,
+                    team: mission.robots.len() as u8,
+                    requests: mission.alphabet.len() as u16,
+                    vertices: mission.city.len() as u16,
+                    steps: u16::try_from(steps.len()).map_err(|_| SynthesisError::Table {
+                        robot: mission.robots[i].name.clone(),
+                        reason: format!(
+                            "{} steps, the table holds at most {}",
+                            steps.len(),
+                            u16::MAX
+                        ),
+                    })?,
+                };
+                let bytes = table::to_vec(&header, &steps).map_err(|e| SynthesisError::Table {
+                    robot: mission.robots[i].name.clone(),
+                    reason: e.to_string(),
+                })?;
+                out.robots.push(RobotPlan {
+                    projected_states: out.automata.projected[i].live_state_count(),
+                    implementable_states: out.automata.implementable[i].live_state_count(),
+                    service_plan: motion::service_plan(&ms_plan),
+                    ms_plan,
+                    distance,
+                    steps,
+                    table: bytes,
+                });
+            }
+            out.status = Status::Ok;
+            out.method = Some(method);
+        }
+        Err(reason) => {
+            out.status = Status::NoSolutionFound;
+            out.reason = Some(reason);
+        }
+    }
+    out.word = Some(word);
+    clock.lap("plans_and_tables");
+    out.timings = clock.timings;
+    Ok(out)
+}
+
+type PlanOut = (Vec<MsEntry>, f64, Vec<u16>);
+
+/// The meeting places of the shared occurrences of a word, found by bounded
+/// backtracking (single-location requests make it a single pass).
+struct Meetings<'a> {
+    mission: &'a Mission,
+    word: &'a [Symbol],
+    /// Shared occurrences in word order: position, and the places every
+    /// owner may enter.
+    shared: Vec<(usize, Vec<Vertex>)>,
+    /// Per robot, the positions of its local word in `word`.
+    locals: Vec<Vec<usize>>,
+    /// The place chosen for each shared occurrence so far.
+    chosen: Vec<Option<Vertex>>,
+    budget: usize,
+}
+
+impl Meetings<'_> {
+    /// Where robot `i` may serve each request of its local word.
+    fn allowed(&self, i: usize) -> Vec<Vec<Vertex>> {
+        let r = &self.mission.robots[i];
+        self.locals[i]
+            .iter()
+            .map(|&p| match self.shared.iter().position(|(q, _)| *q == p) {
+                Some(k) => self.chosen[k].map_or_else(|| self.shared[k].1.clone(), |v| vec![v]),
+                None => self
+                    .mission
+                    .locations(self.word[p])
+                    .iter()
+                    .copied()
+                    .filter(|&v| r.may_enter(v))
+                    .collect(),
+            })
+            .collect()
+    }
+
+    /// Robot `i`'s shortest MS plan under the current choices.
+    fn plan(&self, i: usize) -> Option<(Vec<MsEntry>, f64)> {
+        let w: Vec<Symbol> = self.locals[i].iter().map(|&p| self.word[p]).collect();
+        motion::shortest_plan(self.mission, i, &w, &self.allowed(i))
+    }
+
+    /// Chooses places for the shared occurrences from `k` on.
+    fn search(&mut self, k: usize) -> bool {
+        if k == self.shared.len() {
+            return true;
+        }
+        let (p, places) = self.shared[k].clone();
+        let owners = self.mission.distribution.owners(self.word[p]).to_vec();
+        for v in places {
+            if self.budget == 0 {
+                return false;
+            }
+            self.budget -= 1;
+            self.chosen[k] = Some(v);
+            if owners.iter().all(|&i| self.plan(i).is_some()) && self.search(k + 1) {
+                return true;
+            }
+        }
+        self.chosen[k] = None;
+        false
+    }
+}
+
+/// Steps 8-11: the local words of `word`, the meeting place of every shared
+/// occurrence, and each robot's shortest MS plan.
+fn plans(mission: &Mission, word: &[Symbol]) -> Result<Vec<PlanOut>, String> {
+    let dist = &mission.distribution;
+    let mut count = vec![0u16; mission.alphabet.len()];
+    let occ: Vec<u16> = word
+        .iter()
+        .map(|s| {
+            let k = count[s.index()];
+            count[s.index()] = k.saturating_add(1);
+            k
+        })
+        .collect();
+    let shared: Vec<(usize, Vec<Vertex>)> = (0..word.len())
+        .filter(|&p| dist.is_shared(word[p]))
+        .map(|p| {
+            let owners = dist.owners(word[p]);
+            let places = mission
+                .locations(word[p])
+                .iter()
+                .copied()
+                .filter(|&v| owners.iter().all(|&i| mission.robots[i].may_enter(v)))
+                .collect();
+            (p, places)
+        })
+        .collect();
+    let locals: Vec<Vec<usize>> = (0..mission.robots.len())
+        .map(|i| {
+            (0..word.len())
+                .filter(|&p| dist.parts()[i].contains(word[p]))
+                .collect()
+        })
+        .collect();
+    let mut m = Meetings {
+        mission,
+        word,
+        chosen: vec![None; shared.len()],
+        shared,
+        locals,
+        budget: 10_000,
+    };
+    if !m.search(0) {
+        let k = m.chosen.iter().position(Option::is_none).unwrap_or(0);
+        let p = m.shared.get(k).map_or(0, |s| s.0);
+        let owners: Vec<&str> = dist
+            .owners(word[p])
+            .iter()
+            .map(|&i| mission.robots[i].name.as_str())
+            .collect();
+        return Err(format!(
+            "for the chosen word {}, {} cannot meet at a common location of {} for its occurrence {}",
+            mission.alphabet.format_word(word),
+            owners.join(" and "),
+            mission.alphabet.name(word[p]),
+            occ[p] + 1
+        ));
+    }
+    (0..mission.robots.len())
+        .map(|i| {
+            let (plan, d) = m.plan(i).ok_or_else(|| {
+                format!(
+                    "robot {} cannot carry out its service plan",
+                    mission.robots[i].name
+                )
+            })?;
+            let occurrences = m.locals[i].iter().map(|&p| occ[p]).collect();
+            Ok((plan, d, occurrences))
+        })
+        .collect()
+}
