@@ -1,1 +1,229 @@
-//! Shared helpers of the workspace integration tests.
+//! Shared helpers of the workspace integration tests: loading the bundled
+//! examples, and brute-force oracles for plans.
+#![allow(missing_docs)]
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use rule_station::automata::Symbol;
+use rule_station::mission::{Mission, Vertex};
+use rule_station::synthesis::motion::MsEntry;
+use rule_station::task::Task;
+
+/// The path of a file of `examples/`.
+pub fn example(path: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../examples")
+        .join(path)
+}
+
+/// Loads an example's mission and task.
+pub fn load_example(dir: &str) -> (Mission, Task) {
+    let mission = Mission::load(&example(&format!("{dir}/mission.toml"))).expect("example mission");
+    let task =
+        Task::load(&example(&format!("{dir}/task.re")), &mission.alphabet).expect("example task");
+    (mission, task)
+}
+
+/// Every word the team can produce from service plans `plans` (Eq. 3): the
+/// words whose projection on each robot's alphabet is its plan, enumerated
+/// by brute force. A symbol can come next when every owner has it next.
+pub fn interleavings(mission: &Mission, plans: &[Vec<Symbol>]) -> BTreeSet<Vec<Symbol>> {
+    fn go(
+        mission: &Mission,
+        plans: &[Vec<Symbol>],
+        pos: &mut Vec<usize>,
+        word: &mut Vec<Symbol>,
+        out: &mut BTreeSet<Vec<Symbol>>,
+    ) {
+        if pos.iter().zip(plans).all(|(&p, s)| p == s.len()) {
+            out.insert(word.clone());
+            return;
+        }
+        let candidates: BTreeSet<Symbol> = pos
+            .iter()
+            .zip(plans)
+            .filter_map(|(&p, s)| s.get(p).copied())
+            .collect();
+        for sym in candidates {
+            let owners = mission.distribution.owners(sym);
+            if owners.iter().all(|&i| plans[i].get(pos[i]) == Some(&sym)) {
+                for &i in owners {
+                    pos[i] += 1;
+                }
+                word.push(sym);
+                go(mission, plans, pos, word, out);
+                word.pop();
+                for &i in owners {
+                    pos[i] -= 1;
+                }
+            }
+        }
+    }
+    let mut out = BTreeSet::new();
+    go(
+        mission,
+        plans,
+        &mut vec![0; plans.len()],
+        &mut Vec::new(),
+        &mut out,
+    );
+    out
+}
+
+/// `true` when robot `robot` can serve `word` in order, each request at one
+/// of its locations (plain graph search over (vertex, services done), an
+/// oracle independent of the synthesis).
+pub fn implementable(mission: &Mission, robot: usize, word: &[Symbol]) -> bool {
+    let allowed: Vec<Vec<Vertex>> = word
+        .iter()
+        .map(|&s| mission.locations(s).to_vec())
+        .collect();
+    implementable_at(mission, robot, word, &allowed)
+}
+
+/// `true` when robot `robot` can serve `word` in order, service k at one of
+/// `allowed[k]` (which must be locations of the request).
+pub fn implementable_at(
+    mission: &Mission,
+    robot: usize,
+    word: &[Symbol],
+    allowed: &[Vec<Vertex>],
+) -> bool {
+    let r = &mission.robots[robot];
+    let city = &mission.city;
+    let n = city.len();
+    let mut seen = vec![false; n * (word.len() + 1)];
+    let mut stack = vec![(r.start, 0usize)];
+    seen[r.start.index()] = true;
+    while let Some((v, k)) = stack.pop() {
+        if k == word.len() {
+            return true;
+        }
+        let mut next: Vec<_> = city
+            .successors(v)
+            .iter()
+            .filter(|&&w| r.may_enter(w))
+            .map(|&w| (w, k))
+            .collect();
+        if r.serves.contains(word[k]) && mission.occurs_at(word[k], v) && allowed[k].contains(&v) {
+            next.push((v, k + 1));
+        }
+        for (w, j) in next {
+            if !seen[j * n + w.index()] {
+                seen[j * n + w.index()] = true;
+                stack.push((w, j));
+            }
+        }
+    }
+    false
+}
+
+/// `true` when the team can carry out the service plans `w|Sigma_i` of the
+/// word `w`: for some choice of one meeting place per occurrence of each
+/// shared request (a location of it), every robot can serve its plan,
+/// meeting there. Brute force over all choices.
+pub fn team_can_serve(mission: &Mission, w: &[Symbol]) -> bool {
+    let dist = &mission.distribution;
+    let shared: Vec<usize> = (0..w.len()).filter(|&p| dist.is_shared(w[p])).collect();
+    let mut choice = vec![0usize; shared.len()];
+    loop {
+        let ok = (0..mission.robots.len()).all(|i| {
+            let positions: Vec<usize> = (0..w.len())
+                .filter(|&p| dist.parts()[i].contains(w[p]))
+                .collect();
+            let word: Vec<Symbol> = positions.iter().map(|&p| w[p]).collect();
+            let allowed: Vec<Vec<Vertex>> = positions
+                .iter()
+                .map(|&p| match shared.iter().position(|&q| q == p) {
+                    Some(k) => vec![mission.locations(w[p])[choice[k]]],
+                    None => mission.locations(w[p]).to_vec(),
+                })
+                .collect();
+            implementable_at(mission, i, &word, &allowed)
+        });
+        if ok {
+            return true;
+        }
+        // Next choice, odometer style.
+        let mut k = 0;
+        loop {
+            if k == shared.len() {
+                return false;
+            }
+            choice[k] += 1;
+            if choice[k] < mission.locations(w[shared[k]]).len() {
+                break;
+            }
+            choice[k] = 0;
+            k += 1;
+        }
+    }
+}
+
+/// The vertex and request names of an MS plan.
+pub fn ms_names(mission: &Mission, plan: &[MsEntry]) -> Vec<String> {
+    plan.iter()
+        .map(|e| match *e {
+            MsEntry::Visit(v) => mission.city.name(v).to_owned(),
+            MsEntry::Serve(s) => mission.alphabet.name(s).to_owned(),
+        })
+        .collect()
+}
+
+/// Checks Definition 5 by hand (independently of `synthesis::verify`).
+pub fn assert_ms_plan(mission: &Mission, robot: usize, plan: &[MsEntry]) {
+    let r = &mission.robots[robot];
+    assert_eq!(
+        plan.first(),
+        Some(&MsEntry::Visit(r.start)),
+        "{}: starts at its start",
+        r.name
+    );
+    for (j, pair) in plan.windows(2).enumerate() {
+        match (pair[0], pair[1]) {
+            (MsEntry::Visit(v), MsEntry::Serve(s)) => {
+                assert!(
+                    mission.occurs_at(s, v),
+                    "{}: entry {}: request served where it occurs",
+                    r.name,
+                    j + 1
+                );
+                assert!(
+                    r.serves.contains(s),
+                    "{}: serves only its own requests",
+                    r.name
+                );
+            }
+            (MsEntry::Serve(_), MsEntry::Serve(_)) => {
+                panic!("{}: two requests in a row at {}", r.name, j)
+            }
+            _ => {}
+        }
+    }
+    let vertices: Vec<_> = plan
+        .iter()
+        .filter_map(|e| match e {
+            MsEntry::Visit(v) => Some(*v),
+            MsEntry::Serve(_) => None,
+        })
+        .collect();
+    for w in vertices.windows(2) {
+        assert!(
+            w[0] == w[1] || mission.city.successors(w[0]).contains(&w[1]),
+            "{}: {} -> {} is not an edge",
+            r.name,
+            mission.city.name(w[0]),
+            mission.city.name(w[1])
+        );
+        assert!(r.may_enter(w[1]), "{} enters an avoided vertex", r.name);
+    }
+}
+
+/// The number of proptest cases: `PROPTEST_CASES` when set, else `default`.
+pub fn cases(default: u32) -> u32 {
+    std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+}

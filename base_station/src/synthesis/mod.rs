@@ -29,6 +29,7 @@
 pub mod explain;
 pub mod motion;
 pub mod strategy;
+pub mod verify;
 
 use std::time::{Duration, Instant};
 
@@ -179,6 +180,9 @@ pub enum SynthesisError {
     /// An automaton exceeded its size limit.
     #[error("{0}")]
     TooLarge(String),
+    /// A synthesized plan failed its own verification (a bug: please report).
+    #[error("internal error, a synthesized plan failed verification: {0}")]
+    Unverified(String),
     /// A strategy does not fit the table format.
     #[error("robot {robot}: {reason}")]
     Table {
@@ -255,34 +259,32 @@ fn trace_class_inside(
     Ok(intersection(&team, global_not)?.is_empty())
 }
 
-/// The exact search: words of `space` by length, the first whose trace class
-/// stays in L(A).
-fn exact_search(
-    mission: &Mission,
-    global: &Dfa,
-    space: &Dfa,
+/// Visits the accepted words of `dfa` in order of length (then symbol
+/// order), up to the configured bounds, until `visit` returns a value.
+fn search_words<T, E>(
+    dfa: &Dfa,
     config: &Config,
-) -> Result<(Option<Vec<Symbol>>, SearchReport), ProductError> {
-    let not_a = global.complement();
+    mut visit: impl FnMut(&[Symbol]) -> Result<Option<T>, E>,
+) -> Result<(Option<T>, SearchReport), E> {
     let mut report = SearchReport {
         words_checked: 0,
         depth_reached: 0,
         bounded: false,
     };
-    // Breadth-first over (state, word); a minimal DFA's live states all reach
-    // an accepting state, so no branch is wasted.
-    let mut layer = vec![(space.start(), Vec::new())];
-    if space.start().is_dead() {
+    if dfa.start().is_dead() {
         return Ok((None, report));
     }
+    // Breadth-first over (state, word); in a minimal DFA every live state
+    // reaches an accepting one, so no branch is wasted.
+    let mut layer = vec![(dfa.start(), Vec::new())];
     for depth in 0..=config.search_depth {
         report.depth_reached = depth;
         let mut next = Vec::new();
         for (q, w) in &layer {
-            if space.is_accepting(*q) {
+            if dfa.is_accepting(*q) {
                 report.words_checked += 1;
-                if trace_class_inside(mission, &not_a, w)? {
-                    return Ok((Some(w.clone()), report));
+                if let Some(t) = visit(w)? {
+                    return Ok((Some(t), report));
                 }
                 if report.words_checked >= config.search_words {
                     report.bounded = true;
@@ -290,8 +292,8 @@ fn exact_search(
                 }
             }
             if depth < config.search_depth {
-                for (c, &s) in space.alphabet().symbols().iter().enumerate() {
-                    let r = space.next_by_column(*q, c);
+                for (c, &s) in dfa.alphabet().symbols().iter().enumerate() {
+                    let r = dfa.next_by_column(*q, c);
                     if !r.is_dead() {
                         let mut v = w.clone();
                         v.push(s);
@@ -301,10 +303,13 @@ fn exact_search(
             }
         }
         if next.is_empty() {
+            // At the depth bound nothing was expanded: the search was
+            // bounded if some word could have been extended.
+            report.bounded = depth == config.search_depth
+                && layer.iter().any(|(q, _)| {
+                    (0..dfa.alphabet().len()).any(|c| !dfa.next_by_column(*q, c).is_dead())
+                });
             return Ok((None, report));
-        }
-        if depth == config.search_depth {
-            report.bounded = true;
         }
         layer = next;
     }
@@ -394,111 +399,134 @@ pub fn synthesize(
         }
     };
     clock.lap("ag");
-    let mut word = ag.shortest_word();
-    let mut method = if witness.is_none() {
-        Method::TraceClosed
+    out.trace_witness = witness.clone();
+    let trace_closed = witness.is_none();
+    let (candidates, method) = if !ag.is_empty() {
+        (
+            ag.clone(),
+            if trace_closed {
+                Method::TraceClosed
+            } else {
+                Method::Ag
+            },
+        )
+    } else if !trace_closed {
+        (
+            minimize(&intersection(global, &product)?),
+            Method::ExactSearch,
+        )
     } else {
-        Method::Ag
-    };
-    if word.is_none() {
-        if let Some(w) = &witness {
-            let space = minimize(&intersection(global, &product)?);
-            let (found, report) = exact_search(mission, global, &space, config)?;
-            out.search = Some(report);
-            word = found;
-            method = Method::ExactSearch;
-            if word.is_none() {
-                out.status = Status::NoSolutionFound;
-                let limit = if report.bounded {
-                    format!(
-                        "the exact search was bounded: {} words up to length {} checked (raise --search-depth)",
-                        report.words_checked, report.depth_reached
-                    )
-                } else {
-                    format!(
-                        "the exact search checked all {} words of the implementable part",
-                        report.words_checked
-                    )
-                };
-                out.reason = Some(format!(
-                    "the task is not trace-closed ({} accepted, {} not) and no trace-closed part of it is \
-                     implementable; {limit}",
-                    mission.alphabet.format_word(&w.word),
-                    mission.alphabet.format_word(&w.swapped)
-                ));
-                if !report.bounded && space.is_empty() {
-                    out.status = Status::NoSolutionExists;
-                }
-            }
-            clock.lap("exact_search");
-        } else {
-            // Trace-closed: the method is complete, so no plan exists.
-            let shortest = global.shortest_word().unwrap_or_default();
-            let why = (0..mission.robots.len())
-                .find_map(|i| {
-                    let s: Vec<Symbol> = shortest
-                        .iter()
-                        .copied()
-                        .filter(|&x| dist.parts()[i].contains(x))
-                        .collect();
-                    explain::why_robot_cannot(mission, i, &s)
-                })
-                .unwrap_or_else(|| "the robots cannot agree on the shared requests".into());
-            out.reason = Some(format!(
-                "no word of the task can be carried out by the team; e.g. for {}: {why}",
-                mission.alphabet.format_word(&shortest)
-            ));
-        }
-    }
-    out.trace_witness = witness;
-    out.automata.product = Some(product);
-    out.automata.ag = Some(ag);
-    let Some(word) = word else {
+        // Trace-closed: the method is complete, so no plan exists.
+        let shortest = global.shortest_word().unwrap_or_default();
+        let why = (0..mission.robots.len())
+            .find_map(|i| {
+                let s: Vec<Symbol> = shortest
+                    .iter()
+                    .copied()
+                    .filter(|&x| dist.parts()[i].contains(x))
+                    .collect();
+                explain::why_robot_cannot(mission, i, &s)
+            })
+            .unwrap_or_else(|| "the robots cannot agree on the shared requests".into());
+        out.reason = Some(format!(
+            "no word of the task can be carried out by the team; e.g. for {}: {why}",
+            mission.alphabet.format_word(&shortest)
+        ));
+        out.automata.product = Some(product);
+        out.automata.ag = Some(ag);
         out.timings = clock.timings;
         return Ok(out);
     };
-    clock.lap("word");
-    match plans(mission, &word) {
-        Ok(ms) => {
-            for (i, (ms_plan, distance, occurrences)) in ms.into_iter().enumerate() {
-                let steps = strategy::steps(mission, dist, i, &ms_plan, &occurrences);
-                let header = Header {
-                    mission_hash: hash,
-                    robot: i as u8,
-                    team: mission.robots.len() as u8,
-                    requests: mission.alphabet.len() as u16,
-                    vertices: mission.city.len() as u16,
-                    steps: u16::try_from(steps.len()).map_err(|_| SynthesisError::Table {
-                        robot: mission.robots[i].name.clone(),
-                        reason: format!(
-                            "{} steps, the table holds at most {}",
-                            steps.len(),
-                            u16::MAX
-                        ),
-                    })?,
-                };
-                let bytes = table::to_vec(&header, &steps).map_err(|e| SynthesisError::Table {
-                    robot: mission.robots[i].name.clone(),
-                    reason: e.to_string(),
-                })?;
-                out.robots.push(RobotPlan {
-                    projected_states: out.automata.projected[i].live_state_count(),
-                    implementable_states: out.automata.implementable[i].live_state_count(),
-                    service_plan: motion::service_plan(&ms_plan),
-                    ms_plan,
-                    distance,
-                    steps,
-                    table: bytes,
-                });
+    // Words of A_G (or, for the exact search, of L(A) ∩ L(||A_i^E) whose
+    // trace class stays in L(A)) in order of length; the first whose shared
+    // requests' meetings can be arranged gives the plans. With one location
+    // per request that is always the first word.
+    let not_a = global.complement();
+    let mut meeting_failure = None;
+    let (found, report) = search_words(&candidates, config, |w| -> Result<_, SynthesisError> {
+        if method == Method::ExactSearch && !trace_class_inside(mission, &not_a, w)? {
+            return Ok(None);
+        }
+        match plans(mission, w) {
+            Ok(p) => Ok(Some((w.to_vec(), p))),
+            Err(reason) => {
+                meeting_failure = Some(reason);
+                Ok(None)
             }
-            out.status = Status::Ok;
-            out.method = Some(method);
         }
-        Err(reason) => {
-            out.status = Status::NoSolutionFound;
-            out.reason = Some(reason);
-        }
+    })?;
+    if method == Method::ExactSearch || report.words_checked > 1 {
+        out.search = Some(report);
     }
+    clock.lap("word");
+    out.automata.product = Some(product);
+    out.automata.ag = Some(ag);
+    let Some((word, ms)) = found else {
+        out.status = if report.bounded {
+            Status::NoSolutionFound
+        } else {
+            Status::NoSolutionExists
+        };
+        let limit = if report.bounded {
+            format!(
+                "the search was bounded: {} words up to length {} checked (raise --search-depth)",
+                report.words_checked, report.depth_reached
+            )
+        } else {
+            format!("all {} words were checked", report.words_checked)
+        };
+        out.reason = Some(match (&meeting_failure, &out.trace_witness) {
+            (Some(m), _) => format!("{m}; no other word works either ({limit})"),
+            (None, Some(w)) => format!(
+                "the task is not trace-closed ({} accepted, {} not) and no trace-closed part of it is \
+                 implementable; {limit}",
+                mission.alphabet.format_word(&w.word),
+                mission.alphabet.format_word(&w.swapped)
+            ),
+            (None, None) => format!("no implementable word of the task was found; {limit}"),
+        });
+        out.timings = clock.timings;
+        return Ok(out);
+    };
+    for (i, (ms_plan, distance, occurrences)) in ms.into_iter().enumerate() {
+        let steps = strategy::steps(mission, dist, i, &ms_plan, &occurrences);
+        let header = Header {
+            mission_hash: hash,
+            robot: i as u8,
+            team: mission.robots.len() as u8,
+            requests: mission.alphabet.len() as u16,
+            vertices: mission.city.len() as u16,
+            steps: u16::try_from(steps.len()).map_err(|_| SynthesisError::Table {
+                robot: mission.robots[i].name.clone(),
+                reason: format!(
+                    "{} steps, the table holds at most {}",
+                    steps.len(),
+                    u16::MAX
+                ),
+            })?,
+        };
+        let bytes = table::to_vec(&header, &steps).map_err(|e| SynthesisError::Table {
+            robot: mission.robots[i].name.clone(),
+            reason: e.to_string(),
+        })?;
+        out.robots.push(RobotPlan {
+            projected_states: out.automata.projected[i].live_state_count(),
+            implementable_states: out.automata.implementable[i].live_state_count(),
+            service_plan: motion::service_plan(&ms_plan),
+            ms_plan,
+            distance,
+            steps,
+            table: bytes,
+        });
+    }
+    for (i, p) in out.robots.iter().enumerate() {
+        verify::check_ms_plan(mission, i, &p.ms_plan).map_err(SynthesisError::Unverified)?;
+    }
+    let services: Vec<Vec<Symbol>> = out.robots.iter().map(|p| p.service_plan.clone()).collect();
+    verify::check_team(mission, &out.automata.global, &services)
+        .map_err(SynthesisError::Unverified)?;
+    out.status = Status::Ok;
+    out.method = Some(method);
     out.word = Some(word);
     clock.lap("plans_and_tables");
     out.timings = clock.timings;

@@ -1,0 +1,201 @@
+//! The synthesis on chosen cases: each method, and each kind of "no plan"
+//! with the reason the user gets.
+
+use std::path::Path;
+
+use rule_station::mission::Mission;
+use rule_station::synthesis::{Config, Method, Status, Synthesis, synthesize};
+use rule_station::task::Task;
+use rule_tests::{example, interleavings};
+
+fn run(mission_src: &str, task: &str) -> (Mission, Synthesis) {
+    let mission = Mission::parse(Path::new("m.toml"), mission_src.to_owned()).unwrap();
+    let task = Task::parse(Path::new("t.re"), task.to_owned(), &mission.alphabet).unwrap();
+    let s = synthesize(&mission, &task, &Config::default()).unwrap();
+    (mission, s)
+}
+
+fn paper_mission() -> String {
+    std::fs::read_to_string(example("rule_city/mission.toml")).unwrap()
+}
+
+/// The paper's city with C2 forbidden to enter R6l, the only way to P3.
+fn paper_mission_c2_avoids_r6l() -> String {
+    paper_mission().replace("start = \"R1l\"\n", "start = \"R1l\"\navoid = [\"R6l\"]\n")
+}
+
+fn services(m: &Mission, s: &Synthesis) -> Vec<String> {
+    s.robots
+        .iter()
+        .map(|p| m.alphabet.format_word(&p.service_plan))
+        .collect()
+}
+
+#[test]
+fn trace_closed_task_uses_the_direct_construction() {
+    let (m, s) = run(&paper_mission(), "H1 (L1 & L2) H2 (L1 & L3)");
+    assert_eq!(s.status, Status::Ok);
+    assert_eq!(s.trace_closed, Some(true));
+    assert_eq!(s.method, Some(Method::TraceClosed));
+    assert_eq!(services(&m, &s), ["H1 L1 H2 L1", "H1 L2 H2 L3"]);
+}
+
+/// L(A) = {ab, ba, abb, aab} with a and b owned by different robots: A_G is
+/// empty (every good word's projections are also projections of bad
+/// words), but the trace class {ab, ba} is inside L(A).
+const TWO_ROBOTS_ONE_PLACE: &str = r#"
+[city.vertices]
+V0 = { kind = "region" }
+[requests]
+a = "V0"
+b = "V0"
+[[robot]]
+name = "A"
+start = "V0"
+serves = ["a"]
+[[robot]]
+name = "B"
+start = "V0"
+serves = ["b"]
+"#;
+
+#[test]
+fn exact_search_finds_what_ag_misses() {
+    let (m, s) = run(TWO_ROBOTS_ONE_PLACE, "a b + b a + a b b + a a b");
+    assert_eq!(s.status, Status::Ok, "{:?}", s.reason);
+    assert_eq!(s.trace_closed, Some(false));
+    assert_eq!(
+        s.automata.ag.as_ref().map(|d| d.is_empty()),
+        Some(true),
+        "A_G is empty"
+    );
+    assert_eq!(s.method, Some(Method::ExactSearch));
+    assert_eq!(m.alphabet.format_word(s.word.as_ref().unwrap()), "a b");
+    assert_eq!(services(&m, &s), ["a", "b"]);
+    let report = s.search.unwrap();
+    assert!(!report.bounded);
+    let plans: Vec<_> = s.robots.iter().map(|p| p.service_plan.clone()).collect();
+    assert!(
+        interleavings(&m, &plans)
+            .iter()
+            .all(|w| s.automata.global.accepts(w))
+    );
+}
+
+#[test]
+fn exact_search_reports_its_bound() {
+    // Not trace-closed and never implementable as a trace: a must come
+    // before b, but nothing orders the two robots.
+    let (_, s) = run(TWO_ROBOTS_ONE_PLACE, "a b (a b)*");
+    assert_eq!(s.status, Status::NoSolutionFound);
+    let reason = s.reason.unwrap();
+    assert!(
+        reason.contains("the task is not trace-closed (a b accepted, b a not)"),
+        "{reason}"
+    );
+    assert!(
+        reason.contains("bounded") && reason.contains("--search-depth"),
+        "{reason}"
+    );
+    assert!(s.search.unwrap().bounded);
+}
+
+#[test]
+fn unreachable_lot_is_named() {
+    let (_, s) = run(&paper_mission_c2_avoids_r6l(), "L3");
+    assert_eq!(s.status, Status::NoSolutionExists);
+    let reason = s.reason.unwrap();
+    assert!(
+        reason.contains("robot C2 cannot reach P3 (lot of L3) from R1l"),
+        "{reason}"
+    );
+}
+
+#[test]
+fn untraceable_task_without_implementable_part() {
+    let (_, s) = run(
+        &paper_mission_c2_avoids_r6l(),
+        "L4L5 + H1(L1L2 + L2L1)H2(L1L3 + L3L1)",
+    );
+    assert_ne!(s.status, Status::Ok);
+    let reason = s.reason.unwrap();
+    assert!(
+        reason.contains(
+            "the task is not trace-closed (L4 L5 accepted, L5 L4 not) and no trace-closed part of it is implementable"
+        ),
+        "{reason}"
+    );
+    // The language left to search is finite and was exhausted.
+    assert_eq!(s.status, Status::NoSolutionExists);
+}
+
+/// A line V0 -> V1 -> V2; H is shared by A and B and occurs at V2; L at V1.
+const LINE: &str = r#"
+[city.vertices]
+V0 = { kind = "region" }
+V1 = { kind = "region" }
+V2 = { kind = "region" }
+[city]
+edges = [["V0", "V1"], ["V1", "V2"]]
+[requests]
+L = "V1"
+M = "V0"
+H = "V2"
+[[robot]]
+name = "A"
+start = "V0"
+serves = ["L", "M", "H"]
+[[robot]]
+name = "B"
+start = "V0"
+serves = ["H"]
+"#;
+
+#[test]
+fn shared_request_one_owner_never_serves() {
+    // A must serve M (at V0) after L (at V1): impossible on the line, so A's
+    // implementable part is {L} and never serves H, which B needs.
+    let (_, s) = run(LINE, "L (M H + ())");
+    assert_eq!(s.status, Status::Ok, "L alone is a plan: {:?}", s.reason);
+    let (_, s) = run(LINE, "L M H");
+    assert_eq!(s.status, Status::NoSolutionExists);
+    let reason = s.reason.unwrap();
+    assert!(
+        reason.contains("robot A cannot reach V0 (region of M) from V1 after serving L"),
+        "{reason}"
+    );
+    // N occurs on an island that B cannot reach, and A cannot serve H
+    // before L: A can only do M, B only H, and they disagree on H.
+    let island = LINE
+        .replace("H = \"V2\"", "H = \"V2\"\nN = \"V3\"")
+        .replace(
+            "V2 = { kind = \"region\" }",
+            "V2 = { kind = \"region\" }\nV3 = { kind = \"region\" }",
+        )
+        .replace("serves = [\"H\"]", "serves = [\"N\", \"H\"]");
+    let (_, s) = run(&island, "M N + H L");
+    assert_eq!(s.status, Status::NoSolutionExists);
+    let reason = s.reason.unwrap();
+    assert!(
+        reason.contains("request H is shared by A and B but A's part of the task never serves it"),
+        "{reason}"
+    );
+}
+
+#[test]
+fn shared_request_out_of_reach_of_one_owner() {
+    let line = LINE.replace(
+        "name = \"B\"\nstart = \"V0\"\nserves = [\"H\"]",
+        "name = \"B\"\nstart = \"V0\"\nserves = [\"H\"]\navoid = [\"V1\"]",
+    );
+    let (_, s) = run(&line, "H + L");
+    // B cannot reach V2, so only L is possible.
+    assert_eq!(s.status, Status::Ok);
+    let (_, s) = run(&line, "H");
+    assert_eq!(s.status, Status::NoSolutionExists);
+    assert!(
+        s.reason
+            .unwrap()
+            .contains("robot B cannot reach V2 (region of H) from V0")
+    );
+}

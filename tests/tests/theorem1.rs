@@ -1,0 +1,185 @@
+//! Property tests of the synthesis on random small missions.
+//!
+//! - Theorem 1: whenever plans are returned, every word the team can produce
+//!   (all interleavings of the service plans, enumerated by brute force) is
+//!   accepted by the task, and there is at least one; every MS plan is a
+//!   trajectory of its robot that serves each request where it occurs.
+//! - Remark 4 and beyond: whenever a brute-force search over words of
+//!   length <= 4 finds a set of implementable plans all of whose
+//!   interleavings satisfy the task, the compiler finds plans too (by any
+//!   method: trace-closed, A_G or the exact search).
+
+use proptest::prelude::*;
+use rule_station::automata::regex::parse;
+use rule_station::automata::{Nfa, Symbol};
+use rule_station::mission::Mission;
+use rule_station::synthesis::{Config, Status, synthesize};
+use rule_station::task::Task;
+use rule_tests::{assert_ms_plan, interleavings, team_can_serve};
+
+const NAMES: [&str; 3] = ["a", "b", "c"];
+
+fn regex_text() -> impl Strategy<Value = String> {
+    let leaf = (0..3usize).prop_map(|i| NAMES[i].to_owned());
+    leaf.prop_recursive(3, 10, 2, |inner| {
+        prop_oneof![
+            3 => (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a} {b})")),
+            2 => (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a} + {b})")),
+            1 => (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a} & {b})")),
+            1 => inner.clone().prop_map(|a| format!("({a})?")),
+            1 => inner.prop_map(|a| format!("({a})*")),
+        ]
+    })
+}
+
+#[derive(Debug, Clone)]
+struct Spec {
+    vertices: usize,
+    edges: Vec<bool>,
+    locations: Vec<(usize, Option<usize>)>,
+    robots: usize,
+    owner: Vec<usize>,
+    extra: Vec<u8>,
+    starts: Vec<usize>,
+    avoid: Vec<Option<usize>>,
+    task: String,
+}
+
+fn spec() -> impl Strategy<Value = Spec> {
+    (2usize..=5, 2usize..=3).prop_flat_map(|(n, robots)| {
+        (
+            proptest::collection::vec(prop::bool::weighted(0.45), n * n),
+            proptest::collection::vec((0..n, prop::option::weighted(0.2, 0..n)), 3),
+            proptest::collection::vec(0..robots, 3),
+            proptest::collection::vec(any::<u8>(), robots),
+            proptest::collection::vec(0..n, robots),
+            proptest::collection::vec(prop::option::weighted(0.3, 0..n), robots),
+            regex_text(),
+        )
+            .prop_map(
+                move |(edges, locations, owner, extra, starts, avoid, task)| Spec {
+                    vertices: n,
+                    edges,
+                    locations,
+                    robots,
+                    owner,
+                    extra,
+                    starts,
+                    avoid,
+                    task,
+                },
+            )
+    })
+}
+
+fn mission_toml(s: &Spec) -> String {
+    let mut t = String::from("[city.vertices]\n");
+    for v in 0..s.vertices {
+        t.push_str(&format!("V{v} = {{ kind = \"region\" }}\n"));
+    }
+    let edges: Vec<String> = (0..s.vertices * s.vertices)
+        .filter(|&k| s.edges[k] && k / s.vertices != k % s.vertices)
+        .map(|k| format!("[\"V{}\", \"V{}\"]", k / s.vertices, k % s.vertices))
+        .collect();
+    t.push_str(&format!(
+        "[city]\nedges = [{}]\n[requests]\n",
+        edges.join(", ")
+    ));
+    for (r, (a, b)) in s.locations.iter().enumerate() {
+        match b {
+            Some(b) if b != a => t.push_str(&format!("{} = [\"V{a}\", \"V{b}\"]\n", NAMES[r])),
+            _ => t.push_str(&format!("{} = \"V{a}\"\n", NAMES[r])),
+        }
+    }
+    for i in 0..s.robots {
+        let serves: Vec<String> = (0..3)
+            .filter(|&r| s.owner[r] == i || s.extra[i] & (1 << r) != 0)
+            .map(|r| format!("\"{}\"", NAMES[r]))
+            .collect();
+        t.push_str(&format!(
+            "[[robot]]\nname = \"C{i}\"\nstart = \"V{}\"\nserves = [{}]\n",
+            s.starts[i],
+            serves.join(", ")
+        ));
+        if let Some(a) = s.avoid[i].filter(|&a| a != s.starts[i]) {
+            t.push_str(&format!("avoid = [\"V{a}\"]\n"));
+        }
+    }
+    t
+}
+
+fn words(k: usize, bound: usize) -> Vec<Vec<Symbol>> {
+    let mut all = vec![vec![]];
+    let mut layer: Vec<Vec<Symbol>> = vec![vec![]];
+    for _ in 0..bound {
+        layer = layer
+            .iter()
+            .flat_map(|w| {
+                (0..k).map(move |s| {
+                    let mut v = w.clone();
+                    v.push(Symbol::new(s).unwrap());
+                    v
+                })
+            })
+            .collect();
+        all.extend(layer.iter().cloned());
+    }
+    all
+}
+
+/// Plans {w|Sigma_i} that every robot can implement and whose every
+/// interleaving the task accepts, found by brute force over short words.
+fn brute_force_solution(mission: &Mission, nfa: &Nfa) -> Option<Vec<Symbol>> {
+    words(3, 4).into_iter().find(|w| {
+        if !nfa.accepts(w) {
+            return false;
+        }
+        let plans: Vec<Vec<Symbol>> = mission
+            .distribution
+            .parts()
+            .iter()
+            .map(|p| w.iter().copied().filter(|&s| p.contains(s)).collect())
+            .collect();
+        team_can_serve(mission, w)
+            && interleavings(mission, &plans)
+                .iter()
+                .all(|u| nfa.accepts(u))
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(rule_tests::cases(160)))]
+
+    #[test]
+    fn theorem_1_and_completeness(spec in spec()) {
+        let toml = mission_toml(&spec);
+        let mission = Mission::parse(std::path::Path::new("random.toml"), toml.clone())
+            .unwrap_or_else(|e| panic!("{e}\n{toml}"));
+        let task = Task::parse(std::path::Path::new("random.re"), spec.task.clone(), &mission.alphabet).unwrap();
+        let nfa = Nfa::thompson(&parse(&spec.task, &mission.alphabet).unwrap(), mission.alphabet.full_set());
+        let s = synthesize(&mission, &task, &Config { search_depth: 8, search_words: 100_000 }).unwrap();
+        if s.status == Status::Ok {
+            prop_assert!(s.method.is_some());
+            for (i, p) in s.robots.iter().enumerate() {
+                assert_ms_plan(&mission, i, &p.ms_plan);
+            }
+            let plans: Vec<Vec<Symbol>> = s.robots.iter().map(|p| p.service_plan.clone()).collect();
+            let team = interleavings(&mission, &plans);
+            prop_assert!(!team.is_empty(), "deadlock for {}\n{}", spec.task, toml);
+            for w in &team {
+                prop_assert!(nfa.accepts(w), "team word {:?} rejected by {}\n{}", w, spec.task, toml);
+            }
+        } else {
+            prop_assert!(s.reason.is_some());
+            let bounded = s.search.is_some_and(|r| r.words_checked >= 100_000);
+            if !bounded {
+                let found = brute_force_solution(&mission, &nfa);
+                prop_assert!(
+                    found.is_none(),
+                    "the compiler said {:?} ({:?}) but {:?} works for {}\n{}",
+                    s.status, s.reason, found, spec.task, toml
+                );
+            }
+        }
+    }
+}
