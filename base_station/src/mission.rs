@@ -803,4 +803,155 @@ mod test {
                 .contains("empty")
         );
     }
+
+    const CITY: &str = r#"[city.vertices]
+I1 = { kind = "intersection", at = [0.0, 0.0] }
+I2 = { kind = "intersection", at = [2.0, 0.0] }
+P1 = { kind = "lot" }
+[[city.road]]
+name = "R1"
+from = "I1"
+to = "I2"
+lots = { l = ["P1"] }
+"#;
+
+    fn full(rest: &str) -> Result<Mission, InputError> {
+        Mission::parse(Path::new("m.toml"), format!("{CITY}{rest}"))
+    }
+
+    const OK_REST: &str = r#"[requests]
+L1 = "P1"
+H1 = "P1"
+[[robot]]
+name = "C1"
+start = "R1l"
+serves = ["L1", "H1"]
+[[robot]]
+name = "C2"
+start = "R1r"
+serves = ["H1"]
+"#;
+
+    /// The error for the valid mission with `from` replaced by `to`.
+    fn err(from: &str, to: &str) -> InputError {
+        assert!(OK_REST.contains(from), "{from}");
+        full(&OK_REST.replacen(from, to, 1)).unwrap_err()
+    }
+
+    fn at(e: &InputError) -> (usize, usize) {
+        (e.line().unwrap_or(0), e.column().unwrap_or(0))
+    }
+
+    #[test]
+    fn a_valid_mission_expands_roads() {
+        let m = full(OK_REST).unwrap();
+        let v = |n: &str| m.city.lookup(n).unwrap();
+        assert_eq!(m.city.len(), 5, "I1 I2 P1 R1l R1r");
+        assert!(m.city.has_move(v("I1"), v("R1l")));
+        assert!(m.city.has_move(v("R1l"), v("I2")));
+        assert!(m.city.has_move(v("I2"), v("R1r")));
+        assert!(m.city.has_move(v("R1r"), v("I1")));
+        assert!(m.city.has_move(v("R1l"), v("P1")) && m.city.has_move(v("P1"), v("R1l")));
+        assert!(!m.city.has_move(v("R1r"), v("P1")));
+        assert_eq!(m.city.position(v("R1l")), Some([1.0, 0.0]));
+        assert!((m.city.edge_length(v("I1"), v("R1l")) - 1.0).abs() < 1e-9);
+        assert_eq!(m.city.edge_length(v("P1"), v("P1")), 0.0);
+        assert!(m.distribution.is_shared(m.alphabet.lookup("H1").unwrap()));
+        assert!(
+            m.comm[v("P1").index()],
+            "default comm: where shared requests occur"
+        );
+        assert_eq!(m.name, "m");
+    }
+
+    #[test]
+    fn toml_errors_have_line_and_column() {
+        let e = full("[requests\n").unwrap_err();
+        assert!(e.message().starts_with("invalid TOML"), "{e}");
+        assert_eq!(e.line(), Some(10));
+        let e = err("serves = [\"H1\"]", "serve = [\"H1\"]");
+        assert!(e.message().contains("unknown field `serve`"), "{e}");
+        let e = full("[requests]\nL1 = \"P1\"\nL1 = \"P1\"\n").unwrap_err();
+        assert!(e.message().contains("duplicate key"), "{e}");
+    }
+
+    #[test]
+    fn unknown_names_are_located() {
+        let e = err("L1 = \"P1\"", "L1 = \"P9\"");
+        assert_eq!(e.message(), "request `L1` occurs at unknown vertex `P9`");
+        assert_eq!(at(&e), (11, 6));
+        let e = err("start = \"R1r\"", "start = \"R7r\"");
+        assert_eq!(e.message(), "robot `C2` starts at unknown vertex `R7r`");
+        assert_eq!(at(&e), (19, 9));
+        let e = err("serves = [\"H1\"]", "serves = [\"H9\"]");
+        assert_eq!(e.message(), "robot `C2` serves unknown request `H9`");
+        let e = full(&format!("{OK_REST}[comm]\nat = [\"Q\"]\n")).unwrap_err();
+        assert_eq!(e.message(), "[comm] at names unknown vertex `Q`");
+    }
+
+    #[test]
+    fn team_errors() {
+        let e = err("name = \"C2\"", "name = \"C1\"");
+        assert_eq!(e.message(), "robot `C1` is declared twice");
+        assert_eq!(at(&e), (18, 8));
+        let e = err("serves = [\"L1\", \"H1\"]", "serves = [\"H1\"]");
+        assert_eq!(e.message(), "request `L1` is served by no robot");
+        assert_eq!(at(&e), (11, 1));
+        assert_eq!(
+            e.help(),
+            Some("add it to the `serves` list of a robot that can do it")
+        );
+        let e = err(
+            "start = \"R1r\"",
+            "start = \"R1r\"\navoid = [\"I1\", \"R1r\"]",
+        );
+        assert_eq!(
+            e.message(),
+            "robot `C2` starts at `R1r`, which its avoid list forbids"
+        );
+        let e = full(
+            &OK_REST
+                .replace(
+                    "[[robot]]\nname = \"C2\"\nstart = \"R1r\"\nserves = [\"H1\"]\n",
+                    "",
+                )
+                .replace(
+                    "[[robot]]\nname = \"C1\"\nstart = \"R1l\"\nserves = [\"L1\", \"H1\"]\n",
+                    "",
+                ),
+        )
+        .unwrap_err();
+        assert_eq!(e.message(), "the mission has no robots");
+    }
+
+    #[test]
+    fn city_errors() {
+        let bad_road = CITY.replace("to = \"I2\"", "to = \"P1\"");
+        let e = Mission::parse(Path::new("m.toml"), format!("{bad_road}{OK_REST}")).unwrap_err();
+        assert_eq!(
+            e.message(),
+            "road `R1` ends at `P1`, a lot, not an intersection"
+        );
+        let edges = CITY.replace(
+            "[[city.road]]",
+            "[city]\nedges = [[\"I1\", \"X9\"]]\n[[city.road]]",
+        );
+        let e = Mission::parse(Path::new("m.toml"), format!("{edges}{OK_REST}")).unwrap_err();
+        assert!(e.message().contains("unknown vertex `X9`"), "{e}");
+        let kind = CITY.replace("kind = \"lot\"", "kind = \"garage\"");
+        let e = Mission::parse(Path::new("m.toml"), format!("{kind}{OK_REST}")).unwrap_err();
+        assert!(e.message().contains("unknown variant `garage`"), "{e}");
+        assert_eq!(e.line(), Some(4));
+        let e = Mission::parse(Path::new("m.toml"), OK_REST.to_owned()).unwrap_err();
+        assert!(e.message().contains("no [city]"), "{e}");
+    }
+
+    #[test]
+    fn shared_requests_need_communication() {
+        let e = full(&format!("{OK_REST}[comm]\nat = [\"I1\"]\n")).unwrap_err();
+        assert_eq!(
+            e.message(),
+            "request `H1` is shared, but it occurs at `P1`, where robots cannot communicate"
+        );
+    }
 }

@@ -1,0 +1,275 @@
+//! `rule-station compile` and `rule-station inspect`, end to end.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn rule_station(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rule-station"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A copy of `examples/<name>` in a fresh scratch directory.
+fn scratch_example(name: &str, tag: &str) -> PathBuf {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../examples")
+        .join(name);
+    let dir = std::env::temp_dir().join(format!("rule-compile-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    for f in ["task.re", "mission.toml"] {
+        std::fs::copy(src.join(f), dir.join(f)).unwrap();
+    }
+    dir
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn json(o: &Output) -> Value {
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", stderr(o)))
+}
+
+#[test]
+fn compile_the_paper_case_study_as_json() {
+    let dir = scratch_example("rule_city", "json");
+    let o = rule_station(&["compile", s(&dir.join("task.re")), "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let j = json(&o);
+    assert_eq!(j["status"], "ok");
+    assert_eq!(j["method"], "ag");
+    assert_eq!(j["trace_closed"], false);
+    assert_eq!(j["trace_witness"]["word"], serde_json::json!(["L4", "L5"]));
+    assert_eq!(
+        j["trace_witness"]["swapped"],
+        serde_json::json!(["L5", "L4"])
+    );
+    assert_eq!(j["alphabet"][0], "L1");
+    assert_eq!(j["global_dfa_states"], 10);
+    assert!(j["product_states"].as_u64().unwrap() > 0);
+    assert!(j["ag_states"].as_u64().unwrap() > 0);
+    assert_eq!(
+        j["word"],
+        serde_json::json!(["H1", "L1", "L2", "H2", "L1", "L3"])
+    );
+    let robots = j["robots"].as_array().unwrap();
+    assert_eq!(robots.len(), 2);
+    assert_eq!(robots[0]["name"], "C1");
+    assert_eq!(
+        robots[0]["service_plan"],
+        serde_json::json!(["H1", "L1", "H2", "L1"])
+    );
+    assert_eq!(
+        robots[1]["service_plan"],
+        serde_json::json!(["H1", "L2", "H2", "L3"])
+    );
+    assert_eq!(robots[0]["ms_plan"][0], "R2l");
+    assert_eq!(robots[1]["ms_plan"][0], "R1l");
+    for r in robots {
+        let path = PathBuf::from(r["table"]["path"].as_str().unwrap());
+        assert_eq!(
+            path,
+            dir.join("out")
+                .join(format!("{}.strat", r["name"].as_str().unwrap()))
+        );
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(bytes.len() as u64, r["table"]["bytes"].as_u64().unwrap());
+        assert!(r["projected_states"].as_u64().unwrap() > 0);
+        assert!(r["implementable_states"].as_u64().unwrap() > 0);
+        let steps = r["table"]["steps"].as_u64().unwrap();
+        let ms_vertices = r["ms_plan"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|e| !e.as_str().unwrap().starts_with(['L', 'H']))
+            .count() as u64;
+        assert_eq!(steps, ms_vertices, "one step per vertex of the motion plan");
+    }
+    let t = &j["timings_us"];
+    assert!(t["total"].is_u64() && t["global_dfa"].is_u64() && t["implementable"].is_u64());
+}
+
+#[test]
+fn compile_summary_dot_and_out_dir() {
+    let dir = scratch_example("rule_city", "text");
+    let out = dir.join("tables");
+    let dots = dir.join("dots");
+    let o = rule_station(&[
+        "compile",
+        s(&dir.join("task.re")),
+        "--mission",
+        s(&dir.join("mission.toml")),
+        "--out",
+        s(&out),
+        "--dot",
+        s(&dots),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8(o.stdout).unwrap();
+    for needle in [
+        "trace-closed: no (L4 L5 accepted, L5 L4 not)",
+        "method: ag",
+        "word w_g: H1 L1 L2 H2 L1 L3",
+        "service plan: H1 L1 H2 L1",
+        "MS plan:      R1l I1 R3l I2 R4r I3 R8r P4 H1",
+        "wait-and-leave H1 (occurrence 1) with C2",
+        "total synthesis time",
+    ] {
+        assert!(text.contains(needle), "missing `{needle}` in\n{text}");
+    }
+    assert!(out.join("C1.strat").exists() && out.join("C2.strat").exists());
+    for f in ["A", "A_C1", "AE_C1", "A_C2", "AE_C2", "product", "AG"] {
+        let dot = std::fs::read_to_string(dots.join(format!("{f}.dot"))).unwrap();
+        assert!(dot.starts_with("digraph"), "{f}");
+    }
+}
+
+#[test]
+fn five_cars_compile() {
+    let dir = scratch_example("five_cars", "five");
+    let o = rule_station(&["compile", s(&dir.join("task.re")), "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let j = json(&o);
+    assert_eq!(j["status"], "ok");
+    assert_eq!(j["robots"].as_array().unwrap().len(), 5);
+    for r in j["robots"].as_array().unwrap() {
+        let plan = r["service_plan"].as_array().unwrap();
+        assert_eq!(plan[0], "H1", "everybody meets for H1 first");
+    }
+}
+
+#[test]
+fn no_plan_exits_1_with_a_reason() {
+    let dir = scratch_example("rule_city", "noplan");
+    let m = std::fs::read_to_string(dir.join("mission.toml")).unwrap();
+    std::fs::write(
+        dir.join("mission.toml"),
+        m.replace("start = \"R1l\"\n", "start = \"R1l\"\navoid = [\"R6l\"]\n"),
+    )
+    .unwrap();
+    std::fs::write(dir.join("task.re"), "L3 L2").unwrap();
+    let o = rule_station(&["compile", s(&dir.join("task.re")), "--json"]);
+    assert_eq!(o.status.code(), Some(1));
+    let j = json(&o);
+    assert_eq!(j["status"], "no_solution_exists");
+    assert!(
+        j["reason"]
+            .as_str()
+            .unwrap()
+            .contains("robot C2 cannot reach P3 (lot of L3) from R1l"),
+        "{j}"
+    );
+    assert!(
+        !dir.join("out").exists(),
+        "no tables are written without a plan"
+    );
+    let o = rule_station(&["compile", s(&dir.join("task.re"))]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("no solution exists: robot C2 cannot reach P3")
+    );
+}
+
+#[test]
+fn bad_missions_exit_2() {
+    let dir = scratch_example("rule_city", "badmission");
+    let m = std::fs::read_to_string(dir.join("mission.toml")).unwrap();
+    std::fs::write(
+        dir.join("mission.toml"),
+        m.replace("start = \"R2l\"", "start = \"R9l\""),
+    )
+    .unwrap();
+    let o = rule_station(&["compile", s(&dir.join("task.re"))]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(
+        e.contains("mission.toml:") && e.contains("robot `C1` starts at unknown vertex `R9l`"),
+        "{e}"
+    );
+    assert!(e.contains('^'), "{e}");
+    std::fs::write(dir.join("mission.toml"), m).unwrap();
+    std::fs::write(dir.join("task.re"), "L1 (L2").unwrap();
+    let o = rule_station(&["compile", s(&dir.join("task.re"))]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("task.re:1:4: unclosed `(`"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn inspect_decodes_and_refuses() {
+    let dir = scratch_example("rule_city", "inspect");
+    let o = rule_station(&["compile", s(&dir.join("task.re"))]);
+    assert!(o.status.success());
+    let table = dir.join("out/C2.strat");
+    let o = rule_station(&[
+        "inspect",
+        s(&table),
+        "--mission",
+        s(&dir.join("mission.toml")),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8(o.stdout).unwrap();
+    assert!(text.contains("robot C2 of 2"), "{text}");
+    assert!(
+        text.contains(
+            "P4: enter_lot until at_lot AND parked, wait-and-leave H1 (occurrence 1) with C1"
+        ),
+        "{text}"
+    );
+    assert!(
+        text.contains("P3: enter_lot until at_lot AND parked, serve L3"),
+        "{text}"
+    );
+    let o = rule_station(&["inspect", s(&table)]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("vertex #"));
+
+    let good = std::fs::read(&table).unwrap();
+    let cases: [(&str, Vec<u8>, &str); 4] = [
+        (
+            "corrupt",
+            {
+                let mut b = good.clone();
+                b[30] ^= 0x40;
+                b
+            },
+            "corrupt strategy table: CRC",
+        ),
+        (
+            "truncated",
+            good[..good.len() / 2].to_vec(),
+            "corrupt strategy table",
+        ),
+        (
+            "foreign",
+            b"#!/bin/sh\necho not a table\n".to_vec(),
+            "not a strategy table (bad magic)",
+        ),
+        (
+            "future",
+            {
+                let mut b = good.clone();
+                b[4] = 9;
+                b
+            },
+            "unsupported strategy table version 9",
+        ),
+    ];
+    for (name, bytes, message) in cases {
+        let path = dir.join(format!("{name}.strat"));
+        std::fs::write(&path, bytes).unwrap();
+        let o = rule_station(&["inspect", s(&path)]);
+        assert_eq!(o.status.code(), Some(2), "{name}");
+        assert!(stderr(&o).contains(message), "{name}: {}", stderr(&o));
+    }
+}
