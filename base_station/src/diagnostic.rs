@@ -147,21 +147,33 @@ pub fn read_text(path: &Path) -> Result<String, InputError> {
 /// As for [`read_text`].
 pub fn decode_text(path: &Path, bytes: Vec<u8>) -> Result<String, InputError> {
     if bytes.is_empty() {
-        return Err(InputError::file(path, "the file is empty"));
+        return Err(InputError::at(
+            path,
+            "",
+            0..0,
+            "the file is empty",
+            "nothing here",
+            None,
+        ));
     }
     let bad = |at: usize, what: &str| {
-        let shown = String::from_utf8_lossy(&bytes[..at]).into_owned();
-        let (line, column) = line_col(&shown, shown.len());
-        InputError(Box::new(Inner {
-            message: format!("{what} (byte {at}); expected a text file"),
-            location: format!("{}:{line}:{column}", path.display()),
-            line: Some(line),
-            column: Some(column),
-            src: None,
-            span: None,
-            label: String::new(),
-            help: Some("is this the right file?".into()),
-        }))
+        // Show the text with the offending byte made visible: the valid
+        // prefix, a replacement character under the caret, then the rest of
+        // that line as far as it decodes.
+        let prefix = String::from_utf8_lossy(&bytes[..at]).into_owned();
+        let rest = &bytes[at + 1..];
+        let line_end = rest.iter().position(|&b| b == b'\n').unwrap_or(rest.len());
+        let tail = String::from_utf8_lossy(&rest[..line_end]).replace('\0', "\u{2400}");
+        let shown = format!("{prefix}\u{fffd}{tail}");
+        let start = prefix.len();
+        InputError::at(
+            path,
+            &shown,
+            start..start + '\u{fffd}'.len_utf8(),
+            format!("{what} (byte {at}); expected a text file"),
+            "not text",
+            Some("is this the right file?".into()),
+        )
     };
     if let Some(at) = bytes.iter().position(|&b| b == 0) {
         return Err(bad(at, "binary file: NUL byte"));

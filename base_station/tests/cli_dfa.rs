@@ -142,11 +142,16 @@ fn empty_operands() {
 #[test]
 fn empty_and_binary_files() {
     let e = bad_task("empty", b"");
-    assert!(e.contains("task.re: the file is empty"), "{e}");
+    assert!(e.contains("task.re:1:1: the file is empty"), "{e}");
     let e = bad_task("comments", b"# only a comment\n\n");
     assert!(e.contains("task.re:1:1: the task is empty"), "{e}");
     let e = bad_task("binary", b"L1 L2\n\x7fELF\x00\x01");
     assert!(e.contains("task.re:2:5: binary file"), "{e}");
+    assert!(
+        e.contains("2 | \u{7f}ELF\u{fffd}"),
+        "the line is shown: {e}"
+    );
+    assert!(e.contains("    ^"), "a caret under the NUL byte: {e}");
     let e = bad_task("latin1", b"L1 \xe9");
     assert!(e.contains("task.re:1:4: not UTF-8"), "{e}");
 }

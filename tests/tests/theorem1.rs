@@ -4,6 +4,8 @@
 //!   (all interleavings of the service plans, enumerated by brute force) is
 //!   accepted by the task, and there is at least one; every MS plan is a
 //!   trajectory of its robot that serves each request where it occurs.
+//!   (At 3,000 cases about 70% of the missions get plans: 94% of them by the
+//!   trace-closed construction, 4% by the paper's A_G, 2% by the exact search.)
 //! - Remark 4 and beyond: whenever a brute-force search over words of
 //!   length <= 4 finds a set of implementable plans all of whose
 //!   interleavings satisfy the task, the compiler finds plans too (by any
@@ -148,7 +150,7 @@ fn brute_force_solution(mission: &Mission, nfa: &Nfa) -> Option<Vec<Symbol>> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(rule_tests::cases(160)))]
+    #![proptest_config(ProptestConfig::with_cases(rule_tests::cases(500)))]
 
     #[test]
     fn theorem_1_and_completeness(spec in spec()) {
