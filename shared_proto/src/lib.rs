@@ -19,6 +19,7 @@
 #[cfg(feature = "alloc")]
 extern crate alloc;
 
+pub mod sync;
 pub mod table;
 
 /// Index of a robot in its team, in the order the mission declares robots.
