@@ -23,5 +23,6 @@ pub mod cli;
 pub mod diagnostic;
 pub mod generate;
 pub mod mission;
+pub mod simulation;
 pub mod synthesis;
 pub mod task;

@@ -22,6 +22,8 @@ pub enum Command {
     Dfa(DfaArgs),
     /// Decode a strategy table and print its steps.
     Inspect(InspectArgs),
+    /// Compile, then run the team in the simulated city.
+    Sim(SimArgs),
 }
 
 /// `rule-station dfa TASK.re [--mission M.toml] [--json | --dot]`.
@@ -73,4 +75,44 @@ pub struct InspectArgs {
     /// The mission, to print names instead of ids.
     #[arg(long, value_name = "M.toml")]
     pub mission: Option<PathBuf>,
+}
+
+fn probability(s: &str) -> Result<f64, String> {
+    let p: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
+    if (0.0..=1.0).contains(&p) {
+        Ok(p)
+    } else {
+        Err(format!("{p} is not a probability (0 to 1)"))
+    }
+}
+
+/// `rule-station sim TASK.re [--mission M.toml] [--seed N] [--loss P] [--dup P] [--max-delay MS] [--json] [--svg FILE]`.
+#[derive(Debug, Args)]
+pub struct SimArgs {
+    /// The task: a regular expression over the mission's requests.
+    pub task: PathBuf,
+    /// The mission (default: mission.toml beside the task).
+    #[arg(long, value_name = "M.toml")]
+    pub mission: Option<PathBuf>,
+    /// Seeds car speeds, light phases and radio faults.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Probability that a radio frame is lost, per receiver.
+    #[arg(long, value_name = "P", default_value_t = 0.0, value_parser = probability)]
+    pub loss: f64,
+    /// Probability that a delivered frame arrives twice.
+    #[arg(long, value_name = "P", default_value_t = 0.0, value_parser = probability)]
+    pub dup: f64,
+    /// Frames are delayed by up to this many milliseconds (and so reordered).
+    #[arg(long, value_name = "MS", default_value_t = 0)]
+    pub max_delay: u64,
+    /// Give up after this many simulated seconds.
+    #[arg(long, value_name = "S", default_value_t = 3600)]
+    pub time_limit: u64,
+    /// Print one JSON object instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+    /// Draw the city and each car's trajectory into FILE.
+    #[arg(long, value_name = "FILE")]
+    pub svg: Option<PathBuf>,
 }

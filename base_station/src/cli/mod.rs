@@ -46,6 +46,7 @@ pub fn run() -> Result<ExitCode, CliError> {
         args::Command::Compile(a) => cmd::compile::run(&a),
         args::Command::Dfa(a) => cmd::dfa::run(&a),
         args::Command::Inspect(a) => cmd::inspect::run(&a),
+        args::Command::Sim(a) => cmd::sim::run(&a),
     }
 }
 

@@ -3,3 +3,4 @@
 pub mod compile;
 pub mod dfa;
 pub mod inspect;
+pub mod sim;

@@ -1,0 +1,183 @@
+//! `rule-station sim`: compile, flash the tables into simulated cars, run.
+
+use std::fmt::Write;
+use std::path::Path;
+use std::process::ExitCode;
+
+use robot_fw::time::Duration;
+use serde_json::json;
+use sim_hal::{SimConfig, simulate};
+
+use crate::cli::CliError;
+use crate::cli::args::SimArgs;
+use crate::diagnostic::InputError;
+use crate::mission::{Mission, default_mission_path};
+use crate::simulation::{Verdict, edges, judge, world_spec};
+use crate::synthesis::{Config, Status, synthesize};
+use crate::task::Task;
+
+/// Runs the command.
+///
+/// # Errors
+/// Bad input (exit 2) or a failure to compile or simulate (exit 1).
+pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
+    let mission_path = args
+        .mission
+        .clone()
+        .unwrap_or_else(|| default_mission_path(&args.task));
+    let mission = Mission::load(&mission_path)?;
+    let task = Task::load(&args.task, &mission.alphabet)?;
+    let s = synthesize(&mission, &task, &Config::default())
+        .map_err(|e| CliError::Failed(e.to_string()))?;
+    if s.status != Status::Ok {
+        return Err(CliError::Failed(format!(
+            "no plan to simulate: {}",
+            s.reason.as_deref().unwrap_or("no solution")
+        )));
+    }
+    let spec = world_spec(&mission, &s);
+    let config = SimConfig {
+        seed: args.seed,
+        loss: args.loss,
+        dup: args.dup,
+        max_delay: Duration::from_millis(args.max_delay),
+        time_limit: Duration::from_secs(args.time_limit),
+        ..SimConfig::default()
+    };
+    let report = simulate(&spec, &config).map_err(|e| CliError::Failed(e.to_string()))?;
+    let (verdict, accepted) = judge(&report, &s.automata.global);
+    if let Some(path) = &args.svg {
+        std::fs::write(path, sim_hal::svg::draw(&spec, &edges(&mission), &report))
+            .map_err(|e| InputError::file(path, format!("cannot write: {e}")))?;
+    }
+    let name = |v: u16| {
+        mission
+            .city
+            .vertices()
+            .nth(usize::from(v))
+            .map_or("?", |v| mission.city.name(v))
+            .to_owned()
+    };
+    let req = |r: u16| {
+        mission
+            .alphabet
+            .names()
+            .get(usize::from(r))
+            .cloned()
+            .unwrap_or_default()
+    };
+    let word: Vec<String> = report.word.iter().map(|&r| req(r)).collect();
+    if args.json {
+        let cars: Vec<_> = report
+            .cars
+            .iter()
+            .map(|c| {
+                json!({
+                    "name": c.name,
+                    "speed_mps": c.speed,
+                    "done_at_s": c.done_at,
+                    "vertices": c.vertices.iter().map(|&(v, _)| name(v)).collect::<Vec<_>>(),
+                    "services": c.services.iter().map(|x| json!({
+                        "request": req(x.request),
+                        "vertex": name(x.vertex),
+                        "t_start": x.t_start,
+                        "t_end": if x.t_end.is_nan() { None } else { Some(x.t_end) },
+                    })).collect::<Vec<_>>(),
+                })
+            })
+            .collect();
+        let j = json!({
+            "verdict": verdict,
+            "word": word,
+            "accepted": accepted,
+            "makespan_s": report.makespan,
+            "seed": args.seed,
+            "cars": cars,
+            "messages": {
+                "sent": report.messages.sent,
+                "delivered": report.messages.delivered,
+                "lost": report.messages.lost,
+                "duplicated": report.messages.duplicated,
+                "out_of_range": report.messages.out_of_range,
+                "refused": report.bad_frames,
+            },
+            "safety_violations": report.safety_violations,
+        });
+        println!("{j}");
+    } else {
+        print!(
+            "{}",
+            summary(
+                &args.task, &mission, &report, verdict, accepted, &word, &name, &req
+            )
+        );
+    }
+    Ok(if verdict == Verdict::Satisfied {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn summary(
+    task: &Path,
+    mission: &Mission,
+    report: &sim_hal::SimReport,
+    verdict: Verdict,
+    accepted: bool,
+    word: &[String],
+    name: &dyn Fn(u16) -> String,
+    req: &dyn Fn(u16) -> String,
+) -> String {
+    let mut t = String::new();
+    let _ = writeln!(
+        t,
+        "{}: simulated mission {} with {} cars",
+        task.display(),
+        mission.name,
+        report.cars.len()
+    );
+    let _ = writeln!(
+        t,
+        "verdict: {} (word {} by the task)",
+        serde_json::to_value(verdict)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_owned))
+            .unwrap_or_default(),
+        if accepted { "accepted" } else { "rejected" }
+    );
+    let _ = writeln!(t, "team word: {}", word.join(" "));
+    let _ = writeln!(t, "makespan: {:.1} s simulated", report.makespan);
+    let m = &report.messages;
+    let _ = writeln!(
+        t,
+        "radio: {} frames sent, {} copies delivered, {} lost, {} duplicated, {} refused",
+        m.sent, m.delivered, m.lost, m.duplicated, report.bad_frames
+    );
+    for v in &report.safety_violations {
+        let _ = writeln!(t, "SAFETY VIOLATION: {v}");
+    }
+    for c in &report.cars {
+        let _ = writeln!(
+            t,
+            "\n{} ({:.2} m/s, done at {}):",
+            c.name,
+            c.speed,
+            c.done_at.map_or("never".into(), |d| format!("{d:.1} s"))
+        );
+        let path: Vec<String> = c.vertices.iter().map(|&(v, _)| name(v)).collect();
+        let _ = writeln!(t, "  path: {}", path.join(" "));
+        for s in &c.services {
+            let _ = writeln!(
+                t,
+                "  {:>7.1} s - {:>7.1} s  {} at {}",
+                s.t_start,
+                s.t_end,
+                req(s.request),
+                name(s.vertex)
+            );
+        }
+    }
+    t
+}

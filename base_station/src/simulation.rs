@@ -1,0 +1,91 @@
+//! Running compiled plans in the simulated city (`sim-hal`) and judging the
+//! result against the task.
+
+use sim_hal::{CarSpec, Kind, Outcome, SimReport, VertexSpec, WorldSpec};
+
+use crate::automata::{Dfa, Symbol};
+use crate::mission::{Mission, VertexKind};
+use crate::synthesis::Synthesis;
+
+/// The simulator's view of a mission and its compiled tables.
+pub fn world_spec(mission: &Mission, s: &Synthesis) -> WorldSpec {
+    let city = &mission.city;
+    WorldSpec {
+        vertices: city
+            .vertices()
+            .map(|v| VertexSpec {
+                name: city.name(v).to_owned(),
+                kind: match city.kind(v) {
+                    VertexKind::Intersection => Kind::Intersection,
+                    VertexKind::Lane => Kind::Lane,
+                    VertexKind::Lot => Kind::Lot,
+                    VertexKind::Region => Kind::Region,
+                },
+                at: city.position(v),
+                comm: mission.comm[v.index()],
+            })
+            .collect(),
+        requests: mission.alphabet.names().to_vec(),
+        owners: mission
+            .alphabet
+            .symbols()
+            .map(|s| mission.distribution.owners(s).to_vec())
+            .collect(),
+        mission_hash: s.mission_hash,
+        cars: mission
+            .robots
+            .iter()
+            .zip(&s.robots)
+            .map(|(r, p)| CarSpec {
+                name: r.name.clone(),
+                start: r.start.to_u16(),
+                table: p.table.clone(),
+            })
+            .collect(),
+    }
+}
+
+/// The directed edges of the city, for drawing.
+pub fn edges(mission: &Mission) -> Vec<(u16, u16)> {
+    let city = &mission.city;
+    city.vertices()
+        .flat_map(|u| {
+            city.successors(u)
+                .iter()
+                .map(move |v| (u.to_u16(), v.to_u16()))
+        })
+        .collect()
+}
+
+/// The judgement of a run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    /// Every car finished, no shared request was serviced early, and the
+    /// task accepts the team's word.
+    Satisfied,
+    /// Every car finished, but the word is rejected or a shared request was
+    /// serviced before all its owners were there.
+    Violated,
+    /// The team stopped making progress.
+    Deadlock,
+    /// The time limit passed.
+    Timeout,
+}
+
+/// The verdict of a run and whether the task accepts its word.
+pub fn judge(report: &SimReport, global: &Dfa) -> (Verdict, bool) {
+    let word: Vec<Symbol> = report
+        .word
+        .iter()
+        .filter_map(|&r| Symbol::new(usize::from(r)))
+        .collect();
+    let accepted = global.accepts(&word);
+    let verdict = match report.outcome {
+        Outcome::Completed if accepted && report.safety_violations.is_empty() => Verdict::Satisfied,
+        Outcome::Completed => Verdict::Violated,
+        Outcome::Deadlock => Verdict::Deadlock,
+        Outcome::Timeout => Verdict::Timeout,
+    };
+    (verdict, accepted)
+}

@@ -1,0 +1,461 @@
+//! The simulated city: car kinematics along the city graph, traffic lights,
+//! sensors raised by the geometry, the radio, and the firmware of every car
+//! driven by its unmodified run loop.
+//!
+//! Geometry: each vertex has a position (the mission's `at`, or a place on a
+//! circle for vertices without one); a car entering vertex v from u drives
+//! the segment u -> v at its own speed. On reaching v it raises `arrived`
+//! and, by the kind of v, `at_intersection` (then `green_light` once the
+//! light facing it is green), `on_road`, or `at_lot` (then `parked` after the
+//! parking time). A car less than the safety gap behind another on the same
+//! segment gets `obstacle`, and `clear` once the gap opens again. Time is
+//! simulated in fixed ticks, as fast as the machine allows, and every random
+//! choice comes from one seeded ChaCha8 stream: a seed gives one run.
+
+use std::collections::HashMap;
+
+use nalgebra::{Point2, Vector2};
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::SeedableRng;
+use robot_fw::run::run_once;
+use robot_fw::time::Instant;
+use robot_fw::{Executor, Input, Sensor};
+use shared_proto::table::{Primitive, TableError};
+
+use crate::car::{CarIo, DriveCommand, Report};
+use crate::radio::{Air, MessageStats, unit};
+use crate::spec::{Kind, SimConfig, WorldSpec};
+
+/// How a run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Outcome {
+    /// Every car finished its strategy.
+    Completed,
+    /// Nothing moved for the stall time while some car was not done.
+    Deadlock,
+    /// The time limit passed.
+    Timeout,
+}
+
+/// One service by one car.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ServiceRecord {
+    /// The request.
+    pub request: u16,
+    /// Its occurrence, for a shared request.
+    pub occurrence: Option<u16>,
+    /// Where.
+    pub vertex: u16,
+    /// Start, in simulated seconds.
+    pub t_start: f64,
+    /// End, in simulated seconds (`NaN` if it never ended).
+    pub t_end: f64,
+}
+
+/// What one car did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CarReport {
+    /// Its name.
+    pub name: String,
+    /// The vertices it reached, with the time, in order.
+    pub vertices: Vec<(u16, f64)>,
+    /// Its services.
+    pub services: Vec<ServiceRecord>,
+    /// When its strategy was done, in simulated seconds.
+    pub done_at: Option<f64>,
+    /// Its speed in m/s.
+    pub speed: f64,
+}
+
+/// The result of a run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimReport {
+    /// How it ended.
+    pub outcome: Outcome,
+    /// The team's service word, by request index: services by start time, a
+    /// shared request once per occurrence (when its first owner starts).
+    pub word: Vec<u16>,
+    /// When the last car was done (or the run ended), in simulated seconds.
+    pub makespan: f64,
+    /// Per car.
+    pub cars: Vec<CarReport>,
+    /// The radio.
+    pub messages: MessageStats,
+    /// Radio frames the firmware refused (bad CRC, malformed).
+    pub bad_frames: u64,
+    /// Services of a shared request that started before every owner was
+    /// at the meeting place: must be empty.
+    pub safety_violations: Vec<String>,
+    /// Vertex positions used, for drawing.
+    pub positions: Vec<[f64; 2]>,
+}
+
+/// Why a simulation could not start.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum SimError {
+    /// A car's firmware refused its table.
+    Refused {
+        /// The car.
+        car: String,
+        /// Why.
+        error: TableError,
+    },
+    /// A car starts at a vertex that does not exist.
+    BadStart(String),
+}
+
+impl std::fmt::Display for SimError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SimError::Refused { car, error } => write!(f, "car {car} refused its table: {error}"),
+            SimError::BadStart(car) => {
+                write!(f, "car {car} starts at a vertex that does not exist")
+            }
+        }
+    }
+}
+
+impl std::error::Error for SimError {}
+
+/// The positions of the vertices: the mission's, and a circle around them
+/// for the vertices without one.
+pub fn layout(spec: &WorldSpec) -> Vec<Point2<f64>> {
+    let known: Vec<Point2<f64>> = spec
+        .vertices
+        .iter()
+        .filter_map(|v| v.at.map(|a| Point2::new(a[0], a[1])))
+        .collect();
+    let center = if known.is_empty() {
+        Point2::origin()
+    } else {
+        let sum = known.iter().fold(Vector2::zeros(), |acc, p| acc + p.coords);
+        Point2::from(sum / known.len() as f64)
+    };
+    let radius = known
+        .iter()
+        .map(|p| (p - center).norm())
+        .fold(1.0, f64::max)
+        * 1.5;
+    let missing = spec
+        .vertices
+        .iter()
+        .filter(|v| v.at.is_none())
+        .count()
+        .max(1);
+    let mut k = 0;
+    spec.vertices
+        .iter()
+        .map(|v| match v.at {
+            Some(a) => Point2::new(a[0], a[1]),
+            None => {
+                let angle = std::f64::consts::TAU * k as f64 / missing as f64;
+                k += 1;
+                center + Vector2::new(angle.cos(), angle.sin()) * radius
+            }
+        })
+        .collect()
+}
+
+struct Car {
+    io: CarIo,
+    at: u16,
+    came_from: u16,
+    target: Option<u16>,
+    progress: f64,
+    length: f64,
+    stopped: bool,
+    await_green: bool,
+    parked_at: Option<u64>,
+    blocked: bool,
+    speed: f64,
+    report: CarReport,
+}
+
+/// Runs the team in the simulated city until every car is done, a deadlock,
+/// or the time limit.
+///
+/// # Errors
+/// A car refuses its table, or starts nowhere.
+pub fn simulate(spec: &WorldSpec, config: &SimConfig) -> Result<SimReport, SimError> {
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+    let pos = layout(spec);
+    let n = spec.vertices.len();
+    let mut execs = Vec::new();
+    for (i, c) in spec.cars.iter().enumerate() {
+        let e = Executor::new(&c.table, spec.mission_hash, i as u8, config.executor).map_err(
+            |error| SimError::Refused {
+                car: c.name.clone(),
+                error,
+            },
+        )?;
+        execs.push(e);
+    }
+    let mut cars: Vec<Car> = Vec::new();
+    for c in &spec.cars {
+        if usize::from(c.start) >= n {
+            return Err(SimError::BadStart(c.name.clone()));
+        }
+        let speed = config.speed.0 + unit(&mut rng) * (config.speed.1 - config.speed.0).max(0.0);
+        cars.push(Car {
+            io: CarIo::default(),
+            at: c.start,
+            came_from: c.start,
+            target: None,
+            progress: 0.0,
+            length: 0.0,
+            stopped: false,
+            await_green: false,
+            parked_at: None,
+            blocked: false,
+            speed,
+            report: CarReport {
+                name: c.name.clone(),
+                vertices: Vec::new(),
+                services: Vec::new(),
+                done_at: None,
+                speed,
+            },
+        });
+    }
+    let cycle = config.light_cycle.total_millis().max(2);
+    let phase: Vec<u64> = (0..n)
+        .map(|_| (unit(&mut rng) * cycle as f64) as u64)
+        .collect();
+    let green_for = |v: u16, from: u16, t: u64| -> bool {
+        let d = pos[usize::from(v)] - pos[usize::from(from)];
+        let east_west = d.x.abs() >= d.y.abs();
+        let first_half = (t + phase[usize::from(v)]) % cycle < cycle / 2;
+        east_west == first_half
+    };
+
+    let mut air = Air::default();
+    let mut bad_frames = 0u64;
+    let mut arrivals: HashMap<(u16, u16, usize), (u16, u64)> = HashMap::new();
+    let mut word: Vec<(u64, u64, u16)> = Vec::new();
+    let mut seen_occurrence: HashMap<(u16, u16), ()> = HashMap::new();
+    let mut violations = Vec::new();
+    let mut seq = 0u64;
+    let tick = config.tick.total_millis().max(1);
+    let limit = config.time_limit.total_millis();
+    let stall = config.stall.total_millis();
+    let mut last_activity = 0u64;
+    let mut now = 0u64;
+    for e in &mut execs {
+        let _ = e.handle(Input::Start, Instant::ZERO);
+    }
+    let outcome = loop {
+        // 1. Radio frames due.
+        while let Some((r, frame)) = air.due(now) {
+            cars[r].io.inbox.push_back(frame);
+        }
+        // 2. Motion and the sensors it raises.
+        for car in &mut cars {
+            if let Some(t) = car.parked_at {
+                if now >= t {
+                    car.io.sensors.push_back(Sensor::Parked);
+                    car.parked_at = None;
+                }
+            }
+            if car.await_green && green_for(car.at, car.came_from, now) {
+                car.io.sensors.push_back(Sensor::GreenLight);
+                car.await_green = false;
+            }
+            let Some(target) = car.target else { continue };
+            if car.stopped {
+                continue;
+            }
+            car.progress += car.speed * tick as f64 / 1000.0;
+            last_activity = now;
+            if car.progress >= car.length {
+                car.came_from = car.at;
+                car.at = target;
+                car.target = None;
+                car.io.sensors.push_back(Sensor::Arrived);
+                match spec.vertices[usize::from(target)].kind {
+                    Kind::Intersection => {
+                        car.io.sensors.push_back(Sensor::AtIntersection);
+                        car.await_green = true;
+                    }
+                    Kind::Lane => car.io.sensors.push_back(Sensor::OnRoad),
+                    Kind::Lot => {
+                        car.io.sensors.push_back(Sensor::AtLot);
+                        car.parked_at = Some(now + config.park.total_millis());
+                    }
+                    Kind::Region => {}
+                }
+            }
+        }
+        // 3. Obstacles: a car too close behind another on the same segment.
+        let mut on_edge: HashMap<(u16, u16), Vec<usize>> = HashMap::new();
+        for (i, car) in cars.iter().enumerate() {
+            if let Some(t) = car.target {
+                on_edge.entry((car.at, t)).or_default().push(i);
+            }
+        }
+        let mut ahead_gap: Vec<Option<f64>> = vec![None; cars.len()];
+        for list in on_edge.values() {
+            let mut sorted = list.clone();
+            sorted.sort_by(|&a, &b| {
+                cars[b]
+                    .progress
+                    .total_cmp(&cars[a].progress)
+                    .then(a.cmp(&b))
+            });
+            for w in sorted.windows(2) {
+                ahead_gap[w[1]] = Some(cars[w[0]].progress - cars[w[1]].progress);
+            }
+        }
+        for (i, car) in cars.iter_mut().enumerate() {
+            let gap = ahead_gap[i];
+            if !car.blocked && car.target.is_some() && gap.is_some_and(|g| g < config.gap) {
+                car.blocked = true;
+                car.io.sensors.push_back(Sensor::Obstacle);
+            } else if car.blocked && gap.is_none_or(|g| g >= config.gap * 1.5) {
+                car.blocked = false;
+                car.io.sensors.push_back(Sensor::Clear);
+            }
+        }
+        // 4. The firmware of every car.
+        for (i, (car, exec)) in cars.iter_mut().zip(execs.iter_mut()).enumerate() {
+            car.io.now = Instant::from_millis(now);
+            let Ok(pass) = run_once(exec, &mut car.io);
+            bad_frames += u64::from(pass.bad_frames);
+            if pass.done && car.report.done_at.is_none() {
+                car.report.done_at = Some(now as f64 / 1000.0);
+                last_activity = now;
+            }
+            for cmd in std::mem::take(&mut car.io.commands) {
+                match cmd {
+                    DriveCommand::Stop => car.stopped = true,
+                    DriveCommand::Run(primitive, v) => {
+                        car.stopped = false;
+                        if car.target == Some(v) {
+                            continue; // resuming after an obstacle
+                        }
+                        car.await_green = false;
+                        car.parked_at = None;
+                        if primitive == Primitive::Hold || v == car.at {
+                            continue;
+                        }
+                        car.target = Some(v);
+                        car.progress = 0.0;
+                        car.length = (pos[usize::from(v)] - pos[usize::from(car.at)]).norm();
+                    }
+                }
+            }
+            for r in std::mem::take(&mut car.io.reports) {
+                let t = now as f64 / 1000.0;
+                match r {
+                    Report::Progress(_, v) => car.report.vertices.push((v, t)),
+                    Report::Waiting(req, occ, _) => {
+                        arrivals.entry((req, occ, i)).or_insert((car.at, now));
+                    }
+                    Report::Begin(req, occ) => {
+                        last_activity = now;
+                        if let Some(k) = occ {
+                            for &q in spec
+                                .owners
+                                .get(usize::from(req))
+                                .map_or(&[][..], Vec::as_slice)
+                            {
+                                match arrivals.get(&(req, k, q)) {
+                                    Some(&(v, at)) if v == car.at && at <= now => {}
+                                    _ => violations.push(format!(
+                                        "{} serviced {} (occurrence {}) at {:.2}s before {} was there",
+                                        car.report.name,
+                                        spec.requests.get(usize::from(req)).map_or("?", String::as_str),
+                                        k + 1,
+                                        t,
+                                        spec.cars[q].name
+                                    )),
+                                }
+                            }
+                            if seen_occurrence.insert((req, k), ()).is_none() {
+                                seq += 1;
+                                word.push((now, seq, req));
+                            }
+                        } else {
+                            seq += 1;
+                            word.push((now, seq, req));
+                        }
+                        car.report.services.push(ServiceRecord {
+                            request: req,
+                            occurrence: occ,
+                            vertex: car.at,
+                            t_start: t,
+                            t_end: f64::NAN,
+                        });
+                    }
+                    Report::End(req) => {
+                        last_activity = now;
+                        if let Some(s) = car
+                            .report
+                            .services
+                            .iter_mut()
+                            .rev()
+                            .find(|s| s.request == req)
+                        {
+                            s.t_end = t;
+                        }
+                    }
+                }
+            }
+        }
+        // 5. The air: frames sent at a communication vertex reach the cars
+        //    standing at the same vertex.
+        for i in 0..cars.len() {
+            let frames = std::mem::take(&mut cars[i].io.outbox);
+            if frames.is_empty() {
+                continue;
+            }
+            let (at, moving) = (cars[i].at, cars[i].target.is_some());
+            let receivers: Vec<usize> = (0..cars.len())
+                .filter(|&j| j != i && cars[j].target.is_none() && cars[j].at == at)
+                .collect();
+            for f in frames {
+                if moving || !spec.vertices[usize::from(at)].comm {
+                    air.stats.sent += 1;
+                    air.stats.out_of_range += 1;
+                    continue;
+                }
+                air.broadcast(
+                    &mut rng,
+                    now,
+                    &f,
+                    &receivers,
+                    config.loss,
+                    config.dup,
+                    config.max_delay.total_millis(),
+                );
+            }
+        }
+        if cars.iter().all(|c| c.report.done_at.is_some()) {
+            break Outcome::Completed;
+        }
+        if now.saturating_sub(last_activity) >= stall {
+            break Outcome::Deadlock;
+        }
+        if now >= limit {
+            break Outcome::Timeout;
+        }
+        now += tick;
+    };
+    word.sort_unstable();
+    let makespan = match outcome {
+        Outcome::Completed => cars
+            .iter()
+            .filter_map(|c| c.report.done_at)
+            .fold(0.0, f64::max),
+        Outcome::Deadlock | Outcome::Timeout => now as f64 / 1000.0,
+    };
+    Ok(SimReport {
+        outcome,
+        word: word.into_iter().map(|(_, _, r)| r).collect(),
+        makespan,
+        cars: cars.into_iter().map(|c| c.report).collect(),
+        messages: air.stats,
+        bad_frames,
+        safety_violations: violations,
+        positions: pos.iter().map(|p| [p.x, p.y]).collect(),
+    })
+}
