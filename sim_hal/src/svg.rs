@@ -70,10 +70,10 @@ pub fn draw(spec: &WorldSpec, edges: &[(u16, u16)], report: &SimReport) -> Strin
     }
     for (k, car) in report.cars.iter().enumerate() {
         let color = COLORS[k % COLORS.len()];
-        let start = spec.cars.get(k).map(|c| c.start);
-        let points: Vec<String> = start
-            .into_iter()
-            .chain(car.vertices.iter().map(|&(v, _)| v))
+        let points: Vec<String> = car
+            .vertices
+            .iter()
+            .map(|&(v, _)| v)
             .map(|v| {
                 let (x, y) = px(pos[usize::from(v)]);
                 // Offset each car a little so that shared paths stay visible.

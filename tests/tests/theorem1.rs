@@ -171,6 +171,14 @@ proptest! {
             for w in &team {
                 prop_assert!(nfa.accepts(w), "team word {:?} rejected by {}\n{}", w, spec.task, toml);
             }
+            // The firmware carries the plans out in the simulator, with a
+            // lossy radio, and the team's observed word is one of them.
+            let config = sim_hal::SimConfig { seed: spec.extra[0].into(), loss: 0.2, ..Default::default() };
+            let report = sim_hal::simulate(&rule_station::simulation::world_spec(&mission, &s), &config).unwrap();
+            let (verdict, _) = rule_station::simulation::judge(&report, &s.automata.global);
+            prop_assert_eq!(verdict, rule_station::simulation::Verdict::Satisfied, "{:?}\n{}\n{}", report, spec.task, toml);
+            let observed: Vec<Symbol> = report.word.iter().map(|&r| Symbol::new(usize::from(r)).unwrap()).collect();
+            prop_assert!(team.contains(&observed), "{:?} not among the team's words", observed);
         } else {
             prop_assert!(s.reason.is_some());
             let bounded = s.search.is_some_and(|r| r.words_checked >= 100_000);
