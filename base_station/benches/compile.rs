@@ -9,9 +9,7 @@ use rule_station::synthesis::{Config, Status, synthesize};
 use rule_station::task::Task;
 
 fn load(name: &str) -> (Mission, Task) {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../examples")
-        .join(name);
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples").join(name);
     let mission = Mission::load(&dir.join("mission.toml")).expect("example mission");
     let task = Task::load(&dir.join("task.re"), &mission.alphabet).expect("example task");
     (mission, task)

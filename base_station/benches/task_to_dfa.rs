@@ -10,9 +10,7 @@ use rule_station::generate;
 
 fn compile(text: &str, alpha: &Alphabet) -> usize {
     let ast = parse(text, alpha).expect("benchmark tasks parse");
-    ast_to_min_dfa(&ast, alpha)
-        .expect("benchmark tasks determinize")
-        .state_count()
+    ast_to_min_dfa(&ast, alpha).expect("benchmark tasks determinize").state_count()
 }
 
 fn bench(c: &mut Criterion) {
@@ -23,10 +21,7 @@ fn bench(c: &mut Criterion) {
     let alpha = Alphabet::new(generate::request_names(20)).unwrap();
     for n in [10, 100, 1_000] {
         let text = generate::task(n, 20, 42);
-        eprintln!(
-            "generated task of {n} symbols: {} DFA states",
-            compile(&text, &alpha)
-        );
+        eprintln!("generated task of {n} symbols: {} DFA states", compile(&text, &alpha));
         group.bench_with_input(BenchmarkId::new("generated", n), &text, |b, t| {
             b.iter(|| compile(black_box(t), &alpha))
         });

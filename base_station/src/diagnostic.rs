@@ -147,14 +147,7 @@ pub fn read_text(path: &Path) -> Result<String, InputError> {
 /// As for [`read_text`].
 pub fn decode_text(path: &Path, bytes: Vec<u8>) -> Result<String, InputError> {
     if bytes.is_empty() {
-        return Err(InputError::at(
-            path,
-            "",
-            0..0,
-            "the file is empty",
-            "nothing here",
-            None,
-        ));
+        return Err(InputError::at(path, "", 0..0, "the file is empty", "nothing here", None));
     }
     let bad = |at: usize, what: &str| {
         // Show the text with the offending byte made visible: the valid
@@ -196,10 +189,7 @@ mod test {
     #[test]
     fn refuses_empty_binary_and_non_utf8() {
         let p = Path::new("t.re");
-        assert_eq!(
-            decode_text(p, vec![]).unwrap_err().message(),
-            "the file is empty"
-        );
+        assert_eq!(decode_text(p, vec![]).unwrap_err().message(), "the file is empty");
         let e = decode_text(p, b"L1\nL2\0x".to_vec()).unwrap_err();
         assert_eq!((e.line(), e.column()), (Some(2), Some(3)));
         assert!(e.to_string().starts_with("t.re:2:3: binary file"), "{e}");

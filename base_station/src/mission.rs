@@ -65,10 +65,8 @@ impl MissionAlphabet {
     pub fn parse(path: &Path, src: &str) -> Result<Self, InputError> {
         let raw: RawMission = toml::from_str(src).map_err(|e| toml_error(path, src, &e))?;
         let Some(requests) = raw.requests else {
-            return Err(
-                InputError::file(path, "the mission has no [requests] table")
-                    .with_help("declare every request under [requests], e.g. `L1 = \"P1\"`"),
-            );
+            return Err(InputError::file(path, "the mission has no [requests] table")
+                .with_help("declare every request under [requests], e.g. `L1 = \"P1\"`"));
         };
         if requests.get_ref().is_empty() {
             return Err(InputError::at(
@@ -103,11 +101,7 @@ impl MissionAlphabet {
                 InputError::at(path, src, name.span(), e.to_string(), label, None)
             })?;
         }
-        Ok(MissionAlphabet {
-            name: raw.name,
-            alphabet,
-            path: path.to_owned(),
-        })
+        Ok(MissionAlphabet { name: raw.name, alphabet, path: path.to_owned() })
     }
 }
 
@@ -400,20 +394,17 @@ impl Mission {
         })?;
         for (name, v) in raw_city.vertices.iter().flatten() {
             if name.get_ref().is_empty() {
-                return Err(at(
-                    name.span(),
-                    "a vertex name cannot be empty".into(),
-                    "here",
-                ));
+                return Err(at(name.span(), "a vertex name cannot be empty".into(), "here"));
             }
-            city.add(name.get_ref().clone(), v.get_ref().kind, v.get_ref().at)
-                .ok_or_else(|| {
+            city.add(name.get_ref().clone(), v.get_ref().kind, v.get_ref().at).ok_or_else(
+                || {
                     at(
                         name.span(),
                         format!("too many vertices (the limit is {})", Vertex::LIMIT),
                         "here",
                     )
-                })?;
+                },
+            )?;
         }
         let mut road_names = HashMap::new();
         for road in raw_city.road.iter().flatten() {
@@ -480,10 +471,9 @@ impl Mission {
             city.add_edge(to, r);
             city.add_edge(r, from);
             let lots = road.lots.as_ref();
-            for (lane_v, names) in [
-                (l, lots.and_then(|x| x.l.as_ref())),
-                (r, lots.and_then(|x| x.r.as_ref())),
-            ] {
+            for (lane_v, names) in
+                [(l, lots.and_then(|x| x.l.as_ref())), (r, lots.and_then(|x| x.r.as_ref()))]
+            {
                 for lot in names.into_iter().flatten() {
                     let v = match city.lookup(lot.get_ref()) {
                         Some(v) if city.kind(v) == VertexKind::Lot => v,
@@ -499,11 +489,7 @@ impl Mission {
                             ));
                         }
                         None => city
-                            .add(
-                                lot.get_ref().clone(),
-                                VertexKind::Lot,
-                                city.position(lane_v),
-                            )
+                            .add(lot.get_ref().clone(), VertexKind::Lot, city.position(lane_v))
                             .ok_or_else(|| at(lot.span(), "too many vertices".into(), "here"))?,
                     };
                     city.add_edge(lane_v, v);
@@ -540,10 +526,8 @@ impl Mission {
 
         // Requests and their locations.
         let Some(requests) = raw.requests else {
-            return Err(
-                InputError::file(path, "the mission has no [requests] table")
-                    .with_help("declare every request under [requests], e.g. `L1 = \"P1\"`"),
-            );
+            return Err(InputError::file(path, "the mission has no [requests] table")
+                .with_help("declare every request under [requests], e.g. `L1 = \"P1\"`"));
         };
         if requests.get_ref().is_empty() {
             return Err(at(
@@ -575,10 +559,7 @@ impl Mission {
                 let v = city.lookup(n).ok_or_else(|| {
                     at(
                         loc.span(),
-                        format!(
-                            "request `{}` occurs at unknown vertex `{n}`",
-                            name.get_ref()
-                        ),
+                        format!("request `{}` occurs at unknown vertex `{n}`", name.get_ref()),
                         "not a vertex of the city",
                     )
                 })?;
@@ -593,11 +574,9 @@ impl Mission {
         // Robots.
         let raw_robots = raw.robot.unwrap_or_default();
         if raw_robots.is_empty() {
-            return Err(
-                InputError::file(path, "the mission has no robots").with_help(
-                    "add a [[robot]] with a name, a start vertex and the requests it serves",
-                ),
-            );
+            return Err(InputError::file(path, "the mission has no robots").with_help(
+                "add a [[robot]] with a name, a start vertex and the requests it serves",
+            ));
         }
         if raw_robots.len() > MAX_TEAM {
             return Err(at(
@@ -611,11 +590,7 @@ impl Mission {
             let r = raw_robot.get_ref();
             let name = r.name.get_ref();
             if name.is_empty() {
-                return Err(at(
-                    r.name.span(),
-                    "a robot name cannot be empty".into(),
-                    "here",
-                ));
+                return Err(at(r.name.span(), "a robot name cannot be empty".into(), "here"));
             }
             if robots.iter().any(|x| &x.name == name) {
                 return Err(at(
@@ -627,10 +602,7 @@ impl Mission {
             let start = city.lookup(r.start.get_ref()).ok_or_else(|| {
                 at(
                     r.start.span(),
-                    format!(
-                        "robot `{name}` starts at unknown vertex `{}`",
-                        r.start.get_ref()
-                    ),
+                    format!("robot `{name}` starts at unknown vertex `{}`", r.start.get_ref()),
                     "not a vertex of the city",
                 )
             })?;
@@ -713,8 +685,7 @@ impl Mission {
         }
 
         let name = raw.name.unwrap_or_else(|| {
-            path.file_stem()
-                .map_or_else(|| "mission".into(), |s| s.to_string_lossy().into_owned())
+            path.file_stem().map_or_else(|| "mission".into(), |s| s.to_string_lossy().into_owned())
         });
         Ok(Mission {
             name,
@@ -748,14 +719,7 @@ impl Mission {
 /// A TOML error located in `path`.
 pub fn toml_error(path: &Path, src: &str, e: &toml::de::Error) -> InputError {
     let span = e.span().unwrap_or(0..0);
-    InputError::at(
-        path,
-        src,
-        span,
-        format!("invalid TOML: {}", e.message()),
-        "here",
-        None,
-    )
+    InputError::at(path, src, span, format!("invalid TOML: {}", e.message()), "here", None)
 }
 
 /// The mission file that goes with `task`: `mission.toml` beside it.
@@ -790,18 +754,8 @@ mod test {
         let e = parse("[requests\n").unwrap_err();
         assert!(e.message().starts_with("invalid TOML"), "{e}");
         assert_eq!(e.line(), Some(1));
-        assert!(
-            parse("name = \"x\"\n")
-                .unwrap_err()
-                .message()
-                .contains("no [requests]")
-        );
-        assert!(
-            parse("[requests]\n")
-                .unwrap_err()
-                .message()
-                .contains("empty")
-        );
+        assert!(parse("name = \"x\"\n").unwrap_err().message().contains("no [requests]"));
+        assert!(parse("[requests]\n").unwrap_err().message().contains("empty"));
     }
 
     const CITY: &str = r#"[city.vertices]
@@ -857,10 +811,7 @@ serves = ["H1"]
         assert!((m.city.edge_length(v("I1"), v("R1l")) - 1.0).abs() < 1e-9);
         assert_eq!(m.city.edge_length(v("P1"), v("P1")), 0.0);
         assert!(m.distribution.is_shared(m.alphabet.lookup("H1").unwrap()));
-        assert!(
-            m.comm[v("P1").index()],
-            "default comm: where shared requests occur"
-        );
+        assert!(m.comm[v("P1").index()], "default comm: where shared requests occur");
         assert_eq!(m.name, "m");
     }
 
@@ -897,24 +848,12 @@ serves = ["H1"]
         let e = err("serves = [\"L1\", \"H1\"]", "serves = [\"H1\"]");
         assert_eq!(e.message(), "request `L1` is served by no robot");
         assert_eq!(at(&e), (11, 1));
-        assert_eq!(
-            e.help(),
-            Some("add it to the `serves` list of a robot that can do it")
-        );
-        let e = err(
-            "start = \"R1r\"",
-            "start = \"R1r\"\navoid = [\"I1\", \"R1r\"]",
-        );
-        assert_eq!(
-            e.message(),
-            "robot `C2` starts at `R1r`, which its avoid list forbids"
-        );
+        assert_eq!(e.help(), Some("add it to the `serves` list of a robot that can do it"));
+        let e = err("start = \"R1r\"", "start = \"R1r\"\navoid = [\"I1\", \"R1r\"]");
+        assert_eq!(e.message(), "robot `C2` starts at `R1r`, which its avoid list forbids");
         let e = full(
             &OK_REST
-                .replace(
-                    "[[robot]]\nname = \"C2\"\nstart = \"R1r\"\nserves = [\"H1\"]\n",
-                    "",
-                )
+                .replace("[[robot]]\nname = \"C2\"\nstart = \"R1r\"\nserves = [\"H1\"]\n", "")
                 .replace(
                     "[[robot]]\nname = \"C1\"\nstart = \"R1l\"\nserves = [\"L1\", \"H1\"]\n",
                     "",
@@ -928,14 +867,9 @@ serves = ["H1"]
     fn city_errors() {
         let bad_road = CITY.replace("to = \"I2\"", "to = \"P1\"");
         let e = Mission::parse(Path::new("m.toml"), format!("{bad_road}{OK_REST}")).unwrap_err();
-        assert_eq!(
-            e.message(),
-            "road `R1` ends at `P1`, a lot, not an intersection"
-        );
-        let edges = CITY.replace(
-            "[[city.road]]",
-            "[city]\nedges = [[\"I1\", \"X9\"]]\n[[city.road]]",
-        );
+        assert_eq!(e.message(), "road `R1` ends at `P1`, a lot, not an intersection");
+        let edges =
+            CITY.replace("[[city.road]]", "[city]\nedges = [[\"I1\", \"X9\"]]\n[[city.road]]");
         let e = Mission::parse(Path::new("m.toml"), format!("{edges}{OK_REST}")).unwrap_err();
         assert!(e.message().contains("unknown vertex `X9`"), "{e}");
         let kind = CITY.replace("kind = \"lot\"", "kind = \"garage\"");

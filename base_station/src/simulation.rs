@@ -49,11 +49,7 @@ pub fn world_spec(mission: &Mission, s: &Synthesis) -> WorldSpec {
 pub fn edges(mission: &Mission) -> Vec<(u16, u16)> {
     let city = &mission.city;
     city.vertices()
-        .flat_map(|u| {
-            city.successors(u)
-                .iter()
-                .map(move |v| (u.to_u16(), v.to_u16()))
-        })
+        .flat_map(|u| city.successors(u).iter().map(move |v| (u.to_u16(), v.to_u16())))
         .collect()
 }
 
@@ -75,11 +71,8 @@ pub enum Verdict {
 
 /// The verdict of a run and whether the task accepts its word.
 pub fn judge(report: &SimReport, global: &Dfa) -> (Verdict, bool) {
-    let word: Vec<Symbol> = report
-        .word
-        .iter()
-        .filter_map(|&r| Symbol::new(usize::from(r)))
-        .collect();
+    let word: Vec<Symbol> =
+        report.word.iter().filter_map(|&r| Symbol::new(usize::from(r))).collect();
     let accepted = global.accepts(&word);
     let verdict = match report.outcome {
         Outcome::Completed if accepted && report.safety_violations.is_empty() => Verdict::Satisfied,

@@ -82,28 +82,22 @@ fn language(ast: &Ast, bound: usize) -> HashSet<Word> {
             NodeKind::Concat(items) => items
                 .iter()
                 .skip(1)
-                .fold(langs[items[0].index()].clone(), |acc, i| {
-                    cat(&acc, &langs[i.index()])
-                }),
-            NodeKind::Union(items) => items
-                .iter()
-                .flat_map(|i| langs[i.index()].iter().cloned())
-                .collect(),
+                .fold(langs[items[0].index()].clone(), |acc, i| cat(&acc, &langs[i.index()])),
+            NodeKind::Union(items) => {
+                items.iter().flat_map(|i| langs[i.index()].iter().cloned()).collect()
+            }
             NodeKind::Shuffle(items) => {
-                items
-                    .iter()
-                    .skip(1)
-                    .fold(langs[items[0].index()].clone(), |acc, i| {
-                        let mut out = HashSet::new();
-                        for u in &acc {
-                            for v in &langs[i.index()] {
-                                if u.len() + v.len() <= bound {
-                                    interleavings(u, v, &mut out, &mut vec![]);
-                                }
+                items.iter().skip(1).fold(langs[items[0].index()].clone(), |acc, i| {
+                    let mut out = HashSet::new();
+                    for u in &acc {
+                        for v in &langs[i.index()] {
+                            if u.len() + v.len() <= bound {
+                                interleavings(u, v, &mut out, &mut vec![]);
                             }
                         }
-                        out
-                    })
+                    }
+                    out
+                })
             }
             NodeKind::Star(c) => {
                 let mut acc = HashSet::from([vec![]]);
@@ -174,15 +168,9 @@ fn restrict(w: &[Symbol], set: &SymbolSet) -> Word {
 fn inverse_projection(u: &[Symbol], onto: &SymbolSet, k: usize) -> Dfa {
     // A regex: (others)* u1 (others)* u2 ... (others)*
     let alpha = alphabet(k);
-    let others: Vec<&str> = (0..k)
-        .filter(|&s| !onto.contains(sym(s)))
-        .map(|s| NAMES[s])
-        .collect();
-    let gap = if others.is_empty() {
-        "()".to_owned()
-    } else {
-        format!("({})*", others.join(" + "))
-    };
+    let others: Vec<&str> = (0..k).filter(|&s| !onto.contains(sym(s))).map(|s| NAMES[s]).collect();
+    let gap =
+        if others.is_empty() { "()".to_owned() } else { format!("({})*", others.join(" + ")) };
     let mut text = gap.clone();
     for &s in u {
         text.push_str(&format!(" {} {gap}", NAMES[s.index()]));

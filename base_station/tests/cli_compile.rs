@@ -6,10 +6,7 @@ use std::process::{Command, Output};
 use serde_json::Value;
 
 fn rule_station(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_rule-station"))
-        .args(args)
-        .output()
-        .unwrap()
+    Command::new(env!("CARGO_BIN_EXE_rule-station")).args(args).output().unwrap()
 }
 
 fn stderr(o: &Output) -> String {
@@ -18,9 +15,7 @@ fn stderr(o: &Output) -> String {
 
 /// A copy of `examples/<name>` in a fresh scratch directory.
 fn scratch_example(name: &str, tag: &str) -> PathBuf {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../examples")
-        .join(name);
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples").join(name);
     let dir = std::env::temp_dir().join(format!("rule-compile-{}-{tag}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -48,38 +43,22 @@ fn compile_the_paper_case_study_as_json() {
     assert_eq!(j["method"], "ag");
     assert_eq!(j["trace_closed"], false);
     assert_eq!(j["trace_witness"]["word"], serde_json::json!(["L4", "L5"]));
-    assert_eq!(
-        j["trace_witness"]["swapped"],
-        serde_json::json!(["L5", "L4"])
-    );
+    assert_eq!(j["trace_witness"]["swapped"], serde_json::json!(["L5", "L4"]));
     assert_eq!(j["alphabet"][0], "L1");
     assert_eq!(j["global_dfa_states"], 10);
     assert!(j["product_states"].as_u64().unwrap() > 0);
     assert!(j["ag_states"].as_u64().unwrap() > 0);
-    assert_eq!(
-        j["word"],
-        serde_json::json!(["H1", "L1", "L2", "H2", "L1", "L3"])
-    );
+    assert_eq!(j["word"], serde_json::json!(["H1", "L1", "L2", "H2", "L1", "L3"]));
     let robots = j["robots"].as_array().unwrap();
     assert_eq!(robots.len(), 2);
     assert_eq!(robots[0]["name"], "C1");
-    assert_eq!(
-        robots[0]["service_plan"],
-        serde_json::json!(["H1", "L1", "H2", "L1"])
-    );
-    assert_eq!(
-        robots[1]["service_plan"],
-        serde_json::json!(["H1", "L2", "H2", "L3"])
-    );
+    assert_eq!(robots[0]["service_plan"], serde_json::json!(["H1", "L1", "H2", "L1"]));
+    assert_eq!(robots[1]["service_plan"], serde_json::json!(["H1", "L2", "H2", "L3"]));
     assert_eq!(robots[0]["ms_plan"][0], "R2l");
     assert_eq!(robots[1]["ms_plan"][0], "R1l");
     for r in robots {
         let path = PathBuf::from(r["table"]["path"].as_str().unwrap());
-        assert_eq!(
-            path,
-            dir.join("out")
-                .join(format!("{}.strat", r["name"].as_str().unwrap()))
-        );
+        assert_eq!(path, dir.join("out").join(format!("{}.strat", r["name"].as_str().unwrap())));
         let bytes = std::fs::read(&path).unwrap();
         assert_eq!(bytes.len() as u64, r["table"]["bytes"].as_u64().unwrap());
         assert!(r["projected_states"].as_u64().unwrap() > 0);
@@ -161,16 +140,10 @@ fn no_plan_exits_1_with_a_reason() {
     let j = json(&o);
     assert_eq!(j["status"], "no_solution_exists");
     assert!(
-        j["reason"]
-            .as_str()
-            .unwrap()
-            .contains("robot C2 cannot reach P3 (lot of L3) from R1l"),
+        j["reason"].as_str().unwrap().contains("robot C2 cannot reach P3 (lot of L3) from R1l"),
         "{j}"
     );
-    assert!(
-        !dir.join("out").exists(),
-        "no tables are written without a plan"
-    );
+    assert!(!dir.join("out").exists(), "no tables are written without a plan");
     let o = rule_station(&["compile", s(&dir.join("task.re"))]);
     assert_eq!(o.status.code(), Some(1));
     assert!(
@@ -182,11 +155,8 @@ fn no_plan_exits_1_with_a_reason() {
 fn bad_missions_exit_2() {
     let dir = scratch_example("rule_city", "badmission");
     let m = std::fs::read_to_string(dir.join("mission.toml")).unwrap();
-    std::fs::write(
-        dir.join("mission.toml"),
-        m.replace("start = \"R2l\"", "start = \"R9l\""),
-    )
-    .unwrap();
+    std::fs::write(dir.join("mission.toml"), m.replace("start = \"R2l\"", "start = \"R9l\""))
+        .unwrap();
     let o = rule_station(&["compile", s(&dir.join("task.re"))]);
     assert_eq!(o.status.code(), Some(2));
     let e = stderr(&o);
@@ -199,11 +169,7 @@ fn bad_missions_exit_2() {
     std::fs::write(dir.join("task.re"), "L1 (L2").unwrap();
     let o = rule_station(&["compile", s(&dir.join("task.re"))]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(
-        stderr(&o).contains("task.re:1:4: unclosed `(`"),
-        "{}",
-        stderr(&o)
-    );
+    assert!(stderr(&o).contains("task.re:1:4: unclosed `(`"), "{}", stderr(&o));
 }
 
 #[test]
@@ -212,12 +178,7 @@ fn inspect_decodes_and_refuses() {
     let o = rule_station(&["compile", s(&dir.join("task.re"))]);
     assert!(o.status.success());
     let table = dir.join("out/C2.strat");
-    let o = rule_station(&[
-        "inspect",
-        s(&table),
-        "--mission",
-        s(&dir.join("mission.toml")),
-    ]);
+    let o = rule_station(&["inspect", s(&table), "--mission", s(&dir.join("mission.toml"))]);
     assert!(o.status.success(), "{}", stderr(&o));
     let text = String::from_utf8(o.stdout).unwrap();
     assert!(text.contains("robot C2 of 2"), "{text}");
@@ -227,10 +188,7 @@ fn inspect_decodes_and_refuses() {
         ),
         "{text}"
     );
-    assert!(
-        text.contains("P3: enter_lot until at_lot AND parked, serve L3"),
-        "{text}"
-    );
+    assert!(text.contains("P3: enter_lot until at_lot AND parked, serve L3"), "{text}");
     let o = rule_station(&["inspect", s(&table)]);
     assert!(String::from_utf8_lossy(&o.stdout).contains("vertex #"));
 
@@ -245,16 +203,8 @@ fn inspect_decodes_and_refuses() {
             },
             "corrupt strategy table: CRC",
         ),
-        (
-            "truncated",
-            good[..good.len() / 2].to_vec(),
-            "corrupt strategy table",
-        ),
-        (
-            "foreign",
-            b"#!/bin/sh\necho not a table\n".to_vec(),
-            "not a strategy table (bad magic)",
-        ),
+        ("truncated", good[..good.len() / 2].to_vec(), "corrupt strategy table"),
+        ("foreign", b"#!/bin/sh\necho not a table\n".to_vec(), "not a strategy table (bad magic)"),
         (
             "future",
             {

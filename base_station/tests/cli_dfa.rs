@@ -11,9 +11,7 @@ fn bin() -> Command {
 }
 
 fn example(file: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../examples/rule_city")
-        .join(file)
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/rule_city").join(file)
 }
 
 /// A scratch directory with the paper's mission and `task` as `task.re`.
@@ -63,11 +61,7 @@ fn json_of_the_paper_task() {
     let d: DfaJson = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(d.alphabet, ["L1", "L2", "L3", "L4", "L5", "H1", "H2"]);
     assert_eq!(d.initial, 0);
-    assert!(
-        d.transitions
-            .iter()
-            .all(|&(f, _, t)| f < d.states && t < d.states)
-    );
+    assert!(d.transitions.iter().all(|&(f, _, t)| f < d.states && t < d.states));
     assert!(d.accepting.iter().all(|&q| q < d.states));
     for w in ["L4 L5", "H1 L1 L2 H2 L1 L3", "H1 L2 L1 H2 L3 L1"] {
         assert!(d.accepts(w), "{w}");
@@ -111,10 +105,7 @@ fn unknown_name_is_located_with_a_caret() {
     assert!(e.contains("task.re:2:6: unknown request `L9`"), "{e}");
     assert!(e.contains("2 |   L2 L9"), "{e}");
     assert!(e.contains("     ^^"), "{e}");
-    assert!(
-        e.contains("did you mean `L1`?") || e.contains("did you mean"),
-        "{e}"
-    );
+    assert!(e.contains("did you mean `L1`?") || e.contains("did you mean"), "{e}");
 }
 
 #[test]
@@ -133,10 +124,7 @@ fn empty_operands() {
     let e = bad_task("before", b"(& L1)");
     assert!(e.contains("task.re:1:2: missing operand before `&`"), "{e}");
     let e = bad_task("star", b"* L1");
-    assert!(
-        e.contains("task.re:1:1: nothing to repeat before `*`"),
-        "{e}"
-    );
+    assert!(e.contains("task.re:1:1: nothing to repeat before `*`"), "{e}");
 }
 
 #[test]
@@ -147,10 +135,7 @@ fn empty_and_binary_files() {
     assert!(e.contains("task.re:1:1: the task is empty"), "{e}");
     let e = bad_task("binary", b"L1 L2\n\x7fELF\x00\x01");
     assert!(e.contains("task.re:2:5: binary file"), "{e}");
-    assert!(
-        e.contains("2 | \u{7f}ELF\u{fffd}"),
-        "the line is shown: {e}"
-    );
+    assert!(e.contains("2 | \u{7f}ELF\u{fffd}"), "the line is shown: {e}");
     assert!(e.contains("    ^"), "a caret under the NUL byte: {e}");
     let e = bad_task("latin1", b"L1 \xe9");
     assert!(e.contains("task.re:1:4: not UTF-8"), "{e}");
@@ -160,24 +145,13 @@ fn empty_and_binary_files() {
 fn missing_files_and_bad_missions() {
     let o = run(&["/nonexistent/task.re".as_ref()]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(
-        stderr(&o).contains("mission.toml: cannot read the file"),
-        "{}",
-        stderr(&o)
-    );
+    assert!(stderr(&o).contains("mission.toml: cannot read the file"), "{}", stderr(&o));
     let path = scratch("badmission", b"L1");
-    std::fs::write(
-        path.with_file_name("mission.toml"),
-        "[requests]\nL1 = \"P1\"\nL1 = \"P2\"\n",
-    )
-    .unwrap();
+    std::fs::write(path.with_file_name("mission.toml"), "[requests]\nL1 = \"P1\"\nL1 = \"P2\"\n")
+        .unwrap();
     let o = run(&[path.as_os_str()]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(
-        stderr(&o).contains("mission.toml:3:1: invalid TOML"),
-        "{}",
-        stderr(&o)
-    );
+    assert!(stderr(&o).contains("mission.toml:3:1: invalid TOML"), "{}", stderr(&o));
 }
 
 #[test]

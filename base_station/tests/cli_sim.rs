@@ -4,18 +4,11 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 fn rule_station(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_rule-station"))
-        .args(args)
-        .output()
-        .unwrap()
+    Command::new(env!("CARGO_BIN_EXE_rule-station")).args(args).output().unwrap()
 }
 
 fn example(p: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../examples")
-        .join(p)
-        .display()
-        .to_string()
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples").join(p).display().to_string()
 }
 
 #[test]
@@ -33,22 +26,13 @@ fn sim_json_reports_a_satisfied_run() {
         "400",
         "--json",
     ]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(j["verdict"], "satisfied");
     assert_eq!(j["accepted"], true);
     assert!(j["makespan_s"].as_f64().unwrap() > 0.0);
-    let word: Vec<&str> = j["word"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|w| w.as_str().unwrap())
-        .collect();
+    let word: Vec<&str> =
+        j["word"].as_array().unwrap().iter().map(|w| w.as_str().unwrap()).collect();
     assert_eq!(word.len(), 6);
     assert_eq!(word[0], "H1");
     let cars = j["cars"].as_array().unwrap();
@@ -56,21 +40,11 @@ fn sim_json_reports_a_satisfied_run() {
     assert_eq!(cars[0]["vertices"][0], "R2l", "the start");
     assert_eq!(cars[0]["vertices"][1], "I2");
     let services = cars[1]["services"].as_array().unwrap();
-    let names: Vec<&str> = services
-        .iter()
-        .map(|x| x["request"].as_str().unwrap())
-        .collect();
+    let names: Vec<&str> = services.iter().map(|x| x["request"].as_str().unwrap()).collect();
     assert_eq!(names, ["H1", "L2", "H2", "L3"]);
-    assert!(
-        services
-            .iter()
-            .all(|x| x["t_end"].as_f64() >= x["t_start"].as_f64())
-    );
+    assert!(services.iter().all(|x| x["t_end"].as_f64() >= x["t_start"].as_f64()));
     assert!(j["messages"]["sent"].as_u64().unwrap() > 0);
-    assert!(
-        j["messages"]["lost"].as_u64().unwrap() > 0,
-        "30% loss loses something"
-    );
+    assert!(j["messages"]["lost"].as_u64().unwrap() > 0, "30% loss loses something");
     assert!(j["messages"]["duplicated"].is_u64());
     assert_eq!(j["safety_violations"].as_array().unwrap().len(), 0);
 }
@@ -78,26 +52,14 @@ fn sim_json_reports_a_satisfied_run() {
 #[test]
 fn sim_text_and_svg() {
     let svg = std::env::temp_dir().join(format!("rule-sim-{}.svg", std::process::id()));
-    let o = rule_station(&[
-        "sim",
-        &example("five_cars/task.re"),
-        "--svg",
-        svg.to_str().unwrap(),
-    ]);
+    let o = rule_station(&["sim", &example("five_cars/task.re"), "--svg", svg.to_str().unwrap()]);
     assert!(o.status.success());
     let text = String::from_utf8(o.stdout).unwrap();
-    assert!(
-        text.contains("verdict: satisfied (word accepted by the task)"),
-        "{text}"
-    );
+    assert!(text.contains("verdict: satisfied (word accepted by the task)"), "{text}");
     assert!(text.contains("C5 ("), "{text}");
     let drawing = std::fs::read_to_string(&svg).unwrap();
     assert!(drawing.starts_with("<svg"));
-    assert_eq!(
-        drawing.matches("<polyline").count(),
-        5,
-        "one trajectory per car"
-    );
+    assert_eq!(drawing.matches("<polyline").count(), 5, "one trajectory per car");
     assert!(drawing.contains(">P4</text>"));
 }
 
@@ -112,13 +74,7 @@ fn sim_rejects_bad_arguments() {
 
 #[test]
 fn sim_with_a_deaf_radio_is_a_deadlock() {
-    let o = rule_station(&[
-        "sim",
-        &example("rule_city/task.re"),
-        "--loss",
-        "1",
-        "--json",
-    ]);
+    let o = rule_station(&["sim", &example("rule_city/task.re"), "--loss", "1", "--json"]);
     assert_eq!(o.status.code(), Some(1));
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(j["verdict"], "deadlock");

@@ -41,6 +41,9 @@ pub struct Config {
     /// does not know that every peer is ready, after the last message from
     /// a peer not known to be ready.
     pub linger: Duration,
+    /// A motion step that has not ended after this long raises
+    /// [`Fault::StepTimeout`] (once; the step goes on).
+    pub step_timeout: Duration,
 }
 
 impl Default for Config {
@@ -49,6 +52,7 @@ impl Default for Config {
             service: Duration::from_secs(2),
             rebroadcast: Duration::from_millis(200),
             linger: Duration::from_secs(8),
+            step_timeout: Duration::from_secs(600),
         }
     }
 }
@@ -56,11 +60,13 @@ impl Default for Config {
 impl Config {
     /// A configuration with the given timings.
     pub const fn new(service: Duration, rebroadcast: Duration, linger: Duration) -> Self {
-        Config {
-            service,
-            rebroadcast,
-            linger,
-        }
+        Config { service, rebroadcast, linger, step_timeout: Duration::from_secs(600) }
+    }
+
+    /// The same configuration with another step timeout.
+    #[must_use]
+    pub const fn with_step_timeout(self, step_timeout: Duration) -> Self {
+        Config { step_timeout, ..self }
     }
 }
 
@@ -155,8 +161,24 @@ pub enum Output {
         /// The owners not yet known to be there.
         missing: PeerSet,
     },
+    /// Something is wrong; the executor goes on.
+    Fault(Fault),
     /// The strategy is complete.
     Done,
+}
+
+/// A problem the executor detected.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Fault {
+    /// Motion step `step` towards `vertex` has not ended within the step
+    /// timeout: a sensor or a motor may be broken, or the way is blocked.
+    StepTimeout {
+        /// The step.
+        step: u16,
+        /// Its vertex.
+        vertex: u16,
+    },
 }
 
 /// The outputs of one call of [`Executor::handle`].
@@ -256,6 +278,8 @@ pub struct Executor<'t> {
     state: State,
     config: Config,
     foreign: u32,
+    /// The step whose timeout was reported.
+    overdue: Option<u16>,
 }
 
 fn push(out: &mut Outputs, o: Output) {
@@ -290,6 +314,7 @@ impl<'t> Executor<'t> {
             state: State::Ready,
             config,
             foreign: 0,
+            overdue: None,
         }
     }
 
@@ -325,9 +350,15 @@ impl<'t> Executor<'t> {
     pub fn poll_at(&self) -> Option<Instant> {
         match self.state {
             State::Ready | State::Done => None,
-            State::Moving { since, .. } => {
+            State::Moving { step, since, .. } => {
                 let until = self.current.map_or(Interrupts::NONE, |s| s.until);
-                until.is_empty().then_some(since)
+                if until.is_empty() {
+                    Some(since)
+                } else if self.overdue == Some(step) {
+                    None
+                } else {
+                    Some(since.saturating_add(self.config.step_timeout))
+                }
             }
             State::Serving { until, .. } => Some(until),
             State::Meeting { meeting, .. } => {
@@ -336,11 +367,7 @@ impl<'t> Executor<'t> {
                     Phase::Servicing(end) => end,
                     Phase::Leaving => meeting.last_news.saturating_add(self.config.linger),
                 };
-                Some(if phase < meeting.next_broadcast {
-                    phase
-                } else {
-                    meeting.next_broadcast
-                })
+                Some(if phase < meeting.next_broadcast { phase } else { meeting.next_broadcast })
             }
         }
     }
@@ -351,15 +378,7 @@ impl<'t> Executor<'t> {
         match (self.state, input) {
             (State::Ready, Input::Start) => self.enter(0, now, &mut out),
             (State::Ready, Input::Sensor(_) | Input::Radio(_) | Input::Tick) => {}
-            (
-                State::Moving {
-                    step,
-                    seen,
-                    blocked,
-                    since,
-                },
-                Input::Sensor(s),
-            ) => {
+            (State::Moving { step, seen, blocked, since }, Input::Sensor(s)) => {
                 let (seen, blocked) = match s {
                     Sensor::Obstacle if !blocked => {
                         push(&mut out, Output::Stop);
@@ -369,25 +388,26 @@ impl<'t> Executor<'t> {
                         if let Some(st) = self.current {
                             push(
                                 &mut out,
-                                Output::Drive {
-                                    primitive: st.primitive,
-                                    vertex: st.vertex,
-                                },
+                                Output::Drive { primitive: st.primitive, vertex: st.vertex },
                             );
                         }
                         (seen, false)
                     }
                     _ => (seen.and(s.interrupt()), blocked),
                 };
-                self.set_state(State::Moving {
-                    step,
-                    seen,
-                    blocked,
-                    since,
-                });
+                self.set_state(State::Moving { step, seen, blocked, since });
                 self.check_arrival(now, &mut out);
             }
-            (State::Moving { .. }, Input::Tick) => self.check_arrival(now, &mut out),
+            (State::Moving { step, since, .. }, Input::Tick) => {
+                if now.saturating_since(since) >= self.config.step_timeout
+                    && self.overdue != Some(step)
+                {
+                    self.overdue = Some(step);
+                    let vertex = self.current.map_or(0, |s| s.vertex);
+                    push(&mut out, Output::Fault(Fault::StepTimeout { step, vertex }));
+                }
+                self.check_arrival(now, &mut out);
+            }
             (State::Moving { .. } | State::Serving { .. } | State::Done, Input::Radio(m)) => {
                 self.note_foreign(&m);
             }
@@ -398,11 +418,7 @@ impl<'t> Executor<'t> {
             (State::Serving { .. } | State::Meeting { .. } | State::Done, Input::Sensor(_)) => {}
             (State::Serving { step, until }, Input::Tick) => {
                 if now >= until {
-                    if let Some(Step {
-                        action: Action::Serve { request },
-                        ..
-                    }) = self.current
-                    {
+                    if let Some(Step { action: Action::Serve { request }, .. }) = self.current {
                         push(&mut out, Output::ServiceEnd { request });
                     }
                     self.enter(step.saturating_add(1), now, &mut out);
@@ -436,13 +452,7 @@ impl<'t> Executor<'t> {
             Some(step) if k < self.table.header().steps => {
                 self.current = Some(step);
                 if k > 0 {
-                    push(
-                        out,
-                        Output::Drive {
-                            primitive: step.primitive,
-                            vertex: step.vertex,
-                        },
-                    );
+                    push(out, Output::Drive { primitive: step.primitive, vertex: step.vertex });
                 }
                 self.set_state(State::Moving {
                     step: k,
@@ -466,33 +476,17 @@ impl<'t> Executor<'t> {
         if !seen.contains(step.until) {
             return;
         }
-        push(
-            out,
-            Output::Progress {
-                step: k,
-                vertex: step.vertex,
-            },
-        );
+        push(out, Output::Progress { step: k, vertex: step.vertex });
         match step.action {
             Action::None => self.enter(k.saturating_add(1), now, out),
             Action::Serve { request } => {
-                push(
-                    out,
-                    Output::ServiceStart {
-                        request,
-                        occurrence: None,
-                    },
-                );
+                push(out, Output::ServiceStart { request, occurrence: None });
                 self.set_state(State::Serving {
                     step: k,
                     until: now.saturating_add(self.config.service),
                 });
             }
-            Action::WaitAndLeave {
-                request,
-                occurrence,
-                peers,
-            } => {
+            Action::WaitAndLeave { request, occurrence, peers } => {
                 let me = PeerSet::default().with(self.me());
                 let meeting = Meeting {
                     request,
@@ -504,14 +498,7 @@ impl<'t> Executor<'t> {
                     last_news: now,
                     phase: Phase::Waiting,
                 };
-                push(
-                    out,
-                    Output::Waiting {
-                        request,
-                        occurrence,
-                        missing: peers,
-                    },
-                );
+                push(out, Output::Waiting { request, occurrence, missing: peers });
                 self.set_state(State::Meeting { step: k, meeting });
                 self.meeting_tick(k, meeting, now, out);
             }
@@ -585,10 +572,7 @@ impl<'t> Executor<'t> {
                     m.phase = Phase::Servicing(now.saturating_add(self.config.service));
                     push(
                         out,
-                        Output::ServiceStart {
-                            request: m.request,
-                            occurrence: Some(m.occurrence),
-                        },
+                        Output::ServiceStart { request: m.request, occurrence: Some(m.occurrence) },
                     );
                     // Tell the others at once that this robot is ready.
                     m.next_broadcast = now;
@@ -625,12 +609,7 @@ mod test {
     const HASH: u64 = 0xfeed_beef;
 
     fn step(vertex: u16, primitive: Primitive, until: Interrupts, action: Action) -> Step {
-        Step {
-            vertex,
-            primitive,
-            until,
-            action,
-        }
+        Step { vertex, primitive, until, action }
     }
 
     /// Robot `robot` of a team of 3: hold at 0; follow the road to 1 until
@@ -658,21 +637,11 @@ mod test {
                 3,
                 Primitive::Hold,
                 Interrupts::NONE,
-                Action::WaitAndLeave {
-                    request: 1,
-                    occurrence: 0,
-                    peers: others,
-                },
+                Action::WaitAndLeave { request: 1, occurrence: 0, peers: others },
             ),
         ];
-        let header = Header {
-            mission_hash: HASH,
-            robot,
-            team: 3,
-            requests: 2,
-            vertices: 4,
-            steps: 5,
-        };
+        let header =
+            Header { mission_hash: HASH, robot, team: 3, requests: 2, vertices: 4, steps: 5 };
         let mut buf = [0u8; 128];
         let n = encode(&header, &steps, &mut buf).unwrap().len();
         (buf, n)
@@ -721,11 +690,7 @@ mod test {
         send(&mut e, Input::Tick, 1040);
         sensor(&mut e, Sensor::OnRoad, 9000);
         send(&mut e, Input::Tick, 10_000);
-        assert!(
-            matches!(e.state(), State::Meeting { step: 4, .. }),
-            "{}",
-            e.state()
-        );
+        assert!(matches!(e.state(), State::Meeting { step: 4, .. }), "{}", e.state());
         e
     }
 
@@ -742,16 +707,10 @@ mod test {
                 computed: shared_proto::table::CRC.checksum(&buf[..n - 5]),
             })
         );
-        assert_eq!(
-            Executor::new(&buf[..10], HASH, 0, config()).err(),
-            Some(TableError::Truncated)
-        );
+        assert_eq!(Executor::new(&buf[..10], HASH, 0, config()).err(), Some(TableError::Truncated));
         let mut bad = buf;
         bad[0] = b'X';
-        assert_eq!(
-            Executor::new(&bad[..n], HASH, 0, config()).err(),
-            Some(TableError::BadMagic)
-        );
+        assert_eq!(Executor::new(&bad[..n], HASH, 0, config()).err(), Some(TableError::BadMagic));
         let mut bad = buf;
         bad[4] = 7;
         assert_eq!(
@@ -770,10 +729,7 @@ mod test {
         ));
         assert_eq!(
             Executor::new(&buf[..n], HASH, 1, config()).err(),
-            Some(TableError::ForeignRobot {
-                expected: 1,
-                found: 0
-            })
+            Some(TableError::ForeignRobot { expected: 1, found: 0 })
         );
     }
 
@@ -805,13 +761,14 @@ mod test {
             send(&mut e, Input::Tick, 0),
             [
                 Output::Progress { step: 0, vertex: 0 },
-                Output::Drive {
-                    primitive: Primitive::FollowRoad,
-                    vertex: 1
-                },
+                Output::Drive { primitive: Primitive::FollowRoad, vertex: 1 },
             ]
         );
-        assert_eq!(e.poll_at(), None, "moving waits for interrupts, not time");
+        assert_eq!(
+            e.poll_at(),
+            Some(t(600_000)),
+            "moving waits for interrupts; only the watchdog is timed"
+        );
     }
 
     #[test]
@@ -827,10 +784,7 @@ mod test {
             sensor(&mut e, Sensor::AtIntersection, 3),
             [
                 Output::Progress { step: 1, vertex: 1 },
-                Output::Drive {
-                    primitive: Primitive::EnterLot,
-                    vertex: 2
-                },
+                Output::Drive { primitive: Primitive::EnterLot, vertex: 2 },
             ]
         );
         // The interrupts of the last step do not count for the next one.
@@ -845,19 +799,36 @@ mod test {
         send(&mut e, Input::Start, 0);
         send(&mut e, Input::Tick, 0);
         assert_eq!(sensor(&mut e, Sensor::Obstacle, 1), [Output::Stop]);
-        assert!(
-            sensor(&mut e, Sensor::Obstacle, 2).is_empty(),
-            "already stopped"
-        );
+        assert!(sensor(&mut e, Sensor::Obstacle, 2).is_empty(), "already stopped");
         assert!(matches!(e.state(), State::Moving { blocked: true, .. }));
         assert_eq!(
             sensor(&mut e, Sensor::Clear, 3),
-            [Output::Drive {
-                primitive: Primitive::FollowRoad,
-                vertex: 1
-            }]
+            [Output::Drive { primitive: Primitive::FollowRoad, vertex: 1 }]
         );
         assert!(sensor(&mut e, Sensor::Clear, 4).is_empty());
+    }
+
+    #[test]
+    fn test_moving_watchdog_reports_once() {
+        let (buf, n) = table(0);
+        let cfg = config().with_step_timeout(Duration::from_secs(60));
+        let mut e = Executor::new(&buf[..n], HASH, 0, cfg).unwrap();
+        send(&mut e, Input::Start, 0);
+        send(&mut e, Input::Tick, 0);
+        assert_eq!(e.poll_at(), Some(t(60_000)));
+        assert!(send(&mut e, Input::Tick, 59_999).is_empty());
+        assert_eq!(
+            send(&mut e, Input::Tick, 60_000),
+            [Output::Fault(Fault::StepTimeout { step: 1, vertex: 1 })]
+        );
+        assert_eq!(e.poll_at(), None);
+        assert!(send(&mut e, Input::Tick, 90_000).is_empty(), "reported once");
+        // The step still completes.
+        sensor(&mut e, Sensor::AtIntersection, 90_001);
+        assert!(
+            sensor(&mut e, Sensor::GreenLight, 90_002)
+                .contains(&Output::Progress { step: 1, vertex: 1 })
+        );
     }
 
     // === serving ===
@@ -875,26 +846,17 @@ mod test {
             sensor(&mut e, Sensor::Parked, 4),
             [
                 Output::Progress { step: 2, vertex: 2 },
-                Output::ServiceStart {
-                    request: 0,
-                    occurrence: None
-                },
+                Output::ServiceStart { request: 0, occurrence: None },
             ]
         );
         assert_eq!(e.poll_at(), Some(t(1004)));
         assert!(send(&mut e, Input::Tick, 1003).is_empty());
-        assert!(
-            sensor(&mut e, Sensor::OnRoad, 1003).is_empty(),
-            "sensors wait while serving"
-        );
+        assert!(sensor(&mut e, Sensor::OnRoad, 1003).is_empty(), "sensors wait while serving");
         assert_eq!(
             send(&mut e, Input::Tick, 1004),
             [
                 Output::ServiceEnd { request: 0 },
-                Output::Drive {
-                    primitive: Primitive::LeaveLot,
-                    vertex: 3
-                },
+                Output::Drive { primitive: Primitive::LeaveLot, vertex: 3 },
             ]
         );
     }
@@ -921,20 +883,13 @@ mod test {
             send(&mut e, Input::Tick, 5000),
             [
                 Output::Progress { step: 4, vertex: 3 },
-                Output::Waiting {
-                    request: 1,
-                    occurrence: 0,
-                    missing: PeerSet(0b110)
-                },
+                Output::Waiting { request: 1, occurrence: 0, missing: PeerSet(0b110) },
                 Output::Broadcast(msg(0, 0b001, 0)),
             ]
         );
         assert_eq!(e.poll_at(), Some(t(5100)));
         assert!(send(&mut e, Input::Tick, 5099).is_empty());
-        assert_eq!(
-            send(&mut e, Input::Tick, 5100),
-            [Output::Broadcast(msg(0, 0b001, 0))]
-        );
+        assert_eq!(send(&mut e, Input::Tick, 5100), [Output::Broadcast(msg(0, 0b001, 0))]);
     }
 
     #[test]
@@ -943,41 +898,21 @@ mod test {
         let mut e = at_meeting(&buf[..n]);
         assert_eq!(
             send(&mut e, Input::Radio(msg(1, 0b010, 0)), 10_001),
-            [Output::Waiting {
-                request: 1,
-                occurrence: 0,
-                missing: PeerSet(0b100)
-            }]
+            [Output::Waiting { request: 1, occurrence: 0, missing: PeerSet(0b100) }]
         );
         assert!(matches!(
             e.state(),
-            State::Meeting {
-                meeting: Meeting {
-                    phase: Phase::Waiting,
-                    ..
-                },
-                ..
-            }
+            State::Meeting { meeting: Meeting { phase: Phase::Waiting, .. }, .. }
         ));
         assert_eq!(
             send(&mut e, Input::Radio(msg(2, 0b100, 0)), 10_002),
             [
-                Output::Waiting {
-                    request: 1,
-                    occurrence: 0,
-                    missing: PeerSet(0)
-                },
-                Output::ServiceStart {
-                    request: 1,
-                    occurrence: Some(0)
-                },
+                Output::Waiting { request: 1, occurrence: 0, missing: PeerSet(0) },
+                Output::ServiceStart { request: 1, occurrence: Some(0) },
             ]
         );
         // It tells the others at once that it is ready.
-        assert_eq!(
-            send(&mut e, Input::Tick, 10_002),
-            [Output::Broadcast(msg(0, 0b111, 0b001))]
-        );
+        assert_eq!(send(&mut e, Input::Tick, 10_002), [Output::Broadcast(msg(0, 0b111, 0b001))]);
     }
 
     #[test]
@@ -986,13 +921,7 @@ mod test {
         let mut e = at_meeting(&buf[..n]);
         // Robot 1 has heard robot 2: robot 0 need not hear 2 itself.
         let out = send(&mut e, Input::Radio(msg(1, 0b110, 0)), 10_001);
-        assert!(
-            out.contains(&Output::ServiceStart {
-                request: 1,
-                occurrence: Some(0)
-            }),
-            "{out:?}"
-        );
+        assert!(out.contains(&Output::ServiceStart { request: 1, occurrence: Some(0) }), "{out:?}");
     }
 
     #[test]
@@ -1000,18 +929,9 @@ mod test {
         let (buf, n) = table(0);
         let mut e = at_meeting(&buf[..n]);
         let others = [
-            SyncMessage {
-                occurrence: 1,
-                ..msg(1, 0b111, 0)
-            },
-            SyncMessage {
-                request: 0,
-                ..msg(1, 0b111, 0)
-            },
-            SyncMessage {
-                mission: 7,
-                ..msg(1, 0b111, 0)
-            },
+            SyncMessage { occurrence: 1, ..msg(1, 0b111, 0) },
+            SyncMessage { request: 0, ..msg(1, 0b111, 0) },
+            SyncMessage { mission: 7, ..msg(1, 0b111, 0) },
             msg(0, 0b111, 0),
             msg(5, 0b111, 0),
         ];
@@ -1022,11 +942,7 @@ mod test {
         assert!(matches!(
             e.state(),
             State::Meeting {
-                meeting: Meeting {
-                    phase: Phase::Waiting,
-                    present: PeerSet(1),
-                    ..
-                },
+                meeting: Meeting { phase: Phase::Waiting, present: PeerSet(1), .. },
                 ..
             }
         ));
@@ -1040,9 +956,7 @@ mod test {
         assert!(send(&mut e, Input::Radio(msg(1, 0b010, 0)), 10_002).is_empty());
         // An old message (fewer robots known) after a newer one changes nothing.
         send(&mut e, Input::Radio(msg(2, 0b110, 0)), 10_003);
-        let State::Meeting { meeting, .. } = e.state() else {
-            panic!()
-        };
+        let State::Meeting { meeting, .. } = e.state() else { panic!() };
         assert_eq!(meeting.present, PeerSet(0b111));
     }
 
@@ -1056,13 +970,7 @@ mod test {
         assert!(out.contains(&Output::ServiceEnd { request: 1 }), "{out:?}");
         assert!(matches!(
             e.state(),
-            State::Meeting {
-                meeting: Meeting {
-                    phase: Phase::Leaving,
-                    ..
-                },
-                ..
-            }
+            State::Meeting { meeting: Meeting { phase: Phase::Leaving, .. }, .. }
         ));
         e
     }

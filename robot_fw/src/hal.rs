@@ -8,7 +8,7 @@ use core::fmt::Debug;
 
 use shared_proto::table::Primitive;
 
-use crate::executor::Sensor;
+use crate::executor::{Fault, Sensor};
 use crate::time::Instant;
 
 /// What kind of failure a HAL error is.
@@ -83,6 +83,8 @@ pub trait Service: ErrorType {
     fn progress(&mut self, step: u16, vertex: u16) -> Result<(), Self::Error>;
     /// Reports waiting at a meeting for the robots of the mask `missing`.
     fn waiting(&mut self, request: u16, occurrence: u16, missing: u64) -> Result<(), Self::Error>;
+    /// Reports a fault the executor detected.
+    fn fault(&mut self, fault: Fault) -> Result<(), Self::Error>;
 }
 
 /// Everything the run loop needs.

@@ -21,4 +21,4 @@ pub mod hal;
 pub mod run;
 pub mod time;
 
-pub use executor::{Config, Executor, Input, Output, Sensor, State};
+pub use executor::{Config, Executor, Fault, Input, Output, Sensor, State};

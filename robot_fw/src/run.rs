@@ -37,17 +37,13 @@ pub fn perform<H: Hal>(hal: &mut H, output: &Output) -> Result<(), H::Error> {
                 Err(_) => Ok(()),
             }
         }
-        Output::ServiceStart {
-            request,
-            occurrence,
-        } => hal.begin(request, occurrence),
+        Output::ServiceStart { request, occurrence } => hal.begin(request, occurrence),
         Output::ServiceEnd { request } => hal.end(request),
         Output::Progress { step, vertex } => hal.progress(step, vertex),
-        Output::Waiting {
-            request,
-            occurrence,
-            missing,
-        } => hal.waiting(request, occurrence, missing.0),
+        Output::Waiting { request, occurrence, missing } => {
+            hal.waiting(request, occurrence, missing.0)
+        }
+        Output::Fault(f) => hal.fault(f),
         Output::Done => Ok(()),
     }
 }

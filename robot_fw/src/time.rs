@@ -35,16 +35,12 @@ impl Instant {
 
     /// The instant `d` later, saturating at the end of time.
     pub const fn saturating_add(self, d: Duration) -> Self {
-        Self {
-            millis: self.millis.saturating_add(d.millis),
-        }
+        Self { millis: self.millis.saturating_add(d.millis) }
     }
 
     /// The time elapsed since `earlier`, or zero if `earlier` is later.
     pub const fn saturating_since(self, earlier: Instant) -> Duration {
-        Duration {
-            millis: self.millis.saturating_sub(earlier.millis),
-        }
+        Duration { millis: self.millis.saturating_sub(earlier.millis) }
     }
 }
 
@@ -59,9 +55,7 @@ impl Duration {
 
     /// A duration of `secs` seconds, saturating.
     pub const fn from_secs(secs: u64) -> Self {
-        Self {
-            millis: secs.saturating_mul(1000),
-        }
+        Self { millis: secs.saturating_mul(1000) }
     }
 
     /// The duration in milliseconds.

@@ -32,11 +32,7 @@ impl RobotIndex {
 
     /// Creates a robot index, or `None` when `index` is not below [`Self::LIMIT`].
     pub const fn new(index: usize) -> Option<Self> {
-        if index < Self::LIMIT {
-            Some(Self(index as u8))
-        } else {
-            None
-        }
+        if index < Self::LIMIT { Some(Self(index as u8)) } else { None }
     }
 
     /// The index as a `usize`.
@@ -55,11 +51,7 @@ impl RequestIndex {
 
     /// Creates a request index, or `None` when `index` is not below [`Self::LIMIT`].
     pub const fn new(index: usize) -> Option<Self> {
-        if index < Self::LIMIT {
-            Some(Self(index as u16))
-        } else {
-            None
-        }
+        if index < Self::LIMIT { Some(Self(index as u16)) } else { None }
     }
 
     /// The index as a `usize`.

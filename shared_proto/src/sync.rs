@@ -64,9 +64,8 @@ impl SyncMessage {
     /// `buf` is shorter than needed ([`SyncMessage::MAX_LEN`] always suffices).
     pub fn encode<'b>(&self, buf: &'b mut [u8]) -> Result<&'b [u8], MessageError> {
         let room = buf.len().saturating_sub(4);
-        let n = postcard::to_slice(self, &mut buf[..room])
-            .map_err(|_| MessageError::Truncated)?
-            .len();
+        let n =
+            postcard::to_slice(self, &mut buf[..room]).map_err(|_| MessageError::Truncated)?.len();
         let crc = CRC.checksum(&buf[..n]);
         buf[n..n + 4].copy_from_slice(&crc.to_le_bytes());
         Ok(&buf[..n + 4])

@@ -124,11 +124,7 @@ impl Interrupts {
 
     /// The set of `bits`, or `None` if a bit is not a defined interrupt.
     pub const fn from_bits(bits: u8) -> Option<Self> {
-        if bits & !Self::ALL.0 == 0 {
-            Some(Interrupts(bits))
-        } else {
-            None
-        }
+        if bits & !Self::ALL.0 == 0 { Some(Interrupts(bits)) } else { None }
     }
 
     /// The union of two sets.
@@ -149,10 +145,7 @@ impl Interrupts {
 
     /// The names of the interrupts in the set, in bit order.
     pub fn names(self) -> impl Iterator<Item = &'static str> {
-        Self::NAMES
-            .into_iter()
-            .filter(move |(i, _)| self.contains(*i))
-            .map(|(_, n)| n)
+        Self::NAMES.into_iter().filter(move |(i, _)| self.contains(*i)).map(|(_, n)| n)
     }
 }
 
@@ -184,11 +177,7 @@ impl PeerSet {
     /// The set with robot `i` added (indices past [`MAX_TEAM`] are ignored).
     #[must_use]
     pub const fn with(self, i: usize) -> Self {
-        if i < MAX_TEAM {
-            PeerSet(self.0 | (1 << i))
-        } else {
-            self
-        }
+        if i < MAX_TEAM { PeerSet(self.0 | (1 << i)) } else { self }
     }
 
     /// The number of robots in the set.
@@ -393,10 +382,7 @@ impl<'a> StrategyTable<'a> {
         if header.team == 0 || usize::from(header.team) > MAX_TEAM || header.robot >= header.team {
             return Err(TableError::BadHeader);
         }
-        let table = StrategyTable {
-            header,
-            steps: &content[HEADER_LEN..],
-        };
+        let table = StrategyTable { header, steps: &content[HEADER_LEN..] };
         let mut rest = table.steps;
         for index in 0..header.steps {
             if rest.is_empty() {
@@ -422,11 +408,8 @@ impl<'a> StrategyTable<'a> {
             Action::None => true,
             Action::Serve { request } => request_ok(request),
             Action::WaitAndLeave { request, peers, .. } => {
-                let team_mask = if usize::from(h.team) == MAX_TEAM {
-                    u64::MAX
-                } else {
-                    (1u64 << h.team) - 1
-                };
+                let team_mask =
+                    if usize::from(h.team) == MAX_TEAM { u64::MAX } else { (1u64 << h.team) - 1 };
                 request_ok(request)
                     && !peers.is_empty()
                     && peers.0 & !team_mask == 0
@@ -448,10 +431,7 @@ impl<'a> StrategyTable<'a> {
             });
         }
         if self.header.robot != robot {
-            return Err(TableError::ForeignRobot {
-                expected: robot,
-                found: self.header.robot,
-            });
+            return Err(TableError::ForeignRobot { expected: robot, found: self.header.robot });
         }
         Ok(())
     }
@@ -463,10 +443,7 @@ impl<'a> StrategyTable<'a> {
 
     /// The steps, in order (each is decoded on the fly; all were validated).
     pub fn steps(&self) -> Steps<'a> {
-        Steps {
-            rest: self.steps,
-            left: self.header.steps,
-        }
+        Steps { rest: self.steps, left: self.header.steps }
     }
 }
 
@@ -606,11 +583,7 @@ mod test {
                 vertex: 20,
                 primitive: Primitive::EnterLot,
                 until: Interrupts::AT_LOT.and(Interrupts::PARKED),
-                action: Action::WaitAndLeave {
-                    request: 5,
-                    occurrence: 0,
-                    peers: PeerSet(0b10),
-                },
+                action: Action::WaitAndLeave { request: 5, occurrence: 0, peers: PeerSet(0b10) },
             },
         ]
     }
@@ -656,40 +629,25 @@ mod test {
     fn refuses_bad_tables() {
         let good = encoded();
         assert_eq!(StrategyTable::from_bytes(&[]), Err(TableError::Truncated));
-        assert_eq!(
-            StrategyTable::from_bytes(&good[..10]),
-            Err(TableError::Truncated)
-        );
+        assert_eq!(StrategyTable::from_bytes(&good[..10]), Err(TableError::Truncated));
         let mut b = good.clone();
         b[0] = b'X';
         assert_eq!(StrategyTable::from_bytes(&b), Err(TableError::BadMagic));
         let mut b = good.clone();
         b[4] = 2;
-        assert_eq!(
-            StrategyTable::from_bytes(&b),
-            Err(TableError::UnsupportedVersion(2))
-        );
+        assert_eq!(StrategyTable::from_bytes(&b), Err(TableError::UnsupportedVersion(2)));
         let mut b = good.clone();
         b[HEADER_LEN] ^= 1;
-        assert!(matches!(
-            StrategyTable::from_bytes(&b),
-            Err(TableError::BadCrc { .. })
-        ));
+        assert!(matches!(StrategyTable::from_bytes(&b), Err(TableError::BadCrc { .. })));
         // Every truncation is refused, never a panic.
         for n in 0..good.len() {
             assert!(StrategyTable::from_bytes(&good[..n]).is_err(), "length {n}");
         }
         let t = StrategyTable::from_bytes(&good).unwrap();
-        assert!(matches!(
-            t.check_owner(1, 0),
-            Err(TableError::ForeignMission { .. })
-        ));
+        assert!(matches!(t.check_owner(1, 0), Err(TableError::ForeignMission { .. })));
         assert_eq!(
             t.check_owner(0x0123_4567_89ab_cdef, 1),
-            Err(TableError::ForeignRobot {
-                expected: 1,
-                found: 0
-            })
+            Err(TableError::ForeignRobot { expected: 1, found: 0 })
         );
     }
 
@@ -707,52 +665,31 @@ mod test {
         // A vertex out of range.
         let mut c = content.clone();
         c[HEADER_LEN] = 30;
-        assert_eq!(
-            StrategyTable::from_bytes(&seal(c)),
-            Err(TableError::BadStep { index: 0 })
-        );
+        assert_eq!(StrategyTable::from_bytes(&seal(c)), Err(TableError::BadStep { index: 0 }));
         // An unknown primitive.
         let mut c = content.clone();
         c[HEADER_LEN + 1] = 99;
-        assert_eq!(
-            StrategyTable::from_bytes(&seal(c)),
-            Err(TableError::BadStep { index: 0 })
-        );
+        assert_eq!(StrategyTable::from_bytes(&seal(c)), Err(TableError::BadStep { index: 0 }));
         // An undefined interrupt bit.
         let mut c = content.clone();
         c[HEADER_LEN + 2] = 0x80;
-        assert_eq!(
-            StrategyTable::from_bytes(&seal(c)),
-            Err(TableError::BadStep { index: 0 })
-        );
+        assert_eq!(StrategyTable::from_bytes(&seal(c)), Err(TableError::BadStep { index: 0 }));
         // A peer set naming the robot itself.
         let mut c = content.clone();
         let last = c.len() - 1;
         c[last] = 0b01;
-        assert_eq!(
-            StrategyTable::from_bytes(&seal(c)),
-            Err(TableError::BadStep { index: 2 })
-        );
+        assert_eq!(StrategyTable::from_bytes(&seal(c)), Err(TableError::BadStep { index: 2 }));
         // More steps announced than present, or fewer.
         let mut c = content.clone();
         c[20] = 4;
-        assert_eq!(
-            StrategyTable::from_bytes(&seal(c)),
-            Err(TableError::Truncated)
-        );
+        assert_eq!(StrategyTable::from_bytes(&seal(c)), Err(TableError::Truncated));
         let mut c = content.clone();
         c[20] = 2;
-        assert_eq!(
-            StrategyTable::from_bytes(&seal(c)),
-            Err(TableError::TrailingBytes)
-        );
+        assert_eq!(StrategyTable::from_bytes(&seal(c)), Err(TableError::TrailingBytes));
         // A robot outside its team.
         let mut c = content;
         c[14] = 2;
-        assert_eq!(
-            StrategyTable::from_bytes(&seal(c)),
-            Err(TableError::BadHeader)
-        );
+        assert_eq!(StrategyTable::from_bytes(&seal(c)), Err(TableError::BadHeader));
     }
 
     #[test]
@@ -762,9 +699,6 @@ mod test {
         assert_eq!(enc(&header(3), &s), Err(EncodeError::Invalid));
         assert_eq!(enc(&header(2), &steps()), Err(EncodeError::Invalid));
         let mut small = [0u8; 30];
-        assert_eq!(
-            encode(&header(3), &steps(), &mut small),
-            Err(EncodeError::BufferFull)
-        );
+        assert_eq!(encode(&header(3), &steps(), &mut small), Err(EncodeError::BufferFull));
     }
 }

@@ -29,6 +29,8 @@ pub enum Report {
     Progress(u16, u16),
     /// Waiting at a meeting for the robots of the mask.
     Waiting(u16, u16, u64),
+    /// A fault the firmware detected.
+    Fault(robot_fw::Fault),
 }
 
 /// The hardware of one simulated car, as the firmware sees it: interrupts
@@ -112,8 +114,12 @@ impl Service for CarIo {
     }
 
     fn waiting(&mut self, request: u16, occurrence: u16, missing: u64) -> Result<(), Infallible> {
-        self.reports
-            .push(Report::Waiting(request, occurrence, missing));
+        self.reports.push(Report::Waiting(request, occurrence, missing));
+        Ok(())
+    }
+
+    fn fault(&mut self, fault: robot_fw::Fault) -> Result<(), Infallible> {
+        self.reports.push(Report::Fault(fault));
         Ok(())
     }
 }

@@ -5,9 +5,8 @@ use std::fmt::Write;
 use crate::spec::{Kind, WorldSpec};
 use crate::world::SimReport;
 
-const COLORS: [&str; 8] = [
-    "#d62728", "#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf",
-];
+const COLORS: [&str; 8] =
+    ["#d62728", "#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf"];
 
 /// The SVG text: vertices (intersections as squares, lots as circles,
 /// lanes as dots) with their names, the edges `edges` in grey, and each
@@ -100,7 +99,5 @@ pub fn draw(spec: &WorldSpec, edges: &[(u16, u16)], report: &SimReport) -> Strin
 }
 
 fn escape(t: &str) -> String {
-    t.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
+    t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
 }

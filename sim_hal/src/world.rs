@@ -63,6 +63,8 @@ pub struct CarReport {
     pub services: Vec<ServiceRecord>,
     /// When its strategy was done, in simulated seconds.
     pub done_at: Option<f64>,
+    /// Faults its firmware reported, with the time.
+    pub faults: Vec<(f64, robot_fw::Fault)>,
     /// Its speed in m/s.
     pub speed: f64,
 }
@@ -120,28 +122,16 @@ impl std::error::Error for SimError {}
 /// The positions of the vertices: the mission's, and a circle around them
 /// for the vertices without one.
 pub fn layout(spec: &WorldSpec) -> Vec<Point2<f64>> {
-    let known: Vec<Point2<f64>> = spec
-        .vertices
-        .iter()
-        .filter_map(|v| v.at.map(|a| Point2::new(a[0], a[1])))
-        .collect();
+    let known: Vec<Point2<f64>> =
+        spec.vertices.iter().filter_map(|v| v.at.map(|a| Point2::new(a[0], a[1]))).collect();
     let center = if known.is_empty() {
         Point2::origin()
     } else {
         let sum = known.iter().fold(Vector2::zeros(), |acc, p| acc + p.coords);
         Point2::from(sum / known.len() as f64)
     };
-    let radius = known
-        .iter()
-        .map(|p| (p - center).norm())
-        .fold(1.0, f64::max)
-        * 1.5;
-    let missing = spec
-        .vertices
-        .iter()
-        .filter(|v| v.at.is_none())
-        .count()
-        .max(1);
+    let radius = known.iter().map(|p| (p - center).norm()).fold(1.0, f64::max) * 1.5;
+    let missing = spec.vertices.iter().filter(|v| v.at.is_none()).count().max(1);
     let mut k = 0;
     spec.vertices
         .iter()
@@ -182,12 +172,8 @@ pub fn simulate(spec: &WorldSpec, config: &SimConfig) -> Result<SimReport, SimEr
     let n = spec.vertices.len();
     let mut execs = Vec::new();
     for (i, c) in spec.cars.iter().enumerate() {
-        let e = Executor::new(&c.table, spec.mission_hash, i as u8, config.executor).map_err(
-            |error| SimError::Refused {
-                car: c.name.clone(),
-                error,
-            },
-        )?;
+        let e = Executor::new(&c.table, spec.mission_hash, i as u8, config.executor)
+            .map_err(|error| SimError::Refused { car: c.name.clone(), error })?;
         execs.push(e);
     }
     let mut cars: Vec<Car> = Vec::new();
@@ -213,14 +199,13 @@ pub fn simulate(spec: &WorldSpec, config: &SimConfig) -> Result<SimReport, SimEr
                 vertices: Vec::new(),
                 services: Vec::new(),
                 done_at: None,
+                faults: Vec::new(),
                 speed,
             },
         });
     }
     let cycle = config.light_cycle.total_millis().max(2);
-    let phase: Vec<u64> = (0..n)
-        .map(|_| (unit(&mut rng) * cycle as f64) as u64)
-        .collect();
+    let phase: Vec<u64> = (0..n).map(|_| (unit(&mut rng) * cycle as f64) as u64).collect();
     let green_for = |v: u16, from: u16, t: u64| -> bool {
         let d = pos[usize::from(v)] - pos[usize::from(from)];
         let east_west = d.x.abs() >= d.y.abs();
@@ -295,12 +280,7 @@ pub fn simulate(spec: &WorldSpec, config: &SimConfig) -> Result<SimReport, SimEr
         let mut ahead_gap: Vec<Option<f64>> = vec![None; cars.len()];
         for list in on_edge.values() {
             let mut sorted = list.clone();
-            sorted.sort_by(|&a, &b| {
-                cars[b]
-                    .progress
-                    .total_cmp(&cars[a].progress)
-                    .then(a.cmp(&b))
-            });
+            sorted.sort_by(|&a, &b| cars[b].progress.total_cmp(&cars[a].progress).then(a.cmp(&b)));
             for w in sorted.windows(2) {
                 ahead_gap[w[1]] = Some(cars[w[0]].progress - cars[w[1]].progress);
             }
@@ -353,10 +333,8 @@ pub fn simulate(spec: &WorldSpec, config: &SimConfig) -> Result<SimReport, SimEr
                     Report::Begin(req, occ) => {
                         last_activity = now;
                         if let Some(k) = occ {
-                            for &q in spec
-                                .owners
-                                .get(usize::from(req))
-                                .map_or(&[][..], Vec::as_slice)
+                            for &q in
+                                spec.owners.get(usize::from(req)).map_or(&[][..], Vec::as_slice)
                             {
                                 match arrivals.get(&(req, k, q)) {
                                     Some(&(v, at)) if v == car.at && at <= now => {}
@@ -386,14 +364,11 @@ pub fn simulate(spec: &WorldSpec, config: &SimConfig) -> Result<SimReport, SimEr
                             t_end: f64::NAN,
                         });
                     }
+                    Report::Fault(f) => car.report.faults.push((t, f)),
                     Report::End(req) => {
                         last_activity = now;
-                        if let Some(s) = car
-                            .report
-                            .services
-                            .iter_mut()
-                            .rev()
-                            .find(|s| s.request == req)
+                        if let Some(s) =
+                            car.report.services.iter_mut().rev().find(|s| s.request == req)
                         {
                             s.t_end = t;
                         }
@@ -442,10 +417,7 @@ pub fn simulate(spec: &WorldSpec, config: &SimConfig) -> Result<SimReport, SimEr
     };
     word.sort_unstable();
     let makespan = match outcome {
-        Outcome::Completed => cars
-            .iter()
-            .filter_map(|c| c.report.done_at)
-            .fold(0.0, f64::max),
+        Outcome::Completed => cars.iter().filter_map(|c| c.report.done_at).fold(0.0, f64::max),
         Outcome::Deadlock | Outcome::Timeout => now as f64 / 1000.0,
     };
     Ok(SimReport {

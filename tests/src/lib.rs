@@ -12,9 +12,7 @@ use rule_station::task::Task;
 
 /// The path of a file of `examples/`.
 pub fn example(path: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../examples")
-        .join(path)
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples").join(path)
 }
 
 /// Loads an example's mission and task.
@@ -40,11 +38,8 @@ pub fn interleavings(mission: &Mission, plans: &[Vec<Symbol>]) -> BTreeSet<Vec<S
             out.insert(word.clone());
             return;
         }
-        let candidates: BTreeSet<Symbol> = pos
-            .iter()
-            .zip(plans)
-            .filter_map(|(&p, s)| s.get(p).copied())
-            .collect();
+        let candidates: BTreeSet<Symbol> =
+            pos.iter().zip(plans).filter_map(|(&p, s)| s.get(p).copied()).collect();
         for sym in candidates {
             let owners = mission.distribution.owners(sym);
             if owners.iter().all(|&i| plans[i].get(pos[i]) == Some(&sym)) {
@@ -61,13 +56,7 @@ pub fn interleavings(mission: &Mission, plans: &[Vec<Symbol>]) -> BTreeSet<Vec<S
         }
     }
     let mut out = BTreeSet::new();
-    go(
-        mission,
-        plans,
-        &mut vec![0; plans.len()],
-        &mut Vec::new(),
-        &mut out,
-    );
+    go(mission, plans, &mut vec![0; plans.len()], &mut Vec::new(), &mut out);
     out
 }
 
@@ -75,10 +64,7 @@ pub fn interleavings(mission: &Mission, plans: &[Vec<Symbol>]) -> BTreeSet<Vec<S
 /// of its locations (plain graph search over (vertex, services done), an
 /// oracle independent of the synthesis).
 pub fn implementable(mission: &Mission, robot: usize, word: &[Symbol]) -> bool {
-    let allowed: Vec<Vec<Vertex>> = word
-        .iter()
-        .map(|&s| mission.locations(s).to_vec())
-        .collect();
+    let allowed: Vec<Vec<Vertex>> = word.iter().map(|&s| mission.locations(s).to_vec()).collect();
     implementable_at(mission, robot, word, &allowed)
 }
 
@@ -100,12 +86,8 @@ pub fn implementable_at(
         if k == word.len() {
             return true;
         }
-        let mut next: Vec<_> = city
-            .successors(v)
-            .iter()
-            .filter(|&&w| r.may_enter(w))
-            .map(|&w| (w, k))
-            .collect();
+        let mut next: Vec<_> =
+            city.successors(v).iter().filter(|&&w| r.may_enter(w)).map(|&w| (w, k)).collect();
         if r.serves.contains(word[k]) && mission.occurs_at(word[k], v) && allowed[k].contains(&v) {
             next.push((v, k + 1));
         }
@@ -129,9 +111,8 @@ pub fn team_can_serve(mission: &Mission, w: &[Symbol]) -> bool {
     let mut choice = vec![0usize; shared.len()];
     loop {
         let ok = (0..mission.robots.len()).all(|i| {
-            let positions: Vec<usize> = (0..w.len())
-                .filter(|&p| dist.parts()[i].contains(w[p]))
-                .collect();
+            let positions: Vec<usize> =
+                (0..w.len()).filter(|&p| dist.parts()[i].contains(w[p])).collect();
             let word: Vec<Symbol> = positions.iter().map(|&p| w[p]).collect();
             let allowed: Vec<Vec<Vertex>> = positions
                 .iter()
@@ -174,12 +155,7 @@ pub fn ms_names(mission: &Mission, plan: &[MsEntry]) -> Vec<String> {
 /// Checks Definition 5 by hand (independently of `synthesis::verify`).
 pub fn assert_ms_plan(mission: &Mission, robot: usize, plan: &[MsEntry]) {
     let r = &mission.robots[robot];
-    assert_eq!(
-        plan.first(),
-        Some(&MsEntry::Visit(r.start)),
-        "{}: starts at its start",
-        r.name
-    );
+    assert_eq!(plan.first(), Some(&MsEntry::Visit(r.start)), "{}: starts at its start", r.name);
     for (j, pair) in plan.windows(2).enumerate() {
         match (pair[0], pair[1]) {
             (MsEntry::Visit(v), MsEntry::Serve(s)) => {
@@ -189,11 +165,7 @@ pub fn assert_ms_plan(mission: &Mission, robot: usize, plan: &[MsEntry]) {
                     r.name,
                     j + 1
                 );
-                assert!(
-                    r.serves.contains(s),
-                    "{}: serves only its own requests",
-                    r.name
-                );
+                assert!(r.serves.contains(s), "{}: serves only its own requests", r.name);
             }
             (MsEntry::Serve(_), MsEntry::Serve(_)) => {
                 panic!("{}: two requests in a row at {}", r.name, j)
@@ -222,8 +194,5 @@ pub fn assert_ms_plan(mission: &Mission, robot: usize, plan: &[MsEntry]) {
 
 /// The number of proptest cases: `PROPTEST_CASES` when set, else `default`.
 pub fn cases(default: u32) -> u32 {
-    std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(default)
+    std::env::var("PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(default)
 }

@@ -22,11 +22,8 @@ fn paper_plans() {
     // The paper's service plans and its w_g.
     let word = s.word.as_ref().unwrap();
     assert_eq!(mission.alphabet.format_word(word), "H1 L1 L2 H2 L1 L3");
-    let plans: Vec<String> = s
-        .robots
-        .iter()
-        .map(|p| mission.alphabet.format_word(&p.service_plan))
-        .collect();
+    let plans: Vec<String> =
+        s.robots.iter().map(|p| mission.alphabet.format_word(&p.service_plan)).collect();
     assert_eq!(plans, ["H1 L1 H2 L1", "H1 L2 H2 L3"]);
 
     // Each MS plan is a trajectory from the robot's start serving each
@@ -49,11 +46,7 @@ fn paper_plans() {
     let team = interleavings(&mission, &services);
     assert!(!team.is_empty());
     for w in &team {
-        assert!(
-            s.automata.global.accepts(w),
-            "{}",
-            mission.alphabet.format_word(w)
-        );
+        assert!(s.automata.global.accepts(w), "{}", mission.alphabet.format_word(w));
     }
     assert_eq!(team.len(), 4, "L1/L2 and L1/L3 interleave freely");
 
@@ -66,11 +59,9 @@ fn paper_plans() {
         let handshakes: Vec<_> = t
             .steps()
             .filter_map(|st| match st.action {
-                Action::WaitAndLeave {
-                    request,
-                    occurrence,
-                    peers,
-                } => Some((request, occurrence, peers)),
+                Action::WaitAndLeave { request, occurrence, peers } => {
+                    Some((request, occurrence, peers))
+                }
                 _ => None,
             })
             .collect();

@@ -23,20 +23,12 @@ fn run_and_check(example: &str, config: &SimConfig) -> Result<(), TestCaseError>
     let report = simulate(&spec, config).unwrap();
     let (verdict, accepted) = judge(&report, &s.automata.global);
     prop_assert_eq!(report.outcome, Outcome::Completed, "{:?}", config);
-    prop_assert!(
-        report.safety_violations.is_empty(),
-        "{:?}",
-        report.safety_violations
-    );
+    prop_assert!(report.safety_violations.is_empty(), "{:?}", report.safety_violations);
     prop_assert!(accepted, "word {:?} rejected", report.word);
     prop_assert_eq!(verdict, Verdict::Satisfied);
     for (car, plan) in report.cars.iter().zip(&s.robots) {
         // Each car served its service plan, in order, where it occurs...
-        let served: Vec<usize> = car
-            .services
-            .iter()
-            .map(|x| usize::from(x.request))
-            .collect();
+        let served: Vec<usize> = car.services.iter().map(|x| usize::from(x.request)).collect();
         let planned: Vec<usize> = plan.service_plan.iter().map(|x| x.index()).collect();
         prop_assert_eq!(served, planned, "{}", car.name);
         for x in &car.services {
@@ -47,10 +39,7 @@ fn run_and_check(example: &str, config: &SimConfig) -> Result<(), TestCaseError>
         }
         // ...along its motion plan.
         let visited: Vec<u16> = car.vertices.iter().map(|&(v, _)| v).collect();
-        let planned: Vec<u16> = motion_plan(&plan.ms_plan)
-            .iter()
-            .map(|v| v.to_u16())
-            .collect();
+        let planned: Vec<u16> = motion_plan(&plan.ms_plan).iter().map(|v| v.to_u16()).collect();
         prop_assert_eq!(visited, planned, "{}", car.name);
     }
     Ok(())
@@ -74,29 +63,20 @@ fn a_corrupt_table_is_refused() {
     match simulate(&spec, &SimConfig::default()) {
         Err(SimError::Refused { car, error }) => {
             assert_eq!(car, "C2");
-            assert!(matches!(
-                error,
-                shared_proto::table::TableError::BadCrc { .. }
-            ));
+            assert!(matches!(error, shared_proto::table::TableError::BadCrc { .. }));
         }
         other => panic!("{other:?}"),
     }
     let mut spec = world_spec(&mission, &s);
     spec.cars.swap(0, 1);
     assert!(
-        matches!(
-            simulate(&spec, &SimConfig::default()),
-            Err(SimError::Refused { .. })
-        ),
+        matches!(simulate(&spec, &SimConfig::default()), Err(SimError::Refused { .. })),
         "a table of another robot"
     );
     let mut spec = world_spec(&mission, &s);
     spec.mission_hash ^= 1;
     assert!(
-        matches!(
-            simulate(&spec, &SimConfig::default()),
-            Err(SimError::Refused { .. })
-        ),
+        matches!(simulate(&spec, &SimConfig::default()), Err(SimError::Refused { .. })),
         "a table of another mission"
     );
 }
@@ -108,25 +88,15 @@ fn a_missing_peer_is_a_deadlock() {
     let mut spec = world_spec(&mission, &s);
     let mut alone = spec.clone();
     alone.cars.truncate(1);
-    let config = SimConfig {
-        stall: Duration::from_secs(60),
-        ..SimConfig::default()
-    };
+    let config = SimConfig { stall: Duration::from_secs(60), ..SimConfig::default() };
     let report = simulate(&alone, &config).unwrap();
     assert_eq!(report.outcome, Outcome::Deadlock);
     let (verdict, _) = judge(&report, &s.automata.global);
     assert_eq!(verdict, Verdict::Deadlock);
-    assert!(
-        report.cars[0].services.is_empty(),
-        "C1 never serviced H1 alone"
-    );
+    assert!(report.cars[0].services.is_empty(), "C1 never serviced H1 alone");
     // A radio that loses everything also deadlocks, and never services early.
     spec.cars.truncate(2);
-    let deaf = SimConfig {
-        loss: 1.0,
-        stall: Duration::from_secs(60),
-        ..SimConfig::default()
-    };
+    let deaf = SimConfig { loss: 1.0, stall: Duration::from_secs(60), ..SimConfig::default() };
     let report = simulate(&spec, &deaf).unwrap();
     assert_eq!(report.outcome, Outcome::Deadlock);
     assert!(report.cars.iter().all(|c| c.services.is_empty()));
@@ -152,15 +122,7 @@ fn runs_are_deterministic_from_the_seed() {
 }
 
 fn config() -> impl Strategy<Value = SimConfig> {
-    (
-        any::<u64>(),
-        0.0..=0.3f64,
-        0.0..=0.3f64,
-        0u64..=1000,
-        0.05f64..0.5,
-        0.0f64..0.3,
-        2u64..20,
-    )
+    (any::<u64>(), 0.0..=0.3f64, 0.0..=0.3f64, 0u64..=1000, 0.05f64..0.5, 0.0f64..0.3, 2u64..20)
         .prop_map(|(seed, loss, dup, delay, slow, spread, cycle)| SimConfig {
             seed,
             loss,

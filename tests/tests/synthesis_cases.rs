@@ -25,10 +25,7 @@ fn paper_mission_c2_avoids_r6l() -> String {
 }
 
 fn services(m: &Mission, s: &Synthesis) -> Vec<String> {
-    s.robots
-        .iter()
-        .map(|p| m.alphabet.format_word(&p.service_plan))
-        .collect()
+    s.robots.iter().map(|p| m.alphabet.format_word(&p.service_plan)).collect()
 }
 
 #[test]
@@ -64,22 +61,14 @@ fn exact_search_finds_what_ag_misses() {
     let (m, s) = run(TWO_ROBOTS_ONE_PLACE, "a b + b a + a b b + a a b");
     assert_eq!(s.status, Status::Ok, "{:?}", s.reason);
     assert_eq!(s.trace_closed, Some(false));
-    assert_eq!(
-        s.automata.ag.as_ref().map(|d| d.is_empty()),
-        Some(true),
-        "A_G is empty"
-    );
+    assert_eq!(s.automata.ag.as_ref().map(|d| d.is_empty()), Some(true), "A_G is empty");
     assert_eq!(s.method, Some(Method::ExactSearch));
     assert_eq!(m.alphabet.format_word(s.word.as_ref().unwrap()), "a b");
     assert_eq!(services(&m, &s), ["a", "b"]);
     let report = s.search.unwrap();
     assert!(!report.bounded);
     let plans: Vec<_> = s.robots.iter().map(|p| p.service_plan.clone()).collect();
-    assert!(
-        interleavings(&m, &plans)
-            .iter()
-            .all(|w| s.automata.global.accepts(w))
-    );
+    assert!(interleavings(&m, &plans).iter().all(|w| s.automata.global.accepts(w)));
 }
 
 #[test]
@@ -89,14 +78,8 @@ fn exact_search_reports_its_bound() {
     let (_, s) = run(TWO_ROBOTS_ONE_PLACE, "a b (a b)*");
     assert_eq!(s.status, Status::NoSolutionFound);
     let reason = s.reason.unwrap();
-    assert!(
-        reason.contains("the task is not trace-closed (a b accepted, b a not)"),
-        "{reason}"
-    );
-    assert!(
-        reason.contains("bounded") && reason.contains("--search-depth"),
-        "{reason}"
-    );
+    assert!(reason.contains("the task is not trace-closed (a b accepted, b a not)"), "{reason}");
+    assert!(reason.contains("bounded") && reason.contains("--search-depth"), "{reason}");
     assert!(s.search.unwrap().bounded);
 }
 
@@ -105,18 +88,12 @@ fn unreachable_lot_is_named() {
     let (_, s) = run(&paper_mission_c2_avoids_r6l(), "L3");
     assert_eq!(s.status, Status::NoSolutionExists);
     let reason = s.reason.unwrap();
-    assert!(
-        reason.contains("robot C2 cannot reach P3 (lot of L3) from R1l"),
-        "{reason}"
-    );
+    assert!(reason.contains("robot C2 cannot reach P3 (lot of L3) from R1l"), "{reason}");
 }
 
 #[test]
 fn untraceable_task_without_implementable_part() {
-    let (_, s) = run(
-        &paper_mission_c2_avoids_r6l(),
-        "L4L5 + H1(L1L2 + L2L1)H2(L1L3 + L3L1)",
-    );
+    let (_, s) = run(&paper_mission_c2_avoids_r6l(), "L4L5 + H1(L1L2 + L2L1)H2(L1L3 + L3L1)");
     assert_ne!(s.status, Status::Ok);
     let reason = s.reason.unwrap();
     assert!(
@@ -193,9 +170,5 @@ fn shared_request_out_of_reach_of_one_owner() {
     assert_eq!(s.status, Status::Ok);
     let (_, s) = run(&line, "H");
     assert_eq!(s.status, Status::NoSolutionExists);
-    assert!(
-        s.reason
-            .unwrap()
-            .contains("robot B cannot reach V2 (region of H) from V0")
-    );
+    assert!(s.reason.unwrap().contains("robot B cannot reach V2 (region of H) from V0"));
 }

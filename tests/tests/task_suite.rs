@@ -38,24 +38,9 @@ fn every_case_agrees_on_every_automaton() {
         for (words, expected) in [(&case.accept, true), (&case.reject, false)] {
             for w in words {
                 let w_syms = word(&alpha, w);
-                assert_eq!(
-                    nfa.accepts(&w_syms),
-                    expected,
-                    "{}: NFA on `{w}`",
-                    case.name
-                );
-                assert_eq!(
-                    dfa.accepts(&w_syms),
-                    expected,
-                    "{}: DFA on `{w}`",
-                    case.name
-                );
-                assert_eq!(
-                    min.accepts(&w_syms),
-                    expected,
-                    "{}: minimal DFA on `{w}`",
-                    case.name
-                );
+                assert_eq!(nfa.accepts(&w_syms), expected, "{}: NFA on `{w}`", case.name);
+                assert_eq!(dfa.accepts(&w_syms), expected, "{}: DFA on `{w}`", case.name);
+                assert_eq!(min.accepts(&w_syms), expected, "{}: minimal DFA on `{w}`", case.name);
             }
         }
     }

@@ -58,19 +58,17 @@ fn spec() -> impl Strategy<Value = Spec> {
             proptest::collection::vec(prop::option::weighted(0.3, 0..n), robots),
             regex_text(),
         )
-            .prop_map(
-                move |(edges, locations, owner, extra, starts, avoid, task)| Spec {
-                    vertices: n,
-                    edges,
-                    locations,
-                    robots,
-                    owner,
-                    extra,
-                    starts,
-                    avoid,
-                    task,
-                },
-            )
+            .prop_map(move |(edges, locations, owner, extra, starts, avoid, task)| Spec {
+                vertices: n,
+                edges,
+                locations,
+                robots,
+                owner,
+                extra,
+                starts,
+                avoid,
+                task,
+            })
     })
 }
 
@@ -83,10 +81,7 @@ fn mission_toml(s: &Spec) -> String {
         .filter(|&k| s.edges[k] && k / s.vertices != k % s.vertices)
         .map(|k| format!("[\"V{}\", \"V{}\"]", k / s.vertices, k % s.vertices))
         .collect();
-    t.push_str(&format!(
-        "[city]\nedges = [{}]\n[requests]\n",
-        edges.join(", ")
-    ));
+    t.push_str(&format!("[city]\nedges = [{}]\n[requests]\n", edges.join(", ")));
     for (r, (a, b)) in s.locations.iter().enumerate() {
         match b {
             Some(b) if b != a => t.push_str(&format!("{} = [\"V{a}\", \"V{b}\"]\n", NAMES[r])),
@@ -142,10 +137,7 @@ fn brute_force_solution(mission: &Mission, nfa: &Nfa) -> Option<Vec<Symbol>> {
             .iter()
             .map(|p| w.iter().copied().filter(|&s| p.contains(s)).collect())
             .collect();
-        team_can_serve(mission, w)
-            && interleavings(mission, &plans)
-                .iter()
-                .all(|u| nfa.accepts(u))
+        team_can_serve(mission, w) && interleavings(mission, &plans).iter().all(|u| nfa.accepts(u))
     })
 }
 

@@ -131,11 +131,7 @@ impl Alphabet {
 
     /// `word` as space-separated names (`ε` for the empty word).
     pub fn format_word(&self, word: &[Symbol]) -> String {
-        if word.is_empty() {
-            "ε".to_owned()
-        } else {
-            self.word_names(word).join(" ")
-        }
+        if word.is_empty() { "ε".to_owned() } else { self.word_names(word).join(" ") }
     }
 }
 
@@ -160,15 +156,11 @@ impl SymbolSet {
                 *m = true;
             }
         }
-        let mut set = SymbolSet {
-            symbols: Vec::new(),
-            column_of: vec![NO_COLUMN; universe],
-        };
+        let mut set = SymbolSet { symbols: Vec::new(), column_of: vec![NO_COLUMN; universe] };
         for (i, m) in member.into_iter().enumerate() {
             if m {
                 set.column_of[i] = set.symbols.len() as u32;
-                set.symbols
-                    .push(Symbol::new(i).expect("universe is bounded by Symbol::LIMIT"));
+                set.symbols.push(Symbol::new(i).expect("universe is bounded by Symbol::LIMIT"));
             }
         }
         set
@@ -220,10 +212,7 @@ impl SymbolSet {
 
     /// The intersection of two sets.
     pub fn intersection(&self, other: &SymbolSet) -> SymbolSet {
-        SymbolSet::new(
-            self.universe(),
-            self.symbols.iter().copied().filter(|&s| other.contains(s)),
-        )
+        SymbolSet::new(self.universe(), self.symbols.iter().copied().filter(|&s| other.contains(s)))
     }
 
     /// `true` when every symbol of `self` is in `other`.
@@ -234,9 +223,7 @@ impl SymbolSet {
 
 impl fmt::Debug for SymbolSet {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.debug_set()
-            .entries(self.symbols.iter().map(|s| s.index()))
-            .finish()
+        f.debug_set().entries(self.symbols.iter().map(|s| s.index())).finish()
     }
 }
 
@@ -288,9 +275,7 @@ impl Distribution {
             }
         }
         if let Some(s) = owners.iter().position(Vec::is_empty) {
-            return Err(DistributionError::Uncovered(
-                Symbol::new(s).expect("in universe"),
-            ));
+            return Err(DistributionError::Uncovered(Symbol::new(s).expect("in universe")));
         }
         Ok(Distribution { parts, owners })
     }
@@ -336,14 +321,8 @@ mod test {
             Alphabet::new(["L1", "a+b"]).unwrap_err(),
             AlphabetError::BadChar { ch: '+', .. }
         ));
-        assert!(matches!(
-            Alphabet::new(["ε"]).unwrap_err(),
-            AlphabetError::BadChar { .. }
-        ));
-        assert_eq!(
-            Alphabet::new(["L1", "L1"]).unwrap_err(),
-            AlphabetError::Duplicate("L1".into())
-        );
+        assert!(matches!(Alphabet::new(["ε"]).unwrap_err(), AlphabetError::BadChar { .. }));
+        assert_eq!(Alphabet::new(["L1", "L1"]).unwrap_err(), AlphabetError::Duplicate("L1".into()));
         let a = Alphabet::new(["L1", "H_2"]).unwrap();
         assert_eq!(a.lookup("H_2"), Some(sym(1)));
         assert_eq!(a.name(sym(0)), "L1");

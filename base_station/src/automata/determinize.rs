@@ -54,9 +54,7 @@ pub fn determinize_with_limit(nfa: &Nfa, limit: usize) -> Result<Dfa, Determiniz
         let from = StateId::from_index(i);
         for &q in sets[i].iter() {
             for &(sym, r) in &nfa.states()[q.index()].trans {
-                let c = alphabet
-                    .column(sym)
-                    .expect("NFA moves stay in its alphabet");
+                let c = alphabet.column(sym).expect("NFA moves stay in its alphabet");
                 buckets[c].push(r);
             }
         }

@@ -34,19 +34,14 @@ impl DfaBuilder {
     /// A builder holding only the dead state.
     pub(crate) fn new(alphabet: SymbolSet) -> Self {
         let stride = alphabet.len();
-        DfaBuilder {
-            alphabet,
-            table: vec![StateId::DEAD; stride],
-            accepting: vec![false],
-        }
+        DfaBuilder { alphabet, table: vec![StateId::DEAD; stride], accepting: vec![false] }
     }
 
     /// Adds a state whose transitions all go to the dead state.
     pub(crate) fn add_state(&mut self, accepting: bool) -> StateId {
         let id = StateId::from_index(self.accepting.len());
         self.accepting.push(accepting);
-        self.table
-            .extend(std::iter::repeat_n(StateId::DEAD, self.alphabet.len()));
+        self.table.extend(std::iter::repeat_n(StateId::DEAD, self.alphabet.len()));
         id
     }
 
@@ -63,12 +58,7 @@ impl DfaBuilder {
 
     /// Finishes the automaton with `start` as its initial state.
     pub(crate) fn build(self, start: StateId) -> Dfa {
-        Dfa {
-            alphabet: self.alphabet,
-            table: self.table,
-            accepting: self.accepting,
-            start,
-        }
+        Dfa { alphabet: self.alphabet, table: self.table, accepting: self.accepting, start }
     }
 }
 
@@ -115,11 +105,7 @@ impl Dfa {
     /// the only one (the empty language), which is then counted. This is the
     /// `states` of the CLI's JSON.
     pub fn live_state_count(&self) -> usize {
-        if self.start.is_dead() {
-            1
-        } else {
-            self.state_count() - 1
-        }
+        if self.start.is_dead() { 1 } else { self.state_count() - 1 }
     }
 
     /// Every state id, the dead state first.
@@ -145,9 +131,7 @@ impl Dfa {
     /// The successor of `state` on `sym`, or `None` when `sym` is not in the
     /// automaton's alphabet.
     pub fn next(&self, state: StateId, sym: Symbol) -> Option<StateId> {
-        self.alphabet
-            .column(sym)
-            .map(|c| self.next_by_column(state, c))
+        self.alphabet.column(sym).map(|c| self.next_by_column(state, c))
     }
 
     /// The state reached from `state` by reading `word`; `None` when the word
@@ -159,22 +143,17 @@ impl Dfa {
     /// `true` when the automaton accepts `word`. A word with a symbol outside
     /// the alphabet is rejected.
     pub fn accepts(&self, word: &[Symbol]) -> bool {
-        self.run_from(self.start, word)
-            .is_some_and(|q| self.is_accepting(q))
+        self.run_from(self.start, word).is_some_and(|q| self.is_accepting(q))
     }
 
     /// The transitions `(from, symbol, to)` that do not enter the dead state,
     /// in state and symbol order, from live states only.
     pub fn live_transitions(&self) -> impl Iterator<Item = (StateId, Symbol, StateId)> + '_ {
         self.states().filter(|q| !q.is_dead()).flat_map(move |q| {
-            self.alphabet
-                .symbols()
-                .iter()
-                .enumerate()
-                .filter_map(move |(c, &s)| {
-                    let to = self.next_by_column(q, c);
-                    (!to.is_dead()).then_some((q, s, to))
-                })
+            self.alphabet.symbols().iter().enumerate().filter_map(move |(c, &s)| {
+                let to = self.next_by_column(q, c);
+                (!to.is_dead()).then_some((q, s, to))
+            })
         })
     }
 
@@ -243,10 +222,7 @@ impl Dfa {
     /// The same table with `state` as the initial state, so that the language
     /// of any state can be examined.
     pub fn with_start(&self, state: StateId) -> Dfa {
-        Dfa {
-            start: state,
-            ..self.clone()
-        }
+        Dfa { start: state, ..self.clone() }
     }
 
     /// The automaton of the complement, Sigma* minus L, over the same alphabet.
@@ -390,10 +366,7 @@ mod test {
         assert!(d.accepts(&[sym(0), sym(1), sym(1)]));
         assert!(!d.accepts(&[]));
         assert!(!d.accepts(&[sym(1)]));
-        assert!(
-            !d.accepts(&[sym(0), sym(5)]),
-            "symbols outside the alphabet are rejected"
-        );
+        assert!(!d.accepts(&[sym(0), sym(5)]), "symbols outside the alphabet are rejected");
         assert_eq!(d.shortest_word(), Some(vec![sym(0)]));
         assert_eq!(d.live_state_count(), 2);
     }
@@ -403,12 +376,7 @@ mod test {
         let d = ab_star();
         let c = d.complement();
         assert!(c.start().index() != 0);
-        for w in [
-            vec![],
-            vec![sym(0)],
-            vec![sym(1), sym(0)],
-            vec![sym(0), sym(1)],
-        ] {
+        for w in [vec![], vec![sym(0)], vec![sym(1), sym(0)], vec![sym(0), sym(1)]] {
             assert_ne!(d.accepts(&w), c.accepts(&w), "{w:?}");
         }
         assert!(!c.is_accepting(StateId::DEAD));
@@ -422,10 +390,7 @@ mod test {
         assert_eq!(d.distinguishing_word(&e).unwrap(), Some(vec![sym(0)]));
         assert!(e.is_empty());
         assert_eq!(e.live_state_count(), 1);
-        assert_eq!(
-            d.distinguishing_word(&Dfa::empty(SymbolSet::full(3))),
-            Err(AlphabetMismatch)
-        );
+        assert_eq!(d.distinguishing_word(&Dfa::empty(SymbolSet::full(3))), Err(AlphabetMismatch));
     }
 
     #[test]

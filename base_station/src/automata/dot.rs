@@ -15,11 +15,7 @@ use super::nfa::Nfa;
 /// The public number of a DFA state: the dead state is dropped from the
 /// numbering unless it is the only state.
 pub fn public_id(dfa: &Dfa, q: StateId) -> usize {
-    if dfa.start().is_dead() {
-        q.index()
-    } else {
-        q.index().saturating_sub(1)
-    }
+    if dfa.start().is_dead() { q.index() } else { q.index().saturating_sub(1) }
 }
 
 fn quote(s: &str) -> String {
@@ -30,19 +26,12 @@ fn quote(s: &str) -> String {
 pub fn dfa_to_dot(dfa: &Dfa, alphabet: &Alphabet, name: &str) -> String {
     let mut out = String::new();
     let _ = writeln!(out, "digraph {} {{", quote(name));
-    let _ = writeln!(
-        out,
-        "  rankdir=LR;\n  node [shape=circle];\n  __start [shape=point];"
-    );
+    let _ = writeln!(out, "  rankdir=LR;\n  node [shape=circle];\n  __start [shape=point];");
     for q in dfa.states() {
         if q.is_dead() && !dfa.start().is_dead() {
             continue;
         }
-        let shape = if dfa.is_accepting(q) {
-            "doublecircle"
-        } else {
-            "circle"
-        };
+        let shape = if dfa.is_accepting(q) { "doublecircle" } else { "circle" };
         let _ = writeln!(out, "  {} [shape={shape}];", public_id(dfa, q));
     }
     let _ = writeln!(out, "  __start -> {};", public_id(dfa, dfa.start()));
@@ -54,11 +43,7 @@ pub fn dfa_to_dot(dfa: &Dfa, alphabet: &Alphabet, name: &str) -> String {
             .push(alphabet.name(sym));
     }
     for ((from, to), labels) in edges {
-        let _ = writeln!(
-            out,
-            "  {from} -> {to} [label={}];",
-            quote(&labels.join(", "))
-        );
+        let _ = writeln!(out, "  {from} -> {to} [label={}];", quote(&labels.join(", ")));
     }
     out.push_str("}\n");
     out
@@ -70,19 +55,11 @@ pub fn nfa_to_dot(nfa: &Nfa, alphabet: &Alphabet, name: &str) -> String {
     let _ = writeln!(out, "digraph {} {{", quote(name));
     let _ = writeln!(out, "  rankdir=LR;\n  node [shape=circle];");
     for (i, st) in nfa.states().iter().enumerate() {
-        let shape = if st.accepting {
-            "doublecircle"
-        } else {
-            "circle"
-        };
+        let shape = if st.accepting { "doublecircle" } else { "circle" };
         let _ = writeln!(out, "  {i} [shape={shape}];");
     }
     for (k, s) in nfa.start().iter().enumerate() {
-        let _ = writeln!(
-            out,
-            "  __start{k} [shape=point];\n  __start{k} -> {};",
-            s.index()
-        );
+        let _ = writeln!(out, "  __start{k} [shape=point];\n  __start{k} -> {};", s.index());
     }
     let mut edges: BTreeMap<(usize, usize), Vec<&str>> = BTreeMap::new();
     for (i, st) in nfa.states().iter().enumerate() {
@@ -90,18 +67,11 @@ pub fn nfa_to_dot(nfa: &Nfa, alphabet: &Alphabet, name: &str) -> String {
             edges.entry((i, r.index())).or_default().push("ε");
         }
         for &(sym, r) in &st.trans {
-            edges
-                .entry((i, r.index()))
-                .or_default()
-                .push(alphabet.name(sym));
+            edges.entry((i, r.index())).or_default().push(alphabet.name(sym));
         }
     }
     for ((from, to), labels) in edges {
-        let _ = writeln!(
-            out,
-            "  {from} -> {to} [label={}];",
-            quote(&labels.join(", "))
-        );
+        let _ = writeln!(out, "  {from} -> {to} [label={}];", quote(&labels.join(", ")));
     }
     out.push_str("}\n");
     out

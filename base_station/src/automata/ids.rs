@@ -15,10 +15,7 @@ impl Symbol {
 
     /// The symbol with index `index`, or `None` when `index >= Symbol::LIMIT`.
     pub fn new(index: usize) -> Option<Self> {
-        u16::try_from(index)
-            .ok()
-            .filter(|&i| usize::from(i) < Self::LIMIT)
-            .map(Self)
+        u16::try_from(index).ok().filter(|&i| usize::from(i) < Self::LIMIT).map(Self)
     }
 
     /// The symbol's index in its alphabet.
@@ -49,10 +46,7 @@ impl StateId {
 
     /// The state with index `index`, or `None` when `index >= StateId::LIMIT`.
     pub fn new(index: usize) -> Option<Self> {
-        u32::try_from(index)
-            .ok()
-            .filter(|&i| (i as usize) < Self::LIMIT)
-            .map(Self)
+        u32::try_from(index).ok().filter(|&i| (i as usize) < Self::LIMIT).map(Self)
     }
 
     /// A state id from an index known to be in range (checked in debug builds).

@@ -99,9 +99,7 @@ pub fn minimize(dfa: &Dfa) -> Dfa {
             builder.set(from, c, to);
         }
     }
-    builder
-        .build(id_of[p.block_of(dfa.start().index())])
-        .canonical()
+    builder.build(id_of[p.block_of(dfa.start().index())]).canonical()
 }
 
 /// A refinable partition of `0..n`.
@@ -209,11 +207,7 @@ struct Worklist {
 
 impl Worklist {
     fn new(k: usize) -> Self {
-        Worklist {
-            k,
-            stack: Vec::new(),
-            member: Vec::new(),
-        }
+        Worklist { k, stack: Vec::new(), member: Vec::new() }
     }
 
     fn contains(&self, b: usize, c: usize) -> bool {

@@ -42,20 +42,13 @@ pub struct Nfa {
 impl Nfa {
     /// An NFA with no states over `alphabet`.
     pub fn new(alphabet: SymbolSet) -> Self {
-        Nfa {
-            alphabet,
-            states: Vec::new(),
-            start: Vec::new(),
-        }
+        Nfa { alphabet, states: Vec::new(), start: Vec::new() }
     }
 
     /// Adds a state.
     pub fn add_state(&mut self, accepting: bool) -> StateId {
         let id = StateId::from_index(self.states.len());
-        self.states.push(NfaState {
-            accepting,
-            ..NfaState::default()
-        });
+        self.states.push(NfaState { accepting, ..NfaState::default() });
         id
     }
 
@@ -69,10 +62,7 @@ impl Nfa {
     /// # Panics
     /// When `sym` is not in the NFA's alphabet (a bug in the caller).
     pub fn add_transition(&mut self, from: StateId, sym: Symbol, to: StateId) {
-        assert!(
-            self.alphabet.contains(sym),
-            "symbol {sym} is outside the NFA's alphabet"
-        );
+        assert!(self.alphabet.contains(sym), "symbol {sym} is outside the NFA's alphabet");
         self.states[from.index()].trans.push((sym, to));
     }
 
@@ -158,9 +148,7 @@ impl Nfa {
         let mut frags: Vec<Option<Fragment>> = vec![None; ast.nodes().len()];
         for (i, node) in ast.nodes().iter().enumerate() {
             let mut take = |id: super::regex::NodeId| {
-                frags[id.index()]
-                    .take()
-                    .expect("every node is the child of one parent")
+                frags[id.index()].take().expect("every node is the child of one parent")
             };
             let frag = match node.kind() {
                 NodeKind::Symbol(sym) => {
@@ -177,10 +165,7 @@ impl Nfa {
                     for w in parts.windows(2) {
                         nfa.add_eps(w[0].end, w[1].start);
                     }
-                    Fragment {
-                        start: parts[0].start,
-                        end: parts[parts.len() - 1].end,
-                    }
+                    Fragment { start: parts[0].start, end: parts[parts.len() - 1].end }
                 }
                 NodeKind::Union(items) => {
                     let parts: Vec<Fragment> = items.iter().map(|&c| take(c)).collect();
@@ -216,9 +201,7 @@ impl Nfa {
             };
             frags[i] = Some(frag);
         }
-        let root = frags[ast.root().index()]
-            .take()
-            .expect("the root is built last");
+        let root = frags[ast.root().index()].take().expect("the root is built last");
         nfa.add_start(root.start);
         nfa.set_accepting(root.end, true);
         nfa
@@ -232,10 +215,7 @@ impl Nfa {
         let mut work = vec![(a.start, b.start)];
         while let Some((p, q)) = work.pop() {
             let from = index[&(p, q)];
-            let (sp, sq) = (
-                self.states[p.index()].clone(),
-                self.states[q.index()].clone(),
-            );
+            let (sp, sq) = (self.states[p.index()].clone(), self.states[q.index()].clone());
             let moves = sp
                 .eps
                 .iter()

@@ -61,9 +61,7 @@ pub fn synchronous_product_with_limit(dfas: &[&Dfa], limit: usize) -> Result<Dfa
     if dfas.iter().any(|d| d.alphabet().universe() != universe) {
         return Err(ProductError::Alphabet);
     }
-    let alphabet = dfas.iter().fold(SymbolSet::new(universe, []), |acc, d| {
-        acc.union(d.alphabet())
-    });
+    let alphabet = dfas.iter().fold(SymbolSet::new(universe, []), |acc, d| acc.union(d.alphabet()));
     // moves[c] lists, for product column c, (component, component column).
     let moves: Vec<Vec<(usize, usize)>> = alphabet
         .symbols()
@@ -83,11 +81,8 @@ pub fn synchronous_product_with_limit(dfas: &[&Dfa], limit: usize) -> Result<Dfa
     let start = if start_tuple.iter().any(|q| q.is_dead()) {
         StateId::DEAD
     } else {
-        let s = builder.add_state(
-            dfas.iter()
-                .zip(start_tuple.iter())
-                .all(|(d, &q)| d.is_accepting(q)),
-        );
+        let s =
+            builder.add_state(dfas.iter().zip(start_tuple.iter()).all(|(d, &q)| d.is_accepting(q)));
         index.insert(start_tuple.clone(), s);
         tuples.push(start_tuple);
         s
@@ -114,10 +109,7 @@ pub fn synchronous_product_with_limit(dfas: &[&Dfa], limit: usize) -> Result<Dfa
                     if builder.len() >= limit {
                         return Err(ProductError::TooManyStates { limit });
                     }
-                    let acc = dfas
-                        .iter()
-                        .zip(next.iter())
-                        .all(|(d, &q)| d.is_accepting(q));
+                    let acc = dfas.iter().zip(next.iter()).all(|(d, &q)| d.is_accepting(q));
                     let to = builder.add_state(acc);
                     let key: Box<[StateId]> = next.clone().into_boxed_slice();
                     index.insert(key.clone(), to);

@@ -64,16 +64,8 @@ pub fn check_trace_closed(dfa: &Dfa, dist: &Distribution) -> Result<(), TraceWit
                 w
             };
             let (w_ab, w_ba) = (build(a, b), build(b, a));
-            let (word, swapped) = if dfa.accepts(&w_ab) {
-                (w_ab, w_ba)
-            } else {
-                (w_ba, w_ab)
-            };
-            return Err(TraceWitness {
-                word,
-                swapped,
-                at: u.len(),
-            });
+            let (word, swapped) = if dfa.accepts(&w_ab) { (w_ab, w_ba) } else { (w_ba, w_ab) };
+            return Err(TraceWitness { word, swapped, at: u.len() });
         }
     }
     Ok(())
@@ -83,8 +75,6 @@ pub fn check_trace_closed(dfa: &Dfa, dist: &Distribution) -> Result<(), TraceWit
 /// every part of `dist`.
 pub fn trace_equivalent(w1: &[Symbol], w2: &[Symbol], dist: &Distribution) -> bool {
     dist.parts().iter().all(|part| {
-        w1.iter()
-            .filter(|&&s| part.contains(s))
-            .eq(w2.iter().filter(|&&s| part.contains(s)))
+        w1.iter().filter(|&&s| part.contains(s)).eq(w2.iter().filter(|&&s| part.contains(s)))
     })
 }

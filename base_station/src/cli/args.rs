@@ -79,11 +79,7 @@ pub struct InspectArgs {
 
 fn probability(s: &str) -> Result<f64, String> {
     let p: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
-    if (0.0..=1.0).contains(&p) {
-        Ok(p)
-    } else {
-        Err(format!("{p} is not a probability (0 to 1)"))
-    }
+    if (0.0..=1.0).contains(&p) { Ok(p) } else { Err(format!("{p} is not a probability (0 to 1)")) }
 }
 
 /// `rule-station sim TASK.re [--mission M.toml] [--seed N] [--loss P] [--dup P] [--max-delay MS] [--json] [--svg FILE]`.

@@ -59,10 +59,7 @@ pub fn report(err: &CliError) -> ExitCode {
         miette::ThemeStyles::none()
     };
     // ASCII art with a caret under the offending text, also for one-character spans.
-    let characters = miette::ThemeCharacters {
-        underbar: '^',
-        ..miette::ThemeCharacters::ascii()
-    };
+    let characters = miette::ThemeCharacters { underbar: '^', ..miette::ThemeCharacters::ascii() };
     let theme = miette::GraphicalTheme { characters, styles };
     let handler = miette::GraphicalReportHandler::new_themed(theme);
     let mut out = String::new();

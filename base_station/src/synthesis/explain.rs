@@ -14,15 +14,8 @@ pub fn location_phrase(mission: &Mission, sym: Symbol) -> String {
     let locs = mission.locations(sym);
     let name = mission.alphabet.name(sym);
     match locs {
-        [v] => format!(
-            "{} ({} of {name})",
-            mission.city.name(*v),
-            mission.city.kind(*v).name()
-        ),
-        _ => format!(
-            "any of {} (locations of {name})",
-            vertex_list(mission, locs)
-        ),
+        [v] => format!("{} ({} of {name})", mission.city.name(*v), mission.city.kind(*v).name()),
+        _ => format!("any of {} (locations of {name})", vertex_list(mission, locs)),
     }
 }
 
@@ -79,10 +72,7 @@ pub fn why_product_empty(mission: &Mission, projected: &[Dfa], implementable: &[
             let r = &mission.robots[i];
             let shortest = projected[i].shortest_word().unwrap_or_default();
             let why = why_robot_cannot(mission, i, &shortest).unwrap_or_else(|| {
-                format!(
-                    "robot {} cannot implement any word of its part of the task",
-                    r.name
-                )
+                format!("robot {} cannot implement any word of its part of the task", r.name)
             });
             return format!(
                 "{why}, so it cannot do its part of the task (its shortest local word is {})",
@@ -93,15 +83,9 @@ pub fn why_product_empty(mission: &Mission, projected: &[Dfa], implementable: &[
     let dist = &mission.distribution;
     for sym in mission.alphabet.symbols().filter(|&s| dist.is_shared(s)) {
         let owners = dist.owners(sym);
-        let names: Vec<&str> = owners
-            .iter()
-            .map(|&i| mission.robots[i].name.as_str())
-            .collect();
-        let users: Vec<usize> = owners
-            .iter()
-            .copied()
-            .filter(|&i| uses(&implementable[i], sym))
-            .collect();
+        let names: Vec<&str> = owners.iter().map(|&i| mission.robots[i].name.as_str()).collect();
+        let users: Vec<usize> =
+            owners.iter().copied().filter(|&i| uses(&implementable[i], sym)).collect();
         if users.is_empty() || users.len() == owners.len() {
             continue;
         }
@@ -109,11 +93,8 @@ pub fn why_product_empty(mission: &Mission, projected: &[Dfa], implementable: &[
             continue;
         };
         let r = &mission.robots[lazy];
-        let shared = format!(
-            "request {} is shared by {}",
-            mission.alphabet.name(sym),
-            names.join(" and ")
-        );
+        let shared =
+            format!("request {} is shared by {}", mission.alphabet.name(sym), names.join(" and "));
         let reach = reachable(mission, lazy, &[r.start]);
         if !mission.locations(sym).iter().any(|v| reach[v.index()]) {
             return format!(

@@ -56,10 +56,7 @@ pub struct Config {
 
 impl Default for Config {
     fn default() -> Self {
-        Config {
-            search_depth: 16,
-            search_words: 100_000,
-        }
+        Config { search_depth: 16, search_words: 100_000 }
     }
 }
 
@@ -212,10 +209,7 @@ struct Clock {
 
 impl Clock {
     fn new() -> Self {
-        Clock {
-            timings: Vec::new(),
-            last: Instant::now(),
-        }
+        Clock { timings: Vec::new(), last: Instant::now() }
     }
 
     fn lap(&mut self, name: &'static str) {
@@ -266,11 +260,7 @@ fn search_words<T, E>(
     config: &Config,
     mut visit: impl FnMut(&[Symbol]) -> Result<Option<T>, E>,
 ) -> Result<(Option<T>, SearchReport), E> {
-    let mut report = SearchReport {
-        words_checked: 0,
-        depth_reached: 0,
-        bounded: false,
-    };
+    let mut report = SearchReport { words_checked: 0, depth_reached: 0, bounded: false };
     if dfa.start().is_dead() {
         return Ok((None, report));
     }
@@ -331,20 +321,15 @@ pub fn synthesize(
     let dist = &mission.distribution;
     let global = task.min_dfa(&mission.alphabet)?;
     clock.lap("global_dfa");
-    let projected: Vec<Dfa> = dist
-        .parts()
-        .iter()
-        .map(|p| project(&global, p))
-        .collect::<Result<_, _>>()?;
+    let projected: Vec<Dfa> =
+        dist.parts().iter().map(|p| project(&global, p)).collect::<Result<_, _>>()?;
     clock.lap("projections");
     let products: Vec<_> = (0..mission.robots.len())
         .map(|i| motion::implementation_product(mission, i, &projected[i]))
         .collect();
     clock.lap("motion_products");
-    let implementable: Vec<Dfa> = products
-        .iter()
-        .map(|p| determinize(p).map(|d| minimize(&d)))
-        .collect::<Result<_, _>>()?;
+    let implementable: Vec<Dfa> =
+        products.iter().map(|p| determinize(p).map(|d| minimize(&d))).collect::<Result<_, _>>()?;
     drop(products);
     clock.lap("implementable");
     let refs: Vec<&Dfa> = implementable.iter().collect();
@@ -360,13 +345,7 @@ pub fn synthesize(
         search: None,
         word: None,
         robots: Vec::new(),
-        automata: Automata {
-            global,
-            projected,
-            implementable,
-            product: None,
-            ag: None,
-        },
+        automata: Automata { global, projected, implementable, product: None, ag: None },
         timings: Vec::new(),
         mission_hash: hash,
     };
@@ -388,11 +367,8 @@ pub fn synthesize(
         None => minimize(&intersection(global, &product)?),
         Some(_) => {
             let b = intersection(&product, &global.complement())?;
-            let b_parts: Vec<Dfa> = dist
-                .parts()
-                .iter()
-                .map(|p| project(&b, p))
-                .collect::<Result<_, _>>()?;
+            let b_parts: Vec<Dfa> =
+                dist.parts().iter().map(|p| project(&b, p)).collect::<Result<_, _>>()?;
             let b_refs: Vec<&Dfa> = b_parts.iter().collect();
             let b_prod = synchronous_product(&b_refs)?;
             minimize(&intersection(&b_prod.complement(), &product)?)
@@ -402,29 +378,16 @@ pub fn synthesize(
     out.trace_witness = witness.clone();
     let trace_closed = witness.is_none();
     let (candidates, method) = if !ag.is_empty() {
-        (
-            ag.clone(),
-            if trace_closed {
-                Method::TraceClosed
-            } else {
-                Method::Ag
-            },
-        )
+        (ag.clone(), if trace_closed { Method::TraceClosed } else { Method::Ag })
     } else if !trace_closed {
-        (
-            minimize(&intersection(global, &product)?),
-            Method::ExactSearch,
-        )
+        (minimize(&intersection(global, &product)?), Method::ExactSearch)
     } else {
         // Trace-closed: the method is complete, so no plan exists.
         let shortest = global.shortest_word().unwrap_or_default();
         let why = (0..mission.robots.len())
             .find_map(|i| {
-                let s: Vec<Symbol> = shortest
-                    .iter()
-                    .copied()
-                    .filter(|&x| dist.parts()[i].contains(x))
-                    .collect();
+                let s: Vec<Symbol> =
+                    shortest.iter().copied().filter(|&x| dist.parts()[i].contains(x)).collect();
                 explain::why_robot_cannot(mission, i, &s)
             })
             .unwrap_or_else(|| "the robots cannot agree on the shared requests".into());
@@ -462,11 +425,8 @@ pub fn synthesize(
     out.automata.product = Some(product);
     out.automata.ag = Some(ag);
     let Some((word, ms)) = found else {
-        out.status = if report.bounded {
-            Status::NoSolutionFound
-        } else {
-            Status::NoSolutionExists
-        };
+        out.status =
+            if report.bounded { Status::NoSolutionFound } else { Status::NoSolutionExists };
         let limit = if report.bounded {
             format!(
                 "the search was bounded: {} words up to length {} checked (raise --search-depth)",
@@ -498,11 +458,7 @@ pub fn synthesize(
             vertices: mission.city.len() as u16,
             steps: u16::try_from(steps.len()).map_err(|_| SynthesisError::Table {
                 robot: mission.robots[i].name.clone(),
-                reason: format!(
-                    "{} steps, the table holds at most {}",
-                    steps.len(),
-                    u16::MAX
-                ),
+                reason: format!("{} steps, the table holds at most {}", steps.len(), u16::MAX),
             })?,
         };
         let bytes = table::to_vec(&header, &steps).map_err(|e| SynthesisError::Table {
@@ -624,11 +580,7 @@ fn plans(mission: &Mission, word: &[Symbol]) -> Result<Vec<PlanOut>, String> {
         })
         .collect();
     let locals: Vec<Vec<usize>> = (0..mission.robots.len())
-        .map(|i| {
-            (0..word.len())
-                .filter(|&p| dist.parts()[i].contains(word[p]))
-                .collect()
-        })
+        .map(|i| (0..word.len()).filter(|&p| dist.parts()[i].contains(word[p])).collect())
         .collect();
     let mut m = Meetings {
         mission,
@@ -641,11 +593,8 @@ fn plans(mission: &Mission, word: &[Symbol]) -> Result<Vec<PlanOut>, String> {
     if !m.search(0) {
         let k = m.chosen.iter().position(Option::is_none).unwrap_or(0);
         let p = m.shared.get(k).map_or(0, |s| s.0);
-        let owners: Vec<&str> = dist
-            .owners(word[p])
-            .iter()
-            .map(|&i| mission.robots[i].name.as_str())
-            .collect();
+        let owners: Vec<&str> =
+            dist.owners(word[p]).iter().map(|&i| mission.robots[i].name.as_str()).collect();
         return Err(format!(
             "for the chosen word {}, {} cannot meet at a common location of {} for its occurrence {}",
             mission.alphabet.format_word(word),
@@ -657,10 +606,7 @@ fn plans(mission: &Mission, word: &[Symbol]) -> Result<Vec<PlanOut>, String> {
     (0..mission.robots.len())
         .map(|i| {
             let (plan, d) = m.plan(i).ok_or_else(|| {
-                format!(
-                    "robot {} cannot carry out its service plan",
-                    mission.robots[i].name
-                )
+                format!("robot {} cannot carry out its service plan", mission.robots[i].name)
             })?;
             let occurrences = m.locals[i].iter().map(|&p| occ[p]).collect();
             Ok((plan, d, occurrences))

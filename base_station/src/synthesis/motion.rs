@@ -29,13 +29,8 @@ pub fn implementation_product(mission: &Mission, robot: usize, a_i: &Dfa) -> Nfa
     nfa.add_start(start);
     index.insert((r.start, a_i.start()), start);
     queue.push_back((r.start, a_i.start()));
-    let services: Vec<(usize, Symbol)> = a_i
-        .alphabet()
-        .symbols()
-        .iter()
-        .copied()
-        .enumerate()
-        .collect();
+    let services: Vec<(usize, Symbol)> =
+        a_i.alphabet().symbols().iter().copied().enumerate().collect();
     while let Some((v, q)) = queue.pop_front() {
         let from = index[&(v, q)];
         let mut targets: Vec<(Option<Symbol>, (Vertex, StateId))> = city

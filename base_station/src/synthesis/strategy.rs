@@ -29,11 +29,9 @@ pub fn mission_hash(mission_src: &str, task_src: &str) -> u64 {
 
 fn turn(mission: &Mission, before: Option<Vertex>, at: Vertex, next: Vertex) -> Primitive {
     let city = &mission.city;
-    let (Some(b), Some(a), Some(n)) = (
-        before.and_then(|b| city.position(b)),
-        city.position(at),
-        city.position(next),
-    ) else {
+    let (Some(b), Some(a), Some(n)) =
+        (before.and_then(|b| city.position(b)), city.position(at), city.position(next))
+    else {
         return Primitive::GoStraight;
     };
     let din = [a[0] - b[0], a[1] - b[1]];
@@ -66,15 +64,11 @@ pub fn motion(
     }
     let city = &mission.city;
     match (city.kind(prev), city.kind(cur)) {
-        (Lane, Intersection) => (
-            Primitive::FollowRoad,
-            Interrupts::AT_INTERSECTION.and(Interrupts::GREEN_LIGHT),
-        ),
+        (Lane, Intersection) => {
+            (Primitive::FollowRoad, Interrupts::AT_INTERSECTION.and(Interrupts::GREEN_LIGHT))
+        }
         (Intersection, Lane) => (turn(mission, before, prev, cur), Interrupts::ON_ROAD),
-        (Lane, Lot) => (
-            Primitive::EnterLot,
-            Interrupts::AT_LOT.and(Interrupts::PARKED),
-        ),
+        (Lane, Lot) => (Primitive::EnterLot, Interrupts::AT_LOT.and(Interrupts::PARKED)),
         (Lot, Lane) => (Primitive::LeaveLot, Interrupts::ON_ROAD),
         (Lane, Lane) => (Primitive::FollowRoad, Interrupts::ON_ROAD),
         _ => (Primitive::MoveTo, Interrupts::ARRIVED),
@@ -99,28 +93,13 @@ pub fn steps(
                 let n = visited.len();
                 let (primitive, until) = match n {
                     0 => (Primitive::Hold, Interrupts::NONE),
-                    _ => motion(
-                        mission,
-                        n.checked_sub(2).map(|i| visited[i]),
-                        visited[n - 1],
-                        v,
-                    ),
+                    _ => motion(mission, n.checked_sub(2).map(|i| visited[i]), visited[n - 1], v),
                 };
                 visited.push(v);
-                out.push(Step {
-                    vertex: v.to_u16(),
-                    primitive,
-                    until,
-                    action: Action::None,
-                });
+                out.push(Step { vertex: v.to_u16(), primitive, until, action: Action::None });
             }
             MsEntry::Serve(sym) => {
-                let action = action(
-                    dist,
-                    robot,
-                    sym,
-                    occurrence.get(served).copied().unwrap_or(0),
-                );
+                let action = action(dist, robot, sym, occurrence.get(served).copied().unwrap_or(0));
                 served += 1;
                 if let Some(last) = out.last_mut() {
                     last.action = action;
@@ -139,11 +118,7 @@ fn action(dist: &Distribution, robot: usize, sym: Symbol, occurrence: u16) -> Ac
             .iter()
             .filter(|&&i| i != robot)
             .fold(PeerSet::default(), |p, &i| p.with(i));
-        Action::WaitAndLeave {
-            request,
-            occurrence,
-            peers,
-        }
+        Action::WaitAndLeave { request, occurrence, peers }
     } else {
         Action::Serve { request }
     }
@@ -165,11 +140,7 @@ pub fn describe(mission: &Mission, step: &Step) -> String {
     let action = match step.action {
         Action::None => String::new(),
         Action::Serve { request } => format!(", serve {}", name(request)),
-        Action::WaitAndLeave {
-            request,
-            occurrence,
-            peers,
-        } => {
+        Action::WaitAndLeave { request, occurrence, peers } => {
             let peers: Vec<&str> = peers
                 .iter()
                 .filter_map(|i| mission.robots.get(i).map(|r| r.name.as_str()))

@@ -20,11 +20,7 @@ pub fn check_ms_plan(mission: &Mission, robot: usize, plan: &[MsEntry]) -> Resul
     match plan.first() {
         Some(MsEntry::Visit(v)) if *v == r.start => {}
         _ => {
-            return Err(format!(
-                "the plan of {} does not start at {}",
-                r.name,
-                city.name(r.start)
-            ));
+            return Err(format!("the plan of {} does not start at {}", r.name, city.name(r.start)));
         }
     }
     let mut last_vertex = r.start;
@@ -33,11 +29,7 @@ pub fn check_ms_plan(mission: &Mission, robot: usize, plan: &[MsEntry]) -> Resul
         match *e {
             MsEntry::Visit(v) => {
                 if !r.may_enter(v) {
-                    return Err(format!(
-                        "entry {j}: {} may not enter {}",
-                        r.name,
-                        city.name(v)
-                    ));
+                    return Err(format!("entry {j}: {} may not enter {}", r.name, city.name(v)));
                 }
                 if !city.has_move(last_vertex, v) {
                     return Err(format!(
@@ -52,9 +44,7 @@ pub fn check_ms_plan(mission: &Mission, robot: usize, plan: &[MsEntry]) -> Resul
             MsEntry::Serve(s) => {
                 let name = mission.alphabet.name(s);
                 if !prev_was_vertex {
-                    return Err(format!(
-                        "entry {j}: request {name} does not follow a vertex"
-                    ));
+                    return Err(format!("entry {j}: request {name} does not follow a vertex"));
                 }
                 if !r.serves.contains(s) {
                     return Err(format!("entry {j}: {} does not serve {name}", r.name));
@@ -82,7 +72,7 @@ pub fn check_team(mission: &Mission, global: &Dfa, plans: &[Vec<Symbol>]) -> Res
     let team = team_language(mission, plans).map_err(|e| e.to_string())?;
     if team.is_empty() {
         return Err(
-            "the robots' service plans deadlock: no team word is consistent with them".into(),
+            "the robots' service plans deadlock: no team word is consistent with them".into()
         );
     }
     let bad = intersection(&team, &global.complement()).map_err(|e| e.to_string())?;

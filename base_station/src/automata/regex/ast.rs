@@ -83,10 +83,7 @@ impl Ast {
 
     /// The number of request occurrences in the task.
     pub fn symbol_count(&self) -> usize {
-        self.nodes
-            .iter()
-            .filter(|n| matches!(n.kind, NodeKind::Symbol(_)))
-            .count()
+        self.nodes.iter().filter(|n| matches!(n.kind, NodeKind::Symbol(_))).count()
     }
 }
 
@@ -108,9 +105,6 @@ impl AstBuilder {
     }
 
     pub(crate) fn finish(self, root: NodeId) -> Ast {
-        Ast {
-            nodes: self.nodes,
-            root,
-        }
+        Ast { nodes: self.nodes, root }
     }
 }

@@ -92,13 +92,12 @@ impl ParseError {
                 "write a regular expression over the mission's requests, e.g. `L1 (L2 & L3)`"
                     .into(),
             ),
-            ParseErrorKind::UnknownName {
-                suggestion: Some(s),
-                ..
-            } => Some(format!("did you mean `{s}`?")),
-            ParseErrorKind::UnknownName {
-                suggestion: None, ..
-            } => Some("every name must be declared under [requests] in the mission".into()),
+            ParseErrorKind::UnknownName { suggestion: Some(s), .. } => {
+                Some(format!("did you mean `{s}`?"))
+            }
+            ParseErrorKind::UnknownName { suggestion: None, .. } => {
+                Some("every name must be declared under [requests] in the mission".into())
+            }
             ParseErrorKind::UnexpectedChar(_) => Some(
                 "operators are `+` or `|` (union), `&` (shuffle), `*`, `?`, `(`, `)` and `ε`"
                     .into(),
@@ -164,9 +163,7 @@ fn lex(src: &str, alphabet: &Alphabet) -> Result<Vec<(Tok, Range<usize>)>, Parse
                 chars.next();
             }
             c if is_name_char(c) => {
-                let run_end = src[i..]
-                    .find(|c| !is_name_char(c))
-                    .map_or(src.len(), |n| i + n);
+                let run_end = src[i..].find(|c| !is_name_char(c)).map_or(src.len(), |n| i + n);
                 let run = &src[i..run_end];
                 // Longest declared name that is a prefix of the run.
                 let found = run
@@ -296,11 +293,7 @@ pub fn parse(src: &str, alphabet: &Alphabet) -> Result<Ast, ParseError> {
                     return err(ParseErrorKind::NothingToRepeat(op), span);
                 };
                 let whole = b.span(last).start..span.end;
-                let kind = if op == '*' {
-                    NodeKind::Star(last)
-                } else {
-                    NodeKind::Optional(last)
-                };
+                let kind = if op == '*' { NodeKind::Star(last) } else { NodeKind::Optional(last) };
                 let id = b.push(kind, whole);
                 top.cat.push(id);
             }
@@ -317,10 +310,7 @@ pub fn parse(src: &str, alphabet: &Alphabet) -> Result<Ast, ParseError> {
                 end_cat(&mut b, top);
                 top.pending = Some(('&', span));
             }
-            Tok::Open => stack.push(Frame {
-                open: Some(span),
-                ..Frame::default()
-            }),
+            Tok::Open => stack.push(Frame { open: Some(span), ..Frame::default() }),
             Tok::Close => {
                 if stack.len() == 1 {
                     return err(ParseErrorKind::UnbalancedClose, span);
@@ -373,9 +363,7 @@ mod test {
     #[test]
     fn longest_match_lexing() {
         let ast = parse("L12L1", &alpha()).unwrap();
-        let NodeKind::Concat(items) = ast.node(ast.root()).kind() else {
-            panic!("concat")
-        };
+        let NodeKind::Concat(items) = ast.node(ast.root()).kind() else { panic!("concat") };
         let syms: Vec<_> = items
             .iter()
             .map(|&i| match ast.node(i).kind() {
@@ -389,9 +377,7 @@ mod test {
     #[test]
     fn precedence_union_below_shuffle_below_concat() {
         let ast = parse("L1 L2 & H1 + L12*", &alpha()).unwrap();
-        let NodeKind::Union(alts) = ast.node(ast.root()).kind() else {
-            panic!("union")
-        };
+        let NodeKind::Union(alts) = ast.node(ast.root()).kind() else { panic!("union") };
         assert_eq!(alts.len(), 2);
         assert!(matches!(ast.node(alts[0]).kind(), NodeKind::Shuffle(s) if s.len() == 2));
         assert!(matches!(ast.node(alts[1]).kind(), NodeKind::Star(_)));
@@ -407,42 +393,16 @@ mod test {
     fn errors_locate_the_offending_text() {
         let e = parse("L1 L9", &alpha()).unwrap_err();
         assert_eq!(e.span(), 3..5);
-        assert!(
-            matches!(e.kind(), ParseErrorKind::UnknownName { name, suggestion: Some(s) }
-            if name == "L9" && s == "L1")
-        );
+        assert!(matches!(e.kind(), ParseErrorKind::UnknownName { name, suggestion: Some(s) }
+            if name == "L9" && s == "L1"));
         assert_eq!(parse("(L1", &alpha()).unwrap_err().span(), 0..1);
         assert_eq!(kind("(L1"), ParseErrorKind::Unclosed);
         assert_eq!(parse("L1)", &alpha()).unwrap_err().span(), 2..3);
         assert_eq!(kind("L1)"), ParseErrorKind::UnbalancedClose);
-        assert_eq!(
-            kind("L1 +"),
-            ParseErrorKind::MissingOperand {
-                op: '+',
-                before: false
-            }
-        );
-        assert_eq!(
-            kind("| L1"),
-            ParseErrorKind::MissingOperand {
-                op: '|',
-                before: true
-            }
-        );
-        assert_eq!(
-            kind("(L1 & )"),
-            ParseErrorKind::MissingOperand {
-                op: '&',
-                before: false
-            }
-        );
-        assert_eq!(
-            kind("L1 + + L2"),
-            ParseErrorKind::MissingOperand {
-                op: '+',
-                before: true
-            }
-        );
+        assert_eq!(kind("L1 +"), ParseErrorKind::MissingOperand { op: '+', before: false });
+        assert_eq!(kind("| L1"), ParseErrorKind::MissingOperand { op: '|', before: true });
+        assert_eq!(kind("(L1 & )"), ParseErrorKind::MissingOperand { op: '&', before: false });
+        assert_eq!(kind("L1 + + L2"), ParseErrorKind::MissingOperand { op: '+', before: true });
         assert_eq!(kind("*L1"), ParseErrorKind::NothingToRepeat('*'));
         assert_eq!(kind("  # nothing\n"), ParseErrorKind::EmptyTask);
         assert_eq!(kind("L1 $"), ParseErrorKind::UnexpectedChar('$'));

@@ -117,9 +117,7 @@ pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> Str
         s.timings
             .iter()
             .find(|(n, _)| *n == name)
-            .map_or(String::new(), |(_, d)| {
-                format!("{:>9.1} µs", d.as_secs_f64() * 1e6)
-            })
+            .map_or(String::new(), |(_, d)| format!("{:>9.1} µs", d.as_secs_f64() * 1e6))
     };
     let _ = writeln!(t, "\nautomata (states, dead state not counted):");
     let _ = writeln!(
@@ -138,21 +136,9 @@ pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> Str
             s.automata.implementable[i].live_state_count()
         );
     }
-    let _ = writeln!(
-        t,
-        "  projections                   {}",
-        timing("projections")
-    );
-    let _ = writeln!(
-        t,
-        "  P_i = T_i x Â_i               {}",
-        timing("motion_products")
-    );
-    let _ = writeln!(
-        t,
-        "  A_i^E                         {}",
-        timing("implementable")
-    );
+    let _ = writeln!(t, "  projections                   {}", timing("projections"));
+    let _ = writeln!(t, "  P_i = T_i x Â_i               {}", timing("motion_products"));
+    let _ = writeln!(t, "  A_i^E                         {}", timing("implementable"));
     if let Some(p) = &s.automata.product {
         let _ = writeln!(
             t,
@@ -162,12 +148,8 @@ pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> Str
         );
     }
     if let Some(ag) = &s.automata.ag {
-        let _ = writeln!(
-            t,
-            "  A_G                   {:>6}  {}",
-            ag.live_state_count(),
-            timing("ag")
-        );
+        let _ =
+            writeln!(t, "  A_G                   {:>6}  {}", ag.live_state_count(), timing("ag"));
     }
     match (s.trace_closed, &s.trace_witness) {
         (Some(true), _) => {
@@ -199,18 +181,10 @@ pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> Str
                 let _ = writeln!(t, "word w_g: {}", alpha.format_word(w));
             }
             for (r, p) in mission.robots.iter().zip(&s.robots) {
-                let _ = writeln!(
-                    t,
-                    "\nrobot {} (starts at {}):",
-                    r.name,
-                    mission.city.name(r.start)
-                );
+                let _ =
+                    writeln!(t, "\nrobot {} (starts at {}):", r.name, mission.city.name(r.start));
                 let _ = writeln!(t, "  service plan: {}", alpha.format_word(&p.service_plan));
-                let _ = writeln!(
-                    t,
-                    "  MS plan:      {}",
-                    ms_names(mission, &p.ms_plan).join(" ")
-                );
+                let _ = writeln!(t, "  MS plan:      {}", ms_names(mission, &p.ms_plan).join(" "));
                 let _ = writeln!(
                     t,
                     "  motion:       {} vertices, {:.2} m",
@@ -260,11 +234,8 @@ fn write_dots(dir: &Path, mission: &Mission, s: &Synthesis) -> Result<(), CliErr
         files.push(("AG".into(), ag));
     }
     for (name, dfa) in files {
-        std::fs::write(
-            dir.join(format!("{name}.dot")),
-            dfa_to_dot(dfa, alpha, &name),
-        )
-        .map_err(io)?;
+        std::fs::write(dir.join(format!("{name}.dot")), dfa_to_dot(dfa, alpha, &name))
+            .map_err(io)?;
     }
     Ok(())
 }
@@ -275,16 +246,10 @@ fn write_dots(dir: &Path, mission: &Mission, s: &Synthesis) -> Result<(), CliErr
 /// Bad input (exit 2) or an automaton too large (exit 1). No plan is exit 1
 /// with the report printed.
 pub fn run(args: &CompileArgs) -> Result<ExitCode, CliError> {
-    let mission_path = args
-        .mission
-        .clone()
-        .unwrap_or_else(|| default_mission_path(&args.task));
+    let mission_path = args.mission.clone().unwrap_or_else(|| default_mission_path(&args.task));
     let mission = Mission::load(&mission_path)?;
     let task = Task::load(&args.task, &mission.alphabet)?;
-    let config = Config {
-        search_depth: args.search_depth,
-        search_words: args.search_words,
-    };
+    let config = Config { search_depth: args.search_depth, search_words: args.search_words };
     let s = synthesize(&mission, &task, &config).map_err(|e| CliError::Failed(e.to_string()))?;
     let out = args
         .out
@@ -307,9 +272,5 @@ pub fn run(args: &CompileArgs) -> Result<ExitCode, CliError> {
     } else {
         print!("{}", to_text(&mission, &args.task, &s, &out));
     }
-    Ok(if s.status == Status::Ok {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
-    })
+    Ok(if s.status == Status::Ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }

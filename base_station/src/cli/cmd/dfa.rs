@@ -69,15 +69,10 @@ impl DfaJson {
 /// # Errors
 /// Bad input (exit 2) or an automaton too large to build (exit 1).
 pub fn run(args: &DfaArgs) -> Result<ExitCode, CliError> {
-    let mission_path = args
-        .mission
-        .clone()
-        .unwrap_or_else(|| default_mission_path(&args.task));
+    let mission_path = args.mission.clone().unwrap_or_else(|| default_mission_path(&args.task));
     let mission = MissionAlphabet::load(&mission_path)?;
     let task = Task::load(&args.task, &mission.alphabet)?;
-    let dfa = task
-        .min_dfa(&mission.alphabet)
-        .map_err(|e| CliError::Failed(e.to_string()))?;
+    let dfa = task.min_dfa(&mission.alphabet).map_err(|e| CliError::Failed(e.to_string()))?;
     let title = args.task.display().to_string();
     if args.json {
         let json = DfaJson::new(&dfa, &mission.alphabet);

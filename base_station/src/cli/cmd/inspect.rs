@@ -45,11 +45,7 @@ pub fn run(args: &InspectArgs) -> Result<ExitCode, CliError> {
         args.table.display(),
         shared_proto::table::FORMAT_VERSION
     );
-    let _ = writeln!(
-        t,
-        "  mission hash {:016x}, robot {robot} of {}",
-        h.mission_hash, h.team
-    );
+    let _ = writeln!(t, "  mission hash {:016x}, robot {robot} of {}", h.mission_hash, h.team);
     let _ = writeln!(
         t,
         "  {} requests, {} vertices, {} steps, {} bytes",
@@ -65,11 +61,7 @@ pub fn run(args: &InspectArgs) -> Result<ExitCode, CliError> {
                 let action = match step.action {
                     Action::None => String::new(),
                     Action::Serve { request } => format!(", serve request #{request}"),
-                    Action::WaitAndLeave {
-                        request,
-                        occurrence,
-                        peers,
-                    } => {
+                    Action::WaitAndLeave { request, occurrence, peers } => {
                         let p: Vec<String> = peers.iter().map(|i| format!("#{i}")).collect();
                         format!(
                             ", wait-and-leave request #{request} (occurrence {}) with {}",
@@ -78,10 +70,7 @@ pub fn run(args: &InspectArgs) -> Result<ExitCode, CliError> {
                         )
                     }
                 };
-                format!(
-                    "vertex #{}: {} until {}{action}",
-                    step.vertex, step.primitive, step.until
-                )
+                format!("vertex #{}: {} until {}{action}", step.vertex, step.primitive, step.until)
             }
         };
         let _ = writeln!(t, "  {k:>3}  {line}");

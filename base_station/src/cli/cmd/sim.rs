@@ -21,10 +21,7 @@ use crate::task::Task;
 /// # Errors
 /// Bad input (exit 2) or a failure to compile or simulate (exit 1).
 pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
-    let mission_path = args
-        .mission
-        .clone()
-        .unwrap_or_else(|| default_mission_path(&args.task));
+    let mission_path = args.mission.clone().unwrap_or_else(|| default_mission_path(&args.task));
     let mission = Mission::load(&mission_path)?;
     let task = Task::load(&args.task, &mission.alphabet)?;
     let s = synthesize(&mission, &task, &Config::default())
@@ -51,21 +48,9 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
             .map_err(|e| InputError::file(path, format!("cannot write: {e}")))?;
     }
     let name = |v: u16| {
-        mission
-            .city
-            .vertices()
-            .nth(usize::from(v))
-            .map_or("?", |v| mission.city.name(v))
-            .to_owned()
+        mission.city.vertices().nth(usize::from(v)).map_or("?", |v| mission.city.name(v)).to_owned()
     };
-    let req = |r: u16| {
-        mission
-            .alphabet
-            .names()
-            .get(usize::from(r))
-            .cloned()
-            .unwrap_or_default()
-    };
+    let req = |r: u16| mission.alphabet.names().get(usize::from(r)).cloned().unwrap_or_default();
     let word: Vec<String> = report.word.iter().map(|&r| req(r)).collect();
     if args.json {
         let cars: Vec<_> = report
@@ -105,18 +90,9 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
         });
         println!("{j}");
     } else {
-        print!(
-            "{}",
-            summary(
-                &args.task, &mission, &report, verdict, accepted, &word, &name, &req
-            )
-        );
+        print!("{}", summary(&args.task, &mission, &report, verdict, accepted, &word, &name, &req));
     }
-    Ok(if verdict == Verdict::Satisfied {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
-    })
+    Ok(if verdict == Verdict::Satisfied { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }
 
 #[allow(clippy::too_many_arguments)]
