@@ -253,7 +253,7 @@ pub struct Header {
 }
 
 /// Why a table was refused.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[non_exhaustive]
 pub enum TableError {
     /// Fewer bytes than a header and a CRC, or fewer than the steps need.

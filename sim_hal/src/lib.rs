@@ -16,10 +16,11 @@
 #![deny(unsafe_code)]
 
 pub mod car;
+pub mod qemu;
 pub mod radio;
 pub mod spec;
 pub mod svg;
 pub mod world;
 
 pub use spec::{CarSpec, Kind, SimConfig, VertexSpec, WorldSpec};
-pub use world::{Outcome, SimError, SimReport, simulate};
+pub use world::{Hil, Outcome, QemuReport, SimError, SimReport, simulate, simulate_hil};

@@ -23,6 +23,7 @@ use robot_fw::{Executor, Input, Sensor};
 use shared_proto::table::{Primitive, TableError};
 
 use crate::car::{CarIo, DriveCommand, Report};
+use crate::qemu::{QemuCar, QemuError, QemuOptions};
 use crate::radio::{Air, MessageStats, unit};
 use crate::spec::{Kind, SimConfig, WorldSpec};
 
@@ -90,6 +91,37 @@ pub struct SimReport {
     pub safety_violations: Vec<String>,
     /// Vertex positions used, for drawing.
     pub positions: Vec<[f64; 2]>,
+    /// The car that ran on the emulated microcontroller, if any.
+    pub qemu: Option<QemuReport>,
+}
+
+/// What the emulated car reported.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QemuReport {
+    /// Which car.
+    pub car: usize,
+    /// The deepest its stack went, in bytes.
+    pub stack_peak: u32,
+    /// Its stack size, in bytes.
+    pub stack_size: u32,
+    /// UART frames exchanged.
+    pub frames: u64,
+    /// Run-loop passes of the firmware (ticks with something to do).
+    pub passes: u32,
+}
+
+/// Hardware in the loop: which car runs its firmware in QEMU.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Hil {
+    /// The car's index in the team.
+    pub car: usize,
+    /// The image and QEMU.
+    pub options: QemuOptions,
+}
+
+enum Firmware<'a> {
+    Host(Executor<'a>),
+    Qemu(Box<QemuCar>),
 }
 
 /// Why a simulation could not start.
@@ -104,6 +136,14 @@ pub enum SimError {
     },
     /// A car starts at a vertex that does not exist.
     BadStart(String),
+    /// The emulated car failed.
+    Qemu(String),
+}
+
+impl From<QemuError> for SimError {
+    fn from(e: QemuError) -> Self {
+        SimError::Qemu(e.to_string())
+    }
 }
 
 impl std::fmt::Display for SimError {
@@ -113,6 +153,7 @@ impl std::fmt::Display for SimError {
             SimError::BadStart(car) => {
                 write!(f, "car {car} starts at a vertex that does not exist")
             }
+            SimError::Qemu(m) => f.write_str(m),
         }
     }
 }
@@ -167,14 +208,40 @@ struct Car {
 /// # Errors
 /// A car refuses its table, or starts nowhere.
 pub fn simulate(spec: &WorldSpec, config: &SimConfig) -> Result<SimReport, SimError> {
+    simulate_hil(spec, config, None)
+}
+
+/// [`simulate`], with one car's firmware on the emulated microcontroller.
+///
+/// # Errors
+/// As for [`simulate`], and the emulated car's failures (it refuses its
+/// table, QEMU cannot start, the link breaks).
+pub fn simulate_hil(
+    spec: &WorldSpec,
+    config: &SimConfig,
+    hil: Option<&Hil>,
+) -> Result<SimReport, SimError> {
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let pos = layout(spec);
     let n = spec.vertices.len();
-    let mut execs = Vec::new();
+    let mut execs: Vec<Firmware<'_>> = Vec::new();
     for (i, c) in spec.cars.iter().enumerate() {
+        if let Some(h) = hil.filter(|h| h.car == i) {
+            let slot = shared_proto::link::Slot {
+                robot: i as u8,
+                mission: spec.mission_hash,
+                table: &c.table,
+            };
+            let mut buf = vec![0u8; shared_proto::link::SLOT_HEADER + c.table.len()];
+            let bytes =
+                slot.write(&mut buf).ok_or_else(|| SimError::Qemu("table too large".into()))?;
+            let car = QemuCar::launch(&h.options, bytes, &c.name)?;
+            execs.push(Firmware::Qemu(Box::new(car)));
+            continue;
+        }
         let e = Executor::new(&c.table, spec.mission_hash, i as u8, config.executor)
             .map_err(|error| SimError::Refused { car: c.name.clone(), error })?;
-        execs.push(e);
+        execs.push(Firmware::Host(e));
     }
     let mut cars: Vec<Car> = Vec::new();
     for c in &spec.cars {
@@ -215,6 +282,7 @@ pub fn simulate(spec: &WorldSpec, config: &SimConfig) -> Result<SimReport, SimEr
 
     let mut air = Air::default();
     let mut bad_frames = 0u64;
+    let mut qemu_bad = 0u64;
     let mut arrivals: HashMap<(u16, u16, usize), (u16, u64)> = HashMap::new();
     let mut word: Vec<(u64, u64, u16)> = Vec::new();
     let mut seen_occurrence: HashMap<(u16, u16), ()> = HashMap::new();
@@ -226,7 +294,12 @@ pub fn simulate(spec: &WorldSpec, config: &SimConfig) -> Result<SimReport, SimEr
     let mut last_activity = 0u64;
     let mut now = 0u64;
     for e in &mut execs {
-        let _ = e.handle(Input::Start, Instant::ZERO);
+        match e {
+            Firmware::Host(e) => {
+                let _ = e.handle(Input::Start, Instant::ZERO);
+            }
+            Firmware::Qemu(q) => q.start()?,
+        }
     }
     let outcome = loop {
         // 1. Radio frames due.
@@ -298,9 +371,19 @@ pub fn simulate(spec: &WorldSpec, config: &SimConfig) -> Result<SimReport, SimEr
         // 4. The firmware of every car.
         for (i, (car, exec)) in cars.iter_mut().zip(execs.iter_mut()).enumerate() {
             car.io.now = Instant::from_millis(now);
-            let Ok(pass) = run_once(exec, &mut car.io);
-            bad_frames += u64::from(pass.bad_frames);
-            if pass.done && car.report.done_at.is_none() {
+            let done = match exec {
+                Firmware::Host(exec) => {
+                    let Ok(pass) = run_once(exec, &mut car.io);
+                    bad_frames += u64::from(pass.bad_frames);
+                    pass.done
+                }
+                Firmware::Qemu(q) => {
+                    let refused = q.tick(&mut car.io)?;
+                    qemu_bad = u64::from(refused);
+                    q.is_done()
+                }
+            };
+            if done && car.report.done_at.is_none() {
                 car.report.done_at = Some(now as f64 / 1000.0);
                 last_activity = now;
             }
@@ -415,6 +498,15 @@ pub fn simulate(spec: &WorldSpec, config: &SimConfig) -> Result<SimReport, SimEr
         }
         now += tick;
     };
+    let mut qemu = None;
+    for (i, e) in execs.iter_mut().enumerate() {
+        if let Firmware::Qemu(q) = e {
+            q.shutdown()?;
+            let (stack_peak, stack_size, passes) = q.memory.unwrap_or((0, 0, 0));
+            qemu = Some(QemuReport { car: i, stack_peak, stack_size, frames: q.frames, passes });
+        }
+    }
+    bad_frames += qemu_bad;
     word.sort_unstable();
     let makespan = match outcome {
         Outcome::Completed => cars.iter().filter_map(|c| c.report.done_at).fold(0.0, f64::max),
@@ -429,5 +521,6 @@ pub fn simulate(spec: &WorldSpec, config: &SimConfig) -> Result<SimReport, SimEr
         bad_frames,
         safety_violations: violations,
         positions: pos.iter().map(|p| [p.x, p.y]).collect(),
+        qemu,
     })
 }

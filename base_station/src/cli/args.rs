@@ -20,6 +20,8 @@ pub enum Command {
     Compile(CompileArgs),
     /// Print the minimal DFA of a task.
     Dfa(DfaArgs),
+    /// Write flashable firmware images with each robot's table.
+    Flash(FlashArgs),
     /// Decode a strategy table and print its steps.
     Inspect(InspectArgs),
     /// Compile, then run the team in the simulated city.
@@ -111,4 +113,31 @@ pub struct SimArgs {
     /// Draw the city and each car's trajectory into FILE.
     #[arg(long, value_name = "FILE")]
     pub svg: Option<PathBuf>,
+    /// Run this robot's firmware on the emulated Cortex-M4F (QEMU), the
+    /// others on the host.
+    #[arg(long, value_name = "ROBOT")]
+    pub qemu: Option<String>,
+    /// The firmware ELF for --qemu (default: $RULE_FIRMWARE, or the one built in firmware/).
+    #[arg(long, value_name = "ELF")]
+    pub firmware: Option<PathBuf>,
+}
+
+/// `rule-station flash OUTDIR --image DIR [--mission M.toml] [--task T.re] [--firmware ELF]`.
+#[derive(Debug, Args)]
+pub struct FlashArgs {
+    /// The directory `compile` wrote the `<robot>.strat` tables into.
+    pub outdir: PathBuf,
+    /// Write, per robot, a flashable image into DIR/<robot>/: the firmware
+    /// ELF, the flash slot (identity and table) and the QEMU command line.
+    #[arg(long, value_name = "DIR")]
+    pub image: Option<PathBuf>,
+    /// The mission (default: mission.toml in OUTDIR's parent).
+    #[arg(long, value_name = "M.toml")]
+    pub mission: Option<PathBuf>,
+    /// The task the tables were compiled from (default: task.re in OUTDIR's parent).
+    #[arg(long, value_name = "T.re")]
+    pub task: Option<PathBuf>,
+    /// The firmware ELF (default: $RULE_FIRMWARE, or the one built in firmware/).
+    #[arg(long, value_name = "ELF")]
+    pub firmware: Option<PathBuf>,
 }

@@ -2,5 +2,6 @@
 
 pub mod compile;
 pub mod dfa;
+pub mod flash;
 pub mod inspect;
 pub mod sim;

@@ -6,7 +6,8 @@ use std::process::ExitCode;
 
 use robot_fw::time::Duration;
 use serde_json::json;
-use sim_hal::{SimConfig, simulate};
+use sim_hal::qemu::QemuOptions;
+use sim_hal::{Hil, SimConfig, simulate_hil};
 
 use crate::cli::CliError;
 use crate::cli::args::SimArgs;
@@ -41,7 +42,18 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
         time_limit: Duration::from_secs(args.time_limit),
         ..SimConfig::default()
     };
-    let report = simulate(&spec, &config).map_err(|e| CliError::Failed(e.to_string()))?;
+    let hil = match &args.qemu {
+        Some(name) => {
+            let car = mission.robot(name).ok_or_else(|| {
+                InputError::file(&mission_path, format!("--qemu names unknown robot `{name}`"))
+            })?;
+            let firmware = crate::cli::cmd::flash::firmware_path(args.firmware.as_deref());
+            Some(Hil { car, options: QemuOptions { firmware, qemu: "qemu-system-arm".into() } })
+        }
+        None => None,
+    };
+    let report =
+        simulate_hil(&spec, &config, hil.as_ref()).map_err(|e| CliError::Failed(e.to_string()))?;
     let (verdict, accepted) = judge(&report, &s.automata.global);
     if let Some(path) = &args.svg {
         std::fs::write(path, sim_hal::svg::draw(&spec, &edges(&mission), &report))
@@ -87,6 +99,13 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
                 "refused": report.bad_frames,
             },
             "safety_violations": report.safety_violations,
+            "qemu": report.qemu.map(|q| json!({
+                "car": mission.robots[q.car].name,
+                "stack_peak_bytes": q.stack_peak,
+                "stack_size_bytes": q.stack_size,
+                "uart_frames": q.frames,
+                "run_loop_passes": q.passes,
+            })),
         });
         println!("{j}");
     } else {
@@ -131,6 +150,13 @@ fn summary(
         "radio: {} frames sent, {} copies delivered, {} lost, {} duplicated, {} refused",
         m.sent, m.delivered, m.lost, m.duplicated, report.bad_frames
     );
+    if let Some(q) = &report.qemu {
+        let _ = writeln!(
+            t,
+            "{} ran on the emulated Cortex-M4F: {} UART frames, {} run-loop passes, stack peak {} of {} bytes",
+            mission.robots[q.car].name, q.frames, q.passes, q.stack_peak, q.stack_size
+        );
+    }
     for v in &report.safety_violations {
         let _ = writeln!(t, "SAFETY VIOLATION: {v}");
     }

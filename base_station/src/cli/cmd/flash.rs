@@ -1,0 +1,118 @@
+//! `rule-station flash`: put each robot's strategy table where its car's
+//! firmware reads it. With `--image DIR`: per robot, a flashable image for
+//! the Cortex-M4F board (QEMU mps2-an386).
+
+use std::fmt::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use shared_proto::link::Slot;
+use shared_proto::table::StrategyTable;
+use sim_hal::qemu::{SLOT_ADDRESS, qemu_args};
+
+use crate::cli::CliError;
+use crate::cli::args::FlashArgs;
+use crate::diagnostic::{InputError, read_text};
+use crate::mission::Mission;
+use crate::synthesis::strategy::mission_hash;
+
+/// The firmware ELF: `explicit`, else `$RULE_FIRMWARE`, else the image built
+/// in `firmware/` (searched from the current directory and from the
+/// executable's).
+pub fn firmware_path(explicit: Option<&Path>) -> PathBuf {
+    if let Some(p) = explicit {
+        return p.to_owned();
+    }
+    if let Some(p) = std::env::var_os("RULE_FIRMWARE") {
+        return PathBuf::from(p);
+    }
+    let rel = Path::new("firmware/target/thumbv7em-none-eabihf/release/rule-board");
+    let mut candidates = vec![rel.to_owned()];
+    if let Ok(exe) = std::env::current_exe() {
+        // target/<profile>/rule-station -> the repository root.
+        if let Some(root) = exe.parent().and_then(Path::parent).and_then(Path::parent) {
+            candidates.push(root.join(rel));
+        }
+    }
+    candidates.iter().find(|p| p.exists()).cloned().unwrap_or_else(|| rel.to_owned())
+}
+
+/// Runs the command.
+///
+/// # Errors
+/// Bad input (exit 2): a missing or refused table, a missing firmware.
+pub fn run(args: &FlashArgs) -> Result<ExitCode, CliError> {
+    let Some(image) = &args.image else {
+        return Err(InputError::file(
+            &args.outdir,
+            "no flash target: give --image DIR to write firmware images (flashing running cars over the network is not part of this build)",
+        )
+        .into());
+    };
+    let parent = args.outdir.parent().unwrap_or(Path::new(".")).to_owned();
+    let mission_path = args.mission.clone().unwrap_or_else(|| parent.join("mission.toml"));
+    let task_path = args.task.clone().unwrap_or_else(|| parent.join("task.re"));
+    let mission = Mission::load(&mission_path)?;
+    let task_src = read_text(&task_path)?;
+    let hash = mission_hash(&mission.source, &task_src);
+    let firmware = firmware_path(args.firmware.as_deref());
+    if !firmware.exists() {
+        return Err(InputError::file(
+            &firmware,
+            "no firmware image here; build it with `(cd firmware && RUSTC_BOOTSTRAP=1 RUSTC=/usr/bin/rustc /usr/bin/cargo build --release)` or give --firmware",
+        )
+        .into());
+    }
+    let io = |p: &Path, e: std::io::Error| {
+        CliError::Input(InputError::file(p, format!("cannot write: {e}")))
+    };
+    let mut report = String::new();
+    for (i, r) in mission.robots.iter().enumerate() {
+        let table_path = args.outdir.join(format!("{}.strat", r.name));
+        let bytes = std::fs::read(&table_path).map_err(|e| {
+            InputError::file(&table_path, format!("cannot read the table of robot {}: {e}", r.name))
+        })?;
+        // Check here what the firmware will check, so a bad image is never written.
+        StrategyTable::from_bytes(&bytes).and_then(|t| t.check_owner(hash, i as u8)).map_err(
+            |e| InputError::file(&table_path, format!("refused for robot {}: {e}", r.name)),
+        )?;
+        let dir = image.join(&r.name);
+        std::fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
+        let mut buf = vec![0u8; shared_proto::link::SLOT_HEADER + bytes.len()];
+        let slot = Slot { robot: i as u8, mission: hash, table: &bytes }
+            .write(&mut buf)
+            .ok_or_else(|| CliError::Failed("table too large for the slot".into()))?;
+        std::fs::write(dir.join("slot.bin"), slot).map_err(|e| io(&dir, e))?;
+        std::fs::copy(&firmware, dir.join("rule-board.elf")).map_err(|e| io(&dir, e))?;
+        let args = qemu_args(
+            Path::new("rule-board.elf"),
+            Path::new("slot.bin"),
+            Some("socket,id=u0,host=127.0.0.1,port=${PORT:-4500},server=on,wait=on,nodelay=on"),
+        );
+        let script = format!(
+            "#!/bin/sh\n# Runs car {} on the emulated Cortex-M4F; its UART0 waits for the host on\n# 127.0.0.1:${{PORT:-4500}}. The flash slot (identity and table) loads at {SLOT_ADDRESS:#010x}.\ncd \"$(dirname \"$0\")\" || exit 1\nexec qemu-system-arm {}\n",
+            r.name,
+            args.iter()
+                .map(|a| if a.contains('$') { format!("\"{a}\"") } else { a.clone() })
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
+        let run = dir.join("run.sh");
+        std::fs::write(&run, script).map_err(|e| io(&run, e))?;
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let _ = std::fs::set_permissions(&run, std::fs::Permissions::from_mode(0o755));
+        }
+        let _ = writeln!(
+            report,
+            "{}: {} (slot {} bytes at {SLOT_ADDRESS:#010x}, table {} bytes)",
+            r.name,
+            dir.display(),
+            slot.len(),
+            bytes.len()
+        );
+    }
+    print!("{report}");
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,128 @@
+//! `rule-station flash OUTDIR --image DIR`: per-robot firmware images.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use shared_proto::link::Slot;
+use shared_proto::table::StrategyTable;
+
+fn rule_station(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rule-station")).args(args).output().unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// The paper's example compiled in a scratch directory, and a stand-in
+/// firmware file (the images copy it; QEMU runs are in tests/tests/qemu.rs).
+fn compiled(tag: &str) -> (PathBuf, PathBuf) {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/rule_city");
+    let dir = std::env::temp_dir().join(format!("rule-flash-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    for f in ["task.re", "mission.toml"] {
+        std::fs::copy(src.join(f), dir.join(f)).unwrap();
+    }
+    let o = rule_station(&["compile", dir.join("task.re").to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let fw = dir.join("firmware.elf");
+    std::fs::write(&fw, b"\x7fELF stand-in").unwrap();
+    (dir, fw)
+}
+
+#[test]
+fn writes_one_image_per_robot() {
+    let (dir, fw) = compiled("images");
+    let images = dir.join("images");
+    let o = rule_station(&[
+        "flash",
+        dir.join("out").to_str().unwrap(),
+        "--image",
+        images.to_str().unwrap(),
+        "--firmware",
+        fw.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8(o.stdout).unwrap();
+    assert!(text.contains("C1: ") && text.contains("at 0x00100000"), "{text}");
+    for (i, robot) in ["C1", "C2"].iter().enumerate() {
+        let d = images.join(robot);
+        assert_eq!(std::fs::read(d.join("rule-board.elf")).unwrap(), b"\x7fELF stand-in");
+        let slot_bytes = std::fs::read(d.join("slot.bin")).unwrap();
+        let slot = Slot::parse(&slot_bytes).expect("a slot");
+        assert_eq!(usize::from(slot.robot), i);
+        let table = std::fs::read(dir.join("out").join(format!("{robot}.strat"))).unwrap();
+        assert_eq!(slot.table, &table[..]);
+        let t = StrategyTable::from_bytes(slot.table).unwrap();
+        t.check_owner(slot.mission, slot.robot).unwrap();
+        let run = std::fs::read_to_string(d.join("run.sh")).unwrap();
+        assert!(run.contains("qemu-system-arm -cpu cortex-m4 -machine mps2-an386"), "{run}");
+        assert!(
+            run.contains("-device loader,file=slot.bin,addr=0x00100000 -kernel rule-board.elf"),
+            "{run}"
+        );
+        assert!(run.contains("host=127.0.0.1"), "loopback only: {run}");
+    }
+}
+
+#[test]
+fn refuses_foreign_or_missing_tables() {
+    let (dir, fw) = compiled("foreign");
+    let out = dir.join("out");
+    // C2's table in C1's place.
+    std::fs::copy(out.join("C2.strat"), out.join("C1.strat")).unwrap();
+    let args = |image: &str| {
+        vec![
+            "flash".to_owned(),
+            out.display().to_string(),
+            "--image".into(),
+            dir.join(image).display().to_string(),
+            "--firmware".into(),
+            fw.display().to_string(),
+        ]
+    };
+    let run = |a: Vec<String>| {
+        Command::new(env!("CARGO_BIN_EXE_rule-station")).args(&a).output().unwrap()
+    };
+    let o = run(args("i1"));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("refused for robot C1: table of robot 1, expected robot 0"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!dir.join("i1/C1").exists(), "nothing written for a refused table");
+    std::fs::remove_file(out.join("C1.strat")).unwrap();
+    let o = run(args("i2"));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("cannot read the table of robot C1"), "{}", stderr(&o));
+    // A table from another compilation (another task) is foreign to this mission.
+    let (other, _) = compiled("other");
+    std::fs::write(other.join("task.re"), "H1 (L1 & L2) H2 (L1 & L3)").unwrap();
+    let o = rule_station(&["compile", other.join("task.re").to_str().unwrap()]);
+    assert!(o.status.success());
+    std::fs::copy(other.join("out/C1.strat"), out.join("C1.strat")).unwrap();
+    let o = run(args("i3"));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("refused for robot C1: table of mission"), "{}", stderr(&o));
+}
+
+#[test]
+fn needs_a_target_and_a_firmware() {
+    let (dir, _) = compiled("args");
+    let out = dir.join("out");
+    let o = rule_station(&["flash", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("give --image DIR"), "{}", stderr(&o));
+    let o = rule_station(&[
+        "flash",
+        out.to_str().unwrap(),
+        "--image",
+        dir.join("img").to_str().unwrap(),
+        "--firmware",
+        "/nonexistent/rule-board",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("no firmware image here"), "{}", stderr(&o));
+}
