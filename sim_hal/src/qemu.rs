@@ -27,6 +27,8 @@ pub struct QemuOptions {
     pub firmware: PathBuf,
     /// The QEMU binary.
     pub qemu: PathBuf,
+    /// Extra QEMU arguments (tracing, for instance).
+    pub extra: Vec<String>,
 }
 
 /// The address of the car's flash slot in the image's memory map.
@@ -161,6 +163,7 @@ impl QemuCar {
             format!("socket,id=u0,host=127.0.0.1,port={port},server=on,wait=on,nodelay=on");
         let mut child = Command::new(&options.qemu)
             .args(qemu_args(&options.firmware, &path, Some(&chardev)))
+            .args(&options.extra)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())

@@ -20,7 +20,7 @@ fn options() -> QemuOptions {
             .join("../firmware/target/thumbv7em-none-eabihf/release/rule-board")
     });
     assert!(firmware.exists(), "no firmware image at {}: run .ci/run", firmware.display());
-    QemuOptions { firmware, qemu: "qemu-system-arm".into() }
+    QemuOptions { firmware, qemu: "qemu-system-arm".into(), extra: Vec::new() }
 }
 
 #[test]

@@ -120,6 +120,9 @@ pub struct SimArgs {
     /// The firmware ELF for --qemu (default: $RULE_FIRMWARE, or the one built in firmware/).
     #[arg(long, value_name = "ELF")]
     pub firmware: Option<PathBuf>,
+    /// An extra argument for QEMU (repeatable), e.g. tracing options.
+    #[arg(long, value_name = "ARG", allow_hyphen_values = true)]
+    pub qemu_arg: Vec<String>,
 }
 
 /// `rule-station flash OUTDIR --image DIR [--mission M.toml] [--task T.re] [--firmware ELF]`.

@@ -48,7 +48,14 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
                 InputError::file(&mission_path, format!("--qemu names unknown robot `{name}`"))
             })?;
             let firmware = crate::cli::cmd::flash::firmware_path(args.firmware.as_deref());
-            Some(Hil { car, options: QemuOptions { firmware, qemu: "qemu-system-arm".into() } })
+            Some(Hil {
+                car,
+                options: QemuOptions {
+                    firmware,
+                    qemu: "qemu-system-arm".into(),
+                    extra: args.qemu_arg.clone(),
+                },
+            })
         }
         None => None,
     };
