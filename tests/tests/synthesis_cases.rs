@@ -172,3 +172,53 @@ fn shared_request_out_of_reach_of_one_owner() {
     assert_eq!(s.status, Status::NoSolutionExists);
     assert!(s.reason.unwrap().contains("robot B cannot reach V2 (region of H) from V0"));
 }
+
+fn run_with(mission_src: &str, task: &str, config: Config) -> (Mission, Synthesis) {
+    let mission = Mission::parse(Path::new("m.toml"), mission_src.to_owned()).unwrap();
+    let task = Task::parse(Path::new("t.re"), task.to_owned(), &mission.alphabet).unwrap();
+    let s = synthesize(&mission, &task, &config).unwrap();
+    (mission, s)
+}
+
+#[test]
+fn the_objective_picks_the_faster_plan() {
+    use rule_station::synthesis::Objective;
+    // C1 starts at R2l, near P4 (L4) and farther from P1 (L1).
+    let task = "L1 + L4";
+    let any = Config { objective: Objective::Any, ..Config::default() };
+    let (m, s) = run_with(&paper_mission(), task, any);
+    assert_eq!(m.alphabet.format_word(s.word.as_ref().unwrap()), "L1", "the first word found");
+    assert!(s.baseline.is_none());
+    let slow = s.quality.unwrap();
+    let (m, s) = run_with(&paper_mission(), task, Config::default());
+    assert_eq!(m.alphabet.format_word(s.word.as_ref().unwrap()), "L4");
+    let fast = s.quality.unwrap();
+    assert!(fast.makespan_s < slow.makespan_s, "{fast:?} vs {slow:?}");
+    let (q, w) = s.baseline.as_ref().unwrap();
+    assert_eq!((m.alphabet.format_word(w), q.makespan_s), ("L1".to_owned(), slow.makespan_s));
+    assert_eq!(s.compared, 2);
+    // The distance objective agrees here, and every choice is verified.
+    let (_, s) = run_with(
+        &paper_mission(),
+        task,
+        Config { objective: Objective::Distance, ..Config::default() },
+    );
+    assert!(s.quality.unwrap().distance_m <= slow.distance_m);
+}
+
+#[test]
+fn the_makespan_estimate_counts_waiting() {
+    use rule_station::synthesis::estimate;
+    let (m, s) = run(&paper_mission(), "L4L5 + H1(L1L2 + L2L1)H2(L1L3 + L3L1)");
+    let q = s.quality.unwrap();
+    // Both cars wait for each other at H1 and H2: the makespan is at least
+    // each car's own driving time plus its four services.
+    for p in &s.robots {
+        assert!(q.makespan_s >= p.distance / 0.25 + 4.0 * 2.0 - 1e-9);
+    }
+    let plans: Vec<_> =
+        s.robots.iter().map(|p| (p.ms_plan.clone(), p.distance, vec![0u16; 4])).collect();
+    let again = estimate(&m, s.word.as_ref().unwrap(), &plans, &Config::default());
+    assert_eq!(again, q);
+    assert!((q.distance_m - s.robots.iter().map(|p| p.distance).sum::<f64>()).abs() < 1e-9);
+}

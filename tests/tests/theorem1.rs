@@ -151,7 +151,7 @@ proptest! {
             .unwrap_or_else(|e| panic!("{e}\n{toml}"));
         let task = Task::parse(std::path::Path::new("random.re"), spec.task.clone(), &mission.alphabet).unwrap();
         let nfa = Nfa::thompson(&parse(&spec.task, &mission.alphabet).unwrap(), mission.alphabet.full_set());
-        let s = synthesize(&mission, &task, &Config { search_depth: 8, search_words: 100_000 }).unwrap();
+        let s = synthesize(&mission, &task, &Config { search_depth: 8, search_words: 100_000, ..Config::default() }).unwrap();
         if s.status == Status::Ok {
             prop_assert!(s.method.is_some());
             for (i, p) in s.robots.iter().enumerate() {

@@ -67,6 +67,12 @@ pub struct CompileArgs {
     /// The most words the exact search examines.
     #[arg(long, value_name = "N", default_value_t = 100_000)]
     pub search_words: usize,
+    /// What the chosen plans minimize (every choice is correct).
+    #[arg(long, value_enum, default_value_t = crate::synthesis::Objective::Makespan)]
+    pub objective: crate::synthesis::Objective,
+    /// How many distinct sets of service plans the objective compares.
+    #[arg(long, value_name = "N", default_value_t = 64)]
+    pub candidates: usize,
 }
 
 /// `rule-station inspect FILE.strat [--mission M.toml]`.

@@ -46,18 +46,56 @@ use crate::task::Task;
 use motion::MsEntry;
 
 /// Knobs of the synthesis.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Config {
     /// The longest word the exact search examines.
     pub search_depth: usize,
     /// The most words the exact search examines.
     pub search_words: usize,
+    /// What the chosen plans minimize.
+    pub objective: Objective,
+    /// How many distinct sets of service plans the objective compares.
+    pub candidates: usize,
+    /// The car speed the plan estimates assume, in m/s.
+    pub speed: f64,
+    /// How long a service takes, in seconds, for the plan estimates.
+    pub service: f64,
 }
 
 impl Default for Config {
     fn default() -> Self {
-        Config { search_depth: 16, search_words: 100_000 }
+        Config {
+            search_depth: 16,
+            search_words: 100_000,
+            objective: Objective::Makespan,
+            candidates: 64,
+            speed: 0.25,
+            service: 2.0,
+        }
     }
+}
+
+/// What the chosen plans minimize, among the words the method admits (all
+/// of them correct by construction).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Objective {
+    /// The team's makespan (travel at `speed`, `service` per request, and
+    /// the waiting that wait-and-leave imposes), then the total distance.
+    Makespan,
+    /// The total distance, then the makespan.
+    Distance,
+    /// The first word found (the paper: any word of A_G).
+    Any,
+}
+
+/// The estimated quality of a set of plans.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Quality {
+    /// When the last robot finishes its last service, in seconds.
+    pub makespan_s: f64,
+    /// The total length of the motion plans, in metres.
+    pub distance_m: f64,
 }
 
 /// Whether a plan was found.
@@ -168,6 +206,15 @@ pub struct Synthesis {
     pub timings: Vec<(&'static str, Duration)>,
     /// The mission hash in every table.
     pub mission_hash: u64,
+    /// The objective the plans were chosen for.
+    pub objective: Objective,
+    /// The estimated quality of the chosen plans.
+    pub quality: Option<Quality>,
+    /// The quality of the first word found (the paper's arbitrary choice),
+    /// and that word, when the objective chose another.
+    pub baseline: Option<(Quality, Vec<Symbol>)>,
+    /// How many distinct sets of service plans were compared.
+    pub compared: usize,
 }
 
 /// A synthesis that could not run to an answer.
@@ -348,6 +395,10 @@ pub fn synthesize(
         automata: Automata { global, projected, implementable, product: None, ag: None },
         timings: Vec::new(),
         mission_hash: hash,
+        objective: config.objective,
+        quality: None,
+        baseline: None,
+        compared: 0,
     };
     if product.is_empty() {
         out.reason = Some(explain::why_product_empty(
@@ -406,18 +457,58 @@ pub fn synthesize(
     // per request that is always the first word.
     let not_a = global.complement();
     let mut meeting_failure = None;
-    let (found, report) = search_words(&candidates, config, |w| -> Result<_, SynthesisError> {
+    // With an objective, go on after the first word: compare up to
+    // `candidates` distinct sets of service plans (interleavings of one
+    // trace give the same plans and are skipped cheaply).
+    let mut seen: std::collections::HashSet<Vec<Vec<Symbol>>> = std::collections::HashSet::new();
+    let mut best: Option<(Quality, Vec<Symbol>, Vec<PlanOut>)> = None;
+    let mut first: Option<(Quality, Vec<Symbol>)> = None;
+    let (_, report) = search_words(&candidates, config, |w| -> Result<_, SynthesisError> {
+        let locals: Vec<Vec<Symbol>> = dist
+            .parts()
+            .iter()
+            .map(|p| w.iter().copied().filter(|&s| p.contains(s)).collect())
+            .collect();
+        if !seen.insert(locals) {
+            return Ok(None);
+        }
         if method == Method::ExactSearch && !trace_class_inside(mission, &not_a, w)? {
             return Ok(None);
         }
         match plans(mission, w) {
-            Ok(p) => Ok(Some((w.to_vec(), p))),
+            Ok(p) => {
+                let q = estimate(mission, w, &p, config);
+                first.get_or_insert_with(|| (q, w.to_vec()));
+                let better = match (&best, config.objective) {
+                    (None, _) => true,
+                    (Some(_), Objective::Any) => false,
+                    (Some((b, ..)), Objective::Makespan) => {
+                        (q.makespan_s, q.distance_m) < (b.makespan_s, b.distance_m)
+                    }
+                    (Some((b, ..)), Objective::Distance) => {
+                        (q.distance_m, q.makespan_s) < (b.distance_m, b.makespan_s)
+                    }
+                };
+                if better {
+                    best = Some((q, w.to_vec(), p));
+                }
+                let enough = config.objective == Objective::Any || seen.len() >= config.candidates;
+                Ok(enough.then_some(()))
+            }
             Err(reason) => {
                 meeting_failure = Some(reason);
                 Ok(None)
             }
         }
     })?;
+    out.compared = seen.len();
+    let found = best.map(|(q, w, p)| {
+        out.quality = Some(q);
+        if let Some((fq, fw)) = first.take().filter(|(_, fw)| *fw != w) {
+            out.baseline = Some((fq, fw));
+        }
+        (w, p)
+    });
     if method == Method::ExactSearch || report.words_checked > 1 {
         out.search = Some(report);
     }
@@ -490,6 +581,57 @@ pub fn synthesize(
 }
 
 type PlanOut = (Vec<MsEntry>, f64, Vec<u16>);
+
+/// The team's makespan and distance for `plans` of `word`: each robot
+/// drives at `config.speed` between its services, each service takes
+/// `config.service`, and a shared service starts when its last owner
+/// arrives (wait-and-leave). Evaluated along `word`, which orders every
+/// robot's services consistently; any such order gives the same times.
+pub fn estimate(mission: &Mission, word: &[Symbol], plans: &[PlanOut], config: &Config) -> Quality {
+    let city = &mission.city;
+    // legs[i][k]: metres robot i drives before its k-th service.
+    let legs: Vec<Vec<f64>> = plans
+        .iter()
+        .map(|(ms, ..)| {
+            let mut legs = Vec::new();
+            let mut acc = 0.0;
+            let mut last: Option<Vertex> = None;
+            for e in ms {
+                match *e {
+                    MsEntry::Visit(v) => {
+                        if let Some(u) = last {
+                            acc += city.edge_length(u, v);
+                        }
+                        last = Some(v);
+                    }
+                    MsEntry::Serve(_) => {
+                        legs.push(acc);
+                        acc = 0.0;
+                    }
+                }
+            }
+            legs
+        })
+        .collect();
+    let speed = config.speed.max(1e-9);
+    let mut time = vec![0.0f64; plans.len()];
+    let mut next = vec![0usize; plans.len()];
+    for &s in word {
+        let owners = mission.distribution.owners(s);
+        let start = owners
+            .iter()
+            .map(|&i| time[i] + legs[i].get(next[i]).copied().unwrap_or(0.0) / speed)
+            .fold(0.0, f64::max);
+        for &i in owners {
+            time[i] = start + config.service;
+            next[i] += 1;
+        }
+    }
+    Quality {
+        makespan_s: time.iter().copied().fold(0.0, f64::max),
+        distance_m: plans.iter().map(|(_, d, _)| d).sum(),
+    }
+}
 
 /// The meeting places of the shared occurrences of a word, found by bounded
 /// backtracking (single-location requests make it a single pass).

@@ -94,6 +94,15 @@ pub fn to_json(mission: &Mission, s: &Synthesis, out: &Path) -> Value {
         "ag_states": s.automata.ag.as_ref().map(|d| d.live_state_count()),
         "search": s.search,
         "word": s.word.as_ref().map(|w| names(alpha, w)),
+        "objective": s.objective,
+        "makespan_s": s.quality.map(|q| q.makespan_s),
+        "distance_m": s.quality.map(|q| q.distance_m),
+        "candidates_compared": s.compared,
+        "baseline": s.baseline.as_ref().map(|(q, w)| json!({
+            "word": names(alpha, w),
+            "makespan_s": q.makespan_s,
+            "distance_m": q.distance_m,
+        })),
         "robots": robots,
         "timings_us": timings,
     })
@@ -180,6 +189,28 @@ pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> Str
             if let Some(w) = &s.word {
                 let _ = writeln!(t, "word w_g: {}", alpha.format_word(w));
             }
+            if let Some(q) = &s.quality {
+                let _ = writeln!(
+                    t,
+                    "plans: makespan {:.1} s, distance {:.2} m (objective {}, {} candidate plan sets compared)",
+                    q.makespan_s,
+                    q.distance_m,
+                    serde_json::to_value(s.objective)
+                        .ok()
+                        .and_then(|v| v.as_str().map(str::to_owned))
+                        .unwrap_or_default(),
+                    s.compared
+                );
+            }
+            if let Some((q, w)) = &s.baseline {
+                let _ = writeln!(
+                    t,
+                    "first word found ({}): makespan {:.1} s, distance {:.2} m",
+                    alpha.format_word(w),
+                    q.makespan_s,
+                    q.distance_m
+                );
+            }
             for (r, p) in mission.robots.iter().zip(&s.robots) {
                 let _ =
                     writeln!(t, "\nrobot {} (starts at {}):", r.name, mission.city.name(r.start));
@@ -249,7 +280,13 @@ pub fn run(args: &CompileArgs) -> Result<ExitCode, CliError> {
     let mission_path = args.mission.clone().unwrap_or_else(|| default_mission_path(&args.task));
     let mission = Mission::load(&mission_path)?;
     let task = Task::load(&args.task, &mission.alphabet)?;
-    let config = Config { search_depth: args.search_depth, search_words: args.search_words };
+    let config = Config {
+        search_depth: args.search_depth,
+        search_words: args.search_words,
+        objective: args.objective,
+        candidates: args.candidates,
+        ..Config::default()
+    };
     let s = synthesize(&mission, &task, &config).map_err(|e| CliError::Failed(e.to_string()))?;
     let out = args
         .out
