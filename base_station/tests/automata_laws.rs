@@ -138,7 +138,7 @@ fn regex_text(k: usize) -> impl Strategy<Value = String> {
 
 fn task_dfa(text: &str, alpha: &Alphabet) -> Dfa {
     let ast = parse(text, alpha).expect("generated tasks parse");
-    minimize(&determinize(&Nfa::thompson(&ast, alpha.full_set())).unwrap())
+    minimize(&determinize(&Nfa::thompson(&ast, alpha.full_set()).unwrap()).unwrap())
 }
 
 /// A distribution of `k` symbols over `robots` robots: `bits[s]` says which
@@ -186,7 +186,7 @@ proptest! {
         let alpha = alphabet(3);
         let ast = parse(&text, &alpha).unwrap();
         let oracle = language(&ast, BOUND);
-        let nfa = Nfa::thompson(&ast, alpha.full_set());
+        let nfa = Nfa::thompson(&ast, alpha.full_set()).unwrap();
         let dfa = determinize(&nfa).unwrap();
         let min = minimize(&dfa);
         for w in words(alpha.full_set().symbols(), BOUND) {

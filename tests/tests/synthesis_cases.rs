@@ -74,11 +74,19 @@ fn exact_search_finds_what_ag_misses() {
 #[test]
 fn exact_search_reports_its_bound() {
     // Not trace-closed and never implementable as a trace: a must come
-    // before b, but nothing orders the two robots.
+    // before b, but nothing orders the two robots. One word per trace is
+    // enough, so the search exhausts the traces: no solution exists.
     let (_, s) = run(TWO_ROBOTS_ONE_PLACE, "a b (a b)*");
-    assert_eq!(s.status, Status::NoSolutionFound);
+    assert_eq!(s.status, Status::NoSolutionExists);
     let reason = s.reason.unwrap();
     assert!(reason.contains("the task is not trace-closed (a b accepted, b a not)"), "{reason}");
+    assert!(reason.contains("all 1 words were checked"), "{reason}");
+    assert!(!s.search.unwrap().bounded);
+    // A solution of length 2 beyond a search depth of 1: bounded, not found.
+    let shallow = Config { search_depth: 1, ..Config::default() };
+    let (_, s) = run_with(TWO_ROBOTS_ONE_PLACE, "a b + b a + a b b + a a b", shallow);
+    assert_eq!(s.status, Status::NoSolutionFound);
+    let reason = s.reason.unwrap();
     assert!(reason.contains("bounded") && reason.contains("--search-depth"), "{reason}");
     assert!(s.search.unwrap().bounded);
 }

@@ -32,7 +32,7 @@ fn every_case_agrees_on_every_automaton() {
     for case in &suite.case {
         let alpha = Alphabet::new(case.requests.iter().cloned()).unwrap();
         let ast = parse(&case.task, &alpha).unwrap_or_else(|e| panic!("{}: {e}", case.name));
-        let nfa = Nfa::thompson(&ast, alpha.full_set());
+        let nfa = Nfa::thompson(&ast, alpha.full_set()).unwrap();
         let dfa = determinize(&nfa).unwrap();
         let min = minimize(&dfa);
         for (words, expected) in [(&case.accept, true), (&case.reject, false)] {

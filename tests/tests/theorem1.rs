@@ -150,7 +150,7 @@ proptest! {
         let mission = Mission::parse(std::path::Path::new("random.toml"), toml.clone())
             .unwrap_or_else(|e| panic!("{e}\n{toml}"));
         let task = Task::parse(std::path::Path::new("random.re"), spec.task.clone(), &mission.alphabet).unwrap();
-        let nfa = Nfa::thompson(&parse(&spec.task, &mission.alphabet).unwrap(), mission.alphabet.full_set());
+        let nfa = Nfa::thompson(&parse(&spec.task, &mission.alphabet).unwrap(), mission.alphabet.full_set()).unwrap();
         let s = synthesize(&mission, &task, &Config { search_depth: 8, search_words: 100_000, ..Config::default() }).unwrap();
         if s.status == Status::Ok {
             prop_assert!(s.method.is_some());

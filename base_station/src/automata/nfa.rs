@@ -17,6 +17,7 @@
 use std::collections::HashMap;
 
 use super::alphabet::SymbolSet;
+use super::determinize::DeterminizeError;
 use super::ids::{StateId, Symbol};
 use super::regex::{Ast, NodeKind};
 
@@ -143,7 +144,23 @@ impl Nfa {
 
     /// Thompson's construction: an NFA accepting the language of `ast`, over
     /// `alphabet` (usually the whole mission alphabet).
-    pub fn thompson(ast: &Ast, alphabet: SymbolSet) -> Nfa {
+    ///
+    /// # Errors
+    /// More than [`DEFAULT_STATE_LIMIT`](super::determinize::DEFAULT_STATE_LIMIT)
+    /// states (large shuffles grow as the product of their operands).
+    pub fn thompson(ast: &Ast, alphabet: SymbolSet) -> Result<Nfa, DeterminizeError> {
+        Self::thompson_with_limit(ast, alphabet, super::determinize::DEFAULT_STATE_LIMIT)
+    }
+
+    /// [`Nfa::thompson`] with an explicit state limit.
+    ///
+    /// # Errors
+    /// More than `limit` states.
+    pub fn thompson_with_limit(
+        ast: &Ast,
+        alphabet: SymbolSet,
+        limit: usize,
+    ) -> Result<Nfa, DeterminizeError> {
         let mut nfa = Nfa::new(alphabet);
         let mut frags: Vec<Option<Fragment>> = vec![None; ast.nodes().len()];
         for (i, node) in ast.nodes().iter().enumerate() {
@@ -196,7 +213,11 @@ impl Nfa {
                 NodeKind::Shuffle(items) => {
                     let mut parts = items.iter().map(|&c| take(c));
                     let first = parts.next().expect("a shuffle has operands");
-                    parts.fold(first, |acc, f| nfa.shuffle(acc, f))
+                    let mut acc = first;
+                    for f in parts {
+                        acc = nfa.shuffle(acc, f, limit)?;
+                    }
+                    acc
                 }
             };
             frags[i] = Some(frag);
@@ -204,11 +225,19 @@ impl Nfa {
         let root = frags[ast.root().index()].take().expect("the root is built last");
         nfa.add_start(root.start);
         nfa.set_accepting(root.end, true);
-        nfa
+        if nfa.states.len() > limit {
+            return Err(DeterminizeError { limit });
+        }
+        Ok(nfa)
     }
 
     /// The fragment of `a & b`: pairs of states, each move advancing one side.
-    fn shuffle(&mut self, a: Fragment, b: Fragment) -> Fragment {
+    fn shuffle(
+        &mut self,
+        a: Fragment,
+        b: Fragment,
+        limit: usize,
+    ) -> Result<Fragment, DeterminizeError> {
         let mut index: HashMap<(StateId, StateId), StateId> = HashMap::new();
         let start = self.add_state(false);
         index.insert((a.start, b.start), start);
@@ -227,6 +256,9 @@ impl Nfa {
                 let to = match index.get(&pair) {
                     Some(&to) => to,
                     None => {
+                        if self.states.len() >= limit {
+                            return Err(DeterminizeError { limit });
+                        }
                         let to = self.add_state(false);
                         index.insert(pair, to);
                         work.push(pair);
@@ -245,7 +277,7 @@ impl Nfa {
             // this arm only keeps the fragment well-formed.
             None => self.add_state(false),
         };
-        Fragment { start, end }
+        Ok(Fragment { start, end })
     }
 }
 

@@ -301,9 +301,19 @@ fn trace_class_inside(
 }
 
 /// Visits the accepted words of `dfa` in order of length (then symbol
-/// order), up to the configured bounds, until `visit` returns a value.
+/// order), one per trace, up to the configured bounds, until `visit`
+/// returns a value.
+///
+/// Partial-order reduction: a word is never extended by a symbol that is
+/// independent of its last symbol and smaller than it, since swapping the
+/// two gives a smaller word of the same trace. The lexicographically least
+/// word of every trace survives (it has no such adjacent pair), so for a
+/// trace-closed language every trace is visited; the exact search, which
+/// only accepts words whose whole trace class is in L(A), loses nothing
+/// either. A layer is also capped at `search_words` words, to bound memory.
 fn search_words<T, E>(
     dfa: &Dfa,
+    dist: &crate::automata::Distribution,
     config: &Config,
     mut visit: impl FnMut(&[Symbol]) -> Result<Option<T>, E>,
 ) -> Result<(Option<T>, SearchReport), E> {
@@ -316,7 +326,7 @@ fn search_words<T, E>(
     let mut layer = vec![(dfa.start(), Vec::new())];
     for depth in 0..=config.search_depth {
         report.depth_reached = depth;
-        let mut next = Vec::new();
+        let mut next: Vec<(crate::automata::StateId, Vec<Symbol>)> = Vec::new();
         for (q, w) in &layer {
             if dfa.is_accepting(*q) {
                 report.words_checked += 1;
@@ -331,18 +341,24 @@ fn search_words<T, E>(
             if depth < config.search_depth {
                 for (c, &s) in dfa.alphabet().symbols().iter().enumerate() {
                     let r = dfa.next_by_column(*q, c);
-                    if !r.is_dead() {
-                        let mut v = w.clone();
-                        v.push(s);
-                        next.push((r, v));
+                    let reducible = w.last().is_some_and(|&a| s < a && dist.independent(a, s));
+                    if r.is_dead() || reducible {
+                        continue;
                     }
+                    if next.len() >= config.search_words {
+                        report.bounded = true;
+                        break;
+                    }
+                    let mut v = w.clone();
+                    v.push(s);
+                    next.push((r, v));
                 }
             }
         }
         if next.is_empty() {
             // At the depth bound nothing was expanded: the search was
             // bounded if some word could have been extended.
-            report.bounded = depth == config.search_depth
+            report.bounded |= depth == config.search_depth
                 && layer.iter().any(|(q, _)| {
                     (0..dfa.alphabet().len()).any(|c| !dfa.next_by_column(*q, c).is_dead())
                 });
@@ -463,44 +479,54 @@ pub fn synthesize(
     let mut seen: std::collections::HashSet<Vec<Vec<Symbol>>> = std::collections::HashSet::new();
     let mut best: Option<(Quality, Vec<Symbol>, Vec<PlanOut>)> = None;
     let mut first: Option<(Quality, Vec<Symbol>)> = None;
-    let (_, report) = search_words(&candidates, config, |w| -> Result<_, SynthesisError> {
-        let locals: Vec<Vec<Symbol>> = dist
-            .parts()
-            .iter()
-            .map(|p| w.iter().copied().filter(|&s| p.contains(s)).collect())
-            .collect();
-        if !seen.insert(locals) {
-            return Ok(None);
+    // A_G's words are all plans: look at least as deep as its shortest one.
+    let depth = match method {
+        Method::ExactSearch => config.search_depth,
+        Method::TraceClosed | Method::Ag => {
+            config.search_depth.max(candidates.shortest_word().map_or(0, |w| w.len()))
         }
-        if method == Method::ExactSearch && !trace_class_inside(mission, &not_a, w)? {
-            return Ok(None);
-        }
-        match plans(mission, w) {
-            Ok(p) => {
-                let q = estimate(mission, w, &p, config);
-                first.get_or_insert_with(|| (q, w.to_vec()));
-                let better = match (&best, config.objective) {
-                    (None, _) => true,
-                    (Some(_), Objective::Any) => false,
-                    (Some((b, ..)), Objective::Makespan) => {
-                        (q.makespan_s, q.distance_m) < (b.makespan_s, b.distance_m)
+    };
+    let search_config = Config { search_depth: depth, ..*config };
+    let (_, report) =
+        search_words(&candidates, dist, &search_config, |w| -> Result<_, SynthesisError> {
+            let locals: Vec<Vec<Symbol>> = dist
+                .parts()
+                .iter()
+                .map(|p| w.iter().copied().filter(|&s| p.contains(s)).collect())
+                .collect();
+            if !seen.insert(locals) {
+                return Ok(None);
+            }
+            if method == Method::ExactSearch && !trace_class_inside(mission, &not_a, w)? {
+                return Ok(None);
+            }
+            match plans(mission, w) {
+                Ok(p) => {
+                    let q = estimate(mission, w, &p, config);
+                    first.get_or_insert_with(|| (q, w.to_vec()));
+                    let better = match (&best, config.objective) {
+                        (None, _) => true,
+                        (Some(_), Objective::Any) => false,
+                        (Some((b, ..)), Objective::Makespan) => {
+                            (q.makespan_s, q.distance_m) < (b.makespan_s, b.distance_m)
+                        }
+                        (Some((b, ..)), Objective::Distance) => {
+                            (q.distance_m, q.makespan_s) < (b.distance_m, b.makespan_s)
+                        }
+                    };
+                    if better {
+                        best = Some((q, w.to_vec(), p));
                     }
-                    (Some((b, ..)), Objective::Distance) => {
-                        (q.distance_m, q.makespan_s) < (b.distance_m, b.makespan_s)
-                    }
-                };
-                if better {
-                    best = Some((q, w.to_vec(), p));
+                    let enough =
+                        config.objective == Objective::Any || seen.len() >= config.candidates;
+                    Ok(enough.then_some(()))
                 }
-                let enough = config.objective == Objective::Any || seen.len() >= config.candidates;
-                Ok(enough.then_some(()))
+                Err(reason) => {
+                    meeting_failure = Some(reason);
+                    Ok(None)
+                }
             }
-            Err(reason) => {
-                meeting_failure = Some(reason);
-                Ok(None)
-            }
-        }
-    })?;
+        })?;
     out.compared = seen.len();
     let found = best.map(|(q, w, p)| {
         out.quality = Some(q);

@@ -24,6 +24,6 @@ use super::nfa::Nfa;
 /// # Errors
 /// The subset construction exceeds its state limit.
 pub fn ast_to_min_dfa(ast: &Ast, alphabet: &Alphabet) -> Result<Dfa, DeterminizeError> {
-    let nfa = Nfa::thompson(ast, alphabet.full_set());
+    let nfa = Nfa::thompson(ast, alphabet.full_set())?;
     Ok(minimize(&determinize(&nfa)?))
 }
