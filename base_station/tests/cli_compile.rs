@@ -223,3 +223,36 @@ fn inspect_decodes_and_refuses() {
         assert!(stderr(&o).contains(message), "{name}: {}", stderr(&o));
     }
 }
+
+#[test]
+fn centralized_baseline_finds_the_same_plans() {
+    let dir = scratch_example("rule_city", "central");
+    let o = rule_station(&["compile", s(&dir.join("task.re")), "--method", "centralized", "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let j = json(&o);
+    assert_eq!(j["method"], "centralized");
+    assert!(j["centralized_states"].as_u64().unwrap() > 100, "it searches the product of the motions");
+    assert_eq!(j["word"], serde_json::json!(["H1", "L1", "L2", "H2", "L1", "L3"]));
+    let robots = j["robots"].as_array().unwrap();
+    assert_eq!(robots[0]["service_plan"], serde_json::json!(["H1", "L1", "H2", "L1"]));
+    assert_eq!(robots[1]["service_plan"], serde_json::json!(["H1", "L2", "H2", "L3"]));
+    assert!(robots[0]["projected_states"].is_null(), "no projections in the baseline");
+}
+
+#[test]
+fn bench_runs_one_case_and_reports_it() {
+    let o = rule_station(&["bench", "--case", "joined:2:2:top-down"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json(&o);
+    assert_eq!(j["ok"], true);
+    assert_eq!(j["robots"], 2);
+    assert_eq!(j["vertices"], 16);
+    assert!(j["global_dfa_states"].as_u64().unwrap() > 1);
+    assert!(j["peak_kib"].as_u64().unwrap() > 0);
+    let o = rule_station(&["bench", "--case", "joined:2:2:centralized"]);
+    let j = json(&o);
+    assert_eq!(j["ok"], true);
+    assert!(j["centralized_states"].as_u64().unwrap() > 0);
+    let o = rule_station(&["bench", "--case", "nonsense"]);
+    assert_eq!(o.status.code(), Some(1));
+}

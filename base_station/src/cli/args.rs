@@ -16,6 +16,8 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Measure the synthesis on generated missions, top-down and centralized.
+    Bench(BenchArgs),
     /// Synthesize per-robot plans and strategy tables (the main job).
     Compile(CompileArgs),
     /// Print the minimal DFA of a task.
@@ -73,6 +75,19 @@ pub struct CompileArgs {
     /// How many distinct sets of service plans the objective compares.
     #[arg(long, value_name = "N", default_value_t = 64)]
     pub candidates: usize,
+    /// `top-down`: Algorithm 1; `centralized`: the bottom-up baseline (one
+    /// search of the product of every robot's motion with the task).
+    #[arg(long, value_enum, default_value_t = SynthesisMethod::TopDown)]
+    pub method: SynthesisMethod,
+}
+
+/// Which synthesis `compile` runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum SynthesisMethod {
+    /// Algorithm 1 of the paper, with the exact search.
+    TopDown,
+    /// The bottom-up baseline.
+    Centralized,
 }
 
 /// `rule-station inspect FILE.strat [--mission M.toml]`.
@@ -149,4 +164,22 @@ pub struct FlashArgs {
     /// The firmware ELF (default: $RULE_FIRMWARE, or the one built in firmware/).
     #[arg(long, value_name = "ELF")]
     pub firmware: Option<PathBuf>,
+}
+
+/// `rule-station bench [--quick] [--json]`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// The small suite (seconds), for CI.
+    #[arg(long)]
+    pub quick: bool,
+    /// Print one JSON object per case instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Give up on a case after this many seconds (it is reported as a timeout).
+    #[arg(long, value_name = "S")]
+    pub timeout: Option<u64>,
+    /// Run one case in this process (used by the suite, which runs each case
+    /// in a child process to measure its peak memory): FAMILY:ROBOTS:GRID:METHOD.
+    #[arg(long, hide = true)]
+    pub case: Option<String>,
 }

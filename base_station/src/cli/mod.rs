@@ -43,6 +43,7 @@ impl CliError {
 pub fn run() -> Result<ExitCode, CliError> {
     let cli = args::Cli::parse();
     match cli.command {
+        args::Command::Bench(a) => cmd::bench::run(&a),
         args::Command::Compile(a) => cmd::compile::run(&a),
         args::Command::Dfa(a) => cmd::dfa::run(&a),
         args::Command::Flash(a) => cmd::flash::run(&a),

@@ -26,6 +26,7 @@
 //! is chosen by a bounded backtracking search after w_g is fixed, and a
 //! choice of w_g whose meetings cannot be arranged is reported, not retried.
 
+pub mod centralized;
 pub mod explain;
 pub mod motion;
 pub mod strategy;
@@ -122,6 +123,10 @@ pub enum Method {
     /// A_G is empty; the exact bounded search found a word.
     #[serde(rename = "exact-search")]
     ExactSearch,
+    /// The bottom-up baseline: one search of the product of every robot's
+    /// motion with A (`compile --method centralized`).
+    #[serde(rename = "centralized")]
+    Centralized,
 }
 
 impl Method {
@@ -131,6 +136,7 @@ impl Method {
             Method::TraceClosed => "trace-closed",
             Method::Ag => "ag",
             Method::ExactSearch => "exact-search",
+            Method::Centralized => "centralized",
         }
     }
 }
@@ -215,6 +221,8 @@ pub struct Synthesis {
     pub baseline: Option<(Quality, Vec<Symbol>)>,
     /// How many distinct sets of service plans were compared.
     pub compared: usize,
+    /// For the centralized baseline: the product states it visited.
+    pub centralized_states: Option<usize>,
 }
 
 /// A synthesis that could not run to an answer.
@@ -415,6 +423,7 @@ pub fn synthesize(
         quality: None,
         baseline: None,
         compared: 0,
+        centralized_states: None,
     };
     if product.is_empty() {
         out.reason = Some(explain::why_product_empty(
@@ -481,7 +490,7 @@ pub fn synthesize(
     let mut first: Option<(Quality, Vec<Symbol>)> = None;
     // A_G's words are all plans: look at least as deep as its shortest one.
     let depth = match method {
-        Method::ExactSearch => config.search_depth,
+        Method::ExactSearch | Method::Centralized => config.search_depth,
         Method::TraceClosed | Method::Ag => {
             config.search_depth.max(candidates.shortest_word().map_or(0, |w| w.len()))
         }
@@ -565,6 +574,23 @@ pub fn synthesize(
         out.timings = clock.timings;
         return Ok(out);
     };
+    finish(mission, &mut out, word, ms, method)?;
+    clock.lap("plans_and_tables");
+    out.timings = clock.timings;
+    Ok(out)
+}
+
+/// Steps 9-11 and the tables: strategies, encoded tables, and the checks of
+/// Definition 5 and Theorem 1 on everything that is returned.
+fn finish(
+    mission: &Mission,
+    out: &mut Synthesis,
+    word: Vec<Symbol>,
+    ms: Vec<PlanOut>,
+    method: Method,
+) -> Result<(), SynthesisError> {
+    let dist = &mission.distribution;
+    let hash = out.mission_hash;
     for (i, (ms_plan, distance, occurrences)) in ms.into_iter().enumerate() {
         let steps = strategy::steps(mission, dist, i, &ms_plan, &occurrences);
         let header = Header {
@@ -601,12 +627,85 @@ pub fn synthesize(
     out.status = Status::Ok;
     out.method = Some(method);
     out.word = Some(word);
+    Ok(())
+}
+
+type PlanOut = (Vec<MsEntry>, f64, Vec<u16>);
+
+/// The bottom-up baseline (`compile --method centralized`): the task's DFA,
+/// then one search of the product of every robot's motion with it
+/// ([`centralized::search`]); the word found becomes plans only if its
+/// whole trace class is in L(A), checked exactly, and then goes through the
+/// same plans, tables and verification as Algorithm 1's.
+///
+/// # Errors
+/// As for [`synthesize`].
+pub fn synthesize_centralized(
+    mission: &Mission,
+    task: &Task,
+    config: &Config,
+) -> Result<Synthesis, SynthesisError> {
+    let mut clock = Clock::new();
+    let global = task.min_dfa(&mission.alphabet)?;
+    clock.lap("global_dfa");
+    let not_a = global.complement();
+    let mut failed = Ok(());
+    let run = centralized::search(mission, &global, centralized::DEFAULT_LIMIT, |w| {
+        match trace_class_inside(mission, &not_a, w) {
+            Ok(inside) => inside,
+            Err(e) => {
+                failed = Err(e);
+                true
+            }
+        }
+    });
+    failed?;
+    clock.lap("centralized_search");
+    let mut out = Synthesis {
+        status: Status::NoSolutionFound,
+        reason: None,
+        method: None,
+        trace_closed: None,
+        trace_witness: None,
+        search: None,
+        centralized_states: Some(run.states),
+        word: None,
+        robots: Vec::new(),
+        automata: Automata {
+            projected: vec![Dfa::empty(global.alphabet().clone()); mission.robots.len()],
+            implementable: vec![Dfa::empty(global.alphabet().clone()); mission.robots.len()],
+            global,
+            product: None,
+            ag: None,
+        },
+        timings: Vec::new(),
+        mission_hash: strategy::mission_hash(&mission.source, &task.source),
+        objective: Objective::Any,
+        quality: None,
+        baseline: None,
+        compared: 0,
+    };
+    let Some(word) = run.word else {
+        out.status = if run.bounded { Status::NoSolutionFound } else { Status::NoSolutionExists };
+        out.reason = Some(if run.bounded {
+            format!("the centralized product exceeded {} states", centralized::DEFAULT_LIMIT)
+        } else {
+            format!(
+                "the team cannot carry out any word of the task that wait-and-leave can keep it to \
+                 ({} product states searched)",
+                run.states
+            )
+        });
+        out.timings = clock.timings;
+        return Ok(out);
+    };
+    let ms = plans(mission, &word).map_err(SynthesisError::Unverified)?;
+    out.quality = Some(estimate(mission, &word, &ms, config));
+    finish(mission, &mut out, word, ms, Method::Centralized)?;
     clock.lap("plans_and_tables");
     out.timings = clock.timings;
     Ok(out)
 }
-
-type PlanOut = (Vec<MsEntry>, f64, Vec<u16>);
 
 /// The team's makespan and distance for `plans` of `word`: each robot
 /// drives at `config.speed` between its services, each service takes

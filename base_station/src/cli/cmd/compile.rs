@@ -51,11 +51,12 @@ pub fn to_json(mission: &Mission, s: &Synthesis, out: &Path) -> Value {
         .iter()
         .enumerate()
         .map(|(i, r)| {
+            let centralized = s.method == Some(crate::synthesis::Method::Centralized);
             let mut o = json!({
                 "name": r.name,
                 "alphabet": names(alpha, r.serves.symbols()),
-                "projected_states": s.automata.projected[i].live_state_count(),
-                "implementable_states": s.automata.implementable[i].live_state_count(),
+                "projected_states": (!centralized).then(|| s.automata.projected[i].live_state_count()),
+                "implementable_states": (!centralized).then(|| s.automata.implementable[i].live_state_count()),
             });
             if let Some(p) = s.robots.get(i) {
                 o["service_plan"] = json!(names(alpha, &p.service_plan));
@@ -93,6 +94,7 @@ pub fn to_json(mission: &Mission, s: &Synthesis, out: &Path) -> Value {
         "product_states": s.automata.product.as_ref().map(|d| d.live_state_count()),
         "ag_states": s.automata.ag.as_ref().map(|d| d.live_state_count()),
         "search": s.search,
+        "centralized_states": s.centralized_states,
         "word": s.word.as_ref().map(|w| names(alpha, w)),
         "objective": s.objective,
         "makespan_s": s.quality.map(|q| q.makespan_s),
@@ -129,13 +131,22 @@ pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> Str
             .map_or(String::new(), |(_, d)| format!("{:>9.1} µs", d.as_secs_f64() * 1e6))
     };
     let _ = writeln!(t, "\nautomata (states, dead state not counted):");
+    if let Some(n) = s.centralized_states {
+        let _ = writeln!(
+            t,
+            "  A (task)              {:>6}  {}\n  centralized product   {n:>6} states visited  {}",
+            s.automata.global.live_state_count(),
+            timing("global_dfa"),
+            timing("centralized_search")
+        );
+    }
     let _ = writeln!(
         t,
         "  A (task)              {:>6}  {}",
         s.automata.global.live_state_count(),
         timing("global_dfa")
     );
-    for (i, r) in mission.robots.iter().enumerate() {
+    for (i, r) in mission.robots.iter().enumerate().filter(|_| s.centralized_states.is_none()) {
         let _ = writeln!(
             t,
             "  A_{:<8} A^E_{:<8} {:>4} / {:<4}",
@@ -287,7 +298,13 @@ pub fn run(args: &CompileArgs) -> Result<ExitCode, CliError> {
         candidates: args.candidates,
         ..Config::default()
     };
-    let s = synthesize(&mission, &task, &config).map_err(|e| CliError::Failed(e.to_string()))?;
+    let s = match args.method {
+        crate::cli::args::SynthesisMethod::TopDown => synthesize(&mission, &task, &config),
+        crate::cli::args::SynthesisMethod::Centralized => {
+            crate::synthesis::synthesize_centralized(&mission, &task, &config)
+        }
+    }
+    .map_err(|e| CliError::Failed(e.to_string()))?;
     let out = args
         .out
         .clone()

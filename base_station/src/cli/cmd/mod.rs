@@ -1,5 +1,6 @@
 //! One module per subcommand.
 
+pub mod bench;
 pub mod compile;
 pub mod dfa;
 pub mod flash;

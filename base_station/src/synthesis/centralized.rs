@@ -1,0 +1,114 @@
+//! The bottom-up baseline the paper avoids: the synchronous product of all
+//! robots' transition systems with the task automaton, then one search.
+//!
+//! A state is the tuple of every robot's vertex and a state of A. A move is
+//! one robot driving along one edge (interleaving semantics), or a service
+//! of a request sigma when A can read it and every owner of sigma stands at
+//! one location of it. Breadth-first search from the start positions and
+//! A's initial state finds a shortest service word that the team can carry
+//! out jointly; the word is then checked for distributability (its whole
+//! trace class inside L(A)) before it becomes plans. The product has up to
+//! |V|^robots x |A| states: that is the point of the comparison.
+//!
+//! Limitation: states are (positions, state of A), so two words reaching the
+//! same state are not told apart. For a trace-closed task every accepted
+//! word is distributable and the search is complete; for other tasks it can
+//! miss plans that Algorithm 1 finds.
+
+use std::collections::HashMap;
+use std::collections::VecDeque;
+
+use crate::automata::{Dfa, StateId, Symbol};
+use crate::mission::{Mission, Vertex};
+
+/// The default bound on the states the search may visit.
+pub const DEFAULT_LIMIT: usize = 4_000_000;
+
+/// What the centralized search did.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct CentralizedRun {
+    /// A shortest service word the team can carry out together, if any.
+    pub word: Option<Vec<Symbol>>,
+    /// Product states visited.
+    pub states: usize,
+    /// `true` when the search stopped at the state limit.
+    pub bounded: bool,
+}
+
+type Key = (Box<[Vertex]>, StateId);
+
+/// Searches the product of the robots' motions and `global` for the
+/// shortest service word that `accept` takes (the synthesis accepts only
+/// words whose trace class stays in L(A)).
+pub fn search(
+    mission: &Mission,
+    global: &Dfa,
+    limit: usize,
+    mut accept: impl FnMut(&[Symbol]) -> bool,
+) -> CentralizedRun {
+    let city = &mission.city;
+    let starts: Box<[Vertex]> = mission.robots.iter().map(|r| r.start).collect();
+    let mut parent: HashMap<Key, Option<(Key, Option<Symbol>)>> = HashMap::new();
+    let start: Key = (starts, global.start());
+    let mut queue = VecDeque::from([start.clone()]);
+    parent.insert(start, None);
+    let symbols: Vec<(usize, Symbol)> =
+        global.alphabet().symbols().iter().copied().enumerate().collect();
+    let mut bounded = false;
+    while let Some(key) = queue.pop_front() {
+        let (pos, q) = &key;
+        if global.is_accepting(*q) {
+            let mut word = Vec::new();
+            let mut cur = key.clone();
+            while let Some(Some((prev, sym))) = parent.get(&cur) {
+                if let Some(s) = sym {
+                    word.push(*s);
+                }
+                cur = prev.clone();
+            }
+            word.reverse();
+            if accept(&word) {
+                return CentralizedRun { word: Some(word), states: parent.len(), bounded: false };
+            }
+            // A rejected word is not extended: its motions would hide other
+            // words reaching the same states.
+            continue;
+        }
+        let mut next: Vec<(Key, Option<Symbol>)> = Vec::new();
+        for (col, sym) in &symbols {
+            let r = global.next_by_column(*q, *col);
+            if r.is_dead() {
+                continue;
+            }
+            let owners = mission.distribution.owners(*sym);
+            let meet = mission.locations(*sym).iter().any(|&v| owners.iter().all(|&i| pos[i] == v));
+            if meet {
+                next.push(((pos.clone(), r), Some(*sym)));
+            }
+        }
+        for (i, robot) in mission.robots.iter().enumerate() {
+            for &w in city.successors(pos[i]) {
+                if robot.may_enter(w) {
+                    let mut p = pos.clone();
+                    p[i] = w;
+                    next.push(((p, *q), None));
+                }
+            }
+        }
+        for (k, sym) in next {
+            if parent.contains_key(&k) {
+                continue;
+            }
+            if parent.len() >= limit {
+                bounded = true;
+                break;
+            }
+            parent.insert(k.clone(), Some((key.clone(), sym)));
+            queue.push_back(k);
+        }
+        if bounded {
+            break;
+        }
+    }
+    CentralizedRun { word: None, states: parent.len(), bounded }
+}
