@@ -227,11 +227,15 @@ fn inspect_decodes_and_refuses() {
 #[test]
 fn centralized_baseline_finds_the_same_plans() {
     let dir = scratch_example("rule_city", "central");
-    let o = rule_station(&["compile", s(&dir.join("task.re")), "--method", "centralized", "--json"]);
+    let o =
+        rule_station(&["compile", s(&dir.join("task.re")), "--method", "centralized", "--json"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let j = json(&o);
     assert_eq!(j["method"], "centralized");
-    assert!(j["centralized_states"].as_u64().unwrap() > 100, "it searches the product of the motions");
+    assert!(
+        j["centralized_states"].as_u64().unwrap() > 100,
+        "it searches the product of the motions"
+    );
     assert_eq!(j["word"], serde_json::json!(["H1", "L1", "L2", "H2", "L1", "L3"]));
     let robots = j["robots"].as_array().unwrap();
     assert_eq!(robots[0]["service_plan"], serde_json::json!(["H1", "L1", "H2", "L1"]));

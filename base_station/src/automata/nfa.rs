@@ -7,18 +7,21 @@
 //! epsilon-labelled moves are the robot driving without serving.
 //!
 //! Thompson's construction (K. Thompson, "Regular expression search
-//! algorithm", CACM 1968) is extended with the shuffle `A & B`: the fragment of
-//! a shuffle is the product of its operands' fragments in which each move
-//! advances exactly one side. Its size is the product of the operands' sizes,
-//! which is inherent to shuffle (the minimal DFA of `a1 & ... & an` has 2^n
-//! states). Construction walks the AST's arena in index order, never
+//! algorithm", CACM 1968) is extended with the shuffle `A & B`: each operand's
+//! fragment is turned into its minimal DFA, the DFAs are shuffled (a product
+//! in which each move advances exactly one side) and minimized operand by
+//! operand, and the result is embedded back as a fragment. Its size is still
+//! the product of the operands' sizes, which is inherent to shuffle (the
+//! minimal DFA of `a1 & ... & an` has 2^n states), but no larger. Construction walks the AST's arena in index order, never
 //! recursively, so 10,000 nested groups need no stack.
 
 use std::collections::HashMap;
 
 use super::alphabet::SymbolSet;
-use super::determinize::DeterminizeError;
+use super::determinize::{DeterminizeError, determinize_with_limit};
+use super::dfa::Dfa;
 use super::ids::{StateId, Symbol};
+use super::minimize::minimize;
 use super::regex::{Ast, NodeKind};
 
 /// One NFA state: its epsilon moves, its symbol moves, and whether it accepts.
@@ -211,13 +214,18 @@ impl Nfa {
                     Fragment { start: s, end: e }
                 }
                 NodeKind::Shuffle(items) => {
-                    let mut parts = items.iter().map(|&c| take(c));
-                    let first = parts.next().expect("a shuffle has operands");
-                    let mut acc = first;
-                    for f in parts {
-                        acc = nfa.shuffle(acc, f, limit)?;
+                    // Shuffle minimal DFAs, not Thompson fragments: the
+                    // product of the operands' minimal automata, minimized
+                    // after each operand, stays as small as the language
+                    // allows (Thompson fragments multiply their epsilon
+                    // states too).
+                    let parts: Vec<Fragment> = items.iter().map(|&c| take(c)).collect();
+                    let mut acc = nfa.fragment_dfa(parts[0], limit)?;
+                    for &f in &parts[1..] {
+                        let d = nfa.fragment_dfa(f, limit)?;
+                        acc = shuffle_dfas(&acc, &d, limit)?;
                     }
-                    acc
+                    nfa.embed(&acc)
                 }
             };
             frags[i] = Some(frag);
@@ -231,53 +239,57 @@ impl Nfa {
         Ok(nfa)
     }
 
-    /// The fragment of `a & b`: pairs of states, each move advancing one side.
-    fn shuffle(
-        &mut self,
-        a: Fragment,
-        b: Fragment,
-        limit: usize,
-    ) -> Result<Fragment, DeterminizeError> {
-        let mut index: HashMap<(StateId, StateId), StateId> = HashMap::new();
-        let start = self.add_state(false);
-        index.insert((a.start, b.start), start);
-        let mut work = vec![(a.start, b.start)];
-        while let Some((p, q)) = work.pop() {
-            let from = index[&(p, q)];
-            let (sp, sq) = (self.states[p.index()].clone(), self.states[q.index()].clone());
-            let moves = sp
+    /// The minimal DFA of a (closed) fragment's language.
+    fn fragment_dfa(&self, f: Fragment, limit: usize) -> Result<Dfa, DeterminizeError> {
+        let mut sub = Nfa::new(self.alphabet.clone());
+        let mut map: HashMap<StateId, StateId> = HashMap::new();
+        let mut stack = vec![f.start];
+        map.insert(f.start, sub.add_state(f.start == f.end));
+        while let Some(q) = stack.pop() {
+            let from = map[&q];
+            let st = &self.states[q.index()];
+            let moves: Vec<(Option<Symbol>, StateId)> = st
                 .eps
                 .iter()
-                .map(|&r| (None, (r, q)))
-                .chain(sp.trans.iter().map(|&(s, r)| (Some(s), (r, q))))
-                .chain(sq.eps.iter().map(|&r| (None, (p, r))))
-                .chain(sq.trans.iter().map(|&(s, r)| (Some(s), (p, r))));
-            for (label, pair) in moves.collect::<Vec<_>>() {
-                let to = match index.get(&pair) {
+                .map(|&r| (None, r))
+                .chain(st.trans.iter().map(|&(s, r)| (Some(s), r)))
+                .collect();
+            for (label, r) in moves {
+                let to = match map.get(&r) {
                     Some(&to) => to,
                     None => {
-                        if self.states.len() >= limit {
-                            return Err(DeterminizeError { limit });
-                        }
-                        let to = self.add_state(false);
-                        index.insert(pair, to);
-                        work.push(pair);
+                        let to = sub.add_state(r == f.end);
+                        map.insert(r, to);
+                        stack.push(r);
                         to
                     }
                 };
                 match label {
-                    None => self.add_eps(from, to),
-                    Some(s) => self.add_transition(from, s, to),
+                    None => sub.add_eps(from, to),
+                    Some(s) => sub.add_transition(from, s, to),
                 }
             }
         }
-        let end = match index.get(&(a.end, b.end)) {
-            Some(&e) => e,
-            // Both operands accept some word, so the pair of ends is reachable;
-            // this arm only keeps the fragment well-formed.
-            None => self.add_state(false),
-        };
-        Ok(Fragment { start, end })
+        sub.add_start(map[&f.start]);
+        Ok(minimize(&determinize_with_limit(&sub, limit)?))
+    }
+
+    /// A closed fragment accepting the language of `dfa`.
+    fn embed(&mut self, dfa: &Dfa) -> Fragment {
+        let end = self.add_state(false);
+        let ids: Vec<StateId> = dfa.states().map(|_| self.add_state(false)).collect();
+        for q in dfa.states().filter(|q| !q.is_dead()) {
+            for (c, &s) in dfa.alphabet().symbols().iter().enumerate() {
+                let r = dfa.next_by_column(q, c);
+                if !r.is_dead() {
+                    self.add_transition(ids[q.index()], s, ids[r.index()]);
+                }
+            }
+            if dfa.is_accepting(q) {
+                self.add_eps(ids[q.index()], end);
+            }
+        }
+        Fragment { start: ids[dfa.start().index()], end }
     }
 }
 
@@ -287,4 +299,39 @@ impl Nfa {
 struct Fragment {
     start: StateId,
     end: StateId,
+}
+
+/// The minimal DFA of L(a) & L(b) (all interleavings): the product of the
+/// two automata in which every move advances one side.
+fn shuffle_dfas(a: &Dfa, b: &Dfa, limit: usize) -> Result<Dfa, DeterminizeError> {
+    let mut nfa = Nfa::new(a.alphabet().clone());
+    let mut index: HashMap<(StateId, StateId), StateId> = HashMap::new();
+    let start = (a.start(), b.start());
+    index.insert(start, nfa.add_state(a.is_accepting(start.0) && b.is_accepting(start.1)));
+    let mut work = vec![start];
+    while let Some((p, q)) = work.pop() {
+        let from = index[&(p, q)];
+        for (c, &s) in a.alphabet().symbols().iter().enumerate() {
+            for pair in [(a.next_by_column(p, c), q), (p, b.next_by_column(q, c))] {
+                if pair.0.is_dead() || pair.1.is_dead() {
+                    continue;
+                }
+                let to = match index.get(&pair) {
+                    Some(&to) => to,
+                    None => {
+                        if nfa.state_count() >= limit {
+                            return Err(DeterminizeError { limit });
+                        }
+                        let to = nfa.add_state(a.is_accepting(pair.0) && b.is_accepting(pair.1));
+                        index.insert(pair, to);
+                        work.push(pair);
+                        to
+                    }
+                };
+                nfa.add_transition(from, s, to);
+            }
+        }
+    }
+    nfa.add_start(index[&start]);
+    Ok(minimize(&determinize_with_limit(&nfa, limit)?))
 }
