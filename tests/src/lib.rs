@@ -143,14 +143,7 @@ pub fn team_can_serve(mission: &Mission, w: &[Symbol]) -> bool {
 }
 
 /// The vertex and request names of an MS plan.
-pub fn ms_names(mission: &Mission, plan: &[MsEntry]) -> Vec<String> {
-    plan.iter()
-        .map(|e| match *e {
-            MsEntry::Visit(v) => mission.city.name(v).to_owned(),
-            MsEntry::Serve(s) => mission.alphabet.name(s).to_owned(),
-        })
-        .collect()
-}
+pub use rule_station::cli::cmd::compile::ms_names;
 
 /// Checks Definition 5 by hand (independently of `synthesis::verify`).
 pub fn assert_ms_plan(mission: &Mission, robot: usize, plan: &[MsEntry]) {

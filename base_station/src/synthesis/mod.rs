@@ -274,6 +274,11 @@ impl Clock {
     }
 }
 
+/// The local words w|Sigma_i of a global word, one per robot.
+pub fn local_words(dist: &crate::automata::Distribution, w: &[Symbol]) -> Vec<Vec<Symbol>> {
+    dist.parts().iter().map(|p| w.iter().copied().filter(|&s| p.contains(s)).collect()).collect()
+}
+
 /// The language of the team for service plans `plans`: ||_i {s_i}, as a DFA
 /// over Sigma (Eq. 3).
 ///
@@ -298,13 +303,7 @@ fn trace_class_inside(
     global_not: &Dfa,
     w: &[Symbol],
 ) -> Result<bool, ProductError> {
-    let plans: Vec<Vec<Symbol>> = mission
-        .distribution
-        .parts()
-        .iter()
-        .map(|p| w.iter().copied().filter(|&s| p.contains(s)).collect())
-        .collect();
-    let team = team_language(mission, &plans)?;
+    let team = team_language(mission, &local_words(&mission.distribution, w))?;
     Ok(intersection(&team, global_not)?.is_empty())
 }
 
@@ -498,12 +497,7 @@ pub fn synthesize(
     let search_config = Config { search_depth: depth, ..*config };
     let (_, report) =
         search_words(&candidates, dist, &search_config, |w| -> Result<_, SynthesisError> {
-            let locals: Vec<Vec<Symbol>> = dist
-                .parts()
-                .iter()
-                .map(|p| w.iter().copied().filter(|&s| p.contains(s)).collect())
-                .collect();
-            if !seen.insert(locals) {
+            if !seen.insert(local_words(dist, w)) {
                 return Ok(None);
             }
             if method == Method::ExactSearch && !trace_class_inside(mission, &not_a, w)? {
