@@ -695,6 +695,7 @@ pub fn synthesize_centralized(
     };
     let ms = plans(mission, &word).map_err(SynthesisError::Unverified)?;
     out.quality = Some(estimate(mission, &word, &ms, config));
+    out.compared = 1;
     finish(mission, &mut out, word, ms, Method::Centralized)?;
     clock.lap("plans_and_tables");
     out.timings = clock.timings;

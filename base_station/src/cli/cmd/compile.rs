@@ -131,34 +131,33 @@ pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> Str
             .map_or(String::new(), |(_, d)| format!("{:>9.1} µs", d.as_secs_f64() * 1e6))
     };
     let _ = writeln!(t, "\nautomata (states, dead state not counted):");
-    if let Some(n) = s.centralized_states {
-        let _ = writeln!(
-            t,
-            "  A (task)              {:>6}  {}\n  centralized product   {n:>6} states visited  {}",
-            s.automata.global.live_state_count(),
-            timing("global_dfa"),
-            timing("centralized_search")
-        );
-    }
     let _ = writeln!(
         t,
         "  A (task)              {:>6}  {}",
         s.automata.global.live_state_count(),
         timing("global_dfa")
     );
-    for (i, r) in mission.robots.iter().enumerate().filter(|_| s.centralized_states.is_none()) {
+    if let Some(n) = s.centralized_states {
         let _ = writeln!(
             t,
-            "  A_{:<8} A^E_{:<8} {:>4} / {:<4}",
-            r.name,
-            r.name,
-            s.automata.projected[i].live_state_count(),
-            s.automata.implementable[i].live_state_count()
+            "  centralized product   {n:>6} states visited  {}",
+            timing("centralized_search")
         );
+    } else {
+        for (i, r) in mission.robots.iter().enumerate() {
+            let _ = writeln!(
+                t,
+                "  A_{:<8} A^E_{:<8} {:>4} / {:<4}",
+                r.name,
+                r.name,
+                s.automata.projected[i].live_state_count(),
+                s.automata.implementable[i].live_state_count()
+            );
+        }
+        let _ = writeln!(t, "  projections                   {}", timing("projections"));
+        let _ = writeln!(t, "  P_i = T_i x Â_i               {}", timing("motion_products"));
+        let _ = writeln!(t, "  A_i^E                         {}", timing("implementable"));
     }
-    let _ = writeln!(t, "  projections                   {}", timing("projections"));
-    let _ = writeln!(t, "  P_i = T_i x Â_i               {}", timing("motion_products"));
-    let _ = writeln!(t, "  A_i^E                         {}", timing("implementable"));
     if let Some(p) = &s.automata.product {
         let _ = writeln!(
             t,
@@ -265,7 +264,8 @@ fn write_dots(dir: &Path, mission: &Mission, s: &Synthesis) -> Result<(), CliErr
     std::fs::create_dir_all(dir).map_err(io)?;
     let alpha = &mission.alphabet;
     let mut files = vec![("A".to_owned(), &s.automata.global)];
-    for (i, r) in mission.robots.iter().enumerate() {
+    // The centralized baseline builds no local automata.
+    for (i, r) in mission.robots.iter().enumerate().filter(|_| s.centralized_states.is_none()) {
         files.push((format!("A_{}", r.name), &s.automata.projected[i]));
         files.push((format!("AE_{}", r.name), &s.automata.implementable[i]));
     }
