@@ -88,3 +88,57 @@ impl Air {
         }
     }
 }
+
+#[cfg(test)]
+mod test {
+    use super::*;
+    use rand_chacha::rand_core::SeedableRng;
+
+    #[test]
+    fn fault_rates_follow_the_configuration() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut air = Air::default();
+        let receivers = [1usize, 2, 3, 4];
+        for t in 0..5_000u64 {
+            air.broadcast(&mut rng, t, &t.to_le_bytes(), &receivers, 0.3, 0.2, 50);
+        }
+        let s = air.stats;
+        let copies = 5_000 * receivers.len() as u64;
+        assert_eq!(s.sent, 5_000);
+        let lost = s.lost as f64 / copies as f64;
+        assert!((lost - 0.3).abs() < 0.02, "loss {lost}");
+        let kept = copies - s.lost;
+        let dup = s.duplicated as f64 / kept as f64;
+        assert!((dup - 0.2).abs() < 0.02, "duplication {dup}");
+        assert_eq!(s.delivered, kept + s.duplicated);
+        // Delays stay within the bound and reorder frames.
+        let mut last_sent = [0u64; 5];
+        let mut reordered = 0;
+        let mut delivered = 0;
+        for now in 0..=5_050u64 {
+            while let Some((r, f)) = air.due(now) {
+                let sent = u64::from_le_bytes(f.try_into().unwrap());
+                assert!(sent <= now && now - sent <= 50, "sent {sent}, delivered {now}");
+                if sent < last_sent[r] {
+                    reordered += 1;
+                }
+                last_sent[r] = last_sent[r].max(sent);
+                delivered += 1;
+            }
+        }
+        assert_eq!(delivered, s.delivered);
+        assert!(reordered > 100, "{reordered} frames overtaken");
+    }
+
+    #[test]
+    fn no_faults_means_every_copy_arrives_at_once() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut air = Air::default();
+        air.broadcast(&mut rng, 10, b"x", &[0, 1], 0.0, 0.0, 0);
+        assert_eq!(air.due(9), None);
+        assert_eq!(air.due(10), Some((0, b"x".to_vec())));
+        assert_eq!(air.due(10), Some((1, b"x".to_vec())));
+        assert_eq!(air.due(10), None);
+        assert_eq!(air.stats, MessageStats { sent: 1, delivered: 2, ..MessageStats::default() });
+    }
+}
