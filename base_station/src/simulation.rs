@@ -3,7 +3,7 @@
 
 use sim_hal::{CarSpec, Kind, Outcome, SimReport, VertexSpec, WorldSpec};
 
-use crate::automata::{Dfa, Symbol};
+use crate::automata::Symbol;
 use crate::mission::{Mission, VertexKind};
 use crate::synthesis::Synthesis;
 
@@ -70,10 +70,10 @@ pub enum Verdict {
 }
 
 /// The verdict of a run and whether the task accepts its word.
-pub fn judge(report: &SimReport, global: &Dfa) -> (Verdict, bool) {
+pub fn judge(report: &SimReport, s: &Synthesis) -> (Verdict, bool) {
     let word: Vec<Symbol> =
         report.word.iter().filter_map(|&r| Symbol::new(usize::from(r))).collect();
-    let accepted = global.accepts(&word);
+    let accepted = s.accepts(&word);
     let verdict = match report.outcome {
         Outcome::Completed if accepted && report.safety_violations.is_empty() => Verdict::Satisfied,
         Outcome::Completed => Verdict::Violated,

@@ -32,7 +32,7 @@ fn paper_case_study_with_c1_on_the_emulated_board() {
     let report = simulate_hil(&spec, &config, Some(&Hil { car: 0, options: options() })).unwrap();
     assert_eq!(report.outcome, Outcome::Completed);
     assert!(report.safety_violations.is_empty(), "{:?}", report.safety_violations);
-    let (verdict, accepted) = judge(&report, &s.automata.global);
+    let (verdict, accepted) = judge(&report, &s);
     assert!(accepted);
     assert_eq!(verdict, Verdict::Satisfied);
     let served: Vec<usize> =

@@ -21,7 +21,7 @@ fn run_and_check(example: &str, config: &SimConfig) -> Result<(), TestCaseError>
     let (mission, s) = compiled(example);
     let spec = world_spec(&mission, &s);
     let report = simulate(&spec, config).unwrap();
-    let (verdict, accepted) = judge(&report, &s.automata.global);
+    let (verdict, accepted) = judge(&report, &s);
     prop_assert_eq!(report.outcome, Outcome::Completed, "{:?}", config);
     prop_assert!(report.safety_violations.is_empty(), "{:?}", report.safety_violations);
     prop_assert!(accepted, "word {:?} rejected", report.word);
@@ -91,7 +91,7 @@ fn a_missing_peer_is_a_deadlock() {
     let config = SimConfig { stall: Duration::from_secs(60), ..SimConfig::default() };
     let report = simulate(&alone, &config).unwrap();
     assert_eq!(report.outcome, Outcome::Deadlock);
-    let (verdict, _) = judge(&report, &s.automata.global);
+    let (verdict, _) = judge(&report, &s);
     assert_eq!(verdict, Verdict::Deadlock);
     assert!(report.cars[0].services.is_empty(), "C1 never serviced H1 alone");
     // A radio that loses everything also deadlocks, and never services early.

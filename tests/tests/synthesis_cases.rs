@@ -230,3 +230,32 @@ fn the_makespan_estimate_counts_waiting() {
     assert_eq!(again, q);
     assert!((q.distance_m - s.robots.iter().map(|p| p.distance).sum::<f64>()).abs() < 1e-9);
 }
+
+#[test]
+fn independent_parts_are_synthesized_apart() {
+    // C1 owns L1 and L4, C2 owns L2 and L3: the two chains share no robot.
+    let (m, s) = run(&paper_mission(), "(L1 L4) & (L2 L3)");
+    assert_eq!(s.status, Status::Ok, "{:?}", s.reason);
+    assert_eq!(s.parts, ["((L1 L4))", "((L2 L3))"]);
+    assert_eq!(s.part_automata.len(), 2);
+    assert_eq!(services(&m, &s), ["L1 L4", "L2 L3"]);
+    let w = |t: &str| t.split(' ').map(|n| m.alphabet.lookup(n).unwrap()).collect::<Vec<_>>();
+    assert!(s.accepts(&w("L2 L1 L4 L3")));
+    assert!(s.accepts(s.word.as_ref().unwrap()));
+    assert!(!s.accepts(&w("L4 L1 L2 L3")));
+    assert!(!s.accepts(&w("L1 L4 L2")));
+    assert!(!s.accepts(&w("L1 L4 L2 L3 L5")));
+    // The tables carry the whole task's mission hash, and the team's words
+    // are the task's.
+    for (i, p) in s.robots.iter().enumerate() {
+        let t = shared_proto::table::StrategyTable::from_bytes(&p.table).unwrap();
+        t.check_owner(s.mission_hash, i as u8).unwrap();
+    }
+    let plans: Vec<_> = s.robots.iter().map(|p| p.service_plan.clone()).collect();
+    let team = interleavings(&m, &plans);
+    assert_eq!(team.len(), 6);
+    assert!(team.iter().all(|w| s.accepts(w)));
+    // A shared request joins the parts: no decomposition.
+    let (_, s) = run(&paper_mission(), "(L1 H1) & (L2 H1)");
+    assert!(s.parts.is_empty());
+}

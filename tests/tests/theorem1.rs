@@ -167,7 +167,7 @@ proptest! {
             // lossy radio, and the team's observed word is one of them.
             let config = sim_hal::SimConfig { seed: spec.extra[0].into(), loss: 0.2, ..Default::default() };
             let report = sim_hal::simulate(&rule_station::simulation::world_spec(&mission, &s), &config).unwrap();
-            let (verdict, _) = rule_station::simulation::judge(&report, &s.automata.global);
+            let (verdict, _) = rule_station::simulation::judge(&report, &s);
             prop_assert_eq!(verdict, rule_station::simulation::Verdict::Satisfied, "{:?}\n{}\n{}", report, spec.task, toml);
             let observed: Vec<Symbol> = report.word.iter().map(|&r| Symbol::new(usize::from(r)).unwrap()).collect();
             prop_assert!(team.contains(&observed), "{:?} not among the team's words", observed);

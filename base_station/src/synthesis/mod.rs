@@ -39,7 +39,7 @@ use shared_proto::table::{self, Header, Step};
 use crate::automata::product::ProductError;
 use crate::automata::trace::TraceWitness;
 use crate::automata::{
-    Dfa, Symbol, check_trace_closed, determinize, intersection, minimize, project,
+    Dfa, Nfa, Symbol, check_trace_closed, determinize, intersection, minimize, project,
     synchronous_product,
 };
 use crate::mission::{Mission, Vertex};
@@ -223,6 +223,28 @@ pub struct Synthesis {
     pub compared: usize,
     /// For the centralized baseline: the product states it visited.
     pub centralized_states: Option<usize>,
+    /// The independent parts the task was decomposed into (empty if none).
+    pub parts: Vec<String>,
+    /// The minimal DFA of each part, when the task was decomposed (then
+    /// `automata.global` is the first part's).
+    pub part_automata: Vec<Dfa>,
+}
+
+impl Synthesis {
+    /// `true` when the task accepts `word`: the task's DFA, or, for a
+    /// decomposed task, every part's DFA on the word's requests of that part.
+    pub fn accepts(&self, word: &[Symbol]) -> bool {
+        if self.part_automata.is_empty() {
+            return self.automata.global.accepts(word);
+        }
+        self.part_automata.iter().all(|d| {
+            let used: Vec<Symbol> = d.live_transitions().map(|(_, s, _)| s).collect();
+            let part: Vec<Symbol> = word.iter().copied().filter(|s| used.contains(s)).collect();
+            d.accepts(&part)
+        }) && word.iter().all(|s| {
+            self.part_automata.iter().any(|d| d.live_transitions().any(|(_, t, _)| t == *s))
+        })
+    }
 }
 
 /// A synthesis that could not run to an answer.
@@ -379,10 +401,175 @@ fn search_words<T, E>(
 
 /// Runs Algorithm 1 (and the exact search) on a mission and a task.
 ///
+/// A task whose top level is a shuffle `T1 & T2 & ..` of parts that no robot
+/// shares (no robot serves requests of two parts) is decomposed: each group
+/// of parts is synthesized on its own and the plans are combined. That is
+/// exact: the team's language is then the shuffle of the groups' languages,
+/// each inside its part, so inside the task, and never empty; and it avoids
+/// the task's DFA, whose size is the product of the parts'.
+///
 /// # Errors
 /// An automaton too large to build, or a strategy that does not fit the
 /// table format. "No plan" is not an error: it is a [`Status`].
 pub fn synthesize(
+    mission: &Mission,
+    task: &Task,
+    config: &Config,
+) -> Result<Synthesis, SynthesisError> {
+    match decompose(mission, task) {
+        Some(groups) => synthesize_parts(mission, task, config, &groups),
+        None => synthesize_whole(mission, task, config),
+    }
+}
+
+/// The groups of top-level shuffle operands that no robot connects, as task
+/// texts, when there are at least two.
+fn decompose(mission: &Mission, task: &Task) -> Option<Vec<String>> {
+    use crate::automata::regex::NodeKind;
+    let ast = &task.ast;
+    let NodeKind::Shuffle(items) = ast.node(ast.root()).kind() else { return None };
+    // The robots that own a request of each operand.
+    let owners: Vec<Vec<bool>> = items
+        .iter()
+        .map(|&item| {
+            let mut own = vec![false; mission.robots.len()];
+            let mut stack = vec![item];
+            while let Some(n) = stack.pop() {
+                match ast.node(n).kind() {
+                    NodeKind::Symbol(s) => {
+                        for &i in mission.distribution.owners(*s) {
+                            own[i] = true;
+                        }
+                    }
+                    NodeKind::Empty => {}
+                    NodeKind::Star(c) | NodeKind::Optional(c) => stack.push(*c),
+                    NodeKind::Concat(cs) | NodeKind::Union(cs) | NodeKind::Shuffle(cs) => {
+                        stack.extend(cs.iter().copied());
+                    }
+                }
+            }
+            own
+        })
+        .collect();
+    // Union-find over operands that share a robot.
+    let mut group: Vec<usize> = (0..items.len()).collect();
+    fn find(g: &mut [usize], x: usize) -> usize {
+        let mut r = x;
+        while g[r] != r {
+            r = g[r];
+        }
+        g[x] = r;
+        r
+    }
+    for a in 0..items.len() {
+        for b in a + 1..items.len() {
+            if owners[a].iter().zip(&owners[b]).any(|(x, y)| *x && *y) {
+                let (ra, rb) = (find(&mut group, a), find(&mut group, b));
+                group[ra] = rb;
+            }
+        }
+    }
+    let mut texts: Vec<(usize, Vec<String>)> = Vec::new();
+    for (k, &item) in items.iter().enumerate() {
+        let root = find(&mut group, k);
+        let text = format!("({})", &task.source[ast.node(item).span()]);
+        match texts.iter_mut().find(|(r, _)| *r == root) {
+            Some((_, v)) => v.push(text),
+            None => texts.push((root, vec![text])),
+        }
+    }
+    (texts.len() > 1).then(|| texts.into_iter().map(|(_, v)| v.join(" & ")).collect())
+}
+
+/// Synthesizes each independent group of the task and combines the plans.
+fn synthesize_parts(
+    mission: &Mission,
+    task: &Task,
+    config: &Config,
+    groups: &[String],
+) -> Result<Synthesis, SynthesisError> {
+    let hash = strategy::mission_hash(&mission.source, &task.source);
+    let mut results = Vec::new();
+    for text in groups {
+        let part = Task::parse(std::path::Path::new("task part"), text.clone(), &mission.alphabet)
+            .map_err(|e| {
+                SynthesisError::Unverified(format!("a part of the task does not parse: {e}"))
+            })?;
+        let s = synthesize_whole(mission, &part, config)?;
+        if s.status != Status::Ok {
+            let mut s = s;
+            s.reason =
+                s.reason.map(|r| format!("in the independent part `{text}` of the task: {r}"));
+            s.mission_hash = hash;
+            s.parts = groups.to_vec();
+            return Ok(s);
+        }
+        results.push(s);
+    }
+    let mut out = results.remove(0);
+    let rest = results;
+    let mut timings = out.timings.clone();
+    for r in &rest {
+        for (name, d) in &r.timings {
+            match timings.iter_mut().find(|(n, _)| n == name) {
+                Some((_, t)) => *t += *d,
+                None => timings.push((name, *d)),
+            }
+        }
+    }
+    let mut word = out.word.take().unwrap_or_default();
+    for r in &rest {
+        word.extend(r.word.iter().flatten().copied());
+    }
+    // Each robot takes its plan from the group that gives it services.
+    for (i, plan) in out.robots.iter_mut().enumerate() {
+        if let Some(r) = rest.iter().find(|r| !r.robots[i].service_plan.is_empty()) {
+            *plan = r.robots[i].clone();
+        }
+        let header = Header {
+            mission_hash: hash,
+            robot: i as u8,
+            team: mission.robots.len() as u8,
+            requests: mission.alphabet.len() as u16,
+            vertices: mission.city.len() as u16,
+            steps: plan.steps.len() as u16,
+        };
+        plan.table = table::to_vec(&header, &plan.steps).map_err(|e| SynthesisError::Table {
+            robot: mission.robots[i].name.clone(),
+            reason: e.to_string(),
+        })?;
+    }
+    let rank = |m: Option<Method>| match m {
+        Some(Method::ExactSearch) => 3,
+        Some(Method::Ag) => 2,
+        _ => 1,
+    };
+    for r in &rest {
+        if rank(r.method) > rank(out.method) {
+            out.method = r.method;
+        }
+        out.trace_closed = Some(out.trace_closed == Some(true) && r.trace_closed == Some(true));
+        if out.trace_witness.is_none() {
+            out.trace_witness = r.trace_witness.clone();
+        }
+        out.compared = out.compared.max(r.compared);
+    }
+    let plans: Vec<PlanOut> =
+        out.robots.iter().map(|p| (p.ms_plan.clone(), p.distance, Vec::new())).collect();
+    out.quality = Some(estimate(mission, &word, &plans, config));
+    out.baseline = None;
+    out.word = Some(word);
+    out.mission_hash = hash;
+    out.timings = timings;
+    out.part_automata = std::iter::once(out.automata.global.clone())
+        .chain(rest.iter().map(|r| r.automata.global.clone()))
+        .collect();
+    out.parts = groups.to_vec();
+    Ok(out)
+}
+
+/// Algorithm 1 on the whole task.
+fn synthesize_whole(
     mission: &Mission,
     task: &Task,
     config: &Config,
@@ -394,12 +581,24 @@ pub fn synthesize(
     let projected: Vec<Dfa> =
         dist.parts().iter().map(|p| project(&global, p)).collect::<Result<_, _>>()?;
     clock.lap("projections");
-    let products: Vec<_> = (0..mission.robots.len())
-        .map(|i| motion::implementation_product(mission, i, &projected[i]))
+    // A robot whose part of the task is only the empty word implements it
+    // by staying put: no product with its motion is needed.
+    let idle = |d: &Dfa| d.is_accepting(d.start()) && d.live_transitions().next().is_none();
+    let products: Vec<Option<Nfa>> = (0..mission.robots.len())
+        .map(|i| {
+            (!idle(&projected[i]))
+                .then(|| motion::implementation_product(mission, i, &projected[i]))
+        })
         .collect();
     clock.lap("motion_products");
-    let implementable: Vec<Dfa> =
-        products.iter().map(|p| determinize(p).map(|d| minimize(&d))).collect::<Result<_, _>>()?;
+    let implementable: Vec<Dfa> = products
+        .iter()
+        .zip(&projected)
+        .map(|(p, a)| match p {
+            Some(p) => determinize(p).map(|d| minimize(&d)),
+            None => Ok(a.clone()),
+        })
+        .collect::<Result<_, _>>()?;
     drop(products);
     clock.lap("implementable");
     let refs: Vec<&Dfa> = implementable.iter().collect();
@@ -423,6 +622,8 @@ pub fn synthesize(
         baseline: None,
         compared: 0,
         centralized_states: None,
+        parts: Vec::new(),
+        part_automata: Vec::new(),
     };
     if product.is_empty() {
         out.reason = Some(explain::why_product_empty(
@@ -678,6 +879,8 @@ pub fn synthesize_centralized(
         quality: None,
         baseline: None,
         compared: 0,
+        parts: Vec::new(),
+        part_automata: Vec::new(),
     };
     let Some(word) = run.word else {
         out.status = if run.bounded { Status::NoSolutionFound } else { Status::NoSolutionExists };

@@ -104,6 +104,12 @@ impl AstBuilder {
         self.nodes[id.index()].span.clone()
     }
 
+    /// Makes the span of `id` cover `span` too (a group's parentheses).
+    pub(crate) fn widen(&mut self, id: NodeId, span: Range<usize>) {
+        let s = &mut self.nodes[id.index()].span;
+        *s = s.start.min(span.start)..s.end.max(span.end);
+    }
+
     pub(crate) fn finish(self, root: NodeId) -> Ast {
         Ast { nodes: self.nodes, root }
     }

@@ -323,7 +323,10 @@ pub fn parse(src: &str, alphabet: &Alphabet) -> Result<Ast, ParseError> {
                     let (op, at) = frame.pending.expect("a blank operand follows an operator");
                     return err(ParseErrorKind::MissingOperand { op, before: false }, at);
                 } else {
-                    end_frame(&mut b, frame)
+                    let node = end_frame(&mut b, frame);
+                    // The group's text includes its parentheses.
+                    b.widen(node, open.start..span.end);
+                    node
                 };
                 let top = stack.last_mut().expect("the root frame remains");
                 top.cat.push(node);

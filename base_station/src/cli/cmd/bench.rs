@@ -106,7 +106,12 @@ fn run_case(case: Case) -> Result<ExitCode, CliError> {
     match s {
         Ok(s) => {
             j["status"] = json!(s.status);
-            j["global_dfa_states"] = json!(s.automata.global.live_state_count());
+            j["global_dfa_states"] = if s.part_automata.is_empty() {
+                json!(s.automata.global.live_state_count())
+            } else {
+                let max = s.part_automata.iter().map(|d| d.live_state_count()).max().unwrap_or(0);
+                json!(format!("{} parts, max {max}", s.part_automata.len()))
+            };
             if !case.centralized {
                 j["implementable_max"] =
                     json!(s.automata.implementable.iter().map(|d| d.live_state_count()).max());

@@ -85,7 +85,9 @@ pub fn to_json(mission: &Mission, s: &Synthesis, out: &Path) -> Value {
         "mission": mission.name,
         "mission_hash": format!("{:016x}", s.mission_hash),
         "alphabet": alpha.names(),
-        "global_dfa_states": s.automata.global.live_state_count(),
+        "global_dfa_states": s.part_automata.is_empty().then(|| s.automata.global.live_state_count()),
+        "task_parts": (!s.parts.is_empty()).then(|| s.parts.iter().zip(&s.part_automata)
+            .map(|(t, d)| json!({"task": t, "dfa_states": d.live_state_count()})).collect::<Vec<_>>()),
         "trace_closed": s.trace_closed,
         "trace_witness": s.trace_witness.as_ref().map(|w| json!({
             "word": names(alpha, &w.word),
@@ -263,7 +265,11 @@ fn write_dots(dir: &Path, mission: &Mission, s: &Synthesis) -> Result<(), CliErr
         |e: std::io::Error| CliError::Input(InputError::file(dir, format!("cannot write: {e}")));
     std::fs::create_dir_all(dir).map_err(io)?;
     let alpha = &mission.alphabet;
-    let mut files = vec![("A".to_owned(), &s.automata.global)];
+    let mut files = if s.part_automata.is_empty() {
+        vec![("A".to_owned(), &s.automata.global)]
+    } else {
+        s.part_automata.iter().enumerate().map(|(k, d)| (format!("A_part{k}"), d)).collect()
+    };
     // The centralized baseline builds no local automata.
     for (i, r) in mission.robots.iter().enumerate().filter(|_| s.centralized_states.is_none()) {
         files.push((format!("A_{}", r.name), &s.automata.projected[i]));

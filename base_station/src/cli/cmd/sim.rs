@@ -61,7 +61,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
     };
     let report =
         simulate_hil(&spec, &config, hil.as_ref()).map_err(|e| CliError::Failed(e.to_string()))?;
-    let (verdict, accepted) = judge(&report, &s.automata.global);
+    let (verdict, accepted) = judge(&report, &s);
     if let Some(path) = &args.svg {
         std::fs::write(path, sim_hal::svg::draw(&spec, &edges(&mission), &report))
             .map_err(|e| InputError::file(path, format!("cannot write: {e}")))?;
