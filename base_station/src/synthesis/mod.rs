@@ -526,18 +526,7 @@ fn synthesize_parts(
         if let Some(r) = rest.iter().find(|r| !r.robots[i].service_plan.is_empty()) {
             *plan = r.robots[i].clone();
         }
-        let header = Header {
-            mission_hash: hash,
-            robot: i as u8,
-            team: mission.robots.len() as u8,
-            requests: mission.alphabet.len() as u16,
-            vertices: mission.city.len() as u16,
-            steps: plan.steps.len() as u16,
-        };
-        plan.table = table::to_vec(&header, &plan.steps).map_err(|e| SynthesisError::Table {
-            robot: mission.robots[i].name.clone(),
-            reason: e.to_string(),
-        })?;
+        plan.table = encode_table(mission, hash, i, &plan.steps)?;
     }
     let rank = |m: Option<Method>| match m {
         Some(Method::ExactSearch) => 3,
@@ -788,21 +777,7 @@ fn finish(
     let hash = out.mission_hash;
     for (i, (ms_plan, distance, occurrences)) in ms.into_iter().enumerate() {
         let steps = strategy::steps(mission, dist, i, &ms_plan, &occurrences);
-        let header = Header {
-            mission_hash: hash,
-            robot: i as u8,
-            team: mission.robots.len() as u8,
-            requests: mission.alphabet.len() as u16,
-            vertices: mission.city.len() as u16,
-            steps: u16::try_from(steps.len()).map_err(|_| SynthesisError::Table {
-                robot: mission.robots[i].name.clone(),
-                reason: format!("{} steps, the table holds at most {}", steps.len(), u16::MAX),
-            })?,
-        };
-        let bytes = table::to_vec(&header, &steps).map_err(|e| SynthesisError::Table {
-            robot: mission.robots[i].name.clone(),
-            reason: e.to_string(),
-        })?;
+        let bytes = encode_table(mission, hash, i, &steps)?;
         out.robots.push(RobotPlan {
             projected_states: out.automata.projected[i].live_state_count(),
             implementable_states: out.automata.implementable[i].live_state_count(),
@@ -823,6 +798,30 @@ fn finish(
     out.method = Some(method);
     out.word = Some(word);
     Ok(())
+}
+
+/// Robot `robot`'s strategy table for `steps`, under mission hash `hash`.
+fn encode_table(
+    mission: &Mission,
+    hash: u64,
+    robot: usize,
+    steps: &[Step],
+) -> Result<Vec<u8>, SynthesisError> {
+    let fail = |reason: String| SynthesisError::Table {
+        robot: mission.robots[robot].name.clone(),
+        reason,
+    };
+    let header = Header {
+        mission_hash: hash,
+        robot: robot as u8,
+        team: mission.robots.len() as u8,
+        requests: mission.alphabet.len() as u16,
+        vertices: mission.city.len() as u16,
+        steps: u16::try_from(steps.len()).map_err(|_| {
+            fail(format!("{} steps, the table holds at most {}", steps.len(), u16::MAX))
+        })?,
+    };
+    table::to_vec(&header, steps).map_err(|e| fail(e.to_string()))
 }
 
 type PlanOut = (Vec<MsEntry>, f64, Vec<u16>);
