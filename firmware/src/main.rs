@@ -163,20 +163,6 @@ impl Service for Board {
     }
 }
 
-fn sensor(code: u8) -> Option<Sensor> {
-    Some(match code {
-        0 => Sensor::AtIntersection,
-        1 => Sensor::GreenLight,
-        2 => Sensor::OnRoad,
-        3 => Sensor::AtLot,
-        4 => Sensor::Parked,
-        5 => Sensor::Arrived,
-        6 => Sensor::Obstacle,
-        7 => Sensor::Clear,
-        _ => return None,
-    })
-}
-
 fn fail(board: &mut Board, msg: &Up<'_>) -> ! {
     let _ = board.send(msg);
     board.flush();
@@ -247,7 +233,7 @@ fn main() -> ! {
             }
             Down::Tick { now_ms } => board.now = Instant::from_millis(now_ms),
             Down::Sensor(code) => {
-                if let Some(s) = sensor(code) {
+                if let Some(s) = Sensor::from_code(code) {
                     let _ = board.sensors.push_back(s);
                 }
             }

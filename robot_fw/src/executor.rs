@@ -92,6 +92,28 @@ pub enum Sensor {
 }
 
 impl Sensor {
+    /// Every sensor, in the order of its code.
+    pub const ALL: [Sensor; 8] = [
+        Sensor::AtIntersection,
+        Sensor::GreenLight,
+        Sensor::OnRoad,
+        Sensor::AtLot,
+        Sensor::Parked,
+        Sensor::Arrived,
+        Sensor::Obstacle,
+        Sensor::Clear,
+    ];
+
+    /// The sensor's code on the hardware link (`shared_proto::link::Down::Sensor`).
+    pub fn code(self) -> u8 {
+        Self::ALL.iter().position(|&s| s == self).map_or(u8::MAX, |i| i as u8)
+    }
+
+    /// The sensor with link code `code`, if any.
+    pub fn from_code(code: u8) -> Option<Sensor> {
+        Self::ALL.get(usize::from(code)).copied()
+    }
+
     /// The interrupt bit of a sensor that can end a step.
     pub const fn interrupt(self) -> Interrupts {
         match self {
@@ -1021,6 +1043,14 @@ mod test {
         }
         assert_eq!(e.poll_at(), None);
         assert_eq!(e.state().to_string(), "done");
+    }
+
+    #[test]
+    fn test_sensor_codes_round_trip() {
+        for s in Sensor::ALL {
+            assert_eq!(Sensor::from_code(s.code()), Some(s));
+        }
+        assert_eq!(Sensor::from_code(8), None);
     }
 
     #[test]

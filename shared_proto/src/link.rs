@@ -28,7 +28,7 @@ pub enum Down<'a> {
         /// Milliseconds since the start.
         now_ms: u64,
     },
-    /// A sensor interrupt, by its code ([`sensor_code`]).
+    /// A sensor interrupt, by its code (`robot_fw::Sensor::code`).
     Sensor(u8),
     /// A radio frame received by the car (the bytes on the air).
     Radio(&'a [u8]),
@@ -118,25 +118,6 @@ pub enum Up<'a> {
         /// Run-loop passes (ticks with something to do).
         passes: u32,
     },
-}
-
-/// The sensor codes of [`Down::Sensor`], in the order of `robot_fw::Sensor`:
-/// at_intersection, green_light, on_road, at_lot, parked, arrived,
-/// obstacle, clear.
-pub const SENSOR_NAMES: [&str; 8] = [
-    "at_intersection",
-    "green_light",
-    "on_road",
-    "at_lot",
-    "parked",
-    "arrived",
-    "obstacle",
-    "clear",
-];
-
-/// The code of a sensor name, if it is one.
-pub fn sensor_code(name: &str) -> Option<u8> {
-    SENSOR_NAMES.iter().position(|n| *n == name).map(|i| i as u8)
 }
 
 /// Why a frame was refused.

@@ -270,7 +270,7 @@ impl QemuCar {
         if io.sensors.is_empty() && io.inbox.is_empty() && !due {
             return Ok(0);
         }
-        let sensors: Vec<u8> = io.sensors.drain(..).map(sensor_code).collect();
+        let sensors: Vec<u8> = io.sensors.drain(..).map(Sensor::code).collect();
         let frames: Vec<Vec<u8>> = io.inbox.drain(..).collect();
         self.send(&Down::Tick { now_ms: now })?;
         for s in sensors {
@@ -332,18 +332,5 @@ impl QemuCar {
             std::thread::sleep(StdDuration::from_millis(10));
         }
         Ok(())
-    }
-}
-
-fn sensor_code(s: Sensor) -> u8 {
-    match s {
-        Sensor::AtIntersection => 0,
-        Sensor::GreenLight => 1,
-        Sensor::OnRoad => 2,
-        Sensor::AtLot => 3,
-        Sensor::Parked => 4,
-        Sensor::Arrived => 5,
-        Sensor::Obstacle => 6,
-        Sensor::Clear => 7,
     }
 }
