@@ -459,6 +459,42 @@ impl<'t> Executor<'t> {
         out
     }
 
+    /// Starts a robot that restarted mid-run at step `step` instead of step 0.
+    /// With `arrived`, the robot already stands at the step's vertex: the
+    /// motion is skipped and the step's action (a service, a meeting) runs
+    /// at once; otherwise the robot drives to the step's vertex.
+    ///
+    /// Does nothing unless the executor is [`State::Ready`]; a step past the
+    /// end makes it [`State::Done`].
+    pub fn resume(&mut self, step: u16, arrived: bool, now: Instant) -> Outputs {
+        let mut out = Outputs::new();
+        if !matches!(self.state, State::Ready) {
+            return out;
+        }
+        if step > 0 && self.steps.nth(usize::from(step - 1)).is_none() {
+            self.enter(u16::MAX, now, &mut out);
+            return out;
+        }
+        self.enter(step, now, &mut out);
+        if arrived {
+            if let (State::Moving { step: k, blocked, since, .. }, Some(st)) =
+                (self.state, self.current)
+            {
+                // The robot is there: the drive command `enter` gave is moot.
+                out.retain(|o| !matches!(o, Output::Drive { .. }));
+                self.set_state(State::Moving { step: k, seen: st.until, blocked, since });
+                self.check_arrival(now, &mut out);
+            }
+        } else if step == 0 {
+            // Step 0 of a fresh start has no drive (the robot is at its
+            // start); a resumed robot may not be.
+            if let Some(st) = self.current {
+                push(&mut out, Output::Drive { primitive: st.primitive, vertex: st.vertex });
+            }
+        }
+        out
+    }
+
     /// Counts a message of another mission; `true` if it is ours.
     fn note_foreign(&mut self, m: &SyncMessage) -> bool {
         let ours = m.mission == self.table.header().mission_hash;
@@ -753,6 +789,44 @@ mod test {
             Executor::new(&buf[..n], HASH, 1, config()).err(),
             Some(TableError::ForeignRobot { expected: 1, found: 0 })
         );
+    }
+
+    // === resume ===
+
+    #[test]
+    fn test_resume_drives_to_the_step_or_acts_at_once() {
+        let (buf, n) = table(0);
+        // Not arrived: drive into the lot of step 2, then serve as usual.
+        let mut e = Executor::new(&buf[..n], HASH, 0, config()).unwrap();
+        let out: std::vec::Vec<Output> = e.resume(2, false, t(5)).into_iter().collect();
+        assert_eq!(out, [Output::Drive { primitive: Primitive::EnterLot, vertex: 2 }]);
+        sensor(&mut e, Sensor::AtLot, 10);
+        let out = sensor(&mut e, Sensor::Parked, 20);
+        assert!(out.contains(&Output::ServiceStart { request: 0, occurrence: None }), "{out:?}");
+        // Arrived: serve at once, with no drive.
+        let mut e = Executor::new(&buf[..n], HASH, 0, config()).unwrap();
+        let out: std::vec::Vec<Output> = e.resume(2, true, t(5)).into_iter().collect();
+        assert_eq!(
+            out,
+            [
+                Output::Progress { step: 2, vertex: 2 },
+                Output::ServiceStart { request: 0, occurrence: None }
+            ]
+        );
+        assert!(matches!(e.state(), State::Serving { step: 2, .. }));
+        // Arrived at a meeting: waiting there, and the meeting needs the peers.
+        let mut e = Executor::new(&buf[..n], HASH, 0, config()).unwrap();
+        e.resume(4, true, t(5));
+        assert!(matches!(e.state(), State::Meeting { step: 4, .. }), "{}", e.state());
+        // Past the end: done; and only from Ready.
+        let mut e = Executor::new(&buf[..n], HASH, 0, config()).unwrap();
+        let out: std::vec::Vec<Output> = e.resume(9, false, t(5)).into_iter().collect();
+        assert_eq!(out, [Output::Done]);
+        assert!(e.is_done());
+        let mut e = Executor::new(&buf[..n], HASH, 0, config()).unwrap();
+        send(&mut e, Input::Start, 0);
+        assert!(e.resume(3, true, t(1)).is_empty());
+        assert!(matches!(e.state(), State::Moving { step: 0, .. }));
     }
 
     // === ready ===

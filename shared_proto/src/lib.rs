@@ -19,6 +19,7 @@
 #[cfg(feature = "alloc")]
 extern crate alloc;
 
+pub mod deploy;
 pub mod link;
 pub mod sync;
 pub mod table;

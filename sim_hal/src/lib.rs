@@ -16,6 +16,7 @@
 #![deny(unsafe_code)]
 
 pub mod car;
+pub mod chassis;
 pub mod qemu;
 pub mod radio;
 pub mod spec;

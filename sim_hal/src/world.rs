@@ -20,12 +20,13 @@ use rand_chacha::rand_core::SeedableRng;
 use robot_fw::run::run_once;
 use robot_fw::time::Instant;
 use robot_fw::{Executor, Input, Sensor};
-use shared_proto::table::{Primitive, TableError};
+use shared_proto::table::TableError;
 
-use crate::car::{CarIo, DriveCommand, Report};
+use crate::car::{CarIo, Report};
+use crate::chassis::{Chassis, green_for_axis};
 use crate::qemu::{QemuCar, QemuError, QemuOptions};
 use crate::radio::{Air, MessageStats, unit};
-use crate::spec::{Kind, SimConfig, WorldSpec};
+use crate::spec::{SimConfig, WorldSpec};
 
 /// How a run ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -189,16 +190,8 @@ pub fn layout(spec: &WorldSpec) -> Vec<Point2<f64>> {
 
 struct Car {
     io: CarIo,
-    at: u16,
-    came_from: u16,
-    target: Option<u16>,
-    progress: f64,
-    length: f64,
-    stopped: bool,
-    await_green: bool,
-    parked_at: Option<u64>,
+    body: Chassis,
     blocked: bool,
-    speed: f64,
     report: CarReport,
 }
 
@@ -251,16 +244,8 @@ pub fn simulate_hil(
         let speed = config.speed.0 + unit(&mut rng) * (config.speed.1 - config.speed.0).max(0.0);
         cars.push(Car {
             io: CarIo::default(),
-            at: c.start,
-            came_from: c.start,
-            target: None,
-            progress: 0.0,
-            length: 0.0,
-            stopped: false,
-            await_green: false,
-            parked_at: None,
+            body: Chassis::new(c.start, speed),
             blocked: false,
-            speed,
             report: CarReport {
                 name: c.name.clone(),
                 vertices: Vec::new(),
@@ -274,10 +259,8 @@ pub fn simulate_hil(
     let cycle = config.light_cycle.total_millis().max(2);
     let phase: Vec<u64> = (0..n).map(|_| (unit(&mut rng) * cycle as f64) as u64).collect();
     let green_for = |v: u16, from: u16, t: u64| -> bool {
-        let d = pos[usize::from(v)] - pos[usize::from(from)];
-        let east_west = d.x.abs() >= d.y.abs();
-        let first_half = (t + phase[usize::from(v)]) % cycle < cycle / 2;
-        east_west == first_half
+        let east_west_green = (t + phase[usize::from(v)]) % cycle < cycle / 2;
+        green_for_axis(&pos, v, from, east_west_green)
     };
 
     let mut air = Air::default();
@@ -307,60 +290,38 @@ pub fn simulate_hil(
             cars[r].io.inbox.push_back(frame);
         }
         // 2. Motion and the sensors it raises.
+        let kinds = |v: u16| spec.vertices[usize::from(v)].kind;
         for car in &mut cars {
-            if let Some(t) = car.parked_at {
-                if now >= t {
-                    car.io.sensors.push_back(Sensor::Parked);
-                    car.parked_at = None;
-                }
-            }
-            if car.await_green && green_for(car.at, car.came_from, now) {
-                car.io.sensors.push_back(Sensor::GreenLight);
-                car.await_green = false;
-            }
-            let Some(target) = car.target else { continue };
-            if car.stopped {
-                continue;
-            }
-            car.progress += car.speed * tick as f64 / 1000.0;
-            last_activity = now;
-            if car.progress >= car.length {
-                car.came_from = car.at;
-                car.at = target;
-                car.target = None;
-                car.io.sensors.push_back(Sensor::Arrived);
-                match spec.vertices[usize::from(target)].kind {
-                    Kind::Intersection => {
-                        car.io.sensors.push_back(Sensor::AtIntersection);
-                        car.await_green = true;
-                    }
-                    Kind::Lane => car.io.sensors.push_back(Sensor::OnRoad),
-                    Kind::Lot => {
-                        car.io.sensors.push_back(Sensor::AtLot);
-                        car.parked_at = Some(now + config.park.total_millis());
-                    }
-                    Kind::Region => {}
-                }
+            let moved = car.body.advance(
+                now,
+                tick,
+                kinds,
+                config.park.total_millis(),
+                green_for,
+                &mut car.io.sensors,
+            );
+            if moved {
+                last_activity = now;
             }
         }
         // 3. Obstacles: a car too close behind another on the same segment.
         let mut on_edge: HashMap<(u16, u16), Vec<usize>> = HashMap::new();
         for (i, car) in cars.iter().enumerate() {
-            if let Some(t) = car.target {
-                on_edge.entry((car.at, t)).or_default().push(i);
+            if let Some(t) = car.body.target {
+                on_edge.entry((car.body.at, t)).or_default().push(i);
             }
         }
         let mut ahead_gap: Vec<Option<f64>> = vec![None; cars.len()];
         for list in on_edge.values() {
             let mut sorted = list.clone();
-            sorted.sort_by(|&a, &b| cars[b].progress.total_cmp(&cars[a].progress).then(a.cmp(&b)));
+            sorted.sort_by(|&a, &b| cars[b].body.progress.total_cmp(&cars[a].body.progress).then(a.cmp(&b)));
             for w in sorted.windows(2) {
-                ahead_gap[w[1]] = Some(cars[w[0]].progress - cars[w[1]].progress);
+                ahead_gap[w[1]] = Some(cars[w[0]].body.progress - cars[w[1]].body.progress);
             }
         }
         for (i, car) in cars.iter_mut().enumerate() {
             let gap = ahead_gap[i];
-            if !car.blocked && car.target.is_some() && gap.is_some_and(|g| g < config.gap) {
+            if !car.blocked && car.body.target.is_some() && gap.is_some_and(|g| g < config.gap) {
                 car.blocked = true;
                 car.io.sensors.push_back(Sensor::Obstacle);
             } else if car.blocked && gap.is_none_or(|g| g >= config.gap * 1.5) {
@@ -388,30 +349,14 @@ pub fn simulate_hil(
                 last_activity = now;
             }
             for cmd in std::mem::take(&mut car.io.commands) {
-                match cmd {
-                    DriveCommand::Stop => car.stopped = true,
-                    DriveCommand::Run(primitive, v) => {
-                        car.stopped = false;
-                        if car.target == Some(v) {
-                            continue; // resuming after an obstacle
-                        }
-                        car.await_green = false;
-                        car.parked_at = None;
-                        if primitive == Primitive::Hold || v == car.at {
-                            continue;
-                        }
-                        car.target = Some(v);
-                        car.progress = 0.0;
-                        car.length = (pos[usize::from(v)] - pos[usize::from(car.at)]).norm();
-                    }
-                }
+                car.body.command(cmd, &pos);
             }
             for r in std::mem::take(&mut car.io.reports) {
                 let t = now as f64 / 1000.0;
                 match r {
                     Report::Progress(_, v) => car.report.vertices.push((v, t)),
                     Report::Waiting(req, occ, _) => {
-                        arrivals.entry((req, occ, i)).or_insert((car.at, now));
+                        arrivals.entry((req, occ, i)).or_insert((car.body.at, now));
                     }
                     Report::Begin(req, occ) => {
                         last_activity = now;
@@ -420,7 +365,7 @@ pub fn simulate_hil(
                                 spec.owners.get(usize::from(req)).map_or(&[][..], Vec::as_slice)
                             {
                                 match arrivals.get(&(req, k, q)) {
-                                    Some(&(v, at)) if v == car.at && at <= now => {}
+                                    Some(&(v, at)) if v == car.body.at && at <= now => {}
                                     _ => violations.push(format!(
                                         "{} serviced {} (occurrence {}) at {:.2}s before {} was there",
                                         car.report.name,
@@ -442,7 +387,7 @@ pub fn simulate_hil(
                         car.report.services.push(ServiceRecord {
                             request: req,
                             occurrence: occ,
-                            vertex: car.at,
+                            vertex: car.body.at,
                             t_start: t,
                             t_end: f64::NAN,
                         });
@@ -466,9 +411,9 @@ pub fn simulate_hil(
             if frames.is_empty() {
                 continue;
             }
-            let (at, moving) = (cars[i].at, cars[i].target.is_some());
+            let (at, moving) = (cars[i].body.at, cars[i].body.target.is_some());
             let receivers: Vec<usize> = (0..cars.len())
-                .filter(|&j| j != i && cars[j].target.is_none() && cars[j].at == at)
+                .filter(|&j| j != i && cars[j].body.target.is_none() && cars[j].body.at == at)
                 .collect();
             for f in frames {
                 if moving || !spec.vertices[usize::from(at)].comm {

@@ -1,0 +1,417 @@
+//! Deployment messages: what the base station and the car processes say to
+//! each other over the network (zenoh) when a team is flashed, started and
+//! watched. The key expressions they travel on, and the whole conversation,
+//! are in `docs/deployment.md`.
+//!
+//! Every message is an [`Envelope`]: the hash of the mission file both sides
+//! loaded (so two deployments on one network never mix, and a car of another
+//! city refuses a table at once), and a [`Body`]. On the wire it is the
+//! postcard encoding of the envelope followed by the CRC-32 (ISO-HDLC) of
+//! those bytes, little-endian, like a wait-and-leave message. Decoding is
+//! allocation-free and borrows the strategy table of a [`Body::Flash`] from
+//! the received bytes. Wait-and-leave messages themselves are not wrapped:
+//! they travel as [`crate::sync::SyncMessage`] bytes, which carry the plan's
+//! mission hash already.
+
+use core::fmt;
+
+use serde::{Deserialize, Serialize};
+
+use crate::table::{CRC, CRC_LEN, PeerSet, TableError};
+
+/// One deployment message, with the mission file it belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Envelope<'a> {
+    /// The hash of the mission file (see `mission_file_hash` in the base
+    /// station): the car and the station must have loaded the same one.
+    pub mission: u64,
+    /// The message.
+    #[serde(borrow)]
+    pub body: Body<'a>,
+}
+
+/// What a message says.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Body<'a> {
+    /// Station to car, as the payload of a query on the car's `table` key:
+    /// run this table. The car answers with [`Body::FlashReply`].
+    Flash {
+        /// The robot index the station believes the car has.
+        robot: u8,
+        /// Where to pick the plan up, for a car that restarted mid-run;
+        /// `None` for a fresh start (the car then waits for
+        /// [`Control::Start`]).
+        resume: Option<Resume>,
+        /// The strategy table, as `compile` wrote it.
+        table: &'a [u8],
+    },
+    /// Car to station: the answer to a [`Body::Flash`].
+    FlashReply(FlashReply),
+    /// Station to every car.
+    Control(Control),
+    /// Station to every car: the state of one intersection's lights.
+    Light(Light),
+    /// Car to anyone: its current state (on change and periodically).
+    Status(Status),
+    /// Car to anyone: something that happened, in order.
+    Event(Event),
+}
+
+/// Where a restarted car picks its plan up.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Resume {
+    /// The step to execute.
+    pub step: u16,
+    /// The vertex the car is at.
+    pub vertex: u16,
+    /// The car is already at the step's vertex: skip the motion, do the
+    /// step's action (a service or a meeting).
+    pub arrived: bool,
+}
+
+/// A car's answer to a flash.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum FlashReply {
+    /// The table is loaded.
+    Accepted {
+        /// The table's mission hash (mission and task): the plan's identity.
+        plan: u64,
+        /// Its number of steps.
+        steps: u16,
+    },
+    /// The table is refused and will not run.
+    Refused(Refusal),
+}
+
+/// Why a car refused a flash.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[non_exhaustive]
+pub enum Refusal {
+    /// The table itself is bad, or is another robot's.
+    Table(TableError),
+    /// The flash names another robot index than the car's.
+    WrongRobot {
+        /// The car's index in its mission file.
+        mine: u8,
+        /// The index in the flash.
+        sent: u8,
+    },
+    /// The car is running another plan and cannot take a table now.
+    Busy {
+        /// The plan it runs.
+        plan: u64,
+        /// Its current step.
+        step: u16,
+    },
+    /// A resume point outside the table.
+    BadResume,
+}
+
+impl fmt::Display for Refusal {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Refusal::Table(e) => write!(f, "{e}"),
+            Refusal::WrongRobot { mine, sent } => {
+                write!(f, "the flash is for robot {sent}, this car is robot {mine}")
+            }
+            Refusal::Busy { plan, step } => {
+                write!(f, "busy running plan {plan:016x} at step {step}")
+            }
+            Refusal::BadResume => f.write_str("the resume point is outside the table"),
+        }
+    }
+}
+
+/// A command to the whole team.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Control {
+    /// Start the plan (cars with another plan, or none, ignore it).
+    Start {
+        /// The plan to start.
+        plan: u64,
+        /// Simulated time runs this many thousandths as fast as the wall
+        /// clock (1000: real time).
+        time_scale_milli: u32,
+    },
+    /// Stop driving and give the plan up.
+    Abort {
+        /// The plan to abort.
+        plan: u64,
+    },
+}
+
+/// The lights of one intersection.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Light {
+    /// The intersection, by vertex index.
+    pub vertex: u16,
+    /// Green for approaches along the east-west axis (else north-south).
+    pub east_west: bool,
+}
+
+/// What a car is doing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Phase {
+    /// No table yet.
+    Unflashed,
+    /// A table is loaded; waiting for [`Control::Start`].
+    Armed,
+    /// Driving to the vertex of the step.
+    Moving,
+    /// Servicing a request alone.
+    Serving,
+    /// At a meeting of a shared request (waiting, servicing or leaving).
+    Meeting,
+    /// Every step is done.
+    Done,
+    /// The plan was aborted.
+    Aborted,
+}
+
+/// A car's state.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Status {
+    /// Its robot index.
+    pub robot: u8,
+    /// The plan it runs (0 before a flash).
+    pub plan: u64,
+    /// What it does.
+    pub phase: Phase,
+    /// Its current step.
+    pub step: u16,
+    /// Steps in its table.
+    pub steps: u16,
+    /// The last vertex it reached.
+    pub vertex: u16,
+    /// At a meeting: the robots it has not heard from yet.
+    pub waiting_on: PeerSet,
+}
+
+/// Something a car did. Cars number their events from 0 in each run, so a
+/// watcher sees gaps; the time lets a watcher order the events of several
+/// cars of one machine (or of machines with synchronised clocks).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Event {
+    /// Its robot index.
+    pub robot: u8,
+    /// The event's number in this run of the car.
+    pub seq: u32,
+    /// Wall-clock time, microseconds since the Unix epoch.
+    pub at_us: u64,
+    /// What happened.
+    pub kind: EventKind,
+}
+
+/// What happened.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum EventKind {
+    /// The car started (or resumed) the plan at this step.
+    Started {
+        /// The step.
+        step: u16,
+    },
+    /// The car reached the vertex of a step.
+    Reached {
+        /// The step.
+        step: u16,
+        /// The vertex.
+        vertex: u16,
+    },
+    /// A service began.
+    ServiceStart {
+        /// The request.
+        request: u16,
+        /// Its occurrence, for a shared request.
+        occurrence: Option<u16>,
+    },
+    /// A service ended.
+    ServiceEnd {
+        /// The request.
+        request: u16,
+    },
+    /// A step overran the firmware's step timeout.
+    StepTimeout {
+        /// The step.
+        step: u16,
+        /// Its vertex.
+        vertex: u16,
+    },
+    /// Every step is done.
+    Done,
+    /// The plan was aborted by the station.
+    Aborted,
+}
+
+/// Why received bytes were refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum DecodeError {
+    /// Fewer bytes than a message needs.
+    Truncated,
+    /// The CRC does not match.
+    BadCrc,
+    /// The bytes do not decode as a message, or leave bytes over.
+    Malformed,
+    /// A message of another mission file.
+    ForeignMission {
+        /// The receiver's mission hash.
+        expected: u64,
+        /// The message's.
+        found: u64,
+    },
+}
+
+impl fmt::Display for DecodeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            DecodeError::Truncated => f.write_str("truncated message"),
+            DecodeError::BadCrc => f.write_str("message with a bad CRC"),
+            DecodeError::Malformed => f.write_str("malformed message"),
+            DecodeError::ForeignMission { expected, found } => write!(
+                f,
+                "message of another mission file ({found:016x}, expected {expected:016x})"
+            ),
+        }
+    }
+}
+
+impl core::error::Error for DecodeError {}
+
+impl<'a> Envelope<'a> {
+    /// Decodes a message and checks that it belongs to mission file `mission`.
+    ///
+    /// # Errors
+    /// Too short, a bad CRC, bytes that are not exactly one message, or a
+    /// message of another mission file.
+    ///
+    /// # Panics
+    /// Never, on any input.
+    pub fn decode(bytes: &'a [u8], mission: u64) -> Result<Envelope<'a>, DecodeError> {
+        if bytes.len() <= CRC_LEN {
+            return Err(DecodeError::Truncated);
+        }
+        let (body, crc) = bytes.split_at(bytes.len() - CRC_LEN);
+        if CRC.checksum(body).to_le_bytes() != [crc[0], crc[1], crc[2], crc[3]] {
+            return Err(DecodeError::BadCrc);
+        }
+        let env = match postcard::take_from_bytes::<Envelope<'a>>(body) {
+            Ok((m, [])) => m,
+            _ => return Err(DecodeError::Malformed),
+        };
+        if env.mission != mission {
+            return Err(DecodeError::ForeignMission { expected: mission, found: env.mission });
+        }
+        Ok(env)
+    }
+
+    /// Encodes the message into `buf` and returns the bytes written.
+    ///
+    /// # Errors
+    /// `buf` is too short.
+    pub fn encode<'b>(&self, buf: &'b mut [u8]) -> Result<&'b [u8], DecodeError> {
+        let room = buf.len().saturating_sub(CRC_LEN);
+        let n =
+            postcard::to_slice(self, &mut buf[..room]).map_err(|_| DecodeError::Truncated)?.len();
+        let crc = CRC.checksum(&buf[..n]);
+        buf[n..n + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
+        Ok(&buf[..n + CRC_LEN])
+    }
+
+    /// Encodes the message into a new vector.
+    #[cfg(feature = "alloc")]
+    pub fn to_vec(&self) -> alloc::vec::Vec<u8> {
+        // postcard into a Vec cannot fail for these types.
+        let mut v = postcard::to_allocvec(self).unwrap_or_default();
+        let crc = CRC.checksum(&v);
+        v.extend_from_slice(&crc.to_le_bytes());
+        v
+    }
+}
+
+#[cfg(test)]
+mod test {
+    use super::*;
+
+    fn flash(table: &[u8]) -> Envelope<'_> {
+        Envelope {
+            mission: 0xfeed_f00d,
+            body: Body::Flash {
+                robot: 1,
+                resume: Some(Resume { step: 3, vertex: 7, arrived: true }),
+                table,
+            },
+        }
+    }
+
+    #[test]
+    fn round_trip_and_golden_bytes() {
+        let table = [0x52, 0x53, 0x54, 0x42];
+        let bytes = flash(&table).to_vec();
+        assert_eq!(
+            &bytes[..bytes.len() - 4],
+            &[
+                0x8d, 0xe0, 0xb7, 0xf7, 0x0f, // mission varint
+                0, // Body::Flash
+                1, // robot
+                1, 3, 7, 1, // Some(Resume { 3, 7, true })
+                4, 0x52, 0x53, 0x54, 0x42, // table, length-prefixed
+            ]
+        );
+        assert_eq!(Envelope::decode(&bytes, 0xfeed_f00d), Ok(flash(&table)));
+        let mut buf = [0u8; 64];
+        assert_eq!(flash(&table).encode(&mut buf).unwrap(), &bytes[..]);
+    }
+
+    #[test]
+    fn refuses_damage_and_foreign_missions() {
+        let table = [1, 2, 3];
+        let bytes = flash(&table).to_vec();
+        for n in 0..bytes.len() {
+            assert!(Envelope::decode(&bytes[..n], 0xfeed_f00d).is_err());
+        }
+        let mut b = bytes.clone();
+        b[6] ^= 1;
+        assert_eq!(Envelope::decode(&b, 0xfeed_f00d), Err(DecodeError::BadCrc));
+        assert_eq!(
+            Envelope::decode(&bytes, 1),
+            Err(DecodeError::ForeignMission { expected: 1, found: 0xfeed_f00d })
+        );
+        let mut b = bytes[..bytes.len() - 4].to_vec();
+        b.push(0);
+        let crc = CRC.checksum(&b);
+        b.extend_from_slice(&crc.to_le_bytes());
+        assert_eq!(Envelope::decode(&b, 0xfeed_f00d), Err(DecodeError::Malformed));
+        assert!(flash(&table).encode(&mut [0u8; 6]).is_err());
+    }
+
+    #[test]
+    fn every_body_round_trips() {
+        let bodies = [
+            Body::FlashReply(FlashReply::Accepted { plan: 9, steps: 12 }),
+            Body::FlashReply(FlashReply::Refused(Refusal::Table(TableError::BadMagic))),
+            Body::FlashReply(FlashReply::Refused(Refusal::Busy { plan: 3, step: 4 })),
+            Body::Control(Control::Start { plan: 5, time_scale_milli: 20_000 }),
+            Body::Control(Control::Abort { plan: 5 }),
+            Body::Light(Light { vertex: 3, east_west: true }),
+            Body::Status(Status {
+                robot: 2,
+                plan: 5,
+                phase: Phase::Meeting,
+                step: 4,
+                steps: 9,
+                vertex: 11,
+                waiting_on: PeerSet(0b10),
+            }),
+            Body::Event(Event {
+                robot: 0,
+                seq: 17,
+                at_us: 1_765_000_000_000_000,
+                kind: EventKind::ServiceStart { request: 2, occurrence: Some(1) },
+            }),
+        ];
+        for body in bodies {
+            let env = Envelope { mission: 42, body };
+            assert_eq!(Envelope::decode(&env.to_vec(), 42), Ok(env));
+        }
+    }
+}
