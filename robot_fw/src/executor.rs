@@ -302,6 +302,8 @@ pub struct Executor<'t> {
     foreign: u32,
     /// The step whose timeout was reported.
     overdue: Option<u16>,
+    /// Robots known to be down (their car process is gone).
+    absent: PeerSet,
 }
 
 fn push(out: &mut Outputs, o: Output) {
@@ -337,6 +339,7 @@ impl<'t> Executor<'t> {
             config,
             foreign: 0,
             overdue: None,
+            absent: PeerSet(0),
         }
     }
 
@@ -495,6 +498,16 @@ impl<'t> Executor<'t> {
         out
     }
 
+    /// Tells the executor which robots are known to be down (a deployment
+    /// learns it from the network, e.g. zenoh liveliness). A meeting never
+    /// starts its service while an owner is in this set, even if the owner's
+    /// presence was heard (or relayed) before it went down; the service
+    /// starts once the owner is back and heard again. Robots with no such
+    /// knowledge (the simulator, a board with a plain radio) never call it.
+    pub fn set_absent(&mut self, absent: PeerSet) {
+        self.absent = absent;
+    }
+
     /// Counts a message of another mission; `true` if it is ours.
     fn note_foreign(&mut self, m: &SyncMessage) -> bool {
         let ours = m.mission == self.table.header().mission_hash;
@@ -625,7 +638,7 @@ impl<'t> Executor<'t> {
         match m.phase {
             Phase::Waiting => {
                 // Safety: service only once every owner is known to be there.
-                if m.present == m.owners {
+                if m.present == m.owners && m.owners.0 & self.absent.0 == 0 {
                     m.ready = m.ready.with(self.me());
                     m.phase = Phase::Servicing(now.saturating_add(self.config.service));
                     push(
@@ -788,6 +801,25 @@ mod test {
         assert_eq!(
             Executor::new(&buf[..n], HASH, 1, config()).err(),
             Some(TableError::ForeignRobot { expected: 1, found: 0 })
+        );
+    }
+
+    #[test]
+    fn test_meeting_never_serves_while_an_owner_is_down() {
+        let (buf, n) = table(0);
+        let mut e = at_meeting(&buf[..n]);
+        e.set_absent(PeerSet(0b010));
+        // Robot 2 relays that everyone is present, robot 1 included.
+        let out = send(&mut e, Input::Radio(msg(2, 0b111, 0)), 10_010);
+        assert!(!out.iter().any(|o| matches!(o, Output::ServiceStart { .. })), "{out:?}");
+        let out = send(&mut e, Input::Tick, 10_200);
+        assert!(!out.iter().any(|o| matches!(o, Output::ServiceStart { .. })), "{out:?}");
+        // Robot 1 is back.
+        e.set_absent(PeerSet(0));
+        let out = send(&mut e, Input::Tick, 10_400);
+        assert!(
+            out.contains(&Output::ServiceStart { request: 1, occurrence: Some(0) }),
+            "{out:?}"
         );
     }
 
@@ -1130,7 +1162,7 @@ mod test {
     #[test]
     fn test_memory_is_small() {
         assert!(
-            core::mem::size_of::<Executor<'static>>() <= 192,
+            core::mem::size_of::<Executor<'static>>() <= 208,
             "{}",
             core::mem::size_of::<Executor<'static>>()
         );

@@ -67,6 +67,8 @@ pub struct Resume {
     /// The car is already at the step's vertex: skip the motion, do the
     /// step's action (a service or a meeting).
     pub arrived: bool,
+    /// The run's time scale (see [`Control::Start`]).
+    pub time_scale_milli: u32,
 }
 
 /// A car's answer to a flash.
@@ -103,8 +105,16 @@ pub enum Refusal {
         /// Its current step.
         step: u16,
     },
-    /// A resume point outside the table.
+    /// A resume point outside the table or the city.
     BadResume,
+    /// The flash is not a well-formed message (bad CRC, malformed, not a
+    /// flash).
+    Malformed,
+    /// The flash belongs to another mission file.
+    ForeignMissionFile {
+        /// Its mission-file hash.
+        found: u64,
+    },
 }
 
 impl fmt::Display for Refusal {
@@ -117,7 +127,12 @@ impl fmt::Display for Refusal {
             Refusal::Busy { plan, step } => {
                 write!(f, "busy running plan {plan:016x} at step {step}")
             }
-            Refusal::BadResume => f.write_str("the resume point is outside the table"),
+            Refusal::BadResume => f.write_str("the resume point is outside the table or the city"),
+            Refusal::Malformed => f.write_str("the flash is malformed or damaged"),
+            Refusal::ForeignMissionFile { found } => write!(
+                f,
+                "the flash is for another mission file ({found:016x}); start the car with the station's mission.toml"
+            ),
         }
     }
 }
@@ -337,7 +352,7 @@ mod test {
             mission: 0xfeed_f00d,
             body: Body::Flash {
                 robot: 1,
-                resume: Some(Resume { step: 3, vertex: 7, arrived: true }),
+                resume: Some(Resume { step: 3, vertex: 7, arrived: true, time_scale_milli: 1000 }),
                 table,
             },
         }
@@ -353,7 +368,7 @@ mod test {
                 0x8d, 0xe0, 0xb7, 0xf7, 0x0f, // mission varint
                 0, // Body::Flash
                 1, // robot
-                1, 3, 7, 1, // Some(Resume { 3, 7, true })
+                1, 3, 7, 1, 0xe8, 0x07, // Some(Resume { 3, 7, true, 1000 })
                 4, 0x52, 0x53, 0x54, 0x42, // table, length-prefixed
             ]
         );

@@ -17,6 +17,8 @@
 
 pub mod car;
 pub mod chassis;
+#[cfg(feature = "zenoh")]
+pub mod net;
 pub mod qemu;
 pub mod radio;
 pub mod spec;

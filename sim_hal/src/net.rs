@@ -1,0 +1,792 @@
+//! The network side of a deployment, over zenoh: the key expressions, the
+//! session configuration, and the car node that runs one car's firmware on
+//! a simulated body with wait-and-leave over the network instead of the
+//! in-memory air (`docs/deployment.md` has the whole conversation).
+//!
+//! ```text
+//! rule/<mission>/car/<name>/table      queryable   Flash -> FlashReply
+//! rule/<mission>/car/<name>/status     put         Status (on change, and every status period)
+//! rule/<mission>/car/<name>/events     put         Event (in order, numbered)
+//! rule/<mission>/car/<name>/alive      liveliness token while the car process runs
+//! rule/<mission>/control               put         Control (start, abort), from the station
+//! rule/<mission>/light/<vertex>        put         Light, from the station
+//! rule/<mission>/sync/<request>/<occ>  put         SyncMessage bytes (wait-and-leave)
+//! ```
+//!
+//! Sessions are zenoh peers with multicast scouting off. A car listens on
+//! an ephemeral loopback port (so that peers gossiped to it can connect to
+//! it directly) and connects to the station's endpoint; nothing listens on
+//! a non-loopback address unless the user gives one.
+
+use std::collections::HashMap;
+use std::fmt;
+use std::time::{Duration as WallDuration, Instant as WallInstant, SystemTime, UNIX_EPOCH};
+
+use nalgebra::Point2;
+use robot_fw::Executor;
+use robot_fw::executor::{Phase as ExecPhase, State};
+use robot_fw::run::{perform, run_once};
+use robot_fw::time::Instant;
+use shared_proto::deploy::{
+    Body, Control, Envelope, Event, EventKind, FlashReply, Light, Phase, Refusal, Resume, Status,
+};
+use shared_proto::sync::SyncMessage;
+use shared_proto::table::{PeerSet, StrategyTable, TableError};
+use zenoh::Wait;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::Locality;
+
+use crate::car::{CarIo, Report};
+use crate::chassis::{Chassis, green_for_axis};
+use crate::spec::{Kind, WorldSpec};
+use crate::world::layout;
+
+/// The station's default endpoint.
+pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+
+/// A network failure.
+#[derive(Debug)]
+pub struct NetError(pub String);
+
+impl fmt::Display for NetError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for NetError {}
+
+fn zerr(what: &str) -> impl Fn(zenoh::Error) -> NetError + '_ {
+    move |e| NetError(format!("{what}: {e}"))
+}
+
+/// Checks that `name` can be one chunk of a key expression: letters,
+/// digits, `_`, `-` and `.` only.
+///
+/// # Errors
+/// The name, and what it names, in words.
+pub fn check_chunk(what: &str, name: &str) -> Result<(), NetError> {
+    if !name.is_empty()
+        && name.bytes().all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'))
+    {
+        Ok(())
+    } else {
+        Err(NetError(format!(
+            "{what} `{name}` cannot be part of a zenoh key expression: use letters, digits, `_`, `-` and `.` only"
+        )))
+    }
+}
+
+/// The key expressions of one mission.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Keys {
+    root: String,
+}
+
+impl Keys {
+    /// The keys under `rule/<mission>`.
+    ///
+    /// # Errors
+    /// A mission name that cannot be a key chunk.
+    pub fn new(mission: &str) -> Result<Keys, NetError> {
+        check_chunk("mission name", mission)?;
+        Ok(Keys { root: format!("rule/{mission}") })
+    }
+
+    /// `rule/<mission>`.
+    pub fn root(&self) -> &str {
+        &self.root
+    }
+
+    /// Where a car takes its table.
+    pub fn table(&self, car: &str) -> String {
+        format!("{}/car/{car}/table", self.root)
+    }
+
+    /// A car's status.
+    pub fn status(&self, car: &str) -> String {
+        format!("{}/car/{car}/status", self.root)
+    }
+
+    /// A car's events.
+    pub fn events(&self, car: &str) -> String {
+        format!("{}/car/{car}/events", self.root)
+    }
+
+    /// A car's liveliness token.
+    pub fn alive(&self, car: &str) -> String {
+        format!("{}/car/{car}/alive", self.root)
+    }
+
+    /// Every car's `what` (`status`, `events`, `alive`).
+    pub fn every_car(&self, what: &str) -> String {
+        format!("{}/car/*/{what}", self.root)
+    }
+
+    /// Commands to the team.
+    pub fn control(&self) -> String {
+        format!("{}/control", self.root)
+    }
+
+    /// One intersection's lights.
+    pub fn light(&self, vertex: &str) -> String {
+        format!("{}/light/{vertex}", self.root)
+    }
+
+    /// Every intersection's lights.
+    pub fn lights(&self) -> String {
+        format!("{}/light/*", self.root)
+    }
+
+    /// The wait-and-leave messages of one occurrence of a shared request.
+    pub fn sync(&self, request: &str, occurrence: u16) -> String {
+        format!("{}/sync/{request}/{occurrence}", self.root)
+    }
+
+    /// Every wait-and-leave message.
+    pub fn every_sync(&self) -> String {
+        format!("{}/sync/**", self.root)
+    }
+
+    /// The car named in a key of [`Keys::every_car`], if it is one.
+    pub fn car_of<'k>(&self, key: &'k str) -> Option<&'k str> {
+        let rest = key.strip_prefix(self.root.as_str())?.strip_prefix("/car/")?;
+        rest.split('/').next()
+    }
+}
+
+/// Where a session listens and what it connects to (zenoh endpoints such
+/// as `tcp/127.0.0.1:7447`).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Endpoints {
+    /// Endpoints to connect to.
+    pub connect: Vec<String>,
+    /// Endpoints to listen on.
+    pub listen: Vec<String>,
+}
+
+impl Endpoints {
+    /// A station's: listen on `listen` (default [`DEFAULT_ENDPOINT`]) unless
+    /// it connects somewhere, then on an ephemeral loopback port.
+    pub fn station(connect: Vec<String>, listen: Vec<String>) -> Self {
+        let listen = match (connect.is_empty(), listen.is_empty()) {
+            (_, false) => listen,
+            (true, true) => vec![DEFAULT_ENDPOINT.to_owned()],
+            (false, true) => vec!["tcp/127.0.0.1:0".to_owned()],
+        };
+        Endpoints { connect, listen }
+    }
+
+    /// A car's: connect to `connect` (default [`DEFAULT_ENDPOINT`]) unless
+    /// it listens somewhere given; listen on an ephemeral loopback port
+    /// unless told where.
+    pub fn car(connect: Vec<String>, listen: Vec<String>) -> Self {
+        let connect = if connect.is_empty() && listen.is_empty() {
+            vec![DEFAULT_ENDPOINT.to_owned()]
+        } else {
+            connect
+        };
+        let listen = if listen.is_empty() { vec!["tcp/127.0.0.1:0".to_owned()] } else { listen };
+        Endpoints { connect, listen }
+    }
+}
+
+/// The zenoh configuration of a session: peer mode, multicast scouting
+/// off, the given endpoints, quick reconnection.
+///
+/// # Errors
+/// An endpoint zenoh does not accept.
+pub fn config(endpoints: &Endpoints) -> Result<zenoh::Config, NetError> {
+    let mut c = zenoh::Config::default();
+    let list = |v: &[String]| {
+        let quoted: Vec<String> = v.iter().map(|e| format!("{e:?}")).collect();
+        format!("[{}]", quoted.join(","))
+    };
+    let set = |c: &mut zenoh::Config, key: &str, value: &str| {
+        c.insert_json5(key, value).map_err(|e| NetError(format!("zenoh configuration {key}: {e}")))
+    };
+    set(&mut c, "mode", "\"peer\"")?;
+    set(&mut c, "scouting/multicast/enabled", "false")?;
+    set(&mut c, "listen/endpoints", &list(&endpoints.listen))?;
+    set(&mut c, "connect/endpoints", &list(&endpoints.connect))?;
+    set(&mut c, "connect/retry/period_init_ms", "100")?;
+    set(&mut c, "connect/retry/period_max_ms", "500")?;
+    Ok(c)
+}
+
+/// Opens a session.
+///
+/// # Errors
+/// A bad endpoint, or a listen address in use.
+pub fn open(endpoints: &Endpoints) -> Result<zenoh::Session, NetError> {
+    let c = config(endpoints)?;
+    zenoh::open(c).wait().map_err(|e| {
+        NetError(format!(
+            "cannot open a zenoh session (listen {:?}, connect {:?}): {e}",
+            endpoints.listen, endpoints.connect
+        ))
+    })
+}
+
+/// Microseconds since the Unix epoch.
+pub fn now_us() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_micros() as u64)
+}
+
+/// The process's peak resident memory (VmHWM), in KiB, where Linux tells it.
+pub fn peak_memory_kib() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// One car process's setup.
+#[derive(Clone, Debug)]
+pub struct CarConfig {
+    /// The car's name.
+    pub name: String,
+    /// Its robot index in the mission.
+    pub robot: u8,
+    /// The hash of the mission file it loaded.
+    pub mission: u64,
+    /// The mission's keys.
+    pub keys: Keys,
+    /// The city, the requests and the team (tables unused).
+    pub world: WorldSpec,
+    /// Its speed in m/s.
+    pub speed: f64,
+    /// Time from being in front of a lot to being parked (simulated).
+    pub park: robot_fw::time::Duration,
+    /// The firmware's timings (simulated).
+    pub executor: robot_fw::Config,
+    /// The loop period, in wall time.
+    pub tick: WallDuration,
+    /// Status is published on change and at least this often.
+    pub status_every: WallDuration,
+    /// Exit after one plan ends (done or aborted) instead of waiting for
+    /// the next flash.
+    pub once: bool,
+    /// Exit if no plan starts within this long (of the start, or of the
+    /// end of the last plan).
+    pub idle_limit: Option<WallDuration>,
+    /// Give a plan up after this long, in wall time.
+    pub run_limit: Option<WallDuration>,
+    /// After a plan ends, keep publishing the final status this long before
+    /// the next plan (or the exit), so watchers see it.
+    pub linger: WallDuration,
+}
+
+/// How a car process ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CarExit {
+    /// It finished its plan.
+    Done,
+    /// The station aborted the plan, or the run limit passed.
+    Aborted,
+    /// No plan started within the idle limit.
+    Idle,
+}
+
+struct Node<'s> {
+    cfg: &'s CarConfig,
+    session: &'s zenoh::Session,
+    flashes: zenoh::query::Queryable<zenoh::handlers::FifoChannelHandler<zenoh::query::Query>>,
+    control: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    lights_sub:
+        zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    sync: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    status_pub: zenoh::pubsub::Publisher<'s>,
+    events_pub: zenoh::pubsub::Publisher<'s>,
+    alive_sub:
+        zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    /// Team members whose liveliness token is not on the network.
+    absent: PeerSet,
+    lights: HashMap<u16, bool>,
+    pos: Vec<Point2<f64>>,
+    seq: u32,
+    status: Status,
+    last_status: Option<WallInstant>,
+    log: &'s mut dyn FnMut(&str),
+}
+
+/// What the station asked, polled between steps.
+enum Asked {
+    Nothing,
+    Start { plan: u64, scale: u32 },
+    Abort { plan: u64 },
+}
+
+/// A plan accepted by a flash.
+struct Plan {
+    table: Vec<u8>,
+    plan: u64,
+    steps: u16,
+    resume: Option<Resume>,
+    scale: u32,
+}
+
+/// Runs one car process until its exit condition: waits to be flashed,
+/// runs its plan when the station says start (or at once when resumed),
+/// publishes its status and events, and speaks wait-and-leave over the
+/// session.
+///
+/// # Errors
+/// A zenoh declaration failed.
+pub fn run_car(
+    cfg: &CarConfig,
+    session: &zenoh::Session,
+    log: &mut dyn FnMut(&str),
+) -> Result<CarExit, NetError> {
+    let keys = &cfg.keys;
+    let _token = session
+        .liveliness()
+        .declare_token(keys.alive(&cfg.name))
+        .wait()
+        .map_err(zerr("liveliness token"))?;
+    let block = CongestionControl::Block;
+    let mut node = Node {
+        cfg,
+        session,
+        flashes: session
+            .declare_queryable(keys.table(&cfg.name))
+            .wait()
+            .map_err(zerr("table queryable"))?,
+        control: session
+            .declare_subscriber(keys.control())
+            .wait()
+            .map_err(zerr("control subscriber"))?,
+        lights_sub: session
+            .declare_subscriber(keys.lights())
+            .wait()
+            .map_err(zerr("light subscriber"))?,
+        sync: session
+            .declare_subscriber(keys.every_sync())
+            .allowed_origin(Locality::Remote)
+            .wait()
+            .map_err(zerr("sync subscriber"))?,
+        status_pub: session
+            .declare_publisher(keys.status(&cfg.name))
+            .congestion_control(block)
+            .wait()
+            .map_err(zerr("status publisher"))?,
+        events_pub: session
+            .declare_publisher(keys.events(&cfg.name))
+            .congestion_control(block)
+            .wait()
+            .map_err(zerr("events publisher"))?,
+        alive_sub: session
+            .liveliness()
+            .declare_subscriber(keys.every_car("alive"))
+            .history(true)
+            .wait()
+            .map_err(zerr("liveliness subscriber"))?,
+        absent: PeerSet(
+            (0..cfg.world.cars.len()).filter(|&i| i != usize::from(cfg.robot)).fold(0, |m, i| m | 1 << i),
+        ),
+        lights: HashMap::new(),
+        pos: layout(&cfg.world).into_iter().collect(),
+        seq: 0,
+        status: Status {
+            robot: cfg.robot,
+            plan: 0,
+            phase: Phase::Unflashed,
+            step: 0,
+            steps: 0,
+            vertex: cfg.world.cars.get(usize::from(cfg.robot)).map_or(0, |c| c.start),
+            waiting_on: PeerSet::default(),
+        },
+        last_status: None,
+        log,
+    };
+    node.publish_status(true);
+    loop {
+        let Some(plan) = node.wait_for_plan()? else { return Ok(CarExit::Idle) };
+        let exit = node.run_plan(&plan)?;
+        let until = WallInstant::now() + cfg.linger;
+        while WallInstant::now() < until {
+            node.publish_status(false);
+            node.drain_idle();
+            let _ = node.poll_lights_and_control();
+            std::thread::sleep(cfg.tick);
+        }
+        if cfg.once {
+            return Ok(exit);
+        }
+        node.status.phase = Phase::Unflashed;
+        node.status.plan = 0;
+        node.publish_status(true);
+    }
+}
+
+impl Node<'_> {
+    fn envelope<'a>(&self, body: Body<'a>) -> Envelope<'a> {
+        Envelope { mission: self.cfg.mission, body }
+    }
+
+    fn publish_status(&mut self, force: bool) {
+        let due = self.last_status.is_none_or(|t| t.elapsed() >= self.cfg.status_every);
+        if force || due {
+            let bytes = self.envelope(Body::Status(self.status)).to_vec();
+            if let Err(e) = self.status_pub.put(bytes).wait() {
+                (self.log)(&format!("cannot publish status: {e}"));
+            }
+            self.last_status = Some(WallInstant::now());
+        }
+    }
+
+    fn event(&mut self, kind: EventKind) {
+        let ev = Event { robot: self.cfg.robot, seq: self.seq, at_us: now_us(), kind };
+        self.seq = self.seq.wrapping_add(1);
+        let bytes = self.envelope(Body::Event(ev)).to_vec();
+        if let Err(e) = self.events_pub.put(bytes).wait() {
+            (self.log)(&format!("cannot publish an event: {e}"));
+        }
+    }
+
+    /// Answers pending flash queries: with `running`, every flash is
+    /// refused as busy; without, a good table is accepted.
+    fn answer_flashes(&mut self, running: Option<(u64, u16)>) -> Option<Plan> {
+        let mut accepted = None;
+        while let Ok(Some(query)) = self.flashes.try_recv() {
+            let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+            let (reply, plan) = self.judge_flash(&bytes, running);
+            match &reply {
+                FlashReply::Accepted { plan, steps } => {
+                    (self.log)(&format!("flashed: plan {plan:016x}, {steps} steps"))
+                }
+                FlashReply::Refused(r) => (self.log)(&format!("refused a flash: {r}")),
+            }
+            let out = self.envelope(Body::FlashReply(reply)).to_vec();
+            if let Err(e) = query.reply(query.key_expr().clone(), out).wait() {
+                (self.log)(&format!("cannot answer a flash: {e}"));
+            }
+            if plan.is_some() {
+                accepted = plan;
+            }
+        }
+        accepted
+    }
+
+    fn judge_flash(&self, bytes: &[u8], running: Option<(u64, u16)>) -> (FlashReply, Option<Plan>) {
+        let refuse = |r| (FlashReply::Refused(r), None);
+        let env = match Envelope::decode(bytes, self.cfg.mission) {
+            Ok(env) => env,
+            Err(shared_proto::deploy::DecodeError::ForeignMission { found, .. }) => {
+                return refuse(Refusal::ForeignMissionFile { found });
+            }
+            Err(_) => return refuse(Refusal::Malformed),
+        };
+        let Body::Flash { robot, resume, table } = env.body else {
+            return refuse(Refusal::Malformed);
+        };
+        if let Some((plan, step)) = running {
+            return refuse(Refusal::Busy { plan, step });
+        }
+        if robot != self.cfg.robot {
+            return refuse(Refusal::WrongRobot { mine: self.cfg.robot, sent: robot });
+        }
+        let header = match StrategyTable::from_bytes(table) {
+            Ok(t) => *t.header(),
+            Err(e) => return refuse(Refusal::Table(e)),
+        };
+        if header.robot != self.cfg.robot {
+            return refuse(Refusal::Table(TableError::ForeignRobot {
+                expected: self.cfg.robot,
+                found: header.robot,
+            }));
+        }
+        if usize::from(header.team) != self.cfg.world.cars.len()
+            || usize::from(header.vertices) != self.cfg.world.vertices.len()
+            || usize::from(header.requests) != self.cfg.world.requests.len()
+        {
+            return refuse(Refusal::Table(TableError::BadHeader));
+        }
+        if resume.is_some_and(|r| {
+            r.step > header.steps || usize::from(r.vertex) >= self.cfg.world.vertices.len()
+        }) {
+            return refuse(Refusal::BadResume);
+        }
+        let plan = Plan {
+            table: table.to_vec(),
+            plan: header.mission_hash,
+            steps: header.steps,
+            resume,
+            scale: resume.map_or(1000, |r| r.time_scale_milli),
+        };
+        (FlashReply::Accepted { plan: header.mission_hash, steps: header.steps }, Some(plan))
+    }
+
+    /// Keeps the queues of a car that runs no plan short: wait-and-leave
+    /// messages are for running cars (a full queue would stall the session).
+    fn drain_idle(&mut self) {
+        self.poll_liveliness();
+        while let Ok(Some(_)) = self.sync.try_recv() {}
+    }
+
+    /// Follows the team's liveliness tokens: a peer whose car process is
+    /// gone is absent, and no meeting with it starts its service.
+    fn poll_liveliness(&mut self) {
+        while let Ok(Some(s)) = self.alive_sub.try_recv() {
+            let key = s.key_expr().as_str();
+            let Some(name) = self.cfg.keys.car_of(key) else { continue };
+            let Some(i) = self.cfg.world.cars.iter().position(|c| c.name == name) else { continue };
+            if i >= 64 || i == usize::from(self.cfg.robot) {
+                continue;
+            }
+            let bit = 1u64 << i;
+            match s.kind() {
+                zenoh::sample::SampleKind::Put => self.absent.0 &= !bit,
+                zenoh::sample::SampleKind::Delete => {
+                    (self.log)(&format!("peer {name} is gone"));
+                    self.absent.0 |= bit;
+                }
+            }
+        }
+    }
+
+    fn poll_lights_and_control(&mut self) -> Asked {
+        while let Ok(Some(s)) = self.lights_sub.try_recv() {
+            let bytes = s.payload().to_bytes();
+            match Envelope::decode(&bytes, self.cfg.mission) {
+                Ok(Envelope { body: Body::Light(Light { vertex, east_west }), .. }) => {
+                    self.lights.insert(vertex, east_west);
+                }
+                Ok(_) => (self.log)(&format!("ignored a non-light message on {}", s.key_expr())),
+                Err(e) => (self.log)(&format!("ignored a message on {}: {e}", s.key_expr())),
+            }
+        }
+        let mut asked = Asked::Nothing;
+        while let Ok(Some(s)) = self.control.try_recv() {
+            let bytes = s.payload().to_bytes();
+            match Envelope::decode(&bytes, self.cfg.mission) {
+                Ok(Envelope { body: Body::Control(Control::Start { plan, time_scale_milli }), .. }) => {
+                    asked = Asked::Start { plan, scale: time_scale_milli.max(1) };
+                }
+                Ok(Envelope { body: Body::Control(Control::Abort { plan }), .. }) => {
+                    asked = Asked::Abort { plan };
+                }
+                Ok(_) => (self.log)("ignored a non-control message on the control key"),
+                Err(e) => (self.log)(&format!("ignored a control message: {e}")),
+            }
+        }
+        asked
+    }
+
+    /// Waits for a flash and, unless it resumes, for the start.
+    fn wait_for_plan(&mut self) -> Result<Option<Plan>, NetError> {
+        let since = WallInstant::now();
+        let mut armed: Option<Plan> = None;
+        loop {
+            if let Some(p) = self.answer_flashes(None) {
+                self.status.plan = p.plan;
+                self.status.steps = p.steps;
+                self.status.step = p.resume.map_or(0, |r| r.step);
+                if let Some(r) = p.resume {
+                    self.status.vertex = r.vertex;
+                    return Ok(Some(p));
+                }
+                self.status.phase = Phase::Armed;
+                self.publish_status(true);
+                armed = Some(p);
+            }
+            match self.poll_lights_and_control() {
+                Asked::Start { plan, scale } => {
+                    if let Some(mut p) = armed.take_if(|p| p.plan == plan) {
+                        p.scale = scale;
+                        return Ok(Some(p));
+                    }
+                }
+                Asked::Abort { plan } if armed.as_ref().is_some_and(|p| p.plan == plan) => {
+                    armed = None;
+                    self.status.phase = Phase::Unflashed;
+                    self.status.plan = 0;
+                    self.publish_status(true);
+                }
+                Asked::Abort { .. } | Asked::Nothing => {}
+            }
+            self.drain_idle();
+            if self.cfg.idle_limit.is_some_and(|l| since.elapsed() >= l) {
+                return Ok(None);
+            }
+            self.publish_status(false);
+            std::thread::sleep(self.cfg.tick);
+        }
+    }
+
+    fn run_plan(&mut self, plan: &Plan) -> Result<CarExit, NetError> {
+        let cfg = self.cfg;
+        let mut exec = Executor::new(&plan.table, plan.plan, cfg.robot, cfg.executor)
+            .map_err(|e| NetError(format!("a table accepted at the flash does not load: {e}")))?;
+        let start = plan.resume.map_or(self.status.vertex, |r| r.vertex);
+        let mut body = Chassis::new(start, cfg.speed);
+        let mut io = CarIo::default();
+        let t0 = WallInstant::now();
+        let scale = u128::from(plan.scale);
+        let sim_now = || (t0.elapsed().as_micros() * scale / 1_000_000) as u64;
+        match plan.resume {
+            Some(r) => {
+                self.event(EventKind::Started { step: r.step });
+                for o in &exec.resume(r.step, r.arrived, Instant::ZERO) {
+                    let _ = perform(&mut io, o);
+                }
+            }
+            None => {
+                self.event(EventKind::Started { step: 0 });
+                for o in &exec.handle(robot_fw::Input::Start, Instant::ZERO) {
+                    let _ = perform(&mut io, o);
+                }
+            }
+        }
+        let kinds = |v: u16| cfg.world.vertices.get(usize::from(v)).map_or(Kind::Region, |v| v.kind);
+        let mut last = 0u64;
+        let exit = loop {
+            while let Ok(Some(s)) = self.sync.try_recv() {
+                io.inbox.push_back(s.payload().to_bytes().into_owned());
+            }
+            self.poll_liveliness();
+            exec.set_absent(self.absent);
+            let step_now = step_of(exec.state());
+            self.answer_flashes(Some((plan.plan, step_now)));
+            match self.poll_lights_and_control() {
+                Asked::Abort { plan: p } if p == plan.plan => {
+                    let _ = perform(&mut io, &robot_fw::Output::Stop);
+                    break CarExit::Aborted;
+                }
+                _ => {}
+            }
+            if cfg.run_limit.is_some_and(|l| t0.elapsed() >= l) {
+                (self.log)("run limit reached: giving the plan up");
+                break CarExit::Aborted;
+            }
+            let now = sim_now();
+            let lights = &self.lights;
+            let pos = &self.pos;
+            let green = |v: u16, from: u16, _t: u64| {
+                lights.get(&v).is_some_and(|&ew| green_for_axis(pos, v, from, ew))
+            };
+            body.advance(now, now - last, kinds, cfg.park.total_millis(), green, &mut io.sensors);
+            last = now;
+            io.now = Instant::from_millis(now);
+            let pass = run_once(&mut exec, &mut io).unwrap_or_default();
+            if pass.bad_frames > 0 {
+                (self.log)(&format!("refused {} malformed sync frame(s)", pass.bad_frames));
+            }
+            for cmd in std::mem::take(&mut io.commands) {
+                body.command(cmd, &self.pos);
+            }
+            for frame in std::mem::take(&mut io.outbox) {
+                self.send_sync(&frame);
+            }
+            let changed = self.report(std::mem::take(&mut io.reports), &exec);
+            if exec.is_done() {
+                self.event(EventKind::Done);
+                break CarExit::Done;
+            }
+            self.publish_status(changed);
+            std::thread::sleep(cfg.tick);
+        };
+        match exit {
+            CarExit::Done => self.status.phase = Phase::Done,
+            CarExit::Aborted | CarExit::Idle => {
+                self.status.phase = Phase::Aborted;
+                self.event(EventKind::Aborted);
+            }
+        }
+        self.status.waiting_on = PeerSet::default();
+        self.publish_status(true);
+        Ok(exit)
+    }
+
+    fn send_sync(&mut self, frame: &[u8]) {
+        let Ok(m) = SyncMessage::decode(frame) else { return };
+        let name = self.cfg.world.requests.get(usize::from(m.request)).cloned();
+        let request = name.unwrap_or_else(|| m.request.to_string());
+        let key = self.cfg.keys.sync(&request, m.occurrence);
+        if let Err(e) = self.session.put(key, frame.to_vec()).wait() {
+            (self.log)(&format!("cannot send a sync message: {e}"));
+        }
+    }
+
+    /// Turns the firmware's reports into events and status; `true` if the
+    /// status changed.
+    fn report(&mut self, reports: Vec<Report>, exec: &Executor<'_>) -> bool {
+        let before = self.status;
+        for r in reports {
+            match r {
+                Report::Progress(step, vertex) => {
+                    self.status.vertex = vertex;
+                    self.event(EventKind::Reached { step, vertex });
+                }
+                Report::Begin(request, occurrence) => {
+                    self.event(EventKind::ServiceStart { request, occurrence })
+                }
+                Report::End(request) => self.event(EventKind::ServiceEnd { request }),
+                Report::Waiting(_, _, missing) => self.status.waiting_on = PeerSet(missing),
+                Report::Fault(robot_fw::Fault::StepTimeout { step, vertex }) => {
+                    (self.log)(&format!("step {step} (to vertex {vertex}) overran its timeout"));
+                    self.event(EventKind::StepTimeout { step, vertex });
+                }
+                Report::Fault(f) => (self.log)(&format!("firmware fault: {f:?}")),
+            }
+        }
+        let state = exec.state();
+        self.status.step = step_of(state);
+        self.status.phase = match state {
+            State::Ready | State::Moving { .. } => Phase::Moving,
+            State::Serving { .. } => Phase::Serving,
+            State::Meeting { meeting, .. } => {
+                if !matches!(meeting.phase, ExecPhase::Waiting) {
+                    self.status.waiting_on = PeerSet::default();
+                }
+                Phase::Meeting
+            }
+            State::Done => Phase::Done,
+        };
+        if !matches!(state, State::Meeting { .. }) {
+            self.status.waiting_on = PeerSet::default();
+        }
+        self.status != before
+    }
+}
+
+fn step_of(state: State) -> u16 {
+    match state {
+        State::Ready => 0,
+        State::Moving { step, .. } | State::Serving { step, .. } | State::Meeting { step, .. } => {
+            step
+        }
+        State::Done => u16::MAX,
+    }
+}
+
+#[cfg(test)]
+mod test {
+    use super::*;
+
+    #[test]
+    fn keys_are_namespaced_and_checked() {
+        let k = Keys::new("rule-city").unwrap();
+        assert_eq!(k.table("C1"), "rule/rule-city/car/C1/table");
+        assert_eq!(k.sync("H1", 0), "rule/rule-city/sync/H1/0");
+        assert_eq!(k.every_car("status"), "rule/rule-city/car/*/status");
+        assert_eq!(k.car_of("rule/rule-city/car/C2/alive"), Some("C2"));
+        assert_eq!(k.car_of("rule/other/car/C2/alive"), None);
+        assert!(Keys::new("a/b").is_err());
+        assert!(Keys::new("x*").is_err());
+        assert!(Keys::new("").is_err());
+    }
+
+    #[test]
+    fn endpoints_default_to_loopback() {
+        let s = Endpoints::station(vec![], vec![]);
+        assert_eq!(s.listen, [DEFAULT_ENDPOINT]);
+        let s = Endpoints::station(vec!["tcp/127.0.0.1:9000".into()], vec![]);
+        assert_eq!(s.listen, ["tcp/127.0.0.1:0"]);
+        let c = Endpoints::car(vec![], vec![]);
+        assert_eq!((c.connect.as_slice(), c.listen.as_slice()), (
+            &[DEFAULT_ENDPOINT.to_owned()][..],
+            &["tcp/127.0.0.1:0".to_owned()][..]
+        ));
+        assert!(config(&c).is_ok());
+    }
+}
