@@ -20,6 +20,8 @@
 
 pub mod automata;
 pub mod cli;
+#[cfg(feature = "zenoh")]
+pub mod deploy;
 pub mod diagnostic;
 pub mod generate;
 pub mod mission;

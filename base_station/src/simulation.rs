@@ -9,6 +9,18 @@ use crate::synthesis::Synthesis;
 
 /// The simulator's view of a mission and its compiled tables.
 pub fn world_spec(mission: &Mission, s: &Synthesis) -> WorldSpec {
+    let mut spec = city_spec(mission);
+    spec.mission_hash = s.mission_hash;
+    for (car, plan) in spec.cars.iter_mut().zip(&s.robots) {
+        car.table = plan.table.clone();
+    }
+    spec
+}
+
+/// The simulator's view of a mission without plans: the city, the
+/// requests, their owners and where each car starts (no tables, mission
+/// hash 0). A car process builds its world from this.
+pub fn city_spec(mission: &Mission) -> WorldSpec {
     let city = &mission.city;
     WorldSpec {
         vertices: city
@@ -31,16 +43,11 @@ pub fn world_spec(mission: &Mission, s: &Synthesis) -> WorldSpec {
             .symbols()
             .map(|s| mission.distribution.owners(s).to_vec())
             .collect(),
-        mission_hash: s.mission_hash,
+        mission_hash: 0,
         cars: mission
             .robots
             .iter()
-            .zip(&s.robots)
-            .map(|(r, p)| CarSpec {
-                name: r.name.clone(),
-                start: r.start.to_u16(),
-                table: p.table.clone(),
-            })
+            .map(|r| CarSpec { name: r.name.clone(), start: r.start.to_u16(), table: Vec::new() })
             .collect(),
     }
 }

@@ -817,10 +817,7 @@ mod test {
         // Robot 1 is back.
         e.set_absent(PeerSet(0));
         let out = send(&mut e, Input::Tick, 10_400);
-        assert!(
-            out.contains(&Output::ServiceStart { request: 1, occurrence: Some(0) }),
-            "{out:?}"
-        );
+        assert!(out.contains(&Output::ServiceStart { request: 1, occurrence: Some(0) }), "{out:?}");
     }
 
     // === resume ===

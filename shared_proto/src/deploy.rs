@@ -366,8 +366,8 @@ mod test {
             &bytes[..bytes.len() - 4],
             &[
                 0x8d, 0xe0, 0xb7, 0xf7, 0x0f, // mission varint
-                0, // Body::Flash
-                1, // robot
+                0,    // Body::Flash
+                1,    // robot
                 1, 3, 7, 1, 0xe8, 0x07, // Some(Resume { 3, 7, true, 1000 })
                 4, 0x52, 0x53, 0x54, 0x42, // table, length-prefixed
             ]

@@ -114,7 +114,8 @@ impl Chassis {
                 if primitive == Primitive::Hold || v == self.at {
                     return;
                 }
-                let (Some(to), Some(from)) = (pos.get(usize::from(v)), pos.get(usize::from(self.at)))
+                let (Some(to), Some(from)) =
+                    (pos.get(usize::from(v)), pos.get(usize::from(self.at)))
                 else {
                     return; // a vertex outside the city: the drive refuses it
                 };

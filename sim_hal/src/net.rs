@@ -209,8 +209,11 @@ pub fn config(endpoints: &Endpoints) -> Result<zenoh::Config, NetError> {
     set(&mut c, "scouting/multicast/enabled", "false")?;
     set(&mut c, "listen/endpoints", &list(&endpoints.listen))?;
     set(&mut c, "connect/endpoints", &list(&endpoints.connect))?;
-    set(&mut c, "connect/retry/period_init_ms", "100")?;
-    set(&mut c, "connect/retry/period_max_ms", "500")?;
+    set(
+        &mut c,
+        "connect/retry",
+        "{period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2}",
+    )?;
     Ok(c)
 }
 
@@ -381,7 +384,9 @@ pub fn run_car(
             .wait()
             .map_err(zerr("liveliness subscriber"))?,
         absent: PeerSet(
-            (0..cfg.world.cars.len()).filter(|&i| i != usize::from(cfg.robot)).fold(0, |m, i| m | 1 << i),
+            (0..cfg.world.cars.len())
+                .filter(|&i| i != usize::from(cfg.robot))
+                .fold(0, |m, i| m | 1 << i),
         ),
         lights: HashMap::new(),
         pos: layout(&cfg.world).into_iter().collect(),
@@ -559,7 +564,10 @@ impl Node<'_> {
         while let Ok(Some(s)) = self.control.try_recv() {
             let bytes = s.payload().to_bytes();
             match Envelope::decode(&bytes, self.cfg.mission) {
-                Ok(Envelope { body: Body::Control(Control::Start { plan, time_scale_milli }), .. }) => {
+                Ok(Envelope {
+                    body: Body::Control(Control::Start { plan, time_scale_milli }),
+                    ..
+                }) => {
                     asked = Asked::Start { plan, scale: time_scale_milli.max(1) };
                 }
                 Ok(Envelope { body: Body::Control(Control::Abort { plan }), .. }) => {
@@ -637,7 +645,8 @@ impl Node<'_> {
                 }
             }
         }
-        let kinds = |v: u16| cfg.world.vertices.get(usize::from(v)).map_or(Kind::Region, |v| v.kind);
+        let kinds =
+            |v: u16| cfg.world.vertices.get(usize::from(v)).map_or(Kind::Region, |v| v.kind);
         let mut last = 0u64;
         let exit = loop {
             while let Ok(Some(s)) = self.sync.try_recv() {
@@ -783,10 +792,10 @@ mod test {
         let s = Endpoints::station(vec!["tcp/127.0.0.1:9000".into()], vec![]);
         assert_eq!(s.listen, ["tcp/127.0.0.1:0"]);
         let c = Endpoints::car(vec![], vec![]);
-        assert_eq!((c.connect.as_slice(), c.listen.as_slice()), (
-            &[DEFAULT_ENDPOINT.to_owned()][..],
-            &["tcp/127.0.0.1:0".to_owned()][..]
-        ));
+        assert_eq!(
+            (c.connect.as_slice(), c.listen.as_slice()),
+            (&[DEFAULT_ENDPOINT.to_owned()][..], &["tcp/127.0.0.1:0".to_owned()][..])
+        );
         assert!(config(&c).is_ok());
     }
 }

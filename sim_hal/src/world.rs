@@ -314,7 +314,9 @@ pub fn simulate_hil(
         let mut ahead_gap: Vec<Option<f64>> = vec![None; cars.len()];
         for list in on_edge.values() {
             let mut sorted = list.clone();
-            sorted.sort_by(|&a, &b| cars[b].body.progress.total_cmp(&cars[a].body.progress).then(a.cmp(&b)));
+            sorted.sort_by(|&a, &b| {
+                cars[b].body.progress.total_cmp(&cars[a].body.progress).then(a.cmp(&b))
+            });
             for w in sorted.windows(2) {
                 ahead_gap[w[1]] = Some(cars[w[0]].body.progress - cars[w[1]].body.progress);
             }

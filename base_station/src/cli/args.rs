@@ -22,10 +22,14 @@ pub enum Command {
     Compile(CompileArgs),
     /// Print the minimal DFA of a task.
     Dfa(DfaArgs),
-    /// Write flashable firmware images with each robot's table.
+    /// Compile, flash the running cars over zenoh and monitor the run.
+    Deploy(DeployArgs),
+    /// Send each running car its table over zenoh, or write firmware images (--image).
     Flash(FlashArgs),
     /// Decode a strategy table and print its steps.
     Inspect(InspectArgs),
+    /// Start the flashed team, watch it over zenoh and give the verdict.
+    Monitor(MonitorArgs),
     /// Compile, then run the team in the simulated city.
     Sim(SimArgs),
 }
@@ -164,6 +168,83 @@ pub struct FlashArgs {
     /// The firmware ELF (default: $RULE_FIRMWARE, or the one built in firmware/).
     #[arg(long, value_name = "ELF")]
     pub firmware: Option<PathBuf>,
+    /// The network.
+    #[command(flatten)]
+    pub net: NetArgs,
+}
+
+/// Where the station's zenoh session listens and connects, and its patience.
+#[derive(Debug, Args, Clone)]
+pub struct NetArgs {
+    /// A zenoh endpoint to connect to, e.g. a zenohd router (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// A zenoh endpoint to listen on (repeatable; default tcp/127.0.0.1:7447
+    /// unless --connect is given).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// How long to wait for the cars to be on the network, in seconds.
+    #[arg(long, value_name = "S", default_value_t = 10.0)]
+    pub wait: f64,
+    /// How long a car may take to answer a flash, in seconds.
+    #[arg(long, value_name = "S", default_value_t = 5.0)]
+    pub flash_timeout: f64,
+}
+
+/// How `monitor` and `deploy` run the team.
+#[derive(Debug, Args, Clone)]
+pub struct RunArgs {
+    /// Simulated time runs this many times as fast as the wall clock (the
+    /// cars' bodies, their timings and the lights).
+    #[arg(long, value_name = "X", default_value_t = 1.0)]
+    pub time_scale: f64,
+    /// Give the run up (and abort the cars) after this many seconds.
+    #[arg(long, value_name = "S", default_value_t = 3600.0)]
+    pub timeout: f64,
+    /// Abort, instead of re-flashing, when a car restarts mid-run.
+    #[arg(long)]
+    pub no_reflash: bool,
+    /// Print one JSON object at the end instead of the verdict line.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `rule-station monitor OUTDIR [--mission M.toml] [--task T.re] [--connect E] [--time-scale X]`.
+#[derive(Debug, Args)]
+pub struct MonitorArgs {
+    /// The directory `compile` wrote the tables into (they tell the steps).
+    pub outdir: PathBuf,
+    /// The mission (default: mission.toml in OUTDIR's parent).
+    #[arg(long, value_name = "M.toml")]
+    pub mission: Option<PathBuf>,
+    /// The task (default: task.re in OUTDIR's parent).
+    #[arg(long, value_name = "T.re")]
+    pub task: Option<PathBuf>,
+    /// The network.
+    #[command(flatten)]
+    pub net: NetArgs,
+    /// The run.
+    #[command(flatten)]
+    pub run: RunArgs,
+}
+
+/// `rule-station deploy TASK.re [--mission M.toml] [--out DIR] [--connect E] [--time-scale X]`.
+#[derive(Debug, Args)]
+pub struct DeployArgs {
+    /// The task: a regular expression over the mission's requests.
+    pub task: PathBuf,
+    /// The mission (default: mission.toml beside the task).
+    #[arg(long, value_name = "M.toml")]
+    pub mission: Option<PathBuf>,
+    /// Where to write `<robot>.strat` (default: out/ beside the task).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// The network.
+    #[command(flatten)]
+    pub net: NetArgs,
+    /// The run.
+    #[command(flatten)]
+    pub run: RunArgs,
 }
 
 /// `rule-station bench [--quick] [--json]`.

@@ -45,9 +45,11 @@ pub fn run() -> Result<ExitCode, CliError> {
     match cli.command {
         args::Command::Bench(a) => cmd::bench::run(&a),
         args::Command::Compile(a) => cmd::compile::run(&a),
+        args::Command::Deploy(a) => cmd::deploy::run(&a),
         args::Command::Dfa(a) => cmd::dfa::run(&a),
         args::Command::Flash(a) => cmd::flash::run(&a),
         args::Command::Inspect(a) => cmd::inspect::run(&a),
+        args::Command::Monitor(a) => cmd::monitor::run(&a),
         args::Command::Sim(a) => cmd::sim::run(&a),
     }
 }

@@ -27,6 +27,14 @@ pub fn mission_hash(mission_src: &str, task_src: &str) -> u64 {
     d.finalize()
 }
 
+/// The CRC-64 (XZ) of the mission file's text: what a car process and the
+/// station compare before any table changes hands (the deployment
+/// messages carry it, `shared_proto::deploy`).
+pub fn mission_file_hash(mission_src: &str) -> u64 {
+    const CRC64: crc::Crc<u64> = crc::Crc::<u64>::new(&crc::CRC_64_XZ);
+    CRC64.checksum(mission_src.as_bytes())
+}
+
 fn turn(mission: &Mission, before: Option<Vertex>, at: Vertex, next: Vertex) -> Primitive {
     let city = &mission.city;
     let (Some(b), Some(a), Some(n)) =

@@ -1,6 +1,7 @@
 //! `rule-station flash`: put each robot's strategy table where its car's
-//! firmware reads it. With `--image DIR`: per robot, a flashable image for
-//! the Cortex-M4F board (QEMU mps2-an386).
+//! firmware reads it: over zenoh to the running car processes (`rule-car`),
+//! or with `--image DIR`, per robot, a flashable image for the Cortex-M4F
+//! board (QEMU mps2-an386).
 
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
@@ -37,17 +38,35 @@ pub fn firmware_path(explicit: Option<&Path>) -> PathBuf {
     candidates.iter().find(|p| p.exists()).cloned().unwrap_or_else(|| rel.to_owned())
 }
 
+/// Sends each running car (`rule-car`) its table over zenoh.
+fn flash_network(args: &FlashArgs) -> Result<ExitCode, CliError> {
+    #[cfg(feature = "zenoh")]
+    {
+        use super::net;
+        let (mission, task) =
+            net::beside(&args.outdir, args.mission.as_deref(), args.task.as_deref());
+        let d = crate::deploy::Deployment::load(&args.outdir, &mission, &task)?;
+        let s = net::session(&args.net)?;
+        net::flash(&d, &s, &args.net)?;
+        Ok(ExitCode::SUCCESS)
+    }
+    #[cfg(not(feature = "zenoh"))]
+    {
+        let _ = args;
+        Err(CliError::Failed(format!(
+            "{} (or give --image DIR to write firmware images)",
+            super::net::NO_ZENOH
+        )))
+    }
+}
+
 /// Runs the command.
 ///
 /// # Errors
 /// Bad input (exit 2): a missing or refused table, a missing firmware.
 pub fn run(args: &FlashArgs) -> Result<ExitCode, CliError> {
     let Some(image) = &args.image else {
-        return Err(InputError::file(
-            &args.outdir,
-            "no flash target: give --image DIR to write firmware images (flashing running cars over the network is not part of this build)",
-        )
-        .into());
+        return flash_network(args);
     };
     let parent = args.outdir.parent().unwrap_or(Path::new(".")).to_owned();
     let mission_path = args.mission.clone().unwrap_or_else(|| parent.join("mission.toml"));

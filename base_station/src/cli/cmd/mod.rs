@@ -2,7 +2,10 @@
 
 pub mod bench;
 pub mod compile;
+pub mod deploy;
 pub mod dfa;
 pub mod flash;
 pub mod inspect;
+pub mod monitor;
+pub mod net;
 pub mod sim;

@@ -1,0 +1,137 @@
+//! `rule-car`: one car of a deployment, as a process. It loads the mission
+//! file (the city, and which robot it is), runs the robot firmware's
+//! executor on a simulated body, takes its strategy table over zenoh from
+//! `rule-station flash`, runs it when the station says start, and speaks
+//! wait-and-leave with the other cars over the network.
+//!
+//! Exit codes: 0 the plan was done, 1 a failure (network, aborted plan),
+//! 2 bad input, 3 no plan started within `--idle-timeout`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::Parser;
+use rule_station::cli::{CliError, report};
+use rule_station::diagnostic::InputError;
+use rule_station::mission::Mission;
+use rule_station::simulation::city_spec;
+use rule_station::synthesis::strategy::mission_file_hash;
+use sim_hal::net::{CarConfig, CarExit, Endpoints, Keys, open, peak_memory_kib, run_car};
+use zenoh::Wait;
+
+/// Run one car of a deployment: a simulated body driven by the robot firmware, over zenoh.
+#[derive(Debug, Parser)]
+#[command(name = "rule-car", version, about, long_about = None)]
+struct Args {
+    /// The car's robot name in the mission.
+    #[arg(long)]
+    name: String,
+    /// The mission file (the same as the station's).
+    #[arg(long, value_name = "M.toml")]
+    mission: PathBuf,
+    /// A zenoh endpoint to connect to (repeatable; default tcp/127.0.0.1:7447
+    /// unless --listen is given).
+    #[arg(long, value_name = "ENDPOINT")]
+    connect: Vec<String>,
+    /// A zenoh endpoint to listen on (repeatable; default an ephemeral port on 127.0.0.1).
+    #[arg(long, value_name = "ENDPOINT")]
+    listen: Vec<String>,
+    /// The car's speed, in m/s.
+    #[arg(long, default_value_t = 0.25)]
+    speed: f64,
+    /// How long a service takes, in simulated milliseconds.
+    #[arg(long, value_name = "MS", default_value_t = 2000)]
+    service_ms: u64,
+    /// Exit after one plan ends instead of waiting for the next flash.
+    #[arg(long)]
+    once: bool,
+    /// Exit (code 3) if no plan starts within this many seconds.
+    #[arg(long, value_name = "S")]
+    idle_timeout: Option<f64>,
+    /// Give a plan up after this many seconds of wall time.
+    #[arg(long, value_name = "S")]
+    run_timeout: Option<f64>,
+    /// The loop period, in wall milliseconds.
+    #[arg(long, value_name = "MS", default_value_t = 5)]
+    tick_ms: u64,
+}
+
+fn seconds(what: &str, s: f64) -> Result<Duration, CliError> {
+    Duration::try_from_secs_f64(s)
+        .map_err(|_| CliError::Failed(format!("--{what} {s} is not a number of seconds")))
+}
+
+fn run(args: &Args) -> Result<ExitCode, CliError> {
+    let mission = Mission::load(&args.mission)?;
+    let robot = mission.robot(&args.name).ok_or_else(|| {
+        let names: Vec<&str> = mission.robots.iter().map(|r| r.name.as_str()).collect();
+        InputError::file(
+            &args.mission,
+            format!("no robot `{}` in this mission (robots: {})", args.name, names.join(", ")),
+        )
+    })?;
+    let keys =
+        Keys::new(&mission.name).map_err(|e| InputError::file(&args.mission, e.to_string()))?;
+    sim_hal::net::check_chunk("robot name", &args.name)
+        .map_err(|e| InputError::file(&args.mission, e.to_string()))?;
+    if !(args.speed.is_finite() && args.speed > 0.0) {
+        return Err(CliError::Failed(format!("--speed {} is not a positive speed", args.speed)));
+    }
+    let executor = robot_fw::Config::new(
+        robot_fw::time::Duration::from_millis(args.service_ms),
+        robot_fw::time::Duration::from_millis(200),
+        robot_fw::time::Duration::from_secs(8),
+    );
+    let cfg = CarConfig {
+        name: args.name.clone(),
+        robot: robot as u8,
+        mission: mission_file_hash(&mission.source),
+        keys,
+        world: city_spec(&mission),
+        speed: args.speed,
+        park: robot_fw::time::Duration::from_millis(800),
+        executor,
+        tick: Duration::from_millis(args.tick_ms.max(1)),
+        status_every: Duration::from_millis(500),
+        once: args.once,
+        idle_limit: args.idle_timeout.map(|s| seconds("idle-timeout", s)).transpose()?,
+        run_limit: args.run_timeout.map(|s| seconds("run-timeout", s)).transpose()?,
+        linger: Duration::from_millis(500),
+    };
+    let endpoints = Endpoints::car(args.connect.clone(), args.listen.clone());
+    let session = open(&endpoints).map_err(|e| CliError::Failed(e.to_string()))?;
+    let name = args.name.clone();
+    let mut log = |line: &str| eprintln!("rule-car {name}: {line}");
+    log(&format!(
+        "robot {robot} of mission {} (listen {:?}, connect {:?}); waiting to be flashed",
+        mission.name, endpoints.listen, endpoints.connect
+    ));
+    let exit = run_car(&cfg, &session, &mut log).map_err(|e| CliError::Failed(e.to_string()))?;
+    let _ = session.close().wait();
+    if let Some(kib) = peak_memory_kib() {
+        log(&format!("peak memory {:.1} MiB", kib as f64 / 1024.0));
+    }
+    Ok(match exit {
+        CarExit::Done => {
+            log("plan done");
+            ExitCode::SUCCESS
+        }
+        CarExit::Aborted => {
+            log("plan aborted");
+            ExitCode::from(1)
+        }
+        CarExit::Idle => {
+            log("no plan started within the idle timeout");
+            ExitCode::from(3)
+        }
+    })
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    match run(&args) {
+        Ok(code) => code,
+        Err(e) => report(&e),
+    }
+}

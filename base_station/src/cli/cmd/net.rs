@@ -1,0 +1,141 @@
+//! What `flash` (over the network), `monitor` and `deploy` share: the
+//! station's session, flashing the team with a report per car, and a
+//! monitored run with its verdict.
+
+/// The message for a build without the `zenoh` feature.
+pub const NO_ZENOH: &str = "this rule-station was built without network deployment; rebuild it with `cargo build --release -p rule-station --features zenoh`";
+
+#[cfg(feature = "zenoh")]
+pub use imp::*;
+
+#[cfg(feature = "zenoh")]
+mod imp {
+    use std::path::Path;
+    use std::process::ExitCode;
+    use std::time::Duration;
+
+    use crate::cli::CliError;
+    use sim_hal::net::{Endpoints, open};
+
+    use crate::cli::args::{NetArgs, RunArgs};
+    use crate::deploy::{Deployment, FlashOutcome, MonitorOptions, Verdict, flash_team, monitor};
+
+    /// The mission and task paths for a compile output directory: the given
+    /// ones, else `mission.toml` and `task.re` in its parent.
+    pub fn beside(
+        outdir: &Path,
+        mission: Option<&Path>,
+        task: Option<&Path>,
+    ) -> (std::path::PathBuf, std::path::PathBuf) {
+        let parent = outdir.parent().unwrap_or(Path::new(".")).to_owned();
+        (
+            mission.map_or_else(|| parent.join("mission.toml"), Path::to_owned),
+            task.map_or_else(|| parent.join("task.re"), Path::to_owned),
+        )
+    }
+
+    fn seconds(what: &str, s: f64) -> Result<Duration, CliError> {
+        Duration::try_from_secs_f64(s)
+            .map_err(|_| CliError::Failed(format!("--{what} {s} is not a number of seconds")))
+    }
+
+    /// Opens the station's session.
+    ///
+    /// # Errors
+    /// A bad endpoint or a port in use.
+    pub fn session(net: &NetArgs) -> Result<zenoh::Session, CliError> {
+        let e = Endpoints::station(net.connect.clone(), net.listen.clone());
+        open(&e).map_err(|e| CliError::Failed(e.to_string()))
+    }
+
+    /// Flashes every car and prints a line per car.
+    ///
+    /// # Errors
+    /// A car missing, refusing or not answering (named).
+    pub fn flash(d: &Deployment, s: &zenoh::Session, net: &NetArgs) -> Result<(), CliError> {
+        let wait = seconds("wait", net.wait)?;
+        let timeout = seconds("flash-timeout", net.flash_timeout)?;
+        let outcomes =
+            flash_team(d, s, wait, timeout).map_err(|e| CliError::Failed(e.to_string()))?;
+        let mut failures = Vec::new();
+        let mut refused = false;
+        for (i, o) in outcomes.iter().enumerate() {
+            let name = &d.mission.robots[i].name;
+            match o {
+                FlashOutcome::Accepted { steps, elapsed } => println!(
+                    "{name}: took its table ({steps} steps, {} bytes) in {:.1} ms",
+                    d.tables[i].len(),
+                    elapsed.as_secs_f64() * 1000.0
+                ),
+                FlashOutcome::Refused(why) => {
+                    refused = true;
+                    failures.push(format!("car {name} refused its table: {why}"));
+                }
+                FlashOutcome::Missing => failures.push(format!(
+                    "car {name} is not on the network (no liveliness token at {} within {:.1} s): is `rule-car --name {name}` running and connected to this station?",
+                    d.keys.alive(name),
+                    wait.as_secs_f64()
+                )),
+                FlashOutcome::Timeout => failures.push(format!(
+                    "car {name} did not answer its flash within {:.1} s",
+                    timeout.as_secs_f64()
+                )),
+            }
+        }
+        if failures.is_empty() {
+            return Ok(());
+        }
+        let msg = failures.join("\n");
+        Err(if refused {
+            CliError::Input(crate::diagnostic::InputError::file(&d.mission.path, msg))
+        } else {
+            CliError::Failed(msg)
+        })
+    }
+
+    /// Starts and watches the run; exit 0 when satisfied.
+    ///
+    /// # Errors
+    /// The team not ready, a network failure.
+    pub fn run(
+        d: &Deployment,
+        s: &zenoh::Session,
+        net: &NetArgs,
+        run: &RunArgs,
+    ) -> Result<ExitCode, CliError> {
+        if !(run.time_scale.is_finite() && run.time_scale > 0.0) {
+            return Err(CliError::Failed(format!(
+                "--time-scale {} is not a positive number",
+                run.time_scale
+            )));
+        }
+        let opts = MonitorOptions {
+            time_scale: run.time_scale,
+            timeout: seconds("timeout", run.timeout)?,
+            wait: seconds("wait", net.wait)?,
+            reflash: !run.no_reflash,
+            flash_timeout: seconds("flash-timeout", net.flash_timeout)?,
+            ..MonitorOptions::default()
+        };
+        let json = run.json;
+        let mut out = |line: &str| {
+            if json {
+                eprintln!("{line}");
+            } else {
+                println!("{line}");
+            }
+        };
+        let report = monitor(d, s, &opts, &mut out).map_err(|e| CliError::Failed(e.to_string()))?;
+        if json {
+            println!("{}", serde_json::to_string(&report).unwrap_or_default());
+        } else {
+            println!(
+                "verdict: {:?} ({}); word: {}",
+                report.verdict,
+                report.reason,
+                report.word.join(" ")
+            );
+        }
+        Ok(if report.verdict == Verdict::Satisfied { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    }
+}
