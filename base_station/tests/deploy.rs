@@ -1,1 +1,317 @@
+//! Deployment over zenoh, as separate processes on loopback: the station
+//! (`rule-station deploy`, or `flash`), and one `rule-car` per robot.
+//!
+//! Every process is started with bounds (`--once`, `--idle-timeout`,
+//! `--run-timeout`, the station's `--timeout` and `--wait`) so that it ends
+//! by itself, and is killed when its test ends. Each test takes its own
+//! free port, so parallel runs do not collide.
 
+use std::io::{BufRead, BufReader};
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use shared_proto::deploy::{Body, Envelope, FlashReply, Refusal};
+use zenoh::Wait;
+
+const STATION: &str = env!("CARGO_BIN_EXE_rule-station");
+const CAR: &str = env!("CARGO_BIN_EXE_rule-car");
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_owned()
+}
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// A copy of an example in a fresh directory (each test writes its own out/).
+fn example(name: &str) -> tempdir::Dir {
+    let dir = tempdir::Dir::new(name);
+    for f in ["mission.toml", "task.re"] {
+        std::fs::copy(repo().join("examples").join(name).join(f), dir.path().join(f)).unwrap();
+    }
+    dir
+}
+
+mod tempdir {
+    use std::path::{Path, PathBuf};
+
+    /// A directory removed when dropped.
+    pub struct Dir(PathBuf);
+
+    impl Dir {
+        pub fn new(tag: &str) -> Dir {
+            let p = std::env::temp_dir().join(format!(
+                "rule-deploy-{tag}-{}-{:?}",
+                std::process::id(),
+                std::thread::current().id()
+            ));
+            let _ = std::fs::remove_dir_all(&p);
+            std::fs::create_dir_all(&p).unwrap();
+            Dir(p)
+        }
+
+        pub fn path(&self) -> &Path {
+            &self.0
+        }
+    }
+
+    impl Drop for Dir {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+/// Child processes killed when the test ends, however it ends.
+#[derive(Default)]
+struct Procs(Vec<Child>);
+
+impl Drop for Procs {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn car(dir: &Path, name: &str, port: u16) -> Child {
+    Command::new(CAR)
+        .current_dir(dir)
+        .args(["--name", name, "--mission", "mission.toml", "--once", "--tick-ms", "2"])
+        .args(["--connect", &format!("tcp/127.0.0.1:{port}")])
+        .args(["--idle-timeout", "60", "--run-timeout", "90"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn deploy(dir: &Path, port: u16) -> Command {
+    let mut c = Command::new(STATION);
+    c.current_dir(dir)
+        .args(["deploy", "task.re", "--json", "--time-scale", "20", "--timeout", "90"])
+        .args(["--wait", "20", "--listen", &format!("tcp/127.0.0.1:{port}")]);
+    c
+}
+
+fn json_of(out: &Output) -> serde_json::Value {
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let line = stdout.lines().last().unwrap_or_default();
+    serde_json::from_str(line).unwrap_or_else(|e| {
+        panic!(
+            "no JSON verdict ({e}): stdout {stdout}\nstderr {}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
+}
+
+fn finish(mut procs: Procs) -> Vec<String> {
+    procs
+        .0
+        .drain(..)
+        .map(|mut c| {
+            let status = c.wait().unwrap();
+            let mut err = String::new();
+            if let Some(mut e) = c.stderr.take() {
+                let _ = std::io::Read::read_to_string(&mut e, &mut err);
+            }
+            assert!(status.success(), "a car failed ({status}):\n{err}");
+            err
+        })
+        .collect()
+}
+
+fn run_team(example_name: &str) {
+    let dir = example(example_name);
+    let port = free_port();
+    let mission = rule_station::mission::Mission::load(&dir.path().join("mission.toml")).unwrap();
+    let names: Vec<String> = mission.robots.iter().map(|r| r.name.clone()).collect();
+    assert!(names.len() >= 2, "{names:?}");
+    let mut procs = Procs::default();
+    for n in &names {
+        procs.0.push(car(dir.path(), n, port));
+    }
+    let out = deploy(dir.path(), port).output().unwrap();
+    let v = json_of(&out);
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(v["accepted"], true);
+    assert!(v["safety_violations"].as_array().unwrap().is_empty());
+    assert!(!v["word"].as_array().unwrap().is_empty());
+    assert!(out.status.success());
+    let logs = finish(procs);
+    for (n, log) in names.iter().zip(&logs) {
+        assert!(log.contains("plan done"), "{n}: {log}");
+    }
+}
+
+#[test]
+fn paper_team_deploys_and_satisfies_the_task() {
+    run_team("rule_city");
+}
+
+#[test]
+fn five_cars_deploy_and_satisfy_the_task() {
+    run_team("five_cars");
+}
+
+#[test]
+fn a_car_killed_mid_run_is_detected_and_resumed() {
+    let dir = example("rule_city");
+    let port = free_port();
+    let mut procs = Procs::default();
+    procs.0.push(car(dir.path(), "C1", port));
+    procs.0.push(car(dir.path(), "C2", port));
+    let mut station =
+        deploy(dir.path(), port).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let (tx, rx) = mpsc::channel();
+    let stderr = station.stderr.take().unwrap();
+    let reader = std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    // Kill C2 once it has driven a few steps, then start it again.
+    let mut seen = Vec::new();
+    loop {
+        let line = rx.recv_timeout(Duration::from_secs(60)).expect("the station went quiet");
+        seen.push(line.clone());
+        if line.contains("C2 step 3/") {
+            break;
+        }
+    }
+    let mut c2 = procs.0.remove(1);
+    c2.kill().unwrap();
+    c2.wait().unwrap();
+    procs.0.push(car(dir.path(), "C2", port));
+    let out = station.wait_with_output().unwrap();
+    reader.join().unwrap();
+    seen.extend(rx.try_iter());
+    let log = seen.join("\n");
+    let v = json_of(&out);
+    assert!(log.contains("C2 LOST"), "{log}");
+    assert!(log.contains("C2 re-flashed: resuming at step"), "{log}");
+    assert_eq!(v["reflashed"], serde_json::json!(["C2"]), "{v}");
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{log}");
+    assert!(v["safety_violations"].as_array().unwrap().is_empty());
+    finish(procs);
+}
+
+/// The test's own zenoh peer, listening where the car connects.
+fn peer(port: u16) -> zenoh::Session {
+    sim_hal::net::open(&sim_hal::net::Endpoints {
+        connect: vec![],
+        listen: vec![format!("tcp/127.0.0.1:{port}")],
+    })
+    .unwrap()
+}
+
+fn ask(session: &zenoh::Session, key: &str, payload: Vec<u8>, mission: u64) -> FlashReply {
+    let querier = session.declare_querier(key).timeout(Duration::from_secs(10)).wait().unwrap();
+    while !querier.matching_status().wait().unwrap().matching() {
+        std::thread::yield_now();
+    }
+    let replies = querier.get().payload(payload).wait().unwrap();
+    let reply = replies.recv().expect("the car did not answer");
+    let bytes = reply.result().expect("an error reply").payload().to_bytes().into_owned();
+    match Envelope::decode(&bytes, mission).unwrap().body {
+        Body::FlashReply(r) => r,
+        other => panic!("not a flash reply: {other:?}"),
+    }
+}
+
+#[test]
+fn a_car_refuses_malformed_foreign_and_corrupt_tables() {
+    let dir = example("rule_city");
+    let port = free_port();
+    let session = peer(port);
+    let mut procs = Procs::default();
+    procs.0.push(car(dir.path(), "C1", port));
+    let src = std::fs::read_to_string(dir.path().join("mission.toml")).unwrap();
+    let mission = rule_station::synthesis::strategy::mission_file_hash(&src);
+    let key = "rule/rule-city/car/C1/table";
+    // Not a message at all.
+    assert_eq!(
+        ask(&session, key, b"hello".to_vec(), mission),
+        FlashReply::Refused(Refusal::Malformed)
+    );
+    // Another mission file.
+    let foreign = Envelope {
+        mission: mission ^ 1,
+        body: Body::Flash { robot: 0, resume: None, table: b"x" },
+    };
+    assert_eq!(
+        ask(&session, key, foreign.to_vec(), mission),
+        FlashReply::Refused(Refusal::ForeignMissionFile { found: mission ^ 1 })
+    );
+    // A good envelope around a damaged table.
+    let compile = Command::new(STATION)
+        .current_dir(dir.path())
+        .args(["compile", "task.re"])
+        .output()
+        .unwrap();
+    assert!(compile.status.success());
+    let mut table = std::fs::read(dir.path().join("out/C1.strat")).unwrap();
+    let last = table.len() - 1;
+    table[last] ^= 0xff;
+    let corrupt = Envelope { mission, body: Body::Flash { robot: 0, resume: None, table: &table } };
+    assert!(matches!(
+        ask(&session, key, corrupt.to_vec(), mission),
+        FlashReply::Refused(Refusal::Table(shared_proto::table::TableError::BadCrc { .. }))
+    ));
+    // Another robot's table.
+    let other = std::fs::read(dir.path().join("out/C2.strat")).unwrap();
+    let wrong = Envelope { mission, body: Body::Flash { robot: 0, resume: None, table: &other } };
+    assert!(matches!(
+        ask(&session, key, wrong.to_vec(), mission),
+        FlashReply::Refused(Refusal::Table(shared_proto::table::TableError::ForeignRobot { .. }))
+    ));
+    // The car is still waiting, unflashed, and says why it refused.
+    let mut c = procs.0.remove(0);
+    c.kill().unwrap();
+    let out = c.wait_with_output().unwrap();
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(log.matches("refused a flash").count(), 4, "{log}");
+    assert!(!log.contains("flashed: plan"), "{log}");
+}
+
+#[test]
+fn the_station_names_a_missing_car_and_a_corrupt_table() {
+    let dir = example("rule_city");
+    let port = free_port();
+    let compile = Command::new(STATION)
+        .current_dir(dir.path())
+        .args(["compile", "task.re"])
+        .output()
+        .unwrap();
+    assert!(compile.status.success());
+    // Only C1 runs: the flash names C2.
+    let mut procs = Procs::default();
+    procs.0.push(car(dir.path(), "C1", port));
+    let out = Command::new(STATION)
+        .current_dir(dir.path())
+        .args(["flash", "out", "--wait", "2", "--listen", &format!("tcp/127.0.0.1:{port}")])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("car C2 is not on the network"), "{err}");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("C1: took its table"));
+    // A corrupt table never leaves the station: exit 2, naming the file.
+    let path = dir.path().join("out/C2.strat");
+    let mut t = std::fs::read(&path).unwrap();
+    t[30] ^= 1;
+    std::fs::write(&path, t).unwrap();
+    let out = Command::new(STATION)
+        .current_dir(dir.path())
+        .args(["flash", "out", "--wait", "2", "--listen", &format!("tcp/127.0.0.1:{port}")])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("C2.strat") && err.contains("refused for robot C2"), "{err}");
+}
