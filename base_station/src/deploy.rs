@@ -425,7 +425,7 @@ pub fn monitor(
         .city
         .vertices()
         .filter(|&v| d.mission.city.kind(v) == VertexKind::Intersection)
-        .map(|v| (v.to_u16(), d.mission.city.name(v).to_owned()))
+        .map(|v| (v.to_u16(), Keys::chunk(d.mission.city.name(v), v.to_u16())))
         .collect();
     let cycle = (opts.light_cycle.as_millis() as u64).max(2);
     let phase = |v: u16| (u64::from(v).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 20) % cycle;

@@ -92,11 +92,21 @@ fn car(dir: &Path, name: &str, port: u16) -> Child {
 }
 
 fn deploy(dir: &Path, port: u16) -> Command {
+    deploy_with(dir, &["--listen", &format!("tcp/127.0.0.1:{port}")])
+}
+
+fn deploy_with(dir: &Path, net: &[&str]) -> Command {
     let mut c = Command::new(STATION);
     c.current_dir(dir)
         .args(["deploy", "task.re", "--json", "--time-scale", "20", "--timeout", "90"])
-        .args(["--wait", "20", "--listen", &format!("tcp/127.0.0.1:{port}")]);
+        .args(["--wait", "20"])
+        .args(net);
     c
+}
+
+fn robot_names(dir: &Path) -> Vec<String> {
+    let mission = rule_station::mission::Mission::load(&dir.join("mission.toml")).unwrap();
+    mission.robots.iter().map(|r| r.name.clone()).collect()
 }
 
 fn json_of(out: &Output) -> serde_json::Value {
@@ -129,8 +139,7 @@ fn finish(mut procs: Procs) -> Vec<String> {
 fn run_team(example_name: &str) {
     let dir = example(example_name);
     let port = free_port();
-    let mission = rule_station::mission::Mission::load(&dir.path().join("mission.toml")).unwrap();
-    let names: Vec<String> = mission.robots.iter().map(|r| r.name.clone()).collect();
+    let names = robot_names(dir.path());
     assert!(names.len() >= 2, "{names:?}");
     let mut procs = Procs::default();
     for n in &names {
@@ -157,6 +166,34 @@ fn paper_team_deploys_and_satisfies_the_task() {
 #[test]
 fn five_cars_deploy_and_satisfy_the_task() {
     run_team("five_cars");
+}
+
+#[test]
+fn two_missions_on_one_network_never_mix() {
+    // One network: the paper's station listens, everything else connects
+    // to it, five cars' station included. Both teams have a car named C1.
+    let paper = example("rule_city");
+    let five = example("five_cars");
+    let port = free_port();
+    let mut procs = Procs::default();
+    for dir in [&paper, &five] {
+        for n in robot_names(dir.path()) {
+            procs.0.push(car(dir.path(), &n, port));
+        }
+    }
+    let a =
+        deploy(paper.path(), port).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let b = deploy_with(five.path(), &["--connect", &endpoint]).output().unwrap();
+    let a = a.wait_with_output().unwrap();
+    for out in [&a, &b] {
+        let v = json_of(out);
+        assert_eq!(v["verdict"], "satisfied", "{v}\n{}", String::from_utf8_lossy(&out.stderr));
+    }
+    // Each team's word is its own task's.
+    let words = |out: &Output| json_of(out)["word"].as_array().unwrap().len();
+    assert!(words(&a) > 0 && words(&b) > 0);
+    finish(procs);
 }
 
 #[test]

@@ -148,6 +148,12 @@ impl Keys {
         format!("{}/sync/**", self.root)
     }
 
+    /// `name` as a key chunk, or `index` when the name has characters a key
+    /// expression cannot hold (request names may contain `'`).
+    pub fn chunk(name: &str, index: u16) -> String {
+        if check_chunk("", name).is_ok() { name.to_owned() } else { index.to_string() }
+    }
+
     /// The car named in a key of [`Keys::every_car`], if it is one.
     pub fn car_of<'k>(&self, key: &'k str) -> Option<&'k str> {
         let rest = key.strip_prefix(self.root.as_str())?.strip_prefix("/car/")?;
@@ -708,9 +714,8 @@ impl Node<'_> {
 
     fn send_sync(&mut self, frame: &[u8]) {
         let Ok(m) = SyncMessage::decode(frame) else { return };
-        let name = self.cfg.world.requests.get(usize::from(m.request)).cloned();
-        let request = name.unwrap_or_else(|| m.request.to_string());
-        let key = self.cfg.keys.sync(&request, m.occurrence);
+        let name = self.cfg.world.requests.get(usize::from(m.request)).map_or("", String::as_str);
+        let key = self.cfg.keys.sync(&Keys::chunk(name, m.request), m.occurrence);
         if let Err(e) = self.session.put(key, frame.to_vec()).wait() {
             (self.log)(&format!("cannot send a sync message: {e}"));
         }
@@ -783,6 +788,8 @@ mod test {
         assert!(Keys::new("a/b").is_err());
         assert!(Keys::new("x*").is_err());
         assert!(Keys::new("").is_err());
+        assert_eq!(Keys::chunk("L1'", 3), "3");
+        assert_eq!(Keys::chunk("I1", 3), "I1");
     }
 
     #[test]
