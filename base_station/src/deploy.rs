@@ -320,6 +320,8 @@ struct Watch {
     started: bool,
     done: bool,
     lost: bool,
+    /// When the car was down (lost until re-flashed), in Unix microseconds.
+    down: Vec<(u64, u64)>,
 }
 
 /// The end of a monitored run.
@@ -502,6 +504,7 @@ pub fn monitor(
             let w = &mut cars[i];
             if kind == SampleKind::Delete && w.started && !w.done {
                 w.lost = true;
+                w.down.push((now_us(), u64::MAX));
                 let at = w.reached.map_or("its start".to_owned(), |(k, v)| {
                     format!("step {k} ({})", d.vertex_name(v))
                 });
@@ -577,6 +580,8 @@ pub fn monitor(
                     }
                     Ok(mut r) => {
                         r.time_scale_milli = scale_milli;
+                        // The car cannot act on its table before it is sent.
+                        let sent = now_us();
                         match flash_one(d, session, i, Some(r), opts.flash_timeout)? {
                             FlashOutcome::Accepted { .. } => {
                                 log(format!(
@@ -589,6 +594,9 @@ pub fn monitor(
                                 ));
                                 reflashed.push(d.name(i).to_owned());
                                 cars[i].lost = false;
+                                if let Some(last) = cars[i].down.last_mut() {
+                                    last.1 = sent;
+                                }
                                 cars[i].reached = None;
                             }
                             other => {
@@ -628,7 +636,7 @@ pub fn monitor(
             return Ok(end(Verdict::Violated, why, &word, vec![], reflashed));
         }
         if everyone_done && pending.is_empty() {
-            let viol = safety(d, &all_events);
+            let viol = safety(d, &all_events, &cars);
             let accepted = state.is_some_and(|q| d.dfa.is_accepting(q));
             let (verdict, why) = if !viol.is_empty() {
                 (Verdict::Violated, format!("{} shared service(s) without every owner", viol.len()))
@@ -740,8 +748,8 @@ fn resume_point(
 }
 
 /// Shared services that started before every owner had reached its meeting
-/// step for that occurrence.
-fn safety(d: &Deployment, events: &[(usize, u64, EventKind)]) -> Vec<String> {
+/// step for that occurrence, or while an owner was down.
+fn safety(d: &Deployment, events: &[(usize, u64, EventKind)], cars: &[Watch]) -> Vec<String> {
     // (robot, request, occurrence) -> the robot's meeting step.
     let mut meeting_step: BTreeMap<(usize, u16, u16), u16> = BTreeMap::new();
     for (r, steps) in d.steps.iter().enumerate() {
@@ -763,6 +771,15 @@ fn safety(d: &Deployment, events: &[(usize, u64, EventKind)]) -> Vec<String> {
             if !there {
                 out.push(format!(
                     "{} serviced {} (occurrence {}) before {} was there",
+                    d.name(i),
+                    d.request_name(request),
+                    occ + 1,
+                    d.name(o)
+                ));
+            }
+            if cars[o].down.iter().any(|&(from, to)| from <= t && t < to) {
+                out.push(format!(
+                    "{} serviced {} (occurrence {}) while {} was down",
                     d.name(i),
                     d.request_name(request),
                     occ + 1,

@@ -92,13 +92,16 @@ fn car(dir: &Path, name: &str, port: u16) -> Child {
 }
 
 fn deploy(dir: &Path, port: u16) -> Command {
-    deploy_with(dir, &["--listen", &format!("tcp/127.0.0.1:{port}")])
+    deploy_with(dir, &["--listen", &format!("tcp/127.0.0.1:{port}")], "20")
 }
 
-fn deploy_with(dir: &Path, net: &[&str]) -> Command {
+/// `rule-station deploy --json` with the network options `net`, simulated
+/// time running `scale` times as fast as the wall clock.
+fn deploy_with(dir: &Path, net: &[&str], scale: &str) -> Command {
     let mut c = Command::new(STATION);
     c.current_dir(dir)
-        .args(["deploy", "task.re", "--json", "--time-scale", "20", "--timeout", "90"])
+        .args(["deploy", "task.re", "--json", "--timeout", "90"])
+        .args(["--time-scale", scale])
         .args(["--wait", "20"])
         .args(net);
     c
@@ -184,7 +187,7 @@ fn two_missions_on_one_network_never_mix() {
     let a =
         deploy(paper.path(), port).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let b = deploy_with(five.path(), &["--connect", &endpoint]).output().unwrap();
+    let b = deploy_with(five.path(), &["--connect", &endpoint], "20").output().unwrap();
     let a = a.wait_with_output().unwrap();
     for out in [&a, &b] {
         let v = json_of(out);
@@ -196,15 +199,28 @@ fn two_missions_on_one_network_never_mix() {
     finish(procs);
 }
 
-#[test]
-fn a_car_killed_mid_run_is_detected_and_resumed() {
+/// Runs the paper's team with `deploy` at time scale `scale`; kills `victim` at the first
+/// progress line `kill_at` accepts, and starts it again at the first line
+/// `restart_at` accepts (after the kill). Returns the verdict and the log.
+fn kill_and_restart(
+    scale: &str,
+    victim: &str,
+    kill_at: impl Fn(&str) -> bool,
+    restart_at: impl Fn(&str) -> bool,
+) -> (serde_json::Value, String) {
     let dir = example("rule_city");
     let port = free_port();
     let mut procs = Procs::default();
-    procs.0.push(car(dir.path(), "C1", port));
-    procs.0.push(car(dir.path(), "C2", port));
-    let mut station =
-        deploy(dir.path(), port).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let names = robot_names(dir.path());
+    for n in &names {
+        procs.0.push(car(dir.path(), n, port));
+    }
+    let listen = format!("tcp/127.0.0.1:{port}");
+    let mut station = deploy_with(dir.path(), &["--listen", &listen], scale)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     let (tx, rx) = mpsc::channel();
     let stderr = station.stderr.take().unwrap();
     let reader = std::thread::spawn(move || {
@@ -212,30 +228,57 @@ fn a_car_killed_mid_run_is_detected_and_resumed() {
             let _ = tx.send(line);
         }
     });
-    // Kill C2 once it has driven a few steps, then start it again.
     let mut seen = Vec::new();
-    loop {
+    let next = |seen: &mut Vec<String>| {
         let line = rx.recv_timeout(Duration::from_secs(60)).expect("the station went quiet");
         seen.push(line.clone());
-        if line.contains("C2 step 3/") {
-            break;
-        }
-    }
-    let mut c2 = procs.0.remove(1);
-    c2.kill().unwrap();
-    c2.wait().unwrap();
-    procs.0.push(car(dir.path(), "C2", port));
+        line
+    };
+    while !kill_at(&next(&mut seen)) {}
+    let k = names.iter().position(|n| n == victim).unwrap();
+    procs.0[k].kill().unwrap();
+    procs.0[k].wait().unwrap();
+    while !restart_at(&next(&mut seen)) {}
+    procs.0[k] = car(dir.path(), victim, port);
     let out = station.wait_with_output().unwrap();
     reader.join().unwrap();
     seen.extend(rx.try_iter());
     let log = seen.join("\n");
     let v = json_of(&out);
-    assert!(log.contains("C2 LOST"), "{log}");
+    finish(procs);
+    (v, log)
+}
+
+#[test]
+fn a_car_killed_while_driving_is_detected_and_resumed() {
+    let (v, log) =
+        kill_and_restart("20", "C2", |l| l.contains("C2 step 3/"), |l| l.contains("C2 LOST"));
     assert!(log.contains("C2 re-flashed: resuming at step"), "{log}");
     assert_eq!(v["reflashed"], serde_json::json!(["C2"]), "{v}");
     assert_eq!(v["verdict"], "satisfied", "{v}\n{log}");
     assert!(v["safety_violations"].as_array().unwrap().is_empty());
-    finish(procs);
+}
+
+#[test]
+fn a_shared_request_waits_for_a_car_that_died_at_the_meeting() {
+    // C1 reaches the meeting place of H1 first and waits for C2 (the
+    // paper's plans); it dies there. C2 arrives and must wait for it; C1
+    // comes back, is re-flashed at the meeting, and they serve H1 together.
+    // Time runs 5x: C1 waits alone about 2 s, time enough to kill it there.
+    let (v, log) = kill_and_restart(
+        "5",
+        "C1",
+        |l| l.contains("C1 step") && l.contains("meeting, waiting for C2"),
+        |l| l.contains("C2 step") && l.contains("meeting, waiting for C1"),
+    );
+    assert!(log.contains("C1 LOST"), "{log}");
+    assert!(
+        log.contains("C1 re-flashed: resuming at step") && log.contains("already there"),
+        "{log}"
+    );
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{log}");
+    assert!(v["safety_violations"].as_array().unwrap().is_empty(), "{v}");
+    assert_eq!(v["word"][0], "H1", "{v}");
 }
 
 /// The test's own zenoh peer, listening where the car connects.

@@ -313,6 +313,10 @@ struct Node<'s> {
     lights: HashMap<u16, bool>,
     pos: Vec<Point2<f64>>,
     seq: u32,
+    /// The time of the current pass of the run loop, taken after the radio
+    /// is read and before the firmware runs: an event is never stamped
+    /// later than a message it caused, nor earlier than one that caused it.
+    pass_us: Option<u64>,
     status: Status,
     last_status: Option<WallInstant>,
     log: &'s mut dyn FnMut(&str),
@@ -397,6 +401,7 @@ pub fn run_car(
         lights: HashMap::new(),
         pos: layout(&cfg.world).into_iter().collect(),
         seq: 0,
+        pass_us: None,
         status: Status {
             robot: cfg.robot,
             plan: 0,
@@ -446,7 +451,8 @@ impl Node<'_> {
     }
 
     fn event(&mut self, kind: EventKind) {
-        let ev = Event { robot: self.cfg.robot, seq: self.seq, at_us: now_us(), kind };
+        let at_us = self.pass_us.unwrap_or_else(now_us);
+        let ev = Event { robot: self.cfg.robot, seq: self.seq, at_us, kind };
         self.seq = self.seq.wrapping_add(1);
         let bytes = self.envelope(Body::Event(ev)).to_vec();
         if let Err(e) = self.events_pub.put(bytes).wait() {
@@ -658,6 +664,7 @@ impl Node<'_> {
             while let Ok(Some(s)) = self.sync.try_recv() {
                 io.inbox.push_back(s.payload().to_bytes().into_owned());
             }
+            self.pass_us = Some(now_us());
             self.poll_liveliness();
             exec.set_absent(self.absent);
             let step_now = step_of(exec.state());
@@ -700,6 +707,7 @@ impl Node<'_> {
             self.publish_status(changed);
             std::thread::sleep(cfg.tick);
         };
+        self.pass_us = None;
         match exit {
             CarExit::Done => self.status.phase = Phase::Done,
             CarExit::Aborted | CarExit::Idle => {
