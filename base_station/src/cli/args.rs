@@ -204,6 +204,10 @@ pub struct RunArgs {
     /// Abort, instead of re-flashing, when a car restarts mid-run.
     #[arg(long)]
     pub no_reflash: bool,
+    /// The traffic-light cycle in simulated seconds (half of it green for
+    /// east-west approaches, half for north-south ones).
+    #[arg(long, value_name = "S", default_value_t = 8.0)]
+    pub light_cycle: f64,
     /// Print one JSON object at the end instead of the verdict line.
     #[arg(long)]
     pub json: bool,

@@ -114,6 +114,7 @@ mod imp {
             timeout: seconds("timeout", run.timeout)?,
             wait: seconds("wait", net.wait)?,
             reflash: !run.no_reflash,
+            light_cycle: seconds("light-cycle", run.light_cycle)?,
             flash_timeout: seconds("flash-timeout", net.flash_timeout)?,
             ..MonitorOptions::default()
         };
