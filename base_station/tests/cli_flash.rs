@@ -112,9 +112,25 @@ fn refuses_foreign_or_missing_tables() {
 fn needs_a_target_and_a_firmware() {
     let (dir, _) = compiled("args");
     let out = dir.join("out");
-    let o = rule_station(&["flash", out.to_str().unwrap()]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("give --image DIR"), "{}", stderr(&o));
+    if cfg!(feature = "zenoh") {
+        // Over the network, with no car running: the cars are named.
+        let o = rule_station(&[
+            "flash",
+            out.to_str().unwrap(),
+            "--wait",
+            "0.3",
+            "--listen",
+            "tcp/127.0.0.1:0",
+        ]);
+        assert_eq!(o.status.code(), Some(1));
+        assert!(stderr(&o).contains("car C1 is not on the network"), "{}", stderr(&o));
+    } else {
+        // A build without the network: say how to get it, or to write images.
+        let o = rule_station(&["flash", out.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(1));
+        assert!(stderr(&o).contains("--features zenoh"), "{}", stderr(&o));
+        assert!(stderr(&o).contains("give --image DIR"), "{}", stderr(&o));
+    }
     let o = rule_station(&[
         "flash",
         out.to_str().unwrap(),

@@ -162,6 +162,16 @@ fn run_child(case: Case, timeout: Duration) -> Value {
         .unwrap_or_else(|_| json!({"case": case.id(), "error": "no result"}))
 }
 
+/// The three slowest steps of a case, e.g. `product 40.2, dfa 3.1, ag 1.0`.
+fn slowest_steps(r: &Value) -> String {
+    let Some(steps) = r["steps_ms"].as_object() else { return "-".into() };
+    let mut v: Vec<(&String, f64)> =
+        steps.iter().filter_map(|(k, ms)| ms.as_f64().map(|ms| (k, ms))).collect();
+    v.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let top: Vec<String> = v.iter().take(3).map(|(k, ms)| format!("{k} {ms:.1}")).collect();
+    if top.is_empty() { "-".into() } else { top.join(", ") }
+}
+
 fn cell(v: &Value) -> String {
     match v {
         Value::Null => "-".into(),
@@ -193,16 +203,19 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode, CliError> {
         let mut t = String::new();
         let _ = writeln!(
             t,
-            "| family | robots | vertices | method | A | max A_i^E | ||A_i^E or product visited | A_G | status | total ms | peak MiB |"
+            "| family | robots | vertices | method | A | max A_i^E | ||A_i^E or product visited | A_G | status | slowest steps (ms) | total ms | peak MiB |"
         );
-        let _ = writeln!(t, "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+        let _ = writeln!(
+            t,
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+        );
         for (case, r) in &rows {
             let explored =
                 if case.centralized { &r["centralized_states"] } else { &r["product_states"] };
             let status = r.get("error").map_or_else(|| cell(&r["status"]), cell);
             let _ = writeln!(
                 t,
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 case.family.name(),
                 case.robots,
                 crate::generate::city_vertices(case.grid),
@@ -212,6 +225,7 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode, CliError> {
                 cell(explored),
                 cell(&r["ag_states"]),
                 status,
+                slowest_steps(r),
                 r["total_ms"].as_f64().map_or("-".into(), |x| format!("{x:.1}")),
                 r["peak_kib"].as_u64().map_or("-".into(), |k| format!("{:.1}", k as f64 / 1024.0)),
             );
