@@ -372,11 +372,14 @@ fn the_station_names_a_missing_car_and_a_corrupt_table() {
     // Only C1 runs: the flash names C2.
     let mut procs = Procs::default();
     procs.0.push(car(dir.path(), "C1", port));
-    let out = Command::new(STATION)
-        .current_dir(dir.path())
-        .args(["flash", "out", "--wait", "2", "--listen", &format!("tcp/127.0.0.1:{port}")])
-        .output()
-        .unwrap();
+    let flash = || {
+        Command::new(STATION)
+            .current_dir(dir.path())
+            .args(["flash", "out", "--wait", "2", "--listen", &format!("tcp/127.0.0.1:{port}")])
+            .output()
+            .unwrap()
+    };
+    let out = flash();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("car C2 is not on the network"), "{err}");
@@ -386,11 +389,7 @@ fn the_station_names_a_missing_car_and_a_corrupt_table() {
     let mut t = std::fs::read(&path).unwrap();
     t[30] ^= 1;
     std::fs::write(&path, t).unwrap();
-    let out = Command::new(STATION)
-        .current_dir(dir.path())
-        .args(["flash", "out", "--wait", "2", "--listen", &format!("tcp/127.0.0.1:{port}")])
-        .output()
-        .unwrap();
+    let out = flash();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("C2.strat") && err.contains("refused for robot C2"), "{err}");

@@ -14,25 +14,41 @@ use crate::cli::args::SimArgs;
 use crate::diagnostic::InputError;
 use crate::mission::{Mission, default_mission_path};
 use crate::simulation::{Verdict, edges, judge, world_spec};
-use crate::synthesis::{Config, Status, synthesize};
+use crate::synthesis::{Config, Status, Synthesis, synthesize};
 use crate::task::Task;
+
+/// Loads the mission (`mission`, else `mission.toml` beside the task) and
+/// the task, and synthesizes plans with the default configuration.
+///
+/// # Errors
+/// Bad input (exit 2); an automaton too large, or no plan ("no plan to
+/// `purpose`: the reason", exit 1).
+pub fn compile_plans(
+    task_path: &Path,
+    mission: Option<&Path>,
+    purpose: &str,
+) -> Result<(Mission, Task, Synthesis, std::path::PathBuf), CliError> {
+    let mission_path = mission.map_or_else(|| default_mission_path(task_path), Path::to_owned);
+    let mission = Mission::load(&mission_path)?;
+    let task = Task::load(task_path, &mission.alphabet)?;
+    let s = synthesize(&mission, &task, &Config::default())
+        .map_err(|e| CliError::Failed(e.to_string()))?;
+    if s.status != Status::Ok {
+        return Err(CliError::Failed(format!(
+            "no plan to {purpose}: {}",
+            s.reason.as_deref().unwrap_or("no solution")
+        )));
+    }
+    Ok((mission, task, s, mission_path))
+}
 
 /// Runs the command.
 ///
 /// # Errors
 /// Bad input (exit 2) or a failure to compile or simulate (exit 1).
 pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
-    let mission_path = args.mission.clone().unwrap_or_else(|| default_mission_path(&args.task));
-    let mission = Mission::load(&mission_path)?;
-    let task = Task::load(&args.task, &mission.alphabet)?;
-    let s = synthesize(&mission, &task, &Config::default())
-        .map_err(|e| CliError::Failed(e.to_string()))?;
-    if s.status != Status::Ok {
-        return Err(CliError::Failed(format!(
-            "no plan to simulate: {}",
-            s.reason.as_deref().unwrap_or("no solution")
-        )));
-    }
+    let (mission, _task, s, mission_path) =
+        compile_plans(&args.task, args.mission.as_deref(), "simulate")?;
     let spec = world_spec(&mission, &s);
     let config = SimConfig {
         seed: args.seed,
