@@ -172,6 +172,45 @@ fn five_cars_deploy_and_satisfy_the_task() {
 }
 
 #[test]
+fn flash_then_monitor_as_separate_station_runs() {
+    // compile, flash and monitor are three processes; the cars reconnect to
+    // each station run (the same endpoint) and keep their tables between.
+    let dir = example("rule_city");
+    let port = free_port();
+    let listen = format!("tcp/127.0.0.1:{port}");
+    let mut procs = Procs::default();
+    for n in robot_names(dir.path()) {
+        procs.0.push(car(dir.path(), &n, port));
+    }
+    let station =
+        |args: &[&str]| Command::new(STATION).current_dir(dir.path()).args(args).output().unwrap();
+    assert!(station(&["compile", "task.re"]).status.success());
+    let out = station(&["flash", "out", "--wait", "20", "--listen", &listen]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(said.contains("C1: took its table") && said.contains("C2: took its table"), "{said}");
+    let out = station(&[
+        "monitor",
+        "out",
+        "--json",
+        "--time-scale",
+        "20",
+        "--timeout",
+        "90",
+        "--wait",
+        "20",
+        "--listen",
+        &listen,
+    ]);
+    let v = json_of(&out);
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success());
+    let progress = String::from_utf8_lossy(&out.stderr);
+    assert!(progress.contains("C1 step 1/") && progress.contains(": done"), "{progress}");
+    finish(procs);
+}
+
+#[test]
 fn two_missions_on_one_network_never_mix() {
     // One network: the paper's station listens, everything else connects
     // to it, five cars' station included. Both teams have a car named C1.
@@ -208,6 +247,20 @@ fn kill_and_restart(
     kill_at: impl Fn(&str) -> bool,
     restart_at: impl Fn(&str) -> bool,
 ) -> (serde_json::Value, String) {
+    let (v, log, procs) = kill_and_restart_with(scale, &[], victim, kill_at, restart_at);
+    finish(procs);
+    (v, log)
+}
+
+/// [`kill_and_restart`] with extra `deploy` options; the cars are left to
+/// the caller.
+fn kill_and_restart_with(
+    scale: &str,
+    extra: &[&str],
+    victim: &str,
+    kill_at: impl Fn(&str) -> bool,
+    restart_at: impl Fn(&str) -> bool,
+) -> (serde_json::Value, String, Procs) {
     let dir = example("rule_city");
     let port = free_port();
     let mut procs = Procs::default();
@@ -217,6 +270,7 @@ fn kill_and_restart(
     }
     let listen = format!("tcp/127.0.0.1:{port}");
     let mut station = deploy_with(dir.path(), &["--listen", &listen], scale)
+        .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -245,8 +299,25 @@ fn kill_and_restart(
     seen.extend(rx.try_iter());
     let log = seen.join("\n");
     let v = json_of(&out);
-    finish(procs);
-    (v, log)
+    (v, log, procs)
+}
+
+#[test]
+fn without_reflash_a_restarted_car_aborts_the_run_cleanly() {
+    let (v, log, mut procs) = kill_and_restart_with(
+        "20",
+        &["--no-reflash"],
+        "C2",
+        |l| l.contains("C2 step 3/"),
+        |l| l.contains("C2 LOST"),
+    );
+    assert_eq!(v["verdict"], "aborted", "{v}\n{log}");
+    assert!(v["reason"].as_str().unwrap().contains("C2 restarted"), "{v}");
+    // C1 hears the abort, stops and ends by itself, saying so.
+    let c1 = procs.0.remove(0);
+    let out = c1.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("plan aborted"));
 }
 
 #[test]
