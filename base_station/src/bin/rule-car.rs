@@ -22,7 +22,7 @@ use zenoh::Wait;
 
 /// Run one car of a deployment: a simulated body driven by the robot firmware, over zenoh.
 #[derive(Debug, Parser)]
-#[command(name = "rule-car", version, about, long_about = None)]
+#[command(name = "rule-car", version)]
 struct Args {
     /// The car's robot name in the mission.
     #[arg(long)]
