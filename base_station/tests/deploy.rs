@@ -112,6 +112,12 @@ fn robot_names(dir: &Path) -> Vec<String> {
     mission.robots.iter().map(|r| r.name.clone()).collect()
 }
 
+/// `rule-station compile task.re` in `dir`: the tables in `dir/out/`.
+fn compile(dir: &Path) {
+    let out = Command::new(STATION).current_dir(dir).args(["compile", "task.re"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
 fn json_of(out: &Output) -> serde_json::Value {
     let stdout = String::from_utf8_lossy(&out.stdout);
     let line = stdout.lines().last().unwrap_or_default();
@@ -184,7 +190,7 @@ fn flash_then_monitor_as_separate_station_runs() {
     }
     let station =
         |args: &[&str]| Command::new(STATION).current_dir(dir.path()).args(args).output().unwrap();
-    assert!(station(&["compile", "task.re"]).status.success());
+    compile(dir.path());
     let out = station(&["flash", "out", "--wait", "20", "--listen", &listen]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let said = String::from_utf8_lossy(&out.stdout);
@@ -400,12 +406,7 @@ fn a_car_refuses_malformed_foreign_and_corrupt_tables() {
         FlashReply::Refused(Refusal::ForeignMissionFile { found: mission ^ 1 })
     );
     // A good envelope around a damaged table.
-    let compile = Command::new(STATION)
-        .current_dir(dir.path())
-        .args(["compile", "task.re"])
-        .output()
-        .unwrap();
-    assert!(compile.status.success());
+    compile(dir.path());
     let mut table = std::fs::read(dir.path().join("out/C1.strat")).unwrap();
     let last = table.len() - 1;
     table[last] ^= 0xff;
@@ -434,12 +435,7 @@ fn a_car_refuses_malformed_foreign_and_corrupt_tables() {
 fn the_station_names_a_missing_car_and_a_corrupt_table() {
     let dir = example("rule_city");
     let port = free_port();
-    let compile = Command::new(STATION)
-        .current_dir(dir.path())
-        .args(["compile", "task.re"])
-        .output()
-        .unwrap();
-    assert!(compile.status.success());
+    compile(dir.path());
     // Only C1 runs: the flash names C2.
     let mut procs = Procs::default();
     procs.0.push(car(dir.path(), "C1", port));
