@@ -4,6 +4,7 @@
 use std::collections::HashSet;
 
 use proptest::prelude::*;
+use rule_station::automata::derive::Terms;
 use rule_station::automata::dfa::Dfa;
 use rule_station::automata::regex::{Ast, NodeKind, parse};
 use rule_station::automata::trace::check_trace_closed;
@@ -11,6 +12,7 @@ use rule_station::automata::{
     Alphabet, Distribution, Nfa, Symbol, SymbolSet, determinize, intersection, minimize, project,
     synchronous_product,
 };
+use rule_station::synthesis::onthefly::certify;
 
 const NAMES: [&str; 3] = ["a", "b", "c"];
 const BOUND: usize = 5;
@@ -266,6 +268,33 @@ proptest! {
         for u in words(onto.symbols(), 3) {
             let preimage = intersection(&dfa, &inverse_projection(&u, &onto, 3)).unwrap();
             prop_assert_eq!(proj.accepts(&u), !preimage.is_empty(), "{:?}", u);
+        }
+    }
+
+    #[test]
+    fn derivatives_agree_with_the_language(text in regex_text(3)) {
+        let alpha = alphabet(3);
+        let ast = parse(&text, &alpha).unwrap();
+        let oracle = language(&ast, BOUND);
+        let mut terms = Terms::new();
+        let (t, _) = terms.from_ast(&ast);
+        for w in words(alpha.full_set().symbols(), BOUND) {
+            prop_assert_eq!(terms.accepts(t, &w), oracle.contains(&w), "{:?} for {}", w, text);
+        }
+    }
+
+    #[test]
+    fn the_expression_certificate_of_trace_closedness_is_sound(
+        text in regex_text(3),
+        robots in 2usize..=3,
+        bits in proptest::collection::vec(any::<u8>(), 3),
+    ) {
+        let alpha = alphabet(3);
+        let ast = parse(&text, &alpha).unwrap();
+        let dist = distribution(3, robots, &bits);
+        if certify(&ast, &dist).trace_closed {
+            let dfa = task_dfa(&text, &alpha);
+            prop_assert!(check_trace_closed(&dfa, &dist).is_ok(), "certified {} is not closed", text);
         }
     }
 

@@ -16,7 +16,9 @@ fn paper_plans() {
     let w = s.trace_witness.as_ref().unwrap();
     assert_eq!(mission.alphabet.format_word(&w.word), "L4 L5");
     assert_eq!(mission.alphabet.format_word(&w.swapped), "L5 L4");
-    assert!(check_trace_closed(&s.automata.global, &mission.distribution).is_err());
+    assert!(
+        check_trace_closed(s.automata.global.as_ref().unwrap(), &mission.distribution).is_err()
+    );
     assert_eq!(s.method, Some(Method::Ag));
 
     // The paper's service plans and its w_g.
@@ -46,7 +48,7 @@ fn paper_plans() {
     let team = interleavings(&mission, &services);
     assert!(!team.is_empty());
     for w in &team {
-        assert!(s.automata.global.accepts(w), "{}", mission.alphabet.format_word(w));
+        assert!(s.accepts(w), "{}", mission.alphabet.format_word(w));
     }
     assert_eq!(team.len(), 4, "L1/L2 and L1/L3 interleave freely");
 

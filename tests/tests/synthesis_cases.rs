@@ -68,7 +68,7 @@ fn exact_search_finds_what_ag_misses() {
     let report = s.search.unwrap();
     assert!(!report.bounded);
     let plans: Vec<_> = s.robots.iter().map(|p| p.service_plan.clone()).collect();
-    assert!(interleavings(&m, &plans).iter().all(|w| s.automata.global.accepts(w)));
+    assert!(interleavings(&m, &plans).iter().all(|w| s.accepts(w)));
 }
 
 #[test]
@@ -258,4 +258,26 @@ fn independent_parts_are_synthesized_apart() {
     // A shared request joins the parts: no decomposition.
     let (_, s) = run(&paper_mission(), "(L1 H1) & (L2 H1)");
     assert!(s.parts.is_empty());
+}
+
+#[test]
+fn thirty_two_robots_tied_by_shared_requests_are_synthesized_on_the_fly() {
+    use rule_station::generate::{Family, grid_for, mission};
+    // 32 robots in a 1,105-vertex city, each serving its own request, then
+    // all of them together a shared one, twice: A has 2^32 states per layer.
+    let g = mission(Family::Joined, 32, 2, grid_for(1000), 7);
+    let m = Mission::parse(std::path::Path::new("joined.toml"), g.mission.clone()).unwrap();
+    let t = Task::parse(std::path::Path::new("joined.re"), g.task.clone(), &m.alphabet).unwrap();
+    let s = synthesize(&m, &t, &Config::default()).unwrap();
+    assert_eq!(s.status, Status::Ok, "{:?}", s.reason);
+    assert_eq!(s.method, Some(Method::TraceClosed));
+    assert!(s.automata.global.is_none(), "A was built");
+    let word = s.word.clone().unwrap();
+    assert_eq!(word.len(), 32 * 2 + 2);
+    assert!(s.accepts(&word));
+    // The team carries it out in the simulator.
+    let spec = rule_station::simulation::world_spec(&m, &s);
+    let report = sim_hal::simulate(&spec, &sim_hal::SimConfig::default()).unwrap();
+    let (verdict, _) = rule_station::simulation::judge(&report, &s);
+    assert_eq!(verdict, rule_station::simulation::Verdict::Satisfied, "{:?}", report.outcome);
 }

@@ -184,4 +184,38 @@ proptest! {
             }
         }
     }
+
+    #[test]
+    fn on_the_fly_synthesis_agrees_with_the_explicit_one(spec in spec()) {
+        let toml = mission_toml(&spec);
+        let mission = Mission::parse(std::path::Path::new("random.toml"), toml.clone()).unwrap();
+        let task = Task::parse(std::path::Path::new("random.re"), spec.task.clone(), &mission.alphabet).unwrap();
+        if !rule_station::synthesis::onthefly::certify(&task.ast, &mission.distribution).trace_closed {
+            return Ok(());
+        }
+        let config = Config { search_depth: 8, ..Config::default() };
+        let lazy = rule_station::synthesis::synthesize_on_the_fly(&mission, &task, &config).unwrap();
+        let explicit = synthesize(&mission, &task, &config).unwrap();
+        prop_assert_eq!(lazy.status == Status::Ok, explicit.status == Status::Ok,
+            "on the fly {:?} ({:?}), explicit {:?} ({:?}) for {}\n{}",
+            lazy.status, lazy.reason, explicit.status, explicit.reason, spec.task, toml);
+        if lazy.status == Status::Ok {
+            prop_assert!(lazy.automata.global.is_none());
+            let nfa = Nfa::thompson(&parse(&spec.task, &mission.alphabet).unwrap(), mission.alphabet.full_set()).unwrap();
+            for (i, p) in lazy.robots.iter().enumerate() {
+                assert_ms_plan(&mission, i, &p.ms_plan);
+            }
+            let plans: Vec<Vec<Symbol>> = lazy.robots.iter().map(|p| p.service_plan.clone()).collect();
+            let team = interleavings(&mission, &plans);
+            prop_assert!(!team.is_empty());
+            for w in &team {
+                prop_assert!(nfa.accepts(w), "team word {:?} rejected by {}\n{}", w, spec.task, toml);
+                prop_assert!(lazy.accepts(w));
+            }
+            let sim = sim_hal::SimConfig { seed: spec.extra[0].into(), loss: 0.2, ..Default::default() };
+            let report = sim_hal::simulate(&rule_station::simulation::world_spec(&mission, &lazy), &sim).unwrap();
+            let (verdict, _) = rule_station::simulation::judge(&report, &lazy);
+            prop_assert_eq!(verdict, rule_station::simulation::Verdict::Satisfied);
+        }
+    }
 }

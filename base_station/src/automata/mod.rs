@@ -13,6 +13,7 @@
 //! DFAs are complete and keep their dead state at id 0.
 
 pub mod alphabet;
+pub mod derive;
 pub mod determinize;
 pub mod dfa;
 pub mod dot;

@@ -29,6 +29,7 @@
 pub mod centralized;
 pub mod explain;
 pub mod motion;
+pub mod onthefly;
 pub mod strategy;
 pub mod verify;
 
@@ -175,8 +176,8 @@ pub struct RobotPlan {
 /// Every automaton of the pipeline, for reports and `--dot`.
 #[derive(Clone, Debug)]
 pub struct Automata {
-    /// A.
-    pub global: Dfa,
+    /// A; `None` when the task was explored on the fly ([`onthefly`]).
+    pub global: Option<Dfa>,
     /// A_i per robot.
     pub projected: Vec<Dfa>,
     /// A_i^E per robot.
@@ -228,6 +229,9 @@ pub struct Synthesis {
     /// The minimal DFA of each part, when the task was decomposed (then
     /// `automata.global` is the first part's).
     pub part_automata: Vec<Dfa>,
+    /// The task, when it was synthesized on the fly (`automata.global` is
+    /// then `None`): words are judged by derivatives.
+    pub lazy_task: Option<crate::automata::regex::Ast>,
 }
 
 impl Synthesis {
@@ -235,7 +239,11 @@ impl Synthesis {
     /// decomposed task, every part's DFA on the word's requests of that part.
     pub fn accepts(&self, word: &[Symbol]) -> bool {
         if self.part_automata.is_empty() {
-            return self.automata.global.accepts(word);
+            return match (&self.automata.global, &self.lazy_task) {
+                (Some(g), _) => g.accepts(word),
+                (None, Some(ast)) => onthefly::accepts(ast, word),
+                (None, None) => false,
+            };
         }
         self.part_automata.iter().all(|d| {
             let used: Vec<Symbol> = d.live_transitions().map(|(_, s, _)| s).collect();
@@ -418,7 +426,7 @@ pub fn synthesize(
 ) -> Result<Synthesis, SynthesisError> {
     match decompose(mission, task) {
         Some(groups) => synthesize_parts(mission, task, config, &groups),
-        None => synthesize_whole(mission, task, config),
+        None => synthesize_whole(mission, task, config, true),
     }
 }
 
@@ -495,7 +503,7 @@ fn synthesize_parts(
             .map_err(|e| {
                 SynthesisError::Unverified(format!("a part of the task does not parse: {e}"))
             })?;
-        let s = synthesize_whole(mission, &part, config)?;
+        let s = synthesize_whole(mission, &part, config, false)?;
         if s.status != Status::Ok {
             let mut s = s;
             s.reason =
@@ -550,8 +558,11 @@ fn synthesize_parts(
     out.word = Some(word);
     out.mission_hash = hash;
     out.timings = timings;
-    out.part_automata = std::iter::once(out.automata.global.clone())
-        .chain(rest.iter().map(|r| r.automata.global.clone()))
+    // Parts are synthesized explicitly (`lazy_ok` false), so each has its DFA.
+    out.part_automata = std::iter::once(&out.automata.global)
+        .chain(rest.iter().map(|r| &r.automata.global))
+        .flatten()
+        .cloned()
         .collect();
     out.parts = groups.to_vec();
     Ok(out)
@@ -562,7 +573,11 @@ fn synthesize_whole(
     mission: &Mission,
     task: &Task,
     config: &Config,
+    lazy_ok: bool,
 ) -> Result<Synthesis, SynthesisError> {
+    if lazy_ok && onthefly::applies(mission, task) {
+        return synthesize_lazy(mission, task, config);
+    }
     let mut clock = Clock::new();
     let dist = &mission.distribution;
     let global = task.min_dfa(&mission.alphabet)?;
@@ -603,7 +618,13 @@ fn synthesize_whole(
         search: None,
         word: None,
         robots: Vec::new(),
-        automata: Automata { global, projected, implementable, product: None, ag: None },
+        automata: Automata {
+            global: Some(global),
+            projected,
+            implementable,
+            product: None,
+            ag: None,
+        },
         timings: Vec::new(),
         mission_hash: hash,
         objective: config.objective,
@@ -613,6 +634,7 @@ fn synthesize_whole(
         centralized_states: None,
         parts: Vec::new(),
         part_automata: Vec::new(),
+        lazy_task: None,
     };
     if product.is_empty() {
         out.reason = Some(explain::why_product_empty(
@@ -624,7 +646,9 @@ fn synthesize_whole(
         out.timings = clock.timings;
         return Ok(out);
     }
-    let global = &out.automata.global;
+    let Some(global) = &out.automata.global else {
+        return Err(SynthesisError::Unverified("the task's DFA is missing".into()));
+    };
     let witness = check_trace_closed(global, dist).err();
     out.trace_closed = Some(witness.is_none());
     clock.lap("trace_check");
@@ -764,6 +788,115 @@ fn synthesize_whole(
     Ok(out)
 }
 
+/// Algorithm 1 on the fly ([`onthefly`]), whatever the task's size: what
+/// [`synthesize`] does by itself for tasks with a wide shuffle.
+///
+/// # Errors
+/// The task's expression does not certify it trace-closed (then use
+/// [`synthesize`]), or as for [`synthesize`].
+pub fn synthesize_on_the_fly(
+    mission: &Mission,
+    task: &Task,
+    config: &Config,
+) -> Result<Synthesis, SynthesisError> {
+    if !onthefly::certify(&task.ast, &mission.distribution).trace_closed {
+        return Err(SynthesisError::Unverified(
+            "the task's expression does not certify it trace-closed".into(),
+        ));
+    }
+    synthesize_lazy(mission, task, config)
+}
+
+/// Algorithm 1 for a task whose expression proves it trace-closed, with A
+/// and ||A_i^E explored on the fly ([`onthefly`]). The word is the first of
+/// the search (in the partial-order reduced depth-first order) whose shared
+/// requests' meetings can be arranged; the objective is estimated for it
+/// but not optimized over other words.
+fn synthesize_lazy(
+    mission: &Mission,
+    task: &Task,
+    config: &Config,
+) -> Result<Synthesis, SynthesisError> {
+    let mut clock = Clock::new();
+    let projected = onthefly::projections(mission, task)?;
+    clock.lap("projections");
+    let implementable = onthefly::implementable(mission, &projected)?;
+    clock.lap("implementable");
+    let hash = strategy::mission_hash(&mission.source, &task.source);
+    let mut out = Synthesis {
+        status: Status::NoSolutionExists,
+        reason: None,
+        method: None,
+        trace_closed: Some(true),
+        trace_witness: None,
+        search: None,
+        word: None,
+        robots: Vec::new(),
+        automata: Automata { global: None, projected, implementable, product: None, ag: None },
+        timings: Vec::new(),
+        mission_hash: hash,
+        objective: config.objective,
+        quality: None,
+        baseline: None,
+        compared: 0,
+        centralized_states: None,
+        parts: Vec::new(),
+        part_automata: Vec::new(),
+        lazy_task: Some(task.ast.clone()),
+    };
+    let mut chosen = None;
+    let mut meeting_failure = None;
+    let mut tried = 0usize;
+    let found =
+        onthefly::search(mission, task, &out.automata.implementable, ONTHEFLY_BUDGET, |w| {
+            tried += 1;
+            match plans(mission, w) {
+                Ok(p) => {
+                    chosen = Some((w.to_vec(), p));
+                    true
+                }
+                Err(why) => {
+                    meeting_failure = Some(why);
+                    tried >= config.candidates.max(1)
+                }
+            }
+        });
+    out.compared = usize::from(chosen.is_some());
+    out.search = Some(SearchReport {
+        words_checked: found.words,
+        depth_reached: chosen.as_ref().map_or(0, |(w, _)| w.len()),
+        bounded: found.bounded || (chosen.is_none() && tried >= config.candidates.max(1)),
+    });
+    clock.lap("word");
+    let Some((word, ms)) = chosen else {
+        out.status = if out.search.is_some_and(|r| r.bounded) {
+            Status::NoSolutionFound
+        } else {
+            Status::NoSolutionExists
+        };
+        out.reason = Some(match meeting_failure {
+            Some(m) => format!("{m}; no other word works either"),
+            None if found.bounded => format!(
+                "the on-the-fly search was bounded: {} states visited without a plan",
+                found.states
+            ),
+            None => "no word of the task can be carried out by the team (on-the-fly search of \
+                     A x ||A_i^E, trace-closed by the task's expression)"
+                .into(),
+        });
+        out.timings = clock.timings;
+        return Ok(out);
+    };
+    out.quality = Some(estimate(mission, &word, &ms, config));
+    finish(mission, &mut out, word, ms, Method::TraceClosed)?;
+    clock.lap("plans_and_tables");
+    out.timings = clock.timings;
+    Ok(out)
+}
+
+/// The most search states the on-the-fly search visits.
+const ONTHEFLY_BUDGET: usize = 4_000_000;
+
 /// Steps 9-11 and the tables: strategies, encoded tables, and the checks of
 /// Definition 5 and Theorem 1 on everything that is returned.
 fn finish(
@@ -792,8 +925,12 @@ fn finish(
         verify::check_ms_plan(mission, i, &p.ms_plan).map_err(SynthesisError::Unverified)?;
     }
     let services: Vec<Vec<Symbol>> = out.robots.iter().map(|p| p.service_plan.clone()).collect();
-    verify::check_team(mission, &out.automata.global, &services)
-        .map_err(SynthesisError::Unverified)?;
+    match (&out.automata.global, &out.lazy_task) {
+        (Some(global), _) => verify::check_team(mission, global, &services),
+        (None, Some(ast)) => verify::check_team_closed(mission, ast, &word, &services),
+        (None, None) => Err("nothing to verify the plans against".into()),
+    }
+    .map_err(SynthesisError::Unverified)?;
     out.status = Status::Ok;
     out.method = Some(method);
     out.word = Some(word);
@@ -868,7 +1005,7 @@ pub fn synthesize_centralized(
         automata: Automata {
             projected: vec![Dfa::empty(global.alphabet().clone()); mission.robots.len()],
             implementable: vec![Dfa::empty(global.alphabet().clone()); mission.robots.len()],
-            global,
+            global: Some(global),
             product: None,
             ag: None,
         },
@@ -880,6 +1017,7 @@ pub fn synthesize_centralized(
         compared: 0,
         parts: Vec::new(),
         part_automata: Vec::new(),
+        lazy_task: None,
     };
     let Some(word) = run.word else {
         out.status = if run.bounded { Status::NoSolutionFound } else { Status::NoSolutionExists };

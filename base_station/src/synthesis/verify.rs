@@ -84,3 +84,37 @@ pub fn check_team(mission: &Mission, global: &Dfa, plans: &[Vec<Symbol>]) -> Res
         )),
     }
 }
+
+/// Theorem 1 for plans found on the fly: the expression certifies that the
+/// task is trace-closed, `word` is in its language, and every robot's
+/// service plan is `word`'s projection onto its requests. The team's words
+/// are then exactly the trace of `word` (projection lemma), all in L(A).
+///
+/// # Errors
+/// Which of the three fails.
+pub fn check_team_closed(
+    mission: &Mission,
+    task: &crate::automata::regex::Ast,
+    word: &[Symbol],
+    plans: &[Vec<Symbol>],
+) -> Result<(), String> {
+    if !crate::synthesis::onthefly::certify(task, &mission.distribution).trace_closed {
+        return Err("the task's expression does not certify it trace-closed".into());
+    }
+    if !crate::synthesis::onthefly::accepts(task, word) {
+        return Err(format!(
+            "the chosen word {} is not in the task's language",
+            mission.alphabet.format_word(word)
+        ));
+    }
+    let locals = crate::synthesis::local_words(&mission.distribution, word);
+    for (i, (p, l)) in plans.iter().zip(&locals).enumerate() {
+        if p != l {
+            return Err(format!(
+                "robot {}'s service plan is not the chosen word's projection",
+                mission.robots[i].name
+            ));
+        }
+    }
+    Ok(())
+}

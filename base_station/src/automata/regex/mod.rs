@@ -10,6 +10,7 @@
 mod ast;
 pub mod parser;
 
+pub(crate) use ast::AstBuilder;
 pub use ast::{Ast, Node, NodeId, NodeKind};
 pub use parser::{ParseError, ParseErrorKind, parse};
 

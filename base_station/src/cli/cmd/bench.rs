@@ -107,7 +107,10 @@ fn run_case(case: Case) -> Result<ExitCode, CliError> {
         Ok(s) => {
             j["status"] = json!(s.status);
             j["global_dfa_states"] = if s.part_automata.is_empty() {
-                json!(s.automata.global.live_state_count())
+                match &s.automata.global {
+                    Some(g) => json!(g.live_state_count()),
+                    None => json!("on the fly"),
+                }
             } else {
                 let max = s.part_automata.iter().map(|d| d.live_state_count()).max().unwrap_or(0);
                 json!(format!("{} parts, max {max}", s.part_automata.len()))

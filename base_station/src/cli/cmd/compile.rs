@@ -8,7 +8,7 @@ use serde::Serialize;
 use serde_json::{Value, json};
 
 use crate::automata::dot::dfa_to_dot;
-use crate::automata::{Alphabet, Symbol};
+use crate::automata::{Alphabet, Dfa, Symbol};
 use crate::cli::CliError;
 use crate::cli::args::CompileArgs;
 use crate::diagnostic::InputError;
@@ -85,7 +85,7 @@ pub fn to_json(mission: &Mission, s: &Synthesis, out: &Path) -> Value {
         "mission": mission.name,
         "mission_hash": format!("{:016x}", s.mission_hash),
         "alphabet": alpha.names(),
-        "global_dfa_states": s.part_automata.is_empty().then(|| s.automata.global.live_state_count()),
+        "global_dfa_states": s.part_automata.is_empty().then(|| s.automata.global.as_ref().map(Dfa::live_state_count)).flatten(),
         "task_parts": (!s.parts.is_empty()).then(|| s.parts.iter().zip(&s.part_automata)
             .map(|(t, d)| json!({"task": t, "dfa_states": d.live_state_count()})).collect::<Vec<_>>()),
         "trace_closed": s.trace_closed,
@@ -133,12 +133,22 @@ pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> Str
             .map_or(String::new(), |(_, d)| format!("{:>9.1} µs", d.as_secs_f64() * 1e6))
     };
     let _ = writeln!(t, "\nautomata (states, dead state not counted):");
-    let _ = writeln!(
-        t,
-        "  A (task)              {:>6}  {}",
-        s.automata.global.live_state_count(),
-        timing("global_dfa")
-    );
+    match &s.automata.global {
+        Some(g) => {
+            let _ = writeln!(
+                t,
+                "  A (task)              {:>6}  {}",
+                g.live_state_count(),
+                timing("global_dfa")
+            );
+        }
+        None => {
+            let _ = writeln!(
+                t,
+                "  A (task)              explored on the fly (trace-closed by its expression)"
+            );
+        }
+    }
     if let Some(n) = s.centralized_states {
         let _ = writeln!(
             t,
@@ -265,8 +275,8 @@ fn write_dots(dir: &Path, mission: &Mission, s: &Synthesis) -> Result<(), CliErr
         |e: std::io::Error| CliError::Input(InputError::file(dir, format!("cannot write: {e}")));
     std::fs::create_dir_all(dir).map_err(io)?;
     let alpha = &mission.alphabet;
-    let mut files = if s.part_automata.is_empty() {
-        vec![("A".to_owned(), &s.automata.global)]
+    let mut files: Vec<(String, &Dfa)> = if s.part_automata.is_empty() {
+        s.automata.global.iter().map(|g| ("A".to_owned(), g)).collect()
     } else {
         s.part_automata.iter().enumerate().map(|(k, d)| (format!("A_part{k}"), d)).collect()
     };

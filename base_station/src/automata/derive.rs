@@ -1,0 +1,346 @@
+//! Brzozowski derivatives of task expressions, shuffle included: the task's
+//! automaton explored on the fly, one state per expression reached, instead
+//! of built whole. The subset construction of `(a1 & a2 & ... & a32) H` has
+//! 2^32 states; the derivatives along one word of it are 33 expressions.
+//!
+//! Terms are hash-consed and kept in a normal form (unions flattened, sorted
+//! and without duplicates, `∅` and `ε` simplified away, shuffles flattened
+//! and sorted), which keeps the derivatives of an expression finitely many.
+//! The derivative rules (`d_a`):
+//!
+//! ```text
+//! d_a(a) = ε        d_a(b) = d_a(ε) = d_a(∅) = ∅
+//! d_a(E + F) = d_a(E) + d_a(F)
+//! d_a(E F)   = d_a(E) F + (d_a(F) if E is nullable)
+//! d_a(E & F) = d_a(E) & F + E & d_a(F)
+//! d_a(E*)    = d_a(E) E*
+//! ```
+//!
+//! Derivation recurses on the term's structure; callers bound the depth of
+//! the expressions they hand in (`from_ast` reports it).
+
+use std::collections::HashMap;
+
+use crate::automata::Symbol;
+use crate::automata::regex::{Ast, NodeId, NodeKind};
+
+/// A term, by index in its [`Terms`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct TermId(u32);
+
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+enum Term {
+    Empty,
+    Eps,
+    Sym(Symbol),
+    Cat(Vec<TermId>),
+    Alt(Vec<TermId>),
+    Shuf(Vec<TermId>),
+    Star(TermId),
+}
+
+/// A store of hash-consed terms with their nullability and memoized
+/// derivatives.
+#[derive(Clone, Debug, Default)]
+pub struct Terms {
+    terms: Vec<Term>,
+    nullable: Vec<bool>,
+    index: HashMap<Term, TermId>,
+    derivs: HashMap<(TermId, Symbol), TermId>,
+}
+
+impl Terms {
+    /// The empty language.
+    pub const EMPTY: TermId = TermId(0);
+    /// The empty word.
+    pub const EPS: TermId = TermId(1);
+
+    /// A store with `∅` and `ε`.
+    pub fn new() -> Terms {
+        let mut t = Terms::default();
+        t.intern(Term::Empty);
+        t.intern(Term::Eps);
+        t
+    }
+
+    /// The term of a task's expression, and the expression's depth.
+    pub fn from_ast(&mut self, ast: &Ast) -> (TermId, usize) {
+        // Post-order without recursion: children before their parent.
+        let mut done: HashMap<NodeId, (TermId, usize)> = HashMap::new();
+        let mut stack = vec![(ast.root(), false)];
+        while let Some((id, expanded)) = stack.pop() {
+            if done.contains_key(&id) {
+                continue;
+            }
+            let kind = ast.node(id).kind();
+            let children: Vec<NodeId> = match kind {
+                NodeKind::Symbol(_) | NodeKind::Empty => Vec::new(),
+                NodeKind::Concat(c) | NodeKind::Union(c) | NodeKind::Shuffle(c) => c.clone(),
+                NodeKind::Star(c) | NodeKind::Optional(c) => vec![*c],
+            };
+            if !expanded && children.iter().any(|c| !done.contains_key(c)) {
+                stack.push((id, true));
+                stack.extend(children.iter().map(|&c| (c, false)));
+                continue;
+            }
+            let kids: Vec<TermId> = children.iter().map(|c| done[c].0).collect();
+            let depth = children.iter().map(|c| done[c].1).max().map_or(1, |d| d + 1);
+            let t = match kind {
+                NodeKind::Symbol(s) => self.sym(*s),
+                NodeKind::Empty => Terms::EPS,
+                NodeKind::Concat(_) => self.cat(kids),
+                NodeKind::Union(_) => self.alt(kids),
+                NodeKind::Shuffle(_) => self.shuf(kids),
+                NodeKind::Star(_) => self.star(kids[0]),
+                NodeKind::Optional(_) => self.alt(vec![kids[0], Terms::EPS]),
+            };
+            done.insert(id, (t, depth));
+        }
+        done[&ast.root()]
+    }
+
+    fn intern(&mut self, t: Term) -> TermId {
+        if let Some(&id) = self.index.get(&t) {
+            return id;
+        }
+        let nullable = match &t {
+            Term::Empty | Term::Sym(_) => false,
+            Term::Eps | Term::Star(_) => true,
+            Term::Cat(v) | Term::Shuf(v) => v.iter().all(|&c| self.nullable(c)),
+            Term::Alt(v) => v.iter().any(|&c| self.nullable(c)),
+        };
+        let id = TermId(u32::try_from(self.terms.len()).unwrap_or(u32::MAX));
+        self.terms.push(t.clone());
+        self.nullable.push(nullable);
+        self.index.insert(t, id);
+        id
+    }
+
+    /// How many distinct terms the store holds.
+    pub fn len(&self) -> usize {
+        self.terms.len()
+    }
+
+    /// `true` when only `∅` and `ε` are stored.
+    pub fn is_empty(&self) -> bool {
+        self.terms.len() <= 2
+    }
+
+    /// `true` when the term's language contains the empty word.
+    pub fn nullable(&self, t: TermId) -> bool {
+        self.nullable[t.0 as usize]
+    }
+
+    /// `true` for the empty language (every other term is non-empty: `∅`
+    /// never survives inside a term).
+    pub fn is_empty_language(&self, t: TermId) -> bool {
+        t == Terms::EMPTY
+    }
+
+    fn sym(&mut self, s: Symbol) -> TermId {
+        self.intern(Term::Sym(s))
+    }
+
+    fn cat(&mut self, parts: Vec<TermId>) -> TermId {
+        let mut v = Vec::with_capacity(parts.len());
+        for p in parts {
+            match &self.terms[p.0 as usize] {
+                Term::Empty => return Terms::EMPTY,
+                Term::Eps => {}
+                Term::Cat(inner) => v.extend_from_slice(inner),
+                _ => v.push(p),
+            }
+        }
+        match v.len() {
+            0 => Terms::EPS,
+            1 => v[0],
+            _ => self.intern(Term::Cat(v)),
+        }
+    }
+
+    fn alt(&mut self, parts: Vec<TermId>) -> TermId {
+        let mut v = Vec::with_capacity(parts.len());
+        for p in parts {
+            match &self.terms[p.0 as usize] {
+                Term::Empty => {}
+                Term::Alt(inner) => v.extend_from_slice(inner),
+                _ => v.push(p),
+            }
+        }
+        v.sort_unstable();
+        v.dedup();
+        match v.len() {
+            0 => Terms::EMPTY,
+            1 => v[0],
+            _ => self.intern(Term::Alt(v)),
+        }
+    }
+
+    fn shuf(&mut self, parts: Vec<TermId>) -> TermId {
+        let mut v = Vec::with_capacity(parts.len());
+        for p in parts {
+            match &self.terms[p.0 as usize] {
+                Term::Empty => return Terms::EMPTY,
+                Term::Eps => {}
+                Term::Shuf(inner) => v.extend_from_slice(inner),
+                _ => v.push(p),
+            }
+        }
+        v.sort_unstable();
+        match v.len() {
+            0 => Terms::EPS,
+            1 => v[0],
+            _ => self.intern(Term::Shuf(v)),
+        }
+    }
+
+    fn star(&mut self, t: TermId) -> TermId {
+        match &self.terms[t.0 as usize] {
+            Term::Empty | Term::Eps => Terms::EPS,
+            Term::Star(_) => t,
+            _ => self.intern(Term::Star(t)),
+        }
+    }
+
+    /// The derivative of `t` by `a`: the words `w` with `a w` in `t`.
+    pub fn derive(&mut self, t: TermId, a: Symbol) -> TermId {
+        if let Some(&d) = self.derivs.get(&(t, a)) {
+            return d;
+        }
+        let d = match self.terms[t.0 as usize].clone() {
+            Term::Empty | Term::Eps => Terms::EMPTY,
+            Term::Sym(s) => {
+                if s == a {
+                    Terms::EPS
+                } else {
+                    Terms::EMPTY
+                }
+            }
+            Term::Alt(v) => {
+                let ds = v.iter().map(|&c| self.derive(c, a)).collect();
+                self.alt(ds)
+            }
+            Term::Cat(v) => {
+                let head = self.derive(v[0], a);
+                let mut first = vec![head];
+                first.extend_from_slice(&v[1..]);
+                let first = self.cat(first);
+                if self.nullable(v[0]) {
+                    let rest = self.cat(v[1..].to_vec());
+                    let second = self.derive(rest, a);
+                    self.alt(vec![first, second])
+                } else {
+                    first
+                }
+            }
+            Term::Shuf(v) => {
+                let mut alts = Vec::new();
+                for i in 0..v.len() {
+                    let di = self.derive(v[i], a);
+                    if di == Terms::EMPTY {
+                        continue;
+                    }
+                    let mut w = v.clone();
+                    w[i] = di;
+                    alts.push(self.shuf(w));
+                }
+                self.alt(alts)
+            }
+            Term::Star(inner) => {
+                let di = self.derive(inner, a);
+                self.cat(vec![di, t])
+            }
+        };
+        self.derivs.insert((t, a), d);
+        d
+    }
+
+    /// `true` when `word` is in the term's language.
+    pub fn accepts(&mut self, t: TermId, word: &[Symbol]) -> bool {
+        let mut q = t;
+        for &a in word {
+            q = self.derive(q, a);
+            if q == Terms::EMPTY {
+                return false;
+            }
+        }
+        self.nullable(q)
+    }
+}
+
+#[cfg(test)]
+mod test {
+    use super::*;
+    use crate::automata::Alphabet;
+    use crate::automata::regex::{ast_to_min_dfa, parse};
+
+    fn alphabet() -> Alphabet {
+        Alphabet::new(["a", "b", "c", "d"]).unwrap()
+    }
+
+    fn words(n: usize, len: usize) -> Vec<Vec<Symbol>> {
+        let mut all = vec![vec![]];
+        let mut layer = vec![vec![]];
+        for _ in 0..len {
+            let mut next = Vec::new();
+            for w in &layer {
+                for s in 0..n {
+                    let mut w2: Vec<Symbol> = w.clone();
+                    w2.push(Symbol::new(s).unwrap());
+                    next.push(w2);
+                }
+            }
+            all.extend(next.iter().cloned());
+            layer = next;
+        }
+        all
+    }
+
+    #[test]
+    fn derivatives_agree_with_the_minimal_dfa() {
+        let alpha = alphabet();
+        for src in [
+            "a",
+            "()",
+            "a b",
+            "a + b",
+            "a & b",
+            "(a & b) c",
+            "(a b)*",
+            "(a & b)* c?",
+            "(a b & c d) + a*",
+            "((a & b) c & d)*",
+            "a (b + c)* & d",
+            "(a?)* & b*",
+        ] {
+            let ast = parse(src, &alpha).unwrap();
+            let dfa = ast_to_min_dfa(&ast, &alpha).unwrap();
+            let mut terms = Terms::new();
+            let (t, _) = terms.from_ast(&ast);
+            for w in words(4, 5) {
+                assert_eq!(terms.accepts(t, &w), dfa.accepts(&w), "{src} on {w:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_wide_shuffle_has_few_derivatives_along_one_word() {
+        let names: Vec<String> = (0..40).map(|i| format!("x{i}")).chain(["h".into()]).collect();
+        let alpha = Alphabet::new(names.iter().map(String::as_str)).unwrap();
+        let src =
+            format!("({}) h", (0..40).map(|i| format!("x{i}")).collect::<Vec<_>>().join(" & "));
+        let ast = parse(&src, &alpha).unwrap();
+        let mut terms = Terms::new();
+        let (t, depth) = terms.from_ast(&ast);
+        assert!(depth <= 4, "{depth}");
+        // h, x39, ..., x0: h first is rejected; x39, ..., x0, h is accepted.
+        let mut word: Vec<Symbol> = (0..41).rev().map(|i| Symbol::new(i).unwrap()).collect();
+        assert!(!terms.accepts(t, &word));
+        word.rotate_left(1);
+        assert!(terms.accepts(t, &word));
+        let mut w: Vec<Symbol> = (0..40).map(|i| Symbol::new(i).unwrap()).collect();
+        w.push(Symbol::new(40).unwrap());
+        assert!(terms.accepts(t, &w));
+        assert!(terms.len() < 400, "{}", terms.len());
+    }
+}
