@@ -217,6 +217,28 @@ fn flash_then_monitor_as_separate_station_runs() {
 }
 
 #[test]
+fn a_router_in_the_middle_works() {
+    // A site's router (here a zenoh session in router mode, as zenohd would
+    // be): the station and the cars all connect to it.
+    let dir = example("rule_city");
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut c = zenoh::Config::default();
+    c.insert_json5("mode", "\"router\"").unwrap();
+    c.insert_json5("scouting/multicast/enabled", "false").unwrap();
+    c.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]")).unwrap();
+    let _router = zenoh::open(c).wait().unwrap();
+    let mut procs = Procs::default();
+    for n in robot_names(dir.path()) {
+        procs.0.push(car(dir.path(), &n, port));
+    }
+    let out = deploy_with(dir.path(), &["--connect", &endpoint], "20").output().unwrap();
+    let v = json_of(&out);
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{}", String::from_utf8_lossy(&out.stderr));
+    finish(procs);
+}
+
+#[test]
 fn two_missions_on_one_network_never_mix() {
     // One network: the paper's station listens, everything else connects
     // to it, five cars' station included. Both teams have a car named C1.
