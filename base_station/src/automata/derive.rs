@@ -65,24 +65,10 @@ impl Terms {
 
     /// The term of a task's expression, and the expression's depth.
     pub fn from_ast(&mut self, ast: &Ast) -> (TermId, usize) {
-        // Post-order without recursion: children before their parent.
         let mut done: HashMap<NodeId, (TermId, usize)> = HashMap::new();
-        let mut stack = vec![(ast.root(), false)];
-        while let Some((id, expanded)) = stack.pop() {
-            if done.contains_key(&id) {
-                continue;
-            }
+        for id in ast.post_order() {
             let kind = ast.node(id).kind();
-            let children: Vec<NodeId> = match kind {
-                NodeKind::Symbol(_) | NodeKind::Empty => Vec::new(),
-                NodeKind::Concat(c) | NodeKind::Union(c) | NodeKind::Shuffle(c) => c.clone(),
-                NodeKind::Star(c) | NodeKind::Optional(c) => vec![*c],
-            };
-            if !expanded && children.iter().any(|c| !done.contains_key(c)) {
-                stack.push((id, true));
-                stack.extend(children.iter().map(|&c| (c, false)));
-                continue;
-            }
+            let children = kind.children();
             let kids: Vec<TermId> = children.iter().map(|c| done[c].0).collect();
             let depth = children.iter().map(|c| done[c].1).max().map_or(1, |d| d + 1);
             let t = match kind {

@@ -235,6 +235,32 @@ pub struct Synthesis {
 }
 
 impl Synthesis {
+    /// A synthesis with no plan yet (status "no solution exists"), its
+    /// automata so far, its tables' mission hash and its objective.
+    fn unsolved(automata: Automata, mission_hash: u64, objective: Objective) -> Self {
+        Synthesis {
+            status: Status::NoSolutionExists,
+            reason: None,
+            method: None,
+            trace_closed: None,
+            trace_witness: None,
+            search: None,
+            word: None,
+            robots: Vec::new(),
+            automata,
+            timings: Vec::new(),
+            mission_hash,
+            objective,
+            quality: None,
+            baseline: None,
+            compared: 0,
+            centralized_states: None,
+            parts: Vec::new(),
+            part_automata: Vec::new(),
+            lazy_task: None,
+        }
+    }
+
     /// `true` when the task accepts `word`: the task's DFA, or, for a
     /// decomposed task, every part's DFA on the word's requests of that part.
     pub fn accepts(&self, word: &[Symbol]) -> bool {
@@ -609,33 +635,9 @@ fn synthesize_whole(
     let product = minimize(&synchronous_product(&refs)?);
     clock.lap("synchronous_product");
     let hash = strategy::mission_hash(&mission.source, &task.source);
-    let mut out = Synthesis {
-        status: Status::NoSolutionExists,
-        reason: None,
-        method: None,
-        trace_closed: None,
-        trace_witness: None,
-        search: None,
-        word: None,
-        robots: Vec::new(),
-        automata: Automata {
-            global: Some(global),
-            projected,
-            implementable,
-            product: None,
-            ag: None,
-        },
-        timings: Vec::new(),
-        mission_hash: hash,
-        objective: config.objective,
-        quality: None,
-        baseline: None,
-        compared: 0,
-        centralized_states: None,
-        parts: Vec::new(),
-        part_automata: Vec::new(),
-        lazy_task: None,
-    };
+    let automata =
+        Automata { global: Some(global), projected, implementable, product: None, ag: None };
+    let mut out = Synthesis::unsolved(automata, hash, config.objective);
     if product.is_empty() {
         out.reason = Some(explain::why_product_empty(
             mission,
@@ -823,49 +825,63 @@ fn synthesize_lazy(
     let implementable = onthefly::implementable(mission, &projected)?;
     clock.lap("implementable");
     let hash = strategy::mission_hash(&mission.source, &task.source);
-    let mut out = Synthesis {
-        status: Status::NoSolutionExists,
-        reason: None,
-        method: None,
-        trace_closed: Some(true),
-        trace_witness: None,
-        search: None,
-        word: None,
-        robots: Vec::new(),
-        automata: Automata { global: None, projected, implementable, product: None, ag: None },
-        timings: Vec::new(),
-        mission_hash: hash,
-        objective: config.objective,
-        quality: None,
-        baseline: None,
-        compared: 0,
-        centralized_states: None,
-        parts: Vec::new(),
-        part_automata: Vec::new(),
-        lazy_task: Some(task.ast.clone()),
-    };
+    let automata = Automata { global: None, projected, implementable, product: None, ag: None };
+    let mut out = Synthesis::unsolved(automata, hash, config.objective);
+    out.trace_closed = Some(true);
+    out.lazy_task = Some(task.ast.clone());
+    // First: is there a word at all (each search state once), and does the
+    // first one found give plans? Usually it does.
+    let mut first = None;
+    let exists =
+        onthefly::search(mission, task, &out.automata.implementable, None, ONTHEFLY_BUDGET, |w| {
+            first = Some(w.to_vec());
+            true
+        });
     let mut chosen = None;
     let mut meeting_failure = None;
-    let mut tried = 0usize;
-    let found =
-        onthefly::search(mission, task, &out.automata.implementable, ONTHEFLY_BUDGET, |w| {
-            tried += 1;
-            match plans(mission, w) {
-                Ok(p) => {
-                    chosen = Some((w.to_vec(), p));
-                    true
-                }
-                Err(why) => {
-                    meeting_failure = Some(why);
-                    tried >= config.candidates.max(1)
-                }
+    let mut words_checked = exists.words;
+    let mut bounded = exists.bounded;
+    if let Some(w0) = first {
+        match plans(mission, &w0) {
+            Ok(p) => chosen = Some((w0, p)),
+            Err(why) => {
+                // Then every word up to the explicit search's depth, one per
+                // set of local words, until one's meetings can be arranged.
+                meeting_failure = Some(why);
+                let depth = config.search_depth.max(w0.len());
+                let mut seen_locals = std::collections::HashSet::new();
+                let all = onthefly::search(
+                    mission,
+                    task,
+                    &out.automata.implementable,
+                    Some(depth),
+                    ONTHEFLY_BUDGET,
+                    |w| {
+                        if !seen_locals.insert(local_words(&mission.distribution, w)) {
+                            return false;
+                        }
+                        match plans(mission, w) {
+                            Ok(p) => {
+                                chosen = Some((w.to_vec(), p));
+                                true
+                            }
+                            Err(why) => {
+                                meeting_failure = Some(why);
+                                false
+                            }
+                        }
+                    },
+                );
+                words_checked += all.words;
+                bounded = all.bounded;
             }
-        });
+        }
+    }
     out.compared = usize::from(chosen.is_some());
     out.search = Some(SearchReport {
-        words_checked: found.words,
+        words_checked,
         depth_reached: chosen.as_ref().map_or(0, |(w, _)| w.len()),
-        bounded: found.bounded || (chosen.is_none() && tried >= config.candidates.max(1)),
+        bounded,
     });
     clock.lap("word");
     let Some((word, ms)) = chosen else {
@@ -875,10 +891,14 @@ fn synthesize_lazy(
             Status::NoSolutionExists
         };
         out.reason = Some(match meeting_failure {
+            Some(m) if bounded => format!(
+                "{m}; no other word up to length {} works either (raise --search-depth)",
+                config.search_depth
+            ),
             Some(m) => format!("{m}; no other word works either"),
-            None if found.bounded => format!(
+            None if bounded => format!(
                 "the on-the-fly search was bounded: {} states visited without a plan",
-                found.states
+                ONTHEFLY_BUDGET
             ),
             None => "no word of the task can be carried out by the team (on-the-fly search of \
                      A x ||A_i^E, trace-closed by the task's expression)"
@@ -992,33 +1012,17 @@ pub fn synthesize_centralized(
     });
     failed?;
     clock.lap("centralized_search");
-    let mut out = Synthesis {
-        status: Status::NoSolutionFound,
-        reason: None,
-        method: None,
-        trace_closed: None,
-        trace_witness: None,
-        search: None,
-        centralized_states: Some(run.states),
-        word: None,
-        robots: Vec::new(),
-        automata: Automata {
-            projected: vec![Dfa::empty(global.alphabet().clone()); mission.robots.len()],
-            implementable: vec![Dfa::empty(global.alphabet().clone()); mission.robots.len()],
-            global: Some(global),
-            product: None,
-            ag: None,
-        },
-        timings: Vec::new(),
-        mission_hash: strategy::mission_hash(&mission.source, &task.source),
-        objective: Objective::Any,
-        quality: None,
-        baseline: None,
-        compared: 0,
-        parts: Vec::new(),
-        part_automata: Vec::new(),
-        lazy_task: None,
+    let automata = Automata {
+        projected: vec![Dfa::empty(global.alphabet().clone()); mission.robots.len()],
+        implementable: vec![Dfa::empty(global.alphabet().clone()); mission.robots.len()],
+        global: Some(global),
+        product: None,
+        ag: None,
     };
+    let hash = strategy::mission_hash(&mission.source, &task.source);
+    let mut out = Synthesis::unsolved(automata, hash, Objective::Any);
+    out.status = Status::NoSolutionFound;
+    out.centralized_states = Some(run.states);
     let Some(word) = run.word else {
         out.status = if run.bounded { Status::NoSolutionFound } else { Status::NoSolutionExists };
         out.reason = Some(if run.bounded {

@@ -75,22 +75,9 @@ pub fn certify(ast: &Ast, dist: &Distribution) -> Certificate {
     let mut widest = 1u64;
     let mut facts: Vec<Option<Facts>> = vec![None; ast.nodes().len()];
     let mut nullable: Vec<bool> = vec![false; ast.nodes().len()];
-    let mut stack: Vec<(NodeId, bool)> = vec![(ast.root(), false)];
-    while let Some((id, expanded)) = stack.pop() {
-        if facts[id.index()].is_some() {
-            continue;
-        }
+    for id in ast.post_order() {
         let kind = ast.node(id).kind();
-        let children: Vec<NodeId> = match kind {
-            NodeKind::Symbol(_) | NodeKind::Empty => Vec::new(),
-            NodeKind::Concat(c) | NodeKind::Union(c) | NodeKind::Shuffle(c) => c.clone(),
-            NodeKind::Star(c) | NodeKind::Optional(c) => vec![*c],
-        };
-        if !expanded && children.iter().any(|c| facts[c.index()].is_none()) {
-            stack.push((id, true));
-            stack.extend(children.iter().map(|&c| (c, false)));
-            continue;
-        }
+        let children = kind.children();
         let kids: Vec<Facts> = children.iter().filter_map(|c| facts[c.index()].clone()).collect();
         let kid_null: Vec<bool> = children.iter().map(|c| nullable[c.index()]).collect();
         let depth = kids.iter().map(|k| k.depth).max().map_or(1, |d| d + 1);
@@ -173,22 +160,8 @@ fn erase(ast: &Ast, keep: &crate::automata::SymbolSet) -> Ast {
     use crate::automata::regex::AstBuilder;
     let mut b = AstBuilder::default();
     let mut map: Vec<Option<NodeId>> = vec![None; ast.nodes().len()];
-    let mut stack: Vec<(NodeId, bool)> = vec![(ast.root(), false)];
-    while let Some((id, expanded)) = stack.pop() {
-        if map[id.index()].is_some() {
-            continue;
-        }
+    for id in ast.post_order() {
         let node = ast.node(id);
-        let children: Vec<NodeId> = match node.kind() {
-            NodeKind::Symbol(_) | NodeKind::Empty => Vec::new(),
-            NodeKind::Concat(c) | NodeKind::Union(c) | NodeKind::Shuffle(c) => c.clone(),
-            NodeKind::Star(c) | NodeKind::Optional(c) => vec![*c],
-        };
-        if !expanded && children.iter().any(|c| map[c.index()].is_none()) {
-            stack.push((id, true));
-            stack.extend(children.iter().map(|&c| (c, false)));
-            continue;
-        }
         let m = |c: &NodeId| map[c.index()].unwrap_or(*c);
         let kind = match node.kind() {
             NodeKind::Symbol(s) if keep.contains(*s) => NodeKind::Symbol(*s),
@@ -259,12 +232,19 @@ pub struct Found {
     pub bounded: bool,
 }
 
-/// Depth-first search of L(A) x L(||A_i^E): hands each accepted word (one
-/// per trace) to `visit` until it returns `true`.
+/// Depth-first search of L(A) x L(||A_i^E): hands accepted words (at most
+/// one per trace) to `visit` until it returns `true`.
+///
+/// Without `depth`, every search state is visited once: the search decides
+/// whether the intersection is empty and finds a word fast, but skips
+/// words that reach a visited state (their plans may differ). With
+/// `depth`, every word up to that length is visited (still one per trace).
+/// Either way at most `budget` search states.
 pub fn search(
     mission: &Mission,
     task: &Task,
     implementable: &[crate::automata::Dfa],
+    depth: Option<usize>,
     budget: usize,
     mut visit: impl FnMut(&[Symbol]) -> bool,
 ) -> Found {
@@ -284,7 +264,7 @@ pub fn search(
         if entered {
             entered = false;
             let last = word.last().copied();
-            if !seen.insert((t, q.clone(), last)) {
+            if depth.is_none() && !seen.insert((t, q.clone(), last)) {
                 stack.pop();
                 word.pop();
                 continue;
@@ -301,7 +281,11 @@ pub fn search(
                 }
             }
         }
-        let Some(&a) = symbols.get(next) else {
+        let at_bound = depth.is_some_and(|d| word.len() >= d);
+        let Some(&a) = symbols.get(next).filter(|_| !at_bound) else {
+            if at_bound && symbols.iter().any(|&a| terms.derive(t, a) != Terms::EMPTY) {
+                found.bounded = true;
+            }
             stack.pop();
             word.pop();
             continue;

@@ -39,6 +39,17 @@ pub enum NodeKind {
     Optional(NodeId),
 }
 
+impl NodeKind {
+    /// The node's operands, in order.
+    pub fn children(&self) -> &[NodeId] {
+        match self {
+            NodeKind::Symbol(_) | NodeKind::Empty => &[],
+            NodeKind::Concat(c) | NodeKind::Union(c) | NodeKind::Shuffle(c) => c,
+            NodeKind::Star(c) | NodeKind::Optional(c) => std::slice::from_ref(c),
+        }
+    }
+}
+
 /// A node and the byte range of the source it was parsed from.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Node {
@@ -79,6 +90,28 @@ impl Ast {
     /// The node `id`.
     pub fn node(&self, id: NodeId) -> &Node {
         &self.nodes[id.index()]
+    }
+
+    /// Every node reachable from the root, children before their parents,
+    /// computed without recursion (tasks may nest 100,000 deep).
+    pub fn post_order(&self) -> Vec<NodeId> {
+        let mut done = vec![false; self.nodes.len()];
+        let mut order = Vec::new();
+        let mut stack = vec![(self.root, false)];
+        while let Some((id, expanded)) = stack.pop() {
+            if done[id.index()] {
+                continue;
+            }
+            let children = self.node(id).kind.children();
+            if !expanded && children.iter().any(|c| !done[c.index()]) {
+                stack.push((id, true));
+                stack.extend(children.iter().map(|&c| (c, false)));
+                continue;
+            }
+            done[id.index()] = true;
+            order.push(id);
+        }
+        order
     }
 
     /// The number of request occurrences in the task.
