@@ -281,3 +281,32 @@ fn thirty_two_robots_tied_by_shared_requests_are_synthesized_on_the_fly() {
     let (verdict, _) = rule_station::simulation::judge(&report, &s);
     assert_eq!(verdict, rule_station::simulation::Verdict::Satisfied, "{:?}", report.outcome);
 }
+
+#[test]
+fn the_objective_also_chooses_on_the_fly() {
+    use rule_station::generate::{Family, grid_for, mission};
+    use rule_station::synthesis::Objective;
+    // Sixteen robots, robot 0 with a choice of two requests at different
+    // lots, then a meeting of all: trace-closed by its expression, and
+    // wide enough to be synthesized on the fly.
+    let g = mission(Family::Joined, 16, 2, grid_for(300), 11);
+    let m = Mission::parse(Path::new("joined.toml"), g.mission.clone()).unwrap();
+    let rest: Vec<String> = (1..16).map(|i| format!("r{i}_0")).collect();
+    let text = format!("((r0_0 | r0_1) & {}) H0", rest.join(" & "));
+    let t = Task::parse(Path::new("choice.re"), text, &m.alphabet).unwrap();
+    let run = |objective| {
+        let s = synthesize(&m, &t, &Config { objective, ..Config::default() }).unwrap();
+        assert_eq!(s.status, Status::Ok, "{:?}", s.reason);
+        assert!(s.automata.global.is_none(), "not on the fly");
+        s
+    };
+    let any = run(Objective::Any);
+    let best = run(Objective::Makespan);
+    assert_eq!(any.compared, 1);
+    assert!(best.compared >= 2, "{}", best.compared);
+    let (qa, qb) = (any.quality.unwrap(), best.quality.unwrap());
+    assert!(qb.makespan_s <= qa.makespan_s, "{qb:?} worse than {qa:?}");
+    if qb.makespan_s < qa.makespan_s {
+        assert_eq!(best.baseline.as_ref().map(|b| b.0), Some(qa));
+    }
+}

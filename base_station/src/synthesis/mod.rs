@@ -723,17 +723,9 @@ fn synthesize_whole(
                 Ok(p) => {
                     let q = estimate(mission, w, &p, config);
                     first.get_or_insert_with(|| (q, w.to_vec()));
-                    let better = match (&best, config.objective) {
-                        (None, _) => true,
-                        (Some(_), Objective::Any) => false,
-                        (Some((b, ..)), Objective::Makespan) => {
-                            (q.makespan_s, q.distance_m) < (b.makespan_s, b.distance_m)
-                        }
-                        (Some((b, ..)), Objective::Distance) => {
-                            (q.distance_m, q.makespan_s) < (b.distance_m, b.makespan_s)
-                        }
-                    };
-                    if better {
+                    let improves =
+                        best.as_ref().is_none_or(|(b, ..)| better(config.objective, &q, b));
+                    if improves {
                         best = Some((q, w.to_vec(), p));
                     }
                     let enough =
@@ -831,12 +823,22 @@ fn synthesize_lazy(
     out.lazy_task = Some(task.ast.clone());
     // First: is there a word at all (each search state once), and does the
     // first one found give plans? Usually it does.
+    let (mut terms, root) = onthefly::terms_of(task);
+    let order: Vec<Symbol> = mission.alphabet.symbols().collect();
     let mut first = None;
-    let exists =
-        onthefly::search(mission, task, &out.automata.implementable, None, ONTHEFLY_BUDGET, |w| {
+    let exists = onthefly::search(
+        mission,
+        &mut terms,
+        root,
+        &out.automata.implementable,
+        &order,
+        None,
+        ONTHEFLY_BUDGET,
+        |w| {
             first = Some(w.to_vec());
             true
-        });
+        },
+    );
     let mut chosen = None;
     let mut meeting_failure = None;
     let mut words_checked = exists.words;
@@ -852,8 +854,10 @@ fn synthesize_lazy(
                 let mut seen_locals = std::collections::HashSet::new();
                 let all = onthefly::search(
                     mission,
-                    task,
+                    &mut terms,
+                    root,
                     &out.automata.implementable,
+                    &order,
                     Some(depth),
                     ONTHEFLY_BUDGET,
                     |w| {
@@ -885,11 +889,7 @@ fn synthesize_lazy(
     });
     clock.lap("word");
     let Some((word, ms)) = chosen else {
-        out.status = if out.search.is_some_and(|r| r.bounded) {
-            Status::NoSolutionFound
-        } else {
-            Status::NoSolutionExists
-        };
+        out.status = if bounded { Status::NoSolutionFound } else { Status::NoSolutionExists };
         out.reason = Some(match meeting_failure {
             Some(m) if bounded => format!(
                 "{m}; no other word up to length {} works either (raise --search-depth)",
@@ -907,7 +907,57 @@ fn synthesize_lazy(
         out.timings = clock.timings;
         return Ok(out);
     };
-    out.quality = Some(estimate(mission, &word, &ms, config));
+    let first_q = estimate(mission, &word, &ms, config);
+    let first_word = word.clone();
+    let (mut best_q, mut word, mut ms) = (first_q, word, ms);
+    if config.objective != Objective::Any && config.candidates > 1 {
+        // Compare other sets of service plans, as the explicit path does.
+        // An exhaustive search would wander among the interleavings of one
+        // trace (a wide shuffle has exponentially many), so sample instead:
+        // the first word of searches that try the requests in other orders.
+        let mut seen_locals = std::collections::HashSet::new();
+        seen_locals.insert(local_words(&mission.distribution, &word));
+        let mut rng = crate::generate::SplitMix64::new(0x5eed);
+        for _ in 1..config.candidates.min(OBJECTIVE_SAMPLES) {
+            let mut shuffled = order.clone();
+            for i in (1..shuffled.len()).rev() {
+                shuffled.swap(i, rng.below(i + 1));
+            }
+            let mut sample = None;
+            let more = onthefly::search(
+                mission,
+                &mut terms,
+                root,
+                &out.automata.implementable,
+                &shuffled,
+                None,
+                ONTHEFLY_BUDGET,
+                |w| {
+                    sample = Some(w.to_vec());
+                    true
+                },
+            );
+            if let Some(r) = out.search.as_mut() {
+                r.words_checked += more.words;
+            }
+            let Some(w) = sample else { continue };
+            if !seen_locals.insert(local_words(&mission.distribution, &w)) {
+                continue;
+            }
+            if let Ok(p) = plans(mission, &w) {
+                let q = estimate(mission, &w, &p, config);
+                if better(config.objective, &q, &best_q) {
+                    (best_q, word, ms) = (q, w, p);
+                }
+            }
+        }
+        out.compared = seen_locals.len();
+        if best_q != first_q {
+            out.baseline = Some((first_q, first_word));
+        }
+    }
+    out.quality = Some(best_q);
+    clock.lap("objective");
     finish(mission, &mut out, word, ms, Method::TraceClosed)?;
     clock.lap("plans_and_tables");
     out.timings = clock.timings;
@@ -916,6 +966,19 @@ fn synthesize_lazy(
 
 /// The most search states the on-the-fly search visits.
 const ONTHEFLY_BUDGET: usize = 4_000_000;
+
+/// How many searches (in other request orders) the on-the-fly path runs to
+/// compare plans for the objective.
+const OBJECTIVE_SAMPLES: usize = 8;
+
+/// `true` when `q` beats `best` under the objective (ties: the other measure).
+fn better(objective: Objective, q: &Quality, best: &Quality) -> bool {
+    match objective {
+        Objective::Any => false,
+        Objective::Makespan => (q.makespan_s, q.distance_m) < (best.makespan_s, best.distance_m),
+        Objective::Distance => (q.distance_m, q.makespan_s) < (best.distance_m, best.makespan_s),
+    }
+}
 
 /// Steps 9-11 and the tables: strategies, encoded tables, and the checks of
 /// Definition 5 and Theorem 1 on everything that is returned.

@@ -239,20 +239,30 @@ pub struct Found {
 /// whether the intersection is empty and finds a word fast, but skips
 /// words that reach a visited state (their plans may differ). With
 /// `depth`, every word up to that length is visited (still one per trace).
-/// Either way at most `budget` search states.
+/// Either way at most `budget` search states. Requests are tried in
+/// `order`, which is also the order of the partial-order reduction (of two
+/// independent requests side by side, the earlier in `order` goes first):
+/// every order keeps a word of each trace, and the first word found is the
+/// one greedy in that order. `terms` holds the task's term `root` and
+/// keeps the derivatives for the next search.
+#[allow(clippy::too_many_arguments)]
 pub fn search(
     mission: &Mission,
-    task: &Task,
+    terms: &mut Terms,
+    root: TermId,
     implementable: &[crate::automata::Dfa],
+    order: &[Symbol],
     depth: Option<usize>,
     budget: usize,
     mut visit: impl FnMut(&[Symbol]) -> bool,
 ) -> Found {
     let dist = &mission.distribution;
-    let mut terms = Terms::new();
-    let (root, _) = terms.from_ast(&task.ast);
     let start: Vec<StateId> = implementable.iter().map(|d| d.start()).collect();
-    let symbols: Vec<Symbol> = mission.alphabet.symbols().collect();
+    let symbols = order;
+    let mut rank = vec![usize::MAX; mission.alphabet.len()];
+    for (i, &a) in order.iter().enumerate() {
+        rank[a.index()] = i;
+    }
     let mut seen: HashSet<(TermId, Vec<StateId>, Option<Symbol>)> = HashSet::new();
     // Frames: the state, and the next symbol index to try.
     let mut word: Vec<Symbol> = Vec::new();
@@ -294,7 +304,8 @@ pub fn search(
             top.2 = next + 1;
         }
         // Partial-order reduction.
-        if word.last().is_some_and(|&b| a < b && dist.independent(a, b)) {
+        if word.last().is_some_and(|&b| rank[a.index()] < rank[b.index()] && dist.independent(a, b))
+        {
             continue;
         }
         let d = terms.derive(t, a);
@@ -320,6 +331,13 @@ pub fn search(
         entered = true;
     }
     found
+}
+
+/// The task's term in a new store.
+pub fn terms_of(task: &Task) -> (Terms, TermId) {
+    let mut terms = Terms::new();
+    let (root, _) = terms.from_ast(&task.ast);
+    (terms, root)
 }
 
 /// `true` when `word` is in the task's language (by derivatives).
