@@ -305,8 +305,12 @@ fn the_objective_also_chooses_on_the_fly() {
     assert_eq!(any.compared, 1);
     assert!(best.compared >= 2, "{}", best.compared);
     let (qa, qb) = (any.quality.unwrap(), best.quality.unwrap());
-    assert!(qb.makespan_s <= qa.makespan_s, "{qb:?} worse than {qa:?}");
-    if qb.makespan_s < qa.makespan_s {
+    // Lexicographic: makespan first, distance breaking ties.
+    assert!(
+        (qb.makespan_s, qb.distance_m) <= (qa.makespan_s, qa.distance_m),
+        "{qb:?} worse than {qa:?}"
+    );
+    if qb != qa {
         assert_eq!(best.baseline.as_ref().map(|b| b.0), Some(qa));
     }
 }

@@ -804,8 +804,9 @@ pub fn synthesize_on_the_fly(
 /// Algorithm 1 for a task whose expression proves it trace-closed, with A
 /// and ||A_i^E explored on the fly ([`onthefly`]). The word is the first of
 /// the search (in the partial-order reduced depth-first order) whose shared
-/// requests' meetings can be arranged; the objective is estimated for it
-/// but not optimized over other words.
+/// requests' meetings can be arranged; under an objective, the first words
+/// of up to [`OBJECTIVE_SAMPLES`] searches in shuffled request orders
+/// compete with it.
 fn synthesize_lazy(
     mission: &Mission,
     task: &Task,
