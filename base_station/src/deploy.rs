@@ -17,7 +17,8 @@ use sim_hal::net::{Keys, NetError, now_us};
 use zenoh::Wait;
 use zenoh::sample::SampleKind;
 
-use crate::automata::{Dfa, StateId, Symbol};
+use crate::automata::Symbol;
+use crate::automata::regex::Ast;
 use crate::diagnostic::{InputError, read_text};
 use crate::mission::{Mission, VertexKind};
 use crate::synthesis::strategy::{mission_file_hash, mission_hash};
@@ -29,8 +30,10 @@ use crate::task::Task;
 pub struct Deployment {
     /// The mission.
     pub mission: Mission,
-    /// The task's minimal DFA, to judge the team's word.
-    pub dfa: Dfa,
+    /// The task's expression, to judge the team's word as it grows, by
+    /// derivatives: a task synthesized on the fly may have no DFA small
+    /// enough to build.
+    pub task: Ast,
     /// Each robot's table, in robot order.
     pub tables: Vec<Vec<u8>>,
     /// Each robot's steps, decoded.
@@ -49,7 +52,7 @@ impl Deployment {
     ///
     /// # Errors
     /// Unreadable or refused tables, a bad mission or task, a mission name
-    /// that cannot be a key expression, a task too large to monitor.
+    /// that cannot be a key expression.
     pub fn load(outdir: &Path, mission_path: &Path, task_path: &Path) -> Result<Self, InputError> {
         let mission = Mission::load(mission_path)?;
         let task_src = read_text(task_path)?;
@@ -92,13 +95,10 @@ impl Deployment {
             sim_hal::net::check_chunk("robot name", &r.name)
                 .map_err(|e| InputError::file(&mission.path, e.to_string()))?;
         }
-        let dfa = task.min_dfa(&mission.alphabet).map_err(|e| {
-            InputError::file(&mission.path, format!("the task is too large to monitor: {e}"))
-        })?;
         Ok(Deployment {
             mission_file: mission_file_hash(&mission.source),
             mission,
-            dfa,
+            task: task.ast.clone(),
             tables,
             steps,
             plan,
@@ -445,6 +445,9 @@ pub fn monitor(
     let mut word: Vec<Service> = Vec::new();
     let mut reflashed = Vec::new();
     let mut all_events: Vec<(usize, u64, EventKind)> = Vec::new();
+    // The task's derivative by the word judged so far.
+    let (mut terms, mut state) = crate::synthesis::onthefly::terms_of_ast(&d.task);
+    let mut judged = 0;
     log(format!(
         "{}: {} cars armed with plan {:016x}; starting (time x{})",
         d.mission.name, n, d.plan, opts.time_scale
@@ -459,7 +462,7 @@ pub fn monitor(
         MonitorReport {
             verdict,
             reason,
-            accepted: d.dfa.accepts(&syms),
+            accepted: crate::synthesis::onthefly::accepts(&d.task, &syms),
             word: word.iter().map(|s| d.request_name(s.request).to_owned()).collect(),
             safety_violations: viol,
             reflashed: refl,
@@ -627,8 +630,11 @@ pub fn monitor(
         }
         let syms: Vec<Symbol> =
             word.iter().filter_map(|s| Symbol::new(usize::from(s.request))).collect();
-        let state = d.dfa.run_from(d.dfa.start(), &syms);
-        if state.is_none_or(|q| q == StateId::DEAD) {
+        for &a in &syms[judged..] {
+            state = terms.derive(state, a);
+        }
+        judged = syms.len();
+        if terms.is_empty_language(state) {
             let names: Vec<&str> = word.iter().map(|s| d.request_name(s.request)).collect();
             let why =
                 abort(&format!("the team's word {} left the task's language", names.join(" ")));
@@ -637,7 +643,7 @@ pub fn monitor(
         }
         if everyone_done && pending.is_empty() {
             let viol = safety(d, &all_events, &cars);
-            let accepted = state.is_some_and(|q| d.dfa.is_accepting(q));
+            let accepted = terms.nullable(state);
             let (verdict, why) = if !viol.is_empty() {
                 (Verdict::Violated, format!("{} shared service(s) without every owner", viol.len()))
             } else if accepted {

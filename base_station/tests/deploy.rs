@@ -146,7 +146,10 @@ fn finish(mut procs: Procs) -> Vec<String> {
 }
 
 fn run_team(example_name: &str) {
-    let dir = example(example_name);
+    run_team_in(&example(example_name));
+}
+
+fn run_team_in(dir: &tempdir::Dir) {
     let port = free_port();
     let names = robot_names(dir.path());
     assert!(names.len() >= 2, "{names:?}");
@@ -175,6 +178,26 @@ fn paper_team_deploys_and_satisfies_the_task() {
 #[test]
 fn five_cars_deploy_and_satisfy_the_task() {
     run_team("five_cars");
+}
+
+#[test]
+fn a_team_too_wide_for_a_task_dfa_deploys() {
+    // 24 robots, rounds of one request each in any order, then one shared
+    // by all: the task's DFA would have 2^24 states, so the compiler works
+    // on the fly and the station judges the word by derivatives.
+    use rule_station::generate::{Family, mission};
+    let g = mission(Family::Joined, 24, 1, 2, 7);
+    let dir = tempdir::Dir::new("wide");
+    std::fs::write(dir.path().join("mission.toml"), &g.mission).unwrap();
+    std::fs::write(dir.path().join("task.re"), &g.task).unwrap();
+    let out = Command::new(STATION)
+        .current_dir(dir.path())
+        .args(["compile", "task.re"])
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success() && said.contains("on the fly"), "{said}");
+    run_team_in(&dir);
 }
 
 #[test]

@@ -335,15 +335,19 @@ pub fn search(
 
 /// The task's term in a new store.
 pub fn terms_of(task: &Task) -> (Terms, TermId) {
+    terms_of_ast(&task.ast)
+}
+
+/// The expression's term in a new store.
+pub fn terms_of_ast(ast: &Ast) -> (Terms, TermId) {
     let mut terms = Terms::new();
-    let (root, _) = terms.from_ast(&task.ast);
+    let (root, _) = terms.from_ast(ast);
     (terms, root)
 }
 
 /// `true` when `word` is in the task's language (by derivatives).
 pub fn accepts(ast: &Ast, word: &[Symbol]) -> bool {
-    let mut terms = Terms::new();
-    let (t, _) = terms.from_ast(ast);
+    let (mut terms, t) = terms_of_ast(ast);
     terms.accepts(t, word)
 }
 
