@@ -314,3 +314,83 @@ fn the_objective_also_chooses_on_the_fly() {
         assert_eq!(best.baseline.as_ref().map(|b| b.0), Some(qa));
     }
 }
+
+/// The team's words (the shuffle of the service plans, shared requests
+/// together) are all in the task's language, decided on DFAs.
+fn team_inside_task(m: &Mission, t: &Task, s: &Synthesis) -> bool {
+    use rule_station::automata::intersection;
+    let plans: Vec<Vec<_>> = s.robots.iter().map(|p| p.service_plan.clone()).collect();
+    let team = rule_station::synthesis::team_language(m, &plans).unwrap();
+    let a = t.min_dfa(&m.alphabet).unwrap();
+    !team.is_empty() && intersection(&team, &a.complement()).unwrap().is_empty()
+}
+
+#[test]
+fn a_wide_choice_is_synthesized_one_alternative_at_a_time() {
+    use rule_station::generate::{Family, grid_for, mission};
+    // `r0_0 r1_0 .. r13_0 + H0 (r0_1 & .. & r13_1)`: not trace-closed (the
+    // chain), and wide (the shuffle of 14): the second alternative alone
+    // is synthesized on the fly, and its plans serve the task.
+    let g = mission(Family::Untraceable, 14, 2, grid_for(100), 3);
+    let m = Mission::parse(Path::new("u.toml"), g.mission.clone()).unwrap();
+    let t = Task::parse(Path::new("u.re"), g.task.clone(), &m.alphabet).unwrap();
+    let s = synthesize(&m, &t, &Config::default()).unwrap();
+    assert_eq!(s.status, Status::Ok, "{:?}", s.reason);
+    let alt = s.alternative.clone().expect("synthesized whole");
+    assert!(alt.contains('&') && g.task.contains(&alt), "{alt}");
+    assert!(s.automata.global.is_none(), "the alternative was not explored on the fly");
+    // Every table carries the whole task's hash.
+    let hash = rule_station::synthesis::strategy::mission_hash(&m.source, &t.source);
+    assert_eq!(s.mission_hash, hash);
+    for p in &s.robots {
+        let table = shared_proto::table::StrategyTable::from_bytes(&p.table).unwrap();
+        table.check_owner(hash, table.header().robot).unwrap();
+    }
+    // Theorem 1 against the whole task's DFA (2^14 states: buildable here).
+    assert!(team_inside_task(&m, &t, &s));
+    let word = s.word.clone().unwrap();
+    assert!(s.accepts(&word));
+    let report = sim_hal::simulate(
+        &rule_station::simulation::world_spec(&m, &s),
+        &sim_hal::SimConfig::default(),
+    )
+    .unwrap();
+    let (verdict, _) = rule_station::simulation::judge(&report, &s);
+    assert_eq!(verdict, rule_station::simulation::Verdict::Satisfied, "{:?}", report.outcome);
+    // With 32 robots the task's DFA is out of reach (the explicit method
+    // stops at its size limit); the alternative is not.
+    let g = mission(Family::Untraceable, 32, 2, grid_for(300), 3);
+    let m = Mission::parse(Path::new("u.toml"), g.mission.clone()).unwrap();
+    let t = Task::parse(Path::new("u.re"), g.task.clone(), &m.alphabet).unwrap();
+    let s = synthesize(&m, &t, &Config::default()).unwrap();
+    assert_eq!(s.status, Status::Ok, "{:?}", s.reason);
+    assert!(s.alternative.is_some());
+    assert!(s.accepts(s.word.as_ref().unwrap()));
+}
+
+#[test]
+fn when_no_alternative_works_alone_the_whole_task_is_synthesized() {
+    use rule_station::generate::{Family, grid_for, mission};
+    let g = mission(Family::Joined, 15, 1, grid_for(100), 5);
+    let m = Mission::parse(Path::new("j.toml"), g.mission.clone()).unwrap();
+    let wide: Vec<String> = (3..15).map(|i| format!("r{i}_0")).collect();
+    let wide = wide.join(" & ");
+    // `r0_0 r1_0 H0 S + r1_0 r0_0 H0 S` is `(r0_0 & r1_0) H0 S` (H0 is
+    // everyone's): trace-closed, but its expression does not prove it, and
+    // neither alternative is trace-closed, so neither has plans of its own.
+    let text = format!("r0_0 r1_0 H0 ({wide}) + r1_0 r0_0 H0 ({wide})");
+    let t = Task::parse(Path::new("j.re"), text, &m.alphabet).unwrap();
+    let s = synthesize(&m, &t, &Config::default()).unwrap();
+    assert_eq!(s.status, Status::Ok, "{:?}", s.reason);
+    assert!(s.alternative.is_none());
+    assert!(team_inside_task(&m, &t, &s));
+    // And when the whole task has none either, the reason says what the
+    // alternatives gave.
+    let text = format!("r0_0 r1_0 H0 ({wide}) + r1_0 r2_0 H0 ({wide})");
+    let t = Task::parse(Path::new("j.re"), text, &m.alphabet).unwrap();
+    let s = synthesize(&m, &t, &Config::default()).unwrap();
+    assert_ne!(s.status, Status::Ok);
+    let why = s.reason.unwrap();
+    assert!(why.contains("none of its alternatives has plans of its own"), "{why}");
+    assert!(why.contains("`r1_0 r2_0"), "{why}");
+}

@@ -10,6 +10,11 @@
 //!   length <= 4 finds a set of implementable plans all of whose
 //!   interleavings satisfy the task, the compiler finds plans too (by any
 //!   method: trace-closed, A_G or the exact search).
+//! - Plans for one alternative of a top-level choice (the path of a wide
+//!   choice that is not proven trace-closed, forced here on small tasks):
+//!   Theorem 1 against the whole task (about 20% of the cases).
+//! - On the fly against explicit: both find plans or neither; on-the-fly
+//!   plans satisfy Theorem 1.
 
 use proptest::prelude::*;
 use rule_station::automata::regex::parse;
@@ -183,6 +188,37 @@ proptest! {
                 );
             }
         }
+    }
+
+    #[test]
+    fn plans_for_one_alternative_satisfy_the_whole_task(spec in spec()) {
+        // The path a wide choice takes (an alternative at a time), forced
+        // on small tasks: Theorem 1 against the whole task, by brute force.
+        let toml = mission_toml(&spec);
+        let mission = Mission::parse(std::path::Path::new("random.toml"), toml.clone()).unwrap();
+        let task = Task::parse(std::path::Path::new("random.re"), spec.task.clone(), &mission.alphabet).unwrap();
+        let config = Config { search_depth: 8, search_words: 100_000, ..Config::default() };
+        let Some(s) = rule_station::synthesis::synthesize_one_alternative(&mission, &task, &config).unwrap() else {
+            return Ok(());
+        };
+        prop_assert_eq!(s.status, Status::Ok);
+        prop_assert!(s.alternative.is_some());
+        prop_assert_eq!(s.mission_hash, rule_station::synthesis::strategy::mission_hash(&mission.source, &task.source));
+        let nfa = Nfa::thompson(&parse(&spec.task, &mission.alphabet).unwrap(), mission.alphabet.full_set()).unwrap();
+        for (i, p) in s.robots.iter().enumerate() {
+            assert_ms_plan(&mission, i, &p.ms_plan);
+        }
+        let plans: Vec<Vec<Symbol>> = s.robots.iter().map(|p| p.service_plan.clone()).collect();
+        let team = interleavings(&mission, &plans);
+        prop_assert!(!team.is_empty(), "deadlock for {}\n{}", spec.task, toml);
+        for w in &team {
+            prop_assert!(nfa.accepts(w), "team word {:?} rejected by {}\n{}", w, spec.task, toml);
+            prop_assert!(s.accepts(w));
+        }
+        let sim = sim_hal::SimConfig { seed: spec.extra[0].into(), loss: 0.2, ..Default::default() };
+        let report = sim_hal::simulate(&rule_station::simulation::world_spec(&mission, &s), &sim).unwrap();
+        let (verdict, _) = rule_station::simulation::judge(&report, &s);
+        prop_assert_eq!(verdict, rule_station::simulation::Verdict::Satisfied);
     }
 
     #[test]

@@ -229,9 +229,15 @@ pub struct Synthesis {
     /// The minimal DFA of each part, when the task was decomposed (then
     /// `automata.global` is the first part's).
     pub part_automata: Vec<Dfa>,
-    /// The task, when it was synthesized on the fly (`automata.global` is
-    /// then `None`): words are judged by derivatives.
+    /// The task, when its words are judged by derivatives: it was
+    /// synthesized on the fly (`automata.global` is then `None`), or
+    /// through one of its alternatives.
     pub lazy_task: Option<crate::automata::regex::Ast>,
+    /// The alternative of the task (an operand of its top-level `+`) the
+    /// plans were synthesized for, when the task was too wide to build and
+    /// its alternatives were tried apart; the automata are then that
+    /// alternative's.
+    pub alternative: Option<String>,
 }
 
 impl Synthesis {
@@ -258,12 +264,18 @@ impl Synthesis {
             parts: Vec::new(),
             part_automata: Vec::new(),
             lazy_task: None,
+            alternative: None,
         }
     }
 
-    /// `true` when the task accepts `word`: the task's DFA, or, for a
-    /// decomposed task, every part's DFA on the word's requests of that part.
+    /// `true` when the task accepts `word`: by derivatives of the task
+    /// when it has no DFA ([`Synthesis::lazy_task`]), else the task's DFA,
+    /// or, for a decomposed task, every part's DFA on the word's requests of
+    /// that part.
     pub fn accepts(&self, word: &[Symbol]) -> bool {
+        if let Some(ast) = &self.lazy_task {
+            return onthefly::accepts(ast, word);
+        }
         if self.part_automata.is_empty() {
             return match (&self.automata.global, &self.lazy_task) {
                 (Some(g), _) => g.accepts(word),
@@ -450,10 +462,141 @@ pub fn synthesize(
     task: &Task,
     config: &Config,
 ) -> Result<Synthesis, SynthesisError> {
-    match decompose(mission, task) {
+    let failed = match synthesize_alternatives(mission, task, config, true)? {
+        Alternatives::NotAChoice => Vec::new(),
+        Alternatives::Solved(s) => return Ok(*s),
+        Alternatives::Failed(reasons) => reasons,
+    };
+    let whole = match decompose(mission, task) {
         Some(groups) => synthesize_parts(mission, task, config, &groups),
         None => synthesize_whole(mission, task, config, true),
+    };
+    if failed.is_empty() {
+        return whole;
     }
+    let tried = format!("none of its alternatives has plans of its own ({})", failed.join("; "));
+    match whole {
+        Ok(mut s) => {
+            if s.status != Status::Ok {
+                s.reason = Some(format!("{}; {tried}", s.reason.unwrap_or_default()));
+            }
+            Ok(s)
+        }
+        Err(SynthesisError::TooLarge(m)) => Err(SynthesisError::TooLarge(format!("{m}; {tried}"))),
+        Err(e) => Err(e),
+    }
+}
+
+/// Plans for one alternative of a task `E1 + E2 + ...` (an operand of its
+/// top-level `+`), as [`synthesize`] tries them for a wide task that is
+/// not proven trace-closed, whatever the task's width: `None` when the task
+/// is no such choice or no alternative has plans of its own. For tests of
+/// the soundness of that path on small tasks.
+///
+/// # Errors
+/// As for [`synthesize`].
+pub fn synthesize_one_alternative(
+    mission: &Mission,
+    task: &Task,
+    config: &Config,
+) -> Result<Option<Synthesis>, SynthesisError> {
+    Ok(match synthesize_alternatives(mission, task, config, false)? {
+        Alternatives::Solved(s) => Some(*s),
+        Alternatives::NotAChoice | Alternatives::Failed(_) => None,
+    })
+}
+
+/// What trying a task's alternatives apart gave.
+enum Alternatives {
+    /// The task is not a wide choice: synthesize it whole.
+    NotAChoice,
+    /// Plans for one alternative.
+    Solved(Box<Synthesis>),
+    /// No alternative has plans: why, per alternative tried.
+    Failed(Vec<String>),
+}
+
+/// A task `E1 + E2 + ...` that its expression does not prove trace-closed,
+/// with shuffles too wide for its DFA to be built cheaply (the paper's
+/// `L4 L5 + H1 (L1 & L2)` with many robots), is first synthesized one
+/// alternative at a time: plans for one alternative serve the task, as the
+/// team's words are then in L(Ei), inside L(A) (sound, though not complete:
+/// plans whose words spread over several alternatives are not found this
+/// way, so when none has plans the whole task is synthesized after all).
+/// Alternatives proven trace-closed (synthesized on the fly when wide) go
+/// first, the others only when none of those has plans; with an objective
+/// the best plans of the first group that has any win.
+fn synthesize_alternatives(
+    mission: &Mission,
+    task: &Task,
+    config: &Config,
+    only_wide: bool,
+) -> Result<Alternatives, SynthesisError> {
+    use crate::automata::regex::NodeKind;
+    let ast = &task.ast;
+    let NodeKind::Union(items) = ast.node(ast.root()).kind() else {
+        return Ok(Alternatives::NotAChoice);
+    };
+    let dist = &mission.distribution;
+    let c = onthefly::certify(ast, dist);
+    if only_wide && (c.trace_closed || c.widest_shuffle < onthefly::WIDE_SHUFFLE) {
+        return Ok(Alternatives::NotAChoice);
+    }
+    let started = Instant::now();
+    let mut alts: Vec<(bool, String, Task)> = Vec::new();
+    for &item in items {
+        let text = task.source[ast.node(item).span()].to_owned();
+        let alt =
+            Task::parse(std::path::Path::new("task alternative"), text.clone(), &mission.alphabet)
+                .map_err(|e| {
+                    SynthesisError::Unverified(format!(
+                        "an alternative of the task does not parse: {e}"
+                    ))
+                })?;
+        alts.push((onthefly::certify(&alt.ast, dist).trace_closed, text, alt));
+    }
+    // Proven trace-closed first (a stable sort keeps the task's order).
+    alts.sort_by_key(|(closed, ..)| !closed);
+    let mut failed = Vec::new();
+    let mut best: Option<(Synthesis, String)> = None;
+    for (k, (closed, text, alt)) in alts.iter().enumerate() {
+        let group_ended = k > 0 && alts[k - 1].0 && !closed;
+        if group_ended && best.is_some() {
+            break;
+        }
+        match synthesize(mission, alt, config) {
+            Ok(s) if s.status == Status::Ok => {
+                let q = s.quality;
+                let improves = match (&best, q) {
+                    (None, _) => true,
+                    (Some((b, _)), Some(q)) => {
+                        b.quality.is_some_and(|bq| better(config.objective, &q, &bq))
+                    }
+                    (Some(_), None) => false,
+                };
+                if improves {
+                    best = Some((s, text.clone()));
+                }
+                if config.objective == Objective::Any {
+                    break;
+                }
+            }
+            Ok(s) => failed.push(format!("`{text}`: {}", s.reason.unwrap_or_default())),
+            Err(e) => failed.push(format!("`{text}`: {e}")),
+        }
+    }
+    let Some((mut s, text)) = best else { return Ok(Alternatives::Failed(failed)) };
+    let hash = strategy::mission_hash(&mission.source, &task.source);
+    s.mission_hash = hash;
+    for (i, plan) in s.robots.iter_mut().enumerate() {
+        plan.table = encode_table(mission, hash, i, &plan.steps)?;
+    }
+    // The whole task judges words (by derivatives: its DFA is too large).
+    s.lazy_task = Some(task.ast.clone());
+    s.alternative = Some(text);
+    let own: Duration = s.timings.iter().map(|(_, d)| *d).sum();
+    s.timings.push(("other_alternatives", started.elapsed().saturating_sub(own)));
+    Ok(Alternatives::Solved(Box::new(s)))
 }
 
 /// The groups of top-level shuffle operands that no robot connects, as task

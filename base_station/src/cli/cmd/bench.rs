@@ -106,14 +106,21 @@ fn run_case(case: Case) -> Result<ExitCode, CliError> {
     match s {
         Ok(s) => {
             j["status"] = json!(s.status);
-            j["global_dfa_states"] = if s.part_automata.is_empty() {
+            let own = if s.part_automata.is_empty() {
                 match &s.automata.global {
-                    Some(g) => json!(g.live_state_count()),
-                    None => json!("on the fly"),
+                    Some(g) => g.live_state_count().to_string(),
+                    None => "on the fly".to_owned(),
                 }
             } else {
                 let max = s.part_automata.iter().map(|d| d.live_state_count()).max().unwrap_or(0);
-                json!(format!("{} parts, max {max}", s.part_automata.len()))
+                format!("{} parts, max {max}", s.part_automata.len())
+            };
+            j["global_dfa_states"] = match &s.alternative {
+                Some(_) => json!(format!("one alternative: {own}")),
+                None if s.part_automata.is_empty() && s.automata.global.is_some() => {
+                    json!(s.automata.global.as_ref().map(|g| g.live_state_count()))
+                }
+                None => json!(own),
             };
             if !case.centralized {
                 j["implementable_max"] =

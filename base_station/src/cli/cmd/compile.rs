@@ -88,6 +88,7 @@ pub fn to_json(mission: &Mission, s: &Synthesis, out: &Path) -> Value {
         "global_dfa_states": s.part_automata.is_empty().then(|| s.automata.global.as_ref().map(Dfa::live_state_count)).flatten(),
         "task_parts": (!s.parts.is_empty()).then(|| s.parts.iter().zip(&s.part_automata)
             .map(|(t, d)| json!({"task": t, "dfa_states": d.live_state_count()})).collect::<Vec<_>>()),
+        "task_alternative": s.alternative,
         "trace_closed": s.trace_closed,
         "trace_witness": s.trace_witness.as_ref().map(|w| json!({
             "word": names(alpha, &w.word),
@@ -133,6 +134,12 @@ pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> Str
             .map_or(String::new(), |(_, d)| format!("{:>9.1} µs", d.as_secs_f64() * 1e6))
     };
     let _ = writeln!(t, "\nautomata (states, dead state not counted):");
+    if let Some(alt) = &s.alternative {
+        let _ = writeln!(
+            t,
+            "  the task's DFA is too wide to build; plans for its alternative `{alt}`, below"
+        );
+    }
     match &s.automata.global {
         Some(g) => {
             let _ = writeln!(
