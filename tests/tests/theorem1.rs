@@ -20,7 +20,7 @@ use proptest::prelude::*;
 use rule_station::automata::regex::parse;
 use rule_station::automata::{Nfa, Symbol};
 use rule_station::mission::Mission;
-use rule_station::synthesis::{Config, Status, synthesize};
+use rule_station::synthesis::{Config, Status, Synthesis, synthesize};
 use rule_station::task::Task;
 use rule_tests::{assert_ms_plan, interleavings, team_can_serve};
 
@@ -146,6 +146,49 @@ fn brute_force_solution(mission: &Mission, nfa: &Nfa) -> Option<Vec<Symbol>> {
     })
 }
 
+/// Theorem 1 for plans `s` of `spec`'s task, by brute force: every MS plan
+/// is a trajectory serving its requests; the team's words (every
+/// interleaving of the service plans) are not none and all accepted by
+/// the task's Thompson NFA and by `s`; the firmware carries the plans out
+/// in the simulator, over a lossy radio, and the observed word is one of
+/// them.
+fn check_theorem_1(
+    spec: &Spec,
+    toml: &str,
+    mission: &Mission,
+    s: &Synthesis,
+) -> Result<(), TestCaseError> {
+    let nfa =
+        Nfa::thompson(&parse(&spec.task, &mission.alphabet).unwrap(), mission.alphabet.full_set())
+            .unwrap();
+    for (i, p) in s.robots.iter().enumerate() {
+        assert_ms_plan(mission, i, &p.ms_plan);
+    }
+    let plans: Vec<Vec<Symbol>> = s.robots.iter().map(|p| p.service_plan.clone()).collect();
+    let team = interleavings(mission, &plans);
+    prop_assert!(!team.is_empty(), "deadlock for {}\n{}", spec.task, toml);
+    for w in &team {
+        prop_assert!(nfa.accepts(w), "team word {:?} rejected by {}\n{}", w, spec.task, toml);
+        prop_assert!(s.accepts(w));
+    }
+    let config = sim_hal::SimConfig { seed: spec.extra[0].into(), loss: 0.2, ..Default::default() };
+    let report =
+        sim_hal::simulate(&rule_station::simulation::world_spec(mission, s), &config).unwrap();
+    let (verdict, _) = rule_station::simulation::judge(&report, s);
+    prop_assert_eq!(
+        verdict,
+        rule_station::simulation::Verdict::Satisfied,
+        "{:?}\n{}\n{}",
+        report,
+        spec.task,
+        toml
+    );
+    let observed: Vec<Symbol> =
+        report.word.iter().map(|&r| Symbol::new(usize::from(r)).unwrap()).collect();
+    prop_assert!(team.contains(&observed), "{:?} not among the team's words", observed);
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(rule_tests::cases(500)))]
 
@@ -159,23 +202,7 @@ proptest! {
         let s = synthesize(&mission, &task, &Config { search_depth: 8, search_words: 100_000, ..Config::default() }).unwrap();
         if s.status == Status::Ok {
             prop_assert!(s.method.is_some());
-            for (i, p) in s.robots.iter().enumerate() {
-                assert_ms_plan(&mission, i, &p.ms_plan);
-            }
-            let plans: Vec<Vec<Symbol>> = s.robots.iter().map(|p| p.service_plan.clone()).collect();
-            let team = interleavings(&mission, &plans);
-            prop_assert!(!team.is_empty(), "deadlock for {}\n{}", spec.task, toml);
-            for w in &team {
-                prop_assert!(nfa.accepts(w), "team word {:?} rejected by {}\n{}", w, spec.task, toml);
-            }
-            // The firmware carries the plans out in the simulator, with a
-            // lossy radio, and the team's observed word is one of them.
-            let config = sim_hal::SimConfig { seed: spec.extra[0].into(), loss: 0.2, ..Default::default() };
-            let report = sim_hal::simulate(&rule_station::simulation::world_spec(&mission, &s), &config).unwrap();
-            let (verdict, _) = rule_station::simulation::judge(&report, &s);
-            prop_assert_eq!(verdict, rule_station::simulation::Verdict::Satisfied, "{:?}\n{}\n{}", report, spec.task, toml);
-            let observed: Vec<Symbol> = report.word.iter().map(|&r| Symbol::new(usize::from(r)).unwrap()).collect();
-            prop_assert!(team.contains(&observed), "{:?} not among the team's words", observed);
+            check_theorem_1(&spec, &toml, &mission, &s)?;
         } else {
             prop_assert!(s.reason.is_some());
             let bounded = s.search.is_some_and(|r| r.words_checked >= 100_000);
@@ -204,21 +231,7 @@ proptest! {
         prop_assert_eq!(s.status, Status::Ok);
         prop_assert!(s.alternative.is_some());
         prop_assert_eq!(s.mission_hash, rule_station::synthesis::strategy::mission_hash(&mission.source, &task.source));
-        let nfa = Nfa::thompson(&parse(&spec.task, &mission.alphabet).unwrap(), mission.alphabet.full_set()).unwrap();
-        for (i, p) in s.robots.iter().enumerate() {
-            assert_ms_plan(&mission, i, &p.ms_plan);
-        }
-        let plans: Vec<Vec<Symbol>> = s.robots.iter().map(|p| p.service_plan.clone()).collect();
-        let team = interleavings(&mission, &plans);
-        prop_assert!(!team.is_empty(), "deadlock for {}\n{}", spec.task, toml);
-        for w in &team {
-            prop_assert!(nfa.accepts(w), "team word {:?} rejected by {}\n{}", w, spec.task, toml);
-            prop_assert!(s.accepts(w));
-        }
-        let sim = sim_hal::SimConfig { seed: spec.extra[0].into(), loss: 0.2, ..Default::default() };
-        let report = sim_hal::simulate(&rule_station::simulation::world_spec(&mission, &s), &sim).unwrap();
-        let (verdict, _) = rule_station::simulation::judge(&report, &s);
-        prop_assert_eq!(verdict, rule_station::simulation::Verdict::Satisfied);
+        check_theorem_1(&spec, &toml, &mission, &s)?;
     }
 
     #[test]
@@ -237,21 +250,7 @@ proptest! {
             lazy.status, lazy.reason, explicit.status, explicit.reason, spec.task, toml);
         if lazy.status == Status::Ok {
             prop_assert!(lazy.automata.global.is_none());
-            let nfa = Nfa::thompson(&parse(&spec.task, &mission.alphabet).unwrap(), mission.alphabet.full_set()).unwrap();
-            for (i, p) in lazy.robots.iter().enumerate() {
-                assert_ms_plan(&mission, i, &p.ms_plan);
-            }
-            let plans: Vec<Vec<Symbol>> = lazy.robots.iter().map(|p| p.service_plan.clone()).collect();
-            let team = interleavings(&mission, &plans);
-            prop_assert!(!team.is_empty());
-            for w in &team {
-                prop_assert!(nfa.accepts(w), "team word {:?} rejected by {}\n{}", w, spec.task, toml);
-                prop_assert!(lazy.accepts(w));
-            }
-            let sim = sim_hal::SimConfig { seed: spec.extra[0].into(), loss: 0.2, ..Default::default() };
-            let report = sim_hal::simulate(&rule_station::simulation::world_spec(&mission, &lazy), &sim).unwrap();
-            let (verdict, _) = rule_station::simulation::judge(&report, &lazy);
-            prop_assert_eq!(verdict, rule_station::simulation::Verdict::Satisfied);
+            check_theorem_1(&spec, &toml, &mission, &lazy)?;
         }
     }
 }

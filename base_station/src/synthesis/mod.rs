@@ -969,20 +969,8 @@ fn synthesize_lazy(
     // first one found give plans? Usually it does.
     let (mut terms, root) = onthefly::terms_of(task);
     let order: Vec<Symbol> = mission.alphabet.symbols().collect();
-    let mut first = None;
-    let exists = onthefly::search(
-        mission,
-        &mut terms,
-        root,
-        &out.automata.implementable,
-        &order,
-        None,
-        ONTHEFLY_BUDGET,
-        |w| {
-            first = Some(w.to_vec());
-            true
-        },
-    );
+    let (first, exists) =
+        first_word(mission, &mut terms, root, &out.automata.implementable, &order);
     let mut chosen = None;
     let mut meeting_failure = None;
     let mut words_checked = exists.words;
@@ -1052,7 +1040,7 @@ fn synthesize_lazy(
         return Ok(out);
     };
     let first_q = estimate(mission, &word, &ms, config);
-    let first_word = word.clone();
+    let baseline_word = word.clone();
     let (mut best_q, mut word, mut ms) = (first_q, word, ms);
     if config.objective != Objective::Any && config.candidates > 1 {
         // Compare other sets of service plans, as the explicit path does.
@@ -1067,20 +1055,8 @@ fn synthesize_lazy(
             for i in (1..shuffled.len()).rev() {
                 shuffled.swap(i, rng.below(i + 1));
             }
-            let mut sample = None;
-            let more = onthefly::search(
-                mission,
-                &mut terms,
-                root,
-                &out.automata.implementable,
-                &shuffled,
-                None,
-                ONTHEFLY_BUDGET,
-                |w| {
-                    sample = Some(w.to_vec());
-                    true
-                },
-            );
+            let (sample, more) =
+                first_word(mission, &mut terms, root, &out.automata.implementable, &shuffled);
             if let Some(r) = out.search.as_mut() {
                 r.words_checked += more.words;
             }
@@ -1097,7 +1073,7 @@ fn synthesize_lazy(
         }
         out.compared = seen_locals.len();
         if best_q != first_q {
-            out.baseline = Some((first_q, first_word));
+            out.baseline = Some((first_q, baseline_word));
         }
     }
     out.quality = Some(best_q);
@@ -1106,6 +1082,24 @@ fn synthesize_lazy(
     clock.lap("plans_and_tables");
     out.timings = clock.timings;
     Ok(out)
+}
+
+/// The first word of the on-the-fly search trying requests in `order`
+/// (each search state once), and what the search did.
+fn first_word(
+    mission: &Mission,
+    terms: &mut crate::automata::derive::Terms,
+    root: crate::automata::derive::TermId,
+    implementable: &[Dfa],
+    order: &[Symbol],
+) -> (Option<Vec<Symbol>>, onthefly::Found) {
+    let mut first = None;
+    let found =
+        onthefly::search(mission, terms, root, implementable, order, None, ONTHEFLY_BUDGET, |w| {
+            first = Some(w.to_vec());
+            true
+        });
+    (first, found)
 }
 
 /// The most search states the on-the-fly search visits.
