@@ -137,7 +137,7 @@ pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> Str
     if let Some(alt) = &s.alternative {
         let _ = writeln!(
             t,
-            "  the task's DFA is too wide to build; plans for its alternative `{alt}`, below"
+            "  a wide choice, synthesized an alternative at a time: the plans below are for `{alt}` (they serve the whole task)"
         );
     }
     match &s.automata.global {
