@@ -15,6 +15,7 @@ use shared_proto::deploy::{
 use shared_proto::table::{Action, Step, StrategyTable};
 use sim_hal::net::{Keys, NetError, now_us};
 use zenoh::Wait;
+use zenoh::query::ConsolidationMode;
 use zenoh::sample::SampleKind;
 
 use crate::automata::Symbol;
@@ -139,6 +140,9 @@ pub enum FlashOutcome {
     Missing,
     /// It did not answer in time.
     Timeout,
+    /// More than one car process answered as this robot (each took the
+    /// table, so the team is not started).
+    Duplicate(usize),
 }
 
 /// Waits until every car's liveliness token is on the network, or `wait`
@@ -187,8 +191,11 @@ pub fn flash_one(
 ) -> Result<FlashOutcome, NetError> {
     let payload = d.envelope(Body::Flash { robot: robot as u8, resume, table: &d.tables[robot] });
     let t0 = Instant::now();
+    // Every answer, not the latest one: two car processes of one name
+    // answer on one key, and must not pass for one car.
     let querier = session
         .declare_querier(d.keys.table(d.name(robot)))
+        .consolidation(ConsolidationMode::None)
         .timeout(timeout)
         .wait()
         .map_err(|e| NetError(format!("flash querier: {e}")))?;
@@ -202,10 +209,16 @@ pub fn flash_one(
     }
     let replies =
         querier.get().payload(payload).wait().map_err(|e| NetError(format!("flash query: {e}")))?;
+    let mut outcome = None;
+    let mut answers = 0;
     while let Ok(reply) = replies.recv() {
         let Ok(sample) = reply.result() else { continue };
+        answers += 1;
         let bytes = sample.payload().to_bytes();
-        return Ok(match Envelope::decode(&bytes, d.mission_file) {
+        if outcome.is_some() {
+            continue;
+        }
+        outcome = Some(match Envelope::decode(&bytes, d.mission_file) {
             Ok(Envelope {
                 body: Body::FlashReply(FlashReply::Accepted { plan, steps }), ..
             }) if plan == d.plan => FlashOutcome::Accepted { steps, elapsed: t0.elapsed() },
@@ -221,7 +234,11 @@ pub fn flash_one(
             Err(e) => FlashOutcome::Refused(format!("its answer is unreadable: {e}")),
         });
     }
-    Ok(FlashOutcome::Timeout)
+    Ok(match outcome {
+        _ if answers > 1 => FlashOutcome::Duplicate(answers),
+        Some(o) => o,
+        None => FlashOutcome::Timeout,
+    })
 }
 
 /// Flashes every car: waits up to `wait` for the team to be on the network,

@@ -506,3 +506,47 @@ fn the_station_names_a_missing_car_and_a_corrupt_table() {
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("C2.strat") && err.contains("refused for robot C2"), "{err}");
 }
+
+#[test]
+fn two_cars_of_one_name_are_refused_at_the_flash() {
+    // Two `rule-car --name C1` on one router: both answer C1's flash, and
+    // the station says so instead of starting a team with two C1s.
+    let dir = example("rule_city");
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut c = zenoh::Config::default();
+    c.insert_json5("mode", "\"router\"").unwrap();
+    c.insert_json5("scouting/multicast/enabled", "false").unwrap();
+    c.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]")).unwrap();
+    let router = zenoh::open(c).wait().unwrap();
+    let mut procs = Procs::default();
+    for n in ["C1", "C1", "C2"] {
+        procs.0.push(car(dir.path(), n, port));
+    }
+    // Until both C1s are on the router: a malformed flash that each
+    // refuses, counted (bounded by the deadline).
+    let querier = router
+        .declare_querier("rule/rule-city/car/C1/table")
+        .consolidation(zenoh::query::ConsolidationMode::None)
+        .timeout(Duration::from_secs(5))
+        .wait()
+        .unwrap();
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    loop {
+        let replies = querier.get().payload(b"ping".to_vec()).wait().unwrap();
+        if std::iter::from_fn(|| replies.recv().ok()).count() >= 2 {
+            break;
+        }
+        assert!(std::time::Instant::now() < deadline, "the two C1 cars never both answered");
+    }
+    compile(dir.path());
+    let out = Command::new(STATION)
+        .current_dir(dir.path())
+        .args(["flash", "out", "--wait", "20", "--connect", &endpoint])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("2 car processes answered as C1"), "{err}");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("C2: took its table"));
+}

@@ -80,6 +80,9 @@ mod imp {
                     "car {name} did not answer its flash within {:.1} s",
                     timeout.as_secs_f64()
                 )),
+                FlashOutcome::Duplicate(n) => failures.push(format!(
+                    "{n} car processes answered as {name}: give every car its own name (`rule-car --name`); the team is not started"
+                )),
             }
         }
         if failures.is_empty() {
