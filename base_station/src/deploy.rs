@@ -10,7 +10,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use shared_proto::deploy::{
-    Body, Control, Envelope, EventKind, FlashReply, Light, Phase, Resume, Status,
+    Body, Control, Envelope, EventKind, FlashReply, Light, Phase, Refusal, Resume, Status,
 };
 use shared_proto::table::{Action, Step, StrategyTable};
 use sim_hal::net::{Keys, NetError, now_us};
@@ -140,8 +140,9 @@ pub enum FlashOutcome {
     Missing,
     /// It did not answer in time.
     Timeout,
-    /// More than one car process answered as this robot (each took the
-    /// table, so the team is not started).
+    /// At least this many car processes run as this robot: they answered,
+    /// or the car refused because it sees another of its name. The team is
+    /// not started.
     Duplicate(usize),
 }
 
@@ -225,6 +226,10 @@ pub fn flash_one(
             Ok(Envelope { body: Body::FlashReply(FlashReply::Accepted { plan, .. }), .. }) => {
                 FlashOutcome::Refused(format!("it loaded another plan ({plan:016x})"))
             }
+            Ok(Envelope {
+                body: Body::FlashReply(FlashReply::Refused(Refusal::DuplicateName)),
+                ..
+            }) => FlashOutcome::Duplicate(2),
             Ok(Envelope { body: Body::FlashReply(FlashReply::Refused(r)), .. }) => {
                 FlashOutcome::Refused(r.to_string())
             }
@@ -235,6 +240,7 @@ pub fn flash_one(
         });
     }
     Ok(match outcome {
+        Some(FlashOutcome::Duplicate(n)) => FlashOutcome::Duplicate(n.max(answers)),
         _ if answers > 1 => FlashOutcome::Duplicate(answers),
         Some(o) => o,
         None => FlashOutcome::Timeout,

@@ -547,6 +547,6 @@ fn two_cars_of_one_name_are_refused_at_the_flash() {
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(err.contains("2 car processes answered as C1"), "{err}");
+    assert!(err.contains("2 car processes run as C1"), "{err}");
     assert!(String::from_utf8_lossy(&out.stdout).contains("C2: took its table"));
 }

@@ -115,6 +115,9 @@ pub enum Refusal {
         /// Its mission-file hash.
         found: u64,
     },
+    /// Another car process of the same name is on the network (each would
+    /// take the table): neither takes it.
+    DuplicateName,
 }
 
 impl fmt::Display for Refusal {
@@ -133,6 +136,9 @@ impl fmt::Display for Refusal {
                 f,
                 "the flash is for another mission file ({found:016x}); start the car with the station's mission.toml"
             ),
+            Refusal::DuplicateName => {
+                f.write_str("another car process of this name is on the network")
+            }
         }
     }
 }
@@ -405,6 +411,7 @@ mod test {
             Body::FlashReply(FlashReply::Accepted { plan: 9, steps: 12 }),
             Body::FlashReply(FlashReply::Refused(Refusal::Table(TableError::BadMagic))),
             Body::FlashReply(FlashReply::Refused(Refusal::Busy { plan: 3, step: 4 })),
+            Body::FlashReply(FlashReply::Refused(Refusal::DuplicateName)),
             Body::Control(Control::Start { plan: 5, time_scale_milli: 20_000 }),
             Body::Control(Control::Abort { plan: 5 }),
             Body::Light(Light { vertex: 3, east_west: true }),

@@ -300,6 +300,8 @@ struct Node<'s> {
     cfg: &'s CarConfig,
     session: &'s zenoh::Session,
     flashes: zenoh::query::Queryable<zenoh::handlers::FifoChannelHandler<zenoh::query::Query>>,
+    /// Matches the table queryable of another car process of this name.
+    twins: zenoh::query::Querier<'static>,
     control: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
     lights_sub:
         zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
@@ -364,6 +366,11 @@ pub fn run_car(
             .declare_queryable(keys.table(&cfg.name))
             .wait()
             .map_err(zerr("table queryable"))?,
+        twins: session
+            .declare_querier(keys.table(&cfg.name))
+            .allowed_destination(Locality::Remote)
+            .wait()
+            .map_err(zerr("table querier"))?,
         control: session
             .declare_subscriber(keys.control())
             .wait()
@@ -501,6 +508,9 @@ impl Node<'_> {
         }
         if robot != self.cfg.robot {
             return refuse(Refusal::WrongRobot { mine: self.cfg.robot, sent: robot });
+        }
+        if self.twins.matching_status().wait().is_ok_and(|m| m.matching()) {
+            return refuse(Refusal::DuplicateName);
         }
         let header = match StrategyTable::from_bytes(table) {
             Ok(t) => *t.header(),

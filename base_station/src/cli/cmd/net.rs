@@ -81,7 +81,7 @@ mod imp {
                     timeout.as_secs_f64()
                 )),
                 FlashOutcome::Duplicate(n) => failures.push(format!(
-                    "{n} car processes answered as {name}: give every car its own name (`rule-car --name`); the team is not started"
+                    "{n} car processes run as {name} on this network: give every car its own name (`rule-car --name`); the team is not started"
                 )),
             }
         }
