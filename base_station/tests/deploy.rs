@@ -239,18 +239,24 @@ fn flash_then_monitor_as_separate_station_runs() {
     finish(procs);
 }
 
+/// A zenoh session in router mode (as zenohd at a site) listening on
+/// 127.0.0.1:`port`, and its endpoint.
+fn router(port: u16) -> (zenoh::Session, String) {
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut c = zenoh::Config::default();
+    c.insert_json5("mode", "\"router\"").unwrap();
+    c.insert_json5("scouting/multicast/enabled", "false").unwrap();
+    c.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]")).unwrap();
+    (zenoh::open(c).wait().unwrap(), endpoint)
+}
+
 #[test]
 fn a_router_in_the_middle_works() {
     // A site's router (here a zenoh session in router mode, as zenohd would
     // be): the station and the cars all connect to it.
     let dir = example("rule_city");
     let port = free_port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let mut c = zenoh::Config::default();
-    c.insert_json5("mode", "\"router\"").unwrap();
-    c.insert_json5("scouting/multicast/enabled", "false").unwrap();
-    c.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]")).unwrap();
-    let _router = zenoh::open(c).wait().unwrap();
+    let (_router, endpoint) = router(port);
     let mut procs = Procs::default();
     for n in robot_names(dir.path()) {
         procs.0.push(car(dir.path(), &n, port));
@@ -513,12 +519,7 @@ fn two_cars_of_one_name_are_refused_at_the_flash() {
     // the station says so instead of starting a team with two C1s.
     let dir = example("rule_city");
     let port = free_port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let mut c = zenoh::Config::default();
-    c.insert_json5("mode", "\"router\"").unwrap();
-    c.insert_json5("scouting/multicast/enabled", "false").unwrap();
-    c.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]")).unwrap();
-    let router = zenoh::open(c).wait().unwrap();
+    let (router, endpoint) = router(port);
     let mut procs = Procs::default();
     for n in ["C1", "C1", "C2"] {
         procs.0.push(car(dir.path(), n, port));
