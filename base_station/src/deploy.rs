@@ -226,6 +226,7 @@ pub fn flash_one(
             Ok(Envelope { body: Body::FlashReply(FlashReply::Accepted { plan, .. }), .. }) => {
                 FlashOutcome::Refused(format!("it loaded another plan ({plan:016x})"))
             }
+            // It sees another car of its name: two at least.
             Ok(Envelope {
                 body: Body::FlashReply(FlashReply::Refused(Refusal::DuplicateName)),
                 ..
@@ -240,7 +241,6 @@ pub fn flash_one(
         });
     }
     Ok(match outcome {
-        Some(FlashOutcome::Duplicate(n)) => FlashOutcome::Duplicate(n.max(answers)),
         _ if answers > 1 => FlashOutcome::Duplicate(answers),
         Some(o) => o,
         None => FlashOutcome::Timeout,
@@ -469,7 +469,7 @@ pub fn monitor(
     let mut reflashed = Vec::new();
     let mut all_events: Vec<(usize, u64, EventKind)> = Vec::new();
     // The task's derivative by the word judged so far.
-    let (mut terms, mut state) = crate::synthesis::onthefly::terms_of_ast(&d.task);
+    let (mut terms, mut state) = crate::synthesis::onthefly::terms_of(&d.task);
     let mut judged = 0;
     log(format!(
         "{}: {} cars armed with plan {:016x}; starting (time x{})",

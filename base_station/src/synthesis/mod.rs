@@ -277,11 +277,7 @@ impl Synthesis {
             return onthefly::accepts(ast, word);
         }
         if self.part_automata.is_empty() {
-            return match (&self.automata.global, &self.lazy_task) {
-                (Some(g), _) => g.accepts(word),
-                (None, Some(ast)) => onthefly::accepts(ast, word),
-                (None, None) => false,
-            };
+            return self.automata.global.as_ref().is_some_and(|g| g.accepts(word));
         }
         self.part_automata.iter().all(|d| {
             let used: Vec<Symbol> = d.live_transitions().map(|(_, s, _)| s).collect();
@@ -754,12 +750,9 @@ fn synthesize_whole(
     let projected: Vec<Dfa> =
         dist.parts().iter().map(|p| project(&global, p)).collect::<Result<_, _>>()?;
     clock.lap("projections");
-    // A robot whose part of the task is only the empty word implements it
-    // by staying put: no product with its motion is needed.
-    let idle = |d: &Dfa| d.is_accepting(d.start()) && d.live_transitions().next().is_none();
     let products: Vec<Option<Nfa>> = (0..mission.robots.len())
         .map(|i| {
-            (!idle(&projected[i]))
+            (!motion::idle(&projected[i]))
                 .then(|| motion::implementation_product(mission, i, &projected[i]))
         })
         .collect();
@@ -967,7 +960,7 @@ fn synthesize_lazy(
     out.lazy_task = Some(task.ast.clone());
     // First: is there a word at all (each search state once), and does the
     // first one found give plans? Usually it does.
-    let (mut terms, root) = onthefly::terms_of(task);
+    let (mut terms, root) = onthefly::terms_of(&task.ast);
     let order: Vec<Symbol> = mission.alphabet.symbols().collect();
     let (first, exists) =
         first_word(mission, &mut terms, root, &out.automata.implementable, &order);

@@ -8,6 +8,13 @@ use std::collections::{BinaryHeap, HashMap, VecDeque};
 use crate::automata::{Dfa, Nfa, StateId, Symbol};
 use crate::mission::{Mission, Vertex};
 
+/// `true` when a robot's part of the task, `a_i`, is only the empty word:
+/// it implements it by staying put, so no product with its motion is
+/// needed.
+pub fn idle(a_i: &Dfa) -> bool {
+    a_i.is_accepting(a_i.start()) && a_i.live_transitions().next().is_none()
+}
+
 /// The product P_i = T_i (x) Â_i (Definition 6) as an epsilon-NFA over
 /// Sigma_i, built from the states reachable from (v_0i, q_0i).
 ///

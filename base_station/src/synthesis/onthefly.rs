@@ -210,8 +210,7 @@ pub fn implementable(
         .iter()
         .enumerate()
         .map(|(i, a)| {
-            let idle = a.is_accepting(a.start()) && a.live_transitions().next().is_none();
-            if idle {
+            if super::motion::idle(a) {
                 Ok(a.clone())
             } else {
                 determinize(&super::motion::implementation_product(mission, i, a))
@@ -333,13 +332,8 @@ pub fn search(
     found
 }
 
-/// The task's term in a new store.
-pub fn terms_of(task: &Task) -> (Terms, TermId) {
-    terms_of_ast(&task.ast)
-}
-
 /// The expression's term in a new store.
-pub fn terms_of_ast(ast: &Ast) -> (Terms, TermId) {
+pub fn terms_of(ast: &Ast) -> (Terms, TermId) {
     let mut terms = Terms::new();
     let (root, _) = terms.from_ast(ast);
     (terms, root)
@@ -347,7 +341,7 @@ pub fn terms_of_ast(ast: &Ast) -> (Terms, TermId) {
 
 /// `true` when `word` is in the task's language (by derivatives).
 pub fn accepts(ast: &Ast, word: &[Symbol]) -> bool {
-    let (mut terms, t) = terms_of_ast(ast);
+    let (mut terms, t) = terms_of(ast);
     terms.accepts(t, word)
 }
 

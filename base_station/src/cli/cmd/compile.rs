@@ -43,6 +43,25 @@ fn table_path(out: &Path, robot: &str) -> PathBuf {
     out.join(format!("{robot}.strat"))
 }
 
+/// Where the tables go: `out`, else `out/` beside the task.
+pub fn out_dir(task: &Path, out: Option<&Path>) -> PathBuf {
+    out.map_or_else(|| task.parent().unwrap_or(Path::new(".")).join("out"), Path::to_owned)
+}
+
+/// Writes one `<robot>.strat` per robot into `out` (created if need be).
+///
+/// # Errors
+/// `out` cannot be written (exit 2, naming it).
+pub fn write_tables(out: &Path, mission: &Mission, s: &Synthesis) -> Result<(), CliError> {
+    let io =
+        |e: std::io::Error| CliError::Input(InputError::file(out, format!("cannot write: {e}")));
+    std::fs::create_dir_all(out).map_err(io)?;
+    for (r, p) in mission.robots.iter().zip(&s.robots) {
+        std::fs::write(table_path(out, &r.name), &p.table).map_err(io)?;
+    }
+    Ok(())
+}
+
 /// The stable JSON report of a synthesis.
 pub fn to_json(mission: &Mission, s: &Synthesis, out: &Path) -> Value {
     let alpha = &mission.alphabet;
@@ -328,18 +347,9 @@ pub fn run(args: &CompileArgs) -> Result<ExitCode, CliError> {
         }
     }
     .map_err(|e| CliError::Failed(e.to_string()))?;
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| args.task.parent().unwrap_or(Path::new(".")).join("out"));
+    let out = out_dir(&args.task, args.out.as_deref());
     if s.status == Status::Ok {
-        let io = |e: std::io::Error| {
-            CliError::Input(InputError::file(&out, format!("cannot write: {e}")))
-        };
-        std::fs::create_dir_all(&out).map_err(io)?;
-        for (r, p) in mission.robots.iter().zip(&s.robots) {
-            std::fs::write(table_path(&out, &r.name), &p.table).map_err(io)?;
-        }
+        write_tables(&out, &mission, &s)?;
     }
     if let Some(dir) = &args.dot {
         write_dots(dir, &mission, &s)?;

@@ -14,37 +14,13 @@ use crate::cli::args::DeployArgs;
 pub fn run(args: &DeployArgs) -> Result<ExitCode, CliError> {
     #[cfg(feature = "zenoh")]
     {
-        use std::path::Path;
+        use super::{compile, net, sim};
 
-        use super::net;
-        use crate::mission::{Mission, default_mission_path};
-        use crate::synthesis::{Config, Status, synthesize};
-        use crate::task::Task;
-
-        let mission_path = args.mission.clone().unwrap_or_else(|| default_mission_path(&args.task));
-        let mission = Mission::load(&mission_path)?;
-        let task = Task::load(&args.task, &mission.alphabet)?;
-        let s = synthesize(&mission, &task, &Config::default())
-            .map_err(|e| CliError::Failed(e.to_string()))?;
-        if s.status != Status::Ok {
-            return Err(CliError::Failed(format!(
-                "no plan to deploy: {}",
-                s.reason.as_deref().unwrap_or("no solution")
-            )));
-        }
-        let out = args
-            .out
-            .clone()
-            .unwrap_or_else(|| args.task.parent().unwrap_or(Path::new(".")).join("out"));
-        let io = |e: std::io::Error| {
-            CliError::Input(crate::diagnostic::InputError::file(&out, format!("cannot write: {e}")))
-        };
-        std::fs::create_dir_all(&out).map_err(io)?;
-        let mut tables = Vec::new();
-        for (r, p) in mission.robots.iter().zip(&s.robots) {
-            std::fs::write(out.join(format!("{}.strat", r.name)), &p.table).map_err(io)?;
-            tables.push(p.table.clone());
-        }
+        let (mission, task, s, _) =
+            sim::compile_plans(&args.task, args.mission.as_deref(), "deploy")?;
+        let out = compile::out_dir(&args.task, args.out.as_deref());
+        compile::write_tables(&out, &mission, &s)?;
+        let tables: Vec<Vec<u8>> = s.robots.iter().map(|p| p.table.clone()).collect();
         let say = |line: String| {
             if args.run.json {
                 eprintln!("{line}");
