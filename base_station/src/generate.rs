@@ -100,7 +100,7 @@ mod test {
 }
 
 /// The families of generated tasks.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum)]
 pub enum Family {
     /// Every robot serves its own chain of requests, all chains in any
     /// interleaving: `(r0_0 r0_1 ..) & (r1_0 ..) & ..` (trace-closed).
@@ -112,12 +112,28 @@ pub enum Family {
     Choices,
     /// The paper's shape: `r0_0 r1_0 + H0 (r0_1 & r1_1 & ..)`, not trace-closed.
     Untraceable,
+    /// A shuffle followed by a tail that is not trace-closed:
+    /// `(r0_0 & r1_0 & ..) (H0 + r0_1 r1_1)`; H0 at two places.
+    Tailed,
+    /// A star over a shuffle, closed by a meeting:
+    /// `((r0_0 & r1_0 & ..) H0)* H0`; H0 at two places.
+    Looped,
+    /// Concatenated choices and shuffles, not trace-closed:
+    /// `((r0_0 | r0_1) & (r1_0 | r1_1) & ..) H0 (r0_2 r1_2 + (r0_2 & r1_2 & ..) H0)`.
+    Mixed,
 }
 
 impl Family {
     /// Every family.
-    pub const ALL: [Family; 4] =
-        [Family::Chains, Family::Joined, Family::Choices, Family::Untraceable];
+    pub const ALL: [Family; 7] = [
+        Family::Chains,
+        Family::Joined,
+        Family::Choices,
+        Family::Untraceable,
+        Family::Tailed,
+        Family::Looped,
+        Family::Mixed,
+    ];
 
     /// The family's name.
     pub fn name(self) -> &'static str {
@@ -126,6 +142,9 @@ impl Family {
             Family::Joined => "joined",
             Family::Choices => "choices",
             Family::Untraceable => "untraceable",
+            Family::Tailed => "tailed",
+            Family::Looped => "looped",
+            Family::Mixed => "mixed",
         }
     }
 }
@@ -205,12 +224,20 @@ pub fn mission(family: Family, robots: usize, len: usize, n: usize, seed: u64) -
     let own = |i: usize, k: usize| format!("r{i}_{k}");
     let chains = match family {
         Family::Choices => len + 1,
+        Family::Tailed => 2,
+        Family::Looped => 1,
+        Family::Mixed => 3,
         _ => len,
     };
     let shared = match family {
         Family::Joined => len,
-        Family::Untraceable => 1,
+        Family::Untraceable | Family::Tailed | Family::Looped | Family::Mixed => 1,
         Family::Chains | Family::Choices => 0,
+    };
+    // The newer families meet at one of two places.
+    let places = match family {
+        Family::Tailed | Family::Looped | Family::Mixed => 2,
+        _ => 1,
     };
     t.push_str("\n[requests]\n");
     for i in 0..robots {
@@ -219,7 +246,12 @@ pub fn mission(family: Family, robots: usize, len: usize, n: usize, seed: u64) -
         }
     }
     for k in 0..shared {
-        let _ = writeln!(t, "H{k} = \"{}\"", pick(&mut rng, &lots));
+        if places == 1 {
+            let _ = writeln!(t, "H{k} = \"{}\"", pick(&mut rng, &lots));
+        } else {
+            let (a, b) = (pick(&mut rng, &lots), pick(&mut rng, &lots));
+            let _ = writeln!(t, "H{k} = [\"{a}\", \"{b}\"]");
+        }
     }
     for i in 0..robots {
         let mut serves: Vec<String> = (0..chains).map(|k| format!("\"{}\"", own(i, k))).collect();
@@ -260,6 +292,20 @@ pub fn mission(family: Family, robots: usize, len: usize, n: usize, seed: u64) -
             };
             format!("{} + H0{rest}", first.join(" "))
         }
+        Family::Tailed => format!(
+            "({}) (H0 + {})",
+            shuffle((0..robots).map(|i| own(i, 0)).collect()),
+            (0..robots.min(2)).map(|i| own(i, 1)).collect::<Vec<_>>().join(" ")
+        ),
+        Family::Looped => {
+            format!("(({}) H0)* H0", shuffle((0..robots).map(|i| own(i, 0)).collect()))
+        }
+        Family::Mixed => format!(
+            "({}) H0 ({} + ({}) H0)",
+            shuffle((0..robots).map(|i| format!("{} | {}", own(i, 0), own(i, 1))).collect()),
+            (0..robots.min(2)).map(|i| own(i, 2)).collect::<Vec<_>>().join(" "),
+            shuffle((0..robots).map(|i| own(i, 2)).collect())
+        ),
     };
     Generated { mission: t, task: task.trim().to_owned(), vertices: city_vertices(n) }
 }

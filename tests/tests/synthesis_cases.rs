@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use rule_station::mission::Mission;
-use rule_station::synthesis::{Config, Method, Status, Synthesis, synthesize};
+use rule_station::synthesis::{Config, Construction, Method, Status, Synthesis, synthesize};
 use rule_station::task::Task;
 use rule_tests::{example, interleavings};
 
@@ -326,19 +326,20 @@ fn team_inside_task(m: &Mission, t: &Task, s: &Synthesis) -> bool {
 }
 
 #[test]
-fn a_wide_choice_is_synthesized_one_alternative_at_a_time() {
+fn a_wide_choice_is_synthesized_on_demand() {
     use rule_station::generate::{Family, grid_for, mission};
     // `r0_0 r1_0 .. r13_0 + H0 (r0_1 & .. & r13_1)`: not trace-closed (the
-    // chain), and wide (the shuffle of 14): the second alternative alone
-    // is synthesized on the fly, and its plans serve the task.
+    // chain), and wide (the shuffle of 14): built on demand, the chain's
+    // words refuted (their traces leave the task), the second
+    // alternative's accepted.
     let g = mission(Family::Untraceable, 14, 2, grid_for(100), 3);
     let m = Mission::parse(Path::new("u.toml"), g.mission.clone()).unwrap();
     let t = Task::parse(Path::new("u.re"), g.task.clone(), &m.alphabet).unwrap();
     let s = synthesize(&m, &t, &Config::default()).unwrap();
     assert_eq!(s.status, Status::Ok, "{:?}", s.reason);
-    let alt = s.alternative.clone().expect("synthesized whole");
-    assert!(alt.contains('&') && g.task.contains(&alt), "{alt}");
-    assert!(s.automata.global.is_none(), "the alternative was not explored on the fly");
+    assert_eq!(s.method, Some(Method::ExactSearch));
+    assert!(s.automata.global.is_none(), "not built on demand");
+    assert_eq!(s.word.as_ref().unwrap()[0], m.alphabet.lookup("H0").unwrap());
     // Every table carries the whole task's hash.
     let hash = rule_station::synthesis::strategy::mission_hash(&m.source, &t.source);
     assert_eq!(s.mission_hash, hash);
@@ -357,19 +358,19 @@ fn a_wide_choice_is_synthesized_one_alternative_at_a_time() {
     .unwrap();
     let (verdict, _) = rule_station::simulation::judge(&report, &s);
     assert_eq!(verdict, rule_station::simulation::Verdict::Satisfied, "{:?}", report.outcome);
-    // With 32 robots the task's DFA is out of reach (the explicit method
-    // stops at its size limit); the alternative is not.
+    // With 32 robots the task's DFA is out of reach; the search built on
+    // demand is not.
     let g = mission(Family::Untraceable, 32, 2, grid_for(300), 3);
     let m = Mission::parse(Path::new("u.toml"), g.mission.clone()).unwrap();
     let t = Task::parse(Path::new("u.re"), g.task.clone(), &m.alphabet).unwrap();
     let s = synthesize(&m, &t, &Config::default()).unwrap();
     assert_eq!(s.status, Status::Ok, "{:?}", s.reason);
-    assert!(s.alternative.is_some());
+    assert!(s.search.unwrap().states < 1000, "{:?}", s.search);
     assert!(s.accepts(s.word.as_ref().unwrap()));
 }
 
 #[test]
-fn when_no_alternative_works_alone_the_whole_task_is_synthesized() {
+fn a_task_its_expression_cannot_prove_trace_closed_is_judged_exactly() {
     use rule_station::generate::{Family, grid_for, mission};
     let g = mission(Family::Joined, 15, 1, grid_for(100), 5);
     let m = Mission::parse(Path::new("j.toml"), g.mission.clone()).unwrap();
@@ -377,20 +378,23 @@ fn when_no_alternative_works_alone_the_whole_task_is_synthesized() {
     let wide = wide.join(" & ");
     // `r0_0 r1_0 H0 S + r1_0 r0_0 H0 S` is `(r0_0 & r1_0) H0 S` (H0 is
     // everyone's): trace-closed, but its expression does not prove it, and
-    // neither alternative is trace-closed, so neither has plans of its own.
+    // neither alternative is trace-closed: each word's whole trace is
+    // checked against the task.
     let text = format!("r0_0 r1_0 H0 ({wide}) + r1_0 r0_0 H0 ({wide})");
     let t = Task::parse(Path::new("j.re"), text, &m.alphabet).unwrap();
     let s = synthesize(&m, &t, &Config::default()).unwrap();
     assert_eq!(s.status, Status::Ok, "{:?}", s.reason);
-    assert!(s.alternative.is_none());
     assert!(team_inside_task(&m, &t, &s));
-    // And when the whole task has none either, the reason says what the
-    // alternatives gave.
+    // `r0_0 r1_0 ..` has `r1_0 r0_0 ..` in its trace, which the task does
+    // not accept: no plan exists, and the reason shows the member the task
+    // rejects. The paper's steps literally agree.
     let text = format!("r0_0 r1_0 H0 ({wide}) + r1_0 r2_0 H0 ({wide})");
     let t = Task::parse(Path::new("j.re"), text, &m.alphabet).unwrap();
     let s = synthesize(&m, &t, &Config::default()).unwrap();
-    assert_ne!(s.status, Status::Ok);
+    assert_eq!(s.status, Status::NoSolutionExists, "{:?}", s.reason);
     let why = s.reason.unwrap();
-    assert!(why.contains("none of its alternatives has plans of its own"), "{why}");
-    assert!(why.contains("`r1_0 r2_0"), "{why}");
+    assert!(why.contains("is rejected"), "{why}");
+    let explicit = Config { construction: Construction::Explicit, ..Config::default() };
+    let e = synthesize(&m, &t, &explicit).unwrap();
+    assert_ne!(e.status, Status::Ok, "{:?}", e.word);
 }

@@ -20,7 +20,7 @@ use proptest::prelude::*;
 use rule_station::automata::regex::parse;
 use rule_station::automata::{Nfa, Symbol};
 use rule_station::mission::Mission;
-use rule_station::synthesis::{Config, Status, Synthesis, synthesize};
+use rule_station::synthesis::{Config, Construction, Status, Synthesis, synthesize};
 use rule_station::task::Task;
 use rule_tests::{assert_ms_plan, interleavings, team_can_serve};
 
@@ -218,39 +218,40 @@ proptest! {
     }
 
     #[test]
-    fn plans_for_one_alternative_satisfy_the_whole_task(spec in spec()) {
-        // The path a wide choice takes (an alternative at a time), forced
-        // on small tasks: Theorem 1 against the whole task, by brute force.
+    fn on_demand_synthesis_agrees_with_the_explicit_one(spec in spec()) {
+        // The on-demand pipeline forced on small tasks, against the paper's
+        // steps literally (eager minimal DFAs): the same answer where
+        // neither was bounded; its plans judged by the independent oracle
+        // (Theorem 1 by brute force); "no solution exists" checked by brute
+        // force too.
         let toml = mission_toml(&spec);
         let mission = Mission::parse(std::path::Path::new("random.toml"), toml.clone()).unwrap();
         let task = Task::parse(std::path::Path::new("random.re"), spec.task.clone(), &mission.alphabet).unwrap();
-        let config = Config { search_depth: 8, search_words: 100_000, ..Config::default() };
-        let Some(s) = rule_station::synthesis::synthesize_one_alternative(&mission, &task, &config).unwrap() else {
-            return Ok(());
-        };
-        prop_assert_eq!(s.status, Status::Ok);
-        prop_assert!(s.alternative.is_some());
-        prop_assert_eq!(s.mission_hash, rule_station::synthesis::strategy::mission_hash(&mission.source, &task.source));
-        check_theorem_1(&spec, &toml, &mission, &s)?;
-    }
-
-    #[test]
-    fn on_the_fly_synthesis_agrees_with_the_explicit_one(spec in spec()) {
-        let toml = mission_toml(&spec);
-        let mission = Mission::parse(std::path::Path::new("random.toml"), toml.clone()).unwrap();
-        let task = Task::parse(std::path::Path::new("random.re"), spec.task.clone(), &mission.alphabet).unwrap();
-        if !rule_station::synthesis::onthefly::certify(&task.ast, &mission.distribution).trace_closed {
-            return Ok(());
+        let base = Config { search_depth: 8, ..Config::default() };
+        let lazy = synthesize(&mission, &task, &Config { construction: Construction::OnDemand, ..base }).unwrap();
+        let explicit = synthesize(&mission, &task, &Config { construction: Construction::Explicit, ..base }).unwrap();
+        let decided = |s: &Synthesis| s.status != Status::NoSolutionFound;
+        if decided(&lazy) && decided(&explicit) {
+            prop_assert_eq!(lazy.status, explicit.status,
+                "on demand {:?} ({:?}), explicit {:?} ({:?}) for {}\n{}",
+                lazy.status, lazy.reason, explicit.status, explicit.reason, spec.task, toml);
         }
-        let config = Config { search_depth: 8, ..Config::default() };
-        let lazy = rule_station::synthesis::synthesize_on_the_fly(&mission, &task, &config).unwrap();
-        let explicit = synthesize(&mission, &task, &config).unwrap();
-        prop_assert_eq!(lazy.status == Status::Ok, explicit.status == Status::Ok,
-            "on the fly {:?} ({:?}), explicit {:?} ({:?}) for {}\n{}",
-            lazy.status, lazy.reason, explicit.status, explicit.reason, spec.task, toml);
-        if lazy.status == Status::Ok {
-            prop_assert!(lazy.automata.global.is_none());
-            check_theorem_1(&spec, &toml, &mission, &lazy)?;
+        if explicit.status == Status::Ok {
+            prop_assert!(lazy.status != Status::NoSolutionExists,
+                "on demand says none exists ({:?}) for {}\n{}", lazy.reason, spec.task, toml);
+        }
+        match lazy.status {
+            Status::Ok => {
+                prop_assert!(lazy.automata.global.is_none(), "not built on demand");
+                check_theorem_1(&spec, &toml, &mission, &lazy)?;
+            }
+            Status::NoSolutionExists => {
+                let nfa = Nfa::thompson(&parse(&spec.task, &mission.alphabet).unwrap(), mission.alphabet.full_set()).unwrap();
+                let found = brute_force_solution(&mission, &nfa);
+                prop_assert!(found.is_none(), "on demand said none exists ({:?}) but {:?} works for {}\n{}",
+                    lazy.reason, found, spec.task, toml);
+            }
+            Status::NoSolutionFound => prop_assert!(lazy.reason.is_some()),
         }
     }
 }

@@ -21,8 +21,8 @@
 
 use std::collections::HashMap;
 
-use crate::automata::Symbol;
 use crate::automata::regex::{Ast, NodeId, NodeKind};
+use crate::automata::{Distribution, Symbol, SymbolSet};
 
 /// A term, by index in its [`Terms`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -47,6 +47,25 @@ pub struct Terms {
     nullable: Vec<bool>,
     index: HashMap<Term, TermId>,
     derivs: HashMap<(TermId, Symbol), TermId>,
+    /// The trace-closedness certificate's facts, for `facts_for`.
+    facts: HashMap<TermId, Facts>,
+    facts_for: Option<Distribution>,
+}
+
+/// What the certificate knows of a term: its requests, the requests that
+/// may end one of its words, and whether it proves itself trace-closed.
+#[derive(Clone, Debug)]
+struct Facts {
+    alph: Vec<Symbol>,
+    last: Vec<Symbol>,
+    closed: bool,
+}
+
+fn union(a: &[Symbol], b: &[Symbol]) -> Vec<Symbol> {
+    let mut v: Vec<Symbol> = a.iter().chain(b).copied().collect();
+    v.sort_unstable();
+    v.dedup();
+    v
 }
 
 impl Terms {
@@ -239,6 +258,130 @@ impl Terms {
         };
         self.derivs.insert((t, a), d);
         d
+    }
+
+    /// The term of L(t) ∩ keep*: every request outside `keep` replaced by
+    /// `∅` (the words that use only `keep`).
+    pub fn restrict(&mut self, t: TermId, keep: &SymbolSet) -> TermId {
+        let mut done: HashMap<TermId, TermId> = HashMap::new();
+        // Post-order without recursion on the caller's side: children first.
+        let mut stack = vec![(t, false)];
+        while let Some((u, expanded)) = stack.pop() {
+            if done.contains_key(&u) {
+                continue;
+            }
+            let term = self.terms[u.0 as usize].clone();
+            let kids: &[TermId] = match &term {
+                Term::Cat(v) | Term::Alt(v) | Term::Shuf(v) => v,
+                Term::Star(k) => std::slice::from_ref(k),
+                Term::Empty | Term::Eps | Term::Sym(_) => &[],
+            };
+            if !expanded && kids.iter().any(|k| !done.contains_key(k)) {
+                stack.push((u, true));
+                stack.extend(kids.iter().map(|&k| (k, false)));
+                continue;
+            }
+            let m = |v: &[TermId]| v.iter().map(|k| done[k]).collect::<Vec<_>>();
+            let r = match &term {
+                Term::Empty | Term::Eps => u,
+                Term::Sym(s) => {
+                    if keep.contains(*s) {
+                        u
+                    } else {
+                        Terms::EMPTY
+                    }
+                }
+                Term::Cat(v) => self.cat(m(v)),
+                Term::Alt(v) => self.alt(m(v)),
+                Term::Shuf(v) => self.shuf(m(v)),
+                Term::Star(k) => self.star(done[k]),
+            };
+            done.insert(u, r);
+        }
+        done[&t]
+    }
+
+    /// `true` when the term proves its language trace-closed under `dist`'s
+    /// independence (a sufficient condition, not a necessary one):
+    ///
+    /// - `∅`, `ε` and a request are closed; a union of closed terms is;
+    /// - a shuffle of closed terms over pairwise independent requests is;
+    /// - `E F` is, when both are and every request of `E` depends on every
+    ///   request of `F`, or every possible last request of `E` depends on
+    ///   every request of `E` and `F` (it is then the unique maximum of any
+    ///   word of `E`, and everything of `F` comes after it);
+    /// - `E*` is, when `E` is and `E E` is by the rule above.
+    ///
+    /// The facts are memoized per term: use one distribution per store.
+    pub fn trace_closed(&mut self, t: TermId, dist: &Distribution) -> bool {
+        if self.facts_for.as_ref() != Some(dist) {
+            self.facts.clear();
+            self.facts_for = Some(dist.clone());
+        }
+        let mut stack = vec![(t, false)];
+        while let Some((u, expanded)) = stack.pop() {
+            if self.facts.contains_key(&u) {
+                continue;
+            }
+            let term = self.terms[u.0 as usize].clone();
+            let kids: Vec<TermId> = match &term {
+                Term::Cat(v) | Term::Alt(v) | Term::Shuf(v) => v.clone(),
+                Term::Star(k) => vec![*k],
+                Term::Empty | Term::Eps | Term::Sym(_) => Vec::new(),
+            };
+            if !expanded && kids.iter().any(|k| !self.facts.contains_key(k)) {
+                stack.push((u, true));
+                stack.extend(kids.iter().map(|&k| (k, false)));
+                continue;
+            }
+            let f = self.facts_of(&term, &kids, dist);
+            self.facts.insert(u, f);
+        }
+        self.facts[&t].closed
+    }
+
+    /// The certificate's facts of a term from its children's.
+    fn facts_of(&self, term: &Term, kids: &[TermId], dist: &Distribution) -> Facts {
+        let dep = |a: Symbol, b: Symbol| a == b || !dist.independent(a, b);
+        let all_dep =
+            |xs: &[Symbol], ys: &[Symbol]| xs.iter().all(|&x| ys.iter().all(|&y| dep(x, y)));
+        let cat_ok = |e: &Facts, f: &Facts| {
+            all_dep(&e.alph, &f.alph) || all_dep(&e.last, &union(&e.alph, &f.alph))
+        };
+        let kid = |k: &TermId| &self.facts[k];
+        let none = Facts { alph: Vec::new(), last: Vec::new(), closed: true };
+        match term {
+            Term::Empty | Term::Eps => none,
+            Term::Sym(s) => Facts { alph: vec![*s], last: vec![*s], closed: true },
+            Term::Alt(_) => kids.iter().map(kid).fold(none, |acc, k| Facts {
+                alph: union(&acc.alph, &k.alph),
+                last: union(&acc.last, &k.last),
+                closed: acc.closed && k.closed,
+            }),
+            Term::Shuf(_) => kids.iter().map(kid).fold(none, |acc, k| Facts {
+                closed: acc.closed
+                    && k.closed
+                    && acc.alph.iter().all(|&x| k.alph.iter().all(|&y| !dep(x, y))),
+                alph: union(&acc.alph, &k.alph),
+                last: union(&acc.last, &k.last),
+            }),
+            Term::Cat(_) => kids.iter().fold(none, |acc, k| {
+                let f = kid(k);
+                Facts {
+                    closed: acc.closed && f.closed && cat_ok(&acc, f),
+                    alph: union(&acc.alph, &f.alph),
+                    last: if self.nullable(*k) {
+                        union(&acc.last, &f.last)
+                    } else {
+                        f.last.clone()
+                    },
+                }
+            }),
+            Term::Star(k) => {
+                let f = kid(k);
+                Facts { closed: f.closed && cat_ok(f, f), ..f.clone() }
+            }
+        }
     }
 
     /// `true` when `word` is in the term's language.

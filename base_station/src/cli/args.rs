@@ -22,6 +22,8 @@ pub enum Command {
     Compile(CompileArgs),
     /// Print the minimal DFA of a task.
     Dfa(DfaArgs),
+    /// Write a generated mission (a RULE grid city, robots, a task) to try.
+    Generate(GenerateArgs),
     /// Compile, flash the running cars over zenoh and monitor the run.
     Deploy(DeployArgs),
     /// Send each running car its table over zenoh, or write firmware images (--image).
@@ -79,6 +81,13 @@ pub struct CompileArgs {
     /// How many distinct sets of service plans the objective compares.
     #[arg(long, value_name = "N", default_value_t = 64)]
     pub candidates: usize,
+    /// The most states the on-demand search builds before it gives up.
+    #[arg(long, value_name = "N", default_value_t = 4_000_000)]
+    pub max_states: usize,
+    /// How the automata are built: explicit minimal DFAs where they are
+    /// small and on demand where they are not (`auto`), or always one way.
+    #[arg(long, value_enum, default_value_t = crate::synthesis::Construction::Auto)]
+    pub construction: crate::synthesis::Construction,
     /// `top-down`: Algorithm 1; `centralized`: the bottom-up baseline (one
     /// search of the product of every robot's motion with the task).
     #[arg(long, value_enum, default_value_t = SynthesisMethod::TopDown)]
@@ -267,4 +276,28 @@ pub struct BenchArgs {
     /// in a child process to measure its peak memory): FAMILY:ROBOTS:GRID:METHOD.
     #[arg(long, hide = true)]
     pub case: Option<String>,
+}
+
+/// `rule-station generate --family F --robots N [--vertices V] [--len L] [--seed S] --out DIR`.
+#[derive(Debug, Args)]
+pub struct GenerateArgs {
+    /// The shape of the task.
+    #[arg(long, value_enum, default_value_t = crate::generate::Family::Joined)]
+    pub family: crate::generate::Family,
+    /// How many robots.
+    #[arg(long, value_name = "N", default_value_t = 4)]
+    pub robots: usize,
+    /// The city's size: the smallest RULE grid with at least this many
+    /// vertices (intersections, lanes and lots).
+    #[arg(long, value_name = "V", default_value_t = 100)]
+    pub vertices: usize,
+    /// Requests of its own per robot (for the families that take it).
+    #[arg(long, value_name = "L", default_value_t = 2)]
+    pub len: usize,
+    /// The seed: the same seed gives the same mission on every machine.
+    #[arg(long, value_name = "S", default_value_t = 1)]
+    pub seed: u64,
+    /// Where to write `mission.toml` and `task.re`.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
 }

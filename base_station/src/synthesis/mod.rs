@@ -30,6 +30,7 @@ pub mod centralized;
 pub mod explain;
 pub mod motion;
 pub mod onthefly;
+pub mod search;
 pub mod strategy;
 pub mod verify;
 
@@ -62,6 +63,24 @@ pub struct Config {
     pub speed: f64,
     /// How long a service takes, in seconds, for the plan estimates.
     pub service: f64,
+    /// The most states the on-demand search builds.
+    pub max_states: usize,
+    /// How the automata are built.
+    pub construction: Construction,
+}
+
+/// How the automata of Algorithm 1 are built.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Construction {
+    /// Explicit minimal DFAs where they are small, on demand where the
+    /// task's shuffles make them large (or where an explicit one turns
+    /// out too large).
+    Auto,
+    /// The paper's steps literally: every automaton eager and minimal.
+    Explicit,
+    /// The task's derivatives and one search of the lazy product
+    /// ([`search`]), whatever the task's size.
+    OnDemand,
 }
 
 impl Default for Config {
@@ -73,6 +92,8 @@ impl Default for Config {
             candidates: 64,
             speed: 0.25,
             service: 2.0,
+            max_states: 4_000_000,
+            construction: Construction::Auto,
         }
     }
 }
@@ -149,6 +170,9 @@ pub struct SearchReport {
     pub words_checked: usize,
     /// The length reached.
     pub depth_reached: usize,
+    /// The search states built (on demand; for the explicit search, the
+    /// words examined).
+    pub states: usize,
     /// `true` when the search stopped at a bound (depth or word count)
     /// rather than exhausting the language.
     pub bounded: bool,
@@ -230,14 +254,8 @@ pub struct Synthesis {
     /// `automata.global` is the first part's).
     pub part_automata: Vec<Dfa>,
     /// The task, when its words are judged by derivatives: it was
-    /// synthesized on the fly (`automata.global` is then `None`), or
-    /// through one of its alternatives.
+    /// synthesized on demand (`automata.global` is then `None`).
     pub lazy_task: Option<crate::automata::regex::Ast>,
-    /// The alternative of the task (an operand of its top-level `+`) the
-    /// plans were synthesized for, when the task was too wide to build and
-    /// its alternatives were tried apart; the automata are then that
-    /// alternative's.
-    pub alternative: Option<String>,
 }
 
 impl Synthesis {
@@ -264,7 +282,6 @@ impl Synthesis {
             parts: Vec::new(),
             part_automata: Vec::new(),
             lazy_task: None,
-            alternative: None,
         }
     }
 
@@ -388,7 +405,7 @@ fn search_words<T, E>(
     config: &Config,
     mut visit: impl FnMut(&[Symbol]) -> Result<Option<T>, E>,
 ) -> Result<(Option<T>, SearchReport), E> {
-    let mut report = SearchReport { words_checked: 0, depth_reached: 0, bounded: false };
+    let mut report = SearchReport { words_checked: 0, depth_reached: 0, states: 0, bounded: false };
     if dfa.start().is_dead() {
         return Ok((None, report));
     }
@@ -401,6 +418,7 @@ fn search_words<T, E>(
         for (q, w) in &layer {
             if dfa.is_accepting(*q) {
                 report.words_checked += 1;
+                report.states = report.words_checked;
                 if let Some(t) = visit(w)? {
                     return Ok((Some(t), report));
                 }
@@ -458,141 +476,10 @@ pub fn synthesize(
     task: &Task,
     config: &Config,
 ) -> Result<Synthesis, SynthesisError> {
-    let failed = match synthesize_alternatives(mission, task, config, true)? {
-        Alternatives::NotAChoice => Vec::new(),
-        Alternatives::Solved(s) => return Ok(*s),
-        Alternatives::Failed(reasons) => reasons,
-    };
-    let whole = match decompose(mission, task) {
+    match decompose(mission, task) {
         Some(groups) => synthesize_parts(mission, task, config, &groups),
-        None => synthesize_whole(mission, task, config, true),
-    };
-    if failed.is_empty() {
-        return whole;
+        None => synthesize_whole(mission, task, config),
     }
-    let tried = format!("none of its alternatives has plans of its own ({})", failed.join("; "));
-    match whole {
-        Ok(mut s) => {
-            if s.status != Status::Ok {
-                s.reason = Some(format!("{}; {tried}", s.reason.unwrap_or_default()));
-            }
-            Ok(s)
-        }
-        Err(SynthesisError::TooLarge(m)) => Err(SynthesisError::TooLarge(format!("{m}; {tried}"))),
-        Err(e) => Err(e),
-    }
-}
-
-/// Plans for one alternative of a task `E1 + E2 + ...` (an operand of its
-/// top-level `+`), as [`synthesize`] tries them for a wide task that is
-/// not proven trace-closed, whatever the task's width: `None` when the task
-/// is no such choice or no alternative has plans of its own. For tests of
-/// the soundness of that path on small tasks.
-///
-/// # Errors
-/// As for [`synthesize`].
-pub fn synthesize_one_alternative(
-    mission: &Mission,
-    task: &Task,
-    config: &Config,
-) -> Result<Option<Synthesis>, SynthesisError> {
-    Ok(match synthesize_alternatives(mission, task, config, false)? {
-        Alternatives::Solved(s) => Some(*s),
-        Alternatives::NotAChoice | Alternatives::Failed(_) => None,
-    })
-}
-
-/// What trying a task's alternatives apart gave.
-enum Alternatives {
-    /// The task is not a wide choice: synthesize it whole.
-    NotAChoice,
-    /// Plans for one alternative.
-    Solved(Box<Synthesis>),
-    /// No alternative has plans: why, per alternative tried.
-    Failed(Vec<String>),
-}
-
-/// A task `E1 + E2 + ...` that its expression does not prove trace-closed,
-/// with shuffles too wide for its DFA to be built cheaply (the paper's
-/// `L4 L5 + H1 (L1 & L2)` with many robots), is first synthesized one
-/// alternative at a time: plans for one alternative serve the task, as the
-/// team's words are then in L(Ei), inside L(A) (sound, though not complete:
-/// plans whose words spread over several alternatives are not found this
-/// way, so when none has plans the whole task is synthesized after all).
-/// Alternatives proven trace-closed (synthesized on the fly when wide) go
-/// first, the others only when none of those has plans; with an objective
-/// the best plans of the first group that has any win.
-fn synthesize_alternatives(
-    mission: &Mission,
-    task: &Task,
-    config: &Config,
-    only_wide: bool,
-) -> Result<Alternatives, SynthesisError> {
-    use crate::automata::regex::NodeKind;
-    let ast = &task.ast;
-    let NodeKind::Union(items) = ast.node(ast.root()).kind() else {
-        return Ok(Alternatives::NotAChoice);
-    };
-    let dist = &mission.distribution;
-    let c = onthefly::certify(ast, dist);
-    if only_wide && (c.trace_closed || c.widest_shuffle < onthefly::WIDE_SHUFFLE) {
-        return Ok(Alternatives::NotAChoice);
-    }
-    let started = Instant::now();
-    let mut alts: Vec<(bool, String, Task)> = Vec::new();
-    for &item in items {
-        let text = task.source[ast.node(item).span()].to_owned();
-        let alt =
-            Task::parse(std::path::Path::new("task alternative"), text.clone(), &mission.alphabet)
-                .map_err(|e| {
-                    SynthesisError::Unverified(format!(
-                        "an alternative of the task does not parse: {e}"
-                    ))
-                })?;
-        alts.push((onthefly::certify(&alt.ast, dist).trace_closed, text, alt));
-    }
-    // Proven trace-closed first (a stable sort keeps the task's order).
-    alts.sort_by_key(|(closed, ..)| !closed);
-    let mut failed = Vec::new();
-    let mut best: Option<(Synthesis, String)> = None;
-    for (k, (closed, text, alt)) in alts.iter().enumerate() {
-        let group_ended = k > 0 && alts[k - 1].0 && !closed;
-        if group_ended && best.is_some() {
-            break;
-        }
-        match synthesize(mission, alt, config) {
-            Ok(s) if s.status == Status::Ok => {
-                let q = s.quality;
-                let improves = match (&best, q) {
-                    (None, _) => true,
-                    (Some((b, _)), Some(q)) => {
-                        b.quality.is_some_and(|bq| better(config.objective, &q, &bq))
-                    }
-                    (Some(_), None) => false,
-                };
-                if improves {
-                    best = Some((s, text.clone()));
-                }
-                if config.objective == Objective::Any {
-                    break;
-                }
-            }
-            Ok(s) => failed.push(format!("`{text}`: {}", s.reason.unwrap_or_default())),
-            Err(e) => failed.push(format!("`{text}`: {e}")),
-        }
-    }
-    let Some((mut s, text)) = best else { return Ok(Alternatives::Failed(failed)) };
-    let hash = strategy::mission_hash(&mission.source, &task.source);
-    s.mission_hash = hash;
-    for (i, plan) in s.robots.iter_mut().enumerate() {
-        plan.table = encode_table(mission, hash, i, &plan.steps)?;
-    }
-    // The whole task judges words (by derivatives: its DFA is too large).
-    s.lazy_task = Some(task.ast.clone());
-    s.alternative = Some(text);
-    let own: Duration = s.timings.iter().map(|(_, d)| *d).sum();
-    s.timings.push(("other_alternatives", started.elapsed().saturating_sub(own)));
-    Ok(Alternatives::Solved(Box::new(s)))
 }
 
 /// The groups of top-level shuffle operands that no robot connects, as task
@@ -668,7 +555,7 @@ fn synthesize_parts(
             .map_err(|e| {
                 SynthesisError::Unverified(format!("a part of the task does not parse: {e}"))
             })?;
-        let s = synthesize_whole(mission, &part, config, false)?;
+        let s = synthesize_whole(mission, &part, config)?;
         if s.status != Status::Ok {
             let mut s = s;
             s.reason =
@@ -723,26 +610,62 @@ fn synthesize_parts(
     out.word = Some(word);
     out.mission_hash = hash;
     out.timings = timings;
-    // Parts are synthesized explicitly (`lazy_ok` false), so each has its DFA.
-    out.part_automata = std::iter::once(&out.automata.global)
+    // Each part's DFA when every part was built explicitly; else the whole
+    // task's derivatives judge words.
+    let globals: Vec<Option<Dfa>> = std::iter::once(&out.automata.global)
         .chain(rest.iter().map(|r| &r.automata.global))
-        .flatten()
         .cloned()
         .collect();
+    if globals.iter().all(Option::is_some) {
+        out.part_automata = globals.into_iter().flatten().collect();
+        out.lazy_task = None;
+    } else {
+        out.part_automata = Vec::new();
+        out.automata.global = None;
+        out.lazy_task = Some(task.ast.clone());
+    }
     out.parts = groups.to_vec();
     Ok(out)
 }
 
 /// Algorithm 1 on the whole task.
+///
+/// Explicitly when [`Config::construction`] asks for it, or when it is
+/// `Auto` and the task's shuffles are narrow; on demand otherwise, and also
+/// when an explicit automaton turns out too large.
 fn synthesize_whole(
     mission: &Mission,
     task: &Task,
     config: &Config,
-    lazy_ok: bool,
 ) -> Result<Synthesis, SynthesisError> {
-    if lazy_ok && onthefly::applies(mission, task) {
-        return synthesize_lazy(mission, task, config);
+    let shallow = onthefly::certify(&task.ast, &mission.distribution).depth <= onthefly::MAX_DEPTH;
+    match config.construction {
+        Construction::OnDemand if shallow => synthesize_on_demand(mission, task, config),
+        Construction::Auto if shallow && onthefly::applies(mission, task) => {
+            synthesize_on_demand(mission, task, config)
+        }
+        Construction::Auto if shallow => match synthesize_explicit(mission, task, config) {
+            Err(SynthesisError::TooLarge(why)) => {
+                let mut s = synthesize_on_demand(mission, task, config)?;
+                s.timings.insert(0, ("explicit_attempt", Duration::ZERO));
+                if s.status != Status::Ok {
+                    s.reason = s.reason.map(|r| format!("{r} (the explicit construction: {why})"));
+                }
+                Ok(s)
+            }
+            other => other,
+        },
+        _ => synthesize_explicit(mission, task, config),
     }
+}
+
+/// Algorithm 1 with every automaton explicit and minimal: the paper's
+/// steps literally.
+fn synthesize_explicit(
+    mission: &Mission,
+    task: &Task,
+    config: &Config,
+) -> Result<Synthesis, SynthesisError> {
     let mut clock = Clock::new();
     let dist = &mission.distribution;
     let global = task.min_dfa(&mission.alphabet)?;
@@ -882,7 +805,8 @@ fn synthesize_whole(
         }
         (w, p)
     });
-    if method == Method::ExactSearch || report.words_checked > 1 {
+    // The field reports the exact search, and only when it ran.
+    if method == Method::ExactSearch {
         out.search = Some(report);
     }
     clock.lap("word");
@@ -918,37 +842,23 @@ fn synthesize_whole(
     Ok(out)
 }
 
-/// Algorithm 1 on the fly ([`onthefly`]), whatever the task's size: what
-/// [`synthesize`] does by itself for tasks with a wide shuffle.
-///
-/// # Errors
-/// The task's expression does not certify it trace-closed (then use
-/// [`synthesize`]), or as for [`synthesize`].
-pub fn synthesize_on_the_fly(
+/// Algorithm 1 on demand: A as derivatives of the task, A_i from the
+/// expression with the other robots' requests erased, A_i^E per robot, and
+/// one shortest-first search of the lazy product ([`search`]). When the
+/// task's expression proves it trace-closed every word of the product is a
+/// solution; otherwise a word is one when its whole trace stays in L(A)
+/// ([`verify::trace_inside`]), which also covers what the paper's A_G and
+/// the exact search decide. The first solution whose meetings can be
+/// arranged gives the plans; under an objective, the search goes on for up
+/// to `candidates` more solutions within a budget of states.
+fn synthesize_on_demand(
     mission: &Mission,
     task: &Task,
     config: &Config,
 ) -> Result<Synthesis, SynthesisError> {
-    if !onthefly::certify(&task.ast, &mission.distribution).trace_closed {
-        return Err(SynthesisError::Unverified(
-            "the task's expression does not certify it trace-closed".into(),
-        ));
-    }
-    synthesize_lazy(mission, task, config)
-}
-
-/// Algorithm 1 for a task whose expression proves it trace-closed, with A
-/// and ||A_i^E explored on the fly ([`onthefly`]). The word is the first of
-/// the search (in the partial-order reduced depth-first order) whose shared
-/// requests' meetings can be arranged; under an objective, the first words
-/// of up to [`OBJECTIVE_SAMPLES`] searches in shuffled request orders
-/// compete with it.
-fn synthesize_lazy(
-    mission: &Mission,
-    task: &Task,
-    config: &Config,
-) -> Result<Synthesis, SynthesisError> {
+    use search::{Limits, Mode, Visit};
     let mut clock = Clock::new();
+    let dist = &mission.distribution;
     let projected = onthefly::projections(mission, task)?;
     clock.lap("projections");
     let implementable = onthefly::implementable(mission, &projected)?;
@@ -956,151 +866,163 @@ fn synthesize_lazy(
     let hash = strategy::mission_hash(&mission.source, &task.source);
     let automata = Automata { global: None, projected, implementable, product: None, ag: None };
     let mut out = Synthesis::unsolved(automata, hash, config.objective);
-    out.trace_closed = Some(true);
     out.lazy_task = Some(task.ast.clone());
-    // First: is there a word at all (each search state once), and does the
-    // first one found give plans? Usually it does.
+    if out.automata.implementable.iter().any(Dfa::is_empty) {
+        // Certain at once: a robot can carry out none of its local words.
+        out.reason = Some(explain::why_product_empty(
+            mission,
+            &out.automata.projected,
+            &out.automata.implementable,
+        ));
+        out.timings = clock.timings;
+        return Ok(out);
+    }
     let (mut terms, root) = onthefly::terms_of(&task.ast);
-    let order: Vec<Symbol> = mission.alphabet.symbols().collect();
-    let (first, exists) =
-        first_word(mission, &mut terms, root, &out.automata.implementable, &order);
-    let mut chosen = None;
-    let mut meeting_failure = None;
-    let mut words_checked = exists.words;
-    let mut bounded = exists.bounded;
-    if let Some(w0) = first {
-        match plans(mission, &w0) {
-            Ok(p) => chosen = Some((w0, p)),
-            Err(why) => {
-                // Then every word up to the explicit search's depth, one per
-                // set of local words, until one's meetings can be arranged.
-                meeting_failure = Some(why);
-                let depth = config.search_depth.max(w0.len());
-                let mut seen_locals = std::collections::HashSet::new();
-                let all = onthefly::search(
-                    mission,
-                    &mut terms,
-                    root,
-                    &out.automata.implementable,
-                    &order,
-                    Some(depth),
-                    ONTHEFLY_BUDGET,
-                    |w| {
-                        if !seen_locals.insert(local_words(&mission.distribution, w)) {
-                            return false;
-                        }
-                        match plans(mission, w) {
-                            Ok(p) => {
-                                chosen = Some((w.to_vec(), p));
-                                true
-                            }
-                            Err(why) => {
-                                meeting_failure = Some(why);
-                                false
-                            }
-                        }
-                    },
-                );
-                words_checked += all.words;
-                bounded = all.bounded;
+    let closed = terms.trace_closed(root, dist);
+    out.trace_closed = closed.then_some(true);
+    clock.lap("trace_check");
+    let (mut check_terms, check_root) = onthefly::terms_of(&task.ast);
+    let space = search::Space::new(dist, &out.automata.implementable);
+    // A trace-closed task's search space is finite (states are merged);
+    // otherwise traces are, and the depth bounds them as in the explicit
+    // exact search (at least one request of every kind).
+    let max_depth =
+        if closed { usize::MAX } else { config.search_depth.max(mission.alphabet.len() + 1) };
+    let limits = Limits { max_states: config.max_states, max_depth };
+    let mut f = Judged::default();
+    let mut judge = |f: &mut Judged, w: &[Symbol], mode: Mode| -> Visit {
+        if !f.seen_locals.insert(local_words(dist, w)) {
+            return Visit::Continue;
+        }
+        if mode == Mode::Exact && !closed {
+            match verify::trace_inside(&mut check_terms, check_root, dist, w) {
+                verify::TraceVerdict::Inside => {}
+                verify::TraceVerdict::Leaves(cex) => {
+                    f.refuted.get_or_insert_with(|| (w.to_vec(), cex));
+                    return Visit::Continue;
+                }
+                verify::TraceVerdict::Undecided => {
+                    f.undecided += 1;
+                    return Visit::Continue;
+                }
             }
         }
+        match plans(mission, w) {
+            Ok(p) => {
+                let q = estimate(mission, w, &p, config);
+                f.compared += 1;
+                f.first.get_or_insert_with(|| (q, w.to_vec()));
+                if f.best.as_ref().is_none_or(|(b, ..)| better(config.objective, &q, b)) {
+                    f.best = Some((q, w.to_vec(), p));
+                }
+                // After the first plans, the objective looks at more
+                // solutions within this many further states.
+                let enough = f.first_only
+                    || config.objective == Objective::Any
+                    || f.compared >= config.candidates;
+                if enough { Visit::Stop } else { Visit::Continue }
+            }
+            Err(why) => {
+                f.meeting_failure = Some(why);
+                Visit::Continue
+            }
+        }
+    };
+    let mode = if closed { Mode::Closed } else { Mode::Exact };
+    f.first_only = true;
+    let mut outcome =
+        search::search(&space, &mut terms, root, mode, limits, |w| judge(&mut f, w, mode));
+    let (mut words, mut states) = (outcome.words, outcome.states);
+    f.first_only = false;
+    let more = config.objective != Objective::Any && config.candidates > 1;
+    if f.best.is_some() && more {
+        // The objective: more solutions, other plans. Merged states would
+        // hide them (two plans may reach one state), so this search merges
+        // only prefixes of one trace, within a few times the first
+        // search's states.
+        let cap = states.saturating_mul(4).max(states + 10_000).min(limits.max_states);
+        let limits = Limits { max_states: cap, ..limits };
+        let o = search::search(&space, &mut terms, root, Mode::Exact, limits, |w| {
+            judge(&mut f, w, Mode::Exact)
+        });
+        (words, states) = (words + o.words, states + o.states);
+    } else if closed && f.best.is_none() && f.meeting_failure.is_some() {
+        // Merged states hide words whose meetings may work where the first
+        // ones' did not: search again, merging only prefixes of one trace
+        // (meetings depend on the trace alone).
+        let limits = Limits { max_depth: config.search_depth, ..limits };
+        f.seen_locals.clear();
+        outcome = search::search(&space, &mut terms, root, Mode::Exact, limits, |w| {
+            judge(&mut f, w, Mode::Exact)
+        });
+        (words, states) = (words + outcome.words, states + outcome.states);
     }
-    out.compared = usize::from(chosen.is_some());
+    out.compared = f.compared;
     out.search = Some(SearchReport {
-        words_checked,
-        depth_reached: chosen.as_ref().map_or(0, |(w, _)| w.len()),
-        bounded,
+        words_checked: words,
+        depth_reached: outcome.depth,
+        states,
+        bounded: outcome.bounded,
     });
     clock.lap("word");
-    let Some((word, ms)) = chosen else {
-        out.status = if bounded { Status::NoSolutionFound } else { Status::NoSolutionExists };
-        out.reason = Some(match meeting_failure {
-            Some(m) if bounded => format!(
-                "{m}; no other word up to length {} works either (raise --search-depth)",
-                config.search_depth
+    let Judged { best, first, meeting_failure, refuted, undecided, .. } = f;
+    let Some((q, word, ms)) = best else {
+        let certain = outcome.exhausted && undecided == 0;
+        out.status = if certain { Status::NoSolutionExists } else { Status::NoSolutionFound };
+        let limit = if outcome.bounded {
+            format!(
+                "the on-demand search was bounded: {} states built, words up to length {} \
+                 examined (raise --max-states or --search-depth)",
+                outcome.states, outcome.depth
+            )
+        } else if undecided > 0 {
+            format!(
+                "{undecided} words could not be checked within {} states each",
+                verify::TRACE_CHECK_BUDGET
+            )
+        } else {
+            format!("all {} states of the reduced product were examined", outcome.states)
+        };
+        out.reason = Some(match (&meeting_failure, &refuted) {
+            (Some(m), _) => format!("{m}; no other word works either ({limit})"),
+            (None, Some((w, cex))) => format!(
+                "the robots can carry out words of the task such as {}, but not so that the task \
+                 holds whatever the order of their independent services: {} (the same plans) \
+                 is rejected; {limit}",
+                mission.alphabet.format_word(w),
+                mission.alphabet.format_word(cex)
             ),
-            Some(m) => format!("{m}; no other word works either"),
-            None if bounded => format!(
-                "the on-the-fly search was bounded: {} states visited without a plan",
-                ONTHEFLY_BUDGET
-            ),
-            None => "no word of the task can be carried out by the team (on-the-fly search of \
-                     A x ||A_i^E, trace-closed by the task's expression)"
-                .into(),
+            (None, None) => format!("no word of the task can be carried out by the team; {limit}"),
         });
         out.timings = clock.timings;
         return Ok(out);
     };
-    let first_q = estimate(mission, &word, &ms, config);
-    let baseline_word = word.clone();
-    let (mut best_q, mut word, mut ms) = (first_q, word, ms);
-    if config.objective != Objective::Any && config.candidates > 1 {
-        // Compare other sets of service plans, as the explicit path does.
-        // An exhaustive search would wander among the interleavings of one
-        // trace (a wide shuffle has exponentially many), so sample instead:
-        // the first word of searches that try the requests in other orders.
-        let mut seen_locals = std::collections::HashSet::new();
-        seen_locals.insert(local_words(&mission.distribution, &word));
-        let mut rng = crate::generate::SplitMix64::new(0x5eed);
-        for _ in 1..config.candidates.min(OBJECTIVE_SAMPLES) {
-            let mut shuffled = order.clone();
-            for i in (1..shuffled.len()).rev() {
-                shuffled.swap(i, rng.below(i + 1));
-            }
-            let (sample, more) =
-                first_word(mission, &mut terms, root, &out.automata.implementable, &shuffled);
-            if let Some(r) = out.search.as_mut() {
-                r.words_checked += more.words;
-            }
-            let Some(w) = sample else { continue };
-            if !seen_locals.insert(local_words(&mission.distribution, &w)) {
-                continue;
-            }
-            if let Ok(p) = plans(mission, &w) {
-                let q = estimate(mission, &w, &p, config);
-                if better(config.objective, &q, &best_q) {
-                    (best_q, word, ms) = (q, w, p);
-                }
-            }
-        }
-        out.compared = seen_locals.len();
-        if best_q != first_q {
-            out.baseline = Some((first_q, baseline_word));
-        }
+    out.quality = Some(q);
+    if let Some((fq, fw)) = first.filter(|(_, fw)| *fw != word) {
+        out.baseline = Some((fq, fw));
     }
-    out.quality = Some(best_q);
-    clock.lap("objective");
-    finish(mission, &mut out, word, ms, Method::TraceClosed)?;
+    let method = if closed { Method::TraceClosed } else { Method::ExactSearch };
+    finish(mission, &mut out, word, ms, method)?;
     clock.lap("plans_and_tables");
     out.timings = clock.timings;
     Ok(out)
 }
 
-/// The first word of the on-the-fly search trying requests in `order`
-/// (each search state once), and what the search did.
-fn first_word(
-    mission: &Mission,
-    terms: &mut crate::automata::derive::Terms,
-    root: crate::automata::derive::TermId,
-    implementable: &[Dfa],
-    order: &[Symbol],
-) -> (Option<Vec<Symbol>>, onthefly::Found) {
-    let mut first = None;
-    let found =
-        onthefly::search(mission, terms, root, implementable, order, None, ONTHEFLY_BUDGET, |w| {
-            first = Some(w.to_vec());
-            true
-        });
-    (first, found)
+/// What the on-demand search's words gave.
+#[derive(Default)]
+struct Judged {
+    seen_locals: std::collections::HashSet<Vec<Vec<Symbol>>>,
+    best: Option<(Quality, Vec<Symbol>, Vec<PlanOut>)>,
+    first: Option<(Quality, Vec<Symbol>)>,
+    meeting_failure: Option<String>,
+    /// A word of the product whose trace leaves the task, and the member
+    /// that does.
+    refuted: Option<(Vec<Symbol>, Vec<Symbol>)>,
+    undecided: usize,
+    compared: usize,
+    /// Stop at the first plans.
+    first_only: bool,
 }
-
-/// The most search states the on-the-fly search visits.
-const ONTHEFLY_BUDGET: usize = 4_000_000;
-
-/// How many searches (in other request orders) the on-the-fly path runs to
-/// compare plans for the objective.
-const OBJECTIVE_SAMPLES: usize = 8;
 
 /// `true` when `q` beats `best` under the objective (ties: the other measure).
 fn better(objective: Objective, q: &Quality, best: &Quality) -> bool {
@@ -1141,7 +1063,7 @@ fn finish(
     let services: Vec<Vec<Symbol>> = out.robots.iter().map(|p| p.service_plan.clone()).collect();
     match (&out.automata.global, &out.lazy_task) {
         (Some(global), _) => verify::check_team(mission, global, &services),
-        (None, Some(ast)) => verify::check_team_closed(mission, ast, &word, &services),
+        (None, Some(ast)) => verify::check_team_on_demand(mission, ast, &word, &services),
         (None, None) => Err("nothing to verify the plans against".into()),
     }
     .map_err(SynthesisError::Unverified)?;

@@ -28,11 +28,9 @@
 //!    trace of w (the projection lemma), all in L(A) since L(A) is
 //!    trace-closed (Theorem 1).
 
-use std::collections::HashSet;
-
 use crate::automata::derive::{TermId, Terms};
 use crate::automata::regex::{Ast, NodeId, NodeKind, ast_to_min_dfa};
-use crate::automata::{Distribution, StateId, Symbol, determinize, minimize, project};
+use crate::automata::{Distribution, Symbol, determinize, minimize, project};
 use crate::mission::Mission;
 use crate::task::Task;
 
@@ -48,98 +46,39 @@ pub struct Certificate {
     pub depth: usize,
 }
 
-#[derive(Clone, Debug)]
-struct Facts {
-    alph: Vec<Symbol>,
-    last: Vec<Symbol>,
-    closed: bool,
-    depth: usize,
-}
-
-fn union(a: &[Symbol], b: &[Symbol]) -> Vec<Symbol> {
-    let mut v: Vec<Symbol> = a.iter().chain(b).copied().collect();
-    v.sort_unstable();
-    v.dedup();
-    v
-}
-
-/// The certificate of `ast` under `dist` (computed without recursion).
+/// The certificate of `ast` under `dist`: trace-closedness by
+/// [`Terms::trace_closed`] on the expression's term, and the size facts
+/// from the expression (computed without recursion).
 pub fn certify(ast: &Ast, dist: &Distribution) -> Certificate {
-    let dep = |a: Symbol, b: Symbol| a == b || !dist.independent(a, b);
-    let all_dep = |xs: &[Symbol], ys: &[Symbol]| xs.iter().all(|&x| ys.iter().all(|&y| dep(x, y)));
-    // Whether L(e) L(f) keeps closedness, from their facts.
-    let cat_ok = |e: &Facts, f: &Facts| {
-        let after = union(&e.alph, &f.alph);
-        all_dep(&e.alph, &f.alph) || all_dep(&e.last, &after)
-    };
     let mut widest = 1u64;
-    let mut facts: Vec<Option<Facts>> = vec![None; ast.nodes().len()];
-    let mut nullable: Vec<bool> = vec![false; ast.nodes().len()];
+    let mut alph: Vec<Vec<Symbol>> = vec![Vec::new(); ast.nodes().len()];
+    let mut depth: Vec<usize> = vec![0; ast.nodes().len()];
     for id in ast.post_order() {
         let kind = ast.node(id).kind();
         let children = kind.children();
-        let kids: Vec<Facts> = children.iter().filter_map(|c| facts[c.index()].clone()).collect();
-        let kid_null: Vec<bool> = children.iter().map(|c| nullable[c.index()]).collect();
-        let depth = kids.iter().map(|k| k.depth).max().map_or(1, |d| d + 1);
-        let (f, null) = match kind {
-            NodeKind::Symbol(s) => {
-                (Facts { alph: vec![*s], last: vec![*s], closed: true, depth }, false)
-            }
-            NodeKind::Empty => (Facts { alph: vec![], last: vec![], closed: true, depth }, true),
-            NodeKind::Union(_) => {
-                let mut acc = Facts { alph: vec![], last: vec![], closed: true, depth };
-                for k in &kids {
-                    acc.alph = union(&acc.alph, &k.alph);
-                    acc.last = union(&acc.last, &k.last);
-                    acc.closed &= k.closed;
-                }
-                (acc, kid_null.iter().any(|&n| n))
-            }
-            NodeKind::Shuffle(_) => {
-                let mut acc = Facts { alph: vec![], last: vec![], closed: true, depth };
-                let mut size = 1u64;
-                for k in &kids {
-                    let independent = acc.alph.iter().all(|&x| k.alph.iter().all(|&y| !dep(x, y)));
-                    acc.closed &= k.closed && independent;
-                    acc.alph = union(&acc.alph, &k.alph);
-                    acc.last = union(&acc.last, &k.last);
-                    size = size.saturating_mul(k.alph.len() as u64 + 1);
-                }
-                widest = widest.max(size);
-                (acc, kid_null.iter().all(|&n| n))
-            }
-            NodeKind::Concat(_) => {
-                let mut acc = Facts { alph: vec![], last: vec![], closed: true, depth };
-                let mut null = true;
-                for (k, &kn) in kids.iter().zip(&kid_null) {
-                    acc.closed &= k.closed && cat_ok(&acc, k);
-                    acc.alph = union(&acc.alph, &k.alph);
-                    acc.last = if kn { union(&acc.last, &k.last) } else { k.last.clone() };
-                    null &= kn;
-                }
-                (acc, null)
-            }
-            NodeKind::Star(_) | NodeKind::Optional(_) => {
-                let k = kids.first().cloned().unwrap_or(Facts {
-                    alph: vec![],
-                    last: vec![],
-                    closed: true,
-                    depth,
-                });
-                let star = matches!(kind, NodeKind::Star(_));
-                let closed = k.closed && (!star || cat_ok(&k, &k));
-                (Facts { closed, depth, ..k }, true)
-            }
-        };
-        nullable[id.index()] = null;
-        facts[id.index()] = Some(f);
+        depth[id.index()] = children.iter().map(|c| depth[c.index()]).max().map_or(1, |d| d + 1);
+        let mut a: Vec<Symbol> = children.iter().flat_map(|c| alph[c.index()].clone()).collect();
+        if let NodeKind::Symbol(s) = kind {
+            a.push(*s);
+        }
+        a.sort_unstable();
+        a.dedup();
+        if let NodeKind::Shuffle(_) = kind {
+            let size = children
+                .iter()
+                .fold(1u64, |acc, c| acc.saturating_mul(alph[c.index()].len() as u64 + 1));
+            widest = widest.max(size);
+        }
+        alph[id.index()] = a;
     }
-    let root = facts[ast.root().index()].clone();
-    Certificate {
-        trace_closed: root.as_ref().is_some_and(|f| f.closed),
-        widest_shuffle: widest,
-        depth: root.map_or(0, |f| f.depth),
-    }
+    let depth = depth[ast.root().index()];
+    // The derivatives and the certificate recurse on the term: only for
+    // expressions of bounded depth.
+    let trace_closed = depth <= MAX_DEPTH && {
+        let (mut terms, root) = terms_of(ast);
+        terms.trace_closed(root, dist)
+    };
+    Certificate { trace_closed, widest_shuffle: widest, depth }
 }
 
 /// Shuffles at least this large (see [`Certificate::widest_shuffle`]) go on
@@ -149,10 +88,11 @@ pub const WIDE_SHUFFLE: u64 = 4096;
 /// Deeper expressions stay explicit (the derivatives recurse).
 pub const MAX_DEPTH: usize = 1000;
 
-/// `true` when the task should be synthesized on the fly.
+/// `true` when the task's shuffles are too wide for explicit automata: it
+/// is synthesized on demand.
 pub fn applies(mission: &Mission, task: &Task) -> bool {
     let c = certify(&task.ast, &mission.distribution);
-    c.trace_closed && c.widest_shuffle >= WIDE_SHUFFLE && c.depth <= MAX_DEPTH
+    c.widest_shuffle >= WIDE_SHUFFLE && c.depth <= MAX_DEPTH
 }
 
 /// The task with every request outside `keep` erased (replaced by ε).
@@ -218,118 +158,6 @@ pub fn implementable(
             }
         })
         .collect()
-}
-
-/// The search's outcome.
-#[derive(Debug)]
-pub struct Found {
-    /// Words handed to `visit`.
-    pub words: usize,
-    /// Search states visited.
-    pub states: usize,
-    /// The state budget ran out.
-    pub bounded: bool,
-}
-
-/// Depth-first search of L(A) x L(||A_i^E): hands accepted words (at most
-/// one per trace) to `visit` until it returns `true`.
-///
-/// Without `depth`, every search state is visited once: the search decides
-/// whether the intersection is empty and finds a word fast, but skips
-/// words that reach a visited state (their plans may differ). With
-/// `depth`, every word up to that length is visited (still one per trace).
-/// Either way at most `budget` search states. Requests are tried in
-/// `order`, which is also the order of the partial-order reduction (of two
-/// independent requests side by side, the earlier in `order` goes first):
-/// every order keeps a word of each trace, and the first word found is the
-/// one greedy in that order. `terms` holds the task's term `root` and
-/// keeps the derivatives for the next search.
-#[allow(clippy::too_many_arguments)]
-pub fn search(
-    mission: &Mission,
-    terms: &mut Terms,
-    root: TermId,
-    implementable: &[crate::automata::Dfa],
-    order: &[Symbol],
-    depth: Option<usize>,
-    budget: usize,
-    mut visit: impl FnMut(&[Symbol]) -> bool,
-) -> Found {
-    let dist = &mission.distribution;
-    let start: Vec<StateId> = implementable.iter().map(|d| d.start()).collect();
-    let symbols = order;
-    let mut rank = vec![usize::MAX; mission.alphabet.len()];
-    for (i, &a) in order.iter().enumerate() {
-        rank[a.index()] = i;
-    }
-    let mut seen: HashSet<(TermId, Vec<StateId>, Option<Symbol>)> = HashSet::new();
-    // Frames: the state, and the next symbol index to try.
-    let mut word: Vec<Symbol> = Vec::new();
-    let mut stack: Vec<(TermId, Vec<StateId>, usize)> = vec![(root, start, 0)];
-    let mut found = Found { words: 0, states: 0, bounded: false };
-    let accepting = |q: &[StateId]| q.iter().zip(implementable).all(|(&s, d)| d.is_accepting(s));
-    let mut entered = true;
-    while let Some((t, q, next)) = stack.last().cloned() {
-        if entered {
-            entered = false;
-            let last = word.last().copied();
-            if depth.is_none() && !seen.insert((t, q.clone(), last)) {
-                stack.pop();
-                word.pop();
-                continue;
-            }
-            found.states += 1;
-            if found.states > budget {
-                found.bounded = true;
-                return found;
-            }
-            if terms.nullable(t) && accepting(&q) {
-                found.words += 1;
-                if visit(&word) {
-                    return found;
-                }
-            }
-        }
-        let at_bound = depth.is_some_and(|d| word.len() >= d);
-        let Some(&a) = symbols.get(next).filter(|_| !at_bound) else {
-            if at_bound && symbols.iter().any(|&a| terms.derive(t, a) != Terms::EMPTY) {
-                found.bounded = true;
-            }
-            stack.pop();
-            word.pop();
-            continue;
-        };
-        if let Some(top) = stack.last_mut() {
-            top.2 = next + 1;
-        }
-        // Partial-order reduction.
-        if word.last().is_some_and(|&b| rank[a.index()] < rank[b.index()] && dist.independent(a, b))
-        {
-            continue;
-        }
-        let d = terms.derive(t, a);
-        if terms.is_empty_language(d) {
-            continue;
-        }
-        let mut q2 = q.clone();
-        let mut ok = true;
-        for &i in dist.owners(a) {
-            match implementable[i].next(q2[i], a) {
-                Some(s) if s != StateId::DEAD => q2[i] = s,
-                _ => {
-                    ok = false;
-                    break;
-                }
-            }
-        }
-        if !ok {
-            continue;
-        }
-        word.push(a);
-        stack.push((d, q2, 0));
-        entered = true;
-    }
-    found
 }
 
 /// The expression's term in a new store.

@@ -2,7 +2,10 @@
 //! and Theorem 1 for the team. `synthesize` runs them on every plan it
 //! returns, so a wrong plan is a loud internal error, never a silent one.
 
-use crate::automata::{Dfa, Symbol, intersection};
+use std::collections::HashSet;
+
+use crate::automata::derive::{TermId, Terms};
+use crate::automata::{Dfa, Distribution, Symbol, SymbolSet, intersection};
 use crate::mission::Mission;
 use crate::synthesis::motion::MsEntry;
 use crate::synthesis::team_language;
@@ -85,28 +88,145 @@ pub fn check_team(mission: &Mission, global: &Dfa, plans: &[Vec<Symbol>]) -> Res
     }
 }
 
-/// Theorem 1 for plans found on the fly: the expression certifies that the
-/// task is trace-closed, `word` is in its language, and every robot's
-/// service plan is `word`'s projection onto its requests. The team's words
-/// are then exactly the trace of `word` (projection lemma), all in L(A).
+/// Whether the whole trace of a word is in the language of term `root`:
+/// every interleaving of its robots' local words (the team's words for the
+/// service plans that are its projections) is accepted.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum TraceVerdict {
+    /// Every member of the trace is accepted.
+    Inside,
+    /// This member of the trace is rejected.
+    Leaves(Vec<Symbol>),
+    /// The check visited `budget` states without deciding.
+    Undecided,
+}
+
+/// The most states [`trace_inside`] visits.
+pub const TRACE_CHECK_BUDGET: usize = 1_000_000;
+
+/// Decides [`TraceVerdict`] for `word` against term `root` of `terms`.
+///
+/// A depth-first search of the trace's members, as tuples of positions in
+/// the robots' local words with the task's derivative: a request is
+/// enabled when it is the next one of every owner. A member leaving the
+/// task is found as soon as a derivative is empty, so refuting is cheap.
+/// Proving is cut short by the certificate ([`Terms::trace_closed`]): at
+/// every state the rest of the trace uses some requests Γ, and when the
+/// derivative restricted to Γ ([`Terms::restrict`]) proves itself
+/// trace-closed, one member of the rest decides for all of them. A request
+/// every robot serves is thus a barrier, and a tail that only the other
+/// alternatives make untraceable is no obstacle.
+pub fn trace_inside(
+    terms: &mut Terms,
+    root: TermId,
+    dist: &Distribution,
+    word: &[Symbol],
+) -> TraceVerdict {
+    let locals = crate::synthesis::local_words(dist, word);
+    let robots = locals.len();
+    // Arena of states: positions, term, parent and the request that led here.
+    struct At {
+        pos: Box<[u32]>,
+        term: TermId,
+        parent: usize,
+        sym: Option<Symbol>,
+    }
+    let path = |arena: &[At], mut n: usize| {
+        let mut w = Vec::new();
+        while let Some(a) = arena.get(n) {
+            let Some(s) = a.sym else { break };
+            w.push(s);
+            n = a.parent;
+        }
+        w.reverse();
+        w
+    };
+    let next_of = |pos: &[u32], i: usize| locals[i].get(pos[i] as usize).copied();
+    let enabled = |pos: &[u32]| -> Vec<Symbol> {
+        let mut v: Vec<Symbol> = (0..robots)
+            .filter_map(|i| next_of(pos, i))
+            .filter(|&a| dist.owners(a).iter().all(|&o| next_of(pos, o) == Some(a)))
+            .collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    };
+    let mut arena =
+        vec![At { pos: vec![0; robots].into(), term: root, parent: usize::MAX, sym: None }];
+    let mut seen: HashSet<(Box<[u32]>, TermId)> = HashSet::new();
+    seen.insert((arena[0].pos.clone(), root));
+    let mut stack = vec![0usize];
+    while let Some(n) = stack.pop() {
+        let (pos, t) = (arena[n].pos.clone(), arena[n].term);
+        let rest: Vec<Symbol> =
+            (0..robots).flat_map(|i| locals[i][pos[i] as usize..].iter().copied()).collect();
+        if rest.is_empty() {
+            if !terms.nullable(t) {
+                return TraceVerdict::Leaves(path(&arena, n));
+            }
+            continue;
+        }
+        let gamma = SymbolSet::new(dist.universe(), rest);
+        let restricted = terms.restrict(t, &gamma);
+        if terms.trace_closed(restricted, dist) {
+            // One member of the rest decides for all: take enabled requests
+            // greedily.
+            let mut p = pos.clone();
+            let mut w = path(&arena, n);
+            let mut u = t;
+            while let Some(&a) = enabled(&p).first() {
+                for &o in dist.owners(a) {
+                    p[o] += 1;
+                }
+                w.push(a);
+                u = terms.derive(u, a);
+                if terms.is_empty_language(u) {
+                    return TraceVerdict::Leaves(w);
+                }
+            }
+            if !terms.nullable(u) {
+                return TraceVerdict::Leaves(w);
+            }
+            continue;
+        }
+        for a in enabled(&pos) {
+            let mut p = pos.clone();
+            for &o in dist.owners(a) {
+                p[o] += 1;
+            }
+            let u = terms.derive(t, a);
+            if terms.is_empty_language(u) {
+                let mut w = path(&arena, n);
+                w.push(a);
+                return TraceVerdict::Leaves(w);
+            }
+            if seen.insert((p.clone(), u)) {
+                if seen.len() > TRACE_CHECK_BUDGET {
+                    return TraceVerdict::Undecided;
+                }
+                arena.push(At { pos: p, term: u, parent: n, sym: Some(a) });
+                stack.push(arena.len() - 1);
+            }
+        }
+    }
+    TraceVerdict::Inside
+}
+
+/// Theorem 1 for plans synthesized on demand (no DFA of the task): every
+/// robot's service plan is `word`'s projection onto its requests, so the
+/// team's words are exactly the trace of `word` (projection lemma), and
+/// that whole trace is in the task's language ([`trace_inside`], with the
+/// task's derivatives).
 ///
 /// # Errors
-/// Which of the three fails.
-pub fn check_team_closed(
+/// Which of the two fails, with a member of the trace that the task
+/// rejects.
+pub fn check_team_on_demand(
     mission: &Mission,
     task: &crate::automata::regex::Ast,
     word: &[Symbol],
     plans: &[Vec<Symbol>],
 ) -> Result<(), String> {
-    if !crate::synthesis::onthefly::certify(task, &mission.distribution).trace_closed {
-        return Err("the task's expression does not certify it trace-closed".into());
-    }
-    if !crate::synthesis::onthefly::accepts(task, word) {
-        return Err(format!(
-            "the chosen word {} is not in the task's language",
-            mission.alphabet.format_word(word)
-        ));
-    }
     let locals = crate::synthesis::local_words(&mission.distribution, word);
     for (i, (p, l)) in plans.iter().zip(&locals).enumerate() {
         if p != l {
@@ -116,5 +236,16 @@ pub fn check_team_closed(
             ));
         }
     }
-    Ok(())
+    let (mut terms, root) = crate::synthesis::onthefly::terms_of(task);
+    match trace_inside(&mut terms, root, &mission.distribution, word) {
+        TraceVerdict::Inside => Ok(()),
+        TraceVerdict::Leaves(w) => Err(format!(
+            "the team can serve {}, which the task rejects",
+            mission.alphabet.format_word(&w)
+        )),
+        TraceVerdict::Undecided => Err(format!(
+            "the team's words for {} could not be checked within {TRACE_CHECK_BUDGET} states",
+            mission.alphabet.format_word(word)
+        )),
+    }
 }

@@ -106,22 +106,23 @@ fn run_case(case: Case) -> Result<ExitCode, CliError> {
     match s {
         Ok(s) => {
             j["status"] = json!(s.status);
-            let own = if s.part_automata.is_empty() {
-                match &s.automata.global {
-                    Some(g) => g.live_state_count().to_string(),
-                    None => "on the fly".to_owned(),
-                }
+            // Stable types: numbers or null, and the construction by name.
+            let construction = if case.centralized {
+                "centralized"
+            } else if !s.parts.is_empty() {
+                "parts"
+            } else if s.automata.global.is_some() {
+                "explicit"
             } else {
-                let max = s.part_automata.iter().map(|d| d.live_state_count()).max().unwrap_or(0);
-                format!("{} parts, max {max}", s.part_automata.len())
+                "on-demand"
             };
-            j["global_dfa_states"] = match &s.alternative {
-                Some(_) => json!(format!("one alternative: {own}")),
-                None if s.part_automata.is_empty() && s.automata.global.is_some() => {
-                    json!(s.automata.global.as_ref().map(|g| g.live_state_count()))
-                }
-                None => json!(own),
-            };
+            j["construction"] = json!(construction);
+            j["global_dfa_states"] =
+                json!(s.automata.global.as_ref().map(|g| g.live_state_count()));
+            j["parts"] = json!(s.parts.len());
+            j["part_dfa_states_max"] =
+                json!(s.part_automata.iter().map(|d| d.live_state_count()).max());
+            j["search_states"] = json!(s.search.map(|r| r.states));
             if !case.centralized {
                 j["implementable_max"] =
                     json!(s.automata.implementable.iter().map(|d| d.live_state_count()).max());
@@ -191,6 +192,40 @@ fn cell(v: &Value) -> String {
     }
 }
 
+/// The table row of one case's JSON.
+fn row(case: Case, r: &Value) -> String {
+    let explored = if case.centralized {
+        cell(&r["centralized_states"])
+    } else if !r["product_states"].is_null() {
+        cell(&r["product_states"])
+    } else {
+        format!("{} built", cell(&r["search_states"]))
+    };
+    let a = match r["construction"].as_str() {
+        Some("parts") => {
+            format!("{} parts, max {}", cell(&r["parts"]), cell(&r["part_dfa_states_max"]))
+        }
+        Some("on-demand") => "on demand".to_owned(),
+        _ => cell(&r["global_dfa_states"]),
+    };
+    let status = r.get("error").map_or_else(|| cell(&r["status"]), cell);
+    format!(
+        "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+        case.family.name(),
+        case.robots,
+        crate::generate::city_vertices(case.grid),
+        if case.centralized { "centralized" } else { "top-down" },
+        a,
+        cell(&r["implementable_max"]),
+        explored,
+        cell(&r["ag_states"]),
+        status,
+        slowest_steps(r),
+        r["total_ms"].as_f64().map_or("-".into(), |x| format!("{x:.1}")),
+        r["peak_kib"].as_u64().map_or("-".into(), |k| format!("{:.1}", k as f64 / 1024.0)),
+    )
+}
+
 /// Runs the command.
 ///
 /// # Errors
@@ -201,45 +236,25 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode, CliError> {
         return run_case(case);
     }
     let timeout = Duration::from_secs(args.timeout.unwrap_or(if args.quick { 20 } else { 120 }));
+    // Each row is printed as soon as its case ends.
     let mut rows = Vec::new();
+    if !args.json {
+        println!(
+            "| family | robots | vertices | method | A | max A_i^E | ||A_i^E or states built | A_G | status | slowest steps (ms) | total ms | peak MiB |"
+        );
+        println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+    }
     for case in suite(args.quick) {
         let r = run_child(case, timeout);
         if args.json {
             println!("{r}");
+        } else {
+            println!("{}", row(case, &r));
         }
         rows.push((case, r));
     }
     if !args.json {
         let mut t = String::new();
-        let _ = writeln!(
-            t,
-            "| family | robots | vertices | method | A | max A_i^E | ||A_i^E or product visited | A_G | status | slowest steps (ms) | total ms | peak MiB |"
-        );
-        let _ = writeln!(
-            t,
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
-        );
-        for (case, r) in &rows {
-            let explored =
-                if case.centralized { &r["centralized_states"] } else { &r["product_states"] };
-            let status = r.get("error").map_or_else(|| cell(&r["status"]), cell);
-            let _ = writeln!(
-                t,
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-                case.family.name(),
-                case.robots,
-                crate::generate::city_vertices(case.grid),
-                if case.centralized { "centralized" } else { "top-down" },
-                cell(&r["global_dfa_states"]),
-                cell(&r["implementable_max"]),
-                cell(explored),
-                cell(&r["ag_states"]),
-                status,
-                slowest_steps(r),
-                r["total_ms"].as_f64().map_or("-".into(), |x| format!("{x:.1}")),
-                r["peak_kib"].as_u64().map_or("-".into(), |k| format!("{:.1}", k as f64 / 1024.0)),
-            );
-        }
         // Speed-ups where both methods ran.
         for (case, r) in rows.iter().filter(|(c, _)| c.centralized) {
             let top = rows.iter().find(|(c, _)| {

@@ -107,7 +107,6 @@ pub fn to_json(mission: &Mission, s: &Synthesis, out: &Path) -> Value {
         "global_dfa_states": s.part_automata.is_empty().then(|| s.automata.global.as_ref().map(Dfa::live_state_count)).flatten(),
         "task_parts": (!s.parts.is_empty()).then(|| s.parts.iter().zip(&s.part_automata)
             .map(|(t, d)| json!({"task": t, "dfa_states": d.live_state_count()})).collect::<Vec<_>>()),
-        "task_alternative": s.alternative,
         "trace_closed": s.trace_closed,
         "trace_witness": s.trace_witness.as_ref().map(|w| json!({
             "word": names(alpha, &w.word),
@@ -153,12 +152,6 @@ pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> Str
             .map_or(String::new(), |(_, d)| format!("{:>9.1} µs", d.as_secs_f64() * 1e6))
     };
     let _ = writeln!(t, "\nautomata (states, dead state not counted):");
-    if let Some(alt) = &s.alternative {
-        let _ = writeln!(
-            t,
-            "  a wide choice, synthesized an alternative at a time: the plans below are for `{alt}` (they serve the whole task)"
-        );
-    }
     match &s.automata.global {
         Some(g) => {
             let _ = writeln!(
@@ -171,7 +164,8 @@ pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> Str
         None => {
             let _ = writeln!(
                 t,
-                "  A (task)              explored on the fly (trace-closed by its expression)"
+                "  A (task)              built on demand (derivatives of the task{})",
+                if s.trace_closed == Some(true) { ", trace-closed by its expression" } else { "" }
             );
         }
     }
@@ -223,13 +217,25 @@ pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> Str
         _ => {}
     }
     if let Some(r) = &s.search {
-        let _ = writeln!(
-            t,
-            "exact search: {} words checked, up to length {}{}",
-            r.words_checked,
-            r.depth_reached,
-            if r.bounded { " (bounded)" } else { "" }
-        );
+        if s.automata.global.is_none() {
+            let _ = writeln!(
+                t,
+                "on-demand search of A x ||A_i^E: {} states built, {} words judged, up to length {}{}  {}",
+                r.states,
+                r.words_checked,
+                r.depth_reached,
+                if r.bounded { " (bounded)" } else { "" },
+                timing("word")
+            );
+        } else {
+            let _ = writeln!(
+                t,
+                "exact search: {} words checked, up to length {}{}",
+                r.words_checked,
+                r.depth_reached,
+                if r.bounded { " (bounded)" } else { "" }
+            );
+        }
     }
     match s.status {
         Status::Ok => {
@@ -338,6 +344,8 @@ pub fn run(args: &CompileArgs) -> Result<ExitCode, CliError> {
         search_words: args.search_words,
         objective: args.objective,
         candidates: args.candidates,
+        max_states: args.max_states,
+        construction: args.construction,
         ..Config::default()
     };
     let s = match args.method {

@@ -5,6 +5,7 @@ pub mod compile;
 pub mod deploy;
 pub mod dfa;
 pub mod flash;
+pub mod generate;
 pub mod inspect;
 pub mod monitor;
 pub mod net;

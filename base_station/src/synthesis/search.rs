@@ -1,0 +1,317 @@
+//! The word search of Algorithm 1, built on demand: the words of
+//! L(A) ∩ L(||A_i^E) by one shortest-first (breadth-first) search of the
+//! product of the task's derivatives ([`crate::automata::derive`]) with the
+//! robots' implementable automata A_i^E, each state built when the search
+//! first reaches it, as a lazy DFA builds only the states a search visits.
+//!
+//! # Partial-order reduction: persistent sets of robots
+//!
+//! Requests of robots that share nothing commute, so most interleavings of
+//! a team's services are the same plans. At a search state the search
+//! follows only the requests of a *closed set of robots* R (Godefroid's
+//! persistent sets, 1996, with robots as the processes):
+//!
+//! - R holds a robot that must still act (its A_i^E state is not accepting);
+//! - for every robot r in R and every request b robot r may serve next (a
+//!   live transition of its A_r^E state), every owner of b is in R.
+//!
+//! Claim: every solution w from the state has a member of its trace that
+//! starts with a request c of R that is enabled. Let c be the first request
+//! of w served by a robot of R, w = u c v. Some robot r of R owns c, and c
+//! is r's first request in w (u has no request of R's robots), so c is one
+//! r may serve next, and all owners of c are in R: no request of u shares an
+//! owner with c, so c u v is in the trace of w. That trace is inside L(A)
+//! (for [`Mode::Closed`], because L(A) is trace-closed; for
+//! [`Mode::Exact`], because a solution's trace is by definition) and inside
+//! L(||A_i^E) (a synchronous product is trace-closed), so c is enabled and
+//! u v is a solution from the state after c, of the same length. By
+//! induction the reduced search reaches a solution as short as the shortest
+//! one, whichever R it picks at each state; it picks the R with the fewest
+//! requests to follow. A shuffle of n requests that must all happen is then
+//! walked in n steps, not 2^n.
+//!
+//! # Merging states
+//!
+//! In [`Mode::Closed`] two prefixes that reach the same (derivative, tuple of
+//! A_i^E states) have the same solutions, so the state is built once; the
+//! search space is finite and an exhausted search proves that no word
+//! exists. In [`Mode::Exact`] a word is a solution only when its whole
+//! trace is in L(A), which depends on the prefix, not only on the state:
+//! prefixes are merged only when they are also the same trace (the same
+//! projection onto every robot's requests, by the projection lemma).
+//!
+//! Known limitations: the merge in [`Mode::Exact`] keys traces by a 64-bit
+//! hash of the robots' local words, so a collision could hide a prefix (a
+//! missed plan, never a wrong one: every plan is verified); the state and
+//! depth limits bound the work, and a search cut by them reports it.
+
+use std::collections::{HashMap, HashSet, VecDeque};
+
+use crate::automata::derive::{TermId, Terms};
+use crate::automata::{Dfa, Distribution, StateId, Symbol};
+
+/// Which words are solutions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// L(A) is trace-closed: every word of L(A) ∩ L(||A_i^E) is one.
+    Closed,
+    /// L(A) is not known to be trace-closed: a word is a solution when its
+    /// whole trace is in L(A), which the caller's `visit` decides.
+    Exact,
+}
+
+/// The bounds of one search.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Limits {
+    /// The most search states built.
+    pub max_states: usize,
+    /// The longest word.
+    pub max_depth: usize,
+}
+
+/// What a search did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Outcome {
+    /// Search states built (the lazy product's states).
+    pub states: usize,
+    /// Accepted words handed to `visit`.
+    pub words: usize,
+    /// The length of the longest word examined.
+    pub depth: usize,
+    /// A limit cut the search: words beyond it were not examined.
+    pub bounded: bool,
+    /// The whole (reduced) search space was examined.
+    pub exhausted: bool,
+}
+
+/// What `visit` tells the search.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Visit {
+    /// Stop: the caller has what it needs.
+    Stop,
+    /// Go on to the next word.
+    Continue,
+}
+
+/// The product of the task's derivatives with the robots' A_i^E.
+#[derive(Debug)]
+pub struct Space<'a> {
+    dist: &'a Distribution,
+    local: &'a [Dfa],
+    /// Per robot and state of its A_i^E, the requests with a live
+    /// transition (those it may serve next).
+    next: Vec<Vec<Vec<Symbol>>>,
+}
+
+impl<'a> Space<'a> {
+    /// The product space of the robots' A_i^E (`local`, one per robot of
+    /// `dist`).
+    pub fn new(dist: &'a Distribution, local: &'a [Dfa]) -> Self {
+        let next = local
+            .iter()
+            .map(|d| {
+                d.states()
+                    .map(|q| {
+                        d.alphabet()
+                            .symbols()
+                            .iter()
+                            .copied()
+                            .filter(|&a| d.next(q, a).is_some_and(|r| !r.is_dead()))
+                            .collect()
+                    })
+                    .collect()
+            })
+            .collect();
+        Space { dist, local, next }
+    }
+
+    fn start(&self) -> Box<[StateId]> {
+        self.local.iter().map(Dfa::start).collect()
+    }
+
+    fn accepting(&self, terms: &Terms, t: TermId, q: &[StateId]) -> bool {
+        terms.nullable(t) && q.iter().zip(self.local).all(|(&s, d)| d.is_accepting(s))
+    }
+
+    /// The state after `a`, when `a` is enabled.
+    fn step(
+        &self,
+        terms: &mut Terms,
+        t: TermId,
+        q: &[StateId],
+        a: Symbol,
+    ) -> Option<(TermId, Box<[StateId]>)> {
+        let mut q2: Box<[StateId]> = q.into();
+        for &i in self.dist.owners(a) {
+            match self.local[i].next(q2[i], a) {
+                Some(s) if !s.is_dead() => q2[i] = s,
+                _ => return None,
+            }
+        }
+        let d = terms.derive(t, a);
+        (!terms.is_empty_language(d)).then_some((d, q2))
+    }
+
+    /// The requests of the smallest persistent set of robots found at the
+    /// state, in symbol order (see the module's documentation); every
+    /// request when every robot may stop.
+    fn persistent(&self, q: &[StateId]) -> Vec<Symbol> {
+        let robots = q.len();
+        let waiting: Vec<usize> =
+            (0..robots).filter(|&j| !self.local[j].is_accepting(q[j])).collect();
+        // A robot whose next requests are all its own is a closed set by
+        // itself: the cheapest kind, found without any closure.
+        let own = |j: usize| self.next[j][q[j].index()].iter().all(|&b| self.dist.owners(b) == [j]);
+        if let Some(&j) =
+            waiting.iter().filter(|&&j| own(j)).min_by_key(|&&j| self.next[j][q[j].index()].len())
+        {
+            return self.next[j][q[j].index()].clone();
+        }
+        // Else the closure of each waiting robot, the smallest kept (a
+        // robot inside an earlier closure has a closure inside it too, so
+        // it is tried as well).
+        let mut best: Option<Vec<Symbol>> = None;
+        for &j in &waiting {
+            let mut in_r = vec![false; robots];
+            let mut todo = vec![j];
+            in_r[j] = true;
+            let mut t: Vec<Symbol> = Vec::new();
+            while let Some(r) = todo.pop() {
+                for &b in &self.next[r][q[r].index()] {
+                    t.push(b);
+                    for &o in self.dist.owners(b) {
+                        if !in_r[o] {
+                            in_r[o] = true;
+                            todo.push(o);
+                        }
+                    }
+                }
+            }
+            t.sort_unstable();
+            t.dedup();
+            if best.as_ref().is_none_or(|b| t.len() < b.len()) {
+                best = Some(t);
+            }
+        }
+        best.unwrap_or_else(|| (0..self.dist.universe()).filter_map(Symbol::new).collect())
+    }
+}
+
+/// One built search state.
+#[derive(Debug)]
+struct Node {
+    term: TermId,
+    q: Box<[StateId]>,
+    parent: u32,
+    sym: Option<Symbol>,
+    depth: u32,
+}
+
+/// Searches the words of L(`root`) ∩ L(||A_i^E) shortest first, handing
+/// each accepted word to `visit`
+/// (at most one word per merged state, see the module's documentation)
+/// until it says [`Visit::Stop`] or the search space or `limits` end.
+pub fn search(
+    space: &Space<'_>,
+    terms: &mut Terms,
+    root: TermId,
+    mode: Mode,
+    limits: Limits,
+    mut visit: impl FnMut(&[Symbol]) -> Visit,
+) -> Outcome {
+    let mut out = Outcome::default();
+    let start = space.start();
+    let mut nodes: Vec<Node> =
+        vec![Node { term: root, q: start.clone(), parent: u32::MAX, sym: None, depth: 0 }];
+    let mut seen: HashSet<(TermId, Box<[StateId]>, u64)> = HashSet::new();
+    seen.insert((root, start, 0));
+    out.states = 1;
+    if terms.is_empty_language(root) {
+        out.exhausted = true;
+        return out;
+    }
+    if space.accepting(terms, root, &nodes[0].q) {
+        out.words += 1;
+        if visit(&[]) == Visit::Stop {
+            return out;
+        }
+    }
+    let mut queue: VecDeque<u32> = VecDeque::from([0]);
+    while let Some(n) = queue.pop_front() {
+        let (t, q, depth) = {
+            let node = &nodes[n as usize];
+            (node.term, node.q.clone(), node.depth as usize)
+        };
+        let moves: Vec<(Symbol, TermId, Box<[StateId]>)> = space
+            .persistent(&q)
+            .into_iter()
+            .filter_map(|a| space.step(terms, t, &q, a).map(|(t2, q2)| (a, t2, q2)))
+            .collect();
+        if depth >= limits.max_depth {
+            out.bounded |= !moves.is_empty();
+            continue;
+        }
+        for (a, t2, q2) in moves {
+            let trace = match mode {
+                Mode::Closed => 0,
+                Mode::Exact => trace_hash(&nodes, n, a, space.dist),
+            };
+            if !seen.insert((t2, q2.clone(), trace)) {
+                continue;
+            }
+            if nodes.len() >= limits.max_states {
+                out.bounded = true;
+                return out;
+            }
+            let accepting = space.accepting(terms, t2, &q2);
+            nodes.push(Node { term: t2, q: q2, parent: n, sym: Some(a), depth: depth as u32 + 1 });
+            out.states = nodes.len();
+            out.depth = out.depth.max(depth + 1);
+            let id = (nodes.len() - 1) as u32;
+            queue.push_back(id);
+            if accepting {
+                out.words += 1;
+                if visit(&word(&nodes, id)) == Visit::Stop {
+                    return out;
+                }
+            }
+        }
+    }
+    out.exhausted = !out.bounded;
+    out
+}
+
+/// The word of the path to node `n`.
+fn word(nodes: &[Node], mut n: u32) -> Vec<Symbol> {
+    let mut w = Vec::new();
+    while let Some(node) = nodes.get(n as usize) {
+        let Some(a) = node.sym else { break };
+        w.push(a);
+        n = node.parent;
+    }
+    w.reverse();
+    w
+}
+
+/// A hash of the trace of the path to node `n` followed by `a`: of every
+/// robot's local word (the projection lemma: two words are the same trace
+/// when they have the same projections).
+fn trace_hash(nodes: &[Node], n: u32, a: Symbol, dist: &Distribution) -> u64 {
+    let mut w = word(nodes, n);
+    w.push(a);
+    let mut per_robot: HashMap<usize, u64> = HashMap::new();
+    for s in &w {
+        for &i in dist.owners(*s) {
+            let h = per_robot.entry(i).or_insert(0xcbf2_9ce4_8422_2325);
+            *h = (*h ^ (s.index() as u64 + 1)).wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    per_robot.into_iter().fold(0u64, |acc, (i, h)| acc.wrapping_add(mix(h ^ mix(i as u64 + 1))))
+}
+
+/// SplitMix64's finalizer.
+fn mix(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
