@@ -393,8 +393,72 @@ fn a_task_its_expression_cannot_prove_trace_closed_is_judged_exactly() {
     let s = synthesize(&m, &t, &Config::default()).unwrap();
     assert_eq!(s.status, Status::NoSolutionExists, "{:?}", s.reason);
     let why = s.reason.unwrap();
-    assert!(why.contains("is rejected"), "{why}");
+    assert!(
+        why.contains("the task rejects r1_0 r0_0") || why.contains("the task rejects r2_0 r1_0"),
+        "{why}"
+    );
     let explicit = Config { construction: Construction::Explicit, ..Config::default() };
     let e = synthesize(&m, &t, &explicit).unwrap();
     assert_ne!(e.status, Status::Ok, "{:?}", e.word);
+}
+
+/// The shapes that no special route recognized: built on demand,
+/// a few states each, and (where the task's DFA is small enough to build)
+/// judged by it, independently of the pipeline.
+#[test]
+fn every_task_shape_is_synthesized_on_demand_in_few_states() {
+    use rule_station::generate::{Family, grid_for, mission};
+    for (family, robots) in [
+        (Family::Tailed, 10),
+        (Family::Looped, 10),
+        (Family::Untraceable, 10),
+        (Family::Tailed, 32),
+        (Family::Looped, 32),
+        (Family::Untraceable, 32),
+        (Family::Joined, 32),
+    ] {
+        let g = mission(family, robots, 2, grid_for(145), 7);
+        let m = Mission::parse(Path::new("g.toml"), g.mission.clone()).unwrap();
+        let t = Task::parse(Path::new("g.re"), g.task.clone(), &m.alphabet).unwrap();
+        let config = Config { construction: Construction::OnDemand, ..Config::default() };
+        let s = synthesize(&m, &t, &config).unwrap();
+        let name = family.name();
+        assert_eq!(s.status, Status::Ok, "{name} {robots}: {:?}", s.reason);
+        assert!(s.automata.global.is_none(), "{name}: not on demand");
+        let search = s.search.unwrap();
+        // Linear in the team, not exponential: the first search walks each
+        // shuffle in as many steps as it has requests; the objective's
+        // second search is capped at 10,000 states more.
+        assert!(search.states < 4 * robots + 10_100, "{name} {robots}: {search:?}");
+        let word = s.word.clone().unwrap();
+        let h0 = m.alphabet.lookup("H0").unwrap();
+        match family {
+            Family::Looped => assert_eq!(word, vec![h0], "{name}: the one-meeting plan"),
+            Family::Tailed => assert_eq!(word.last(), Some(&h0), "{name}: {word:?}"),
+            _ => {}
+        }
+        if robots <= 10 {
+            assert!(team_inside_task(&m, &t, &s), "{name} {robots}: Theorem 1 on the DFA");
+        }
+    }
+}
+
+/// A task that orders the requests of two robots that share nothing can
+/// never be distributed: said with certainty at once, with the order the
+/// task rejects.
+#[test]
+fn an_order_between_independent_robots_is_refused_with_certainty() {
+    use rule_station::generate::{Family, grid_for, mission};
+    let g = mission(Family::Chains, 2, 1, grid_for(27), 3);
+    let m = Mission::parse(Path::new("c.toml"), g.mission.clone()).unwrap();
+    let t = Task::parse(Path::new("c.re"), "r0_0 r1_0".into(), &m.alphabet).unwrap();
+    for construction in [Construction::OnDemand, Construction::Explicit] {
+        let s = synthesize(&m, &t, &Config { construction, ..Config::default() }).unwrap();
+        assert_eq!(s.status, Status::NoSolutionExists, "{construction:?}: {:?}", s.reason);
+    }
+    let s =
+        synthesize(&m, &t, &Config { construction: Construction::OnDemand, ..Config::default() })
+            .unwrap();
+    let why = s.reason.unwrap();
+    assert!(why.contains("the task rejects r1_0 r0_0"), "{why}");
 }

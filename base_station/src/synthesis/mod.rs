@@ -986,9 +986,9 @@ fn synthesize_on_demand(
         out.reason = Some(match (&meeting_failure, &refuted) {
             (Some(m), _) => format!("{m}; no other word works either ({limit})"),
             (None, Some((w, cex))) => format!(
-                "the robots can carry out words of the task such as {}, but not so that the task \
-                 holds whatever the order of their independent services: {} (the same plans) \
-                 is rejected; {limit}",
+                "the team can carry out words of the task such as {}, but the task rejects {}, the \
+                 same services in another order that the robots cannot rule out (no robot serves \
+                 two requests whose order differs); {limit}",
                 mission.alphabet.format_word(w),
                 mission.alphabet.format_word(cex)
             ),

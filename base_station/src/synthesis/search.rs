@@ -315,3 +315,86 @@ fn mix(mut z: u64) -> u64 {
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
 }
+
+#[cfg(test)]
+mod test {
+    use super::*;
+    use crate::automata::regex::parse;
+    use crate::automata::{Alphabet, SymbolSet};
+
+    /// `n` robots, robot i serving `a{i}` alone and `h` with all others;
+    /// the local automata accept what the task's projection does, as if
+    /// the city were no obstacle.
+    fn team(n: usize, task: &str) -> (Alphabet, Distribution, Vec<Dfa>, Terms, TermId) {
+        let mut names: Vec<String> = (0..n).map(|i| format!("a{i}")).collect();
+        names.push("h".into());
+        let alpha = Alphabet::new(names.iter().map(String::as_str)).unwrap();
+        let h = Symbol::new(n).unwrap();
+        let parts: Vec<SymbolSet> =
+            (0..n).map(|i| SymbolSet::new(n + 1, [Symbol::new(i).unwrap(), h])).collect();
+        let dist = Distribution::new(n + 1, parts.clone()).unwrap();
+        let ast = parse(task, &alpha).unwrap();
+        let full = crate::automata::regex::ast_to_min_dfa(&ast, &alpha).unwrap();
+        let local: Vec<Dfa> = parts
+            .iter()
+            .map(|p| crate::automata::minimize(&crate::automata::project(&full, p).unwrap()))
+            .collect();
+        let mut terms = Terms::new();
+        let (root, _) = terms.from_ast(&ast);
+        (alpha, dist, local, terms, root)
+    }
+
+    fn first(n: usize, task: &str, mode: Mode) -> (Option<Vec<Symbol>>, Outcome) {
+        let (_, dist, local, mut terms, root) = team(n, task);
+        let space = Space::new(&dist, &local);
+        let mut found = None;
+        let limits = Limits { max_states: 100_000, max_depth: 64 };
+        let o = search(&space, &mut terms, root, mode, limits, |w| {
+            found = Some(w.to_vec());
+            Visit::Stop
+        });
+        (found, o)
+    }
+
+    fn shuffle(n: usize) -> String {
+        (0..n).map(|i| format!("a{i}")).collect::<Vec<_>>().join(" & ")
+    }
+
+    #[test]
+    fn a_shuffle_of_forced_requests_is_walked_in_as_many_steps() {
+        let (w, o) = first(12, &format!("({}) h", shuffle(12)), Mode::Closed);
+        assert_eq!(w.map(|w| w.len()), Some(13));
+        // The root and one state per request: no interleaving is built.
+        assert_eq!(o.states, 14, "{o:?}");
+    }
+
+    #[test]
+    fn the_shortest_word_comes_first() {
+        let (w, o) = first(10, &format!("(({}) h)* h", shuffle(10)), Mode::Closed);
+        assert_eq!(w, Some(vec![Symbol::new(10).unwrap()]));
+        assert!(o.states <= 12, "{o:?}");
+    }
+
+    #[test]
+    fn an_empty_intersection_is_exhausted_not_bounded() {
+        // a0 must come after h for robot 0's task but before it in A.
+        let (w, o) = first(2, "a0 h a0", Mode::Closed);
+        assert!(w.is_some());
+        let (_, dist, _, mut terms, root) = team(2, "a0 h");
+        let (_, _, local, ..) = team(2, "h a0");
+        let space = Space::new(&dist, &local);
+        let limits = Limits { max_states: 1000, max_depth: 64 };
+        let o2 = search(&space, &mut terms, root, Mode::Exact, limits, |_| Visit::Stop);
+        assert_eq!(o2.words, 0);
+        assert!(o2.exhausted && !o2.bounded, "{o2:?} {o:?}");
+    }
+
+    #[test]
+    fn the_state_limit_bounds_the_search() {
+        let (_, dist, local, mut terms, root) = team(12, &format!("(({}) h)*", shuffle(12)));
+        let space = Space::new(&dist, &local);
+        let limits = Limits { max_states: 5, max_depth: 64 };
+        let o = search(&space, &mut terms, root, Mode::Exact, limits, |_| Visit::Continue);
+        assert!(o.bounded && !o.exhausted && o.states <= 5, "{o:?}");
+    }
+}

@@ -180,10 +180,8 @@ pub fn trace_inside(
                 }
                 w.push(a);
                 u = terms.derive(u, a);
-                if terms.is_empty_language(u) {
-                    return TraceVerdict::Leaves(w);
-                }
             }
+            // (An empty derivative is absorbing: not nullable at the end.)
             if !terms.nullable(u) {
                 return TraceVerdict::Leaves(w);
             }
@@ -196,8 +194,16 @@ pub fn trace_inside(
             }
             let u = terms.derive(t, a);
             if terms.is_empty_language(u) {
+                // A whole member: this prefix, then the rest in any order.
                 let mut w = path(&arena, n);
                 w.push(a);
+                let mut q = p.clone();
+                while let Some(&b) = enabled(&q).first() {
+                    for &o in dist.owners(b) {
+                        q[o] += 1;
+                    }
+                    w.push(b);
+                }
                 return TraceVerdict::Leaves(w);
             }
             if seen.insert((p.clone(), u)) {
