@@ -5,12 +5,13 @@ use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use rule_station::automata::Alphabet;
-use rule_station::automata::regex::{ast_to_min_dfa, parse};
+use rule_station::automata::compile::min_dfa;
+use rule_station::automata::regex::parse;
 use rule_station::generate;
 
 fn compile(text: &str, alpha: &Alphabet) -> usize {
     let ast = parse(text, alpha).expect("benchmark tasks parse");
-    ast_to_min_dfa(&ast, alpha).expect("benchmark tasks determinize").state_count()
+    min_dfa(&ast, alpha).expect("benchmark tasks determinize").state_count()
 }
 
 fn bench(c: &mut Criterion) {

@@ -45,10 +45,7 @@ impl Task {
     ///
     /// # Errors
     /// The task's automaton exceeds the determinization limit.
-    pub fn min_dfa(
-        &self,
-        alphabet: &Alphabet,
-    ) -> Result<Dfa, crate::automata::determinize::DeterminizeError> {
-        crate::automata::regex::ast_to_min_dfa(&self.ast, alphabet)
+    pub fn min_dfa(&self, alphabet: &Alphabet) -> Result<Dfa, crate::automata::TooLarge> {
+        crate::automata::compile::min_dfa(&self.ast, alphabet)
     }
 }

@@ -401,7 +401,8 @@ impl Terms {
 mod test {
     use super::*;
     use crate::automata::Alphabet;
-    use crate::automata::regex::{ast_to_min_dfa, parse};
+    use crate::automata::compile::min_dfa;
+    use crate::automata::regex::parse;
 
     fn alphabet() -> Alphabet {
         Alphabet::new(["a", "b", "c", "d"]).unwrap()
@@ -443,7 +444,7 @@ mod test {
             "(a?)* & b*",
         ] {
             let ast = parse(src, &alpha).unwrap();
-            let dfa = ast_to_min_dfa(&ast, &alpha).unwrap();
+            let dfa = min_dfa(&ast, &alpha).unwrap();
             let mut terms = Terms::new();
             let (t, _) = terms.from_ast(&ast);
             for w in words(4, 5) {

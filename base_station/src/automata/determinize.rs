@@ -3,7 +3,7 @@
 //! the closure of the initial states. The empty set is the dead state 0.
 //!
 //! Known limitation: the result can be exponentially larger than the NFA; the
-//! construction stops with [`DeterminizeError`] past a state limit instead of
+//! construction stops with [`TooLarge`] past a state limit instead of
 //! exhausting memory.
 
 use std::collections::HashMap;
@@ -11,23 +11,16 @@ use std::collections::HashMap;
 use super::dfa::{Dfa, DfaBuilder};
 use super::ids::StateId;
 use super::nfa::Nfa;
+use super::{Stage, TooLarge};
 
 /// The default bound on the states of one determinized automaton.
 pub const DEFAULT_STATE_LIMIT: usize = 4_000_000;
-
-/// The subset construction produced more states than allowed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
-#[error("the automaton has more than {limit} states after determinization")]
-pub struct DeterminizeError {
-    /// The limit that was exceeded.
-    pub limit: usize,
-}
 
 /// Determinizes `nfa` with the default state limit.
 ///
 /// # Errors
 /// More than [`DEFAULT_STATE_LIMIT`] DFA states.
-pub fn determinize(nfa: &Nfa) -> Result<Dfa, DeterminizeError> {
+pub fn determinize(nfa: &Nfa) -> Result<Dfa, TooLarge> {
     determinize_with_limit(nfa, DEFAULT_STATE_LIMIT)
 }
 
@@ -35,7 +28,7 @@ pub fn determinize(nfa: &Nfa) -> Result<Dfa, DeterminizeError> {
 ///
 /// # Errors
 /// More than `limit` DFA states.
-pub fn determinize_with_limit(nfa: &Nfa, limit: usize) -> Result<Dfa, DeterminizeError> {
+pub fn determinize_with_limit(nfa: &Nfa, limit: usize) -> Result<Dfa, TooLarge> {
     let alphabet = nfa.alphabet().clone();
     let stride = alphabet.len();
     let mut builder = DfaBuilder::new(alphabet.clone());
@@ -79,13 +72,13 @@ fn intern(
     sets: &mut Vec<Box<[StateId]>>,
     set: Vec<StateId>,
     limit: usize,
-) -> Result<StateId, DeterminizeError> {
+) -> Result<StateId, TooLarge> {
     let set = set.into_boxed_slice();
     if let Some(&id) = index.get(&set) {
         return Ok(id);
     }
     if builder.len() >= limit {
-        return Err(DeterminizeError { limit });
+        return Err(TooLarge { stage: Stage::Determinization, limit });
     }
     let accepting = set.iter().any(|q| nfa.states()[q.index()].accepting);
     let id = builder.add_state(accepting);

@@ -13,6 +13,7 @@
 //! DFAs are complete and keep their dead state at id 0.
 
 pub mod alphabet;
+pub mod compile;
 pub mod derive;
 pub mod determinize;
 pub mod dfa;
@@ -23,6 +24,7 @@ pub mod nfa;
 pub mod product;
 pub mod project;
 pub mod regex;
+pub mod thompson;
 pub mod trace;
 
 pub use alphabet::{Alphabet, Distribution, SymbolSet};
@@ -34,3 +36,39 @@ pub use nfa::Nfa;
 pub use product::{intersection, synchronous_product};
 pub use project::project;
 pub use trace::{TraceWitness, check_trace_closed};
+
+/// An automaton grew past its state limit: the engine's one "too large"
+/// error, naming the stage that grew.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{stage} has more than {limit} states")]
+pub struct TooLarge {
+    /// The construction that grew.
+    pub stage: Stage,
+    /// The limit that was exceeded.
+    pub limit: usize,
+}
+
+/// The stages of the engine that can grow past a limit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Stage {
+    /// Thompson's construction of a task's NFA.
+    Thompson,
+    /// The automaton of a shuffle (the product of its operands').
+    Shuffle,
+    /// The subset construction.
+    Determinization,
+    /// A product (intersection or synchronous product).
+    Product,
+}
+
+impl std::fmt::Display for Stage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Stage::Thompson => "the task's NFA (Thompson's construction)",
+            Stage::Shuffle => "the automaton of a shuffle",
+            Stage::Determinization => "the automaton after determinization",
+            Stage::Product => "the product",
+        })
+    }
+}

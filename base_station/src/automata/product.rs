@@ -23,11 +23,8 @@ pub enum ProductError {
     #[error("the automata read incompatible alphabets")]
     Alphabet,
     /// More reachable tuples than the limit.
-    #[error("the product has more than {limit} states")]
-    TooManyStates {
-        /// The limit that was exceeded.
-        limit: usize,
-    },
+    #[error(transparent)]
+    TooLarge(#[from] super::TooLarge),
     /// A product of no automata.
     #[error("a product needs at least one automaton")]
     NoComponents,
@@ -107,7 +104,10 @@ pub fn synchronous_product_with_limit(dfas: &[&Dfa], limit: usize) -> Result<Dfa
                 Some(&to) => to,
                 None => {
                     if builder.len() >= limit {
-                        return Err(ProductError::TooManyStates { limit });
+                        return Err(ProductError::TooLarge(super::TooLarge {
+                            stage: super::Stage::Product,
+                            limit,
+                        }));
                     }
                     let acc = dfas.iter().zip(next.iter()).all(|(d, &q)| d.is_accepting(q));
                     let to = builder.add_state(acc);

@@ -2,8 +2,9 @@
 //! symbol outside the sub-alphabet. On automata: relabel the erased moves as
 //! epsilon, take the epsilon-closure, determinize and minimize.
 
+use super::TooLarge;
 use super::alphabet::SymbolSet;
-use super::determinize::{DeterminizeError, determinize};
+use super::determinize::determinize;
 use super::dfa::Dfa;
 use super::minimize::minimize;
 use super::nfa::Nfa;
@@ -31,6 +32,6 @@ pub fn projection_nfa(dfa: &Dfa, onto: &SymbolSet) -> Nfa {
 ///
 /// # Errors
 /// The determinized projection exceeds the state limit.
-pub fn project(dfa: &Dfa, onto: &SymbolSet) -> Result<Dfa, DeterminizeError> {
+pub fn project(dfa: &Dfa, onto: &SymbolSet) -> Result<Dfa, TooLarge> {
     Ok(minimize(&determinize(&projection_nfa(dfa, onto))?))
 }

@@ -326,8 +326,8 @@ pub enum SynthesisError {
     },
 }
 
-impl From<crate::automata::determinize::DeterminizeError> for SynthesisError {
-    fn from(e: crate::automata::determinize::DeterminizeError) -> Self {
+impl From<crate::automata::TooLarge> for SynthesisError {
+    fn from(e: crate::automata::TooLarge) -> Self {
         SynthesisError::TooLarge(e.to_string())
     }
 }

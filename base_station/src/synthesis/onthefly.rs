@@ -28,8 +28,9 @@
 //!    trace of w (the projection lemma), all in L(A) since L(A) is
 //!    trace-closed (Theorem 1).
 
+use crate::automata::compile::min_dfa;
 use crate::automata::derive::{TermId, Terms};
-use crate::automata::regex::{Ast, NodeId, NodeKind, ast_to_min_dfa};
+use crate::automata::regex::{Ast, NodeId, NodeKind};
 use crate::automata::{Distribution, Symbol, determinize, minimize, project};
 use crate::mission::Mission;
 use crate::task::Task;
@@ -125,14 +126,14 @@ fn erase(ast: &Ast, keep: &crate::automata::SymbolSet) -> Ast {
 pub fn projections(
     mission: &Mission,
     task: &Task,
-) -> Result<Vec<crate::automata::Dfa>, crate::automata::determinize::DeterminizeError> {
+) -> Result<Vec<crate::automata::Dfa>, crate::automata::TooLarge> {
     mission
         .distribution
         .parts()
         .iter()
         .map(|p| {
             let erased = erase(&task.ast, p);
-            let d = ast_to_min_dfa(&erased, &mission.alphabet)?;
+            let d = min_dfa(&erased, &mission.alphabet)?;
             project(&d, p)
         })
         .collect()
@@ -145,7 +146,7 @@ pub fn projections(
 pub fn implementable(
     mission: &Mission,
     projected: &[crate::automata::Dfa],
-) -> Result<Vec<crate::automata::Dfa>, crate::automata::determinize::DeterminizeError> {
+) -> Result<Vec<crate::automata::Dfa>, crate::automata::TooLarge> {
     projected
         .iter()
         .enumerate()

@@ -334,7 +334,7 @@ mod test {
             (0..n).map(|i| SymbolSet::new(n + 1, [Symbol::new(i).unwrap(), h])).collect();
         let dist = Distribution::new(n + 1, parts.clone()).unwrap();
         let ast = parse(task, &alpha).unwrap();
-        let full = crate::automata::regex::ast_to_min_dfa(&ast, &alpha).unwrap();
+        let full = crate::automata::compile::min_dfa(&ast, &alpha).unwrap();
         let local: Vec<Dfa> = parts
             .iter()
             .map(|p| crate::automata::minimize(&crate::automata::project(&full, p).unwrap()))
