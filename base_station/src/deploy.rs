@@ -469,7 +469,7 @@ pub fn monitor(
     let mut reflashed = Vec::new();
     let mut all_events: Vec<(usize, u64, EventKind)> = Vec::new();
     // The task's derivative by the word judged so far.
-    let (mut terms, mut state) = crate::synthesis::onthefly::terms_of(&d.task);
+    let (mut terms, mut state) = crate::synthesis::task_automaton::terms_of(&d.task);
     let mut judged = 0;
     log(format!(
         "{}: {} cars armed with plan {:016x}; starting (time x{})",
@@ -485,7 +485,7 @@ pub fn monitor(
         MonitorReport {
             verdict,
             reason,
-            accepted: crate::synthesis::onthefly::accepts(&d.task, &syms),
+            accepted: crate::synthesis::task_automaton::accepts(&d.task, &syms),
             word: word.iter().map(|s| d.request_name(s.request).to_owned()).collect(),
             safety_violations: viol,
             reflashed: refl,

@@ -12,7 +12,7 @@ use rule_station::automata::{
     Alphabet, Distribution, Nfa, Symbol, SymbolSet, determinize, intersection, minimize, project,
     synchronous_product,
 };
-use rule_station::synthesis::onthefly::certify;
+use rule_station::synthesis::task_automaton::certify;
 
 const NAMES: [&str; 3] = ["a", "b", "c"];
 const BOUND: usize = 5;

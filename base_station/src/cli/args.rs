@@ -164,7 +164,7 @@ pub struct SimArgs {
 pub struct FlashArgs {
     /// The directory `compile` wrote the `<robot>.strat` tables into.
     pub outdir: PathBuf,
-    /// Write, per robot, a flashable image into DIR/<robot>/: the firmware
+    /// Write, per robot, a flashable image into `DIR/<robot>/`: the firmware
     /// ELF, the flash slot (identity and table) and the QEMU command line.
     #[arg(long, value_name = "DIR")]
     pub image: Option<PathBuf>,

@@ -15,6 +15,11 @@
 //! word is distributable and the search is complete; for other tasks it can
 //! miss plans that Algorithm 1 finds.
 
+use super::{
+    Automata, Clock, Config, Method, Objective, Status, Synthesis, SynthesisError, estimate,
+    finish, plans, strategy, trace_class_inside,
+};
+use crate::task::Task;
 use std::collections::HashMap;
 use std::collections::VecDeque;
 
@@ -111,4 +116,66 @@ pub fn search(
         }
     }
     CentralizedRun { word: None, states: parent.len(), bounded }
+}
+
+/// The bottom-up baseline (`compile --method centralized`): the task's DFA,
+/// then one search of the product of every robot's motion with it
+/// ([`search`]); the word found becomes plans only if its
+/// whole trace class is in L(A), checked exactly, and then goes through the
+/// same plans, tables and verification as Algorithm 1's.
+///
+/// # Errors
+/// As for [`super::synthesize`].
+pub fn synthesize_centralized(
+    mission: &Mission,
+    task: &Task,
+    config: &Config,
+) -> Result<Synthesis, SynthesisError> {
+    let mut clock = Clock::new();
+    let global = task.min_dfa(&mission.alphabet)?;
+    clock.lap("global_dfa");
+    let not_a = global.complement();
+    let mut failed = Ok(());
+    let run =
+        search(mission, &global, DEFAULT_LIMIT, |w| match trace_class_inside(mission, &not_a, w) {
+            Ok(inside) => inside,
+            Err(e) => {
+                failed = Err(e);
+                true
+            }
+        });
+    failed?;
+    clock.lap("centralized_search");
+    let automata = Automata {
+        projected: vec![Dfa::empty(global.alphabet().clone()); mission.robots.len()],
+        implementable: vec![Dfa::empty(global.alphabet().clone()); mission.robots.len()],
+        global: Some(global),
+        product: None,
+        ag: None,
+    };
+    let hash = strategy::mission_hash(&mission.source, &task.source);
+    let mut out = Synthesis::unsolved(automata, hash, Objective::Any);
+    out.status = Status::NoSolutionFound;
+    out.centralized_states = Some(run.states);
+    let Some(word) = run.word else {
+        out.status = if run.bounded { Status::NoSolutionFound } else { Status::NoSolutionExists };
+        out.reason = Some(if run.bounded {
+            format!("the centralized product exceeded {} states", DEFAULT_LIMIT)
+        } else {
+            format!(
+                "the team cannot carry out any word of the task that wait-and-leave can keep it to \
+                 ({} product states searched)",
+                run.states
+            )
+        });
+        out.timings = clock.timings;
+        return Ok(out);
+    };
+    let ms = plans(mission, &word).map_err(SynthesisError::Unverified)?;
+    out.quality = Some(estimate(mission, &word, &ms, config));
+    out.compared = 1;
+    finish(mission, &mut out, word, ms, Method::Centralized)?;
+    clock.lap("plans_and_tables");
+    out.timings = clock.timings;
+    Ok(out)
 }

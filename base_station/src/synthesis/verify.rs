@@ -242,7 +242,7 @@ pub fn check_team_on_demand(
             ));
         }
     }
-    let (mut terms, root) = crate::synthesis::onthefly::terms_of(task);
+    let (mut terms, root) = crate::synthesis::task_automaton::terms_of(task);
     match trace_inside(&mut terms, root, &mission.distribution, word) {
         TraceVerdict::Inside => Ok(()),
         TraceVerdict::Leaves(w) => Err(format!(

@@ -4,8 +4,8 @@
 //! &str --lex/parse--> Ast
 //! ```
 //!
-//! The stages after the AST are [`super::thompson`], [`super::determinize`]
-//! and [`super::minimize`], driven by [`super::compile`].
+//! The stages after the AST are [`super::thompson`], [`mod@super::determinize`]
+//! and [`mod@super::minimize`], driven by [`super::compile`].
 //!
 //! The syntax follows the paper (JFLAP style) and adds the shuffle `&`; see
 //! [`parser`] for the grammar and the precedence of the operators.

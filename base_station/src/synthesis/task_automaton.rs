@@ -1,37 +1,12 @@
-//! Algorithm 1 without building A or ||A_i^E, for tasks whose trace-closedness
-//! the expression itself proves.
-//!
-//! A task such as `(r0 & r1 & ... & r31) H0 (r0' & ... & r31') H1` (every
-//! robot's own request, then one they all serve together) is trace-closed,
-//! but its minimal DFA has 2^32 states per layer, and so has ||A_i^E. Here:
-//!
-//! 1. A syntactic certificate of trace-closedness ([`certify`]): symbols are
-//!    closed; unions of closed languages are closed; a shuffle of closed
-//!    languages over pairwise independent requests is closed; `E F` is
-//!    closed when both are and every possible last request of `E` depends on
-//!    every request of `E` and of `F` (it is then the unique maximum of any
-//!    word of `E`, and everything of `F` comes after it), or when every
-//!    request of `E` depends on every request of `F`; `E*` is closed when
-//!    `E E` is by that rule. The certificate is sufficient, not necessary:
-//!    tasks it cannot prove go through the explicit construction.
-//! 2. A_i from the expression with the other robots' requests erased
-//!    (projection is a homomorphism, so it commutes with every operator),
-//!    then A_i^E as in the explicit path.
-//! 3. One depth-first search of L(A) x L(||A_i^E), A explored by derivatives
-//!    ([`crate::automata::derive`]) and ||A_i^E as tuples of states, with the
-//!    partial-order reduction of the explicit search (never extend by a
-//!    request independent of, and smaller than, the last one). Both
-//!    languages are trace-closed, so every trace of their intersection keeps
-//!    its lexicographically least word and the search is complete.
-//! 4. Verification by the trace argument: the robots' service plans are the
-//!    projections of one word w in L(A), so the team's words are exactly the
-//!    trace of w (the projection lemma), all in L(A) since L(A) is
-//!    trace-closed (Theorem 1).
+//! Step 1 on demand: the task's automaton A as derivatives of its expression
+//! ([`crate::automata::derive`]), and what the expression proves about it
+//! ([`certify`]): whether it is trace-closed ([`Terms::trace_closed`]), and
+//! how wide its shuffles are, which decides whether the explicit automata
+//! are cheap enough to build ([`applies`]).
 
-use crate::automata::compile::min_dfa;
 use crate::automata::derive::{TermId, Terms};
-use crate::automata::regex::{Ast, NodeId, NodeKind};
-use crate::automata::{Distribution, Symbol, determinize, minimize, project};
+use crate::automata::regex::{Ast, NodeKind};
+use crate::automata::{Distribution, Symbol};
 use crate::mission::Mission;
 use crate::task::Task;
 
@@ -94,71 +69,6 @@ pub const MAX_DEPTH: usize = 1000;
 pub fn applies(mission: &Mission, task: &Task) -> bool {
     let c = certify(&task.ast, &mission.distribution);
     c.widest_shuffle >= WIDE_SHUFFLE && c.depth <= MAX_DEPTH
-}
-
-/// The task with every request outside `keep` erased (replaced by ε).
-fn erase(ast: &Ast, keep: &crate::automata::SymbolSet) -> Ast {
-    use crate::automata::regex::AstBuilder;
-    let mut b = AstBuilder::default();
-    let mut map: Vec<Option<NodeId>> = vec![None; ast.nodes().len()];
-    for id in ast.post_order() {
-        let node = ast.node(id);
-        let m = |c: &NodeId| map[c.index()].unwrap_or(*c);
-        let kind = match node.kind() {
-            NodeKind::Symbol(s) if keep.contains(*s) => NodeKind::Symbol(*s),
-            NodeKind::Symbol(_) | NodeKind::Empty => NodeKind::Empty,
-            NodeKind::Concat(c) => NodeKind::Concat(c.iter().map(m).collect()),
-            NodeKind::Union(c) => NodeKind::Union(c.iter().map(m).collect()),
-            NodeKind::Shuffle(c) => NodeKind::Shuffle(c.iter().map(m).collect()),
-            NodeKind::Star(c) => NodeKind::Star(m(c)),
-            NodeKind::Optional(c) => NodeKind::Optional(m(c)),
-        };
-        map[id.index()] = Some(b.push(kind, node.span()));
-    }
-    let root = map[ast.root().index()].unwrap_or(ast.root());
-    b.finish(root)
-}
-
-/// A_i = A|Sigma_i for every robot, from the erased expressions.
-///
-/// # Errors
-/// A projection's automaton exceeds the determinization limit.
-pub fn projections(
-    mission: &Mission,
-    task: &Task,
-) -> Result<Vec<crate::automata::Dfa>, crate::automata::TooLarge> {
-    mission
-        .distribution
-        .parts()
-        .iter()
-        .map(|p| {
-            let erased = erase(&task.ast, p);
-            let d = min_dfa(&erased, &mission.alphabet)?;
-            project(&d, p)
-        })
-        .collect()
-}
-
-/// A_i^E, as in the explicit path.
-///
-/// # Errors
-/// A determinization exceeds its limit.
-pub fn implementable(
-    mission: &Mission,
-    projected: &[crate::automata::Dfa],
-) -> Result<Vec<crate::automata::Dfa>, crate::automata::TooLarge> {
-    projected
-        .iter()
-        .enumerate()
-        .map(|(i, a)| {
-            if super::motion::idle(a) {
-                Ok(a.clone())
-            } else {
-                determinize(&super::motion::implementation_product(mission, i, a))
-                    .map(|d| minimize(&d))
-            }
-        })
-        .collect()
 }
 
 /// The expression's term in a new store.

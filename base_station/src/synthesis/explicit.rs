@@ -1,0 +1,270 @@
+//! Algorithm 1 with every automaton explicit and minimal: the paper's steps
+//! literally (A, A_i, P_i, A_i^E, ||A_i^E, the diamond check, A_G), and the
+//! exact search of L(A) ∩ L(||A_i^E) by length when A_G is empty.
+
+use super::*;
+
+/// `true` when the whole trace class of `w` is in L(A): every interleaving
+/// the team can produce from the plans w|Sigma_i is accepted.
+pub(super) fn trace_class_inside(
+    mission: &Mission,
+    global_not: &Dfa,
+    w: &[Symbol],
+) -> Result<bool, ProductError> {
+    let team = team_language(mission, &local_words(&mission.distribution, w))?;
+    Ok(intersection(&team, global_not)?.is_empty())
+}
+
+/// Visits the accepted words of `dfa` in order of length (then symbol
+/// order), one per trace, up to the configured bounds, until `visit`
+/// returns a value.
+///
+/// Partial-order reduction: a word is never extended by a symbol that is
+/// independent of its last symbol and smaller than it, since swapping the
+/// two gives a smaller word of the same trace. The lexicographically least
+/// word of every trace survives (it has no such adjacent pair), so for a
+/// trace-closed language every trace is visited; the exact search, which
+/// only accepts words whose whole trace class is in L(A), loses nothing
+/// either. A layer is also capped at `search_words` words, to bound memory.
+pub(super) fn search_words<T, E>(
+    dfa: &Dfa,
+    dist: &crate::automata::Distribution,
+    config: &Config,
+    mut visit: impl FnMut(&[Symbol]) -> Result<Option<T>, E>,
+) -> Result<(Option<T>, SearchReport), E> {
+    let mut report = SearchReport { words_checked: 0, depth_reached: 0, states: 0, bounded: false };
+    if dfa.start().is_dead() {
+        return Ok((None, report));
+    }
+    // Breadth-first over (state, word); in a minimal DFA every live state
+    // reaches an accepting one, so no branch is wasted.
+    let mut layer = vec![(dfa.start(), Vec::new())];
+    for depth in 0..=config.search_depth {
+        report.depth_reached = depth;
+        let mut next: Vec<(crate::automata::StateId, Vec<Symbol>)> = Vec::new();
+        for (q, w) in &layer {
+            if dfa.is_accepting(*q) {
+                report.words_checked += 1;
+                report.states = report.words_checked;
+                if let Some(t) = visit(w)? {
+                    return Ok((Some(t), report));
+                }
+                if report.words_checked >= config.search_words {
+                    report.bounded = true;
+                    return Ok((None, report));
+                }
+            }
+            if depth < config.search_depth {
+                for (c, &s) in dfa.alphabet().symbols().iter().enumerate() {
+                    let r = dfa.next_by_column(*q, c);
+                    let reducible = w.last().is_some_and(|&a| s < a && dist.independent(a, s));
+                    if r.is_dead() || reducible {
+                        continue;
+                    }
+                    if next.len() >= config.search_words {
+                        report.bounded = true;
+                        break;
+                    }
+                    let mut v = w.clone();
+                    v.push(s);
+                    next.push((r, v));
+                }
+            }
+        }
+        if next.is_empty() {
+            // At the depth bound nothing was expanded: the search was
+            // bounded if some word could have been extended.
+            report.bounded |= depth == config.search_depth
+                && layer.iter().any(|(q, _)| {
+                    (0..dfa.alphabet().len()).any(|c| !dfa.next_by_column(*q, c).is_dead())
+                });
+            return Ok((None, report));
+        }
+        layer = next;
+    }
+    report.bounded = true;
+    Ok((None, report))
+}
+
+/// Algorithm 1 with every automaton explicit and minimal: the paper's
+/// steps literally.
+pub(super) fn synthesize_explicit(
+    mission: &Mission,
+    task: &Task,
+    config: &Config,
+) -> Result<Synthesis, SynthesisError> {
+    let mut clock = Clock::new();
+    let dist = &mission.distribution;
+    let global = task.min_dfa(&mission.alphabet)?;
+    clock.lap("global_dfa");
+    let projected: Vec<Dfa> =
+        dist.parts().iter().map(|p| project(&global, p)).collect::<Result<_, _>>()?;
+    clock.lap("projections");
+    let products: Vec<Option<Nfa>> = (0..mission.robots.len())
+        .map(|i| {
+            (!motion::idle(&projected[i]))
+                .then(|| motion::implementation_product(mission, i, &projected[i]))
+        })
+        .collect();
+    clock.lap("motion_products");
+    let implementable: Vec<Dfa> = products
+        .iter()
+        .zip(&projected)
+        .map(|(p, a)| match p {
+            Some(p) => determinize(p).map(|d| minimize(&d)),
+            None => Ok(a.clone()),
+        })
+        .collect::<Result<_, _>>()?;
+    drop(products);
+    clock.lap("implementable");
+    let refs: Vec<&Dfa> = implementable.iter().collect();
+    let product = minimize(&synchronous_product(&refs)?);
+    clock.lap("synchronous_product");
+    let hash = strategy::mission_hash(&mission.source, &task.source);
+    let automata =
+        Automata { global: Some(global), projected, implementable, product: None, ag: None };
+    let mut out = Synthesis::unsolved(automata, hash, config.objective);
+    if product.is_empty() {
+        out.reason = Some(explain::why_product_empty(
+            mission,
+            &out.automata.projected,
+            &out.automata.implementable,
+        ));
+        out.automata.product = Some(product);
+        out.timings = clock.timings;
+        return Ok(out);
+    }
+    let Some(global) = &out.automata.global else {
+        return Err(SynthesisError::Unverified("the task's DFA is missing".into()));
+    };
+    let witness = check_trace_closed(global, dist).err();
+    out.trace_closed = Some(witness.is_none());
+    clock.lap("trace_check");
+    let ag = match &witness {
+        None => minimize(&intersection(global, &product)?),
+        Some(_) => {
+            let b = intersection(&product, &global.complement())?;
+            let b_parts: Vec<Dfa> =
+                dist.parts().iter().map(|p| project(&b, p)).collect::<Result<_, _>>()?;
+            let b_refs: Vec<&Dfa> = b_parts.iter().collect();
+            let b_prod = synchronous_product(&b_refs)?;
+            minimize(&intersection(&b_prod.complement(), &product)?)
+        }
+    };
+    clock.lap("ag");
+    out.trace_witness = witness.clone();
+    let trace_closed = witness.is_none();
+    let (candidates, method) = if !ag.is_empty() {
+        (ag.clone(), if trace_closed { Method::TraceClosed } else { Method::Ag })
+    } else if !trace_closed {
+        (minimize(&intersection(global, &product)?), Method::ExactSearch)
+    } else {
+        // Trace-closed: the method is complete, so no plan exists.
+        let shortest = global.shortest_word().unwrap_or_default();
+        let why = (0..mission.robots.len())
+            .find_map(|i| {
+                let s: Vec<Symbol> =
+                    shortest.iter().copied().filter(|&x| dist.parts()[i].contains(x)).collect();
+                explain::why_robot_cannot(mission, i, &s)
+            })
+            .unwrap_or_else(|| "the robots cannot agree on the shared requests".into());
+        out.reason = Some(format!(
+            "no word of the task can be carried out by the team; e.g. for {}: {why}",
+            mission.alphabet.format_word(&shortest)
+        ));
+        out.automata.product = Some(product);
+        out.automata.ag = Some(ag);
+        out.timings = clock.timings;
+        return Ok(out);
+    };
+    // Words of A_G (or, for the exact search, of L(A) ∩ L(||A_i^E) whose
+    // trace class stays in L(A)) in order of length; the first whose shared
+    // requests' meetings can be arranged gives the plans. With one location
+    // per request that is always the first word.
+    let not_a = global.complement();
+    let mut meeting_failure = None;
+    // With an objective, go on after the first word: compare up to
+    // `candidates` distinct sets of service plans (interleavings of one
+    // trace give the same plans and are skipped cheaply).
+    let mut seen: std::collections::HashSet<Vec<Vec<Symbol>>> = std::collections::HashSet::new();
+    let mut best: Option<(Quality, Vec<Symbol>, Vec<PlanOut>)> = None;
+    let mut first: Option<(Quality, Vec<Symbol>)> = None;
+    // A_G's words are all plans: look at least as deep as its shortest one.
+    let depth = match method {
+        Method::ExactSearch | Method::Centralized => config.search_depth,
+        Method::TraceClosed | Method::Ag => {
+            config.search_depth.max(candidates.shortest_word().map_or(0, |w| w.len()))
+        }
+    };
+    let search_config = Config { search_depth: depth, ..*config };
+    let (_, report) =
+        search_words(&candidates, dist, &search_config, |w| -> Result<_, SynthesisError> {
+            if !seen.insert(local_words(dist, w)) {
+                return Ok(None);
+            }
+            if method == Method::ExactSearch && !trace_class_inside(mission, &not_a, w)? {
+                return Ok(None);
+            }
+            match plans(mission, w) {
+                Ok(p) => {
+                    let q = estimate(mission, w, &p, config);
+                    first.get_or_insert_with(|| (q, w.to_vec()));
+                    let improves =
+                        best.as_ref().is_none_or(|(b, ..)| better(config.objective, &q, b));
+                    if improves {
+                        best = Some((q, w.to_vec(), p));
+                    }
+                    let enough =
+                        config.objective == Objective::Any || seen.len() >= config.candidates;
+                    Ok(enough.then_some(()))
+                }
+                Err(reason) => {
+                    meeting_failure = Some(reason);
+                    Ok(None)
+                }
+            }
+        })?;
+    out.compared = seen.len();
+    let found = best.map(|(q, w, p)| {
+        out.quality = Some(q);
+        if let Some((fq, fw)) = first.take().filter(|(_, fw)| *fw != w) {
+            out.baseline = Some((fq, fw));
+        }
+        (w, p)
+    });
+    // The field reports the exact search, and only when it ran.
+    if method == Method::ExactSearch {
+        out.search = Some(report);
+    }
+    clock.lap("word");
+    out.automata.product = Some(product);
+    out.automata.ag = Some(ag);
+    let Some((word, ms)) = found else {
+        out.status =
+            if report.bounded { Status::NoSolutionFound } else { Status::NoSolutionExists };
+        let limit = if report.bounded {
+            format!(
+                "the search was bounded: {} words up to length {} checked (raise --search-depth)",
+                report.words_checked, report.depth_reached
+            )
+        } else {
+            format!("all {} words were checked", report.words_checked)
+        };
+        out.reason = Some(match (&meeting_failure, &out.trace_witness) {
+            (Some(m), _) => format!("{m}; no other word works either ({limit})"),
+            (None, Some(w)) => format!(
+                "the task is not trace-closed ({} accepted, {} not) and no trace-closed part of it is \
+                 implementable; {limit}",
+                mission.alphabet.format_word(&w.word),
+                mission.alphabet.format_word(&w.swapped)
+            ),
+            (None, None) => format!("no implementable word of the task was found; {limit}"),
+        });
+        out.timings = clock.timings;
+        return Ok(out);
+    };
+    finish(mission, &mut out, word, ms, method)?;
+    clock.lap("plans_and_tables");
+    out.timings = clock.timings;
+    Ok(out)
+}

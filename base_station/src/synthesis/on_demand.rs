@@ -1,0 +1,186 @@
+//! Algorithm 1 on demand: the task's derivatives, the robots' A_i^E and one
+//! search of their lazy product ([`super::search`]).
+
+use super::*;
+
+/// Algorithm 1 on demand: A as derivatives of the task, A_i from the
+/// expression with the other robots' requests erased, A_i^E per robot, and
+/// one shortest-first search of the lazy product ([`search`]). When the
+/// task's expression proves it trace-closed every word of the product is a
+/// solution; otherwise a word is one when its whole trace stays in L(A)
+/// ([`verify::trace_inside`]), which also covers what the paper's A_G and
+/// the exact search decide. The first solution whose meetings can be
+/// arranged gives the plans; under an objective, the search goes on for up
+/// to `candidates` more solutions within a budget of states.
+pub(super) fn synthesize_on_demand(
+    mission: &Mission,
+    task: &Task,
+    config: &Config,
+) -> Result<Synthesis, SynthesisError> {
+    use search::{Limits, Mode, Visit};
+    let mut clock = Clock::new();
+    let dist = &mission.distribution;
+    let projected = local::projections(mission, task)?;
+    clock.lap("projections");
+    let implementable = local::implementable(mission, &projected)?;
+    clock.lap("implementable");
+    let hash = strategy::mission_hash(&mission.source, &task.source);
+    let automata = Automata { global: None, projected, implementable, product: None, ag: None };
+    let mut out = Synthesis::unsolved(automata, hash, config.objective);
+    out.lazy_task = Some(task.ast.clone());
+    if out.automata.implementable.iter().any(Dfa::is_empty) {
+        // Certain at once: a robot can carry out none of its local words.
+        out.reason = Some(explain::why_product_empty(
+            mission,
+            &out.automata.projected,
+            &out.automata.implementable,
+        ));
+        out.timings = clock.timings;
+        return Ok(out);
+    }
+    let (mut terms, root) = task_automaton::terms_of(&task.ast);
+    let closed = terms.trace_closed(root, dist);
+    out.trace_closed = closed.then_some(true);
+    clock.lap("trace_check");
+    let (mut check_terms, check_root) = task_automaton::terms_of(&task.ast);
+    let space = search::Space::new(dist, &out.automata.implementable);
+    // A trace-closed task's search space is finite (states are merged);
+    // otherwise traces are, and the depth bounds them as in the explicit
+    // exact search (at least one request of every kind).
+    let max_depth =
+        if closed { usize::MAX } else { config.search_depth.max(mission.alphabet.len() + 1) };
+    let limits = Limits { max_states: config.max_states, max_depth };
+    let mut f = Judged::default();
+    let mut judge = |f: &mut Judged, w: &[Symbol], mode: Mode| -> Visit {
+        if !f.seen_locals.insert(local_words(dist, w)) {
+            return Visit::Continue;
+        }
+        if mode == Mode::Exact && !closed {
+            match verify::trace_inside(&mut check_terms, check_root, dist, w) {
+                verify::TraceVerdict::Inside => {}
+                verify::TraceVerdict::Leaves(cex) => {
+                    f.refuted.get_or_insert_with(|| (w.to_vec(), cex));
+                    return Visit::Continue;
+                }
+                verify::TraceVerdict::Undecided => {
+                    f.undecided += 1;
+                    return Visit::Continue;
+                }
+            }
+        }
+        match plans(mission, w) {
+            Ok(p) => {
+                let q = estimate(mission, w, &p, config);
+                f.compared += 1;
+                f.first.get_or_insert_with(|| (q, w.to_vec()));
+                if f.best.as_ref().is_none_or(|(b, ..)| better(config.objective, &q, b)) {
+                    f.best = Some((q, w.to_vec(), p));
+                }
+                // After the first plans, the objective looks at more
+                // solutions within this many further states.
+                let enough = f.first_only
+                    || config.objective == Objective::Any
+                    || f.compared >= config.candidates;
+                if enough { Visit::Stop } else { Visit::Continue }
+            }
+            Err(why) => {
+                f.meeting_failure = Some(why);
+                Visit::Continue
+            }
+        }
+    };
+    let mode = if closed { Mode::Closed } else { Mode::Exact };
+    f.first_only = true;
+    let mut outcome =
+        search::search(&space, &mut terms, root, mode, limits, |w| judge(&mut f, w, mode));
+    let (mut words, mut states) = (outcome.words, outcome.states);
+    f.first_only = false;
+    let more = config.objective != Objective::Any && config.candidates > 1;
+    if f.best.is_some() && more {
+        // The objective: more solutions, other plans. Merged states would
+        // hide them (two plans may reach one state), so this search merges
+        // only prefixes of one trace, within a few times the first
+        // search's states.
+        let cap = states.saturating_mul(4).max(states + 10_000).min(limits.max_states);
+        let limits = Limits { max_states: cap, ..limits };
+        let o = search::search(&space, &mut terms, root, Mode::Exact, limits, |w| {
+            judge(&mut f, w, Mode::Exact)
+        });
+        (words, states) = (words + o.words, states + o.states);
+    } else if closed && f.best.is_none() && f.meeting_failure.is_some() {
+        // Merged states hide words whose meetings may work where the first
+        // ones' did not: search again, merging only prefixes of one trace
+        // (meetings depend on the trace alone).
+        let limits = Limits { max_depth: config.search_depth, ..limits };
+        f.seen_locals.clear();
+        outcome = search::search(&space, &mut terms, root, Mode::Exact, limits, |w| {
+            judge(&mut f, w, Mode::Exact)
+        });
+        (words, states) = (words + outcome.words, states + outcome.states);
+    }
+    out.compared = f.compared;
+    out.search = Some(SearchReport {
+        words_checked: words,
+        depth_reached: outcome.depth,
+        states,
+        bounded: outcome.bounded,
+    });
+    clock.lap("word");
+    let Judged { best, first, meeting_failure, refuted, undecided, .. } = f;
+    let Some((q, word, ms)) = best else {
+        let certain = outcome.exhausted && undecided == 0;
+        out.status = if certain { Status::NoSolutionExists } else { Status::NoSolutionFound };
+        let limit = if outcome.bounded {
+            format!(
+                "the on-demand search was bounded: {} states built, words up to length {} \
+                 examined (raise --max-states or --search-depth)",
+                outcome.states, outcome.depth
+            )
+        } else if undecided > 0 {
+            format!(
+                "{undecided} words could not be checked within {} states each",
+                verify::TRACE_CHECK_BUDGET
+            )
+        } else {
+            format!("all {} states of the reduced product were examined", outcome.states)
+        };
+        out.reason = Some(match (&meeting_failure, &refuted) {
+            (Some(m), _) => format!("{m}; no other word works either ({limit})"),
+            (None, Some((w, cex))) => format!(
+                "the team can carry out words of the task such as {}, but the task rejects {}, the \
+                 same services in another order that the robots cannot rule out (no robot serves \
+                 two requests whose order differs); {limit}",
+                mission.alphabet.format_word(w),
+                mission.alphabet.format_word(cex)
+            ),
+            (None, None) => format!("no word of the task can be carried out by the team; {limit}"),
+        });
+        out.timings = clock.timings;
+        return Ok(out);
+    };
+    out.quality = Some(q);
+    if let Some((fq, fw)) = first.filter(|(_, fw)| *fw != word) {
+        out.baseline = Some((fq, fw));
+    }
+    let method = if closed { Method::TraceClosed } else { Method::ExactSearch };
+    finish(mission, &mut out, word, ms, method)?;
+    clock.lap("plans_and_tables");
+    out.timings = clock.timings;
+    Ok(out)
+}
+
+/// What the on-demand search's words gave.
+#[derive(Default)]
+pub(super) struct Judged {
+    seen_locals: std::collections::HashSet<Vec<Vec<Symbol>>>,
+    best: Option<(Quality, Vec<Symbol>, Vec<PlanOut>)>,
+    first: Option<(Quality, Vec<Symbol>)>,
+    meeting_failure: Option<String>,
+    /// A word of the product whose trace leaves the task, and the member
+    /// that does.
+    refuted: Option<(Vec<Symbol>, Vec<Symbol>)>,
+    undecided: usize,
+    compared: usize,
+    /// Stop at the first plans.
+    first_only: bool,
+}

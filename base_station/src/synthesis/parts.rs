@@ -1,0 +1,150 @@
+//! Decomposition: a task whose top-level shuffle has parts that no robot
+//! connects is synthesized part by part and the plans are combined.
+
+use super::*;
+
+/// The groups of top-level shuffle operands that no robot connects, as task
+/// texts, when there are at least two.
+pub(super) fn decompose(mission: &Mission, task: &Task) -> Option<Vec<String>> {
+    use crate::automata::regex::NodeKind;
+    let ast = &task.ast;
+    let NodeKind::Shuffle(items) = ast.node(ast.root()).kind() else { return None };
+    // The robots that own a request of each operand.
+    let owners: Vec<Vec<bool>> = items
+        .iter()
+        .map(|&item| {
+            let mut own = vec![false; mission.robots.len()];
+            let mut stack = vec![item];
+            while let Some(n) = stack.pop() {
+                match ast.node(n).kind() {
+                    NodeKind::Symbol(s) => {
+                        for &i in mission.distribution.owners(*s) {
+                            own[i] = true;
+                        }
+                    }
+                    NodeKind::Empty => {}
+                    NodeKind::Star(c) | NodeKind::Optional(c) => stack.push(*c),
+                    NodeKind::Concat(cs) | NodeKind::Union(cs) | NodeKind::Shuffle(cs) => {
+                        stack.extend(cs.iter().copied());
+                    }
+                }
+            }
+            own
+        })
+        .collect();
+    // Union-find over operands that share a robot.
+    let mut group: Vec<usize> = (0..items.len()).collect();
+    fn find(g: &mut [usize], x: usize) -> usize {
+        let mut r = x;
+        while g[r] != r {
+            r = g[r];
+        }
+        g[x] = r;
+        r
+    }
+    for a in 0..items.len() {
+        for b in a + 1..items.len() {
+            if owners[a].iter().zip(&owners[b]).any(|(x, y)| *x && *y) {
+                let (ra, rb) = (find(&mut group, a), find(&mut group, b));
+                group[ra] = rb;
+            }
+        }
+    }
+    let mut texts: Vec<(usize, Vec<String>)> = Vec::new();
+    for (k, &item) in items.iter().enumerate() {
+        let root = find(&mut group, k);
+        let text = format!("({})", &task.source[ast.node(item).span()]);
+        match texts.iter_mut().find(|(r, _)| *r == root) {
+            Some((_, v)) => v.push(text),
+            None => texts.push((root, vec![text])),
+        }
+    }
+    (texts.len() > 1).then(|| texts.into_iter().map(|(_, v)| v.join(" & ")).collect())
+}
+
+/// Synthesizes each independent group of the task and combines the plans.
+pub(super) fn synthesize_parts(
+    mission: &Mission,
+    task: &Task,
+    config: &Config,
+    groups: &[String],
+) -> Result<Synthesis, SynthesisError> {
+    let hash = strategy::mission_hash(&mission.source, &task.source);
+    let mut results = Vec::new();
+    for text in groups {
+        let part = Task::parse(std::path::Path::new("task part"), text.clone(), &mission.alphabet)
+            .map_err(|e| {
+                SynthesisError::Unverified(format!("a part of the task does not parse: {e}"))
+            })?;
+        let s = synthesize_whole(mission, &part, config)?;
+        if s.status != Status::Ok {
+            let mut s = s;
+            s.reason =
+                s.reason.map(|r| format!("in the independent part `{text}` of the task: {r}"));
+            s.mission_hash = hash;
+            s.parts = groups.to_vec();
+            return Ok(s);
+        }
+        results.push(s);
+    }
+    let mut out = results.remove(0);
+    let rest = results;
+    let mut timings = out.timings.clone();
+    for r in &rest {
+        for (name, d) in &r.timings {
+            match timings.iter_mut().find(|(n, _)| n == name) {
+                Some((_, t)) => *t += *d,
+                None => timings.push((name, *d)),
+            }
+        }
+    }
+    let mut word = out.word.take().unwrap_or_default();
+    for r in &rest {
+        word.extend(r.word.iter().flatten().copied());
+    }
+    // Each robot takes its plan from the group that gives it services.
+    for (i, plan) in out.robots.iter_mut().enumerate() {
+        if let Some(r) = rest.iter().find(|r| !r.robots[i].service_plan.is_empty()) {
+            *plan = r.robots[i].clone();
+        }
+        plan.table = encode_table(mission, hash, i, &plan.steps)?;
+    }
+    let rank = |m: Option<Method>| match m {
+        Some(Method::ExactSearch) => 3,
+        Some(Method::Ag) => 2,
+        _ => 1,
+    };
+    for r in &rest {
+        if rank(r.method) > rank(out.method) {
+            out.method = r.method;
+        }
+        out.trace_closed = Some(out.trace_closed == Some(true) && r.trace_closed == Some(true));
+        if out.trace_witness.is_none() {
+            out.trace_witness = r.trace_witness.clone();
+        }
+        out.compared = out.compared.max(r.compared);
+    }
+    let plans: Vec<PlanOut> =
+        out.robots.iter().map(|p| (p.ms_plan.clone(), p.distance, Vec::new())).collect();
+    out.quality = Some(estimate(mission, &word, &plans, config));
+    out.baseline = None;
+    out.word = Some(word);
+    out.mission_hash = hash;
+    out.timings = timings;
+    // Each part's DFA when every part was built explicitly; else the whole
+    // task's derivatives judge words.
+    let globals: Vec<Option<Dfa>> = std::iter::once(&out.automata.global)
+        .chain(rest.iter().map(|r| &r.automata.global))
+        .cloned()
+        .collect();
+    if globals.iter().all(Option::is_some) {
+        out.part_automata = globals.into_iter().flatten().collect();
+        out.lazy_task = None;
+    } else {
+        out.part_automata = Vec::new();
+        out.automata.global = None;
+        out.lazy_task = Some(task.ast.clone());
+    }
+    out.parts = groups.to_vec();
+    Ok(out)
+}
