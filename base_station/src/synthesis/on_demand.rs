@@ -102,7 +102,11 @@ pub(super) fn synthesize_on_demand(
         // only prefixes of one trace, within a few times the first
         // search's states.
         let cap = states.saturating_mul(4).max(states + 10_000).min(limits.max_states);
-        let limits = Limits { max_states: cap, ..limits };
+        // As deep as the explicit path compares words: the search depth, or
+        // the first plans' length when longer.
+        let first_len = f.first.as_ref().map_or(0, |(_, w)| w.len());
+        let depth = config.search_depth.max(first_len).min(limits.max_depth);
+        let limits = Limits { max_states: cap, max_depth: depth };
         let o = search::search(&space, &mut terms, root, Mode::Exact, limits, |w| {
             judge(&mut f, w, Mode::Exact)
         });
