@@ -49,8 +49,11 @@ pub fn search(
     mission: &Mission,
     global: &Dfa,
     limit: usize,
+    progress: bool,
     mut accept: impl FnMut(&[Symbol]) -> bool,
 ) -> CentralizedRun {
+    let mut shown = super::progress::Progress::new("centralized search", progress);
+    let mut popped = 0usize;
     let city = &mission.city;
     let starts: Box<[Vertex]> = mission.robots.iter().map(|r| r.start).collect();
     let mut parent: HashMap<Key, Option<(Key, Option<Symbol>)>> = HashMap::new();
@@ -61,6 +64,10 @@ pub fn search(
         global.alphabet().symbols().iter().copied().enumerate().collect();
     let mut bounded = false;
     while let Some(key) = queue.pop_front() {
+        popped += 1;
+        if popped % 4096 == 0 {
+            shown.tick(parent.len());
+        }
         let (pos, q) = &key;
         if global.is_accepting(*q) {
             let mut word = Vec::new();
@@ -137,11 +144,13 @@ pub fn synthesize_centralized(
     let not_a = global.complement();
     let mut failed = Ok(());
     let run =
-        search(mission, &global, DEFAULT_LIMIT, |w| match trace_class_inside(mission, &not_a, w) {
-            Ok(inside) => inside,
-            Err(e) => {
-                failed = Err(e);
-                true
+        search(mission, &global, DEFAULT_LIMIT, config.progress, |w| {
+            match trace_class_inside(mission, &not_a, w) {
+                Ok(inside) => inside,
+                Err(e) => {
+                    failed = Err(e);
+                    true
+                }
             }
         });
     failed?;

@@ -33,6 +33,7 @@ pub mod motion;
 mod on_demand;
 mod parts;
 mod plans;
+pub mod progress;
 pub mod search;
 pub mod strategy;
 pub mod task_automaton;
@@ -76,6 +77,9 @@ pub struct Config {
     pub max_states: usize,
     /// How the automata are built.
     pub construction: Construction,
+    /// Show the progress of long searches on standard error (when it is a
+    /// terminal).
+    pub progress: bool,
 }
 
 /// How the automata of Algorithm 1 are built.
@@ -103,6 +107,7 @@ impl Default for Config {
             service: 2.0,
             max_states: 4_000_000,
             construction: Construction::Auto,
+            progress: false,
         }
     }
 }

@@ -49,7 +49,7 @@ pub(super) fn synthesize_on_demand(
     // exact search (at least one request of every kind).
     let max_depth =
         if closed { usize::MAX } else { config.search_depth.max(mission.alphabet.len() + 1) };
-    let limits = Limits { max_states: config.max_states, max_depth };
+    let limits = Limits { max_states: config.max_states, max_depth, progress: config.progress };
     let mut f = Judged::default();
     let mut judge = |f: &mut Judged, w: &[Symbol], mode: Mode| -> Visit {
         if !f.seen_locals.insert(local_words(dist, w)) {
@@ -106,7 +106,7 @@ pub(super) fn synthesize_on_demand(
         // the first plans' length when longer.
         let first_len = f.first.as_ref().map_or(0, |(_, w)| w.len());
         let depth = config.search_depth.max(first_len).min(limits.max_depth);
-        let limits = Limits { max_states: cap, max_depth: depth };
+        let limits = Limits { max_states: cap, max_depth: depth, ..limits };
         let o = search::search(&space, &mut terms, root, Mode::Exact, limits, |w| {
             judge(&mut f, w, Mode::Exact)
         });

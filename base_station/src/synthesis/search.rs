@@ -67,6 +67,8 @@ pub struct Limits {
     pub max_states: usize,
     /// The longest word.
     pub max_depth: usize,
+    /// Show progress on standard error ([`super::progress`]).
+    pub progress: bool,
 }
 
 /// What a search did.
@@ -237,7 +239,11 @@ pub fn search(
         }
     }
     let mut queue: VecDeque<u32> = VecDeque::from([0]);
+    let mut progress = super::progress::Progress::new("on-demand search", limits.progress);
     while let Some(n) = queue.pop_front() {
+        if n % 4096 == 0 {
+            progress.tick(nodes.len());
+        }
         let (t, q, depth) = {
             let node = &nodes[n as usize];
             (node.term, node.q.clone(), node.depth as usize)
@@ -348,7 +354,7 @@ mod test {
         let (_, dist, local, mut terms, root) = team(n, task);
         let space = Space::new(&dist, &local);
         let mut found = None;
-        let limits = Limits { max_states: 100_000, max_depth: 64 };
+        let limits = Limits { max_states: 100_000, max_depth: 64, progress: false };
         let o = search(&space, &mut terms, root, mode, limits, |w| {
             found = Some(w.to_vec());
             Visit::Stop
@@ -383,7 +389,7 @@ mod test {
         let (_, dist, _, mut terms, root) = team(2, "a0 h");
         let (_, _, local, ..) = team(2, "h a0");
         let space = Space::new(&dist, &local);
-        let limits = Limits { max_states: 1000, max_depth: 64 };
+        let limits = Limits { max_states: 1000, max_depth: 64, progress: false };
         let o2 = search(&space, &mut terms, root, Mode::Exact, limits, |_| Visit::Stop);
         assert_eq!(o2.words, 0);
         assert!(o2.exhausted && !o2.bounded, "{o2:?} {o:?}");
@@ -393,7 +399,7 @@ mod test {
     fn the_state_limit_bounds_the_search() {
         let (_, dist, local, mut terms, root) = team(12, &format!("(({}) h)*", shuffle(12)));
         let space = Space::new(&dist, &local);
-        let limits = Limits { max_states: 5, max_depth: 64 };
+        let limits = Limits { max_states: 5, max_depth: 64, progress: false };
         let o = search(&space, &mut terms, root, Mode::Exact, limits, |_| Visit::Continue);
         assert!(o.bounded && !o.exhausted && o.states <= 5, "{o:?}");
     }

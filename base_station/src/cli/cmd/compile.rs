@@ -346,6 +346,7 @@ pub fn run(args: &CompileArgs) -> Result<ExitCode, CliError> {
         candidates: args.candidates,
         max_states: args.max_states,
         construction: args.construction,
+        progress: true,
         ..Config::default()
     };
     let s = match args.method {

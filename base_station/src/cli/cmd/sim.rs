@@ -31,7 +31,7 @@ pub fn compile_plans(
     let mission_path = mission.map_or_else(|| default_mission_path(task_path), Path::to_owned);
     let mission = Mission::load(&mission_path)?;
     let task = Task::load(task_path, &mission.alphabet)?;
-    let s = synthesize(&mission, &task, &Config::default())
+    let s = synthesize(&mission, &task, &Config { progress: true, ..Config::default() })
         .map_err(|e| CliError::Failed(e.to_string()))?;
     if s.status != Status::Ok {
         return Err(CliError::Failed(format!(
