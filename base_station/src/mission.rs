@@ -727,6 +727,29 @@ pub fn default_mission_path(task: &Path) -> PathBuf {
     task.parent().unwrap_or(Path::new(".")).join("mission.toml")
 }
 
+/// The mission for a task: `given`, or `mission.toml` beside the task.
+///
+/// # Errors
+/// No mission was given and there is no file beside the task: the error
+/// names the path it looked for and the flag to use.
+pub fn mission_path_for(task: &Path, given: Option<&Path>) -> Result<PathBuf, InputError> {
+    if let Some(m) = given {
+        return Ok(m.to_owned());
+    }
+    let default = default_mission_path(task);
+    if default.is_file() {
+        Ok(default)
+    } else {
+        Err(InputError::file(
+            &default,
+            format!(
+                "no mission file beside the task {} (give one with --mission M.toml)",
+                task.display()
+            ),
+        ))
+    }
+}
+
 #[cfg(test)]
 mod test {
     use super::*;

@@ -41,6 +41,15 @@ impl Task {
         Task::parse(path, src, alphabet)
     }
 
+    /// The text of the task file `path`, read before its mission so that
+    /// a missing or unreadable task is named as such.
+    ///
+    /// # Errors
+    /// An unreadable (missing, a directory), empty or binary file.
+    pub fn read(path: &Path) -> Result<String, InputError> {
+        read_text(path)
+    }
+
     /// The minimal DFA of the task over the whole alphabet.
     ///
     /// # Errors

@@ -145,7 +145,24 @@ fn empty_and_binary_files() {
 fn missing_files_and_bad_missions() {
     let o = run(&["/nonexistent/task.re".as_ref()]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("mission.toml: cannot read the file"), "{}", stderr(&o));
+    // The missing task is named, not the mission beside it.
+    assert!(stderr(&o).contains("/nonexistent/task.re: cannot read the file"), "{}", stderr(&o));
+    // A task without a mission beside it: the path looked for and the flag.
+    let lonely = std::env::temp_dir().join(format!("rule-lonely-{}", std::process::id()));
+    std::fs::create_dir_all(&lonely).unwrap();
+    std::fs::write(lonely.join("task.re"), "L1").unwrap();
+    let o = run(&[lonely.join("task.re").as_os_str()]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(
+        e.contains("mission.toml: no mission file beside the task") && e.contains("--mission"),
+        "{e}"
+    );
+    // A folder given as the task is named as such.
+    let o = run(&[lonely.as_os_str()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("cannot read the file"), "{}", stderr(&o));
+    std::fs::remove_dir_all(&lonely).unwrap();
     let path = scratch("badmission", b"L1");
     std::fs::write(path.with_file_name("mission.toml"), "[requests]\nL1 = \"P1\"\nL1 = \"P2\"\n")
         .unwrap();

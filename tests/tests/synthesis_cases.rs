@@ -236,8 +236,9 @@ fn independent_parts_are_synthesized_apart() {
     // C1 owns L1 and L4, C2 owns L2 and L3: the two chains share no robot.
     let (m, s) = run(&paper_mission(), "(L1 L4) & (L2 L3)");
     assert_eq!(s.status, Status::Ok, "{:?}", s.reason);
-    assert_eq!(s.parts, ["((L1 L4))", "((L2 L3))"]);
-    assert_eq!(s.part_automata.len(), 2);
+    let texts: Vec<&str> = s.parts.iter().map(|p| p.task.as_str()).collect();
+    assert_eq!(texts, ["((L1 L4))", "((L2 L3))"]);
+    assert!(s.parts.iter().all(|p| p.global.is_some()));
     assert_eq!(services(&m, &s), ["L1 L4", "L2 L3"]);
     let w = |t: &str| t.split(' ').map(|n| m.alphabet.lookup(n).unwrap()).collect::<Vec<_>>();
     assert!(s.accepts(&w("L2 L1 L4 L3")));

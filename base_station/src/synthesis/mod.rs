@@ -262,14 +262,28 @@ pub struct Synthesis {
     pub compared: usize,
     /// For the centralized baseline: the product states it visited.
     pub centralized_states: Option<usize>,
-    /// The independent parts the task was decomposed into (empty if none).
-    pub parts: Vec<String>,
-    /// The minimal DFA of each part, when the task was decomposed (then
-    /// `automata.global` is the first part's).
-    pub part_automata: Vec<Dfa>,
+    /// The independent parts the task was decomposed into (empty if none);
+    /// `automata` then holds no automaton of the whole task, and each
+    /// robot's A_i and A_i^E are those of its own part.
+    pub parts: Vec<Part>,
     /// The task, when its words are judged by derivatives: it was
-    /// synthesized on demand (`automata.global` is then `None`).
+    /// synthesized on demand or in parts (`automata.global` is then `None`).
     pub lazy_task: Option<crate::automata::regex::Ast>,
+}
+
+/// One independent part of a decomposed task, synthesized on its own.
+#[derive(Clone, Debug)]
+pub struct Part {
+    /// The part: the task's shuffle operands that share robots.
+    pub task: String,
+    /// The robots that serve a request of the part.
+    pub robots: Vec<usize>,
+    /// The part's A, ||A_i^E and A_G, where they were built (explicitly).
+    pub global: Option<Dfa>,
+    /// ||A_i^E of the part.
+    pub product: Option<Dfa>,
+    /// A_G of the part.
+    pub ag: Option<Dfa>,
 }
 
 impl Synthesis {
@@ -294,29 +308,17 @@ impl Synthesis {
             compared: 0,
             centralized_states: None,
             parts: Vec::new(),
-            part_automata: Vec::new(),
             lazy_task: None,
         }
     }
 
     /// `true` when the task accepts `word`: by derivatives of the task
-    /// when it has no DFA ([`Synthesis::lazy_task`]), else the task's DFA,
-    /// or, for a decomposed task, every part's DFA on the word's requests of
-    /// that part.
+    /// when it has no DFA ([`Synthesis::lazy_task`]), else by its DFA.
     pub fn accepts(&self, word: &[Symbol]) -> bool {
         if let Some(ast) = &self.lazy_task {
             return task_automaton::accepts(ast, word);
         }
-        if self.part_automata.is_empty() {
-            return self.automata.global.as_ref().is_some_and(|g| g.accepts(word));
-        }
-        self.part_automata.iter().all(|d| {
-            let used: Vec<Symbol> = d.live_transitions().map(|(_, s, _)| s).collect();
-            let part: Vec<Symbol> = word.iter().copied().filter(|s| used.contains(s)).collect();
-            d.accepts(&part)
-        }) && word.iter().all(|s| {
-            self.part_automata.iter().any(|d| d.live_transitions().any(|(_, t, _)| t == *s))
-        })
+        self.automata.global.as_ref().is_some_and(|g| g.accepts(word))
     }
 }
 

@@ -71,18 +71,43 @@ pub(super) fn synthesize_parts(
 ) -> Result<Synthesis, SynthesisError> {
     let hash = strategy::mission_hash(&mission.source, &task.source);
     let mut results = Vec::new();
+    let mut parts = Vec::new();
     for text in groups {
         let part = Task::parse(std::path::Path::new("task part"), text.clone(), &mission.alphabet)
             .map_err(|e| {
                 SynthesisError::Unverified(format!("a part of the task does not parse: {e}"))
             })?;
         let s = synthesize_whole(mission, &part, config)?;
+        let used: Vec<Symbol> = part
+            .ast
+            .nodes()
+            .iter()
+            .filter_map(|n| match n.kind() {
+                crate::automata::regex::NodeKind::Symbol(x) => Some(*x),
+                _ => None,
+            })
+            .collect();
+        let mut robots: Vec<usize> =
+            used.iter().flat_map(|&x| mission.distribution.owners(x).iter().copied()).collect();
+        robots.sort_unstable();
+        robots.dedup();
+        parts.push(Part {
+            task: text.clone(),
+            robots,
+            global: s.automata.global.clone(),
+            product: s.automata.product.clone(),
+            ag: s.automata.ag.clone(),
+        });
         if s.status != Status::Ok {
             let mut s = s;
             s.reason =
                 s.reason.map(|r| format!("in the independent part `{text}` of the task: {r}"));
             s.mission_hash = hash;
-            s.parts = groups.to_vec();
+            s.parts = parts;
+            s.automata.global = None;
+            s.automata.product = None;
+            s.automata.ag = None;
+            s.lazy_task = Some(task.ast.clone());
             return Ok(s);
         }
         results.push(s);
@@ -102,10 +127,13 @@ pub(super) fn synthesize_parts(
     for r in &rest {
         word.extend(r.word.iter().flatten().copied());
     }
-    // Each robot takes its plan from the group that gives it services.
+    // Each robot takes its plan and its local automata from the part that
+    // gives it services.
     for (i, plan) in out.robots.iter_mut().enumerate() {
         if let Some(r) = rest.iter().find(|r| !r.robots[i].service_plan.is_empty()) {
             *plan = r.robots[i].clone();
+            out.automata.projected[i] = r.automata.projected[i].clone();
+            out.automata.implementable[i] = r.automata.implementable[i].clone();
         }
         plan.table = encode_table(mission, hash, i, &plan.steps)?;
     }
@@ -131,20 +159,12 @@ pub(super) fn synthesize_parts(
     out.word = Some(word);
     out.mission_hash = hash;
     out.timings = timings;
-    // Each part's DFA when every part was built explicitly; else the whole
-    // task's derivatives judge words.
-    let globals: Vec<Option<Dfa>> = std::iter::once(&out.automata.global)
-        .chain(rest.iter().map(|r| &r.automata.global))
-        .cloned()
-        .collect();
-    if globals.iter().all(Option::is_some) {
-        out.part_automata = globals.into_iter().flatten().collect();
-        out.lazy_task = None;
-    } else {
-        out.part_automata = Vec::new();
-        out.automata.global = None;
-        out.lazy_task = Some(task.ast.clone());
-    }
-    out.parts = groups.to_vec();
+    // No automaton of the whole task was built: words are judged by its
+    // derivatives, and the parts keep their own automata.
+    out.automata.global = None;
+    out.automata.product = None;
+    out.automata.ag = None;
+    out.lazy_task = Some(task.ast.clone());
+    out.parts = parts;
     Ok(out)
 }

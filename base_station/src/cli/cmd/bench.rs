@@ -120,8 +120,13 @@ fn run_case(case: Case) -> Result<ExitCode, CliError> {
             j["global_dfa_states"] =
                 json!(s.automata.global.as_ref().map(|g| g.live_state_count()));
             j["parts"] = json!(s.parts.len());
-            j["part_dfa_states_max"] =
-                json!(s.part_automata.iter().map(|d| d.live_state_count()).max());
+            j["part_dfa_states_max"] = json!(
+                s.parts
+                    .iter()
+                    .filter_map(|p| p.global.as_ref())
+                    .map(|d| d.live_state_count())
+                    .max()
+            );
             j["search_states"] = json!(s.search.map(|r| r.states));
             if !case.centralized {
                 j["implementable_max"] =

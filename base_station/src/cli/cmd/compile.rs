@@ -12,7 +12,7 @@ use crate::automata::{Alphabet, Dfa, Symbol};
 use crate::cli::CliError;
 use crate::cli::args::CompileArgs;
 use crate::diagnostic::InputError;
-use crate::mission::{Mission, default_mission_path};
+use crate::mission::Mission;
 use crate::synthesis::motion::{MsEntry, motion_plan};
 use crate::synthesis::strategy::describe;
 use crate::synthesis::{Config, Status, Synthesis, synthesize};
@@ -57,7 +57,9 @@ pub fn write_tables(out: &Path, mission: &Mission, s: &Synthesis) -> Result<(), 
         |e: std::io::Error| CliError::Input(InputError::file(out, format!("cannot write: {e}")));
     std::fs::create_dir_all(out).map_err(io)?;
     for (r, p) in mission.robots.iter().zip(&s.robots) {
-        std::fs::write(table_path(out, &r.name), &p.table).map_err(io)?;
+        let path = table_path(out, &r.name);
+        std::fs::write(&path, &p.table).map_err(io)?;
+        eprintln!("wrote {}", path.display());
     }
     Ok(())
 }
@@ -104,9 +106,15 @@ pub fn to_json(mission: &Mission, s: &Synthesis, out: &Path) -> Value {
         "mission": mission.name,
         "mission_hash": format!("{:016x}", s.mission_hash),
         "alphabet": alpha.names(),
-        "global_dfa_states": s.part_automata.is_empty().then(|| s.automata.global.as_ref().map(Dfa::live_state_count)).flatten(),
-        "task_parts": (!s.parts.is_empty()).then(|| s.parts.iter().zip(&s.part_automata)
-            .map(|(t, d)| json!({"task": t, "dfa_states": d.live_state_count()})).collect::<Vec<_>>()),
+        "global_dfa_states": s.automata.global.as_ref().map(Dfa::live_state_count),
+        "task_parts": (!s.parts.is_empty()).then(|| s.parts.iter()
+            .map(|p| json!({
+                "task": p.task,
+                "robots": p.robots.iter().map(|&i| &mission.robots[i].name).collect::<Vec<_>>(),
+                "dfa_states": p.global.as_ref().map(Dfa::live_state_count),
+                "product_states": p.product.as_ref().map(Dfa::live_state_count),
+                "ag_states": p.ag.as_ref().map(Dfa::live_state_count),
+            })).collect::<Vec<_>>()),
         "trace_closed": s.trace_closed,
         "trace_witness": s.trace_witness.as_ref().map(|w| json!({
             "word": names(alpha, &w.word),
@@ -160,6 +168,29 @@ pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> Str
                 g.live_state_count(),
                 timing("global_dfa")
             );
+        }
+        None if !s.parts.is_empty() => {
+            let _ = writeln!(
+                t,
+                "  A (task)              split into {} independent parts (no robot serves two):",
+                s.parts.len()
+            );
+            for p in &s.parts {
+                let names: Vec<&str> =
+                    p.robots.iter().map(|&i| mission.robots[i].name.as_str()).collect();
+                let states = |d: &Option<Dfa>| {
+                    d.as_ref().map_or("on demand".to_owned(), |d| d.live_state_count().to_string())
+                };
+                let _ = writeln!(
+                    t,
+                    "    `{}` ({}): A {}, ||A_i^E {}, A_G {}",
+                    p.task,
+                    names.join(", "),
+                    states(&p.global),
+                    states(&p.product),
+                    states(&p.ag)
+                );
+            }
         }
         None => {
             let _ = writeln!(
@@ -307,11 +338,16 @@ fn write_dots(dir: &Path, mission: &Mission, s: &Synthesis) -> Result<(), CliErr
         |e: std::io::Error| CliError::Input(InputError::file(dir, format!("cannot write: {e}")));
     std::fs::create_dir_all(dir).map_err(io)?;
     let alpha = &mission.alphabet;
-    let mut files: Vec<(String, &Dfa)> = if s.part_automata.is_empty() {
-        s.automata.global.iter().map(|g| ("A".to_owned(), g)).collect()
-    } else {
-        s.part_automata.iter().enumerate().map(|(k, d)| (format!("A_part{k}"), d)).collect()
-    };
+    let mut files: Vec<(String, &Dfa)> =
+        s.automata.global.iter().map(|g| ("A".to_owned(), g)).collect();
+    // A task split into parts: each part's own automata.
+    for (k, p) in s.parts.iter().enumerate() {
+        for (name, d) in [("A", &p.global), ("product", &p.product), ("AG", &p.ag)] {
+            if let Some(d) = d {
+                files.push((format!("{name}_part{k}"), d));
+            }
+        }
+    }
     // The centralized baseline builds no local automata.
     for (i, r) in mission.robots.iter().enumerate().filter(|_| s.centralized_states.is_none()) {
         files.push((format!("A_{}", r.name), &s.automata.projected[i]));
@@ -323,10 +359,13 @@ fn write_dots(dir: &Path, mission: &Mission, s: &Synthesis) -> Result<(), CliErr
     if let Some(ag) = &s.automata.ag {
         files.push(("AG".into(), ag));
     }
+    let mut names = Vec::new();
     for (name, dfa) in files {
         std::fs::write(dir.join(format!("{name}.dot")), dfa_to_dot(dfa, alpha, &name))
             .map_err(io)?;
+        names.push(format!("{name}.dot"));
     }
+    eprintln!("wrote {} automata into {}: {}", names.len(), dir.display(), names.join(" "));
     Ok(())
 }
 
@@ -336,9 +375,10 @@ fn write_dots(dir: &Path, mission: &Mission, s: &Synthesis) -> Result<(), CliErr
 /// Bad input (exit 2) or an automaton too large (exit 1). No plan is exit 1
 /// with the report printed.
 pub fn run(args: &CompileArgs) -> Result<ExitCode, CliError> {
-    let mission_path = args.mission.clone().unwrap_or_else(|| default_mission_path(&args.task));
+    let src = Task::read(&args.task)?;
+    let mission_path = crate::mission::mission_path_for(&args.task, args.mission.as_deref())?;
     let mission = Mission::load(&mission_path)?;
-    let task = Task::load(&args.task, &mission.alphabet)?;
+    let task = Task::parse(&args.task, src, &mission.alphabet)?;
     let config = Config {
         search_depth: args.search_depth,
         search_words: args.search_words,

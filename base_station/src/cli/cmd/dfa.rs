@@ -9,7 +9,7 @@ use crate::automata::dot::{dfa_to_dot, public_id};
 use crate::automata::{Alphabet, Dfa};
 use crate::cli::CliError;
 use crate::cli::args::DfaArgs;
-use crate::mission::{MissionAlphabet, default_mission_path};
+use crate::mission::MissionAlphabet;
 use crate::task::Task;
 
 /// The stable JSON form of a DFA: `states` counts the states without the dead
@@ -69,9 +69,10 @@ impl DfaJson {
 /// # Errors
 /// Bad input (exit 2) or an automaton too large to build (exit 1).
 pub fn run(args: &DfaArgs) -> Result<ExitCode, CliError> {
-    let mission_path = args.mission.clone().unwrap_or_else(|| default_mission_path(&args.task));
+    let src = Task::read(&args.task)?;
+    let mission_path = crate::mission::mission_path_for(&args.task, args.mission.as_deref())?;
     let mission = MissionAlphabet::load(&mission_path)?;
-    let task = Task::load(&args.task, &mission.alphabet)?;
+    let task = Task::parse(&args.task, src, &mission.alphabet)?;
     let dfa = task.min_dfa(&mission.alphabet).map_err(|e| CliError::Failed(e.to_string()))?;
     let title = args.task.display().to_string();
     if args.json {

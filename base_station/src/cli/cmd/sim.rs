@@ -12,7 +12,7 @@ use sim_hal::{Hil, SimConfig, simulate_hil};
 use crate::cli::CliError;
 use crate::cli::args::SimArgs;
 use crate::diagnostic::InputError;
-use crate::mission::{Mission, default_mission_path};
+use crate::mission::Mission;
 use crate::simulation::{Verdict, edges, judge, world_spec};
 use crate::synthesis::{Config, Status, Synthesis, synthesize};
 use crate::task::Task;
@@ -28,9 +28,10 @@ pub fn compile_plans(
     mission: Option<&Path>,
     purpose: &str,
 ) -> Result<(Mission, Task, Synthesis, std::path::PathBuf), CliError> {
-    let mission_path = mission.map_or_else(|| default_mission_path(task_path), Path::to_owned);
+    let src = Task::read(task_path)?;
+    let mission_path = crate::mission::mission_path_for(task_path, mission)?;
     let mission = Mission::load(&mission_path)?;
-    let task = Task::load(task_path, &mission.alphabet)?;
+    let task = Task::parse(task_path, src, &mission.alphabet)?;
     let s = synthesize(&mission, &task, &Config { progress: true, ..Config::default() })
         .map_err(|e| CliError::Failed(e.to_string()))?;
     if s.status != Status::Ok {
@@ -79,8 +80,12 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
         simulate_hil(&spec, &config, hil.as_ref()).map_err(|e| CliError::Failed(e.to_string()))?;
     let (verdict, accepted) = judge(&report, &s);
     if let Some(path) = &args.svg {
-        std::fs::write(path, sim_hal::svg::draw(&spec, &edges(&mission), &report))
-            .map_err(|e| InputError::file(path, format!("cannot write: {e}")))?;
+        let io = |e: std::io::Error| InputError::file(path, format!("cannot write: {e}"));
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(io)?;
+        }
+        std::fs::write(path, sim_hal::svg::draw(&spec, &edges(&mission), &report)).map_err(io)?;
+        eprintln!("wrote {}", path.display());
     }
     let name = |v: u16| {
         mission.city.vertices().nth(usize::from(v)).map_or("?", |v| mission.city.name(v)).to_owned()
