@@ -10,7 +10,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use shared_proto::deploy::{
-    Body, Control, Envelope, EventKind, FlashReply, Light, Phase, Refusal, Resume, Status,
+    Body, CarStatus, Control, Envelope, EventKind, FlashReply, Light, Phase, Refusal, Resume,
 };
 use shared_proto::table::{Action, Step, StrategyTable};
 use sim_hal::net::{Keys, NetError, now_us};
@@ -22,7 +22,7 @@ use crate::automata::Symbol;
 use crate::automata::regex::Ast;
 use crate::diagnostic::{InputError, read_text};
 use crate::mission::{Mission, VertexKind};
-use crate::synthesis::strategy::{mission_file_hash, mission_hash};
+use crate::synthesis::strategy::{mission_file_hash, plan_hash};
 use crate::task::Task;
 
 /// A compiled mission, ready to be flashed: the tables and what the
@@ -39,7 +39,7 @@ pub struct Deployment {
     pub tables: Vec<Vec<u8>>,
     /// Each robot's steps, decoded.
     pub steps: Vec<Vec<Step>>,
-    /// The plan's identity (the tables' mission hash: mission and task).
+    /// The plan's identity (the tables' plan hash: mission and task).
     pub plan: u64,
     /// The hash of the mission file.
     pub mission_file: u64,
@@ -79,7 +79,7 @@ impl Deployment {
         tables: Vec<Vec<u8>>,
         origin: &Path,
     ) -> Result<Self, InputError> {
-        let plan = mission_hash(&mission.source, &task.source);
+        let plan = plan_hash(&mission.source, &task.source);
         let mut steps = Vec::new();
         for (i, (r, bytes)) in mission.robots.iter().zip(&tables).enumerate() {
             let path = origin.join(format!("{}.strat", r.name));
@@ -270,22 +270,7 @@ pub fn flash_team(
     Ok(out)
 }
 
-/// How a monitored run ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Verdict {
-    /// Every car finished, every shared request was serviced with all its
-    /// owners there, and the task accepts the team's word.
-    Satisfied,
-    /// The word left the task's language, or a shared request was serviced
-    /// without all its owners.
-    Violated,
-    /// The station aborted the run (a car restarted where the plan cannot
-    /// be resumed, or a car refused its re-flash).
-    Aborted,
-    /// The time limit passed.
-    Timeout,
-}
+pub use crate::simulation::Verdict;
 
 /// Knobs of [`monitor`].
 #[derive(Clone, Debug)]
@@ -335,7 +320,7 @@ struct Service {
 #[derive(Clone, Debug, Default)]
 struct Watch {
     alive: bool,
-    status: Option<Status>,
+    status: Option<CarStatus>,
     /// The last step reached in the current run of the car, and its vertex.
     reached: Option<(u16, u16)>,
     /// A service ended after `reached`.
@@ -425,9 +410,9 @@ pub fn monitor(
                     (false, _) => "is not on the network".to_owned(),
                     (true, None) => "has sent no status".to_owned(),
                     (true, Some(s)) if s.plan != d.plan => {
-                        format!("has not taken this plan ({:?})", s.phase)
+                        format!("has not taken this plan ({})", s.phase)
                     }
-                    (true, Some(s)) => format!("is {:?}", s.phase),
+                    (true, Some(s)) => format!("is {}", s.phase),
                 };
                 let _ = write!(
                     why,
@@ -706,7 +691,7 @@ fn drain_alive(
     changes
 }
 
-fn progress_line(d: &Deployment, i: usize, st: &Status) -> String {
+fn progress_line(d: &Deployment, i: usize, st: &CarStatus) -> String {
     let what = match st.phase {
         Phase::Unflashed => "no table".to_owned(),
         Phase::Armed => "armed".to_owned(),

@@ -10,7 +10,7 @@ use crate::synthesis::Synthesis;
 /// The simulator's view of a mission and its compiled tables.
 pub fn world_spec(mission: &Mission, s: &Synthesis) -> WorldSpec {
     let mut spec = city_spec(mission);
-    spec.mission_hash = s.mission_hash;
+    spec.plan_hash = s.plan_hash;
     for (car, plan) in spec.cars.iter_mut().zip(&s.robots) {
         car.table = plan.table.clone();
     }
@@ -43,7 +43,7 @@ pub fn city_spec(mission: &Mission) -> WorldSpec {
             .symbols()
             .map(|s| mission.distribution.owners(s).to_vec())
             .collect(),
-        mission_hash: 0,
+        plan_hash: 0,
         cars: mission
             .robots
             .iter()
@@ -60,7 +60,7 @@ pub fn edges(mission: &Mission) -> Vec<(u16, u16)> {
         .collect()
 }
 
-/// The judgement of a run.
+/// The judgement of a run, simulated or deployed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Verdict {
@@ -74,6 +74,28 @@ pub enum Verdict {
     Deadlock,
     /// The time limit passed.
     Timeout,
+    /// The station aborted a deployed run (a car restarted where the plan
+    /// cannot be resumed, or refused its re-flash).
+    Aborted,
+}
+
+impl Verdict {
+    /// The verdict's name, as the JSON and every summary spell it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Verdict::Satisfied => "satisfied",
+            Verdict::Violated => "violated",
+            Verdict::Deadlock => "deadlock",
+            Verdict::Timeout => "timeout",
+            Verdict::Aborted => "aborted",
+        }
+    }
+}
+
+impl std::fmt::Display for Verdict {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// The verdict of a run and whether the task accepts its word.

@@ -206,12 +206,12 @@ fn main() -> ! {
     hprintln!(
         "rule-board: robot {} of mission {:016x}: {} steps",
         header.robot,
-        header.mission_hash,
+        header.plan_hash,
         header.steps
     );
     let _ = board.send(&Up::Hello {
         robot: header.robot,
-        mission: header.mission_hash,
+        mission: header.plan_hash,
         steps: header.steps,
     });
     board.flush();

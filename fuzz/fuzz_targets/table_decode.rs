@@ -18,7 +18,7 @@ fn check(data: &[u8]) {
     let Ok(table) = StrategyTable::from_bytes(data) else { return };
     assert_eq!(table.steps().count(), usize::from(table.header().steps));
     let h = *table.header();
-    let mut e = Executor::new(data, h.mission_hash, h.robot, Config::default()).expect("validated above");
+    let mut e = Executor::new(data, h.plan_hash, h.robot, Config::default()).expect("validated above");
     let mut now = 0;
     let _ = e.handle(Input::Start, Instant::from_millis(now));
     for s in [Sensor::AtIntersection, Sensor::GreenLight, Sensor::OnRoad, Sensor::AtLot, Sensor::Parked, Sensor::Arrived]

@@ -19,8 +19,7 @@ fn main() {
             action: Action::None,
         })
         .collect();
-    let header =
-        Header { mission_hash: 1, robot: 0, team: 1, requests: 1, vertices: 50, steps: 1001 };
+    let header = Header { plan_hash: 1, robot: 0, team: 1, requests: 1, vertices: 50, steps: 1001 };
     let mut buf = vec![0u8; 64 + steps.len() * 8];
     let bytes = encode(&header, &steps, &mut buf).expect("the table fits").to_vec();
     let mut exec = Executor::new(&bytes, 1, 0, Config::default()).expect("a valid table");

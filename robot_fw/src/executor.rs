@@ -313,19 +313,19 @@ fn push(out: &mut Outputs, o: Output) {
 }
 
 impl<'t> Executor<'t> {
-    /// Loads a strategy table for robot `robot` of mission `mission_hash`.
+    /// Loads a strategy table for robot `robot` of mission `plan_hash`.
     ///
     /// # Errors
     /// A table that is corrupt, truncated, of another format version, of
     /// another mission or of another robot is refused and never executed.
     pub fn new(
         bytes: &'t [u8],
-        mission_hash: u64,
+        plan_hash: u64,
         robot: u8,
         config: Config,
     ) -> Result<Self, LoadError> {
         let table = StrategyTable::from_bytes(bytes)?;
-        table.check_owner(mission_hash, robot)?;
+        table.check_owner(plan_hash, robot)?;
         Ok(Self::from_table(table, config))
     }
 
@@ -510,7 +510,7 @@ impl<'t> Executor<'t> {
 
     /// Counts a message of another mission; `true` if it is ours.
     fn note_foreign(&mut self, m: &SyncMessage) -> bool {
-        let ours = m.mission == self.table.header().mission_hash;
+        let ours = m.mission == self.table.header().plan_hash;
         if !ours {
             self.foreign = self.foreign.saturating_add(1);
         }
@@ -578,7 +578,7 @@ impl<'t> Executor<'t> {
 
     fn message(&self, m: &Meeting) -> SyncMessage {
         SyncMessage {
-            mission: self.table.header().mission_hash,
+            mission: self.table.header().plan_hash,
             request: m.request,
             occurrence: m.occurrence,
             sender: self.table.header().robot,
@@ -711,8 +711,7 @@ mod test {
                 Action::WaitAndLeave { request: 1, occurrence: 0, peers: others },
             ),
         ];
-        let header =
-            Header { mission_hash: HASH, robot, team: 3, requests: 2, vertices: 4, steps: 5 };
+        let header = Header { plan_hash: HASH, robot, team: 3, requests: 2, vertices: 4, steps: 5 };
         let mut buf = [0u8; 128];
         let n = encode(&header, &steps, &mut buf).unwrap().len();
         (buf, n)

@@ -11,7 +11,7 @@
 //! allocation-free and borrows the strategy table of a [`Body::Flash`] from
 //! the received bytes. Wait-and-leave messages themselves are not wrapped:
 //! they travel as [`crate::sync::SyncMessage`] bytes, which carry the plan's
-//! mission hash already.
+//! plan hash already.
 
 use core::fmt;
 
@@ -52,7 +52,7 @@ pub enum Body<'a> {
     /// Station to every car: the state of one intersection's lights.
     Light(Light),
     /// Car to anyone: its current state (on change and periodically).
-    Status(Status),
+    Status(CarStatus),
     /// Car to anyone: something that happened, in order.
     Event(Event),
 }
@@ -76,7 +76,7 @@ pub struct Resume {
 pub enum FlashReply {
     /// The table is loaded.
     Accepted {
-        /// The table's mission hash (mission and task): the plan's identity.
+        /// The table's plan hash (mission and task): the plan's identity.
         plan: u64,
         /// Its number of steps.
         steps: u16,
@@ -189,9 +189,31 @@ pub enum Phase {
     Aborted,
 }
 
-/// A car's state.
+impl Phase {
+    /// The phase's name, as every report spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Phase::Unflashed => "unflashed",
+            Phase::Armed => "armed",
+            Phase::Moving => "moving",
+            Phase::Serving => "serving",
+            Phase::Meeting => "meeting",
+            Phase::Done => "done",
+            Phase::Aborted => "aborted",
+        }
+    }
+}
+
+impl fmt::Display for Phase {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A car's state (the deployment's; `rule_station::synthesis::Status` is
+/// a synthesis outcome).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Status {
+pub struct CarStatus {
     /// Its robot index.
     pub robot: u8,
     /// The plan it runs (0 before a flash).
@@ -275,7 +297,7 @@ pub enum DecodeError {
     Malformed,
     /// A message of another mission file.
     ForeignMission {
-        /// The receiver's mission hash.
+        /// The receiver's plan hash.
         expected: u64,
         /// The message's.
         found: u64,
@@ -415,7 +437,7 @@ mod test {
             Body::Control(Control::Start { plan: 5, time_scale_milli: 20_000 }),
             Body::Control(Control::Abort { plan: 5 }),
             Body::Light(Light { vertex: 3, east_west: true }),
-            Body::Status(Status {
+            Body::Status(CarStatus {
                 robot: 2,
                 plan: 5,
                 phase: Phase::Meeting,

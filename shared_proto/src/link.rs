@@ -45,7 +45,7 @@ pub enum Up<'a> {
     Hello {
         /// Its robot index.
         robot: u8,
-        /// Its mission hash.
+        /// Its plan hash.
         mission: u64,
         /// The number of steps of its table.
         steps: u16,
@@ -219,7 +219,7 @@ pub const SLOT_HEADER: usize = 4 + 1 + 3 + 8 + 4;
 pub struct Slot<'a> {
     /// The robot index the car was provisioned as.
     pub robot: u8,
-    /// The mission hash it was provisioned for.
+    /// The plan hash it was provisioned for.
     pub mission: u64,
     /// The strategy table bytes (not yet validated).
     pub table: &'a [u8],

@@ -15,7 +15,7 @@ use crate::table::{CRC, PeerSet};
 /// One broadcast of the wait-and-leave protocol.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct SyncMessage {
-    /// The mission hash of the sender's strategy table.
+    /// The plan hash of the sender's strategy table.
     pub mission: u64,
     /// The shared request, by index in the mission's alphabet.
     pub request: u16,

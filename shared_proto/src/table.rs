@@ -4,7 +4,7 @@
 //!
 //! ```text
 //! +-------+---------+--------------+-------+------+----------+----------+-------+ ... +-------+
-//! | magic | version | mission hash | robot | team | requests | vertices | steps | steps | CRC32 |
+//! | magic | version | plan hash | robot | team | requests | vertices | steps | steps | CRC32 |
 //! |  4 B  |  u16 LE |    u64 LE    |  u8   |  u8  |  u16 LE  |  u16 LE  | u16LE | postcard | u32 LE |
 //! +-------+---------+--------------+-------+------+----------+----------+-------+ ... +-------+
 //! ```
@@ -239,7 +239,7 @@ pub struct Step {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct Header {
     /// Identifies the mission and task the table was compiled from.
-    pub mission_hash: u64,
+    pub plan_hash: u64,
     /// The robot's index in its team.
     pub robot: u8,
     /// The number of robots in the team.
@@ -372,7 +372,7 @@ impl<'a> StrategyTable<'a> {
         let mut hash = [0u8; 8];
         hash.copy_from_slice(&content[6..14]);
         let header = Header {
-            mission_hash: u64::from_le_bytes(hash),
+            plan_hash: u64::from_le_bytes(hash),
             robot: content[14],
             team: content[15],
             requests: le16(content, 16),
@@ -419,15 +419,15 @@ impl<'a> StrategyTable<'a> {
         step.vertex < h.vertices && Interrupts::from_bits(step.until.bits()).is_some() && action_ok
     }
 
-    /// Checks that the table was compiled for `mission_hash` and `robot`.
+    /// Checks that the table was compiled for `plan_hash` and `robot`.
     ///
     /// # Errors
     /// [`TableError::ForeignMission`] or [`TableError::ForeignRobot`].
-    pub fn check_owner(&self, mission_hash: u64, robot: u8) -> Result<(), TableError> {
-        if self.header.mission_hash != mission_hash {
+    pub fn check_owner(&self, plan_hash: u64, robot: u8) -> Result<(), TableError> {
+        if self.header.plan_hash != plan_hash {
             return Err(TableError::ForeignMission {
-                expected: mission_hash,
-                found: self.header.mission_hash,
+                expected: plan_hash,
+                found: self.header.plan_hash,
             });
         }
         if self.header.robot != robot {
@@ -510,7 +510,7 @@ pub fn encode<'b>(
     }
     buf[..4].copy_from_slice(&MAGIC);
     buf[4..6].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
-    buf[6..14].copy_from_slice(&header.mission_hash.to_le_bytes());
+    buf[6..14].copy_from_slice(&header.plan_hash.to_le_bytes());
     buf[14] = header.robot;
     buf[15] = header.team;
     buf[16..18].copy_from_slice(&header.requests.to_le_bytes());
@@ -556,7 +556,7 @@ mod test {
 
     fn header(steps: u16) -> Header {
         Header {
-            mission_hash: 0x0123_4567_89ab_cdef,
+            plan_hash: 0x0123_4567_89ab_cdef,
             robot: 0,
             team: 2,
             requests: 7,
@@ -604,7 +604,7 @@ mod test {
         let bytes = encoded();
         let expected: &[u8] = &[
             b'R', b'S', b'T', b'B', 1, 0, // magic, version 1
-            0xef, 0xcd, 0xab, 0x89, 0x67, 0x45, 0x23, 0x01, // mission hash
+            0xef, 0xcd, 0xab, 0x89, 0x67, 0x45, 0x23, 0x01, // plan hash
             0, 2, 7, 0, 25, 0, 3, 0, // robot, team, requests, vertices, steps
             5, 0, 0, 0, // vertex 5, Hold, no interrupt, None
             9, 1, 0b11, 0, // vertex 9, FollowRoad, at_intersection AND green_light, None

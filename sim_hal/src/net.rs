@@ -5,7 +5,7 @@
 //!
 //! ```text
 //! rule/<mission>/car/<name>/table      queryable   Flash -> FlashReply
-//! rule/<mission>/car/<name>/status     put         Status (on change, and every status period)
+//! rule/<mission>/car/<name>/status     put         CarStatus (on change, and every status period)
 //! rule/<mission>/car/<name>/events     put         Event (in order, numbered)
 //! rule/<mission>/car/<name>/alive      liveliness token while the car process runs
 //! rule/<mission>/control               put         Control (start, abort), from the station
@@ -28,7 +28,7 @@ use robot_fw::executor::{Phase as ExecPhase, State};
 use robot_fw::run::{perform, run_once};
 use robot_fw::time::Instant;
 use shared_proto::deploy::{
-    Body, Control, Envelope, Event, EventKind, FlashReply, Light, Phase, Refusal, Resume, Status,
+    Body, CarStatus, Control, Envelope, Event, EventKind, FlashReply, Light, Phase, Refusal, Resume,
 };
 use shared_proto::sync::SyncMessage;
 use shared_proto::table::{PeerSet, StrategyTable, TableError};
@@ -319,7 +319,7 @@ struct Node<'s> {
     /// is read and before the firmware runs: an event is never stamped
     /// later than a message it caused, nor earlier than one that caused it.
     pass_us: Option<u64>,
-    status: Status,
+    status: CarStatus,
     last_status: Option<WallInstant>,
     log: &'s mut dyn FnMut(&str),
 }
@@ -409,7 +409,7 @@ pub fn run_car(
         pos: layout(&cfg.world).into_iter().collect(),
         seq: 0,
         pass_us: None,
-        status: Status {
+        status: CarStatus {
             robot: cfg.robot,
             plan: 0,
             phase: Phase::Unflashed,
@@ -535,12 +535,12 @@ impl Node<'_> {
         }
         let plan = Plan {
             table: table.to_vec(),
-            plan: header.mission_hash,
+            plan: header.plan_hash,
             steps: header.steps,
             resume,
             scale: resume.map_or(1000, |r| r.time_scale_milli),
         };
-        (FlashReply::Accepted { plan: header.mission_hash, steps: header.steps }, Some(plan))
+        (FlashReply::Accepted { plan: header.plan_hash, steps: header.steps }, Some(plan))
     }
 
     /// Keeps the queues of a car that runs no plan short: wait-and-leave

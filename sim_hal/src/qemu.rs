@@ -108,7 +108,7 @@ pub struct QemuCar {
     writer: TcpStream,
     next_ms: Option<u64>,
     done: bool,
-    /// Robot index, mission hash and step count from the firmware's hello.
+    /// Robot index, plan hash and step count from the firmware's hello.
     pub hello: (u8, u64, u16),
     /// Stack peak and size and run-loop passes, reported at shutdown.
     pub memory: Option<(u32, u32, u32)>,

@@ -50,8 +50,8 @@ pub struct WorldSpec {
     pub requests: Vec<String>,
     /// For each request, the indices of the cars that own it.
     pub owners: Vec<Vec<usize>>,
-    /// The mission hash the cars' firmware expects.
-    pub mission_hash: u64,
+    /// The plan hash the cars' firmware expects.
+    pub plan_hash: u64,
     /// The team, in robot-index order.
     pub cars: Vec<CarSpec>,
 }

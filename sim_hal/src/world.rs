@@ -222,7 +222,7 @@ pub fn simulate_hil(
         if let Some(h) = hil.filter(|h| h.car == i) {
             let slot = shared_proto::link::Slot {
                 robot: i as u8,
-                mission: spec.mission_hash,
+                mission: spec.plan_hash,
                 table: &c.table,
             };
             let mut buf = vec![0u8; shared_proto::link::SLOT_HEADER + c.table.len()];
@@ -232,7 +232,7 @@ pub fn simulate_hil(
             execs.push(Firmware::Qemu(Box::new(car)));
             continue;
         }
-        let e = Executor::new(&c.table, spec.mission_hash, i as u8, config.executor)
+        let e = Executor::new(&c.table, spec.plan_hash, i as u8, config.executor)
             .map_err(|error| SimError::Refused { car: c.name.clone(), error })?;
         execs.push(Firmware::Host(e));
     }

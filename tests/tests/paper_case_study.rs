@@ -55,7 +55,7 @@ fn paper_plans() {
     // The tables decode, belong to the mission and carry the handshake.
     for (i, p) in s.robots.iter().enumerate() {
         let t = StrategyTable::from_bytes(&p.table).unwrap();
-        t.check_owner(s.mission_hash, i as u8).unwrap();
+        t.check_owner(s.plan_hash, i as u8).unwrap();
         assert_eq!(usize::from(t.header().steps), p.steps.len());
         assert!(t.steps().eq(p.steps.iter().copied()));
         let handshakes: Vec<_> = t

@@ -69,14 +69,14 @@ fn the_firmware_refuses_bad_tables() {
 
     let mut corrupt = c1.clone();
     corrupt[30] ^= 0x55;
-    let (reason, console) = refusal(&slot(0, s.mission_hash, &corrupt), "corrupt");
+    let (reason, console) = refusal(&slot(0, s.plan_hash, &corrupt), "corrupt");
     assert!(reason.starts_with("corrupt strategy table: CRC"), "{reason}");
     assert!(console.contains("rule-board: refused: corrupt strategy table"), "{console}");
 
-    let (reason, _) = refusal(&slot(0, s.mission_hash, c2), "foreign-robot");
+    let (reason, _) = refusal(&slot(0, s.plan_hash, c2), "foreign-robot");
     assert_eq!(reason, "table of robot 1, expected robot 0");
 
-    let (reason, _) = refusal(&slot(0, s.mission_hash ^ 1, c1), "foreign-mission");
+    let (reason, _) = refusal(&slot(0, s.plan_hash ^ 1, c1), "foreign-mission");
     assert!(reason.starts_with("table of mission"), "{reason}");
 
     let (reason, console) = refusal(&[0xff; 64], "missing");
@@ -84,6 +84,6 @@ fn the_firmware_refuses_bad_tables() {
     assert!(console.contains("no strategy table"), "{console}");
 
     // And a good slot boots.
-    let car = QemuCar::launch(&options(), &slot(0, s.mission_hash, c1), "good").unwrap();
-    assert_eq!(car.hello, (0, s.mission_hash, s.robots[0].steps.len() as u16));
+    let car = QemuCar::launch(&options(), &slot(0, s.plan_hash, c1), "good").unwrap();
+    assert_eq!(car.hello, (0, s.plan_hash, s.robots[0].steps.len() as u16));
 }

@@ -74,7 +74,7 @@ fn a_corrupt_table_is_refused() {
         "a table of another robot"
     );
     let mut spec = world_spec(&mission, &s);
-    spec.mission_hash ^= 1;
+    spec.plan_hash ^= 1;
     assert!(
         matches!(simulate(&spec, &SimConfig::default()), Err(SimError::Refused { .. })),
         "a table of another mission"

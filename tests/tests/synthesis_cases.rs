@@ -246,11 +246,11 @@ fn independent_parts_are_synthesized_apart() {
     assert!(!s.accepts(&w("L4 L1 L2 L3")));
     assert!(!s.accepts(&w("L1 L4 L2")));
     assert!(!s.accepts(&w("L1 L4 L2 L3 L5")));
-    // The tables carry the whole task's mission hash, and the team's words
+    // The tables carry the whole task's plan hash, and the team's words
     // are the task's.
     for (i, p) in s.robots.iter().enumerate() {
         let t = shared_proto::table::StrategyTable::from_bytes(&p.table).unwrap();
-        t.check_owner(s.mission_hash, i as u8).unwrap();
+        t.check_owner(s.plan_hash, i as u8).unwrap();
     }
     let plans: Vec<_> = s.robots.iter().map(|p| p.service_plan.clone()).collect();
     let team = interleavings(&m, &plans);
@@ -342,8 +342,8 @@ fn a_wide_choice_is_synthesized_on_demand() {
     assert!(s.automata.global.is_none(), "not built on demand");
     assert_eq!(s.word.as_ref().unwrap()[0], m.alphabet.lookup("H0").unwrap());
     // Every table carries the whole task's hash.
-    let hash = rule_station::synthesis::strategy::mission_hash(&m.source, &t.source);
-    assert_eq!(s.mission_hash, hash);
+    let hash = rule_station::synthesis::strategy::plan_hash(&m.source, &t.source);
+    assert_eq!(s.plan_hash, hash);
     for p in &s.robots {
         let table = shared_proto::table::StrategyTable::from_bytes(&p.table).unwrap();
         table.check_owner(hash, table.header().robot).unwrap();

@@ -162,7 +162,7 @@ pub fn synthesize_centralized(
         product: None,
         ag: None,
     };
-    let hash = strategy::mission_hash(&mission.source, &task.source);
+    let hash = strategy::plan_hash(&mission.source, &task.source);
     let mut out = Synthesis::unsolved(automata, hash, Objective::Any);
     out.status = Status::NoSolutionFound;
     out.centralized_states = Some(run.states);

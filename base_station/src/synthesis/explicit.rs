@@ -92,6 +92,7 @@ pub(super) fn synthesize_explicit(
     mission: &Mission,
     task: &Task,
     config: &Config,
+    hash: u64,
 ) -> Result<Synthesis, SynthesisError> {
     let mut clock = Clock::new();
     let dist = &mission.distribution;
@@ -120,7 +121,6 @@ pub(super) fn synthesize_explicit(
     let refs: Vec<&Dfa> = implementable.iter().collect();
     let product = minimize(&synchronous_product(&refs)?);
     clock.lap("synchronous_product");
-    let hash = strategy::mission_hash(&mission.source, &task.source);
     let automata =
         Automata { global: Some(global), projected, implementable, product: None, ag: None };
     let mut out = Synthesis::unsolved(automata, hash, config.objective);

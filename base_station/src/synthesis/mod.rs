@@ -165,6 +165,12 @@ pub enum Method {
     Centralized,
 }
 
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 impl Method {
     /// The name used in reports.
     pub fn name(self) -> &'static str {
@@ -249,8 +255,8 @@ pub struct Synthesis {
     pub automata: Automata,
     /// The time each step took, in pipeline order.
     pub timings: Vec<(&'static str, Duration)>,
-    /// The mission hash in every table.
-    pub mission_hash: u64,
+    /// The plan hash in every table.
+    pub plan_hash: u64,
     /// The objective the plans were chosen for.
     pub objective: Objective,
     /// The estimated quality of the chosen plans.
@@ -288,8 +294,8 @@ pub struct Part {
 
 impl Synthesis {
     /// A synthesis with no plan yet (status "no solution exists"), its
-    /// automata so far, its tables' mission hash and its objective.
-    fn unsolved(automata: Automata, mission_hash: u64, objective: Objective) -> Self {
+    /// automata so far, its tables' plan hash and its objective.
+    fn unsolved(automata: Automata, plan_hash: u64, objective: Objective) -> Self {
         Synthesis {
             status: Status::NoSolutionExists,
             reason: None,
@@ -301,7 +307,7 @@ impl Synthesis {
             robots: Vec::new(),
             automata,
             timings: Vec::new(),
-            mission_hash,
+            plan_hash,
             objective,
             quality: None,
             baseline: None,
@@ -410,9 +416,12 @@ pub fn synthesize(
     task: &Task,
     config: &Config,
 ) -> Result<Synthesis, SynthesisError> {
+    // The one place the plan hash is computed: every table of this
+    // synthesis, of every part, carries it.
+    let hash = strategy::plan_hash(&mission.source, &task.source);
     match decompose(mission, task) {
-        Some(groups) => synthesize_parts(mission, task, config, &groups),
-        None => synthesize_whole(mission, task, config),
+        Some(groups) => synthesize_parts(mission, task, config, &groups, hash),
+        None => synthesize_whole(mission, task, config, hash),
     }
 }
 
@@ -425,17 +434,18 @@ fn synthesize_whole(
     mission: &Mission,
     task: &Task,
     config: &Config,
+    hash: u64,
 ) -> Result<Synthesis, SynthesisError> {
     let shallow = task_automaton::certify(&task.ast, &mission.distribution).depth
         <= task_automaton::MAX_DEPTH;
     match config.construction {
-        Construction::OnDemand if shallow => synthesize_on_demand(mission, task, config),
+        Construction::OnDemand if shallow => synthesize_on_demand(mission, task, config, hash),
         Construction::Auto if shallow && task_automaton::applies(mission, task) => {
-            synthesize_on_demand(mission, task, config)
+            synthesize_on_demand(mission, task, config, hash)
         }
-        Construction::Auto if shallow => match synthesize_explicit(mission, task, config) {
+        Construction::Auto if shallow => match synthesize_explicit(mission, task, config, hash) {
             Err(SynthesisError::TooLarge(why)) => {
-                let mut s = synthesize_on_demand(mission, task, config)?;
+                let mut s = synthesize_on_demand(mission, task, config, hash)?;
                 s.timings.insert(0, ("explicit_attempt", Duration::ZERO));
                 if s.status != Status::Ok {
                     s.reason = s.reason.map(|r| format!("{r} (the explicit construction: {why})"));
@@ -444,7 +454,7 @@ fn synthesize_whole(
             }
             other => other,
         },
-        _ => synthesize_explicit(mission, task, config),
+        _ => synthesize_explicit(mission, task, config, hash),
     }
 }
 
@@ -458,7 +468,7 @@ fn finish(
     method: Method,
 ) -> Result<(), SynthesisError> {
     let dist = &mission.distribution;
-    let hash = out.mission_hash;
+    let hash = out.plan_hash;
     for (i, (ms_plan, distance, occurrences)) in ms.into_iter().enumerate() {
         let steps = strategy::steps(mission, dist, i, &ms_plan, &occurrences);
         let bytes = encode_table(mission, hash, i, &steps)?;
@@ -488,7 +498,7 @@ fn finish(
     Ok(())
 }
 
-/// Robot `robot`'s strategy table for `steps`, under mission hash `hash`.
+/// Robot `robot`'s strategy table for `steps`, under plan hash `hash`.
 fn encode_table(
     mission: &Mission,
     hash: u64,
@@ -500,7 +510,7 @@ fn encode_table(
         reason,
     };
     let header = Header {
-        mission_hash: hash,
+        plan_hash: hash,
         robot: robot as u8,
         team: mission.robots.len() as u8,
         requests: mission.alphabet.len() as u16,

@@ -16,6 +16,7 @@ pub(super) fn synthesize_on_demand(
     mission: &Mission,
     task: &Task,
     config: &Config,
+    hash: u64,
 ) -> Result<Synthesis, SynthesisError> {
     use search::{Limits, Mode, Visit};
     let mut clock = Clock::new();
@@ -24,7 +25,6 @@ pub(super) fn synthesize_on_demand(
     clock.lap("projections");
     let implementable = local::implementable(mission, &projected)?;
     clock.lap("implementable");
-    let hash = strategy::mission_hash(&mission.source, &task.source);
     let automata = Automata { global: None, projected, implementable, product: None, ag: None };
     let mut out = Synthesis::unsolved(automata, hash, config.objective);
     out.lazy_task = Some(task.ast.clone());

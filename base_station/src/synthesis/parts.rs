@@ -68,8 +68,8 @@ pub(super) fn synthesize_parts(
     task: &Task,
     config: &Config,
     groups: &[String],
+    hash: u64,
 ) -> Result<Synthesis, SynthesisError> {
-    let hash = strategy::mission_hash(&mission.source, &task.source);
     let mut results = Vec::new();
     let mut parts = Vec::new();
     for text in groups {
@@ -77,7 +77,7 @@ pub(super) fn synthesize_parts(
             .map_err(|e| {
                 SynthesisError::Unverified(format!("a part of the task does not parse: {e}"))
             })?;
-        let s = synthesize_whole(mission, &part, config)?;
+        let s = synthesize_whole(mission, &part, config, hash)?;
         let used: Vec<Symbol> = part
             .ast
             .nodes()
@@ -102,7 +102,6 @@ pub(super) fn synthesize_parts(
             let mut s = s;
             s.reason =
                 s.reason.map(|r| format!("in the independent part `{text}` of the task: {r}"));
-            s.mission_hash = hash;
             s.parts = parts;
             s.automata.global = None;
             s.automata.product = None;
@@ -135,7 +134,6 @@ pub(super) fn synthesize_parts(
             out.automata.projected[i] = r.automata.projected[i].clone();
             out.automata.implementable[i] = r.automata.implementable[i].clone();
         }
-        plan.table = encode_table(mission, hash, i, &plan.steps)?;
     }
     let rank = |m: Option<Method>| match m {
         Some(Method::ExactSearch) => 3,
@@ -157,7 +155,6 @@ pub(super) fn synthesize_parts(
     out.quality = Some(estimate(mission, &word, &plans, config));
     out.baseline = None;
     out.word = Some(word);
-    out.mission_hash = hash;
     out.timings = timings;
     // No automaton of the whole task was built: words are judged by its
     // derivatives, and the parts keep their own automata.

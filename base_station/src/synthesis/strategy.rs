@@ -16,9 +16,9 @@ use super::motion::MsEntry;
 use crate::automata::{Distribution, Symbol};
 use crate::mission::{Mission, Vertex, VertexKind};
 
-/// The CRC-64 (XZ) of the mission and task texts: the mission hash that ties
+/// The CRC-64 (XZ) of the mission and task texts: the plan hash that ties
 /// every table of one compilation together.
-pub fn mission_hash(mission_src: &str, task_src: &str) -> u64 {
+pub fn plan_hash(mission_src: &str, task_src: &str) -> u64 {
     const CRC64: crc::Crc<u64> = crc::Crc::<u64>::new(&crc::CRC_64_XZ);
     let mut d = CRC64.digest();
     d.update(mission_src.as_bytes());

@@ -104,7 +104,7 @@ pub fn to_json(mission: &Mission, s: &Synthesis, out: &Path) -> Value {
         "reason": s.reason,
         "method": s.method,
         "mission": mission.name,
-        "mission_hash": format!("{:016x}", s.mission_hash),
+        "plan_hash": format!("{:016x}", s.plan_hash),
         "alphabet": alpha.names(),
         "global_dfa_states": s.automata.global.as_ref().map(Dfa::live_state_count),
         "task_parts": (!s.parts.is_empty()).then(|| s.parts.iter()

@@ -32,7 +32,7 @@ pub fn run(args: &DeployArgs) -> Result<ExitCode, CliError> {
             "compiled {} plans for {} ({} method) into {}",
             tables.len(),
             mission.name,
-            s.method.map_or("?".to_owned(), |m| format!("{m:?}")),
+            s.method.map_or("?".to_owned(), |m| m.to_string()),
             out.display()
         ));
         let d = crate::deploy::Deployment::new(mission, &task, tables, &out)?;

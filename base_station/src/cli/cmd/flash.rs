@@ -15,7 +15,7 @@ use crate::cli::CliError;
 use crate::cli::args::FlashArgs;
 use crate::diagnostic::{InputError, read_text};
 use crate::mission::Mission;
-use crate::synthesis::strategy::mission_hash;
+use crate::synthesis::strategy::plan_hash;
 
 /// The firmware ELF: `explicit`, else `$RULE_FIRMWARE`, else the image built
 /// in `firmware/` (searched from the current directory and from the
@@ -73,7 +73,7 @@ pub fn run(args: &FlashArgs) -> Result<ExitCode, CliError> {
     let task_path = args.task.clone().unwrap_or_else(|| parent.join("task.re"));
     let mission = Mission::load(&mission_path)?;
     let task_src = read_text(&task_path)?;
-    let hash = mission_hash(&mission.source, &task_src);
+    let hash = plan_hash(&mission.source, &task_src);
     let firmware = firmware_path(args.firmware.as_deref());
     if !firmware.exists() {
         return Err(InputError::file(

@@ -45,7 +45,7 @@ pub fn run(args: &InspectArgs) -> Result<ExitCode, CliError> {
         args.table.display(),
         shared_proto::table::FORMAT_VERSION
     );
-    let _ = writeln!(t, "  mission hash {:016x}, robot {robot} of {}", h.mission_hash, h.team);
+    let _ = writeln!(t, "  plan hash {:016x}, robot {robot} of {}", h.plan_hash, h.team);
     let _ = writeln!(
         t,
         "  {} requests, {} vertices, {} steps, {} bytes",

@@ -134,7 +134,7 @@ mod imp {
             println!("{}", serde_json::to_string(&report).unwrap_or_default());
         } else {
             println!(
-                "verdict: {:?} ({}); word: {}",
+                "verdict: {} ({}); word: {}",
                 report.verdict,
                 report.reason,
                 report.word.join(" ")
