@@ -260,3 +260,73 @@ fn bench_runs_one_case_and_reports_it() {
     let o = rule_station(&["bench", "--case", "nonsense"]);
     assert_eq!(o.status.code(), Some(1));
 }
+
+#[test]
+fn inspect_as_json_agrees_with_the_compile_report_and_the_table() {
+    let dir = scratch_example("rule_city", "inspect-json");
+    let c = json(&rule_station(&["compile", s(&dir.join("task.re")), "--json"]));
+    for robot in c["robots"].as_array().unwrap() {
+        let path = robot["table"]["path"].as_str().unwrap();
+        let o =
+            rule_station(&["inspect", path, "--mission", s(&dir.join("mission.toml")), "--json"]);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        let j = json(&o);
+        assert_eq!(j["plan_hash"], c["plan_hash"]);
+        assert_eq!(j["robot"], robot["name"]);
+        assert_eq!(j["bytes"], robot["table"]["bytes"]);
+        let steps = j["steps"].as_array().unwrap();
+        assert_eq!(Some(steps.len() as u64), robot["table"]["steps"].as_u64());
+        // The vertices entered are the motion plan (the MS plan without its
+        // requests), and the services are its requests, in order.
+        let requests: Vec<&str> =
+            c["alphabet"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+        let ms: Vec<&str> =
+            robot["ms_plan"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+        let motion: Vec<&str> = ms.iter().copied().filter(|x| !requests.contains(x)).collect();
+        let vertices: Vec<&str> = steps.iter().map(|st| st["vertex"].as_str().unwrap()).collect();
+        assert_eq!(vertices, motion);
+        let served: Vec<&str> = steps
+            .iter()
+            .filter_map(|st| {
+                st["action"]["serve"].as_str().or(st["action"]["wait_and_leave"].as_str())
+            })
+            .collect();
+        let plan: Vec<&str> =
+            robot["service_plan"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+        assert_eq!(served, plan);
+    }
+}
+
+#[test]
+fn completions_and_man_pages_cover_every_command() {
+    // The commands, as `--help` lists them.
+    let help = String::from_utf8(rule_station(&["--help"]).stdout).unwrap();
+    let commands: Vec<&str> = help
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|c| *c != "help")
+        .collect();
+    assert!(commands.contains(&"compile") && commands.contains(&"man"), "{commands:?}");
+    let bash = rule_station(&["completions", "bash"]);
+    assert_eq!(bash.status.code(), Some(0));
+    let script = String::from_utf8(bash.stdout).unwrap();
+    for c in &commands {
+        assert!(script.contains(c), "no completion for {c}");
+    }
+    let dir = std::env::temp_dir().join(format!("rule-man-{}", std::process::id()));
+    let o = rule_station(&["man", "--out", s(&dir)]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    for c in std::iter::once("rule-station".to_owned())
+        .chain(commands.iter().map(|c| format!("rule-station-{c}")))
+    {
+        let page = std::fs::read_to_string(dir.join(format!("{c}.1")))
+            .unwrap_or_else(|e| panic!("{c}: {e}"));
+        assert!(page.contains(".TH"), "{c}.1 is not a man page");
+    }
+    let o = rule_station(&["completions", "tcsh"]);
+    assert_eq!(o.status.code(), Some(2), "an unknown shell is bad input");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

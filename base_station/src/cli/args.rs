@@ -32,6 +32,10 @@ pub enum Command {
     Inspect(InspectArgs),
     /// Start the flashed team, watch it over zenoh and give the verdict.
     Monitor(MonitorArgs),
+    /// Print a shell completion script (bash, zsh, fish, elvish, powershell).
+    Completions(CompletionsArgs),
+    /// Write the man pages of rule-station and its commands into DIR.
+    Man(ManArgs),
     /// Compile, then run the team in the simulated city.
     Sim(SimArgs),
 }
@@ -111,6 +115,9 @@ pub struct InspectArgs {
     /// The mission, to print names instead of ids.
     #[arg(long, value_name = "M.toml")]
     pub mission: Option<PathBuf>,
+    /// Print one JSON object instead of the listing.
+    #[arg(long)]
+    pub json: bool,
 }
 
 fn probability(s: &str) -> Result<f64, String> {
@@ -298,6 +305,22 @@ pub struct GenerateArgs {
     #[arg(long, value_name = "S", default_value_t = 1)]
     pub seed: u64,
     /// Where to write `mission.toml` and `task.re`.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+}
+
+/// `rule-station completions SHELL`.
+#[derive(Debug, Args)]
+pub struct CompletionsArgs {
+    /// The shell.
+    #[arg(value_enum)]
+    pub shell: clap_complete::Shell,
+}
+
+/// `rule-station man --out DIR`.
+#[derive(Debug, Args)]
+pub struct ManArgs {
+    /// Where to write `rule-station.1` and `rule-station-<command>.1`.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
 }

@@ -48,6 +48,8 @@ pub fn run() -> Result<ExitCode, CliError> {
         args::Command::Deploy(a) => cmd::deploy::run(&a),
         args::Command::Dfa(a) => cmd::dfa::run(&a),
         args::Command::Generate(a) => cmd::generate::run(&a),
+        args::Command::Completions(a) => cmd::docs::completions(&a),
+        args::Command::Man(a) => cmd::docs::man(&a),
         args::Command::Flash(a) => cmd::flash::run(&a),
         args::Command::Inspect(a) => cmd::inspect::run(&a),
         args::Command::Monitor(a) => cmd::monitor::run(&a),

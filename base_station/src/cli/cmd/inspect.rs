@@ -34,6 +34,63 @@ pub fn run(args: &InspectArgs) -> Result<ExitCode, CliError> {
             .into());
         }
     }
+    if args.json {
+        let name = |v: u16| {
+            mission.as_ref().and_then(|m| m.city.vertices().nth(usize::from(v))).map_or_else(
+                || serde_json::json!(v),
+                |x| serde_json::json!(mission.as_ref().map_or("", |m| m.city.name(x))),
+            )
+        };
+        let req = |r: u16| {
+            mission
+                .as_ref()
+                .and_then(|m| m.alphabet.names().get(usize::from(r)).cloned())
+                .map_or_else(|| serde_json::json!(r), |n| serde_json::json!(n))
+        };
+        let steps: Vec<serde_json::Value> = table
+            .steps()
+            .map(|step| {
+                let action = match step.action {
+                    Action::None => serde_json::json!(null),
+                    Action::Serve { request } => serde_json::json!({"serve": req(request)}),
+                    Action::WaitAndLeave { request, occurrence, peers } => serde_json::json!({
+                        "wait_and_leave": req(request),
+                        // For people, as everywhere: the first meeting is 1.
+                        "occurrence": occurrence + 1,
+                        "peers": peers.iter().map(|i| mission.as_ref()
+                            .and_then(|m| m.robots.get(i))
+                            .map_or_else(|| serde_json::json!(i), |r| serde_json::json!(r.name)))
+                            .collect::<Vec<_>>(),
+                    }),
+                };
+                serde_json::json!({
+                    "vertex": name(step.vertex),
+                    "primitive": step.primitive.to_string(),
+                    "until": step.until.to_string(),
+                    "action": action,
+                })
+            })
+            .collect();
+        let robot = mission
+            .as_ref()
+            .and_then(|m| m.robots.get(usize::from(h.robot)))
+            .map_or_else(|| serde_json::json!(h.robot), |r| serde_json::json!(r.name));
+        println!(
+            "{}",
+            serde_json::json!({
+                "path": args.table.display().to_string(),
+                "format_version": shared_proto::table::FORMAT_VERSION,
+                "plan_hash": format!("{:016x}", h.plan_hash),
+                "robot": robot,
+                "team": h.team,
+                "requests": h.requests,
+                "vertices": h.vertices,
+                "bytes": bytes.len(),
+                "steps": steps,
+            })
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
     let mut t = String::new();
     let robot = mission
         .as_ref()

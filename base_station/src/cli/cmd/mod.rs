@@ -4,6 +4,7 @@ pub mod bench;
 pub mod compile;
 pub mod deploy;
 pub mod dfa;
+pub mod docs;
 pub mod flash;
 pub mod generate;
 pub mod inspect;
