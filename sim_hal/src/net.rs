@@ -183,15 +183,11 @@ impl Endpoints {
         Endpoints { connect, listen }
     }
 
-    /// A car's: connect to `connect` (default [`DEFAULT_ENDPOINT`]) unless
-    /// it listens somewhere given; listen on an ephemeral loopback port
-    /// unless told where.
+    /// A car's: connect to `connect` (default [`DEFAULT_ENDPOINT`], also
+    /// when it listens somewhere given: a car must find its station); listen
+    /// on an ephemeral loopback port unless told where.
     pub fn car(connect: Vec<String>, listen: Vec<String>) -> Self {
-        let connect = if connect.is_empty() && listen.is_empty() {
-            vec![DEFAULT_ENDPOINT.to_owned()]
-        } else {
-            connect
-        };
+        let connect = if connect.is_empty() { vec![DEFAULT_ENDPOINT.to_owned()] } else { connect };
         let listen = if listen.is_empty() { vec!["tcp/127.0.0.1:0".to_owned()] } else { listen };
         Endpoints { connect, listen }
     }
@@ -822,5 +818,12 @@ mod test {
             (&[DEFAULT_ENDPOINT.to_owned()][..], &["tcp/127.0.0.1:0".to_owned()][..])
         );
         assert!(config(&c).is_ok());
+        // Listening elsewhere keeps the default connect: the car still
+        // finds the station.
+        let c = Endpoints::car(vec![], vec!["tcp/127.0.0.1:7500".into()]);
+        assert_eq!(c.connect, [DEFAULT_ENDPOINT]);
+        assert_eq!(c.listen, ["tcp/127.0.0.1:7500"]);
+        let c = Endpoints::car(vec!["tcp/10.0.0.1:7447".into()], vec![]);
+        assert_eq!(c.connect, ["tcp/10.0.0.1:7447"]);
     }
 }

@@ -30,8 +30,8 @@ struct Args {
     /// The mission file (the same as the station's).
     #[arg(long, value_name = "M.toml")]
     mission: PathBuf,
-    /// A zenoh endpoint to connect to (repeatable; default tcp/127.0.0.1:7447
-    /// unless --listen is given).
+    /// A zenoh endpoint to connect to (repeatable; default tcp/127.0.0.1:7447,
+    /// also with --listen).
     #[arg(long, value_name = "ENDPOINT")]
     connect: Vec<String>,
     /// A zenoh endpoint to listen on (repeatable; default an ephemeral port on 127.0.0.1).
