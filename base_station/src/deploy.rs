@@ -572,7 +572,10 @@ pub fn monitor(
             };
             cars[i].status = Some(st);
             let line = progress_line(d, i, &st);
-            if shown[i].as_ref() != Some(&line) {
+            // A car that finished and then dropped its table (`--once`) has
+            // nothing more to say about this run.
+            let after_done = cars[i].done && st.phase == Phase::Unflashed;
+            if !after_done && shown[i].as_ref() != Some(&line) {
                 log(format!("{:7.2}s {line}", secs(t0)));
                 shown[i] = Some(line);
             }

@@ -79,3 +79,30 @@ fn sim_with_a_deaf_radio_is_a_deadlock() {
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(j["verdict"], "deadlock");
 }
+
+#[test]
+fn without_a_plan_the_svg_is_the_map() {
+    // The paper's mission with a task no team can serve (L2 is C2's, L1
+    // C1's: ordering them cannot be distributed).
+    let dir = std::env::temp_dir().join(format!("rule-sim-noplan-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::copy(example("rule_city/mission.toml"), dir.join("mission.toml")).unwrap();
+    std::fs::write(dir.join("task.re"), "L1 L2").unwrap();
+    let svg = dir.join("map/run.svg");
+    let o = rule_station(&[
+        "sim",
+        dir.join("task.re").to_str().unwrap(),
+        "--svg",
+        svg.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("no plan") && err.contains("the map"), "{err}");
+    let drawing = std::fs::read_to_string(&svg).unwrap();
+    assert!(drawing.starts_with("<svg") && drawing.contains(">P4</text>"), "the city");
+    assert!(
+        drawing.contains(">C1</text>") && drawing.contains(">C2</text>"),
+        "cars at their starts"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

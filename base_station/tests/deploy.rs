@@ -183,8 +183,8 @@ fn five_cars_deploy_and_satisfy_the_task() {
 #[test]
 fn a_team_too_wide_for_a_task_dfa_deploys() {
     // 24 robots, rounds of one request each in any order, then one shared
-    // by all: the task's DFA would have 2^24 states, so the compiler works
-    // on the fly and the station judges the word by derivatives.
+    // by all: the task's DFA would have 2^24 states, so the compiler builds
+    // it on demand and the station judges the word by derivatives.
     use rule_station::generate::{Family, mission};
     let g = mission(Family::Joined, 24, 1, 2, 7);
     let dir = tempdir::Dir::new("wide");
@@ -196,7 +196,7 @@ fn a_team_too_wide_for_a_task_dfa_deploys() {
         .output()
         .unwrap();
     let said = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success() && said.contains("on the fly"), "{said}");
+    assert!(out.status.success() && said.contains("built on demand"), "{said}");
     run_team_in(&dir);
 }
 
@@ -550,4 +550,123 @@ fn two_cars_of_one_name_are_refused_at_the_flash() {
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("2 car processes run as C1"), "{err}");
     assert!(String::from_utf8_lossy(&out.stdout).contains("C2: took its table"));
+}
+
+#[test]
+fn a_busy_port_is_one_line_naming_the_endpoint_and_the_flag() {
+    let dir = example("rule_city");
+    compile(dir.path());
+    // Something already listens where the station wants to.
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let out = Command::new(STATION)
+        .current_dir(dir.path())
+        .args(["flash", "out", "--wait", "1", "--listen", &endpoint])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains(&endpoint) && err.contains("in use") && err.contains("--listen"), "{err}");
+    assert!(!err.contains(".rs:"), "no source paths: {err}");
+    drop(taken);
+}
+
+/// Two network namespaces joined by a veth pair, removed when dropped: a
+/// "station host" and a "car host", each with its own address, as a user
+/// deploys across machines.
+struct TwoHosts {
+    station: String,
+    cars: String,
+    station_ip: String,
+    car_ip: String,
+}
+
+impl TwoHosts {
+    fn new() -> Result<TwoHosts, String> {
+        let id = std::process::id();
+        let net = 1 + id % 250;
+        let h = TwoHosts {
+            station: format!("rs-st-{id}"),
+            cars: format!("rs-car-{id}"),
+            station_ip: format!("10.213.{net}.1"),
+            car_ip: format!("10.213.{net}.2"),
+        };
+        let (vs, vc) = (format!("rvs{id}"), format!("rvc{id}"));
+        let ip = |args: &[&str]| -> Result<(), String> {
+            let o = Command::new("ip").args(args).output().map_err(|e| format!("ip: {e}"))?;
+            if o.status.success() {
+                Ok(())
+            } else {
+                Err(format!("ip {}: {}", args.join(" "), String::from_utf8_lossy(&o.stderr)))
+            }
+        };
+        ip(&["netns", "add", &h.station])?;
+        ip(&["netns", "add", &h.cars])?;
+        ip(&["link", "add", &vs, "type", "veth", "peer", "name", &vc])?;
+        ip(&["link", "set", &vs, "netns", &h.station])?;
+        ip(&["link", "set", &vc, "netns", &h.cars])?;
+        for (ns, dev, addr) in [(&h.station, &vs, &h.station_ip), (&h.cars, &vc, &h.car_ip)] {
+            ip(&["-n", ns, "addr", "add", &format!("{addr}/24"), "dev", dev])?;
+            ip(&["-n", ns, "link", "set", dev, "up"])?;
+            ip(&["-n", ns, "link", "set", "lo", "up"])?;
+        }
+        Ok(h)
+    }
+
+    /// `program args` inside namespace `ns`.
+    fn command(ns: &str, program: &str) -> Command {
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", ns, program]);
+        c
+    }
+}
+
+impl Drop for TwoHosts {
+    fn drop(&mut self) {
+        // Deleting the namespaces removes the veth pair with them.
+        for ns in [&self.station, &self.cars] {
+            let _ = Command::new("ip").args(["netns", "del", ns]).output();
+        }
+    }
+}
+
+#[test]
+fn the_team_deploys_across_two_hosts() {
+    // Run as root (CI is): network namespaces are the "machines". The
+    // station listens on its host's address, as docs/deployment.md says
+    // for several machines; the cars connect to it from theirs.
+    let hosts = TwoHosts::new().unwrap_or_else(|e| {
+        panic!("this test needs `ip netns` (root, iproute2); it could not set up: {e}")
+    });
+    let dir = example("rule_city");
+    let station_at = format!("tcp/{}:7447", hosts.station_ip);
+    let mut procs = Procs::default();
+    for name in robot_names(dir.path()) {
+        let c = TwoHosts::command(&hosts.cars, CAR)
+            .current_dir(dir.path())
+            .args(["--name", &name, "--mission", "mission.toml", "--once", "--tick-ms", "2"])
+            .args(["--connect", &station_at])
+            .args(["--listen", &format!("tcp/{}:0", hosts.car_ip)])
+            .args(["--idle-timeout", "60", "--run-timeout", "90"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        procs.0.push(c);
+    }
+    let out = TwoHosts::command(&hosts.station, STATION)
+        .current_dir(dir.path())
+        .args(["deploy", "task.re", "--json", "--timeout", "90", "--time-scale", "20"])
+        .args(["--wait", "20", "--listen", &station_at])
+        .output()
+        .unwrap();
+    let v = json_of(&out);
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(v["accepted"], true);
+    let logs = finish(procs);
+    for log in &logs {
+        assert!(log.contains("plan done"), "{log}");
+    }
+    drop(hosts);
 }

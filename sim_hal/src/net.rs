@@ -226,9 +226,21 @@ pub fn config(endpoints: &Endpoints) -> Result<zenoh::Config, NetError> {
 pub fn open(endpoints: &Endpoints) -> Result<zenoh::Session, NetError> {
     let c = config(endpoints)?;
     zenoh::open(c).wait().map_err(|e| {
+        let text = e.to_string();
+        // A port in use is the usual case (a second station): say it in one
+        // line, with the flag, instead of zenoh's internal trace.
+        if text.contains("Address already in use") || text.contains("os error 98") {
+            return NetError(format!(
+                "cannot listen on {}: the address is in use (another station or car?); \
+                 listen elsewhere with --listen tcp/127.0.0.1:PORT",
+                endpoints.listen.join(", ")
+            ));
+        }
         NetError(format!(
-            "cannot open a zenoh session (listen {:?}, connect {:?}): {e}",
-            endpoints.listen, endpoints.connect
+            "cannot open a zenoh session (listen {:?}, connect {:?}): {}",
+            endpoints.listen,
+            endpoints.connect,
+            text.lines().next().unwrap_or_default()
         ))
     })
 }

@@ -208,7 +208,12 @@ impl QemuCar {
             _slot: slot_file,
         };
         let mut buf = Vec::new();
-        car.read_frame(&mut buf)?;
+        if let Err(e) = car.read_frame(&mut buf) {
+            // A firmware that refuses its table exits at once; QEMU may go
+            // before it hands the last UART bytes to the socket (the link
+            // then ends or is reset). Its console says why.
+            return Err(car.refused_on_console().unwrap_or(e));
+        }
         match link::decode::<Up<'_>>(&mut buf) {
             Ok(Up::Hello { robot, mission, steps }) => car.hello = (robot, mission, steps),
             Ok(Up::NoTable) => {
@@ -218,6 +223,30 @@ impl QemuCar {
             other => return Err(QemuError::Link(format!("expected hello, got {other:?}"))),
         }
         Ok(car)
+    }
+
+    /// The refusal the firmware printed on its console, once QEMU has
+    /// exited (killed after 10 s if it has not).
+    fn refused_on_console(&mut self) -> Option<QemuError> {
+        let deadline = StdInstant::now() + StdDuration::from_secs(10);
+        while self.child.try_wait().ok().flatten().is_none() {
+            if StdInstant::now() > deadline {
+                let _ = self.child.kill();
+                break;
+            }
+            std::thread::sleep(StdDuration::from_millis(10));
+        }
+        let _ = self.child.wait();
+        let mut console = String::new();
+        if let Some(mut out) = self.child.stdout.take() {
+            let _ = out.read_to_string(&mut console);
+        }
+        let reason = console
+            .lines()
+            .find_map(|l| l.strip_prefix("rule-board: refused: "))?
+            .trim()
+            .to_owned();
+        Some(QemuError::Refused { reason, console })
     }
 
     fn refused(&mut self, reason: String) -> QemuError {

@@ -12,7 +12,29 @@ const COLORS: [&str; 8] =
 /// lanes as dots) with their names, the edges `edges` in grey, and each
 /// car's path through the vertices it reached, in its own colour.
 pub fn draw(spec: &WorldSpec, edges: &[(u16, u16)], report: &SimReport) -> String {
-    let pos = &report.positions;
+    let cars: Vec<(&str, Vec<u16>)> = report
+        .cars
+        .iter()
+        .map(|c| (c.name.as_str(), c.vertices.iter().map(|&(v, _)| v).collect()))
+        .collect();
+    render(spec, edges, &report.positions, &cars)
+}
+
+/// The city alone, each car's name at its start: the map to look at when
+/// there is no plan to run.
+pub fn draw_map(spec: &WorldSpec, edges: &[(u16, u16)]) -> String {
+    let pos: Vec<[f64; 2]> = crate::world::layout(spec).iter().map(|p| [p.x, p.y]).collect();
+    let cars: Vec<(&str, Vec<u16>)> =
+        spec.cars.iter().map(|c| (c.name.as_str(), vec![c.start])).collect();
+    render(spec, edges, &pos, &cars)
+}
+
+fn render(
+    spec: &WorldSpec,
+    edges: &[(u16, u16)],
+    pos: &[[f64; 2]],
+    cars: &[(&str, Vec<u16>)],
+) -> String {
     let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
     for p in pos {
         x0 = x0.min(p[0]);
@@ -67,13 +89,11 @@ pub fn draw(spec: &WorldSpec, edges: &[(u16, u16)], report: &SimReport) -> Strin
             escape(&v.name)
         );
     }
-    for (k, car) in report.cars.iter().enumerate() {
+    for (k, (name, path)) in cars.iter().enumerate() {
         let color = COLORS[k % COLORS.len()];
-        let points: Vec<String> = car
-            .vertices
+        let points: Vec<String> = path
             .iter()
-            .map(|&(v, _)| v)
-            .map(|v| {
+            .map(|&v| {
                 let (x, y) = px(pos[usize::from(v)]);
                 // Offset each car a little so that shared paths stay visible.
                 format!("{:.1},{:.1}", x + 3.0 * k as f64, y + 3.0 * k as f64)
@@ -90,7 +110,7 @@ pub fn draw(spec: &WorldSpec, edges: &[(u16, u16)], report: &SimReport) -> Strin
                 r#"<text x="{}" y="{}" fill="{color}" font-weight="bold">{}</text>"#,
                 first.split(',').next().unwrap_or("0"),
                 first.split(',').nth(1).unwrap_or("0"),
-                escape(&car.name)
+                escape(name)
             );
         }
     }

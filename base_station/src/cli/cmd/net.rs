@@ -55,6 +55,21 @@ mod imp {
     pub fn flash(d: &Deployment, s: &zenoh::Session, net: &NetArgs) -> Result<(), CliError> {
         let wait = seconds("wait", net.wait)?;
         let timeout = seconds("flash-timeout", net.flash_timeout)?;
+        // Say what the station waits for, where, and for how long, before
+        // a silence of up to `--wait` seconds.
+        let names: Vec<&str> = d.mission.robots.iter().map(|r| r.name.as_str()).collect();
+        let e = Endpoints::station(net.connect.clone(), net.listen.clone());
+        let place = if e.connect.is_empty() {
+            format!("listening on {}", e.listen.join(", "))
+        } else {
+            format!("connected to {}", e.connect.join(", "))
+        };
+        eprintln!(
+            "waiting up to {:.0} s for cars {} ({place}, mission {})",
+            wait.as_secs_f64(),
+            names.join(", "),
+            d.mission.name
+        );
         let outcomes =
             flash_team(d, s, wait, timeout).map_err(|e| CliError::Failed(e.to_string()))?;
         let mut failures = Vec::new();

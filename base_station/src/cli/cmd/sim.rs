@@ -49,7 +49,16 @@ pub fn compile_plans(
 /// Bad input (exit 2) or a failure to compile or simulate (exit 1).
 pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
     let (mission, _task, s, mission_path) =
-        compile_plans(&args.task, args.mission.as_deref(), "simulate")?;
+        match compile_plans(&args.task, args.mission.as_deref(), "simulate") {
+            Ok(x) => x,
+            Err(e) => {
+                // No plan to run: the map is what helps now.
+                if let Some(path) = &args.svg {
+                    draw_map_only(args, path);
+                }
+                return Err(e);
+            }
+        };
     let spec = world_spec(&mission, &s);
     let config = SimConfig {
         seed: args.seed,
@@ -140,6 +149,22 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
         print!("{}", summary(&args.task, &mission, &report, verdict, accepted, &word, &name, &req));
     }
     Ok(if verdict == Verdict::Satisfied { ExitCode::SUCCESS } else { ExitCode::from(1) })
+}
+
+/// Writes the city's map (no runs) to `path`, when the mission loads.
+fn draw_map_only(args: &SimArgs, path: &Path) {
+    let Ok(m) = crate::mission::mission_path_for(&args.task, args.mission.as_deref())
+        .and_then(|p| Mission::load(&p))
+    else {
+        return;
+    };
+    let spec = crate::simulation::city_spec(&m);
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        let _ = std::fs::create_dir_all(dir);
+    }
+    if std::fs::write(path, sim_hal::svg::draw_map(&spec, &edges(&m))).is_ok() {
+        eprintln!("wrote {} (the map: there is no plan to run)", path.display());
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
