@@ -166,8 +166,36 @@ fn run_team_in(dir: &tempdir::Dir) {
     assert!(out.status.success());
     let logs = finish(procs);
     for (n, log) in names.iter().zip(&logs) {
-        assert!(log.contains("plan done"), "{n}: {log}");
+        // The car says it is connected, flashed, started, and done.
+        for said in ["connected to", "flashed: plan", "started at step 0", "plan done"] {
+            assert!(log.contains(said), "{n} never said `{said}`: {log}");
+        }
+        assert!(log.contains("meeting for "), "{n} said nothing of its meetings: {log}");
     }
+}
+
+#[test]
+fn a_car_logs_at_the_level_asked() {
+    let dir = example("rule_city");
+    let port = free_port();
+    let run = |extra: &[&str]| {
+        let out = Command::new(CAR)
+            .current_dir(dir.path())
+            .args(["--name", "C1", "--mission", "mission.toml", "--idle-timeout", "1"])
+            .args(["--connect", &format!("tcp/127.0.0.1:{port}")])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(3), "idle: {}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let normal = run(&[]);
+    assert!(normal.contains("waiting to be flashed") && normal.contains("INFO"), "{normal}");
+    assert!(normal.contains("no plan started within the idle timeout"), "{normal}");
+    assert!(!normal.contains("zenoh::"), "zenoh's own log only with -vv: {normal}");
+    let quiet = run(&["-q"]);
+    assert!(!quiet.contains("waiting to be flashed"), "{quiet}");
+    assert!(quiet.contains("WARN") && quiet.contains("no plan started"), "{quiet}");
 }
 
 #[test]

@@ -329,7 +329,21 @@ struct Node<'s> {
     pass_us: Option<u64>,
     status: CarStatus,
     last_status: Option<WallInstant>,
-    log: &'s mut dyn FnMut(&str),
+    log: &'s mut dyn FnMut(Level, &str),
+    /// The peers this session saw at the last check (`None`: not checked yet).
+    peers: Option<usize>,
+}
+
+/// How much a car log line matters: `rule-car` shows warnings always,
+/// information by default, and details with `-v`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Level {
+    /// Something went wrong or was refused.
+    Warn,
+    /// Connection, flash, start, meetings, the end of the plan.
+    Info,
+    /// Every step.
+    Debug,
 }
 
 /// What the station asked, polled between steps.
@@ -358,7 +372,7 @@ struct Plan {
 pub fn run_car(
     cfg: &CarConfig,
     session: &zenoh::Session,
-    log: &mut dyn FnMut(&str),
+    log: &mut dyn FnMut(Level, &str),
 ) -> Result<CarExit, NetError> {
     let keys = &cfg.keys;
     let _token = session
@@ -428,6 +442,7 @@ pub fn run_car(
         },
         last_status: None,
         log,
+        peers: None,
     };
     node.publish_status(true);
     loop {
@@ -454,12 +469,29 @@ impl Node<'_> {
         Envelope { mission: self.cfg.mission, body }
     }
 
+    /// Says when the session's peers change: whether the car is connected.
+    fn check_connection(&mut self) {
+        let n = self.session.info().peers_zid().wait().count();
+        if self.peers == Some(n) {
+            return;
+        }
+        if n == 0 {
+            (self.log)(Level::Warn, "not connected to any peer (is the station running?)");
+        } else {
+            (self.log)(Level::Info, &format!("connected to {n} peer(s)"));
+        }
+        self.peers = Some(n);
+    }
+
     fn publish_status(&mut self, force: bool) {
         let due = self.last_status.is_none_or(|t| t.elapsed() >= self.cfg.status_every);
+        if due {
+            self.check_connection();
+        }
         if force || due {
             let bytes = self.envelope(Body::Status(self.status)).to_vec();
             if let Err(e) = self.status_pub.put(bytes).wait() {
-                (self.log)(&format!("cannot publish status: {e}"));
+                (self.log)(Level::Warn, &format!("cannot publish status: {e}"));
             }
             self.last_status = Some(WallInstant::now());
         }
@@ -471,7 +503,7 @@ impl Node<'_> {
         self.seq = self.seq.wrapping_add(1);
         let bytes = self.envelope(Body::Event(ev)).to_vec();
         if let Err(e) = self.events_pub.put(bytes).wait() {
-            (self.log)(&format!("cannot publish an event: {e}"));
+            (self.log)(Level::Warn, &format!("cannot publish an event: {e}"));
         }
     }
 
@@ -484,13 +516,13 @@ impl Node<'_> {
             let (reply, plan) = self.judge_flash(&bytes, running);
             match &reply {
                 FlashReply::Accepted { plan, steps } => {
-                    (self.log)(&format!("flashed: plan {plan:016x}, {steps} steps"))
+                    (self.log)(Level::Info, &format!("flashed: plan {plan:016x}, {steps} steps"))
                 }
-                FlashReply::Refused(r) => (self.log)(&format!("refused a flash: {r}")),
+                FlashReply::Refused(r) => (self.log)(Level::Warn, &format!("refused a flash: {r}")),
             }
             let out = self.envelope(Body::FlashReply(reply)).to_vec();
             if let Err(e) = query.reply(query.key_expr().clone(), out).wait() {
-                (self.log)(&format!("cannot answer a flash: {e}"));
+                (self.log)(Level::Warn, &format!("cannot answer a flash: {e}"));
             }
             if plan.is_some() {
                 accepted = plan;
@@ -572,7 +604,7 @@ impl Node<'_> {
             match s.kind() {
                 zenoh::sample::SampleKind::Put => self.absent.0 &= !bit,
                 zenoh::sample::SampleKind::Delete => {
-                    (self.log)(&format!("peer {name} is gone"));
+                    (self.log)(Level::Info, &format!("peer {name} is gone"));
                     self.absent.0 |= bit;
                 }
             }
@@ -586,8 +618,13 @@ impl Node<'_> {
                 Ok(Envelope { body: Body::Light(Light { vertex, east_west }), .. }) => {
                     self.lights.insert(vertex, east_west);
                 }
-                Ok(_) => (self.log)(&format!("ignored a non-light message on {}", s.key_expr())),
-                Err(e) => (self.log)(&format!("ignored a message on {}: {e}", s.key_expr())),
+                Ok(_) => (self.log)(
+                    Level::Warn,
+                    &format!("ignored a non-light message on {}", s.key_expr()),
+                ),
+                Err(e) => {
+                    (self.log)(Level::Warn, &format!("ignored a message on {}: {e}", s.key_expr()))
+                }
             }
         }
         let mut asked = Asked::Nothing;
@@ -603,8 +640,10 @@ impl Node<'_> {
                 Ok(Envelope { body: Body::Control(Control::Abort { plan }), .. }) => {
                     asked = Asked::Abort { plan };
                 }
-                Ok(_) => (self.log)("ignored a non-control message on the control key"),
-                Err(e) => (self.log)(&format!("ignored a control message: {e}")),
+                Ok(_) => {
+                    (self.log)(Level::Warn, "ignored a non-control message on the control key")
+                }
+                Err(e) => (self.log)(Level::Warn, &format!("ignored a control message: {e}")),
             }
         }
         asked
@@ -661,6 +700,15 @@ impl Node<'_> {
         let t0 = WallInstant::now();
         let scale = u128::from(plan.scale);
         let sim_now = || (t0.elapsed().as_micros() * scale / 1_000_000) as u64;
+        (self.log)(
+            Level::Info,
+            &format!(
+                "started at step {} of {} (simulated time x{:.2})",
+                plan.resume.map_or(0, |r| r.step),
+                plan.steps,
+                plan.scale as f64 / 1000.0
+            ),
+        );
         match plan.resume {
             Some(r) => {
                 self.event(EventKind::Started { step: r.step });
@@ -695,7 +743,7 @@ impl Node<'_> {
                 _ => {}
             }
             if cfg.run_limit.is_some_and(|l| t0.elapsed() >= l) {
-                (self.log)("run limit reached: giving the plan up");
+                (self.log)(Level::Warn, "run limit reached: giving the plan up");
                 break CarExit::Aborted;
             }
             let now = sim_now();
@@ -709,7 +757,10 @@ impl Node<'_> {
             io.now = Instant::from_millis(now);
             let pass = run_once(&mut exec, &mut io).unwrap_or_default();
             if pass.bad_frames > 0 {
-                (self.log)(&format!("refused {} malformed sync frame(s)", pass.bad_frames));
+                (self.log)(
+                    Level::Warn,
+                    &format!("refused {} malformed sync frame(s)", pass.bad_frames),
+                );
             }
             for cmd in std::mem::take(&mut io.commands) {
                 body.command(cmd, &self.pos);
@@ -743,7 +794,7 @@ impl Node<'_> {
         let name = self.cfg.world.requests.get(usize::from(m.request)).map_or("", String::as_str);
         let key = self.cfg.keys.sync(&Keys::chunk(name, m.request), m.occurrence);
         if let Err(e) = self.session.put(key, frame.to_vec()).wait() {
-            (self.log)(&format!("cannot send a sync message: {e}"));
+            (self.log)(Level::Warn, &format!("cannot send a sync message: {e}"));
         }
     }
 
@@ -751,22 +802,65 @@ impl Node<'_> {
     /// status changed.
     fn report(&mut self, reports: Vec<Report>, exec: &Executor<'_>) -> bool {
         let before = self.status;
+        let cfg = self.cfg;
+        let world = &cfg.world;
+        let vertex_name =
+            |v: u16| world.vertices.get(usize::from(v)).map_or("?".to_owned(), |x| x.name.clone());
+        let request_name =
+            |r: u16| world.requests.get(usize::from(r)).cloned().unwrap_or_else(|| format!("#{r}"));
+        let car_names = |mask: u64| -> String {
+            let names: Vec<&str> = (0..world.cars.len())
+                .filter(|&i| i < 64 && mask & (1 << i) != 0)
+                .map(|i| world.cars[i].name.as_str())
+                .collect();
+            names.join(", ")
+        };
         for r in reports {
             match r {
                 Report::Progress(step, vertex) => {
+                    (self.log)(Level::Debug, &format!("step {step}: at {}", vertex_name(vertex)));
                     self.status.vertex = vertex;
                     self.event(EventKind::Reached { step, vertex });
                 }
                 Report::Begin(request, occurrence) => {
+                    let what = match occurrence {
+                        // For people the first meeting is occurrence 1.
+                        Some(k) => format!(
+                            "meeting for {} (occurrence {}): every owner is here, serving",
+                            request_name(request),
+                            k + 1
+                        ),
+                        None => format!("serving {}", request_name(request)),
+                    };
+                    (self.log)(Level::Info, &what);
                     self.event(EventKind::ServiceStart { request, occurrence })
                 }
-                Report::End(request) => self.event(EventKind::ServiceEnd { request }),
-                Report::Waiting(_, _, missing) => self.status.waiting_on = PeerSet(missing),
+                Report::End(request) => {
+                    (self.log)(Level::Debug, &format!("served {}", request_name(request)));
+                    self.event(EventKind::ServiceEnd { request })
+                }
+                Report::Waiting(request, occurrence, missing) => {
+                    if self.status.waiting_on != PeerSet(missing) {
+                        (self.log)(
+                            Level::Info,
+                            &format!(
+                                "at the meeting for {} (occurrence {}): waiting for {}",
+                                request_name(request),
+                                occurrence + 1,
+                                car_names(missing)
+                            ),
+                        );
+                    }
+                    self.status.waiting_on = PeerSet(missing)
+                }
                 Report::Fault(robot_fw::Fault::StepTimeout { step, vertex }) => {
-                    (self.log)(&format!("step {step} (to vertex {vertex}) overran its timeout"));
+                    (self.log)(
+                        Level::Warn,
+                        &format!("step {step} (to vertex {vertex}) overran its timeout"),
+                    );
                     self.event(EventKind::StepTimeout { step, vertex });
                 }
-                Report::Fault(f) => (self.log)(&format!("firmware fault: {f:?}")),
+                Report::Fault(f) => (self.log)(Level::Warn, &format!("firmware fault: {f:?}")),
             }
         }
         let state = exec.state();

@@ -17,7 +17,7 @@ use rule_station::diagnostic::InputError;
 use rule_station::mission::Mission;
 use rule_station::simulation::city_spec;
 use rule_station::synthesis::strategy::mission_file_hash;
-use sim_hal::net::{CarConfig, CarExit, Endpoints, Keys, open, peak_memory_kib, run_car};
+use sim_hal::net::{CarConfig, CarExit, Endpoints, Keys, Level, open, peak_memory_kib, run_car};
 use zenoh::Wait;
 
 /// Run one car of a deployment: a simulated body driven by the robot firmware, over zenoh.
@@ -55,6 +55,38 @@ struct Args {
     /// The loop period, in wall milliseconds.
     #[arg(long, value_name = "MS", default_value_t = 5)]
     tick_ms: u64,
+    /// Log more: every step (-v), and zenoh's own messages (-vv).
+    #[arg(short, long, action = clap::ArgAction::Count, conflicts_with = "quiet")]
+    verbose: u8,
+    /// Log only warnings (refusals, faults, lost connection).
+    #[arg(short, long)]
+    quiet: bool,
+}
+
+/// Logs go to standard error through `tracing`: warnings always,
+/// connection, flash, start, meetings and the end by default, every step
+/// with `-v`, zenoh's own with `-vv`.
+fn init_logging(args: &Args) {
+    use std::io::IsTerminal;
+    use tracing_subscriber::filter::LevelFilter;
+    let ours = match (args.quiet, args.verbose) {
+        (true, _) => LevelFilter::WARN,
+        (false, 0) => LevelFilter::INFO,
+        (false, _) => LevelFilter::DEBUG,
+    };
+    // zenoh logs through tracing too: silent (the car says what matters in
+    // its own words), unless -vv.
+    let theirs = if args.verbose >= 2 { LevelFilter::DEBUG } else { LevelFilter::OFF };
+    let filter = tracing_subscriber::filter::Targets::new()
+        .with_default(theirs)
+        .with_target("rule_car", ours);
+    use tracing_subscriber::layer::SubscriberExt;
+    use tracing_subscriber::util::SubscriberInitExt;
+    let fmt = tracing_subscriber::fmt::layer()
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_target(false);
+    let _ = tracing_subscriber::registry().with(filter).with(fmt).try_init();
 }
 
 fn seconds(what: &str, s: f64) -> Result<Duration, CliError> {
@@ -102,27 +134,34 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
     let endpoints = Endpoints::car(args.connect.clone(), args.listen.clone());
     let session = open(&endpoints).map_err(|e| CliError::Failed(e.to_string()))?;
     let name = args.name.clone();
-    let mut log = |line: &str| eprintln!("rule-car {name}: {line}");
-    log(&format!(
-        "robot {robot} of mission {} (listen {:?}, connect {:?}); waiting to be flashed",
-        mission.name, endpoints.listen, endpoints.connect
-    ));
+    let mut log = |level: Level, line: &str| match level {
+        Level::Warn => tracing::warn!(target: "rule_car", "rule-car {name}: {line}"),
+        Level::Info => tracing::info!(target: "rule_car", "rule-car {name}: {line}"),
+        Level::Debug => tracing::debug!(target: "rule_car", "rule-car {name}: {line}"),
+    };
+    log(
+        Level::Info,
+        &format!(
+            "robot {robot} of mission {} (listen {:?}, connect {:?}); waiting to be flashed",
+            mission.name, endpoints.listen, endpoints.connect
+        ),
+    );
     let exit = run_car(&cfg, &session, &mut log).map_err(|e| CliError::Failed(e.to_string()))?;
     let _ = session.close().wait();
     if let Some(kib) = peak_memory_kib() {
-        log(&format!("peak memory {:.1} MiB", kib as f64 / 1024.0));
+        log(Level::Info, &format!("peak memory {:.1} MiB", kib as f64 / 1024.0));
     }
     Ok(match exit {
         CarExit::Done => {
-            log("plan done");
+            log(Level::Info, "plan done");
             ExitCode::SUCCESS
         }
         CarExit::Aborted => {
-            log("plan aborted");
+            log(Level::Warn, "plan aborted");
             ExitCode::from(1)
         }
         CarExit::Idle => {
-            log("no plan started within the idle timeout");
+            log(Level::Warn, "no plan started within the idle timeout");
             ExitCode::from(3)
         }
     })
@@ -130,6 +169,7 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    init_logging(&args);
     match run(&args) {
         Ok(code) => code,
         Err(e) => report(&e),

@@ -42,6 +42,9 @@ impl CliError {
 /// before this returns.
 pub fn run() -> Result<ExitCode, CliError> {
     let cli = args::Cli::parse();
+    QUIET.store(cli.quiet, std::sync::atomic::Ordering::Relaxed);
+    #[cfg(feature = "zenoh")]
+    init_network_logging(cli.verbose);
     match cli.command {
         args::Command::Bench(a) => cmd::bench::run(&a),
         args::Command::Compile(a) => cmd::compile::run(&a),
@@ -55,6 +58,41 @@ pub fn run() -> Result<ExitCode, CliError> {
         args::Command::Monitor(a) => cmd::monitor::run(&a),
         args::Command::Sim(a) => cmd::sim::run(&a),
     }
+}
+
+static QUIET: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// `true` under `-q`: notes and progress are not shown.
+pub fn quiet() -> bool {
+    QUIET.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// A note for the user on standard error (a file written, what is awaited),
+/// silenced by `-q`.
+pub fn note(line: impl std::fmt::Display) {
+    if !quiet() {
+        eprintln!("{line}");
+    }
+}
+
+/// zenoh logs through `tracing`: nothing by default (the station reports
+/// network failures itself, in one line), information with `-v`, debug
+/// with `-vv`, to standard error.
+#[cfg(feature = "zenoh")]
+fn init_network_logging(verbose: u8) {
+    use std::io::IsTerminal;
+    use tracing_subscriber::filter::LevelFilter;
+    use tracing_subscriber::layer::SubscriberExt;
+    use tracing_subscriber::util::SubscriberInitExt;
+    let level = match verbose {
+        0 => LevelFilter::OFF,
+        1 => LevelFilter::INFO,
+        _ => LevelFilter::DEBUG,
+    };
+    let fmt = tracing_subscriber::fmt::layer()
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal());
+    let _ = tracing_subscriber::registry().with(level).with(fmt).try_init();
 }
 
 /// Prints an error as a report on standard error and returns its exit code.

@@ -59,7 +59,7 @@ pub fn write_tables(out: &Path, mission: &Mission, s: &Synthesis) -> Result<(), 
     for (r, p) in mission.robots.iter().zip(&s.robots) {
         let path = table_path(out, &r.name);
         std::fs::write(&path, &p.table).map_err(io)?;
-        eprintln!("wrote {}", path.display());
+        crate::cli::note(format!("wrote {}", path.display()));
     }
     Ok(())
 }
@@ -365,7 +365,12 @@ fn write_dots(dir: &Path, mission: &Mission, s: &Synthesis) -> Result<(), CliErr
             .map_err(io)?;
         names.push(format!("{name}.dot"));
     }
-    eprintln!("wrote {} automata into {}: {}", names.len(), dir.display(), names.join(" "));
+    crate::cli::note(format!(
+        "wrote {} automata into {}: {}",
+        names.len(),
+        dir.display(),
+        names.join(" ")
+    ));
     Ok(())
 }
 
@@ -386,7 +391,7 @@ pub fn run(args: &CompileArgs) -> Result<ExitCode, CliError> {
         candidates: args.candidates,
         max_states: args.max_states,
         construction: args.construction,
-        progress: true,
+        progress: !crate::cli::quiet(),
         ..Config::default()
     };
     let s = match args.method {

@@ -43,7 +43,7 @@ pub fn man(args: &ManArgs) -> Result<ExitCode, CliError> {
         page(name.clone(), sub.clone().name(name))?;
     }
     for p in &written {
-        eprintln!("wrote {}", p.display());
+        crate::cli::note(format!("wrote {}", p.display()));
     }
     Ok(ExitCode::SUCCESS)
 }

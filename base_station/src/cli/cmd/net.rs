@@ -64,12 +64,12 @@ mod imp {
         } else {
             format!("connected to {}", e.connect.join(", "))
         };
-        eprintln!(
+        crate::cli::note(format!(
             "waiting up to {:.0} s for cars {} ({place}, mission {})",
             wait.as_secs_f64(),
             names.join(", "),
             d.mission.name
-        );
+        ));
         let outcomes =
             flash_team(d, s, wait, timeout).map_err(|e| CliError::Failed(e.to_string()))?;
         let mut failures = Vec::new();

@@ -32,8 +32,12 @@ pub fn compile_plans(
     let mission_path = crate::mission::mission_path_for(task_path, mission)?;
     let mission = Mission::load(&mission_path)?;
     let task = Task::parse(task_path, src, &mission.alphabet)?;
-    let s = synthesize(&mission, &task, &Config { progress: true, ..Config::default() })
-        .map_err(|e| CliError::Failed(e.to_string()))?;
+    let s = synthesize(
+        &mission,
+        &task,
+        &Config { progress: !crate::cli::quiet(), ..Config::default() },
+    )
+    .map_err(|e| CliError::Failed(e.to_string()))?;
     if s.status != Status::Ok {
         return Err(CliError::Failed(format!(
             "no plan to {purpose}: {}",
@@ -94,7 +98,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
             std::fs::create_dir_all(dir).map_err(io)?;
         }
         std::fs::write(path, sim_hal::svg::draw(&spec, &edges(&mission), &report)).map_err(io)?;
-        eprintln!("wrote {}", path.display());
+        crate::cli::note(format!("wrote {}", path.display()));
     }
     let name = |v: u16| {
         mission.city.vertices().nth(usize::from(v)).map_or("?", |v| mission.city.name(v)).to_owned()
@@ -163,7 +167,7 @@ fn draw_map_only(args: &SimArgs, path: &Path) {
         let _ = std::fs::create_dir_all(dir);
     }
     if std::fs::write(path, sim_hal::svg::draw_map(&spec, &edges(&m))).is_ok() {
-        eprintln!("wrote {} (the map: there is no plan to run)", path.display());
+        crate::cli::note(format!("wrote {} (the map: there is no plan to run)", path.display()));
     }
 }
 
