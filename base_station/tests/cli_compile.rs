@@ -41,6 +41,8 @@ fn compile_the_paper_case_study_as_json() {
     let j = json(&o);
     assert_eq!(j["status"], "ok");
     assert_eq!(j["method"], "ag");
+    assert_eq!(j["construction"], "explicit");
+    assert!(j["search"].is_null(), "no exact search ran");
     assert_eq!(j["trace_closed"], false);
     assert_eq!(j["trace_witness"]["word"], serde_json::json!(["L4", "L5"]));
     assert_eq!(j["trace_witness"]["swapped"], serde_json::json!(["L5", "L4"]));
@@ -232,6 +234,7 @@ fn centralized_baseline_finds_the_same_plans() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let j = json(&o);
     assert_eq!(j["method"], "centralized");
+    assert_eq!(j["construction"], "centralized");
     assert!(
         j["centralized_states"].as_u64().unwrap() > 100,
         "it searches the product of the motions"

@@ -236,9 +236,9 @@ fn independent_parts_are_synthesized_apart() {
     // C1 owns L1 and L4, C2 owns L2 and L3: the two chains share no robot.
     let (m, s) = run(&paper_mission(), "(L1 L4) & (L2 L3)");
     assert_eq!(s.status, Status::Ok, "{:?}", s.reason);
-    let texts: Vec<&str> = s.parts.iter().map(|p| p.task.as_str()).collect();
+    let texts: Vec<&str> = s.parts().iter().map(|p| p.task.as_str()).collect();
     assert_eq!(texts, ["((L1 L4))", "((L2 L3))"]);
-    assert!(s.parts.iter().all(|p| p.global.is_some()));
+    assert!(s.parts().iter().all(|p| p.global.is_some()));
     assert_eq!(services(&m, &s), ["L1 L4", "L2 L3"]);
     let w = |t: &str| t.split(' ').map(|n| m.alphabet.lookup(n).unwrap()).collect::<Vec<_>>();
     assert!(s.accepts(&w("L2 L1 L4 L3")));
@@ -258,7 +258,7 @@ fn independent_parts_are_synthesized_apart() {
     assert!(team.iter().all(|w| s.accepts(w)));
     // A shared request joins the parts: no decomposition.
     let (_, s) = run(&paper_mission(), "(L1 H1) & (L2 H1)");
-    assert!(s.parts.is_empty());
+    assert!(s.parts().is_empty());
 }
 
 #[test]
@@ -426,6 +426,7 @@ fn every_task_shape_is_synthesized_on_demand_in_few_states() {
         let name = family.name();
         assert_eq!(s.status, Status::Ok, "{name} {robots}: {:?}", s.reason);
         assert!(s.automata.global.is_none(), "{name}: not on demand");
+        assert!(matches!(s.provenance, rule_station::synthesis::Provenance::OnDemand));
         let search = s.search.unwrap();
         // Linear in the team, not exponential: the first search walks each
         // shuffle in as many steps as it has requests; the objective's

@@ -165,7 +165,7 @@ pub fn synthesize_centralized(
     let hash = strategy::plan_hash(&mission.source, &task.source);
     let mut out = Synthesis::unsolved(automata, hash, Objective::Any);
     out.status = Status::NoSolutionFound;
-    out.centralized_states = Some(run.states);
+    out.provenance = super::Provenance::Centralized { states: run.states };
     let Some(word) = run.word else {
         out.status = if run.bounded { Status::NoSolutionFound } else { Status::NoSolutionExists };
         out.reason = Some(if run.bounded {

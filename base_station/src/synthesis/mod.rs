@@ -266,15 +266,61 @@ pub struct Synthesis {
     pub baseline: Option<(Quality, Vec<Symbol>)>,
     /// How many distinct sets of service plans were compared.
     pub compared: usize,
-    /// For the centralized baseline: the product states it visited.
-    pub centralized_states: Option<usize>,
-    /// The independent parts the task was decomposed into (empty if none);
-    /// `automata` then holds no automaton of the whole task, and each
-    /// robot's A_i and A_i^E are those of its own part.
-    pub parts: Vec<Part>,
+    /// How the plans were synthesized: explicitly, on demand, in parts,
+    /// or by the centralized baseline.
+    pub provenance: Provenance,
     /// The task, when its words are judged by derivatives: it was
     /// synthesized on demand or in parts (`automata.global` is then `None`).
     pub lazy_task: Option<crate::automata::regex::Ast>,
+}
+
+/// How a synthesis was carried out.
+#[derive(Clone, Debug)]
+pub enum Provenance {
+    /// The paper's steps with explicit minimal DFAs: `automata` holds A,
+    /// ||A_i^E and A_G.
+    Explicit,
+    /// On demand ([`search`]): no automaton of the whole task was built;
+    /// [`Synthesis::search`] says how many states the search built.
+    OnDemand,
+    /// Part by part: the task's independent parts, each synthesized on its
+    /// own (explicitly or on demand) and the plans combined.
+    Parts(Vec<Part>),
+    /// The centralized baseline: the product states it visited.
+    Centralized {
+        /// States of the product of every robot's motion with A visited.
+        states: usize,
+    },
+}
+
+impl Provenance {
+    /// The name in reports (`construction` in the JSON).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Provenance::Explicit => "explicit",
+            Provenance::OnDemand => "on-demand",
+            Provenance::Parts(_) => "parts",
+            Provenance::Centralized { .. } => "centralized",
+        }
+    }
+}
+
+impl Synthesis {
+    /// The task's independent parts, when it was synthesized part by part.
+    pub fn parts(&self) -> &[Part] {
+        match &self.provenance {
+            Provenance::Parts(p) => p,
+            _ => &[],
+        }
+    }
+
+    /// The product states the centralized baseline visited, when it ran.
+    pub fn centralized_states(&self) -> Option<usize> {
+        match self.provenance {
+            Provenance::Centralized { states } => Some(states),
+            _ => None,
+        }
+    }
 }
 
 /// One independent part of a decomposed task, synthesized on its own.
@@ -312,8 +358,7 @@ impl Synthesis {
             quality: None,
             baseline: None,
             compared: 0,
-            centralized_states: None,
-            parts: Vec::new(),
+            provenance: Provenance::Explicit,
             lazy_task: None,
         }
     }

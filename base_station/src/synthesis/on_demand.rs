@@ -28,6 +28,7 @@ pub(super) fn synthesize_on_demand(
     let automata = Automata { global: None, projected, implementable, product: None, ag: None };
     let mut out = Synthesis::unsolved(automata, hash, config.objective);
     out.lazy_task = Some(task.ast.clone());
+    out.provenance = Provenance::OnDemand;
     if out.automata.implementable.iter().any(Dfa::is_empty) {
         // Certain at once: a robot can carry out none of its local words.
         out.reason = Some(explain::why_product_empty(

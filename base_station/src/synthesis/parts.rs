@@ -102,7 +102,7 @@ pub(super) fn synthesize_parts(
             let mut s = s;
             s.reason =
                 s.reason.map(|r| format!("in the independent part `{text}` of the task: {r}"));
-            s.parts = parts;
+            s.provenance = Provenance::Parts(parts);
             s.automata.global = None;
             s.automata.product = None;
             s.automata.ag = None;
@@ -162,6 +162,6 @@ pub(super) fn synthesize_parts(
     out.automata.product = None;
     out.automata.ag = None;
     out.lazy_task = Some(task.ast.clone());
-    out.parts = parts;
+    out.provenance = Provenance::Parts(parts);
     Ok(out)
 }

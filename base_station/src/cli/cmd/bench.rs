@@ -107,21 +107,13 @@ fn run_case(case: Case) -> Result<ExitCode, CliError> {
         Ok(s) => {
             j["status"] = json!(s.status);
             // Stable types: numbers or null, and the construction by name.
-            let construction = if case.centralized {
-                "centralized"
-            } else if !s.parts.is_empty() {
-                "parts"
-            } else if s.automata.global.is_some() {
-                "explicit"
-            } else {
-                "on-demand"
-            };
+            let construction = s.provenance.name();
             j["construction"] = json!(construction);
             j["global_dfa_states"] =
                 json!(s.automata.global.as_ref().map(|g| g.live_state_count()));
-            j["parts"] = json!(s.parts.len());
+            j["parts"] = json!(s.parts().len());
             j["part_dfa_states_max"] = json!(
-                s.parts
+                s.parts()
                     .iter()
                     .filter_map(|p| p.global.as_ref())
                     .map(|d| d.live_state_count())
@@ -134,7 +126,7 @@ fn run_case(case: Case) -> Result<ExitCode, CliError> {
             }
             j["product_states"] = json!(s.automata.product.as_ref().map(|d| d.live_state_count()));
             j["ag_states"] = json!(s.automata.ag.as_ref().map(|d| d.live_state_count()));
-            j["centralized_states"] = json!(s.centralized_states);
+            j["centralized_states"] = json!(s.centralized_states());
             j["ok"] = json!(s.status == Status::Ok);
             let mut steps = serde_json::Map::new();
             for (name, d) in &s.timings {

@@ -106,8 +106,9 @@ pub fn to_json(mission: &Mission, s: &Synthesis, out: &Path) -> Value {
         "mission": mission.name,
         "plan_hash": format!("{:016x}", s.plan_hash),
         "alphabet": alpha.names(),
+        "construction": s.provenance.name(),
         "global_dfa_states": s.automata.global.as_ref().map(Dfa::live_state_count),
-        "task_parts": (!s.parts.is_empty()).then(|| s.parts.iter()
+        "task_parts": (!s.parts().is_empty()).then(|| s.parts().iter()
             .map(|p| json!({
                 "task": p.task,
                 "robots": p.robots.iter().map(|&i| &mission.robots[i].name).collect::<Vec<_>>(),
@@ -123,7 +124,7 @@ pub fn to_json(mission: &Mission, s: &Synthesis, out: &Path) -> Value {
         "product_states": s.automata.product.as_ref().map(|d| d.live_state_count()),
         "ag_states": s.automata.ag.as_ref().map(|d| d.live_state_count()),
         "search": s.search,
-        "centralized_states": s.centralized_states,
+        "centralized_states": s.centralized_states(),
         "word": s.word.as_ref().map(|w| names(alpha, w)),
         "objective": s.objective,
         "makespan_s": s.quality.map(|q| q.makespan_s),
@@ -169,13 +170,13 @@ pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> Str
                 timing("global_dfa")
             );
         }
-        None if !s.parts.is_empty() => {
+        None if !s.parts().is_empty() => {
             let _ = writeln!(
                 t,
                 "  A (task)              split into {} independent parts (no robot serves two):",
-                s.parts.len()
+                s.parts().len()
             );
-            for p in &s.parts {
+            for p in s.parts() {
                 let names: Vec<&str> =
                     p.robots.iter().map(|&i| mission.robots[i].name.as_str()).collect();
                 let states = |d: &Option<Dfa>| {
@@ -200,7 +201,7 @@ pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> Str
             );
         }
     }
-    if let Some(n) = s.centralized_states {
+    if let Some(n) = s.centralized_states() {
         let _ = writeln!(
             t,
             "  centralized product   {n:>6} states visited  {}",
@@ -341,7 +342,7 @@ fn write_dots(dir: &Path, mission: &Mission, s: &Synthesis) -> Result<(), CliErr
     let mut files: Vec<(String, &Dfa)> =
         s.automata.global.iter().map(|g| ("A".to_owned(), g)).collect();
     // A task split into parts: each part's own automata.
-    for (k, p) in s.parts.iter().enumerate() {
+    for (k, p) in s.parts().iter().enumerate() {
         for (name, d) in [("A", &p.global), ("product", &p.product), ("AG", &p.ag)] {
             if let Some(d) = d {
                 files.push((format!("{name}_part{k}"), d));
@@ -349,7 +350,7 @@ fn write_dots(dir: &Path, mission: &Mission, s: &Synthesis) -> Result<(), CliErr
         }
     }
     // The centralized baseline builds no local automata.
-    for (i, r) in mission.robots.iter().enumerate().filter(|_| s.centralized_states.is_none()) {
+    for (i, r) in mission.robots.iter().enumerate().filter(|_| s.centralized_states().is_none()) {
         files.push((format!("A_{}", r.name), &s.automata.projected[i]));
         files.push((format!("AE_{}", r.name), &s.automata.implementable[i]));
     }
