@@ -340,9 +340,9 @@ struct Node<'s> {
 pub enum Level {
     /// Something went wrong or was refused.
     Warn,
-    /// Connection, flash, start, meetings, the end of the plan.
+    /// Connection, flash, start, every step, meetings, the end of the plan.
     Info,
-    /// Every step.
+    /// Every wait-and-leave message sent.
     Debug,
 }
 
@@ -793,6 +793,7 @@ impl Node<'_> {
         let Ok(m) = SyncMessage::decode(frame) else { return };
         let name = self.cfg.world.requests.get(usize::from(m.request)).map_or("", String::as_str);
         let key = self.cfg.keys.sync(&Keys::chunk(name, m.request), m.occurrence);
+        (self.log)(Level::Debug, &format!("wait-and-leave message for {name} on {key}"));
         if let Err(e) = self.session.put(key, frame.to_vec()).wait() {
             (self.log)(Level::Warn, &format!("cannot send a sync message: {e}"));
         }
@@ -818,7 +819,7 @@ impl Node<'_> {
         for r in reports {
             match r {
                 Report::Progress(step, vertex) => {
-                    (self.log)(Level::Debug, &format!("step {step}: at {}", vertex_name(vertex)));
+                    (self.log)(Level::Info, &format!("step {step}: at {}", vertex_name(vertex)));
                     self.status.vertex = vertex;
                     self.event(EventKind::Reached { step, vertex });
                 }

@@ -55,7 +55,7 @@ struct Args {
     /// The loop period, in wall milliseconds.
     #[arg(long, value_name = "MS", default_value_t = 5)]
     tick_ms: u64,
-    /// Log more: every step (-v), and zenoh's own messages (-vv).
+    /// Log more: every wait-and-leave message (-v), and zenoh's own log (-vv).
     #[arg(short, long, action = clap::ArgAction::Count, conflicts_with = "quiet")]
     verbose: u8,
     /// Log only warnings (refusals, faults, lost connection).
@@ -63,9 +63,9 @@ struct Args {
     quiet: bool,
 }
 
-/// Logs go to standard error through `tracing`: warnings always,
-/// connection, flash, start, meetings and the end by default, every step
-/// with `-v`, zenoh's own with `-vv`.
+/// Logs go to standard error through `tracing`: warnings always;
+/// connection, flash, start, every step, meetings and the end by default;
+/// every wait-and-leave message with `-v`; zenoh's own with `-vv`.
 fn init_logging(args: &Args) {
     use std::io::IsTerminal;
     use tracing_subscriber::filter::LevelFilter;

@@ -94,6 +94,7 @@ pub(super) fn synthesize_explicit(
     config: &Config,
     hash: u64,
 ) -> Result<Synthesis, SynthesisError> {
+    let _busy = super::progress::Busy::new("explicit construction", config.progress);
     let mut clock = Clock::new();
     let dist = &mission.distribution;
     let global = task.min_dfa(&mission.alphabet)?;

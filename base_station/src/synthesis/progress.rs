@@ -52,3 +52,48 @@ impl Drop for Progress {
         }
     }
 }
+
+/// A spinner for work that cannot count its steps (the explicit
+/// construction): shown on a terminal once the work has run for a second,
+/// with the time elapsed, until dropped.
+#[derive(Debug)]
+pub struct Busy {
+    done: Option<std::sync::mpsc::Sender<()>>,
+    watcher: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Busy {
+    /// Starts watching the work `what` (nothing is drawn unless `enabled`).
+    pub fn new(what: &'static str, enabled: bool) -> Self {
+        if !enabled {
+            return Busy { done: None, watcher: None };
+        }
+        let (tx, rx) = std::sync::mpsc::channel::<()>();
+        let watcher = std::thread::spawn(move || {
+            if rx.recv_timeout(QUIET_FOR).is_ok() {
+                return;
+            }
+            let bar = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
+            let style = ProgressStyle::with_template("{spinner} {msg}, {elapsed}")
+                .unwrap_or_else(|_| ProgressStyle::default_spinner());
+            bar.set_style(style);
+            bar.set_message(what);
+            bar.enable_steady_tick(Duration::from_millis(200));
+            // Until the work is done (or its owner gone).
+            let _ = rx.recv();
+            bar.finish_and_clear();
+        });
+        Busy { done: Some(tx), watcher: Some(watcher) }
+    }
+}
+
+impl Drop for Busy {
+    fn drop(&mut self) {
+        if let Some(tx) = self.done.take() {
+            let _ = tx.send(());
+        }
+        if let Some(w) = self.watcher.take() {
+            let _ = w.join();
+        }
+    }
+}
