@@ -841,7 +841,7 @@ impl Node<'_> {
                     self.event(EventKind::ServiceEnd { request })
                 }
                 Report::Waiting(request, occurrence, missing) => {
-                    if self.status.waiting_on != PeerSet(missing) {
+                    if missing != 0 && self.status.waiting_on != PeerSet(missing) {
                         (self.log)(
                             Level::Info,
                             &format!(
