@@ -413,7 +413,9 @@ fn every_task_shape_is_synthesized_on_demand_in_few_states() {
         (Family::Tailed, 10),
         (Family::Looped, 10),
         (Family::Untraceable, 10),
+        (Family::Mixed, 10),
         (Family::Tailed, 32),
+        (Family::Mixed, 32),
         (Family::Looped, 32),
         (Family::Untraceable, 32),
         (Family::Joined, 32),
@@ -421,17 +423,22 @@ fn every_task_shape_is_synthesized_on_demand_in_few_states() {
         let g = mission(family, robots, 2, grid_for(145), 7);
         let m = Mission::parse(Path::new("g.toml"), g.mission.clone()).unwrap();
         let t = Task::parse(Path::new("g.re"), g.task.clone(), &m.alphabet).unwrap();
-        let config = Config { construction: Construction::OnDemand, ..Config::default() };
+        // The first plans found (the objective's second search is capped
+        // separately).
+        let config = Config {
+            construction: Construction::OnDemand,
+            objective: rule_station::synthesis::Objective::Any,
+            ..Config::default()
+        };
         let s = synthesize(&m, &t, &config).unwrap();
         let name = family.name();
         assert_eq!(s.status, Status::Ok, "{name} {robots}: {:?}", s.reason);
         assert!(s.automata.global.is_none(), "{name}: not on demand");
         assert!(matches!(s.provenance, rule_station::synthesis::Provenance::OnDemand));
         let search = s.search.unwrap();
-        // Linear in the team, not exponential: the first search walks each
-        // shuffle in as many steps as it has requests; the objective's
-        // second search is capped at 10,000 states more.
-        assert!(search.states < 4 * robots + 10_100, "{name} {robots}: {search:?}");
+        // Linear in the team, not exponential: the search walks each
+        // shuffle in as many steps as it has requests.
+        assert!(search.states < 20 * robots, "{name} {robots}: {search:?}");
         let word = s.word.clone().unwrap();
         let h0 = m.alphabet.lookup("H0").unwrap();
         match family {

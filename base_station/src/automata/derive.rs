@@ -50,6 +50,10 @@ pub struct Terms {
     /// The trace-closedness certificate's facts, for `facts_for`.
     facts: HashMap<TermId, Facts>,
     facts_for: Option<Distribution>,
+    /// Per term, the least and most occurrences of each request.
+    counts: HashMap<TermId, Vec<(u32, u32)>>,
+    /// Per term, the requests every word holds.
+    must: HashMap<TermId, Vec<Symbol>>,
 }
 
 /// What the certificate knows of a term: its requests, the requests that
@@ -301,6 +305,147 @@ impl Terms {
         done[&t]
     }
 
+    /// The requests that every word of the term holds, in symbol order
+    /// (for `∅`, which has no word, none: the safe answer for a caller that
+    /// relies on them).
+    pub fn must(&mut self, t: TermId) -> Vec<Symbol> {
+        if let Some(m) = self.must.get(&t) {
+            return m.clone();
+        }
+        let term = self.terms[t.0 as usize].clone();
+        let m: Vec<Symbol> = match &term {
+            Term::Empty | Term::Eps | Term::Star(_) => Vec::new(),
+            Term::Sym(a) => vec![*a],
+            Term::Cat(v) | Term::Shuf(v) => {
+                let mut all: Vec<Symbol> = v.iter().flat_map(|&k| self.must(k)).collect();
+                all.sort_unstable();
+                all.dedup();
+                all
+            }
+            Term::Alt(v) => {
+                let mut common: Option<Vec<Symbol>> = None;
+                for &k in v {
+                    let mk = self.must(k);
+                    common = Some(match common {
+                        None => mk,
+                        Some(c) => c.into_iter().filter(|a| mk.contains(a)).collect(),
+                    });
+                }
+                common.unwrap_or_default()
+            }
+        };
+        self.must.insert(t, m.clone());
+        m
+    }
+
+    /// How often each of the `universe` requests occurs in the term's
+    /// words: `(least, most)`, `most` being `u32::MAX` for unbounded.
+    fn counts(&mut self, t: TermId, universe: usize) -> Vec<(u32, u32)> {
+        if let Some(c) = self.counts.get(&t).filter(|c| c.len() == universe) {
+            return c.clone();
+        }
+        let term = self.terms[t.0 as usize].clone();
+        let add = |a: u32, b: u32| a.saturating_add(b);
+        let c: Vec<(u32, u32)> = match &term {
+            Term::Empty | Term::Eps => vec![(0, 0); universe],
+            Term::Sym(x) => {
+                let mut c = vec![(0, 0); universe];
+                if let Some(e) = c.get_mut(x.index()) {
+                    *e = (1, 1);
+                }
+                c
+            }
+            Term::Cat(v) | Term::Shuf(v) => {
+                let mut c = vec![(0, 0); universe];
+                for &k in v {
+                    for (e, k) in c.iter_mut().zip(self.counts(k, universe)) {
+                        *e = (add(e.0, k.0), add(e.1, k.1));
+                    }
+                }
+                c
+            }
+            Term::Alt(v) => {
+                let mut c: Option<Vec<(u32, u32)>> = None;
+                for &k in v {
+                    let kc = self.counts(k, universe);
+                    c = Some(match c {
+                        None => kc,
+                        Some(c) => {
+                            c.iter().zip(&kc).map(|(a, b)| (a.0.min(b.0), a.1.max(b.1))).collect()
+                        }
+                    });
+                }
+                c.unwrap_or_else(|| vec![(0, 0); universe])
+            }
+            Term::Star(k) => self
+                .counts(*k, universe)
+                .into_iter()
+                .map(|(_, most)| (0, if most == 0 { 0 } else { u32::MAX }))
+                .collect(),
+        };
+        self.counts.insert(t, c.clone());
+        c
+    }
+
+    /// A term of the words of `t` whose count of each request can lie in
+    /// `need` (`(least, most)` per request of the universe): the branches
+    /// that cannot are cut. Its language is inside L(t) and holds every
+    /// word of L(t) whose counts lie in `need` (so, with `need` the counts
+    /// of a word, it keeps every member of that word's trace that `t`
+    /// accepts, and drops alternatives that cannot produce them).
+    pub fn restrict_counts(&mut self, t: TermId, need: &[(u32, u32)]) -> TermId {
+        let universe = need.len();
+        let fits = |c: &[(u32, u32)]| c.iter().zip(need).all(|(c, n)| c.0 <= n.1 && c.1 >= n.0);
+        let own = self.counts(t, universe);
+        if !fits(&own) {
+            return Terms::EMPTY;
+        }
+        let term = self.terms[t.0 as usize].clone();
+        match &term {
+            Term::Empty | Term::Eps | Term::Sym(_) => t,
+            Term::Alt(v) => {
+                let kids: Vec<TermId> = v.iter().map(|&k| self.restrict_counts(k, need)).collect();
+                self.alt(kids)
+            }
+            Term::Cat(v) | Term::Shuf(v) => {
+                // Each part gets what the others leave: at least the need's
+                // least minus the others' most, at most its most minus the
+                // others' least.
+                let cs: Vec<Vec<(u32, u32)>> =
+                    v.iter().map(|&k| self.counts(k, universe)).collect();
+                let mut kids = Vec::with_capacity(v.len());
+                for (i, &k) in v.iter().enumerate() {
+                    let part: Vec<(u32, u32)> = (0..universe)
+                        .map(|s| {
+                            let (mut lo_others, mut hi_others) = (0u32, 0u32);
+                            for (j, c) in cs.iter().enumerate() {
+                                if j != i {
+                                    lo_others = lo_others.saturating_add(c[s].0);
+                                    hi_others = hi_others.saturating_add(c[s].1);
+                                }
+                            }
+                            let lo = need[s].0.saturating_sub(hi_others);
+                            let hi = if need[s].1 == u32::MAX {
+                                u32::MAX
+                            } else {
+                                need[s].1.saturating_sub(lo_others)
+                            };
+                            (lo, hi)
+                        })
+                        .collect();
+                    kids.push(self.restrict_counts(k, &part));
+                }
+                if matches!(term, Term::Cat(_)) { self.cat(kids) } else { self.shuf(kids) }
+            }
+            Term::Star(k) => {
+                // Every iteration lies within the whole's most.
+                let each: Vec<(u32, u32)> = need.iter().map(|&(_, most)| (0, most)).collect();
+                let inner = self.restrict_counts(*k, &each);
+                self.star(inner)
+            }
+        }
+    }
+
     /// `true` when the term proves its language trace-closed under `dist`'s
     /// independence (a sufficient condition, not a necessary one):
     ///
@@ -451,6 +596,46 @@ mod test {
                 assert_eq!(terms.accepts(t, &w), dfa.accepts(&w), "{src} on {w:?}");
             }
         }
+    }
+
+    #[test]
+    fn restricting_to_counts_keeps_exactly_the_words_with_those_counts() {
+        // L(t) ∩ {counts = M} ⊆ L(restrict(t, M)) ⊆ L(t), by brute force.
+        let alpha = alphabet();
+        let mut checked = 0;
+        for src in [
+            "a b c",
+            "a (c b + d)",
+            "(a & b) (c + d d)",
+            "(a b)* c?",
+            "(a & b)* (c d + a)",
+            "((a & b) c & d)*",
+            "a (b + c)* & d",
+        ] {
+            let ast = parse(src, &alpha).unwrap();
+            let mut terms = Terms::new();
+            let (t, _) = terms.from_ast(&ast);
+            let all = words(4, 5);
+            for m in &all {
+                let mut need = vec![(0u32, 0u32); 4];
+                for s in m {
+                    need[s.index()].0 += 1;
+                    need[s.index()].1 += 1;
+                }
+                let r = terms.restrict_counts(t, &need);
+                for w in &all {
+                    let inside = terms.accepts(r, w);
+                    assert!(!inside || terms.accepts(t, w), "{src}: {w:?} added");
+                    let same_counts = (0..4)
+                        .all(|s| w.iter().filter(|x| x.index() == s).count() as u32 == need[s].0);
+                    if same_counts && terms.accepts(t, w) {
+                        assert!(inside, "{src}: {w:?} lost under {need:?}");
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked > 100, "{checked}");
     }
 
     #[test]

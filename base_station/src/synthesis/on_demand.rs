@@ -52,11 +52,13 @@ pub(super) fn synthesize_on_demand(
         if closed { usize::MAX } else { config.search_depth.max(mission.alphabet.len() + 1) };
     let limits = Limits { max_states: config.max_states, max_depth, progress: config.progress };
     let mut f = Judged::default();
-    let mut judge = |f: &mut Judged, w: &[Symbol], mode: Mode| -> Visit {
+    // A word is a solution when its whole trace is in L(A): given when the
+    // task is proven trace-closed, checked otherwise.
+    let mut judge = |f: &mut Judged, w: &[Symbol]| -> Visit {
         if !f.seen_locals.insert(local_words(dist, w)) {
             return Visit::Continue;
         }
-        if mode == Mode::Exact && !closed {
+        if !closed {
             match verify::trace_inside(&mut check_terms, check_root, dist, w) {
                 verify::TraceVerdict::Inside => {}
                 verify::TraceVerdict::Leaves(cex) => {
@@ -90,11 +92,19 @@ pub(super) fn synthesize_on_demand(
             }
         }
     };
-    let mode = if closed { Mode::Closed } else { Mode::Exact };
+    // First merging states: complete when the task is proven trace-closed;
+    // otherwise fast (a prefix that reaches a state already built is not
+    // followed) but not complete, so when it finds nothing, the search is
+    // repeated merging only prefixes of one trace.
     f.first_only = true;
     let mut outcome =
-        search::search(&space, &mut terms, root, mode, limits, |w| judge(&mut f, w, mode));
+        search::search(&space, &mut terms, root, Mode::Closed, limits, |w| judge(&mut f, w));
     let (mut words, mut states) = (outcome.words, outcome.states);
+    if !closed && f.best.is_none() {
+        outcome =
+            search::search(&space, &mut terms, root, Mode::Exact, limits, |w| judge(&mut f, w));
+        (words, states) = (words + outcome.words, states + outcome.states);
+    }
     f.first_only = false;
     let more = config.objective != Objective::Any && config.candidates > 1;
     if f.best.is_some() && more {
@@ -108,9 +118,7 @@ pub(super) fn synthesize_on_demand(
         let first_len = f.first.as_ref().map_or(0, |(_, w)| w.len());
         let depth = config.search_depth.max(first_len).min(limits.max_depth);
         let limits = Limits { max_states: cap, max_depth: depth, ..limits };
-        let o = search::search(&space, &mut terms, root, Mode::Exact, limits, |w| {
-            judge(&mut f, w, Mode::Exact)
-        });
+        let o = search::search(&space, &mut terms, root, Mode::Exact, limits, |w| judge(&mut f, w));
         (words, states) = (words + o.words, states + o.states);
     } else if closed && f.best.is_none() && f.meeting_failure.is_some() {
         // Merged states hide words whose meetings may work where the first
@@ -118,9 +126,8 @@ pub(super) fn synthesize_on_demand(
         // (meetings depend on the trace alone).
         let limits = Limits { max_depth: config.search_depth, ..limits };
         f.seen_locals.clear();
-        outcome = search::search(&space, &mut terms, root, Mode::Exact, limits, |w| {
-            judge(&mut f, w, Mode::Exact)
-        });
+        outcome =
+            search::search(&space, &mut terms, root, Mode::Exact, limits, |w| judge(&mut f, w));
         (words, states) = (words + outcome.words, states + outcome.states);
     }
     out.compared = f.compared;
@@ -153,12 +160,18 @@ pub(super) fn synthesize_on_demand(
             (Some(m), _) => format!("{m}; no other word works either ({limit})"),
             (None, Some((w, cex))) => format!(
                 "the team can carry out words of the task such as {}, but the task rejects {}, the \
-                 same services in another order that the robots cannot rule out (no robot serves \
-                 two requests whose order differs); {limit}",
+                 same services in another order, which the robots cannot rule out (the order of \
+                 requests that no robot serves both of is not theirs to keep); {limit}",
                 mission.alphabet.format_word(w),
                 mission.alphabet.format_word(cex)
             ),
-            (None, None) => format!("no word of the task can be carried out by the team; {limit}"),
+            (None, None) if closed => {
+                format!("no word of the task can be carried out by the team; {limit}")
+            }
+            (None, None) => format!(
+                "no word of the task that the team can carry out keeps every order of its \
+                 independent services inside the task; {limit}"
+            ),
         });
         out.timings = clock.timings;
         return Ok(out);

@@ -11,7 +11,8 @@
 //! follows only the requests of a *closed set of robots* R (Godefroid's
 //! persistent sets, 1996, with robots as the processes):
 //!
-//! - R holds a robot that must still act (its A_i^E state is not accepting);
+//! - R holds a robot that must still act (its A_i^E state is not accepting,
+//!   or it owns a request that every word of the task's derivative holds);
 //! - for every robot r in R and every request b robot r may serve next (a
 //!   live transition of its A_r^E state), every owner of b is in R.
 //!
@@ -50,13 +51,16 @@ use std::collections::{HashMap, HashSet, VecDeque};
 use crate::automata::derive::{TermId, Terms};
 use crate::automata::{Dfa, Distribution, StateId, Symbol};
 
-/// Which words are solutions.
+/// Which prefixes the search merges.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Mode {
-    /// L(A) is trace-closed: every word of L(A) ∩ L(||A_i^E) is one.
+    /// Prefixes that reach the same state: complete when L(A) is
+    /// trace-closed (every word of L(A) ∩ L(||A_i^E) is then a solution);
+    /// for another task fast but not complete, its words still judged by
+    /// the caller's `visit`.
     Closed,
-    /// L(A) is not known to be trace-closed: a word is a solution when its
-    /// whole trace is in L(A), which the caller's `visit` decides.
+    /// Only prefixes of one trace: complete for any task, a word being a
+    /// solution when its whole trace is in L(A), which `visit` decides.
     Exact,
 }
 
@@ -156,11 +160,19 @@ impl<'a> Space<'a> {
 
     /// The requests of the smallest persistent set of robots found at the
     /// state, in symbol order (see the module's documentation); every
-    /// request when every robot may stop.
-    fn persistent(&self, q: &[StateId]) -> Vec<Symbol> {
+    /// request when no robot must act. A robot must act when its A_i^E
+    /// state is not accepting, or when it owns a request that every word of
+    /// the task's derivative holds (`must`).
+    fn persistent(&self, q: &[StateId], must: &[Symbol]) -> Vec<Symbol> {
         let robots = q.len();
+        let mut must_act = vec![false; robots];
+        for &a in must {
+            for &o in self.dist.owners(a) {
+                must_act[o] = true;
+            }
+        }
         let waiting: Vec<usize> =
-            (0..robots).filter(|&j| !self.local[j].is_accepting(q[j])).collect();
+            (0..robots).filter(|&j| must_act[j] || !self.local[j].is_accepting(q[j])).collect();
         // A robot whose next requests are all its own is a closed set by
         // itself: the cheapest kind, found without any closure.
         let own = |j: usize| self.next[j][q[j].index()].iter().all(|&b| self.dist.owners(b) == [j]);
@@ -249,7 +261,7 @@ pub fn search(
             (node.term, node.q.clone(), node.depth as usize)
         };
         let moves: Vec<(Symbol, TermId, Box<[StateId]>)> = space
-            .persistent(&q)
+            .persistent(&q, &terms.must(t))
             .into_iter()
             .filter_map(|a| space.step(terms, t, &q, a).map(|(t2, q2)| (a, t2, q2)))
             .collect();

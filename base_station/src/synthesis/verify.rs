@@ -2,10 +2,10 @@
 //! and Theorem 1 for the team. `synthesize` runs them on every plan it
 //! returns, so a wrong plan is a loud internal error, never a silent one.
 
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 
 use crate::automata::derive::{TermId, Terms};
-use crate::automata::{Dfa, Distribution, Symbol, SymbolSet, intersection};
+use crate::automata::{Dfa, Distribution, Symbol, intersection};
 use crate::mission::Mission;
 use crate::synthesis::motion::MsEntry;
 use crate::synthesis::team_language;
@@ -111,11 +111,13 @@ pub const TRACE_CHECK_BUDGET: usize = 1_000_000;
 /// enabled when it is the next one of every owner. A member leaving the
 /// task is found as soon as a derivative is empty, so refuting is cheap.
 /// Proving is cut short by the certificate ([`Terms::trace_closed`]): at
-/// every state the rest of the trace uses some requests Γ, and when the
-/// derivative restricted to Γ ([`Terms::restrict`]) proves itself
+/// every state the rest of the trace has some count of each request, and
+/// when the derivative cut to words of those counts
+/// ([`Terms::restrict_counts`], whose language lies between the words of
+/// the derivative with those counts and the derivative) proves itself
 /// trace-closed, one member of the rest decides for all of them. A request
-/// every robot serves is thus a barrier, and a tail that only the other
-/// alternatives make untraceable is no obstacle.
+/// every robot serves is thus a barrier, and an alternative that makes the
+/// task untraceable but cannot produce the rest is no obstacle.
 pub fn trace_inside(
     terms: &mut Terms,
     root: TermId,
@@ -166,8 +168,21 @@ pub fn trace_inside(
             }
             continue;
         }
-        let gamma = SymbolSet::new(dist.universe(), rest);
-        let restricted = terms.restrict(t, &gamma);
+        // The derivative cut to the words with the rest's counts of each
+        // request (alternatives that cannot produce them are dropped).
+        // A shared request is in every owner's local word but is one
+        // occurrence: count each request in the words of its first owner.
+        let mut need = vec![(0u32, 0u32); dist.universe()];
+        for (i, local) in locals.iter().enumerate() {
+            for a in &local[pos[i] as usize..] {
+                if dist.owners(*a).first() == Some(&i) {
+                    if let Some(n) = need.get_mut(a.index()) {
+                        *n = (n.0 + 1, n.1 + 1);
+                    }
+                }
+            }
+        }
+        let restricted = terms.restrict_counts(t, &need);
         if terms.trace_closed(restricted, dist) {
             // One member of the rest decides for all: take enabled requests
             // greedily.
@@ -218,6 +233,92 @@ pub fn trace_inside(
     TraceVerdict::Inside
 }
 
+/// Every member of the trace of `word` against term `root`, one by one
+/// (no certificate, no shortcut): `Some(None)` when all are accepted,
+/// `Some(Some(member))` for one the task rejects, `None` when the trace has
+/// more than [`NAIVE_TRACE_STATES`] prefixes.
+pub fn naive_member_outside(
+    terms: &mut Terms,
+    root: TermId,
+    dist: &Distribution,
+    word: &[Symbol],
+) -> Option<Option<Vec<Symbol>>> {
+    let locals = crate::synthesis::local_words(dist, word);
+    let robots = locals.len();
+    // Breadth-first over position tuples, each with every term its prefixes
+    // reach (a set, since different prefixes may reach different terms).
+    let mut layer: Layer = HashMap::new();
+    layer.insert(vec![0; robots].into(), vec![(root, Vec::new())]);
+    let mut seen = 0usize;
+    for _ in 0..=word.len() {
+        let mut next: Layer = HashMap::new();
+        for (pos, reached) in &layer {
+            let next_of = |i: usize| locals[i].get(pos[i] as usize).copied();
+            let mut enabled: Vec<Symbol> = (0..robots)
+                .filter_map(next_of)
+                .filter(|&a| dist.owners(a).iter().all(|&o| next_of(o) == Some(a)))
+                .collect();
+            enabled.sort_unstable();
+            enabled.dedup();
+            if enabled.is_empty() {
+                if let Some((_, w)) = reached.iter().find(|(t, _)| !terms.nullable(*t)) {
+                    return Some(Some(w.clone()));
+                }
+                continue;
+            }
+            for a in enabled {
+                let mut p = pos.clone();
+                for &o in dist.owners(a) {
+                    p[o] += 1;
+                }
+                let entry = next.entry(p.clone()).or_default();
+                for (t, w) in reached {
+                    let u = terms.derive(*t, a);
+                    let mut w2 = w.clone();
+                    w2.push(a);
+                    if terms.is_empty_language(u) {
+                        // A whole member: this prefix, then the rest in order.
+                        let mut q = p.clone();
+                        loop {
+                            let next_of = |i: usize| locals[i].get(q[i] as usize).copied();
+                            let Some(b) = (0..robots)
+                                .filter_map(next_of)
+                                .find(|&b| dist.owners(b).iter().all(|&o| next_of(o) == Some(b)))
+                            else {
+                                break;
+                            };
+                            for &o in dist.owners(b) {
+                                q[o] += 1;
+                            }
+                            w2.push(b);
+                        }
+                        return Some(Some(w2));
+                    }
+                    if !entry.iter().any(|(x, _)| *x == u) {
+                        entry.push((u, w2));
+                        seen += 1;
+                        if seen > NAIVE_TRACE_STATES {
+                            return None;
+                        }
+                    }
+                }
+            }
+        }
+        if next.is_empty() {
+            return Some(None);
+        }
+        layer = next;
+    }
+    Some(None)
+}
+
+/// Position tuples, each with the terms its prefixes reach and a prefix
+/// for each.
+type Layer = HashMap<Box<[u32]>, Vec<(TermId, Vec<Symbol>)>>;
+
+/// The most prefixes [`naive_member_outside`] keeps.
+pub const NAIVE_TRACE_STATES: usize = 5_000;
+
 /// Theorem 1 for plans synthesized on demand (no DFA of the task): every
 /// robot's service plan is `word`'s projection onto its requests, so the
 /// team's words are exactly the trace of `word` (projection lemma), and
@@ -243,6 +344,18 @@ pub fn check_team_on_demand(
         }
     }
     let (mut terms, root) = crate::synthesis::task_automaton::terms_of(task);
+    // Where the team's words are few, every one of them is checked, with no
+    // certificate: a second judgement, independent of the one the search
+    // used.
+    if let Some(w) = naive_member_outside(&mut terms, root, &mission.distribution, word) {
+        return match w {
+            None => Ok(()),
+            Some(w) => Err(format!(
+                "the team can serve {}, which the task rejects",
+                mission.alphabet.format_word(&w)
+            )),
+        };
+    }
     match trace_inside(&mut terms, root, &mission.distribution, word) {
         TraceVerdict::Inside => Ok(()),
         TraceVerdict::Leaves(w) => Err(format!(
@@ -253,5 +366,51 @@ pub fn check_team_on_demand(
             "the team's words for {} could not be checked within {TRACE_CHECK_BUDGET} states",
             mission.alphabet.format_word(word)
         )),
+    }
+}
+
+#[cfg(test)]
+mod test {
+    use super::*;
+    use crate::automata::regex::parse;
+    use crate::automata::{Alphabet, SymbolSet};
+
+    /// a: robot 0's; c: robot 1's; b: both robots'.
+    fn setup(task: &str) -> (Distribution, Terms, TermId) {
+        let alpha = Alphabet::new(["a", "b", "c"]).unwrap();
+        let s = |i: usize| Symbol::new(i).unwrap();
+        let dist = Distribution::new(
+            3,
+            vec![SymbolSet::new(3, [s(0), s(1)]), SymbolSet::new(3, [s(1), s(2)])],
+        )
+        .unwrap();
+        let mut terms = Terms::new();
+        let (root, _) = terms.from_ast(&parse(task, &alpha).unwrap());
+        (dist, terms, root)
+    }
+
+    fn word(w: &[usize]) -> Vec<Symbol> {
+        w.iter().map(|&i| Symbol::new(i).unwrap()).collect()
+    }
+
+    #[test]
+    fn a_member_outside_is_found_by_both_judges() {
+        // `a c b`: its trace holds `c a b` (a and c share no robot), which
+        // the task rejects; the shared b counts once.
+        let (dist, mut terms, root) = setup("a c b");
+        let w = word(&[0, 2, 1]);
+        assert_eq!(
+            trace_inside(&mut terms, root, &dist, &w),
+            TraceVerdict::Leaves(word(&[2, 0, 1]))
+        );
+        assert_eq!(naive_member_outside(&mut terms, root, &dist, &w), Some(Some(word(&[2, 0, 1]))));
+        // `(a & c) b` holds both orders.
+        let (dist, mut terms, root) = setup("(a & c) b");
+        assert_eq!(trace_inside(&mut terms, root, &dist, &w), TraceVerdict::Inside);
+        assert_eq!(naive_member_outside(&mut terms, root, &dist, &w), Some(None));
+        // An alternative that cannot produce the word is no obstacle to the
+        // certificate: `(a & c) b + c a` is not trace-closed, `a c b` is safe.
+        let (dist, mut terms, root) = setup("(a & c) b + c a");
+        assert_eq!(trace_inside(&mut terms, root, &dist, &w), TraceVerdict::Inside);
     }
 }
