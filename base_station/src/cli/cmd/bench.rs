@@ -195,8 +195,11 @@ fn row(case: Case, r: &Value) -> String {
         cell(&r["centralized_states"])
     } else if !r["product_states"].is_null() {
         cell(&r["product_states"])
-    } else {
+    } else if !r["search_states"].is_null() {
         format!("{} built", cell(&r["search_states"]))
+    } else {
+        // Decomposed: each part has its own (see compile --json).
+        "-".to_owned()
     };
     let a = match r["construction"].as_str() {
         Some("parts") => {
