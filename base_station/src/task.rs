@@ -47,6 +47,15 @@ impl Task {
     /// # Errors
     /// An unreadable (missing, a directory), empty or binary file.
     pub fn read(path: &Path) -> Result<String, InputError> {
+        if path.is_dir() {
+            let inside = path.join("task.re");
+            let hint = if inside.is_file() {
+                format!(" (did you mean {}?)", inside.display())
+            } else {
+                String::new()
+            };
+            return Err(InputError::file(path, format!("is a folder, not a task file{hint}")));
+        }
         read_text(path)
     }
 

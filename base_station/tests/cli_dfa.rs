@@ -161,7 +161,8 @@ fn missing_files_and_bad_missions() {
     // A folder given as the task is named as such.
     let o = run(&[lonely.as_os_str()]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("cannot read the file"), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("is a folder, not a task file") && e.contains("did you mean"), "{e}");
     std::fs::remove_dir_all(&lonely).unwrap();
     let path = scratch("badmission", b"L1");
     std::fs::write(path.with_file_name("mission.toml"), "[requests]\nL1 = \"P1\"\nL1 = \"P2\"\n")
