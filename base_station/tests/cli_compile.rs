@@ -333,3 +333,50 @@ fn completions_and_man_pages_cover_every_command() {
     assert_eq!(o.status.code(), Some(2), "an unknown shell is bad input");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn one_bound_on_the_work_names_what_grew_and_what_to_try() {
+    let dir = scratch_example("rule_city", "bound");
+    // Explicitly, the task's DFA (10 states) outgrows a bound of 5.
+    let o = rule_station(&[
+        "compile",
+        s(&dir.join("task.re")),
+        "--construction",
+        "explicit",
+        "--max-states",
+        "5",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("more than 5 states") && e.contains("--max-states"), "{e}");
+    // On demand, the search stops at the bound and says so.
+    let o = rule_station(&[
+        "compile",
+        s(&dir.join("task.re")),
+        "--construction",
+        "on-demand",
+        "--max-states",
+        "3",
+        "--json",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let j = json(&o);
+    assert_eq!(j["status"], "no_solution_found");
+    assert!(j["reason"].as_str().unwrap().contains("--max-states"), "{}", j["reason"]);
+    assert_eq!(j["search"]["bounded"], true);
+    // With the default bound both find the paper's plans.
+    for construction in ["explicit", "on-demand"] {
+        let o = rule_station(&[
+            "compile",
+            s(&dir.join("task.re")),
+            "--construction",
+            construction,
+            "--json",
+        ]);
+        assert_eq!(
+            json(&o)["word"],
+            serde_json::json!(["H1", "L1", "L2", "H2", "L1", "L3"]),
+            "{construction}"
+        );
+    }
+}

@@ -20,3 +20,12 @@ pub fn min_dfa(ast: &Ast, alphabet: &Alphabet) -> Result<Dfa, TooLarge> {
     let nfa = Nfa::thompson(ast, alphabet.full_set())?;
     Ok(minimize(&determinize(&nfa)?))
 }
+
+/// [`min_dfa`], every stage bounded by `limit` states.
+///
+/// # Errors
+/// An automaton of a stage exceeds `limit` states.
+pub fn min_dfa_with_limit(ast: &Ast, alphabet: &Alphabet, limit: usize) -> Result<Dfa, TooLarge> {
+    let nfa = Nfa::thompson_with_limit(ast, alphabet.full_set(), limit)?;
+    Ok(minimize(&super::determinize::determinize_with_limit(&nfa, limit)?))
+}

@@ -97,7 +97,10 @@ pub(super) fn synthesize_explicit(
     let _busy = super::progress::Busy::new("explicit construction", config.progress);
     let mut clock = Clock::new();
     let dist = &mission.distribution;
-    let global = task.min_dfa(&mission.alphabet)?;
+    // The task's DFA, the robots' A_i^E and their product are the
+    // constructions that grow: each bounded by --max-states.
+    let limit = config.max_states;
+    let global = crate::automata::compile::min_dfa_with_limit(&task.ast, &mission.alphabet, limit)?;
     clock.lap("global_dfa");
     let projected: Vec<Dfa> =
         dist.parts().iter().map(|p| project(&global, p)).collect::<Result<_, _>>()?;
@@ -113,14 +116,17 @@ pub(super) fn synthesize_explicit(
         .iter()
         .zip(&projected)
         .map(|(p, a)| match p {
-            Some(p) => determinize(p).map(|d| minimize(&d)),
+            Some(p) => {
+                crate::automata::determinize::determinize_with_limit(p, limit).map(|d| minimize(&d))
+            }
             None => Ok(a.clone()),
         })
         .collect::<Result<_, _>>()?;
     drop(products);
     clock.lap("implementable");
     let refs: Vec<&Dfa> = implementable.iter().collect();
-    let product = minimize(&synchronous_product(&refs)?);
+    let product =
+        minimize(&crate::automata::product::synchronous_product_with_limit(&refs, limit)?);
     clock.lap("synchronous_product");
     let automata =
         Automata { global: Some(global), projected, implementable, product: None, ag: None };

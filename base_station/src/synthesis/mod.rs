@@ -46,8 +46,7 @@ use shared_proto::table::{self, Header, Step};
 use crate::automata::product::ProductError;
 use crate::automata::trace::TraceWitness;
 use crate::automata::{
-    Dfa, Nfa, Symbol, check_trace_closed, determinize, intersection, minimize, project,
-    synchronous_product,
+    Dfa, Nfa, Symbol, check_trace_closed, intersection, minimize, project, synchronous_product,
 };
 use crate::mission::{Mission, Vertex};
 use crate::task::Task;
@@ -395,7 +394,9 @@ pub enum SynthesisError {
 
 impl From<crate::automata::TooLarge> for SynthesisError {
     fn from(e: crate::automata::TooLarge) -> Self {
-        SynthesisError::TooLarge(e.to_string())
+        SynthesisError::TooLarge(format!(
+            "{e} (raise --max-states, or build on demand: --construction on-demand)"
+        ))
     }
 }
 
