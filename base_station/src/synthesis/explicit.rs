@@ -32,7 +32,13 @@ pub(super) fn search_words<T, E>(
     config: &Config,
     mut visit: impl FnMut(&[Symbol]) -> Result<Option<T>, E>,
 ) -> Result<(Option<T>, SearchReport), E> {
-    let mut report = SearchReport { words_checked: 0, depth_reached: 0, states: 0, bounded: false };
+    let mut report = SearchReport {
+        words_checked: 0,
+        depth_reached: 0,
+        states: 0,
+        task_states: 0,
+        bounded: false,
+    };
     if dfa.start().is_dead() {
         return Ok((None, report));
     }

@@ -192,6 +192,9 @@ pub struct SearchReport {
     /// The search states built (on demand; for the explicit search, the
     /// words examined).
     pub states: usize,
+    /// On demand, the distinct derivatives of the task built: the states
+    /// of A that the search actually visited (0 for the explicit search).
+    pub task_states: usize,
     /// `true` when the search stopped at a bound (depth or word count)
     /// rather than exhausting the language.
     pub bounded: bool,

@@ -135,6 +135,7 @@ pub(super) fn synthesize_on_demand(
         words_checked: words,
         depth_reached: outcome.depth,
         states,
+        task_states: terms.len(),
         bounded: outcome.bounded,
     });
     clock.lap("word");

@@ -196,7 +196,8 @@ pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> Str
         None => {
             let _ = writeln!(
                 t,
-                "  A (task)              built on demand (derivatives of the task{})",
+                "  A (task)              built on demand: {} derivatives of the task{}",
+                s.search.map_or(0, |r| r.task_states),
                 if s.trace_closed == Some(true) { ", trace-closed by its expression" } else { "" }
             );
         }
