@@ -32,7 +32,7 @@ pub struct Deployment {
     /// The mission.
     pub mission: Mission,
     /// The task's expression, to judge the team's word as it grows, by
-    /// derivatives: a task synthesized on the fly may have no DFA small
+    /// derivatives: a task synthesized on demand may have no DFA small
     /// enough to build.
     pub task: Ast,
     /// Each robot's table, in robot order.

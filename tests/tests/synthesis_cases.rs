@@ -284,12 +284,12 @@ fn thirty_two_robots_tied_by_shared_requests_are_synthesized_on_the_fly() {
 }
 
 #[test]
-fn the_objective_also_chooses_on_the_fly() {
+fn the_objective_also_chooses_on_demand() {
     use rule_station::generate::{Family, grid_for, mission};
     use rule_station::synthesis::Objective;
     // Sixteen robots, robot 0 with a choice of two requests at different
     // lots, then a meeting of all: trace-closed by its expression, and
-    // wide enough to be synthesized on the fly.
+    // wide enough to be synthesized on demand.
     let g = mission(Family::Joined, 16, 2, grid_for(300), 11);
     let m = Mission::parse(Path::new("joined.toml"), g.mission.clone()).unwrap();
     let rest: Vec<String> = (1..16).map(|i| format!("r{i}_0")).collect();
@@ -298,7 +298,7 @@ fn the_objective_also_chooses_on_the_fly() {
     let run = |objective| {
         let s = synthesize(&m, &t, &Config { objective, ..Config::default() }).unwrap();
         assert_eq!(s.status, Status::Ok, "{:?}", s.reason);
-        assert!(s.automata.global.is_none(), "not on the fly");
+        assert!(s.automata.global.is_none(), "not on demand");
         s
     };
     let any = run(Objective::Any);

@@ -10,11 +10,11 @@
 //!   length <= 4 finds a set of implementable plans all of whose
 //!   interleavings satisfy the task, the compiler finds plans too (by any
 //!   method: trace-closed, A_G or the exact search).
-//! - Plans for one alternative of a top-level choice (the path of a wide
-//!   choice that is not proven trace-closed, forced here on small tasks):
-//!   Theorem 1 against the whole task (about 20% of the cases).
-//! - On the fly against explicit: both find plans or neither; on-the-fly
-//!   plans satisfy Theorem 1.
+//! - On demand against explicit (the on-demand construction forced on small
+//!   tasks, the paper's steps literally beside it): the same status where
+//!   neither was bounded, never "no solution exists" where the explicit one
+//!   has plans, Theorem 1 on the on-demand plans by brute force, and "no
+//!   solution exists" confirmed by brute force.
 
 use proptest::prelude::*;
 use rule_station::automata::regex::parse;
