@@ -415,4 +415,109 @@ mod test {
         let o = search(&space, &mut terms, root, Mode::Exact, limits, |_| Visit::Continue);
         assert!(o.bounded && !o.exhausted && o.states <= 5, "{o:?}");
     }
+
+    use proptest::prelude::*;
+
+    /// Random tasks over a, b, c, d.
+    fn expr() -> impl Strategy<Value = String> {
+        let leaf = prop_oneof![Just("a"), Just("b"), Just("c"), Just("d")].prop_map(str::to_owned);
+        leaf.prop_recursive(4, 12, 3, |inner| {
+            prop_oneof![
+                (inner.clone(), inner.clone()).prop_map(|(x, y)| format!("({x} {y})")),
+                (inner.clone(), inner.clone()).prop_map(|(x, y)| format!("({x} + {y})")),
+                (inner.clone(), inner.clone()).prop_map(|(x, y)| format!("({x} & {y})")),
+                inner.prop_map(|x| format!("({x})*")),
+            ]
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(1000))]
+
+        /// The persistent-set search, merging only prefixes of one trace,
+        /// finds a solution (a word whose whole trace the task accepts) as
+        /// short as the shortest one that a search without any reduction
+        /// finds by enumerating words; the search merging states finds
+        /// only true solutions.
+        #[test]
+        fn the_reduction_keeps_a_shortest_solution(
+            task in expr(),
+            robots in 2usize..4,
+            masks in proptest::collection::vec(1u8..8, 4),
+        ) {
+            let alpha = Alphabet::new(["a", "b", "c", "d"]).unwrap();
+            // Every request has an owner: the mask's robots, or robot
+            // mask mod robots when none of its bits is a robot.
+            let own = |s: usize, r: usize| {
+                let m = masks[s] & ((1 << robots) - 1);
+                if m == 0 { usize::from(masks[s]) % robots == r } else { m & (1 << r) != 0 }
+            };
+            let parts: Vec<SymbolSet> = (0..robots)
+                .map(|r| SymbolSet::new(4, (0..4).filter(|&s| own(s, r)).filter_map(Symbol::new)))
+                .collect();
+            let dist = Distribution::new(4, parts.clone()).unwrap();
+            let ast = parse(&task, &alpha).unwrap();
+            let full = crate::automata::compile::min_dfa(&ast, &alpha).unwrap();
+            let local: Vec<Dfa> = parts
+                .iter()
+                .map(|p| crate::automata::minimize(&crate::automata::project(&full, p).unwrap()))
+                .collect();
+            let mut terms = Terms::new();
+            let (root, _) = terms.from_ast(&ast);
+            let mut judge_terms = Terms::new();
+            let (judge_root, _) = judge_terms.from_ast(&ast);
+            let mut solution = |w: &[Symbol]| {
+                crate::synthesis::verify::naive_member_outside(&mut judge_terms, judge_root, &dist, w)
+                    == Some(None)
+            };
+            // The oracle: every word by length, no reduction, no merging.
+            const DEPTH: usize = 5;
+            let mut shortest: Option<usize> = None;
+            let mut layer: Vec<Vec<Symbol>> = vec![vec![]];
+            'by_length: for len in 0..=DEPTH {
+                for w in &layer {
+                    let in_local = local.iter().zip(&parts).all(|(d, p)| {
+                        let lw: Vec<Symbol> = w.iter().copied().filter(|&s| p.contains(s)).collect();
+                        d.accepts(&lw)
+                    });
+                    if in_local && full.accepts(w) && solution(w) {
+                        shortest = Some(len);
+                        break 'by_length;
+                    }
+                }
+                layer = layer
+                    .iter()
+                    .flat_map(|w| (0..4).filter_map(Symbol::new).map(move |s| {
+                        let mut v = w.clone();
+                        v.push(s);
+                        v
+                    }))
+                    .collect();
+            }
+            let space = Space::new(&dist, &local);
+            let limits = Limits { max_states: 100_000, max_depth: DEPTH, progress: false };
+            let mut found: Option<Vec<Symbol>> = None;
+            search(&space, &mut terms, root, Mode::Exact, limits, |w| {
+                if solution(w) {
+                    found = Some(w.to_vec());
+                    Visit::Stop
+                } else {
+                    Visit::Continue
+                }
+            });
+            prop_assert_eq!(found.as_ref().map(Vec::len), shortest, "{} with {:?}", task, parts);
+            let mut merged: Option<Vec<Symbol>> = None;
+            search(&space, &mut terms, root, Mode::Closed, limits, |w| {
+                if solution(w) {
+                    merged = Some(w.to_vec());
+                    Visit::Stop
+                } else {
+                    Visit::Continue
+                }
+            });
+            if let Some(w) = merged {
+                prop_assert!(full.accepts(&w) && shortest.is_some_and(|n| w.len() >= n));
+            }
+        }
+    }
 }
