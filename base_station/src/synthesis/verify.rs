@@ -104,28 +104,102 @@ pub enum TraceVerdict {
 /// The most states [`trace_inside`] visits.
 pub const TRACE_CHECK_BUDGET: usize = 1_000_000;
 
+/// The members of the trace of a word, walked as tuples of positions in
+/// the robots' local words: a request is enabled when it is the next one
+/// of every owner (the projection lemma: these are exactly the words with
+/// the same projections).
+struct TraceWalk<'a> {
+    dist: &'a Distribution,
+    locals: Vec<Vec<Symbol>>,
+}
+
+impl<'a> TraceWalk<'a> {
+    fn new(dist: &'a Distribution, word: &[Symbol]) -> Self {
+        TraceWalk { dist, locals: crate::synthesis::local_words(dist, word) }
+    }
+
+    fn start(&self) -> Box<[u32]> {
+        vec![0; self.locals.len()].into()
+    }
+
+    fn next_of(&self, pos: &[u32], i: usize) -> Option<Symbol> {
+        self.locals[i].get(pos[i] as usize).copied()
+    }
+
+    /// The enabled requests, in symbol order.
+    fn enabled(&self, pos: &[u32]) -> Vec<Symbol> {
+        let mut v: Vec<Symbol> = (0..self.locals.len())
+            .filter_map(|i| self.next_of(pos, i))
+            .filter(|&a| self.dist.owners(a).iter().all(|&o| self.next_of(pos, o) == Some(a)))
+            .collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    }
+
+    /// The positions after the enabled request `a`.
+    fn advance(&self, pos: &[u32], a: Symbol) -> Box<[u32]> {
+        let mut p: Box<[u32]> = pos.into();
+        for &o in self.dist.owners(a) {
+            p[o] += 1;
+        }
+        p
+    }
+
+    /// Appends to `w` the rest of a member from `pos` (the smallest enabled
+    /// request each time).
+    fn complete(&self, pos: &[u32], w: &mut Vec<Symbol>) {
+        let mut p: Box<[u32]> = pos.into();
+        while let Some(&a) = self.enabled(&p).first() {
+            p = self.advance(&p, a);
+            w.push(a);
+        }
+    }
+
+    /// `true` when every local word is done.
+    fn at_end(&self, pos: &[u32]) -> bool {
+        self.locals.iter().zip(pos).all(|(l, &p)| p as usize == l.len())
+    }
+
+    /// How many occurrences of each request are left, as `(least, most)`
+    /// bounds for [`Terms::restrict_counts`]. A shared request is in every
+    /// owner's local word but is one occurrence: each is counted in the
+    /// words of its first owner.
+    fn rest_counts(&self, pos: &[u32]) -> Vec<(u32, u32)> {
+        let mut need = vec![(0u32, 0u32); self.dist.universe()];
+        for (i, local) in self.locals.iter().enumerate() {
+            for a in &local[pos[i] as usize..] {
+                if self.dist.owners(*a).first() == Some(&i) {
+                    if let Some(n) = need.get_mut(a.index()) {
+                        *n = (n.0 + 1, n.1 + 1);
+                    }
+                }
+            }
+        }
+        need
+    }
+}
+
 /// Decides [`TraceVerdict`] for `word` against term `root` of `terms`.
 ///
-/// A depth-first search of the trace's members, as tuples of positions in
-/// the robots' local words with the task's derivative: a request is
-/// enabled when it is the next one of every owner. A member leaving the
-/// task is found as soon as a derivative is empty, so refuting is cheap.
-/// Proving is cut short by the certificate ([`Terms::trace_closed`]): at
-/// every state the rest of the trace has some count of each request, and
-/// when the derivative cut to words of those counts
-/// ([`Terms::restrict_counts`], whose language lies between the words of
-/// the derivative with those counts and the derivative) proves itself
-/// trace-closed, one member of the rest decides for all of them. A request
-/// every robot serves is thus a barrier, and an alternative that makes the
-/// task untraceable but cannot produce the rest is no obstacle.
+/// A depth-first search of the trace's members ([`TraceWalk`]) with the
+/// task's derivative. A member leaving the task is found as soon as a
+/// derivative is empty, so refuting is cheap. Proving is cut short by the
+/// certificate ([`Terms::trace_closed`]): at every state the rest of the
+/// trace has some count of each request, and when the derivative cut to
+/// words of those counts ([`Terms::restrict_counts`], whose language lies
+/// between the words of the derivative with those counts and the
+/// derivative) proves itself trace-closed, one member of the rest decides
+/// for all of them. A request every robot serves is thus a barrier, and an
+/// alternative that makes the task untraceable but cannot produce the rest
+/// is no obstacle.
 pub fn trace_inside(
     terms: &mut Terms,
     root: TermId,
     dist: &Distribution,
     word: &[Symbol],
 ) -> TraceVerdict {
-    let locals = crate::synthesis::local_words(dist, word);
-    let robots = locals.len();
+    let walk = TraceWalk::new(dist, word);
     // Arena of states: positions, term, parent and the request that led here.
     struct At {
         pos: Box<[u32]>,
@@ -143,82 +217,39 @@ pub fn trace_inside(
         w.reverse();
         w
     };
-    let next_of = |pos: &[u32], i: usize| locals[i].get(pos[i] as usize).copied();
-    let enabled = |pos: &[u32]| -> Vec<Symbol> {
-        let mut v: Vec<Symbol> = (0..robots)
-            .filter_map(|i| next_of(pos, i))
-            .filter(|&a| dist.owners(a).iter().all(|&o| next_of(pos, o) == Some(a)))
-            .collect();
-        v.sort_unstable();
-        v.dedup();
-        v
-    };
-    let mut arena =
-        vec![At { pos: vec![0; robots].into(), term: root, parent: usize::MAX, sym: None }];
+    let mut arena = vec![At { pos: walk.start(), term: root, parent: usize::MAX, sym: None }];
     let mut seen: HashSet<(Box<[u32]>, TermId)> = HashSet::new();
     seen.insert((arena[0].pos.clone(), root));
     let mut stack = vec![0usize];
     while let Some(n) = stack.pop() {
         let (pos, t) = (arena[n].pos.clone(), arena[n].term);
-        let rest: Vec<Symbol> =
-            (0..robots).flat_map(|i| locals[i][pos[i] as usize..].iter().copied()).collect();
-        if rest.is_empty() {
+        if walk.at_end(&pos) {
             if !terms.nullable(t) {
                 return TraceVerdict::Leaves(path(&arena, n));
             }
             continue;
         }
-        // The derivative cut to the words with the rest's counts of each
-        // request (alternatives that cannot produce them are dropped).
-        // A shared request is in every owner's local word but is one
-        // occurrence: count each request in the words of its first owner.
-        let mut need = vec![(0u32, 0u32); dist.universe()];
-        for (i, local) in locals.iter().enumerate() {
-            for a in &local[pos[i] as usize..] {
-                if dist.owners(*a).first() == Some(&i) {
-                    if let Some(n) = need.get_mut(a.index()) {
-                        *n = (n.0 + 1, n.1 + 1);
-                    }
-                }
-            }
-        }
-        let restricted = terms.restrict_counts(t, &need);
+        let restricted = terms.restrict_counts(t, &walk.rest_counts(&pos));
         if terms.trace_closed(restricted, dist) {
-            // One member of the rest decides for all: take enabled requests
-            // greedily.
-            let mut p = pos.clone();
+            // One member of the rest decides for all.
             let mut w = path(&arena, n);
-            let mut u = t;
-            while let Some(&a) = enabled(&p).first() {
-                for &o in dist.owners(a) {
-                    p[o] += 1;
-                }
-                w.push(a);
-                u = terms.derive(u, a);
-            }
+            let from = w.len();
+            walk.complete(&pos, &mut w);
             // (An empty derivative is absorbing: not nullable at the end.)
+            let u = w[from..].iter().fold(t, |u, &a| terms.derive(u, a));
             if !terms.nullable(u) {
                 return TraceVerdict::Leaves(w);
             }
             continue;
         }
-        for a in enabled(&pos) {
-            let mut p = pos.clone();
-            for &o in dist.owners(a) {
-                p[o] += 1;
-            }
+        for a in walk.enabled(&pos) {
+            let p = walk.advance(&pos, a);
             let u = terms.derive(t, a);
             if terms.is_empty_language(u) {
                 // A whole member: this prefix, then the rest in any order.
                 let mut w = path(&arena, n);
                 w.push(a);
-                let mut q = p.clone();
-                while let Some(&b) = enabled(&q).first() {
-                    for &o in dist.owners(b) {
-                        q[o] += 1;
-                    }
-                    w.push(b);
-                }
+                walk.complete(&p, &mut w);
                 return TraceVerdict::Leaves(w);
             }
             if seen.insert((p.clone(), u)) {
@@ -243,23 +274,16 @@ pub fn naive_member_outside(
     dist: &Distribution,
     word: &[Symbol],
 ) -> Option<Option<Vec<Symbol>>> {
-    let locals = crate::synthesis::local_words(dist, word);
-    let robots = locals.len();
+    let walk = TraceWalk::new(dist, word);
     // Breadth-first over position tuples, each with every term its prefixes
     // reach (a set, since different prefixes may reach different terms).
     let mut layer: Layer = HashMap::new();
-    layer.insert(vec![0; robots].into(), vec![(root, Vec::new())]);
+    layer.insert(walk.start(), vec![(root, Vec::new())]);
     let mut seen = 0usize;
     for _ in 0..=word.len() {
         let mut next: Layer = HashMap::new();
         for (pos, reached) in &layer {
-            let next_of = |i: usize| locals[i].get(pos[i] as usize).copied();
-            let mut enabled: Vec<Symbol> = (0..robots)
-                .filter_map(next_of)
-                .filter(|&a| dist.owners(a).iter().all(|&o| next_of(o) == Some(a)))
-                .collect();
-            enabled.sort_unstable();
-            enabled.dedup();
+            let enabled = walk.enabled(pos);
             if enabled.is_empty() {
                 if let Some((_, w)) = reached.iter().find(|(t, _)| !terms.nullable(*t)) {
                     return Some(Some(w.clone()));
@@ -267,31 +291,15 @@ pub fn naive_member_outside(
                 continue;
             }
             for a in enabled {
-                let mut p = pos.clone();
-                for &o in dist.owners(a) {
-                    p[o] += 1;
-                }
+                let p = walk.advance(pos, a);
                 let entry = next.entry(p.clone()).or_default();
                 for (t, w) in reached {
                     let u = terms.derive(*t, a);
                     let mut w2 = w.clone();
                     w2.push(a);
                     if terms.is_empty_language(u) {
-                        // A whole member: this prefix, then the rest in order.
-                        let mut q = p.clone();
-                        loop {
-                            let next_of = |i: usize| locals[i].get(q[i] as usize).copied();
-                            let Some(b) = (0..robots)
-                                .filter_map(next_of)
-                                .find(|&b| dist.owners(b).iter().all(|&o| next_of(o) == Some(b)))
-                            else {
-                                break;
-                            };
-                            for &o in dist.owners(b) {
-                                q[o] += 1;
-                            }
-                            w2.push(b);
-                        }
+                        // A whole member: this prefix, then the rest.
+                        walk.complete(&p, &mut w2);
                         return Some(Some(w2));
                     }
                     if !entry.iter().any(|(x, _)| *x == u) {
