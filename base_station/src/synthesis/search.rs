@@ -50,6 +50,7 @@ use std::collections::{HashMap, HashSet, VecDeque};
 
 use crate::automata::derive::{TermId, Terms};
 use crate::automata::{Dfa, Distribution, StateId, Symbol};
+use crate::generate::mix64;
 
 /// Which prefixes the search merges.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -324,14 +325,7 @@ fn trace_hash(nodes: &[Node], n: u32, a: Symbol, dist: &Distribution) -> u64 {
             *h = (*h ^ (s.index() as u64 + 1)).wrapping_mul(0x0000_0100_0000_01b3);
         }
     }
-    per_robot.into_iter().fold(0u64, |acc, (i, h)| acc.wrapping_add(mix(h ^ mix(i as u64 + 1))))
-}
-
-/// SplitMix64's finalizer.
-fn mix(mut z: u64) -> u64 {
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    per_robot.into_iter().fold(0u64, |acc, (i, h)| acc.wrapping_add(mix64(h ^ mix64(i as u64 + 1))))
 }
 
 #[cfg(test)]
@@ -350,16 +344,28 @@ mod test {
         let h = Symbol::new(n).unwrap();
         let parts: Vec<SymbolSet> =
             (0..n).map(|i| SymbolSet::new(n + 1, [Symbol::new(i).unwrap(), h])).collect();
-        let dist = Distribution::new(n + 1, parts.clone()).unwrap();
-        let ast = parse(task, &alpha).unwrap();
-        let full = crate::automata::compile::min_dfa(&ast, &alpha).unwrap();
+        let (dist, _, local, terms, root) = fixture(&alpha, parts, task);
+        (alpha, dist, local, terms, root)
+    }
+
+    /// The task over `alpha` with robots of `parts`: its distribution, its
+    /// minimal DFA, the robots' local automata (the task's projections, as
+    /// if the city were no obstacle) and its term.
+    fn fixture(
+        alpha: &Alphabet,
+        parts: Vec<SymbolSet>,
+        task: &str,
+    ) -> (Distribution, Dfa, Vec<Dfa>, Terms, TermId) {
+        let dist = Distribution::new(alpha.len(), parts.clone()).unwrap();
+        let ast = parse(task, alpha).unwrap();
+        let full = crate::automata::compile::min_dfa(&ast, alpha).unwrap();
         let local: Vec<Dfa> = parts
             .iter()
             .map(|p| crate::automata::minimize(&crate::automata::project(&full, p).unwrap()))
             .collect();
         let mut terms = Terms::new();
         let (root, _) = terms.from_ast(&ast);
-        (alpha, dist, local, terms, root)
+        (dist, full, local, terms, root)
     }
 
     fn first(n: usize, task: &str, mode: Mode) -> (Option<Vec<Symbol>>, Outcome) {
@@ -455,17 +461,8 @@ mod test {
             let parts: Vec<SymbolSet> = (0..robots)
                 .map(|r| SymbolSet::new(4, (0..4).filter(|&s| own(s, r)).filter_map(Symbol::new)))
                 .collect();
-            let dist = Distribution::new(4, parts.clone()).unwrap();
-            let ast = parse(&task, &alpha).unwrap();
-            let full = crate::automata::compile::min_dfa(&ast, &alpha).unwrap();
-            let local: Vec<Dfa> = parts
-                .iter()
-                .map(|p| crate::automata::minimize(&crate::automata::project(&full, p).unwrap()))
-                .collect();
-            let mut terms = Terms::new();
-            let (root, _) = terms.from_ast(&ast);
-            let mut judge_terms = Terms::new();
-            let (judge_root, _) = judge_terms.from_ast(&ast);
+            let (dist, full, local, mut terms, root) = fixture(&alpha, parts.clone(), &task);
+            let (mut judge_terms, judge_root) = (terms.clone(), root);
             let mut solution = |w: &[Symbol]| {
                 crate::synthesis::verify::naive_member_outside(&mut judge_terms, judge_root, &dist, w)
                     == Some(None)
