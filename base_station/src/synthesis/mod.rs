@@ -485,24 +485,29 @@ fn synthesize_whole(
     config: &Config,
     hash: u64,
 ) -> Result<Synthesis, SynthesisError> {
-    let shallow = task_automaton::certify(&task.ast, &mission.distribution).depth
-        <= task_automaton::MAX_DEPTH;
+    let shape = task_automaton::shape(&task.ast);
+    let shallow = shape.shallow();
     match config.construction {
         Construction::OnDemand if shallow => synthesize_on_demand(mission, task, config, hash),
-        Construction::Auto if shallow && task_automaton::applies(mission, task) => {
+        Construction::Auto if shallow && shape.wide() => {
             synthesize_on_demand(mission, task, config, hash)
         }
-        Construction::Auto if shallow => match synthesize_explicit(mission, task, config, hash) {
-            Err(SynthesisError::TooLarge(why)) => {
-                let mut s = synthesize_on_demand(mission, task, config, hash)?;
-                s.timings.insert(0, ("explicit_attempt", Duration::ZERO));
-                if s.status != Status::Ok {
-                    s.reason = s.reason.map(|r| format!("{r} (the explicit construction: {why})"));
+        Construction::Auto if shallow => {
+            let started = Instant::now();
+            match synthesize_explicit(mission, task, config, hash) {
+                Err(SynthesisError::TooLarge(why)) => {
+                    let attempt = started.elapsed();
+                    let mut s = synthesize_on_demand(mission, task, config, hash)?;
+                    s.timings.insert(0, ("explicit_attempt", attempt));
+                    if s.status != Status::Ok {
+                        s.reason =
+                            s.reason.map(|r| format!("{r} (the explicit construction: {why})"));
+                    }
+                    Ok(s)
                 }
-                Ok(s)
+                other => other,
             }
-            other => other,
-        },
+        }
         _ => synthesize_explicit(mission, task, config, hash),
     }
 }

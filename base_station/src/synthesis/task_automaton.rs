@@ -7,14 +7,20 @@
 use crate::automata::derive::{TermId, Terms};
 use crate::automata::regex::{Ast, NodeKind};
 use crate::automata::{Distribution, Symbol};
-use crate::mission::Mission;
-use crate::task::Task;
 
 /// What the expression proves about its language.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Certificate {
     /// The language is trace-closed under the distribution's independence.
     pub trace_closed: bool,
+    /// The expression's size facts.
+    pub shape: Shape,
+}
+
+/// The size facts of an expression, computed without recursion: what
+/// decides between the explicit and the on-demand construction.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shape {
     /// The largest product of (operand alphabet size + 1) over the
     /// expression's shuffles: a rough size of the explicit automaton.
     pub widest_shuffle: u64,
@@ -22,10 +28,21 @@ pub struct Certificate {
     pub depth: usize,
 }
 
-/// The certificate of `ast` under `dist`: trace-closedness by
-/// [`Terms::trace_closed`] on the expression's term, and the size facts
-/// from the expression (computed without recursion).
-pub fn certify(ast: &Ast, dist: &Distribution) -> Certificate {
+impl Shape {
+    /// `true` when the derivatives (which recurse on the term) may be used.
+    pub fn shallow(self) -> bool {
+        self.depth <= MAX_DEPTH
+    }
+
+    /// `true` when the shuffles are too wide for explicit automata: the
+    /// task is synthesized on demand.
+    pub fn wide(self) -> bool {
+        self.widest_shuffle >= WIDE_SHUFFLE
+    }
+}
+
+/// The [`Shape`] of `ast`.
+pub fn shape(ast: &Ast) -> Shape {
     let mut widest = 1u64;
     let mut alph: Vec<Vec<Symbol>> = vec![Vec::new(); ast.nodes().len()];
     let mut depth: Vec<usize> = vec![0; ast.nodes().len()];
@@ -47,29 +64,28 @@ pub fn certify(ast: &Ast, dist: &Distribution) -> Certificate {
         }
         alph[id.index()] = a;
     }
-    let depth = depth[ast.root().index()];
+    Shape { widest_shuffle: widest, depth: depth[ast.root().index()] }
+}
+
+/// The certificate of `ast` under `dist`: trace-closedness by
+/// [`Terms::trace_closed`] on the expression's term, and its [`Shape`].
+pub fn certify(ast: &Ast, dist: &Distribution) -> Certificate {
+    let shape = shape(ast);
     // The derivatives and the certificate recurse on the term: only for
     // expressions of bounded depth.
-    let trace_closed = depth <= MAX_DEPTH && {
+    let trace_closed = shape.shallow() && {
         let (mut terms, root) = terms_of(ast);
         terms.trace_closed(root, dist)
     };
-    Certificate { trace_closed, widest_shuffle: widest, depth }
+    Certificate { trace_closed, shape }
 }
 
-/// Shuffles at least this large (see [`Certificate::widest_shuffle`]) go on
-/// the fly; smaller tasks keep the explicit automata (and their reports).
+/// Shuffles at least this large (see [`Shape::widest_shuffle`]) are built
+/// on demand; smaller tasks keep the explicit automata (and their reports).
 pub const WIDE_SHUFFLE: u64 = 4096;
 
 /// Deeper expressions stay explicit (the derivatives recurse).
 pub const MAX_DEPTH: usize = 1000;
-
-/// `true` when the task's shuffles are too wide for explicit automata: it
-/// is synthesized on demand.
-pub fn applies(mission: &Mission, task: &Task) -> bool {
-    let c = certify(&task.ast, &mission.distribution);
-    c.widest_shuffle >= WIDE_SHUFFLE && c.depth <= MAX_DEPTH
-}
 
 /// The expression's term in a new store.
 pub fn terms_of(ast: &Ast) -> (Terms, TermId) {
@@ -124,7 +140,7 @@ mod test {
     fn the_widest_shuffle_is_measured() {
         let (alpha, dist) = setup();
         let c = certify(&parse("(a & b) h", &alpha).unwrap(), &dist);
-        assert_eq!(c.widest_shuffle, 4);
-        assert_eq!(c.depth, 3);
+        assert_eq!(c.shape.widest_shuffle, 4);
+        assert_eq!(c.shape.depth, 3);
     }
 }
