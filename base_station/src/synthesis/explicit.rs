@@ -112,21 +112,13 @@ pub(super) fn synthesize_explicit(
         dist.parts().iter().map(|p| project(&global, p)).collect::<Result<_, _>>()?;
     clock.lap("projections");
     let products: Vec<Option<Nfa>> = (0..mission.robots.len())
-        .map(|i| {
-            (!motion::idle(&projected[i]))
-                .then(|| motion::implementation_product(mission, i, &projected[i]))
-        })
+        .map(|i| local::motion_product(mission, i, &projected[i]))
         .collect();
     clock.lap("motion_products");
     let implementable: Vec<Dfa> = products
         .iter()
         .zip(&projected)
-        .map(|(p, a)| match p {
-            Some(p) => {
-                crate::automata::determinize::determinize_with_limit(p, limit).map(|d| minimize(&d))
-            }
-            None => Ok(a.clone()),
-        })
+        .map(|(p, a)| local::collapse(p.as_ref(), a, limit))
         .collect::<Result<_, _>>()?;
     drop(products);
     clock.lap("implementable");

@@ -5,8 +5,9 @@
 //! one robot at a time, so never exponential in the team.
 
 use crate::automata::compile::min_dfa;
+use crate::automata::determinize::determinize_with_limit;
 use crate::automata::regex::{Ast, NodeId, NodeKind};
-use crate::automata::{determinize, minimize, project};
+use crate::automata::{Dfa, Nfa, TooLarge, minimize, project};
 use crate::mission::Mission;
 use crate::task::Task;
 
@@ -37,10 +38,7 @@ fn erase(ast: &Ast, keep: &crate::automata::SymbolSet) -> Ast {
 ///
 /// # Errors
 /// A projection's automaton exceeds the determinization limit.
-pub fn projections(
-    mission: &Mission,
-    task: &Task,
-) -> Result<Vec<crate::automata::Dfa>, crate::automata::TooLarge> {
+pub fn projections(mission: &Mission, task: &Task) -> Result<Vec<Dfa>, TooLarge> {
     mission
         .distribution
         .parts()
@@ -53,24 +51,37 @@ pub fn projections(
         .collect()
 }
 
-/// A_i^E, as in the explicit path.
+/// P_i = T_i (x) Â_i of robot `i` (Definition 6), or `None` when the robot
+/// has nothing to do (its A_i^E is then A_i itself).
+pub fn motion_product(mission: &Mission, i: usize, a_i: &Dfa) -> Option<Nfa> {
+    (!super::motion::idle(a_i)).then(|| super::motion::implementation_product(mission, i, a_i))
+}
+
+/// A_i^E from P_i (epsilon-closure, determinization within `limit` states,
+/// minimization), or A_i when there is no P_i.
 ///
 /// # Errors
-/// A determinization exceeds its limit.
+/// The determinization exceeds `limit` states.
+pub fn collapse(product: Option<&Nfa>, a_i: &Dfa, limit: usize) -> Result<Dfa, TooLarge> {
+    match product {
+        Some(p) => determinize_with_limit(p, limit).map(|d| minimize(&d)),
+        None => Ok(a_i.clone()),
+    }
+}
+
+/// A_i^E for every robot, one robot at a time (each P_i is dropped once
+/// collapsed).
+///
+/// # Errors
+/// A determinization exceeds `limit` states.
 pub fn implementable(
     mission: &Mission,
-    projected: &[crate::automata::Dfa],
-) -> Result<Vec<crate::automata::Dfa>, crate::automata::TooLarge> {
+    projected: &[Dfa],
+    limit: usize,
+) -> Result<Vec<Dfa>, TooLarge> {
     projected
         .iter()
         .enumerate()
-        .map(|(i, a)| {
-            if super::motion::idle(a) {
-                Ok(a.clone())
-            } else {
-                determinize(&super::motion::implementation_product(mission, i, a))
-                    .map(|d| minimize(&d))
-            }
-        })
+        .map(|(i, a)| collapse(motion_product(mission, i, a).as_ref(), a, limit))
         .collect()
 }

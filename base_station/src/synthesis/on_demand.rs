@@ -23,7 +23,13 @@ pub(super) fn synthesize_on_demand(
     let dist = &mission.distribution;
     let projected = local::projections(mission, task)?;
     clock.lap("projections");
-    let implementable = local::implementable(mission, &projected)?;
+    // Per robot, so never exponential in the team: the default limit of a
+    // determinization (--max-states bounds the search below).
+    let implementable = local::implementable(
+        mission,
+        &projected,
+        crate::automata::determinize::DEFAULT_STATE_LIMIT,
+    )?;
     clock.lap("implementable");
     let automata = Automata { global: None, projected, implementable, product: None, ag: None };
     let mut out = Synthesis::unsolved(automata, hash, config.objective);
@@ -43,7 +49,8 @@ pub(super) fn synthesize_on_demand(
     let closed = terms.trace_closed(root, dist);
     out.trace_closed = closed.then_some(true);
     clock.lap("trace_check");
-    let (mut check_terms, check_root) = task_automaton::terms_of(&task.ast);
+    // The trace check's own store (the search holds the other mutably).
+    let (mut check_terms, check_root) = (terms.clone(), root);
     let space = search::Space::new(dist, &out.automata.implementable);
     // A trace-closed task's search space is finite (states are merged);
     // otherwise traces are, and the depth bounds them as in the explicit
