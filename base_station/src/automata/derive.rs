@@ -22,7 +22,7 @@
 use std::collections::HashMap;
 
 use crate::automata::regex::{Ast, NodeId, NodeKind};
-use crate::automata::{Distribution, Symbol, SymbolSet};
+use crate::automata::{Distribution, Symbol};
 
 /// A term, by index in its [`Terms`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -262,47 +262,6 @@ impl Terms {
         };
         self.derivs.insert((t, a), d);
         d
-    }
-
-    /// The term of L(t) ∩ keep*: every request outside `keep` replaced by
-    /// `∅` (the words that use only `keep`).
-    pub fn restrict(&mut self, t: TermId, keep: &SymbolSet) -> TermId {
-        let mut done: HashMap<TermId, TermId> = HashMap::new();
-        // Post-order without recursion on the caller's side: children first.
-        let mut stack = vec![(t, false)];
-        while let Some((u, expanded)) = stack.pop() {
-            if done.contains_key(&u) {
-                continue;
-            }
-            let term = self.terms[u.0 as usize].clone();
-            let kids: &[TermId] = match &term {
-                Term::Cat(v) | Term::Alt(v) | Term::Shuf(v) => v,
-                Term::Star(k) => std::slice::from_ref(k),
-                Term::Empty | Term::Eps | Term::Sym(_) => &[],
-            };
-            if !expanded && kids.iter().any(|k| !done.contains_key(k)) {
-                stack.push((u, true));
-                stack.extend(kids.iter().map(|&k| (k, false)));
-                continue;
-            }
-            let m = |v: &[TermId]| v.iter().map(|k| done[k]).collect::<Vec<_>>();
-            let r = match &term {
-                Term::Empty | Term::Eps => u,
-                Term::Sym(s) => {
-                    if keep.contains(*s) {
-                        u
-                    } else {
-                        Terms::EMPTY
-                    }
-                }
-                Term::Cat(v) => self.cat(m(v)),
-                Term::Alt(v) => self.alt(m(v)),
-                Term::Shuf(v) => self.shuf(m(v)),
-                Term::Star(k) => self.star(done[k]),
-            };
-            done.insert(u, r);
-        }
-        done[&t]
     }
 
     /// The requests that every word of the term holds, in symbol order

@@ -67,8 +67,7 @@ struct Args {
 /// connection, flash, start, every step, meetings and the end by default;
 /// every wait-and-leave message with `-v`; zenoh's own with `-vv`.
 fn init_logging(args: &Args) {
-    use std::io::IsTerminal;
-    use tracing_subscriber::filter::LevelFilter;
+    use tracing_subscriber::filter::{LevelFilter, Targets};
     let ours = match (args.quiet, args.verbose) {
         (true, _) => LevelFilter::WARN,
         (false, 0) => LevelFilter::INFO,
@@ -77,16 +76,10 @@ fn init_logging(args: &Args) {
     // zenoh logs through tracing too: silent (the car says what matters in
     // its own words), unless -vv.
     let theirs = if args.verbose >= 2 { LevelFilter::DEBUG } else { LevelFilter::OFF };
-    let filter = tracing_subscriber::filter::Targets::new()
-        .with_default(theirs)
-        .with_target("rule_car", ours);
-    use tracing_subscriber::layer::SubscriberExt;
-    use tracing_subscriber::util::SubscriberInitExt;
-    let fmt = tracing_subscriber::fmt::layer()
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::stderr().is_terminal())
-        .with_target(false);
-    let _ = tracing_subscriber::registry().with(filter).with(fmt).try_init();
+    rule_station::cli::init_tracing(
+        Targets::new().with_default(theirs).with_target("rule_car", ours),
+        false,
+    );
 }
 
 fn seconds(what: &str, s: f64) -> Result<Duration, CliError> {

@@ -80,19 +80,27 @@ pub fn note(line: impl std::fmt::Display) {
 /// with `-vv`, to standard error.
 #[cfg(feature = "zenoh")]
 fn init_network_logging(verbose: u8) {
-    use std::io::IsTerminal;
-    use tracing_subscriber::filter::LevelFilter;
-    use tracing_subscriber::layer::SubscriberExt;
-    use tracing_subscriber::util::SubscriberInitExt;
+    use tracing_subscriber::filter::{LevelFilter, Targets};
     let level = match verbose {
         0 => LevelFilter::OFF,
         1 => LevelFilter::INFO,
         _ => LevelFilter::DEBUG,
     };
+    init_tracing(Targets::new().with_default(level), true);
+}
+
+/// Logs through `tracing` to standard error, in colour on a terminal, as
+/// `filter` lets them through (the station's and the car processes').
+#[cfg(feature = "zenoh")]
+pub fn init_tracing(filter: tracing_subscriber::filter::Targets, show_target: bool) {
+    use std::io::IsTerminal;
+    use tracing_subscriber::layer::SubscriberExt;
+    use tracing_subscriber::util::SubscriberInitExt;
     let fmt = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
-        .with_ansi(std::io::stderr().is_terminal());
-    let _ = tracing_subscriber::registry().with(level).with(fmt).try_init();
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_target(show_target);
+    let _ = tracing_subscriber::registry().with(filter).with(fmt).try_init();
 }
 
 /// Prints an error as a report on standard error and returns its exit code.

@@ -9,6 +9,16 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 /// How long a search runs before it shows progress.
 const QUIET_FOR: Duration = Duration::from_secs(1);
 
+/// A spinner on standard error (drawn only when it is a terminal) with a
+/// message and the time elapsed.
+fn spinner() -> ProgressBar {
+    let bar = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
+    let style = ProgressStyle::with_template("{spinner} {msg}, {elapsed}")
+        .unwrap_or_else(|_| ProgressStyle::default_spinner());
+    bar.set_style(style);
+    bar
+}
+
 /// The progress of one search.
 #[derive(Debug)]
 pub struct Progress {
@@ -31,11 +41,7 @@ impl Progress {
             return;
         }
         if self.bar.is_none() && self.started.elapsed() >= QUIET_FOR {
-            let bar = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
-            let style = ProgressStyle::with_template("{spinner} {msg}, {elapsed}")
-                .unwrap_or_else(|_| ProgressStyle::default_spinner());
-            bar.set_style(style);
-            self.bar = Some(bar);
+            self.bar = Some(spinner());
         }
         if let Some(bar) = &self.bar {
             let rate = states as f64 / self.started.elapsed().as_secs_f64().max(1e-9);
@@ -73,10 +79,7 @@ impl Busy {
             if rx.recv_timeout(QUIET_FOR).is_ok() {
                 return;
             }
-            let bar = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
-            let style = ProgressStyle::with_template("{spinner} {msg}, {elapsed}")
-                .unwrap_or_else(|_| ProgressStyle::default_spinner());
-            bar.set_style(style);
+            let bar = spinner();
             bar.set_message(what);
             bar.enable_steady_tick(Duration::from_millis(200));
             // Until the work is done (or its owner gone).
