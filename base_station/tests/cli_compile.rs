@@ -380,3 +380,20 @@ fn one_bound_on_the_work_names_what_grew_and_what_to_try() {
         );
     }
 }
+
+#[test]
+fn generate_writes_a_mission_that_compiles_and_bounds_its_sizes() {
+    let dir = std::env::temp_dir().join(format!("rule-generate-{}", std::process::id()));
+    let o = rule_station(&["generate", "--family", "tailed", "--robots", "5", "--out", s(&dir)]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let c = rule_station(&["compile", s(&dir.join("task.re")), "--json"]);
+    let j = json(&c);
+    assert_eq!(j["robots"].as_array().unwrap().len(), 5);
+    assert_eq!(j["status"], "ok", "{}", j["reason"]);
+    for bad in [["--robots", "0"], ["--robots", "257"], ["--vertices", "15"], ["--len", "65"]] {
+        let o = rule_station(&["generate", bad[0], bad[1], "--out", s(&dir)]);
+        assert_eq!(o.status.code(), Some(2), "{bad:?}");
+        assert!(stderr(&o).contains(bad[0]), "{bad:?}: {}", stderr(&o));
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

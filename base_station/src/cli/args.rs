@@ -298,16 +298,19 @@ pub struct GenerateArgs {
     /// The shape of the task.
     #[arg(long, value_enum, default_value_t = crate::generate::Family::Joined)]
     pub family: crate::generate::Family,
-    /// How many robots.
-    #[arg(long, value_name = "N", default_value_t = 4)]
-    pub robots: usize,
+    /// How many robots (1 to 256).
+    #[arg(long, value_name = "N", default_value_t = 4,
+          value_parser = clap::value_parser!(u16).range(1..=256))]
+    pub robots: u16,
     /// The city's size: the smallest RULE grid with at least this many
-    /// vertices (intersections, lanes and lots).
-    #[arg(long, value_name = "V", default_value_t = 100)]
-    pub vertices: usize,
-    /// Requests of its own per robot (for the families that take it).
-    #[arg(long, value_name = "L", default_value_t = 2)]
-    pub len: usize,
+    /// vertices (intersections, lanes and lots; 16 to 100,000).
+    #[arg(long, value_name = "V", default_value_t = 100,
+          value_parser = clap::value_parser!(u32).range(16..=100_000))]
+    pub vertices: u32,
+    /// Requests of its own per robot, for the families that take it (1 to 64).
+    #[arg(long, value_name = "L", default_value_t = 2,
+          value_parser = clap::value_parser!(u16).range(1..=64))]
+    pub len: u16,
     /// The seed: the same seed gives the same mission on every machine.
     #[arg(long, value_name = "S", default_value_t = 1)]
     pub seed: u64,

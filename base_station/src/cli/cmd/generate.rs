@@ -12,7 +12,8 @@ use crate::generate::{grid_for, mission};
 /// # Errors
 /// The output folder or its files cannot be written (exit 1).
 pub fn run(args: &GenerateArgs) -> Result<ExitCode, CliError> {
-    let g = mission(args.family, args.robots, args.len, grid_for(args.vertices), args.seed);
+    let (robots, len) = (usize::from(args.robots), usize::from(args.len));
+    let g = mission(args.family, robots, len, grid_for(args.vertices as usize), args.seed);
     let io = |p: &std::path::Path, e: std::io::Error| {
         CliError::Failed(format!("{}: cannot write: {e}", p.display()))
     };
@@ -24,7 +25,7 @@ pub fn run(args: &GenerateArgs) -> Result<ExitCode, CliError> {
     println!(
         "wrote {} ({} robots, {} vertices) and {}",
         mission_path.display(),
-        args.robots.max(1),
+        robots,
         g.vertices,
         task_path.display()
     );
