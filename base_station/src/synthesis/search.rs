@@ -493,25 +493,21 @@ mod test {
             }
             let space = Space::new(&dist, &local);
             let limits = Limits { max_states: 100_000, max_depth: DEPTH, progress: false };
-            let mut found: Option<Vec<Symbol>> = None;
-            search(&space, &mut terms, root, Mode::Exact, limits, |w| {
-                if solution(w) {
-                    found = Some(w.to_vec());
-                    Visit::Stop
-                } else {
-                    Visit::Continue
-                }
-            });
+            let mut first_solution = |mode: Mode| {
+                let mut found: Option<Vec<Symbol>> = None;
+                search(&space, &mut terms, root, mode, limits, |w| {
+                    if solution(w) {
+                        found = Some(w.to_vec());
+                        Visit::Stop
+                    } else {
+                        Visit::Continue
+                    }
+                });
+                found
+            };
+            let found = first_solution(Mode::Exact);
             prop_assert_eq!(found.as_ref().map(Vec::len), shortest, "{} with {:?}", task, parts);
-            let mut merged: Option<Vec<Symbol>> = None;
-            search(&space, &mut terms, root, Mode::Closed, limits, |w| {
-                if solution(w) {
-                    merged = Some(w.to_vec());
-                    Visit::Stop
-                } else {
-                    Visit::Continue
-                }
-            });
+            let merged = first_solution(Mode::Closed);
             if let Some(w) = merged {
                 prop_assert!(full.accepts(&w) && shortest.is_some_and(|n| w.len() >= n));
             }
