@@ -61,9 +61,7 @@ impl Deployment {
         let mut tables = Vec::new();
         for r in &mission.robots {
             let path = outdir.join(format!("{}.strat", r.name));
-            let bytes = std::fs::read(&path).map_err(|e| {
-                InputError::file(&path, format!("cannot read the table of robot {}: {e}", r.name))
-            })?;
+            let bytes = crate::diagnostic::read_capped(&path)?;
             tables.push(bytes);
         }
         Self::new(mission, &task, tables, outdir)

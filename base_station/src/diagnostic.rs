@@ -136,9 +136,36 @@ impl miette::Diagnostic for InputError {
 /// The file cannot be read, is empty, holds a NUL byte, or is not UTF-8;
 /// the error names the position of the first offending byte.
 pub fn read_text(path: &Path) -> Result<String, InputError> {
-    let bytes = std::fs::read(path)
+    decode_text(path, read_capped(path)?)
+}
+
+/// The largest input file read (a task, a mission, a table): 16 MiB, far
+/// beyond any real one, so that a wrong path (a device, a huge log) fails
+/// at once instead of filling memory.
+pub const MAX_INPUT_BYTES: u64 = 16 << 20;
+
+/// Reads a whole input file of at most [`MAX_INPUT_BYTES`].
+///
+/// # Errors
+/// An unreadable file, or a larger one (naming the file and the limit).
+pub fn read_capped(path: &Path) -> Result<Vec<u8>, InputError> {
+    use std::io::Read;
+    let file = std::fs::File::open(path)
         .map_err(|e| InputError::file(path, format!("cannot read the file: {e}")))?;
-    decode_text(path, bytes)
+    let mut bytes = Vec::new();
+    file.take(MAX_INPUT_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| InputError::file(path, format!("cannot read the file: {e}")))?;
+    if bytes.len() as u64 > MAX_INPUT_BYTES {
+        return Err(InputError::file(
+            path,
+            format!(
+                "the file is larger than {} MiB, the limit for an input file",
+                MAX_INPUT_BYTES >> 20
+            ),
+        ));
+    }
+    Ok(bytes)
 }
 
 /// Decodes the bytes of a text file; see [`read_text`].

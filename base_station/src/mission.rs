@@ -161,6 +161,20 @@ impl Vertex {
     }
 }
 
+/// The farthest a vertex may be from the origin on either axis, in metres
+/// (1,000 km): within it, every edge length is a finite number of
+/// micrometres that the planner adds up without overflow.
+pub const MAX_COORDINATE: f64 = 1e6;
+
+/// `true` for a name that can name files and zenoh keys as it is: 1 to 64
+/// ASCII letters, digits, `_`, `-` and `.`, not starting with `.` or `-`
+/// (so never `..`, a hidden file or a command-line flag).
+pub fn safe_robot_name(name: &str) -> bool {
+    (1..=64).contains(&name.len())
+        && name.bytes().all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'))
+        && !name.starts_with(['.', '-'])
+}
+
 /// The environment graph E = (V, ->_E) with kinds and positions.
 #[derive(Clone, Debug, Default)]
 pub struct City {
@@ -396,6 +410,20 @@ impl Mission {
             if name.get_ref().is_empty() {
                 return Err(at(name.span(), "a vertex name cannot be empty".into(), "here"));
             }
+            if let Some(xy) = v.get_ref().at {
+                if xy.iter().any(|c| !c.is_finite() || c.abs() > MAX_COORDINATE) {
+                    return Err(at(
+                        v.span(),
+                        format!(
+                            "vertex `{}` is at [{}, {}]: coordinates are finite numbers of metres, at most {MAX_COORDINATE:e} from the origin",
+                            name.get_ref(),
+                            xy[0],
+                            xy[1]
+                        ),
+                        "here",
+                    ));
+                }
+            }
             city.add(name.get_ref().clone(), v.get_ref().kind, v.get_ref().at).ok_or_else(
                 || {
                     at(
@@ -591,6 +619,16 @@ impl Mission {
             let name = r.name.get_ref();
             if name.is_empty() {
                 return Err(at(r.name.span(), "a robot name cannot be empty".into(), "here"));
+            }
+            if !safe_robot_name(name) {
+                return Err(at(
+                    r.name.span(),
+                    format!(
+                        "robot name `{}` is not allowed: a robot's name names its files and its network keys, so it is 1 to 64 letters, digits, `_`, `-` and `.`, and does not start with `.` or `-`",
+                        name.escape_debug()
+                    ),
+                    "here",
+                ));
             }
             if robots.iter().any(|x| &x.name == name) {
                 return Err(at(

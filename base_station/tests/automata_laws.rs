@@ -206,9 +206,13 @@ proptest! {
         let alpha = alphabet(2);
         let min = task_dfa(&text, &alpha);
         // Every state reachable, and every pair of states distinguishable.
-        let access = min.access_words();
+        let tree = min.access_tree();
         for p in min.states() {
-            prop_assert!(p.is_dead() || access[p.index()].is_some(), "unreachable state {p}");
+            let word = min.access_word(&tree, p);
+            prop_assert!(p.is_dead() || word.is_some(), "unreachable state {p}");
+            if let Some(w) = word {
+                prop_assert_eq!(min.run_from(min.start(), &w), Some(p), "the access word of {} leads elsewhere", p);
+            }
             for q in min.states().filter(|&q| q > p) {
                 let (a, b) = (min.with_start(p), min.with_start(q));
                 prop_assert!(!a.equivalent(&b).unwrap(), "states {p} and {q} are equivalent in {text}");

@@ -96,7 +96,7 @@ fn refuses_foreign_or_missing_tables() {
     std::fs::remove_file(out.join("C1.strat")).unwrap();
     let o = run(args("i2"));
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("cannot read the table of robot C1"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("C1.strat: cannot read the file"), "{}", stderr(&o));
     // A table from another compilation (another task) is foreign to this mission.
     let (other, _) = compiled("other");
     std::fs::write(other.join("task.re"), "H1 (L1 & L2) H2 (L1 & L3)").unwrap();

@@ -175,6 +175,29 @@ fn run_team_in(dir: &tempdir::Dir) {
 }
 
 #[test]
+fn rule_car_checks_its_flags_before_it_connects() {
+    let dir = example("rule_city");
+    for (flag, bad) in [
+        ("--speed", "0"),
+        ("--speed", "nan"),
+        ("--run-timeout", "-1"),
+        ("--idle-timeout", "inf"),
+        ("--tick-ms", "0"),
+        ("--service-ms", "99999999999"),
+    ] {
+        let arg = format!("{flag}={bad}");
+        let o = Command::new(CAR)
+            .args(["--name", "C1", "--mission", dir.path().join("mission.toml").to_str().unwrap()])
+            .arg(&arg)
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{arg}: {e}");
+        assert!(e.contains(flag), "{arg}: {e}");
+    }
+}
+
+#[test]
 fn a_car_logs_at_the_level_asked() {
     let dir = example("rule_city");
     let port = free_port();

@@ -68,7 +68,11 @@ impl Air {
             }
             let copies = if unit(rng) < dup { 2 } else { 1 };
             for c in 0..copies {
-                let delay = if max_delay_ms == 0 { 0 } else { rng.next_u64() % (max_delay_ms + 1) };
+                let delay = if max_delay_ms == 0 {
+                    0
+                } else {
+                    rng.next_u64() % max_delay_ms.saturating_add(1)
+                };
                 self.schedule(now_ms + delay, r, frame.to_vec());
                 self.stats.delivered += 1;
                 if c == 1 {

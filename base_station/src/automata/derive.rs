@@ -54,6 +54,9 @@ pub struct Terms {
     counts: HashMap<TermId, Vec<(u32, u32)>>,
     /// Per term, the requests every word holds.
     must: HashMap<TermId, Vec<Symbol>>,
+    /// Children held by the stored terms: with the term count, the
+    /// store's memory.
+    cells: usize,
 }
 
 /// What the certificate knows of a term: its requests, the requests that
@@ -119,6 +122,10 @@ impl Terms {
             Term::Alt(v) => v.iter().any(|&c| self.nullable(c)),
         };
         let id = TermId(u32::try_from(self.terms.len()).unwrap_or(u32::MAX));
+        self.cells += 1 + match &t {
+            Term::Cat(v) | Term::Alt(v) | Term::Shuf(v) => v.len(),
+            _ => 0,
+        };
         self.terms.push(t.clone());
         self.nullable.push(nullable);
         self.index.insert(t, id);
@@ -128,6 +135,12 @@ impl Terms {
     /// How many distinct terms the store holds.
     pub fn len(&self) -> usize {
         self.terms.len()
+    }
+
+    /// The store's size in cells: a cell per term and per child of a term
+    /// (its memory, up to a constant factor).
+    pub fn cells(&self) -> usize {
+        self.cells
     }
 
     /// `true` when only `∅` and `ε` are stored.

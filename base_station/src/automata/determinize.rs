@@ -24,13 +24,16 @@ pub fn determinize(nfa: &Nfa) -> Result<Dfa, TooLarge> {
     determinize_with_limit(nfa, DEFAULT_STATE_LIMIT)
 }
 
-/// Determinizes `nfa`, giving up past `limit` DFA states.
+/// Determinizes `nfa`, giving up past `limit` DFA states, or past
+/// `limit` x [`CELLS_PER_STATE`](super::CELLS_PER_STATE) table cells and
+/// subset members (the memory it takes).
 ///
 /// # Errors
-/// More than `limit` DFA states.
+/// More than `limit` DFA states, or as many cells.
 pub fn determinize_with_limit(nfa: &Nfa, limit: usize) -> Result<Dfa, TooLarge> {
     let alphabet = nfa.alphabet().clone();
     let stride = alphabet.len();
+    let mut budget = Cells { used: 0, max: limit.saturating_mul(super::CELLS_PER_STATE), stride };
     let mut builder = DfaBuilder::new(alphabet.clone());
     let mut mark = vec![false; nfa.state_count()];
     let mut index: HashMap<Box<[StateId]>, StateId> = HashMap::new();
@@ -39,7 +42,7 @@ pub fn determinize_with_limit(nfa: &Nfa, limit: usize) -> Result<Dfa, TooLarge> 
 
     let mut start = nfa.start().to_vec();
     nfa.close(&mut start, &mut mark);
-    let start_id = intern(nfa, &mut builder, &mut index, &mut sets, start, limit)?;
+    let start_id = intern(nfa, &mut builder, &mut index, &mut sets, start, limit, &mut budget)?;
 
     let mut buckets: Vec<Vec<StateId>> = vec![Vec::new(); stride];
     let mut i = 1;
@@ -57,7 +60,7 @@ pub fn determinize_with_limit(nfa: &Nfa, limit: usize) -> Result<Dfa, TooLarge> 
             }
             let mut set = std::mem::take(bucket);
             nfa.close(&mut set, &mut mark);
-            let to = intern(nfa, &mut builder, &mut index, &mut sets, set, limit)?;
+            let to = intern(nfa, &mut builder, &mut index, &mut sets, set, limit, &mut budget)?;
             builder.set(from, c, to);
         }
         i += 1;
@@ -65,6 +68,14 @@ pub fn determinize_with_limit(nfa: &Nfa, limit: usize) -> Result<Dfa, TooLarge> 
     Ok(builder.build(start_id))
 }
 
+/// The memory a construction has taken, in table cells and subset members.
+struct Cells {
+    used: usize,
+    max: usize,
+    stride: usize,
+}
+
+#[allow(clippy::too_many_arguments)]
 fn intern(
     nfa: &Nfa,
     builder: &mut DfaBuilder,
@@ -72,13 +83,16 @@ fn intern(
     sets: &mut Vec<Box<[StateId]>>,
     set: Vec<StateId>,
     limit: usize,
+    budget: &mut Cells,
 ) -> Result<StateId, TooLarge> {
     let set = set.into_boxed_slice();
     if let Some(&id) = index.get(&set) {
         return Ok(id);
     }
-    if builder.len() >= limit {
-        return Err(TooLarge { stage: Stage::Determinization, limit });
+    budget.used = budget.used.saturating_add(budget.stride + set.len());
+    if builder.len() >= limit || budget.used > budget.max {
+        // The states it got to: the limit that spoke, in states.
+        return Err(TooLarge { stage: Stage::Determinization, limit: builder.len().min(limit) });
     }
     let accepting = set.iter().any(|q| nfa.states()[q.index()].accepting);
     let id = builder.add_state(accepting);

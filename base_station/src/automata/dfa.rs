@@ -198,25 +198,45 @@ impl Dfa {
         self.shortest_word().is_none()
     }
 
-    /// For every state, a shortest word that reaches it from the start
-    /// (`None` for unreachable states).
-    pub fn access_words(&self) -> Vec<Option<Vec<Symbol>>> {
+    /// A breadth-first tree of shortest access words: for every state, the
+    /// state and symbol it is first reached from (`None` for the start and
+    /// for unreachable states). Linear in the automaton's size, where the
+    /// words themselves would be quadratic; [`Dfa::access_word`] reads one.
+    pub fn access_tree(&self) -> Vec<Option<(StateId, Symbol)>> {
         let n = self.state_count();
-        let mut words: Vec<Option<Vec<Symbol>>> = vec![None; n];
-        words[self.start.index()] = Some(Vec::new());
+        let mut parent: Vec<Option<(StateId, Symbol)>> = vec![None; n];
+        let mut seen = vec![false; n];
+        seen[self.start.index()] = true;
         let mut queue = VecDeque::from([self.start]);
         while let Some(q) = queue.pop_front() {
             for c in 0..self.alphabet.len() {
                 let r = self.next_by_column(q, c);
-                if words[r.index()].is_none() {
-                    let mut w = words[q.index()].clone().unwrap_or_default();
-                    w.push(self.alphabet.symbols()[c]);
-                    words[r.index()] = Some(w);
+                if !seen[r.index()] {
+                    seen[r.index()] = true;
+                    parent[r.index()] = Some((q, self.alphabet.symbols()[c]));
                     queue.push_back(r);
                 }
             }
         }
-        words
+        parent
+    }
+
+    /// A shortest word that reaches `q`, read from `tree` (made by
+    /// [`Dfa::access_tree`]); `None` when `q` is unreachable.
+    pub fn access_word(
+        &self,
+        tree: &[Option<(StateId, Symbol)>],
+        q: StateId,
+    ) -> Option<Vec<Symbol>> {
+        let mut word = Vec::new();
+        let mut at = q;
+        while at != self.start {
+            let (p, a) = tree.get(at.index()).copied().flatten()?;
+            word.push(a);
+            at = p;
+        }
+        word.reverse();
+        Some(word)
     }
 
     /// The same table with `state` as the initial state, so that the language

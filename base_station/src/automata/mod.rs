@@ -48,6 +48,23 @@ pub struct TooLarge {
     pub limit: usize,
 }
 
+/// Table cells (transitions and subset members) an automaton may hold per
+/// state of its state limit: the limit bounds memory, not only states, so
+/// a wide alphabet cannot turn 4 M states into gigabytes (4 M states of
+/// 192 requests each would be a 3 GB table).
+pub const CELLS_PER_STATE: usize = 32;
+
+/// The states an automaton with `cells_per_state` table cells per state may
+/// have under a state limit of `limit`: `limit` itself for narrow tables,
+/// fewer for wide ones, so that states x cells stays within
+/// `limit` x [`CELLS_PER_STATE`].
+pub fn state_budget(limit: usize, cells_per_state: usize) -> usize {
+    if cells_per_state <= CELLS_PER_STATE {
+        return limit;
+    }
+    (limit.saturating_mul(CELLS_PER_STATE) / cells_per_state).max(1)
+}
+
 /// The stages of the engine that can grow past a limit.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[non_exhaustive]

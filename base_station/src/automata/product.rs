@@ -71,6 +71,8 @@ pub fn synchronous_product_with_limit(dfas: &[&Dfa], limit: usize) -> Result<Dfa
         })
         .collect();
 
+    // Memory: a row of the table and a tuple per state.
+    let limit = super::state_budget(limit, alphabet.len() + dfas.len());
     let mut builder = DfaBuilder::new(alphabet.clone());
     let mut index: HashMap<Box<[StateId]>, StateId> = HashMap::new();
     let mut tuples: Vec<Box<[StateId]>> = vec![Box::new([])];

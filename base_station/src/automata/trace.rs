@@ -37,7 +37,7 @@ pub struct TraceWitness {
 /// A [`TraceWitness`] when the language is not trace-closed.
 pub fn check_trace_closed(dfa: &Dfa, dist: &Distribution) -> Result<(), TraceWitness> {
     let dfa = minimize(dfa);
-    let access = dfa.access_words();
+    let access = dfa.access_tree();
     let symbols = dfa.alphabet().symbols();
     let pairs: Vec<(usize, usize)> = (0..symbols.len())
         .flat_map(|i| (i + 1..symbols.len()).map(move |j| (i, j)))
@@ -46,9 +46,10 @@ pub fn check_trace_closed(dfa: &Dfa, dist: &Distribution) -> Result<(), TraceWit
     // States in breadth-first order (the canonical numbering), so the witness
     // prefix is as short as any.
     for q in dfa.states() {
-        let Some(u) = &access[q.index()] else {
+        let reachable = q == dfa.start() || access[q.index()].is_some();
+        if !reachable {
             continue;
-        };
+        }
         for &(i, j) in &pairs {
             let ab = dfa.next_by_column(dfa.next_by_column(q, i), j);
             let ba = dfa.next_by_column(dfa.next_by_column(q, j), i);
@@ -56,6 +57,7 @@ pub fn check_trace_closed(dfa: &Dfa, dist: &Distribution) -> Result<(), TraceWit
                 continue;
             }
             let v = distinguish(&dfa, ab, &dfa, ba).expect("distinct states of a minimal DFA");
+            let u = dfa.access_word(&access, q).unwrap_or_default();
             let (a, b) = (symbols[i], symbols[j]);
             let build = |x: Symbol, y: Symbol| {
                 let mut w = u.clone();

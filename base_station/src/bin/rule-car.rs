@@ -12,7 +12,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
-use rule_station::cli::{CliError, report};
+use rule_station::cli::{CliError, args, report};
 use rule_station::diagnostic::InputError;
 use rule_station::mission::Mission;
 use rule_station::simulation::city_spec;
@@ -38,22 +38,24 @@ struct Args {
     #[arg(long, value_name = "ENDPOINT")]
     listen: Vec<String>,
     /// The car's speed, in m/s.
-    #[arg(long, default_value_t = 0.25)]
+    #[arg(long, default_value_t = 0.25, value_parser = args::speed)]
     speed: f64,
     /// How long a service takes, in simulated milliseconds.
-    #[arg(long, value_name = "MS", default_value_t = 2000)]
+    #[arg(long, value_name = "MS", default_value_t = 2000,
+          value_parser = clap::value_parser!(u64).range(0..=3_600_000))]
     service_ms: u64,
     /// Exit after one plan ends instead of waiting for the next flash.
     #[arg(long)]
     once: bool,
     /// Exit (code 3) if no plan starts within this many seconds.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = args::run_seconds)]
     idle_timeout: Option<f64>,
     /// Give a plan up after this many seconds of wall time.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = args::run_seconds)]
     run_timeout: Option<f64>,
     /// The loop period, in wall milliseconds.
-    #[arg(long, value_name = "MS", default_value_t = 5)]
+    #[arg(long, value_name = "MS", default_value_t = 5,
+          value_parser = clap::value_parser!(u64).range(1..=1000))]
     tick_ms: u64,
     /// Log more: every wait-and-leave message (-v), and zenoh's own log (-vv).
     #[arg(short, long, action = clap::ArgAction::Count, conflicts_with = "quiet")]
@@ -100,9 +102,6 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
         Keys::new(&mission.name).map_err(|e| InputError::file(&args.mission, e.to_string()))?;
     sim_hal::net::check_chunk("robot name", &args.name)
         .map_err(|e| InputError::file(&args.mission, e.to_string()))?;
-    if !(args.speed.is_finite() && args.speed > 0.0) {
-        return Err(CliError::Failed(format!("--speed {} is not a positive speed", args.speed)));
-    }
     let executor = robot_fw::Config::new(
         robot_fw::time::Duration::from_millis(args.service_ms),
         robot_fw::time::Duration::from_millis(200),

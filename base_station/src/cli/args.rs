@@ -81,19 +81,21 @@ pub struct CompileArgs {
     #[arg(long, value_name = "DIR")]
     pub dot: Option<PathBuf>,
     /// The longest word the exact search examines when A_G is empty.
-    #[arg(long, value_name = "N", default_value_t = 16)]
+    #[arg(long, value_name = "N", default_value_t = 16, value_parser = count(1, 1000))]
     pub search_depth: usize,
     /// The most words the exact search examines.
-    #[arg(long, value_name = "N", default_value_t = 100_000)]
+    #[arg(long, value_name = "N", default_value_t = 100_000, value_parser = count(1, 100_000_000))]
     pub search_words: usize,
     /// What the chosen plans minimize (every choice is correct).
     #[arg(long, value_enum, default_value_t = crate::synthesis::Objective::Makespan)]
     pub objective: crate::synthesis::Objective,
     /// How many distinct sets of service plans the objective compares.
-    #[arg(long, value_name = "N", default_value_t = 64)]
+    #[arg(long, value_name = "N", default_value_t = 64, value_parser = count(1, 4096))]
     pub candidates: usize,
-    /// The most states the on-demand search builds before it gives up.
-    #[arg(long, value_name = "N", default_value_t = 4_000_000)]
+    /// The most states the on-demand search builds before it gives up
+    /// (memory: about 32 table cells per state, fewer states for wide
+    /// alphabets and large teams).
+    #[arg(long, value_name = "N", default_value_t = 4_000_000, value_parser = count(1, 100_000_000))]
     pub max_states: usize,
     /// How the automata are built: explicit minimal DFAs where they are
     /// small and on demand where they are not (`auto`), or always one way.
@@ -127,6 +129,54 @@ pub struct InspectArgs {
     pub json: bool,
 }
 
+/// A year, in seconds: the longest run or simulation any flag allows.
+pub const YEAR_S: u64 = 365 * 86_400;
+
+/// A count flag's parser: an integer from `lo` to `hi`.
+fn count(lo: u64, hi: u64) -> clap::builder::RangedU64ValueParser<usize> {
+    clap::builder::RangedU64ValueParser::<usize>::new().range(lo..=hi)
+}
+
+/// A finite number from `lo` to `hi` (inclusive), in `unit`.
+fn number_in(s: &str, lo: f64, hi: f64, unit: &str) -> Result<f64, String> {
+    let x: f64 = s.trim().parse().map_err(|_| format!("`{s}` is not a number"))?;
+    if x.is_finite() && (lo..=hi).contains(&x) {
+        Ok(x)
+    } else {
+        Err(format!("{s} is outside {lo} to {hi}{unit}"))
+    }
+}
+
+/// A flag's parser (see its range in the body).
+pub fn wait_seconds(s: &str) -> Result<f64, String> {
+    number_in(s, 0.001, 86_400.0, " seconds")
+}
+
+/// A flag's parser (see its range in the body).
+pub fn flash_seconds(s: &str) -> Result<f64, String> {
+    number_in(s, 0.001, 600.0, " seconds")
+}
+
+/// A flag's parser (see its range in the body).
+pub fn run_seconds(s: &str) -> Result<f64, String> {
+    number_in(s, 0.001, YEAR_S as f64, " seconds")
+}
+
+/// A flag's parser (see its range in the body).
+pub fn light_seconds(s: &str) -> Result<f64, String> {
+    number_in(s, 0.1, 3600.0, " simulated seconds")
+}
+
+/// A flag's parser (see its range in the body).
+pub fn time_scale(s: &str) -> Result<f64, String> {
+    number_in(s, 0.001, 1000.0, " (times the wall clock)")
+}
+
+/// A car's speed: 0.001 to 100 m/s.
+pub fn speed(s: &str) -> Result<f64, String> {
+    number_in(s, 0.001, 100.0, " m/s")
+}
+
 fn probability(s: &str) -> Result<f64, String> {
     let p: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
     if (0.0..=1.0).contains(&p) { Ok(p) } else { Err(format!("{p} is not a probability (0 to 1)")) }
@@ -150,10 +200,12 @@ pub struct SimArgs {
     #[arg(long, value_name = "P", default_value_t = 0.0, value_parser = probability)]
     pub dup: f64,
     /// Frames are delayed by up to this many milliseconds (and so reordered).
-    #[arg(long, value_name = "MS", default_value_t = 0)]
+    #[arg(long, value_name = "MS", default_value_t = 0,
+          value_parser = clap::value_parser!(u64).range(0..=3_600_000))]
     pub max_delay: u64,
     /// Give up after this many simulated seconds.
-    #[arg(long, value_name = "S", default_value_t = 3600)]
+    #[arg(long, value_name = "S", default_value_t = 3600,
+          value_parser = clap::value_parser!(u64).range(1..=YEAR_S))]
     pub time_limit: u64,
     /// Print one JSON object instead of the summary.
     #[arg(long)]
@@ -207,10 +259,10 @@ pub struct NetArgs {
     #[arg(long, value_name = "ENDPOINT")]
     pub listen: Vec<String>,
     /// How long to wait for the cars to be on the network, in seconds.
-    #[arg(long, value_name = "S", default_value_t = 10.0)]
+    #[arg(long, value_name = "S", default_value_t = 10.0, value_parser = wait_seconds)]
     pub wait: f64,
     /// How long a car may take to answer a flash, in seconds.
-    #[arg(long, value_name = "S", default_value_t = 5.0)]
+    #[arg(long, value_name = "S", default_value_t = 5.0, value_parser = flash_seconds)]
     pub flash_timeout: f64,
 }
 
@@ -219,17 +271,17 @@ pub struct NetArgs {
 pub struct RunArgs {
     /// Simulated time runs this many times as fast as the wall clock (the
     /// cars' bodies, their timings and the lights).
-    #[arg(long, value_name = "X", default_value_t = 1.0)]
+    #[arg(long, value_name = "X", default_value_t = 1.0, value_parser = time_scale)]
     pub time_scale: f64,
     /// Give the run up (and abort the cars) after this many seconds.
-    #[arg(long, value_name = "S", default_value_t = 3600.0)]
+    #[arg(long, value_name = "S", default_value_t = 3600.0, value_parser = run_seconds)]
     pub timeout: f64,
     /// Abort, instead of re-flashing, when a car restarts mid-run.
     #[arg(long)]
     pub no_reflash: bool,
     /// The traffic-light cycle in simulated seconds (half of it green for
     /// east-west approaches, half for north-south ones).
-    #[arg(long, value_name = "S", default_value_t = 8.0)]
+    #[arg(long, value_name = "S", default_value_t = 8.0, value_parser = light_seconds)]
     pub light_cycle: f64,
     /// Print one JSON object at the end instead of the verdict line.
     #[arg(long)]
@@ -284,7 +336,7 @@ pub struct BenchArgs {
     #[arg(long)]
     pub json: bool,
     /// Give up on a case after this many seconds (it is reported as a timeout).
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = clap::value_parser!(u64).range(1..=86_400))]
     pub timeout: Option<u64>,
     /// Run one case in this process (used by the suite, which runs each case
     /// in a child process to measure its peak memory): FAMILY:ROBOTS:GRID:METHOD.
@@ -333,4 +385,44 @@ pub struct ManArgs {
     /// Where to write `rule-station.1` and `rule-station-<command>.1`.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+}
+
+#[cfg(test)]
+mod test {
+    use proptest::prelude::*;
+
+    use super::*;
+
+    proptest! {
+        /// Whatever the text, a number flag either refuses it or gives a
+        /// finite number inside its range.
+        #[test]
+        fn number_flags_are_finite_and_in_range(
+            x in prop_oneof![
+                any::<f64>(),
+                Just(f64::NAN),
+                Just(f64::INFINITY),
+                Just(-0.0),
+                -10.0f64..2000.0,
+            ],
+        ) {
+            let text = x.to_string();
+            for (parse, lo, hi) in [
+                (wait_seconds as fn(&str) -> Result<f64, String>, 0.001, 86_400.0),
+                (flash_seconds, 0.001, 600.0),
+                (run_seconds, 0.001, YEAR_S as f64),
+                (light_seconds, 0.1, 3600.0),
+                (time_scale, 0.001, 1000.0),
+                (speed, 0.001, 100.0),
+            ] {
+                match parse(&text) {
+                    Ok(v) => prop_assert!(v.is_finite() && lo <= v && v <= hi, "{text} -> {v}"),
+                    Err(e) => prop_assert!(
+                        !(x.is_finite() && lo <= x && x <= hi),
+                        "{text} refused: {e}"
+                    ),
+                }
+            }
+        }
+    }
 }

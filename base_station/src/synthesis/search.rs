@@ -49,7 +49,7 @@
 use std::collections::{HashMap, HashSet, VecDeque};
 
 use crate::automata::derive::{TermId, Terms};
-use crate::automata::{Dfa, Distribution, StateId, Symbol};
+use crate::automata::{CELLS_PER_STATE, Dfa, Distribution, StateId, Symbol, state_budget};
 use crate::generate::mix64;
 
 /// Which prefixes the search merges.
@@ -236,6 +236,7 @@ pub fn search(
 ) -> Outcome {
     let mut out = Outcome::default();
     let start = space.start();
+    let start_len = start.len();
     let mut nodes: Vec<Node> =
         vec![Node { term: root, q: start.clone(), parent: u32::MAX, sym: None, depth: 0 }];
     let mut seen: HashSet<(TermId, Box<[StateId]>, u64)> = HashSet::new();
@@ -251,6 +252,8 @@ pub fn search(
             return out;
         }
     }
+    // Memory: each node holds a state per robot, twice (node and seen set).
+    let node_limit = state_budget(limits.max_states, 2 * (start_len + 1));
     let mut queue: VecDeque<u32> = VecDeque::from([0]);
     let mut progress = super::progress::Progress::new("on-demand search", limits.progress);
     while let Some(n) = queue.pop_front() {
@@ -278,7 +281,9 @@ pub fn search(
             if !seen.insert((t2, q2.clone(), trace)) {
                 continue;
             }
-            if nodes.len() >= limits.max_states {
+            if nodes.len() >= node_limit
+                || terms.cells() > limits.max_states.saturating_mul(CELLS_PER_STATE)
+            {
                 out.bounded = true;
                 return out;
             }

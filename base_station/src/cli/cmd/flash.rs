@@ -60,6 +60,28 @@ fn flash_network(args: &FlashArgs) -> Result<ExitCode, CliError> {
     }
 }
 
+/// The `run.sh` of one robot's image. Robot names are letters, digits,
+/// `_`, `-` and `.` (the mission refuses others), and the name is quoted
+/// in the comment all the same.
+fn run_script(robot: &str) -> String {
+    let args = qemu_args(
+        Path::new("rule-board.elf"),
+        Path::new("slot.bin"),
+        Some("socket,id=u0,host=127.0.0.1,port=${PORT:-4500},server=on,wait=on,nodelay=on"),
+    );
+    let safe: String = robot
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || "_-.".contains(c) { c } else { '?' })
+        .collect();
+    format!(
+        "#!/bin/sh\n# Runs car '{safe}' on the emulated Cortex-M4F; its UART0 waits for the host on\n# 127.0.0.1:${{PORT:-4500}}. The flash slot (identity and table) loads at {SLOT_ADDRESS:#010x}.\ncd \"$(dirname \"$0\")\" || exit 1\nexec qemu-system-arm {}\n",
+        args.iter()
+            .map(|a| if a.contains('$') { format!("\"{a}\"") } else { a.clone() })
+            .collect::<Vec<_>>()
+            .join(" ")
+    )
+}
+
 /// Runs the command.
 ///
 /// # Errors
@@ -85,53 +107,67 @@ pub fn run(args: &FlashArgs) -> Result<ExitCode, CliError> {
     let io = |p: &Path, e: std::io::Error| {
         CliError::Input(InputError::file(p, format!("cannot write: {e}")))
     };
-    let mut report = String::new();
+    // Every table is read and checked before anything is written, and the
+    // images are written into a fresh directory that then takes the place
+    // of DIR: a refusal leaves the previous images as they were.
+    let mut slots = Vec::new();
     for (i, r) in mission.robots.iter().enumerate() {
         let table_path = args.outdir.join(format!("{}.strat", r.name));
-        let bytes = std::fs::read(&table_path).map_err(|e| {
-            InputError::file(&table_path, format!("cannot read the table of robot {}: {e}", r.name))
-        })?;
+        let bytes = crate::diagnostic::read_capped(&table_path)?;
         // Check here what the firmware will check, so a bad image is never written.
         StrategyTable::from_bytes(&bytes).and_then(|t| t.check_owner(hash, i as u8)).map_err(
             |e| InputError::file(&table_path, format!("refused for robot {}: {e}", r.name)),
         )?;
-        let dir = image.join(&r.name);
-        std::fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
         let mut buf = vec![0u8; shared_proto::link::SLOT_HEADER + bytes.len()];
         let slot = Slot { robot: i as u8, mission: hash, table: &bytes }
             .write(&mut buf)
-            .ok_or_else(|| CliError::Failed("table too large for the slot".into()))?;
-        std::fs::write(dir.join("slot.bin"), slot).map_err(|e| io(&dir, e))?;
-        std::fs::copy(&firmware, dir.join("rule-board.elf")).map_err(|e| io(&dir, e))?;
-        let args = qemu_args(
-            Path::new("rule-board.elf"),
-            Path::new("slot.bin"),
-            Some("socket,id=u0,host=127.0.0.1,port=${PORT:-4500},server=on,wait=on,nodelay=on"),
-        );
-        let script = format!(
-            "#!/bin/sh\n# Runs car {} on the emulated Cortex-M4F; its UART0 waits for the host on\n# 127.0.0.1:${{PORT:-4500}}. The flash slot (identity and table) loads at {SLOT_ADDRESS:#010x}.\ncd \"$(dirname \"$0\")\" || exit 1\nexec qemu-system-arm {}\n",
-            r.name,
-            args.iter()
-                .map(|a| if a.contains('$') { format!("\"{a}\"") } else { a.clone() })
-                .collect::<Vec<_>>()
-                .join(" ")
-        );
-        let run = dir.join("run.sh");
-        std::fs::write(&run, script).map_err(|e| io(&run, e))?;
-        #[cfg(unix)]
-        {
-            use std::os::unix::fs::PermissionsExt;
-            let _ = std::fs::set_permissions(&run, std::fs::Permissions::from_mode(0o755));
-        }
-        let _ = writeln!(
-            report,
-            "{}: {} (slot {} bytes at {SLOT_ADDRESS:#010x}, table {} bytes)",
-            r.name,
-            dir.display(),
-            slot.len(),
-            bytes.len()
-        );
+            .ok_or_else(|| CliError::Failed("table too large for the slot".into()))?
+            .to_vec();
+        slots.push((r.name.as_str(), slot, bytes.len()));
     }
+    let name = image.file_name().map_or("image".into(), |n| n.to_string_lossy().into_owned());
+    let parent_dir = image.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent_dir).map_err(|e| io(parent_dir, e))?;
+    let fresh = parent_dir.join(format!(".{name}.new-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&fresh);
+    let mut report = String::new();
+    let written = (|| -> Result<(), CliError> {
+        for (robot, slot, table_len) in &slots {
+            let dir = fresh.join(robot);
+            std::fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
+            std::fs::write(dir.join("slot.bin"), slot).map_err(|e| io(&dir, e))?;
+            std::fs::copy(&firmware, dir.join("rule-board.elf")).map_err(|e| io(&dir, e))?;
+            let run = dir.join("run.sh");
+            std::fs::write(&run, run_script(robot)).map_err(|e| io(&run, e))?;
+            #[cfg(unix)]
+            {
+                use std::os::unix::fs::PermissionsExt;
+                let _ = std::fs::set_permissions(&run, std::fs::Permissions::from_mode(0o755));
+            }
+            let _ = writeln!(
+                report,
+                "{robot}: {} (slot {} bytes at {SLOT_ADDRESS:#010x}, table {table_len} bytes)",
+                image.join(robot).display(),
+                slot.len(),
+            );
+        }
+        Ok(())
+    })();
+    if let Err(e) = written {
+        let _ = std::fs::remove_dir_all(&fresh);
+        return Err(e);
+    }
+    // The old images step aside, the new ones take their place.
+    let old = parent_dir.join(format!(".{name}.old-{}", std::process::id()));
+    if image.exists() {
+        std::fs::rename(image, &old).map_err(|e| io(image, e))?;
+    }
+    if let Err(e) = std::fs::rename(&fresh, image) {
+        let _ = std::fs::rename(&old, image);
+        let _ = std::fs::remove_dir_all(&fresh);
+        return Err(io(image, e));
+    }
+    let _ = std::fs::remove_dir_all(&old);
     print!("{report}");
     Ok(ExitCode::SUCCESS)
 }

@@ -16,8 +16,7 @@ use crate::synthesis::strategy::describe;
 /// # Errors
 /// An unreadable or corrupt table, or a bad mission (exit 2).
 pub fn run(args: &InspectArgs) -> Result<ExitCode, CliError> {
-    let bytes = std::fs::read(&args.table)
-        .map_err(|e| InputError::file(&args.table, format!("cannot read the file: {e}")))?;
+    let bytes = crate::diagnostic::read_capped(&args.table)?;
     let table = StrategyTable::from_bytes(&bytes)
         .map_err(|e| InputError::file(&args.table, format!("refused: {e}")))?;
     let mission = args.mission.as_deref().map(Mission::load).transpose()?;
