@@ -4,13 +4,16 @@
 //! the verdict. The key expressions and payloads are in `sim_hal::net` and
 //! `shared_proto::deploy`; the conversation is in `docs/deployment.md`.
 
-use std::collections::{BTreeMap, HashMap};
+use std::cell::Cell;
+use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+use shared_proto::auth::{self, StationKey, TeamKey};
 use shared_proto::deploy::{
-    Body, CarStatus, Control, Envelope, EventKind, FlashReply, Light, Phase, Refusal, Resume,
+    Body, CarStatus, Control, Envelope, Event, EventKind, FlashReply, Light, Phase, Refusal,
+    Resume, Stamp,
 };
 use shared_proto::table::{Action, Step, StrategyTable};
 use sim_hal::net::{Keys, NetError, now_us};
@@ -45,6 +48,11 @@ pub struct Deployment {
     pub mission_file: u64,
     /// The mission's keys.
     pub keys: Keys,
+    /// The station's signing key.
+    pub station: StationKey,
+    /// The run: fresh for each flash of the team (`flash_team` draws it); a
+    /// separate `monitor` learns it from the cars' authenticated status.
+    pub run: Cell<u64>,
 }
 
 impl Deployment {
@@ -54,7 +62,12 @@ impl Deployment {
     /// # Errors
     /// Unreadable or refused tables, a bad mission or task, a mission name
     /// that cannot be a key expression.
-    pub fn load(outdir: &Path, mission_path: &Path, task_path: &Path) -> Result<Self, InputError> {
+    pub fn load(
+        outdir: &Path,
+        mission_path: &Path,
+        task_path: &Path,
+        station: StationKey,
+    ) -> Result<Self, InputError> {
         let mission = Mission::load(mission_path)?;
         let task_src = read_text(task_path)?;
         let task = Task::parse(task_path, task_src, &mission.alphabet)?;
@@ -64,7 +77,7 @@ impl Deployment {
             let bytes = crate::diagnostic::read_capped(&path)?;
             tables.push(bytes);
         }
-        Self::new(mission, &task, tables, outdir)
+        Self::new(mission, &task, tables, outdir, station)
     }
 
     /// A deployment of tables already in memory (`deploy` after `compile`).
@@ -76,6 +89,7 @@ impl Deployment {
         task: &Task,
         tables: Vec<Vec<u8>>,
         origin: &Path,
+        station: StationKey,
     ) -> Result<Self, InputError> {
         let plan = plan_hash(&mission.source, &task.source);
         let mut steps = Vec::new();
@@ -102,11 +116,45 @@ impl Deployment {
             steps,
             plan,
             keys,
+            station,
+            run: Cell::new(0),
         })
     }
 
     fn envelope<'a>(&self, body: Body<'a>) -> Vec<u8> {
         Envelope { mission: self.mission_file, body }.to_vec()
+    }
+
+    /// A message signed by the station.
+    fn signed(&self, body: Body<'_>) -> Vec<u8> {
+        auth::signed(&self.envelope(body), &self.station)
+    }
+
+    /// The team key of the run.
+    pub fn team_key(&self) -> TeamKey {
+        self.station.team_key(self.run.get(), self.plan)
+    }
+
+    /// The key of robot `robot`'s car process of boot `boot` in the run.
+    fn car_key(&self, robot: usize, boot: u64) -> TeamKey {
+        self.team_key().car_key(robot as u8, boot)
+    }
+
+    /// A car's frame (status, event) of robot `robot`, if it is tagged with
+    /// that car's key in this run: the message, else `None`.
+    fn car_message<'b>(&self, robot: usize, bytes: &'b [u8]) -> Option<Envelope<'b>> {
+        let inner = bytes.get(..bytes.len().checked_sub(auth::TAG_LEN)?)?;
+        let env = Envelope::decode(inner, self.mission_file).ok()?;
+        let (who, run, boot) = match env.body {
+            Body::Status(st) => (st.robot, st.run, st.boot),
+            Body::Event(ev) => (ev.robot, ev.run, ev.boot),
+            _ => return None,
+        };
+        if usize::from(who) != robot || run != self.run.get() {
+            return None;
+        }
+        auth::open_tagged(bytes, &self.car_key(robot, boot)).ok()?;
+        Some(env)
     }
 
     fn name(&self, robot: usize) -> &str {
@@ -131,6 +179,8 @@ pub enum FlashOutcome {
         steps: u16,
         /// From the query to the answer.
         elapsed: Duration,
+        /// The boot key id of the car process that took it.
+        boot: u64,
     },
     /// It refused it.
     Refused(String),
@@ -176,22 +226,16 @@ pub fn await_cars(
     Ok((0..alive.len()).filter(|&i| !alive[i]).collect())
 }
 
-/// Flashes robot `robot`'s table, with a resume point for a car that
-/// restarted mid-run.
-///
-/// # Errors
-/// A zenoh failure.
-pub fn flash_one(
+/// Every answer to one query on robot `robot`'s table key: two car
+/// processes of one name answer on one key, and must not pass for one car.
+fn ask(
     d: &Deployment,
     session: &zenoh::Session,
     robot: usize,
-    resume: Option<Resume>,
+    payload: Vec<u8>,
     timeout: Duration,
-) -> Result<FlashOutcome, NetError> {
-    let payload = d.envelope(Body::Flash { robot: robot as u8, resume, table: &d.tables[robot] });
-    let t0 = Instant::now();
-    // Every answer, not the latest one: two car processes of one name
-    // answer on one key, and must not pass for one car.
+    t0: Instant,
+) -> Result<Option<Vec<Vec<u8>>>, NetError> {
     let querier = session
         .declare_querier(d.keys.table(d.name(robot)))
         .consolidation(ConsolidationMode::None)
@@ -202,51 +246,111 @@ pub fn flash_one(
     // token: wait until the query has somewhere to go.
     while !querier.matching_status().wait().is_ok_and(|m| m.matching()) {
         if t0.elapsed() >= timeout {
-            return Ok(FlashOutcome::Timeout);
+            return Ok(None);
         }
         std::thread::sleep(Duration::from_millis(1));
     }
     let replies =
         querier.get().payload(payload).wait().map_err(|e| NetError(format!("flash query: {e}")))?;
-    let mut outcome = None;
-    let mut answers = 0;
+    let mut out = Vec::new();
     while let Ok(reply) = replies.recv() {
-        let Ok(sample) = reply.result() else { continue };
-        answers += 1;
-        let bytes = sample.payload().to_bytes();
-        if outcome.is_some() {
-            continue;
+        if let Ok(sample) = reply.result() {
+            out.push(sample.payload().to_bytes().into_owned());
         }
-        outcome = Some(match Envelope::decode(&bytes, d.mission_file) {
+    }
+    Ok(Some(out))
+}
+
+/// Flashes robot `robot`'s table, with a resume point for a car that
+/// restarted mid-run: asks the car process for its boot key (a signed
+/// hello), then sends the signed flash with the run's team key sealed for
+/// that process. Only an acceptance tagged with the car key (which proves
+/// the car opened the team key) counts.
+///
+/// # Errors
+/// A zenoh failure.
+pub fn flash_one(
+    d: &Deployment,
+    session: &zenoh::Session,
+    robot: usize,
+    resume: Option<Resume>,
+    timeout: Duration,
+) -> Result<FlashOutcome, NetError> {
+    let t0 = Instant::now();
+    let Some(hellos) = ask(d, session, robot, d.signed(Body::Hello), timeout, t0)? else {
+        return Ok(FlashOutcome::Timeout);
+    };
+    if hellos.len() > 1 {
+        return Ok(FlashOutcome::Duplicate(hellos.len()));
+    }
+    let Some(hello) = hellos.first() else { return Ok(FlashOutcome::Timeout) };
+    let boot = match Envelope::decode(hello, d.mission_file) {
+        Ok(Envelope { body: Body::HelloReply(h), .. }) if usize::from(h.robot) == robot => h.boot,
+        Ok(Envelope { body: Body::HelloReply(h), .. }) => {
+            return Ok(FlashOutcome::Refused(format!(
+                "it says it is robot {} of the mission, not robot {robot}",
+                h.robot
+            )));
+        }
+        Ok(Envelope { body: Body::FlashReply(FlashReply::Refused(r)), .. }) => {
+            return Ok(FlashOutcome::Refused(r.to_string()));
+        }
+        _ => return Ok(FlashOutcome::Refused("its answer to the hello is unreadable".into())),
+    };
+    let ephemeral = sim_hal::net::random_key()?;
+    let Some(sealed) = auth::seal(&ephemeral, &boot, d.run.get(), robot as u8, &d.team_key())
+    else {
+        return Ok(FlashOutcome::Refused("its boot key is not a usable key".into()));
+    };
+    let payload = d.signed(Body::Flash {
+        robot: robot as u8,
+        run: d.run.get(),
+        boot,
+        station_key: auth::public_of(&ephemeral),
+        sealed,
+        resume,
+        table: &d.tables[robot],
+    });
+    let Some(replies) = ask(d, session, robot, payload, timeout, t0)? else {
+        return Ok(FlashOutcome::Timeout);
+    };
+    if replies.len() > 1 {
+        return Ok(FlashOutcome::Duplicate(replies.len()));
+    }
+    let Some(bytes) = replies.first() else { return Ok(FlashOutcome::Timeout) };
+    let car = d.car_key(robot, auth::boot_id(&boot));
+    // Refusals come plain (the car may have no key); an acceptance tagged.
+    if let Ok(inner) = auth::open_tagged(bytes, &car) {
+        return Ok(match Envelope::decode(inner, d.mission_file) {
             Ok(Envelope {
                 body: Body::FlashReply(FlashReply::Accepted { plan, steps }), ..
-            }) if plan == d.plan => FlashOutcome::Accepted { steps, elapsed: t0.elapsed() },
+            }) if plan == d.plan => {
+                FlashOutcome::Accepted { steps, elapsed: t0.elapsed(), boot: auth::boot_id(&boot) }
+            }
             Ok(Envelope { body: Body::FlashReply(FlashReply::Accepted { plan, .. }), .. }) => {
                 FlashOutcome::Refused(format!("it loaded another plan ({plan:016x})"))
             }
-            // It sees another car of its name: two at least.
-            Ok(Envelope {
-                body: Body::FlashReply(FlashReply::Refused(Refusal::DuplicateName)),
-                ..
-            }) => FlashOutcome::Duplicate(2),
-            Ok(Envelope { body: Body::FlashReply(FlashReply::Refused(r)), .. }) => {
-                FlashOutcome::Refused(r.to_string())
-            }
-            Ok(_) => {
-                FlashOutcome::Refused("it answered with something else than a flash reply".into())
-            }
-            Err(e) => FlashOutcome::Refused(format!("its answer is unreadable: {e}")),
+            _ => FlashOutcome::Refused("it answered with something else than a flash reply".into()),
         });
     }
-    Ok(match outcome {
-        _ if answers > 1 => FlashOutcome::Duplicate(answers),
-        Some(o) => o,
-        None => FlashOutcome::Timeout,
+    Ok(match Envelope::decode(bytes, d.mission_file) {
+        Ok(Envelope {
+            body: Body::FlashReply(FlashReply::Refused(Refusal::DuplicateName)),
+            ..
+        }) => FlashOutcome::Duplicate(2),
+        Ok(Envelope { body: Body::FlashReply(FlashReply::Refused(r)), .. }) => {
+            FlashOutcome::Refused(r.to_string())
+        }
+        Ok(Envelope { body: Body::FlashReply(FlashReply::Accepted { .. }), .. }) => {
+            FlashOutcome::Refused("its acceptance is not tagged with its key (an impostor?)".into())
+        }
+        Ok(_) => FlashOutcome::Refused("it answered with something else than a flash reply".into()),
+        Err(e) => FlashOutcome::Refused(format!("its answer is unreadable: {e}")),
     })
 }
 
-/// Flashes every car: waits up to `wait` for the team to be on the network,
-/// then sends each car its table.
+/// Flashes every car: draws a fresh run, waits up to `wait` for the team to
+/// be on the network, then sends each car its table.
 ///
 /// # Errors
 /// A zenoh failure.
@@ -256,6 +360,8 @@ pub fn flash_team(
     wait: Duration,
     timeout: Duration,
 ) -> Result<Vec<FlashOutcome>, NetError> {
+    let r = sim_hal::net::random_key()?;
+    d.run.set(u64::from_le_bytes([r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]]).max(1));
     let missing = await_cars(d, session, wait)?;
     let mut out = Vec::new();
     for i in 0..d.mission.robots.len() {
@@ -312,21 +418,29 @@ struct Service {
     step: u16,
     request: u16,
     occurrence: Option<u16>,
+    seq: u32,
 }
 
 /// A car as the station sees it.
 #[derive(Clone, Debug, Default)]
 struct Watch {
     alive: bool,
+    /// Its last authenticated status.
     status: Option<CarStatus>,
-    /// The last step reached in the current run of the car, and its vertex.
+    /// The boot id of the car process that runs the plan, and the events'
+    /// numbers taken from it.
+    boot: Option<u64>,
+    last_seq: Option<u32>,
+    /// The last step reached, and its vertex (kept across restarts: the
+    /// resume point of any number of crashes).
     reached: Option<(u16, u16)>,
     /// A service ended after `reached`.
     ended: bool,
     started: bool,
     done: bool,
+    /// Liveliness gone, not yet back.
     lost: bool,
-    /// When the car was down (lost until re-flashed), in Unix microseconds.
+    /// When the car was down (liveliness gone), in Unix microseconds.
     down: Vec<(u64, u64)>,
 }
 
@@ -335,7 +449,7 @@ struct Watch {
 pub struct MonitorReport {
     /// How it ended.
     pub verdict: Verdict,
-    /// Why, in words.
+    /// Why, in words: the car and the event the verdict rests on.
     pub reason: String,
     /// The team's service word.
     pub word: Vec<String>,
@@ -345,13 +459,40 @@ pub struct MonitorReport {
     pub safety_violations: Vec<String>,
     /// Cars re-flashed after a restart.
     pub reflashed: Vec<String>,
+    /// Frames dropped as unauthenticated (forged, replayed, of another run).
+    pub dropped: u64,
     /// Wall time from the start to the end, in seconds.
     pub seconds: f64,
 }
 
+/// Asks robot `robot`'s car process for its boot key.
+fn boot_of(
+    d: &Deployment,
+    session: &zenoh::Session,
+    robot: usize,
+    timeout: Duration,
+) -> Result<Option<u64>, NetError> {
+    let Some(answers) = ask(d, session, robot, d.signed(Body::Hello), timeout, Instant::now())?
+    else {
+        return Ok(None);
+    };
+    Ok(match answers.as_slice() {
+        [one] => match Envelope::decode(one, d.mission_file) {
+            Ok(Envelope { body: Body::HelloReply(h), .. }) if usize::from(h.robot) == robot => {
+                Some(auth::boot_id(&h.boot))
+            }
+            _ => None,
+        },
+        _ => None,
+    })
+}
+
 /// Starts the flashed team and watches it to the end: publishes the
-/// lights and the start, prints a progress line per car on every change
-/// to `out`, checks the word as it grows, re-flashes restarted cars.
+/// signed lights and start, prints a progress line per car on every
+/// change to `out`, checks the word and the safety of every shared service
+/// as they arrive, tells a frozen car from a restarted one, re-flashes a
+/// restarted car, and ends with a verdict naming the car and event it
+/// rests on. Only frames tagged with the run's car keys are believed.
 ///
 /// # Errors
 /// A zenoh failure, or a team that is not on the network or not flashed
@@ -383,17 +524,43 @@ pub fn monitor(
     let mut cars = vec![Watch::default(); n];
     let robot_of = |key: &str| keys.car_of(key).and_then(|c| d.mission.robot(c));
     let mut log = |line: String| out(&line);
+    let mut dropped = 0u64;
 
-    // 1. The team, flashed and armed.
+    // 1. The team, flashed and armed. A monitor started on its own learns
+    // the run from the cars' status, which only the run's keys can tag.
     let until = Instant::now() + opts.wait;
     loop {
         drain_alive(&alive, &robot_of, &mut cars);
         while let Ok(Some(s)) = status.try_recv() {
             let Some(i) = robot_of(s.key_expr().as_str()) else { continue };
-            if let Ok(Envelope { body: Body::Status(st), .. }) =
-                Envelope::decode(&s.payload().to_bytes(), d.mission_file)
-            {
-                cars[i].status = Some(st);
+            let bytes = s.payload().to_bytes();
+            if d.run.get() == 0 {
+                if let Some(run) = claimed_run(d, &bytes) {
+                    d.run.set(run);
+                    if d.car_message(i, &bytes).is_none() {
+                        d.run.set(0);
+                    }
+                }
+            }
+            match d.car_message(i, &bytes) {
+                Some(Envelope { body: Body::Status(st), .. }) => {
+                    cars[i].status = Some(st);
+                    cars[i].boot = Some(st.boot);
+                }
+                _ => {
+                    // Before a flash a car's status is plain: a hint.
+                    if let Ok(Envelope { body: Body::Status(st), .. }) =
+                        Envelope::decode(&bytes, d.mission_file)
+                    {
+                        if st.phase != Phase::Unflashed {
+                            dropped += 1;
+                        } else if cars[i].status.is_none_or(|s| s.phase == Phase::Unflashed) {
+                            cars[i].status = Some(st);
+                        }
+                    } else {
+                        dropped += 1;
+                    }
+                }
             }
         }
         let armed =
@@ -427,7 +594,7 @@ pub fn monitor(
         std::thread::sleep(Duration::from_millis(5));
     }
 
-    // 2. Lights and the start.
+    // 2. Lights and the start, signed, each with a later stamp.
     let intersections: Vec<(u16, String)> = d
         .mission
         .city
@@ -435,15 +602,26 @@ pub fn monitor(
         .filter(|&v| d.mission.city.kind(v) == VertexKind::Intersection)
         .map(|v| (v.to_u16(), Keys::chunk(d.mission.city.name(v), v.to_u16())))
         .collect();
-    let cycle = (opts.light_cycle.as_millis() as u64).max(2);
-    let phase = |v: u16| (u64::from(v).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 20) % cycle;
+    let cycle = (opts.light_cycle.as_millis() as u64).clamp(100, 3_600_000);
     let mut light_state: HashMap<u16, bool> = HashMap::new();
     let t0 = Instant::now();
+    let lights_since_us = now_us();
     let sim_ms =
         |at: Instant| (at.duration_since(t0).as_secs_f64() * opts.time_scale * 1000.0) as u64;
-    let scale_milli = (opts.time_scale * 1000.0).round().clamp(1.0, f64::from(u32::MAX)) as u32;
-    let start =
-        d.envelope(Body::Control(Control::Start { plan: d.plan, time_scale_milli: scale_milli }));
+    let scale_milli = (opts.time_scale * 1000.0).round().clamp(1.0, 1_000_000.0) as u32;
+    let mut seq = 0u64;
+    let mut stamp = || {
+        // Wall-clock microseconds, strictly increasing: a later station
+        // process of the same run still stamps later than an earlier one.
+        seq = (seq + 1).max(now_us());
+        Stamp { run: d.run.get(), seq }
+    };
+    let start_control = Control::Start {
+        plan: d.plan,
+        time_scale_milli: scale_milli,
+        light_cycle_ms: cycle as u32,
+        lights_since_us,
+    };
     let mut last_start = None::<Instant>;
     let mut last_lights = None::<Instant>;
     let mut shown: Vec<Option<String>> = vec![None; n];
@@ -462,7 +640,8 @@ pub fn monitor(
                reason: String,
                word: &[Service],
                viol: Vec<String>,
-               refl: Vec<String>| {
+               refl: Vec<String>,
+               dropped: u64| {
         let syms: Vec<Symbol> =
             word.iter().filter_map(|s| Symbol::new(usize::from(s.request))).collect();
         MonitorReport {
@@ -472,14 +651,15 @@ pub fn monitor(
             word: word.iter().map(|s| d.request_name(s.request).to_owned()).collect(),
             safety_violations: viol,
             reflashed: refl,
+            dropped,
             seconds: t0.elapsed().as_secs_f64(),
         }
     };
-    let abort = |why: &str| {
-        let bytes = d.envelope(Body::Control(Control::Abort { plan: d.plan }));
+    let abort = |why: &str, stamp: &mut dyn FnMut() -> Stamp| {
         // Repeated: a car that connects late must still hear it.
         for _ in 0..5 {
-            let _ = control.put(bytes.clone()).wait();
+            let bytes = d.signed(Body::Control(stamp(), Control::Abort { plan: d.plan }));
+            let _ = control.put(bytes).wait();
             std::thread::sleep(Duration::from_millis(20));
         }
         why.to_owned()
@@ -491,16 +671,16 @@ pub fn monitor(
         if cars.iter().any(|w| !w.started)
             && last_start.is_none_or(|t| now.duration_since(t) >= Duration::from_millis(200))
         {
-            let _ = control.put(start.clone()).wait();
+            let _ = control.put(d.signed(Body::Control(stamp(), start_control))).wait();
             last_start = Some(now);
         }
         let t = sim_ms(now);
         let refresh = last_lights.is_none_or(|l| now.duration_since(l) >= Duration::from_secs(1));
         for (v, name) in &intersections {
-            let ew = (t + phase(*v)) % cycle < cycle / 2;
+            let ew = shared_proto::deploy::light_east_west(*v, t, cycle);
             if refresh || light_state.get(v) != Some(&ew) {
                 light_state.insert(*v, ew);
-                let bytes = d.envelope(Body::Light(Light { vertex: *v, east_west: ew }));
+                let bytes = d.signed(Body::Light(stamp(), Light { vertex: *v, east_west: ew }));
                 let _ = session.put(keys.light(name), bytes).wait();
             }
         }
@@ -508,10 +688,13 @@ pub fn monitor(
             last_lights = Some(now);
         }
 
-        // Liveliness: lost and returning cars.
+        // Liveliness: a car is down exactly while its token is gone.
         for (i, kind) in drain_alive(&alive, &robot_of, &mut cars) {
             let w = &mut cars[i];
-            if kind == SampleKind::Delete && w.started && !w.done {
+            if w.done {
+                continue;
+            }
+            if kind == SampleKind::Delete && w.started && !w.lost {
                 w.lost = true;
                 w.down.push((now_us(), u64::MAX));
                 let at = w.reached.map_or("its start".to_owned(), |(k, v)| {
@@ -523,79 +706,40 @@ pub fn monitor(
                     d.name(i)
                 ));
             }
-        }
-
-        // Events, in the order each car sent them.
-        while let Ok(Some(s)) = events.try_recv() {
-            let Some(i) = robot_of(s.key_expr().as_str()) else { continue };
-            let ev = match Envelope::decode(&s.payload().to_bytes(), d.mission_file) {
-                Ok(Envelope { body: Body::Event(ev), .. }) => ev,
-                Ok(_) => continue,
-                Err(e) => {
-                    log(format!("ignored an event from {}: {e}", d.name(i)));
+            if kind == SampleKind::Put && w.lost {
+                // Back: the same process (it was frozen or cut off), or a
+                // new one that needs its plan again.
+                let back_us = now_us();
+                w.lost = false;
+                if let Some(last) = w.down.last_mut() {
+                    last.1 = back_us;
+                }
+                let boot = boot_of(d, session, i, opts.flash_timeout)?;
+                if boot.is_some() && boot == cars[i].boot {
+                    log(format!(
+                        "{:7.2}s {} is back (the same car process: it was unreachable)",
+                        secs(t0),
+                        d.name(i)
+                    ));
                     continue;
                 }
-            };
-            all_events.push((i, ev.at_us, ev.kind));
-            let w = &mut cars[i];
-            match ev.kind {
-                EventKind::Started { .. } => w.started = true,
-                EventKind::Reached { step, vertex } => {
-                    w.reached = Some((step, vertex));
-                    w.ended = false;
-                }
-                EventKind::ServiceStart { request, occurrence } => {
-                    let step = w.reached.map_or(0, |r| r.0);
-                    pending.push(Service { at_us: ev.at_us, robot: i, step, request, occurrence });
-                }
-                EventKind::ServiceEnd { .. } => w.ended = true,
-                EventKind::StepTimeout { step, vertex } => log(format!(
-                    "{:7.2}s {} step {step} to {} overran its timeout",
-                    secs(t0),
-                    d.name(i),
-                    d.vertex_name(vertex)
-                )),
-                EventKind::Done => w.done = true,
-                EventKind::Aborted => {}
-            }
-        }
-
-        // Status: a progress line on every change; a restarted car is re-flashed.
-        while let Ok(Some(s)) = status.try_recv() {
-            let Some(i) = robot_of(s.key_expr().as_str()) else { continue };
-            let Ok(Envelope { body: Body::Status(st), .. }) =
-                Envelope::decode(&s.payload().to_bytes(), d.mission_file)
-            else {
-                continue;
-            };
-            cars[i].status = Some(st);
-            let line = progress_line(d, i, &st);
-            // A car that finished and then dropped its table (`--once`) has
-            // nothing more to say about this run.
-            let after_done = cars[i].done && st.phase == Phase::Unflashed;
-            if !after_done && shown[i].as_ref() != Some(&line) {
-                log(format!("{:7.2}s {line}", secs(t0)));
-                shown[i] = Some(line);
-            }
-            let w = &cars[i];
-            if st.phase == Phase::Unflashed && w.started && !w.done {
-                // The car came back without its table.
                 if !opts.reflash {
-                    let why = abort(&format!("{} restarted and re-flashing is off", d.name(i)));
-                    return Ok(end(Verdict::Aborted, why, &word, vec![], reflashed));
+                    let why = abort(
+                        &format!("{} restarted and re-flashing is off", d.name(i)),
+                        &mut stamp,
+                    );
+                    return Ok(end(Verdict::Aborted, why, &word, vec![], reflashed, dropped));
                 }
                 match resume_point(d, i, &cars, &mut pending, &mut word) {
                     Err(why) => {
-                        let why = abort(&why);
+                        let why = abort(&why, &mut stamp);
                         log(format!("{:7.2}s ABORT: {why}", secs(t0)));
-                        return Ok(end(Verdict::Aborted, why, &word, vec![], reflashed));
+                        return Ok(end(Verdict::Aborted, why, &word, vec![], reflashed, dropped));
                     }
                     Ok(mut r) => {
                         r.time_scale_milli = scale_milli;
-                        // The car cannot act on its table before it is sent.
-                        let sent = now_us();
                         match flash_one(d, session, i, Some(r), opts.flash_timeout)? {
-                            FlashOutcome::Accepted { .. } => {
+                            FlashOutcome::Accepted { boot, .. } => {
                                 log(format!(
                                     "{:7.2}s {} re-flashed: resuming at step {} ({}{})",
                                     secs(t0),
@@ -605,18 +749,25 @@ pub fn monitor(
                                     if r.arrived { ", already there" } else { "" }
                                 ));
                                 reflashed.push(d.name(i).to_owned());
-                                cars[i].lost = false;
-                                if let Some(last) = cars[i].down.last_mut() {
-                                    last.1 = sent;
-                                }
-                                cars[i].reached = None;
+                                cars[i].boot = Some(boot);
+                                cars[i].last_seq = None;
                             }
                             other => {
-                                let why = abort(&format!(
-                                    "{} restarted and its re-flash failed: {other:?}",
-                                    d.name(i)
+                                let why = abort(
+                                    &format!(
+                                        "{} restarted and its re-flash failed: {other:?}",
+                                        d.name(i)
+                                    ),
+                                    &mut stamp,
+                                );
+                                return Ok(end(
+                                    Verdict::Aborted,
+                                    why,
+                                    &word,
+                                    vec![],
+                                    reflashed,
+                                    dropped,
                                 ));
-                                return Ok(end(Verdict::Aborted, why, &word, vec![], reflashed));
                             }
                         }
                     }
@@ -624,15 +775,122 @@ pub fn monitor(
             }
         }
 
-        // The word, as it grows.
+        // Events, authenticated, of the car's current process, in order.
+        while let Ok(Some(s)) = events.try_recv() {
+            let Some(i) = robot_of(s.key_expr().as_str()) else { continue };
+            let bytes = s.payload().to_bytes();
+            let ev: Event = match d.car_message(i, &bytes) {
+                Some(Envelope { body: Body::Event(ev), .. }) => ev,
+                _ => {
+                    dropped += 1;
+                    continue;
+                }
+            };
+            let w = &mut cars[i];
+            if w.boot != Some(ev.boot) || w.last_seq.is_some_and(|l| ev.seq <= l) {
+                // An earlier process's, or a replay.
+                dropped += 1;
+                continue;
+            }
+            w.last_seq = Some(ev.seq);
+            all_events.push((i, ev.at_us, ev.kind));
+            match ev.kind {
+                EventKind::Started { .. } => w.started = true,
+                EventKind::Reached { step, vertex } => {
+                    w.reached = Some((step, vertex));
+                    w.ended = false;
+                }
+                EventKind::ServiceStart { request, occurrence } => {
+                    let step = w.reached.map_or(0, |r| r.0);
+                    pending.push(Service {
+                        at_us: ev.at_us,
+                        robot: i,
+                        step,
+                        request,
+                        occurrence,
+                        seq: ev.seq,
+                    });
+                }
+                EventKind::ServiceEnd { .. } => w.ended = true,
+                EventKind::StepTimeout { step, vertex } => log(format!(
+                    "{:7.2}s {} step {step} to {} overran its timeout",
+                    secs(t0),
+                    d.name(i),
+                    d.vertex_name(vertex)
+                )),
+                EventKind::Done => w.done = true,
+                EventKind::GaveUp { step } => {
+                    let why = abort(
+                        &format!(
+                            "{} gave the plan up at step {step} (its run timeout; event #{} of {})",
+                            d.name(i),
+                            ev.seq,
+                            d.name(i)
+                        ),
+                        &mut stamp,
+                    );
+                    log(format!("{:7.2}s ABORT: {why}", secs(t0)));
+                    return Ok(end(Verdict::Aborted, why, &word, vec![], reflashed, dropped));
+                }
+                EventKind::Aborted => {}
+            }
+        }
+
+        // Status: a progress line on every change.
+        while let Ok(Some(s)) = status.try_recv() {
+            let Some(i) = robot_of(s.key_expr().as_str()) else { continue };
+            let bytes = s.payload().to_bytes();
+            let st = match d.car_message(i, &bytes) {
+                Some(Envelope { body: Body::Status(st), .. }) if cars[i].boot == Some(st.boot) => {
+                    st
+                }
+                Some(_) => continue,
+                // A plain status: a restarted car, not yet re-flashed.
+                None => match Envelope::decode(&bytes, d.mission_file) {
+                    Ok(Envelope { body: Body::Status(st), .. }) if st.phase == Phase::Unflashed => {
+                        st
+                    }
+                    _ => {
+                        dropped += 1;
+                        continue;
+                    }
+                },
+            };
+            if st.phase != Phase::Unflashed {
+                cars[i].status = Some(st);
+            }
+            let line = progress_line(d, i, &st);
+            // A car that finished and then dropped its table (`--once`) has
+            // nothing more to say about this run.
+            let after_done = cars[i].done && st.phase == Phase::Unflashed;
+            if !after_done && shown[i].as_ref() != Some(&line) {
+                log(format!("{:7.2}s {line}", secs(t0)));
+                shown[i] = Some(line);
+            }
+        }
+
+        // The word, as it grows; each shared service checked once ripe.
         let now_us = now_us();
         let hold = opts.hold_back.as_micros() as u64;
         let everyone_done = cars.iter().all(|w| w.done);
         pending.sort();
         let ripe = pending.iter().take_while(|s| everyone_done || s.at_us + hold <= now_us).count();
-        for s in pending.drain(..ripe) {
+        for s in pending.drain(..ripe).collect::<Vec<_>>() {
             let dup = s.occurrence.is_some()
                 && word.iter().any(|w| w.request == s.request && w.occurrence == s.occurrence);
+            if let Some(v) = unsafe_service(d, &s, &all_events, &cars).into_iter().next() {
+                let why =
+                    abort(&format!("{v} (event #{} of {})", s.seq, d.name(s.robot)), &mut stamp);
+                log(format!("{:7.2}s VIOLATED: {why}", secs(t0)));
+                return Ok(end(
+                    Verdict::Violated,
+                    why.clone(),
+                    &word,
+                    vec![why],
+                    reflashed,
+                    dropped,
+                ));
+            }
             if !dup {
                 word.push(s);
             }
@@ -645,28 +903,60 @@ pub fn monitor(
         judged = syms.len();
         if terms.is_empty_language(state) {
             let names: Vec<&str> = word.iter().map(|s| d.request_name(s.request)).collect();
-            let why =
-                abort(&format!("the team's word {} left the task's language", names.join(" ")));
+            let last = word.last().map_or(String::new(), |s| {
+                format!(
+                    " ({} serving {}, event #{})",
+                    d.name(s.robot),
+                    d.request_name(s.request),
+                    s.seq
+                )
+            });
+            let why = abort(
+                &format!("the team's word {} left the task's language{last}", names.join(" ")),
+                &mut stamp,
+            );
             log(format!("{:7.2}s VIOLATED: {why}", secs(t0)));
-            return Ok(end(Verdict::Violated, why, &word, vec![], reflashed));
+            return Ok(end(Verdict::Violated, why, &word, vec![], reflashed, dropped));
         }
         if everyone_done && pending.is_empty() {
-            let viol = safety(d, &all_events, &cars);
-            let accepted = terms.nullable(state);
-            let (verdict, why) = if !viol.is_empty() {
-                (Verdict::Violated, format!("{} shared service(s) without every owner", viol.len()))
-            } else if accepted {
+            let (verdict, why) = if terms.nullable(state) {
                 (Verdict::Satisfied, "every car finished and the task accepts the word".to_owned())
             } else {
                 (Verdict::Violated, "every car finished but the task rejects the word".to_owned())
             };
-            return Ok(end(verdict, why, &word, viol, reflashed));
+            return Ok(end(verdict, why, &word, vec![], reflashed, dropped));
         }
         if now.duration_since(t0) >= opts.timeout {
-            let why = abort(&format!("no verdict after {:.0} s", opts.timeout.as_secs_f64()));
-            return Ok(end(Verdict::Timeout, why, &word, vec![], reflashed));
+            let waiting: Vec<String> = cars
+                .iter()
+                .enumerate()
+                .filter(|(_, w)| !w.done)
+                .map(|(i, w)| match w.status {
+                    Some(st) if !w.lost => progress_line(d, i, &st),
+                    _ if w.lost => format!("{} is down", d.name(i)),
+                    _ => format!("{} has sent no status", d.name(i)),
+                })
+                .collect();
+            let why = abort(
+                &format!(
+                    "no verdict after {:.0} s: {}",
+                    opts.timeout.as_secs_f64(),
+                    waiting.join("; ")
+                ),
+                &mut stamp,
+            );
+            return Ok(end(Verdict::Timeout, why, &word, vec![], reflashed, dropped));
         }
         std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+/// The run a car's tagged frame claims (unverified: the tag decides).
+fn claimed_run(d: &Deployment, bytes: &[u8]) -> Option<u64> {
+    let inner = bytes.get(..bytes.len().checked_sub(auth::TAG_LEN)?)?;
+    match Envelope::decode(inner, d.mission_file).ok()?.body {
+        Body::Status(st) => Some(st.run),
+        _ => None,
     }
 }
 
@@ -762,45 +1052,42 @@ fn resume_point(
     }
 }
 
-/// Shared services that started before every owner had reached its meeting
-/// step for that occurrence, or while an owner was down.
-fn safety(d: &Deployment, events: &[(usize, u64, EventKind)], cars: &[Watch]) -> Vec<String> {
-    // (robot, request, occurrence) -> the robot's meeting step.
-    let mut meeting_step: BTreeMap<(usize, u16, u16), u16> = BTreeMap::new();
-    for (r, steps) in d.steps.iter().enumerate() {
-        for (k, s) in steps.iter().enumerate() {
-            if let Action::WaitAndLeave { request, occurrence, .. } = s.action {
-                meeting_step.insert((r, request, occurrence), k as u16);
-            }
-        }
-    }
+/// Why one shared service was unsafe: an owner had not reached its meeting
+/// step for that occurrence when it began, or was down. Empty when safe
+/// (and for a private service).
+fn unsafe_service(
+    d: &Deployment,
+    s: &Service,
+    events: &[(usize, u64, EventKind)],
+    cars: &[Watch],
+) -> Vec<String> {
+    let Some(occ) = s.occurrence else { return Vec::new() };
+    let Some(sym) = Symbol::new(usize::from(s.request)) else { return Vec::new() };
     let mut out = Vec::new();
-    for &(i, t, kind) in events {
-        let EventKind::ServiceStart { request, occurrence: Some(occ) } = kind else { continue };
-        let Some(sym) = Symbol::new(usize::from(request)) else { continue };
-        for &o in d.mission.distribution.owners(sym) {
-            let Some(&k) = meeting_step.get(&(o, request, occ)) else { continue };
-            let there = events.iter().any(|&(r, at, e)| {
-                r == o && at <= t && matches!(e, EventKind::Reached { step, .. } if step == k)
-            });
-            if !there {
-                out.push(format!(
-                    "{} serviced {} (occurrence {}) before {} was there",
-                    d.name(i),
-                    d.request_name(request),
-                    occ + 1,
-                    d.name(o)
-                ));
-            }
-            if cars[o].down.iter().any(|&(from, to)| from <= t && t < to) {
-                out.push(format!(
-                    "{} serviced {} (occurrence {}) while {} was down",
-                    d.name(i),
-                    d.request_name(request),
-                    occ + 1,
-                    d.name(o)
-                ));
-            }
+    for &o in d.mission.distribution.owners(sym) {
+        let meeting = d.steps.get(o).and_then(|steps| {
+            steps.iter().position(|st| {
+                matches!(st.action, Action::WaitAndLeave { request, occurrence, .. }
+                    if request == s.request && occurrence == occ)
+            })
+        });
+        let Some(k) = meeting else { continue };
+        let there = events.iter().any(|&(r, at, e)| {
+            r == o
+                && at <= s.at_us
+                && matches!(e, EventKind::Reached { step, .. } if usize::from(step) == k)
+        });
+        let what = format!(
+            "{} serviced {} (occurrence {})",
+            d.name(s.robot),
+            d.request_name(s.request),
+            occ + 1
+        );
+        if !there {
+            out.push(format!("{what} before {} was there", d.name(o)));
+        }
+        if cars[o].down.iter().any(|&(from, to)| from <= s.at_us && s.at_us < to) {
+            out.push(format!("{what} while {} was down", d.name(o)));
         }
     }
     out

@@ -24,6 +24,7 @@ pub mod cli;
 pub mod deploy;
 pub mod diagnostic;
 pub mod generate;
+pub mod keys;
 pub mod mission;
 pub mod simulation;
 pub mod synthesis;

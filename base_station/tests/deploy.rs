@@ -13,6 +13,7 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::mpsc;
 use std::time::Duration;
 
+use shared_proto::auth;
 use shared_proto::deploy::{Body, Envelope, FlashReply, Refusal};
 use zenoh::Wait;
 
@@ -28,12 +29,21 @@ fn free_port() -> u16 {
 }
 
 /// A copy of an example in a fresh directory (each test writes its own out/).
+/// A copy of `examples/<name>` with a station key pair (station.key and
+/// station.pub, where the station and the cars look by default).
 fn example(name: &str) -> tempdir::Dir {
     let dir = tempdir::Dir::new(name);
     for f in ["mission.toml", "task.re"] {
         std::fs::copy(repo().join("examples").join(name).join(f), dir.path().join(f)).unwrap();
     }
+    keygen(dir.path());
     dir
+}
+
+/// `rule-station keygen` in `dir`.
+fn keygen(dir: &Path) {
+    let o = Command::new(STATION).current_dir(dir).arg("keygen").output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 mod tempdir {
@@ -241,6 +251,7 @@ fn a_team_too_wide_for_a_task_dfa_deploys() {
     let dir = tempdir::Dir::new("wide");
     std::fs::write(dir.path().join("mission.toml"), &g.mission).unwrap();
     std::fs::write(dir.path().join("task.re"), &g.task).unwrap();
+    keygen(dir.path());
     let out = Command::new(STATION)
         .current_dir(dir.path())
         .args(["compile", "task.re"])
@@ -469,22 +480,29 @@ fn peer(port: u16) -> zenoh::Session {
     .unwrap()
 }
 
-fn ask(session: &zenoh::Session, key: &str, payload: Vec<u8>, mission: u64) -> FlashReply {
+fn ask_raw(session: &zenoh::Session, key: &str, payload: Vec<u8>) -> Vec<u8> {
     let querier = session.declare_querier(key).timeout(Duration::from_secs(10)).wait().unwrap();
     while !querier.matching_status().wait().unwrap().matching() {
         std::thread::yield_now();
     }
     let replies = querier.get().payload(payload).wait().unwrap();
     let reply = replies.recv().expect("the car did not answer");
-    let bytes = reply.result().expect("an error reply").payload().to_bytes().into_owned();
-    match Envelope::decode(&bytes, mission).unwrap().body {
+    reply.result().expect("an error reply").payload().to_bytes().into_owned()
+}
+
+fn ask(session: &zenoh::Session, key: &str, payload: Vec<u8>, mission: u64) -> FlashReply {
+    match Envelope::decode(&ask_raw(session, key, payload), mission).unwrap().body {
         Body::FlashReply(r) => r,
         other => panic!("not a flash reply: {other:?}"),
     }
 }
 
+fn station_key(dir: &Path) -> auth::StationKey {
+    rule_station::keys::load_secret(&dir.join("station.key")).unwrap()
+}
+
 #[test]
-fn a_car_refuses_malformed_foreign_and_corrupt_tables() {
+fn a_car_refuses_unsigned_replayed_malformed_foreign_and_corrupt_flashes() {
     let dir = example("rule_city");
     let port = free_port();
     let session = peer(port);
@@ -493,44 +511,222 @@ fn a_car_refuses_malformed_foreign_and_corrupt_tables() {
     let src = std::fs::read_to_string(dir.path().join("mission.toml")).unwrap();
     let mission = rule_station::synthesis::strategy::mission_file_hash(&src);
     let key = "rule/rule-city/car/C1/table";
-    // Not a message at all.
+    let station = station_key(dir.path());
+    let sign = |env: Envelope<'_>| auth::signed(&env.to_vec(), &station);
+    // Not a message at all; a message nobody signed; one signed by another key.
     assert_eq!(
         ask(&session, key, b"hello".to_vec(), mission),
-        FlashReply::Refused(Refusal::Malformed)
+        FlashReply::Refused(Refusal::Unauthenticated)
+    );
+    compile(dir.path());
+    let table = std::fs::read(dir.path().join("out/C1.strat")).unwrap();
+    let hello = ask_raw(&session, key, sign(Envelope { mission, body: Body::Hello }));
+    let Body::HelloReply(h) = Envelope::decode(&hello, mission).unwrap().body else {
+        panic!("no hello reply")
+    };
+    assert_eq!(h.robot, 0);
+    let team = station.team_key(7, 0);
+    let eph = [9u8; 32];
+    fn flash_of<'t>(
+        mission: u64,
+        eph: &[u8; 32],
+        team: &auth::TeamKey,
+        boot: [u8; 32],
+        table: &'t [u8],
+    ) -> Envelope<'t> {
+        Envelope {
+            mission,
+            body: Body::Flash {
+                robot: 0,
+                run: 7,
+                boot,
+                station_key: auth::public_of(eph),
+                sealed: auth::seal(eph, &boot, 7, 0, team).unwrap(),
+                resume: None,
+                table,
+            },
+        }
+    }
+    let flash = |boot: [u8; 32], table: &'static [u8]| flash_of(mission, &eph, &team, boot, table);
+    let table: &'static [u8] = table.leak();
+    let good = flash(h.boot, table);
+    assert_eq!(
+        ask(&session, key, good.to_vec(), mission),
+        FlashReply::Refused(Refusal::Unauthenticated),
+        "unsigned"
+    );
+    let intruder = auth::StationKey::from_secret([1; 32]);
+    assert_eq!(
+        ask(&session, key, auth::signed(&good.to_vec(), &intruder), mission),
+        FlashReply::Refused(Refusal::Unauthenticated),
+        "signed by another station"
+    );
+    // Signed, but for another process of C1 (a recording of an earlier flash).
+    let other_boot = auth::public_of(&[5; 32]);
+    assert_eq!(
+        ask(&session, key, sign(flash(other_boot, table)), mission),
+        FlashReply::Refused(Refusal::NotThisProcess)
     );
     // Another mission file.
-    let foreign = Envelope {
-        mission: mission ^ 1,
-        body: Body::Flash { robot: 0, resume: None, table: b"x" },
-    };
+    let mut foreign = flash(h.boot, table);
+    foreign.mission ^= 1;
     assert_eq!(
-        ask(&session, key, foreign.to_vec(), mission),
+        ask(&session, key, sign(foreign), mission),
         FlashReply::Refused(Refusal::ForeignMissionFile { found: mission ^ 1 })
     );
-    // A good envelope around a damaged table.
-    compile(dir.path());
-    let mut table = std::fs::read(dir.path().join("out/C1.strat")).unwrap();
-    let last = table.len() - 1;
-    table[last] ^= 0xff;
-    let corrupt = Envelope { mission, body: Body::Flash { robot: 0, resume: None, table: &table } };
+    // A signed flash of a damaged table.
+    let mut damaged = table.to_vec();
+    let last = damaged.len() - 1;
+    damaged[last] ^= 0xff;
     assert!(matches!(
-        ask(&session, key, corrupt.to_vec(), mission),
+        ask(&session, key, sign(flash(h.boot, damaged.leak())), mission),
         FlashReply::Refused(Refusal::Table(shared_proto::table::TableError::BadCrc { .. }))
     ));
     // Another robot's table.
     let other = std::fs::read(dir.path().join("out/C2.strat")).unwrap();
-    let wrong = Envelope { mission, body: Body::Flash { robot: 0, resume: None, table: &other } };
     assert!(matches!(
-        ask(&session, key, wrong.to_vec(), mission),
+        ask(&session, key, sign(flash(h.boot, other.leak())), mission),
         FlashReply::Refused(Refusal::Table(shared_proto::table::TableError::ForeignRobot { .. }))
     ));
-    // The car is still waiting, unflashed, and says why it refused.
+    // A resume point whose vertex is not where the step leaves the car.
+    let bad_resume = Envelope {
+        mission,
+        body: match flash(h.boot, table).body {
+            Body::Flash { robot, run, boot, station_key, sealed, table, .. } => Body::Flash {
+                robot,
+                run,
+                boot,
+                station_key,
+                sealed,
+                resume: Some(shared_proto::deploy::Resume {
+                    step: 3,
+                    vertex: 0,
+                    arrived: true,
+                    time_scale_milli: 1000,
+                }),
+                table,
+            },
+            _ => unreachable!(),
+        },
+    };
+    assert_eq!(
+        ask(&session, key, sign(bad_resume), mission),
+        FlashReply::Refused(Refusal::BadResume)
+    );
+    // The good one, signed: accepted, tagged with the car key.
+    let bytes = ask_raw(&session, key, sign(flash(h.boot, table)));
+    let car_key = team.car_key(0, auth::boot_id(&h.boot));
+    let inner = auth::open_tagged(&bytes, &car_key).expect("a tagged acceptance");
+    assert!(matches!(
+        Envelope::decode(inner, mission).unwrap().body,
+        Body::FlashReply(FlashReply::Accepted { .. })
+    ));
     let mut c = procs.0.remove(0);
     c.kill().unwrap();
     let out = c.wait_with_output().unwrap();
     let log = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(log.matches("refused a flash").count(), 4, "{log}");
-    assert!(!log.contains("flashed: plan"), "{log}");
+    assert_eq!(log.matches("refused a flash").count(), 8, "{log}");
+    assert_eq!(log.matches("flashed: plan").count(), 1, "{log}");
+    assert!(log.contains("dropped") && log.contains("unauthenticated frame"), "{log}");
+}
+
+/// An attacker on the network forges every kind of message during a run:
+/// wait-and-leave frames that would make C1 serve H1 alone, flashes,
+/// starts and aborts, lights, events. No car acts on any of them, the
+/// station counts none, and the team satisfies the task.
+#[test]
+fn forged_messages_of_every_kind_are_dropped() {
+    let dir = example("rule_city");
+    let port = free_port();
+    let src = std::fs::read_to_string(dir.path().join("mission.toml")).unwrap();
+    let mission = rule_station::synthesis::strategy::mission_file_hash(&src);
+    let mut procs = Procs::default();
+    for name in robot_names(dir.path()) {
+        procs.0.push(car(dir.path(), &name, port));
+    }
+    let intruder = auth::StationKey::from_secret([0x66; 32]);
+    let plan = rule_station::synthesis::strategy::plan_hash(
+        &src,
+        &std::fs::read_to_string(dir.path().join("task.re")).unwrap(),
+    );
+    let env = move |body: Body<'_>| Envelope { mission, body }.to_vec();
+    let stamp = shared_proto::deploy::Stamp { run: 1, seq: u64::MAX };
+    let forged_sync = shared_proto::sync::SyncMessage {
+        mission: plan,
+        request: 0,
+        occurrence: 0,
+        sender: 1,
+        present: shared_proto::table::PeerSet(0b11),
+        ready: shared_proto::table::PeerSet(0b10),
+    };
+    let mut sync_bytes = [0u8; 64];
+    let sync_bytes = forged_sync.encode(&mut sync_bytes).unwrap().to_vec();
+    let forge = std::thread::spawn(move || {
+        // The attacker: its own zenoh peer, connected to the station's
+        // port once the station listens, with a key of its own.
+        let t0 = std::time::Instant::now();
+        let attacker = loop {
+            match sim_hal::net::open(&sim_hal::net::Endpoints {
+                connect: vec![format!("tcp/127.0.0.1:{port}")],
+                listen: vec!["tcp/127.0.0.1:0".into()],
+            }) {
+                Ok(s) => break s,
+                Err(e) if t0.elapsed() < Duration::from_secs(20) => {
+                    let _ = e;
+                    std::thread::sleep(Duration::from_millis(100));
+                }
+                Err(e) => panic!("{e}"),
+            }
+        };
+        let until = std::time::Instant::now() + Duration::from_secs(8);
+        let abort = Body::Control(stamp, shared_proto::deploy::Control::Abort { plan });
+        let event = Body::Event(shared_proto::deploy::Event {
+            robot: 9,
+            run: 1,
+            boot: 1,
+            seq: 0,
+            at_us: sim_hal::net::now_us(),
+            kind: shared_proto::deploy::EventKind::ServiceStart { request: 1, occurrence: None },
+        });
+        let mut n = 0u64;
+        while std::time::Instant::now() < until {
+            for key in ["rule/rule-city/sync/H1/0", "rule/rule-city/sync/0/0"] {
+                let _ = attacker.put(key, sync_bytes.clone()).wait();
+                let mut tagged = sync_bytes.clone();
+                tagged.extend_from_slice(&[0u8; 16]);
+                let _ = attacker.put(key, tagged).wait();
+            }
+            let _ = attacker.put("rule/rule-city/control", env(abort)).wait();
+            let _ =
+                attacker.put("rule/rule-city/control", auth::signed(&env(abort), &intruder)).wait();
+            let light = Body::Light(
+                stamp,
+                shared_proto::deploy::Light { vertex: 0, east_west: n % 2 == 0 },
+            );
+            let _ = attacker
+                .put("rule/rule-city/light/I1", auth::signed(&env(light), &intruder))
+                .wait();
+            let mut ev = env(event);
+            ev.extend_from_slice(&[0u8; 16]);
+            let _ = attacker.put("rule/rule-city/car/C1/events", ev).wait();
+            n += 1;
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        n
+    });
+    // The station runs meanwhile (bounded by its --timeout).
+    let out = deploy(dir.path(), port).output().unwrap();
+    let sent = forge.join().unwrap();
+    assert!(sent > 50, "the attacker sent {sent} rounds");
+    let v = json_of(&out);
+    assert_eq!(v["verdict"], "satisfied", "{v}");
+    assert_eq!(v["safety_violations"].as_array().map(Vec::len), Some(0), "{v}");
+    assert!(v["dropped"].as_u64().unwrap_or(0) > 0, "the station counted no forgery: {v}");
+    let logs = finish(procs);
+    for log in &logs {
+        assert!(log.contains("unauthenticated frame"), "a car counted no forgery: {log}");
+        assert!(!log.contains("plan aborted"), "{log}");
+    }
 }
 
 #[test]

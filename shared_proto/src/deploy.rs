@@ -7,11 +7,14 @@
 //! loaded (so two deployments on one network never mix, and a car of another
 //! city refuses a table at once), and a [`Body`]. On the wire it is the
 //! postcard encoding of the envelope followed by the CRC-32 (ISO-HDLC) of
-//! those bytes, little-endian, like a wait-and-leave message. Decoding is
-//! allocation-free and borrows the strategy table of a [`Body::Flash`] from
-//! the received bytes. Wait-and-leave messages themselves are not wrapped:
-//! they travel as [`crate::sync::SyncMessage`] bytes, which carry the plan's
-//! plan hash already.
+//! those bytes, little-endian, like a wait-and-leave message, and then its
+//! authentication (`crate::auth`): the station's signature on what the
+//! station says, the car's tag on the car's status, events and flash
+//! acceptance. Decoding is allocation-free and borrows the strategy table
+//! of a [`Body::Flash`] from the received bytes. Wait-and-leave messages
+//! themselves are not wrapped: they travel as [`crate::sync::SyncMessage`]
+//! bytes, which carry the plan's plan hash already, tagged with the team
+//! key.
 
 use core::fmt;
 
@@ -34,10 +37,25 @@ pub struct Envelope<'a> {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Body<'a> {
     /// Station to car, as the payload of a query on the car's `table` key:
+    /// who are you? The car answers with [`Body::HelloReply`].
+    Hello,
+    /// Car to station: its robot index and its boot key.
+    HelloReply(HelloReply),
+    /// Station to car, as the payload of a query on the car's `table` key:
     /// run this table. The car answers with [`Body::FlashReply`].
     Flash {
         /// The robot index the station believes the car has.
         robot: u8,
+        /// The run: a random number of the station's, fresh for each
+        /// deployment, that every later control and light names.
+        run: u64,
+        /// The boot key of the car process this flash is for (from its
+        /// [`HelloReply`]): another process, or a later one, refuses it.
+        boot: [u8; 32],
+        /// The station's X25519 public key of this flash.
+        station_key: [u8; 32],
+        /// The run's team key, sealed for this car (`crate::auth::seal`).
+        sealed: [u8; 32],
         /// Where to pick the plan up, for a car that restarted mid-run;
         /// `None` for a fresh start (the car then waits for
         /// [`Control::Start`]).
@@ -48,13 +66,33 @@ pub enum Body<'a> {
     /// Car to station: the answer to a [`Body::Flash`].
     FlashReply(FlashReply),
     /// Station to every car.
-    Control(Control),
+    Control(Stamp, Control),
     /// Station to every car: the state of one intersection's lights.
-    Light(Light),
+    Light(Stamp, Light),
     /// Car to anyone: its current state (on change and periodically).
     Status(CarStatus),
     /// Car to anyone: something that happened, in order.
     Event(Event),
+}
+
+/// A car's answer to [`Body::Hello`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct HelloReply {
+    /// Its robot index in its mission file.
+    pub robot: u8,
+    /// Its boot key: an X25519 public key made anew by each car process.
+    pub boot: [u8; 32],
+}
+
+/// What makes a signed control or light fresh: its run, and its place in
+/// the station's sequence (a car takes each key's messages in increasing
+/// order only, so a recorded message replayed is dropped).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Stamp {
+    /// The run of the flash.
+    pub run: u64,
+    /// Increasing over everything the station sends in the run.
+    pub seq: u64,
 }
 
 /// Where a restarted car picks its plan up.
@@ -118,6 +156,12 @@ pub enum Refusal {
     /// Another car process of the same name is on the network (each would
     /// take the table): neither takes it.
     DuplicateName,
+    /// The message is not signed by the car's station, or its sealed team
+    /// key does not open.
+    Unauthenticated,
+    /// The flash is for another process of this car (an earlier one, or a
+    /// recording): the station must ask this one first.
+    NotThisProcess,
 }
 
 impl fmt::Display for Refusal {
@@ -139,6 +183,12 @@ impl fmt::Display for Refusal {
             Refusal::DuplicateName => {
                 f.write_str("another car process of this name is on the network")
             }
+            Refusal::Unauthenticated => f.write_str(
+                "the flash is not signed by this car's station (start the car with the station's public key)",
+            ),
+            Refusal::NotThisProcess => {
+                f.write_str("the flash is for another process of this car (a replay?)")
+            }
         }
     }
 }
@@ -151,14 +201,39 @@ pub enum Control {
         /// The plan to start.
         plan: u64,
         /// Simulated time runs this many thousandths as fast as the wall
-        /// clock (1000: real time).
+        /// clock (1000: real time); cars refuse values outside
+        /// [`TIME_SCALE_MILLI`].
         time_scale_milli: u32,
+        /// The traffic-light cycle, in simulated milliseconds
+        /// ([`light_east_west`]).
+        light_cycle_ms: u32,
+        /// When the lights' cycle began: wall-clock microseconds since the
+        /// Unix epoch. With the cycle, this lets a car follow the lights on
+        /// its own when the station falls silent.
+        lights_since_us: u64,
     },
     /// Stop driving and give the plan up.
     Abort {
         /// The plan to abort.
         plan: u64,
     },
+}
+
+/// The time scales a car accepts, in thousandths: 0.001 to 1000 times the
+/// wall clock.
+pub const TIME_SCALE_MILLI: core::ops::RangeInclusive<u32> = 1..=1_000_000;
+
+/// The traffic-light cycles a car accepts, in simulated milliseconds.
+pub const LIGHT_CYCLE_MS: core::ops::RangeInclusive<u32> = 100..=3_600_000;
+
+/// The lights' rule, the station's and (when it falls silent) every car's:
+/// at `sim_ms` simulated milliseconds into the cycle, whether the
+/// intersection `vertex` is green along its east-west axis. Each
+/// intersection has its own phase; each axis is green half of the cycle.
+pub fn light_east_west(vertex: u16, sim_ms: u64, cycle_ms: u64) -> bool {
+    let cycle = cycle_ms.max(2);
+    let phase = (u64::from(vertex).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 20) % cycle;
+    (sim_ms.wrapping_add(phase)) % cycle < cycle / 2
 }
 
 /// The lights of one intersection.
@@ -216,6 +291,10 @@ impl fmt::Display for Phase {
 pub struct CarStatus {
     /// Its robot index.
     pub robot: u8,
+    /// The run of its flash (0 before a flash).
+    pub run: u64,
+    /// Its boot key's id (`crate::auth::boot_id`).
+    pub boot: u64,
     /// The plan it runs (0 before a flash).
     pub plan: u64,
     /// What it does.
@@ -237,6 +316,10 @@ pub struct CarStatus {
 pub struct Event {
     /// Its robot index.
     pub robot: u8,
+    /// The run of its flash.
+    pub run: u64,
+    /// Its boot key's id (`crate::auth::boot_id`).
+    pub boot: u64,
     /// The event's number in this run of the car.
     pub seq: u32,
     /// Wall-clock time, microseconds since the Unix epoch.
@@ -283,6 +366,11 @@ pub enum EventKind {
     Done,
     /// The plan was aborted by the station.
     Aborted,
+    /// The car gave the plan up on its own (its run limit passed).
+    GaveUp {
+        /// The step it was at.
+        step: u16,
+    },
 }
 
 /// Why received bytes were refused.
@@ -380,6 +468,10 @@ mod test {
             mission: 0xfeed_f00d,
             body: Body::Flash {
                 robot: 1,
+                run: 2,
+                boot: [3; 32],
+                station_key: [4; 32],
+                sealed: [5; 32],
                 resume: Some(Resume { step: 3, vertex: 7, arrived: true, time_scale_milli: 1000 }),
                 table,
             },
@@ -394,14 +486,21 @@ mod test {
             &bytes[..bytes.len() - 4],
             &[
                 0x8d, 0xe0, 0xb7, 0xf7, 0x0f, // mission varint
-                0,    // Body::Flash
+                2,    // Body::Flash
                 1,    // robot
+                2,    // run
+                3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, // boot key
+                3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, //
+                4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, // station key
+                4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, //
+                5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, // sealed team key
+                5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, //
                 1, 3, 7, 1, 0xe8, 0x07, // Some(Resume { 3, 7, true, 1000 })
                 4, 0x52, 0x53, 0x54, 0x42, // table, length-prefixed
             ]
         );
         assert_eq!(Envelope::decode(&bytes, 0xfeed_f00d), Ok(flash(&table)));
-        let mut buf = [0u8; 64];
+        let mut buf = [0u8; 160];
         assert_eq!(flash(&table).encode(&mut buf).unwrap(), &bytes[..]);
     }
 
@@ -434,11 +533,23 @@ mod test {
             Body::FlashReply(FlashReply::Refused(Refusal::Table(TableError::BadMagic))),
             Body::FlashReply(FlashReply::Refused(Refusal::Busy { plan: 3, step: 4 })),
             Body::FlashReply(FlashReply::Refused(Refusal::DuplicateName)),
-            Body::Control(Control::Start { plan: 5, time_scale_milli: 20_000 }),
-            Body::Control(Control::Abort { plan: 5 }),
-            Body::Light(Light { vertex: 3, east_west: true }),
+            Body::Hello,
+            Body::HelloReply(HelloReply { robot: 3, boot: [9; 32] }),
+            Body::Control(
+                Stamp { run: 1, seq: 2 },
+                Control::Start {
+                    plan: 5,
+                    time_scale_milli: 20_000,
+                    light_cycle_ms: 8000,
+                    lights_since_us: 1_765_000_000_000_000,
+                },
+            ),
+            Body::Control(Stamp { run: 1, seq: 3 }, Control::Abort { plan: 5 }),
+            Body::Light(Stamp { run: 1, seq: 4 }, Light { vertex: 3, east_west: true }),
             Body::Status(CarStatus {
                 robot: 2,
+                run: 1,
+                boot: 99,
                 plan: 5,
                 phase: Phase::Meeting,
                 step: 4,
@@ -448,6 +559,8 @@ mod test {
             }),
             Body::Event(Event {
                 robot: 0,
+                run: 1,
+                boot: 99,
                 seq: 17,
                 at_us: 1_765_000_000_000_000,
                 kind: EventKind::ServiceStart { request: 2, occurrence: Some(1) },

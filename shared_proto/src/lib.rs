@@ -19,6 +19,8 @@
 #[cfg(feature = "alloc")]
 extern crate alloc;
 
+#[cfg(feature = "auth")]
+pub mod auth;
 pub mod deploy;
 pub mod link;
 pub mod sync;

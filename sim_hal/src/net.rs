@@ -27,8 +27,10 @@ use robot_fw::Executor;
 use robot_fw::executor::{Phase as ExecPhase, State};
 use robot_fw::run::{perform, run_once};
 use robot_fw::time::Instant;
+use shared_proto::auth::{self, StationPublic, TeamKey};
 use shared_proto::deploy::{
-    Body, CarStatus, Control, Envelope, Event, EventKind, FlashReply, Light, Phase, Refusal, Resume,
+    Body, CarStatus, Control, Envelope, Event, EventKind, FlashReply, HelloReply, LIGHT_CYCLE_MS,
+    Light, Phase, Refusal, Resume, Stamp, TIME_SCALE_MILLI, light_east_west,
 };
 use shared_proto::sync::SyncMessage;
 use shared_proto::table::{PeerSet, StrategyTable, TableError};
@@ -266,6 +268,8 @@ pub struct CarConfig {
     pub robot: u8,
     /// The hash of the mission file it loaded.
     pub mission: u64,
+    /// The station's public key: the car acts only on what it signed.
+    pub station: StationPublic,
     /// The mission's keys.
     pub keys: Keys,
     /// The city, the requests and the team (tables unused).
@@ -291,6 +295,20 @@ pub struct CarConfig {
     /// After a plan ends, keep publishing the final status this long before
     /// the next plan (or the exit), so watchers see it.
     pub linger: WallDuration,
+    /// With no signed light from the station for this long, the car follows
+    /// the lights' rule on its own ([`light_east_west`], from the start's
+    /// cycle): a station that died does not leave the team at red lights.
+    pub lights_silence: WallDuration,
+}
+
+/// 32 random bytes from the operating system.
+///
+/// # Errors
+/// The operating system has no randomness to give.
+pub fn random_key() -> Result<[u8; 32], NetError> {
+    let mut k = [0u8; 32];
+    getrandom::fill(&mut k).map_err(|e| NetError(format!("no randomness: {e}")))?;
+    Ok(k)
 }
 
 /// How a car process ended.
@@ -298,8 +316,10 @@ pub struct CarConfig {
 pub enum CarExit {
     /// It finished its plan.
     Done,
-    /// The station aborted the plan, or the run limit passed.
+    /// The station aborted the plan.
     Aborted,
+    /// The car gave the plan up: its run limit passed.
+    GaveUp,
     /// No plan started within the idle limit.
     Idle,
 }
@@ -332,6 +352,32 @@ struct Node<'s> {
     log: &'s mut dyn FnMut(Level, &str),
     /// The peers this session saw at the last check (`None`: not checked yet).
     peers: Option<usize>,
+    /// This process's boot key (X25519): secret and public.
+    boot_secret: [u8; 32],
+    boot: [u8; 32],
+    /// The keys of the plan it holds (armed or running).
+    keys: Option<PlanKeys>,
+    /// The last stamp taken on the control key, and per intersection.
+    last_control: u64,
+    last_light: HashMap<u16, u64>,
+    /// When each intersection's light last came from the station.
+    light_heard: HashMap<u16, WallInstant>,
+    /// The lights' rule of the running plan: cycle (simulated ms), its
+    /// wall-clock start (µs) and the time scale (thousandths).
+    light_rule: Option<(u64, u64, u64)>,
+    /// Frames dropped as unauthenticated since the last report, and when it was.
+    dropped: u64,
+    dropped_said: Option<WallInstant>,
+}
+
+/// The keys of a flashed plan.
+#[derive(Clone, Debug)]
+struct PlanKeys {
+    run: u64,
+    /// Tags the team's wait-and-leave frames.
+    team: TeamKey,
+    /// Tags this car's status, events and flash acceptance.
+    car: TeamKey,
 }
 
 /// How much a car log line matters: `rule-car` shows warnings always,
@@ -349,7 +395,7 @@ pub enum Level {
 /// What the station asked, polled between steps.
 enum Asked {
     Nothing,
-    Start { plan: u64, scale: u32 },
+    Start { plan: u64, scale: u32, cycle: u32, since_us: u64 },
     Abort { plan: u64 },
 }
 
@@ -360,6 +406,7 @@ struct Plan {
     steps: u16,
     resume: Option<Resume>,
     scale: u32,
+    keys: PlanKeys,
 }
 
 /// Runs one car process until its exit condition: waits to be flashed,
@@ -381,6 +428,8 @@ pub fn run_car(
         .wait()
         .map_err(zerr("liveliness token"))?;
     let block = CongestionControl::Block;
+    let boot_secret = random_key()?;
+    let boot = auth::public_of(&boot_secret);
     let mut node = Node {
         cfg,
         session,
@@ -433,6 +482,8 @@ pub fn run_car(
         pass_us: None,
         status: CarStatus {
             robot: cfg.robot,
+            run: 0,
+            boot: auth::boot_id(&boot),
             plan: 0,
             phase: Phase::Unflashed,
             step: 0,
@@ -443,6 +494,15 @@ pub fn run_car(
         last_status: None,
         log,
         peers: None,
+        boot_secret,
+        boot,
+        keys: None,
+        last_control: 0,
+        last_light: HashMap::new(),
+        light_heard: HashMap::new(),
+        light_rule: None,
+        dropped: 0,
+        dropped_said: None,
     };
     node.publish_status(true);
     loop {
@@ -458,8 +518,7 @@ pub fn run_car(
         if cfg.once {
             return Ok(exit);
         }
-        node.status.phase = Phase::Unflashed;
-        node.status.plan = 0;
+        node.forget_plan();
         node.publish_status(true);
     }
 }
@@ -489,7 +548,13 @@ impl Node<'_> {
             self.check_connection();
         }
         if force || due {
-            let bytes = self.envelope(Body::Status(self.status)).to_vec();
+            let plain = self.envelope(Body::Status(self.status)).to_vec();
+            // Tagged with the car key once there is one: before a flash a
+            // status is only a hint (the station decides nothing on it).
+            let bytes = match &self.keys {
+                Some(k) => auth::tagged(&plain, &k.car),
+                None => plain,
+            };
             if let Err(e) = self.status_pub.put(bytes).wait() {
                 (self.log)(Level::Warn, &format!("cannot publish status: {e}"));
             }
@@ -498,29 +563,94 @@ impl Node<'_> {
     }
 
     fn event(&mut self, kind: EventKind) {
+        let Some(keys) = self.keys.clone() else { return };
         let at_us = self.pass_us.unwrap_or_else(now_us);
-        let ev = Event { robot: self.cfg.robot, seq: self.seq, at_us, kind };
+        let ev = Event {
+            robot: self.cfg.robot,
+            run: keys.run,
+            boot: self.status.boot,
+            seq: self.seq,
+            at_us,
+            kind,
+        };
         self.seq = self.seq.wrapping_add(1);
-        let bytes = self.envelope(Body::Event(ev)).to_vec();
+        let bytes = auth::tagged(&self.envelope(Body::Event(ev)).to_vec(), &keys.car);
         if let Err(e) = self.events_pub.put(bytes).wait() {
             (self.log)(Level::Warn, &format!("cannot publish an event: {e}"));
         }
     }
 
-    /// Answers pending flash queries: with `running`, every flash is
-    /// refused as busy; without, a good table is accepted.
+    /// Counts a frame dropped as unauthenticated, and says how many at most
+    /// once a second (a flood is one line, not one per frame).
+    fn drop_frame(&mut self, what: &str) {
+        self.dropped += 1;
+        if self.dropped_said.is_none_or(|t| t.elapsed() >= WallDuration::from_secs(1)) {
+            (self.log)(
+                Level::Warn,
+                &format!("dropped {} unauthenticated frame(s), the last {what}", self.dropped),
+            );
+            self.dropped = 0;
+            self.dropped_said = Some(WallInstant::now());
+        }
+    }
+
+    /// The message of a frame the station signed, or `None` (counted).
+    fn signed<'b>(&mut self, bytes: &'b [u8], what: &str) -> Option<Envelope<'b>> {
+        let env = auth::open_signed(bytes, &self.cfg.station)
+            .ok()
+            .and_then(|m| Envelope::decode(m, self.cfg.mission).ok());
+        if env.is_none() {
+            self.drop_frame(what);
+        }
+        env
+    }
+
+    /// Answers pending queries on the table key (hellos and flashes): with
+    /// `running`, every flash is refused as busy; without, a good table is
+    /// accepted.
     fn answer_flashes(&mut self, running: Option<(u64, u16)>) -> Option<Plan> {
         let mut accepted = None;
         while let Ok(Some(query)) = self.flashes.try_recv() {
             let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-            let (reply, plan) = self.judge_flash(&bytes, running);
-            match &reply {
-                FlashReply::Accepted { plan, steps } => {
-                    (self.log)(Level::Info, &format!("flashed: plan {plan:016x}, {steps} steps"))
+            let foreign = auth::open_signed(&bytes, &self.cfg.station).ok().and_then(|m| {
+                match Envelope::decode(m, self.cfg.mission) {
+                    Err(shared_proto::deploy::DecodeError::ForeignMission { found, .. }) => {
+                        Some(found)
+                    }
+                    _ => None,
                 }
-                FlashReply::Refused(r) => (self.log)(Level::Warn, &format!("refused a flash: {r}")),
-            }
-            let out = self.envelope(Body::FlashReply(reply)).to_vec();
+            });
+            let (reply, plan) = match self.signed(&bytes, "on the table key") {
+                None if foreign.is_some() => (
+                    FlashReply::Refused(Refusal::ForeignMissionFile {
+                        found: foreign.unwrap_or_default(),
+                    }),
+                    None,
+                ),
+                None => (FlashReply::Refused(Refusal::Unauthenticated), None),
+                Some(Envelope { body: Body::Hello, .. }) => {
+                    let hello = HelloReply { robot: self.cfg.robot, boot: self.boot };
+                    let out = self.envelope(Body::HelloReply(hello)).to_vec();
+                    if let Err(e) = query.reply(query.key_expr().clone(), out).wait() {
+                        (self.log)(Level::Warn, &format!("cannot answer a hello: {e}"));
+                    }
+                    continue;
+                }
+                Some(env) => self.judge_flash(env, running),
+            };
+            let plain = self.envelope(Body::FlashReply(reply)).to_vec();
+            let out = match (&reply, &plan) {
+                (FlashReply::Accepted { plan, steps }, Some(p)) => {
+                    (self.log)(Level::Info, &format!("flashed: plan {plan:016x}, {steps} steps"));
+                    // The tag proves that this car opened the team key.
+                    auth::tagged(&plain, &p.keys.car)
+                }
+                (FlashReply::Refused(r), _) => {
+                    (self.log)(Level::Warn, &format!("refused a flash: {r}"));
+                    plain
+                }
+                _ => plain,
+            };
             if let Err(e) = query.reply(query.key_expr().clone(), out).wait() {
                 (self.log)(Level::Warn, &format!("cannot answer a flash: {e}"));
             }
@@ -531,16 +661,13 @@ impl Node<'_> {
         accepted
     }
 
-    fn judge_flash(&self, bytes: &[u8], running: Option<(u64, u16)>) -> (FlashReply, Option<Plan>) {
+    fn judge_flash(
+        &self,
+        env: Envelope<'_>,
+        running: Option<(u64, u16)>,
+    ) -> (FlashReply, Option<Plan>) {
         let refuse = |r| (FlashReply::Refused(r), None);
-        let env = match Envelope::decode(bytes, self.cfg.mission) {
-            Ok(env) => env,
-            Err(shared_proto::deploy::DecodeError::ForeignMission { found, .. }) => {
-                return refuse(Refusal::ForeignMissionFile { found });
-            }
-            Err(_) => return refuse(Refusal::Malformed),
-        };
-        let Body::Flash { robot, resume, table } = env.body else {
+        let Body::Flash { robot, run, boot, station_key, sealed, resume, table } = env.body else {
             return refuse(Refusal::Malformed);
         };
         if let Some((plan, step)) = running {
@@ -549,13 +676,21 @@ impl Node<'_> {
         if robot != self.cfg.robot {
             return refuse(Refusal::WrongRobot { mine: self.cfg.robot, sent: robot });
         }
+        if boot != self.boot {
+            // A flash recorded for another process (or replayed).
+            return refuse(Refusal::NotThisProcess);
+        }
         if self.twins.matching_status().wait().is_ok_and(|m| m.matching()) {
             return refuse(Refusal::DuplicateName);
         }
-        let header = match StrategyTable::from_bytes(table) {
-            Ok(t) => *t.header(),
+        let Some(team) = auth::open(&self.boot_secret, &station_key, run, robot, &sealed) else {
+            return refuse(Refusal::Unauthenticated);
+        };
+        let t = match StrategyTable::from_bytes(table) {
+            Ok(t) => t,
             Err(e) => return refuse(Refusal::Table(e)),
         };
+        let header = *t.header();
         if header.robot != self.cfg.robot {
             return refuse(Refusal::Table(TableError::ForeignRobot {
                 expected: self.cfg.robot,
@@ -568,19 +703,51 @@ impl Node<'_> {
         {
             return refuse(Refusal::Table(TableError::BadHeader));
         }
-        if resume.is_some_and(|r| {
-            r.step > header.steps || usize::from(r.vertex) >= self.cfg.world.vertices.len()
-        }) {
-            return refuse(Refusal::BadResume);
+        if let Some(r) = resume {
+            if !self.resume_fits(&t, r) {
+                return refuse(Refusal::BadResume);
+            }
         }
+        let keys = PlanKeys { run, car: team.car_key(robot, auth::boot_id(&self.boot)), team };
         let plan = Plan {
             table: table.to_vec(),
             plan: header.plan_hash,
             steps: header.steps,
             resume,
             scale: resume.map_or(1000, |r| r.time_scale_milli),
+            keys,
         };
         (FlashReply::Accepted { plan: header.plan_hash, steps: header.steps }, Some(plan))
+    }
+
+    /// A resume point is one the plan can reach: a step of the table, the
+    /// car at that step's vertex when it has arrived, else at the previous
+    /// step's (or at its start, for step 0), and a time scale cars accept.
+    fn resume_fits(&self, t: &StrategyTable<'_>, r: Resume) -> bool {
+        if r.step > t.header().steps || !TIME_SCALE_MILLI.contains(&r.time_scale_milli) {
+            return false;
+        }
+        if usize::from(r.vertex) >= self.cfg.world.vertices.len() {
+            return false;
+        }
+        let vertex_of = |k: u16| t.steps().nth(usize::from(k)).map(|s| s.vertex);
+        let start = self.cfg.world.cars.get(usize::from(self.cfg.robot)).map(|c| c.start);
+        match (r.arrived, r.step) {
+            (true, k) => vertex_of(k) == Some(r.vertex),
+            (false, 0) => start == Some(r.vertex) || vertex_of(0) == Some(r.vertex),
+            (false, k) => vertex_of(k - 1) == Some(r.vertex),
+        }
+    }
+
+    /// Drops the plan and its keys: back to waiting for a flash.
+    fn forget_plan(&mut self) {
+        self.keys = None;
+        self.light_rule = None;
+        self.last_control = 0;
+        self.last_light.clear();
+        self.status.phase = Phase::Unflashed;
+        self.status.plan = 0;
+        self.status.run = 0;
     }
 
     /// Keeps the queues of a car that runs no plan short: wait-and-leave
@@ -611,42 +778,90 @@ impl Node<'_> {
         }
     }
 
+    /// `true` for a stamp of the plan's run, later than the last one taken
+    /// on its key (`light`: an intersection's, else the control key's).
+    fn fresh(&mut self, stamp: Stamp, light: Option<u16>) -> bool {
+        let Some(k) = &self.keys else { return false };
+        if stamp.run != k.run {
+            return false;
+        }
+        let last = match light {
+            Some(v) => self.last_light.entry(v).or_insert(0),
+            None => &mut self.last_control,
+        };
+        if stamp.seq <= *last {
+            return false;
+        }
+        *last = stamp.seq;
+        true
+    }
+
     fn poll_lights_and_control(&mut self) -> Asked {
         while let Ok(Some(s)) = self.lights_sub.try_recv() {
             let bytes = s.payload().to_bytes();
-            match Envelope::decode(&bytes, self.cfg.mission) {
-                Ok(Envelope { body: Body::Light(Light { vertex, east_west }), .. }) => {
+            let Some(env) = self.signed(&bytes, "on a light key") else { continue };
+            match env.body {
+                Body::Light(stamp, Light { vertex, east_west })
+                    if self.fresh(stamp, Some(vertex)) =>
+                {
                     self.lights.insert(vertex, east_west);
+                    self.light_heard.insert(vertex, WallInstant::now());
                 }
-                Ok(_) => (self.log)(
-                    Level::Warn,
-                    &format!("ignored a non-light message on {}", s.key_expr()),
-                ),
-                Err(e) => {
-                    (self.log)(Level::Warn, &format!("ignored a message on {}: {e}", s.key_expr()))
-                }
+                _ => self.drop_frame("a stale or misplaced light"),
             }
         }
         let mut asked = Asked::Nothing;
         while let Ok(Some(s)) = self.control.try_recv() {
             let bytes = s.payload().to_bytes();
-            match Envelope::decode(&bytes, self.cfg.mission) {
-                Ok(Envelope {
-                    body: Body::Control(Control::Start { plan, time_scale_milli }),
-                    ..
-                }) => {
-                    asked = Asked::Start { plan, scale: time_scale_milli.max(1) };
+            let Some(env) = self.signed(&bytes, "on the control key") else { continue };
+            let Body::Control(stamp, control) = env.body else {
+                self.drop_frame("a non-control message on the control key");
+                continue;
+            };
+            if !self.fresh(stamp, None) {
+                self.drop_frame("a stale control (another run, or replayed)");
+                continue;
+            }
+            match control {
+                Control::Start { plan, time_scale_milli, light_cycle_ms, lights_since_us } => {
+                    if !TIME_SCALE_MILLI.contains(&time_scale_milli)
+                        || !LIGHT_CYCLE_MS.contains(&light_cycle_ms)
+                    {
+                        (self.log)(
+                            Level::Warn,
+                            &format!(
+                                "refused a start: time scale {time_scale_milli}/1000 or light cycle {light_cycle_ms} ms out of range"
+                            ),
+                        );
+                        continue;
+                    }
+                    asked = Asked::Start {
+                        plan,
+                        scale: time_scale_milli,
+                        cycle: light_cycle_ms,
+                        since_us: lights_since_us,
+                    };
                 }
-                Ok(Envelope { body: Body::Control(Control::Abort { plan }), .. }) => {
-                    asked = Asked::Abort { plan };
-                }
-                Ok(_) => {
-                    (self.log)(Level::Warn, "ignored a non-control message on the control key")
-                }
-                Err(e) => (self.log)(Level::Warn, &format!("ignored a control message: {e}")),
+                Control::Abort { plan } => asked = Asked::Abort { plan },
             }
         }
         asked
+    }
+
+    /// Whether intersection `v` is green for an approach from `from`: the
+    /// station's last light, or, when it has been silent for
+    /// `lights_silence`, the lights' rule of the start.
+    fn green(&self, v: u16, from: u16) -> bool {
+        let heard = self.light_heard.get(&v).is_some_and(|t| t.elapsed() < self.cfg.lights_silence);
+        let east_west = match (heard, self.light_rule) {
+            (true, _) | (false, None) => self.lights.get(&v).copied(),
+            (false, Some((cycle, since_us, scale))) => {
+                let sim_ms = (u128::from(now_us().saturating_sub(since_us)) * u128::from(scale)
+                    / 1_000_000) as u64;
+                Some(light_east_west(v, sim_ms, cycle))
+            }
+        };
+        east_west.is_some_and(|ew| green_for_axis(&self.pos, v, from, ew))
     }
 
     /// Waits for a flash and, unless it resumes, for the start.
@@ -655,6 +870,10 @@ impl Node<'_> {
         let mut armed: Option<Plan> = None;
         loop {
             if let Some(p) = self.answer_flashes(None) {
+                self.keys = Some(p.keys.clone());
+                self.last_control = 0;
+                self.last_light.clear();
+                self.status.run = p.keys.run;
                 self.status.plan = p.plan;
                 self.status.steps = p.steps;
                 self.status.step = p.resume.map_or(0, |r| r.step);
@@ -667,16 +886,16 @@ impl Node<'_> {
                 armed = Some(p);
             }
             match self.poll_lights_and_control() {
-                Asked::Start { plan, scale } => {
+                Asked::Start { plan, scale, cycle, since_us } => {
                     if let Some(mut p) = armed.take_if(|p| p.plan == plan) {
                         p.scale = scale;
+                        self.light_rule = Some((u64::from(cycle), since_us, u64::from(scale)));
                         return Ok(Some(p));
                     }
                 }
                 Asked::Abort { plan } if armed.as_ref().is_some_and(|p| p.plan == plan) => {
                     armed = None;
-                    self.status.phase = Phase::Unflashed;
-                    self.status.plan = 0;
+                    self.forget_plan();
                     self.publish_status(true);
                 }
                 Asked::Abort { .. } | Asked::Nothing => {}
@@ -728,7 +947,11 @@ impl Node<'_> {
         let mut last = 0u64;
         let exit = loop {
             while let Ok(Some(s)) = self.sync.try_recv() {
-                io.inbox.push_back(s.payload().to_bytes().into_owned());
+                let bytes = s.payload().to_bytes();
+                match auth::open_tagged(&bytes, &plan.keys.team) {
+                    Ok(frame) => io.inbox.push_back(frame.to_vec()),
+                    Err(_) => self.drop_frame("a wait-and-leave frame"),
+                }
             }
             self.pass_us = Some(now_us());
             self.poll_liveliness();
@@ -744,14 +967,12 @@ impl Node<'_> {
             }
             if cfg.run_limit.is_some_and(|l| t0.elapsed() >= l) {
                 (self.log)(Level::Warn, "run limit reached: giving the plan up");
-                break CarExit::Aborted;
+                let _ = perform(&mut io, &robot_fw::Output::Stop);
+                break CarExit::GaveUp;
             }
             let now = sim_now();
-            let lights = &self.lights;
-            let pos = &self.pos;
-            let green = |v: u16, from: u16, _t: u64| {
-                lights.get(&v).is_some_and(|&ew| green_for_axis(pos, v, from, ew))
-            };
+            let node = &*self;
+            let green = |v: u16, from: u16, _t: u64| node.green(v, from);
             body.advance(now, now - last, kinds, cfg.park.total_millis(), green, &mut io.sensors);
             last = now;
             io.now = Instant::from_millis(now);
@@ -766,7 +987,7 @@ impl Node<'_> {
                 body.command(cmd, &self.pos);
             }
             for frame in std::mem::take(&mut io.outbox) {
-                self.send_sync(&frame);
+                self.send_sync(&frame, &plan.keys.team);
             }
             let changed = self.report(std::mem::take(&mut io.reports), &exec);
             if exec.is_done() {
@@ -779,6 +1000,10 @@ impl Node<'_> {
         self.pass_us = None;
         match exit {
             CarExit::Done => self.status.phase = Phase::Done,
+            CarExit::GaveUp => {
+                self.status.phase = Phase::Aborted;
+                self.event(EventKind::GaveUp { step: self.status.step });
+            }
             CarExit::Aborted | CarExit::Idle => {
                 self.status.phase = Phase::Aborted;
                 self.event(EventKind::Aborted);
@@ -789,12 +1014,12 @@ impl Node<'_> {
         Ok(exit)
     }
 
-    fn send_sync(&mut self, frame: &[u8]) {
+    fn send_sync(&mut self, frame: &[u8], team: &TeamKey) {
         let Ok(m) = SyncMessage::decode(frame) else { return };
         let name = self.cfg.world.requests.get(usize::from(m.request)).map_or("", String::as_str);
         let key = self.cfg.keys.sync(&Keys::chunk(name, m.request), m.occurrence);
         (self.log)(Level::Debug, &format!("wait-and-leave message for {name} on {key}"));
-        if let Err(e) = self.session.put(key, frame.to_vec()).wait() {
+        if let Err(e) = self.session.put(key, auth::tagged(frame, team)).wait() {
             (self.log)(Level::Warn, &format!("cannot send a sync message: {e}"));
         }
     }

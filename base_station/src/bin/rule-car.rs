@@ -30,6 +30,10 @@ struct Args {
     /// The mission file (the same as the station's).
     #[arg(long, value_name = "M.toml")]
     mission: PathBuf,
+    /// The station's public key: the car acts only on what that station
+    /// signed (`rule-station keygen` makes station.pub).
+    #[arg(long, value_name = "FILE", default_value = rule_station::keys::PUBLIC_FILE)]
+    station_key: PathBuf,
     /// A zenoh endpoint to connect to (repeatable; default tcp/127.0.0.1:7447,
     /// also with --listen).
     #[arg(long, value_name = "ENDPOINT")]
@@ -98,6 +102,7 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
             format!("no robot `{}` in this mission (robots: {})", args.name, names.join(", ")),
         )
     })?;
+    let station = rule_station::keys::load_public(&args.station_key)?;
     let keys =
         Keys::new(&mission.name).map_err(|e| InputError::file(&args.mission, e.to_string()))?;
     sim_hal::net::check_chunk("robot name", &args.name)
@@ -111,6 +116,7 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
         name: args.name.clone(),
         robot: robot as u8,
         mission: mission_file_hash(&mission.source),
+        station,
         keys,
         world: city_spec(&mission),
         speed: args.speed,
@@ -122,6 +128,7 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
         idle_limit: args.idle_timeout.map(|s| seconds("idle-timeout", s)).transpose()?,
         run_limit: args.run_timeout.map(|s| seconds("run-timeout", s)).transpose()?,
         linger: Duration::from_millis(500),
+        lights_silence: Duration::from_secs(3),
     };
     let endpoints = Endpoints::car(args.connect.clone(), args.listen.clone());
     let session = open(&endpoints).map_err(|e| CliError::Failed(e.to_string()))?;
@@ -150,6 +157,10 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
         }
         CarExit::Aborted => {
             log(Level::Warn, "plan aborted");
+            ExitCode::from(1)
+        }
+        CarExit::GaveUp => {
+            log(Level::Warn, "gave the plan up (--run-timeout)");
             ExitCode::from(1)
         }
         CarExit::Idle => {

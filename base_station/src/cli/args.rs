@@ -37,6 +37,8 @@ pub enum Command {
     Flash(FlashArgs),
     /// Decode a strategy table and print its steps.
     Inspect(InspectArgs),
+    /// Make the station's key pair: station.key signs, station.pub goes to every car.
+    Keygen(KeygenArgs),
     /// Start the flashed team, watch it over zenoh and give the verdict.
     Monitor(MonitorArgs),
     /// Print a shell completion script (bash, zsh, fish, elvish, powershell).
@@ -264,6 +266,21 @@ pub struct NetArgs {
     /// How long a car may take to answer a flash, in seconds.
     #[arg(long, value_name = "S", default_value_t = 5.0, value_parser = flash_seconds)]
     pub flash_timeout: f64,
+    /// The station's secret key, which signs every flash, control and light
+    /// (make it with `rule-station keygen`).
+    #[arg(long, value_name = "FILE", default_value = crate::keys::SECRET_FILE)]
+    pub key: PathBuf,
+}
+
+/// `rule-station keygen [--out DIR] [--force]`.
+#[derive(Debug, Args)]
+pub struct KeygenArgs {
+    /// Where to write station.key (the secret, mode 0600) and station.pub.
+    #[arg(long, value_name = "DIR", default_value = ".")]
+    pub out: PathBuf,
+    /// Replace a key pair already there (every car then needs the new station.pub).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// How `monitor` and `deploy` run the team.

@@ -55,6 +55,7 @@ pub fn run() -> Result<ExitCode, CliError> {
         args::Command::Man(a) => cmd::docs::man(&a),
         args::Command::Flash(a) => cmd::flash::run(&a),
         args::Command::Inspect(a) => cmd::inspect::run(&a),
+        args::Command::Keygen(a) => cmd::keygen::run(&a),
         args::Command::Monitor(a) => cmd::monitor::run(&a),
         args::Command::Sim(a) => cmd::sim::run(&a),
     }

@@ -45,7 +45,8 @@ fn flash_network(args: &FlashArgs) -> Result<ExitCode, CliError> {
         use super::net;
         let (mission, task) =
             net::beside(&args.outdir, args.mission.as_deref(), args.task.as_deref());
-        let d = crate::deploy::Deployment::load(&args.outdir, &mission, &task)?;
+        let station = crate::keys::load_secret(&args.net.key)?;
+        let d = crate::deploy::Deployment::load(&args.outdir, &mission, &task, station)?;
         let s = net::session(&args.net)?;
         net::flash(&d, &s, &args.net)?;
         Ok(ExitCode::SUCCESS)

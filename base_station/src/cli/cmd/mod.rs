@@ -8,6 +8,7 @@ pub mod docs;
 pub mod flash;
 pub mod generate;
 pub mod inspect;
+pub mod keygen;
 pub mod monitor;
 pub mod net;
 pub mod sim;

@@ -15,7 +15,8 @@ pub fn run(args: &MonitorArgs) -> Result<ExitCode, CliError> {
         use super::net;
         let (mission, task) =
             net::beside(&args.outdir, args.mission.as_deref(), args.task.as_deref());
-        let d = crate::deploy::Deployment::load(&args.outdir, &mission, &task)?;
+        let station = crate::keys::load_secret(&args.net.key)?;
+        let d = crate::deploy::Deployment::load(&args.outdir, &mission, &task, station)?;
         let s = net::session(&args.net)?;
         net::run(&d, &s, &args.net, &args.run)
     }

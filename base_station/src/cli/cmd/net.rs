@@ -77,7 +77,7 @@ mod imp {
         for (i, o) in outcomes.iter().enumerate() {
             let name = &d.mission.robots[i].name;
             match o {
-                FlashOutcome::Accepted { steps, elapsed } => println!(
+                FlashOutcome::Accepted { steps, elapsed, .. } => println!(
                     "{name}: took its table ({steps} steps, {} bytes) in {:.1} ms",
                     d.tables[i].len(),
                     elapsed.as_secs_f64() * 1000.0
@@ -121,12 +121,6 @@ mod imp {
         net: &NetArgs,
         run: &RunArgs,
     ) -> Result<ExitCode, CliError> {
-        if !(run.time_scale.is_finite() && run.time_scale > 0.0) {
-            return Err(CliError::Failed(format!(
-                "--time-scale {} is not a positive number",
-                run.time_scale
-            )));
-        }
         let opts = MonitorOptions {
             time_scale: run.time_scale,
             timeout: seconds("timeout", run.timeout)?,
