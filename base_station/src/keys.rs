@@ -144,7 +144,9 @@ mod test {
         assert_ne!(again, public);
         std::fs::write(&p, "# nothing\nzz\n").unwrap();
         assert!(load_public(&p).unwrap_err().to_string().contains("64 hexadecimal digits"));
-        assert!(load_secret(&dir.join("none")).unwrap_err().to_string().contains("keygen"));
+        assert!(
+            load_secret(&dir.join("none")).unwrap_err().to_string().contains("no station key here")
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
