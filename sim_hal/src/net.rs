@@ -612,23 +612,24 @@ impl Node<'_> {
         let mut accepted = None;
         while let Ok(Some(query)) = self.flashes.try_recv() {
             let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-            let foreign = auth::open_signed(&bytes, &self.cfg.station).ok().and_then(|m| {
-                match Envelope::decode(m, self.cfg.mission) {
-                    Err(shared_proto::deploy::DecodeError::ForeignMission { found, .. }) => {
-                        Some(found)
-                    }
-                    _ => None,
+            // One verification of the signature. Whatever does not decode
+            // as this mission's is dropped and counted; a signed flash of
+            // another mission file is refused by name.
+            let env = auth::open_signed(&bytes, &self.cfg.station)
+                .map(|m| Envelope::decode(m, self.cfg.mission));
+            if !matches!(env, Ok(Ok(_))) {
+                self.drop_frame("on the table key");
+            }
+            let env = match env {
+                Ok(Ok(env)) => Ok(env),
+                Ok(Err(shared_proto::deploy::DecodeError::ForeignMission { found, .. })) => {
+                    Err(Refusal::ForeignMissionFile { found })
                 }
-            });
-            let (reply, plan) = match self.signed(&bytes, "on the table key") {
-                None if foreign.is_some() => (
-                    FlashReply::Refused(Refusal::ForeignMissionFile {
-                        found: foreign.unwrap_or_default(),
-                    }),
-                    None,
-                ),
-                None => (FlashReply::Refused(Refusal::Unauthenticated), None),
-                Some(Envelope { body: Body::Hello, .. }) => {
+                Ok(Err(_)) | Err(_) => Err(Refusal::Unauthenticated),
+            };
+            let (reply, plan) = match env {
+                Err(r) => (FlashReply::Refused(r), None),
+                Ok(Envelope { body: Body::Hello, .. }) => {
                     let hello = HelloReply { robot: self.cfg.robot, boot: self.boot };
                     let out = self.envelope(Body::HelloReply(hello)).to_vec();
                     if let Err(e) = query.reply(query.key_expr().clone(), out).wait() {
@@ -636,7 +637,7 @@ impl Node<'_> {
                     }
                     continue;
                 }
-                Some(env) => self.judge_flash(env, running),
+                Ok(env) => self.judge_flash(env, running),
             };
             let plain = self.envelope(Body::FlashReply(reply)).to_vec();
             let out = match (&reply, &plan) {
