@@ -140,9 +140,9 @@ impl Deployment {
         self.team_key().car_key(robot as u8, boot)
     }
 
-    /// A car's frame (status, event) of robot `robot`, if it is tagged with
-    /// that car's key in this run: the message, else `None`.
-    fn car_message<'b>(&self, robot: usize, bytes: &'b [u8]) -> Option<Envelope<'b>> {
+    /// What a car's tagged frame (status, event) says, before its tag is
+    /// checked: the message, and the robot, run and boot id it claims.
+    fn claimed<'b>(&self, bytes: &'b [u8]) -> Option<(Envelope<'b>, u8, u64, u64)> {
         let inner = bytes.get(..bytes.len().checked_sub(auth::TAG_LEN)?)?;
         let env = Envelope::decode(inner, self.mission_file).ok()?;
         let (who, run, boot) = match env.body {
@@ -150,11 +150,24 @@ impl Deployment {
             Body::Event(ev) => (ev.robot, ev.run, ev.boot),
             _ => return None,
         };
-        if usize::from(who) != robot || run != self.run.get() {
+        Some((env, who, run, boot))
+    }
+
+    /// A car's frame (status, event) of robot `robot`, if it is tagged with
+    /// that car's key in run `run`: the message, else `None`.
+    fn car_message_of<'b>(&self, run: u64, robot: usize, bytes: &'b [u8]) -> Option<Envelope<'b>> {
+        let (env, who, claimed_run, boot) = self.claimed(bytes)?;
+        if usize::from(who) != robot || claimed_run != run {
             return None;
         }
-        auth::open_tagged(bytes, &self.car_key(robot, boot)).ok()?;
+        let key = self.station.team_key(run, self.plan).car_key(robot as u8, boot);
+        auth::open_tagged(bytes, &key).ok()?;
         Some(env)
+    }
+
+    /// [`Deployment::car_message_of`] in the deployment's run.
+    fn car_message<'b>(&self, robot: usize, bytes: &'b [u8]) -> Option<Envelope<'b>> {
+        self.car_message_of(self.run.get(), robot, bytes)
     }
 
     fn name(&self, robot: usize) -> &str {
@@ -261,6 +274,40 @@ fn ask(
     Ok(Some(out))
 }
 
+/// Asks robot `robot`'s car process for its boot key (a signed hello): the
+/// key, or why there is none (no answer, two answers, a refusal).
+///
+/// # Errors
+/// A zenoh failure.
+fn hello(
+    d: &Deployment,
+    session: &zenoh::Session,
+    robot: usize,
+    timeout: Duration,
+    t0: Instant,
+) -> Result<Result<[u8; 32], FlashOutcome>, NetError> {
+    let Some(hellos) = ask(d, session, robot, d.signed(Body::Hello), timeout, t0)? else {
+        return Ok(Err(FlashOutcome::Timeout));
+    };
+    if hellos.len() > 1 {
+        return Ok(Err(FlashOutcome::Duplicate(hellos.len())));
+    }
+    let Some(answer) = hellos.first() else { return Ok(Err(FlashOutcome::Timeout)) };
+    Ok(match Envelope::decode(answer, d.mission_file) {
+        Ok(Envelope { body: Body::HelloReply(h), .. }) if usize::from(h.robot) == robot => {
+            Ok(h.boot)
+        }
+        Ok(Envelope { body: Body::HelloReply(h), .. }) => Err(FlashOutcome::Refused(format!(
+            "it says it is robot {} of the mission, not robot {robot}",
+            h.robot
+        ))),
+        Ok(Envelope { body: Body::FlashReply(FlashReply::Refused(r)), .. }) => {
+            Err(FlashOutcome::Refused(r.to_string()))
+        }
+        _ => Err(FlashOutcome::Refused("its answer to the hello is unreadable".into())),
+    })
+}
+
 /// Flashes robot `robot`'s table, with a resume point for a car that
 /// restarted mid-run: asks the car process for its boot key (a signed
 /// hello), then sends the signed flash with the run's team key sealed for
@@ -277,25 +324,9 @@ pub fn flash_one(
     timeout: Duration,
 ) -> Result<FlashOutcome, NetError> {
     let t0 = Instant::now();
-    let Some(hellos) = ask(d, session, robot, d.signed(Body::Hello), timeout, t0)? else {
-        return Ok(FlashOutcome::Timeout);
-    };
-    if hellos.len() > 1 {
-        return Ok(FlashOutcome::Duplicate(hellos.len()));
-    }
-    let Some(hello) = hellos.first() else { return Ok(FlashOutcome::Timeout) };
-    let boot = match Envelope::decode(hello, d.mission_file) {
-        Ok(Envelope { body: Body::HelloReply(h), .. }) if usize::from(h.robot) == robot => h.boot,
-        Ok(Envelope { body: Body::HelloReply(h), .. }) => {
-            return Ok(FlashOutcome::Refused(format!(
-                "it says it is robot {} of the mission, not robot {robot}",
-                h.robot
-            )));
-        }
-        Ok(Envelope { body: Body::FlashReply(FlashReply::Refused(r)), .. }) => {
-            return Ok(FlashOutcome::Refused(r.to_string()));
-        }
-        _ => return Ok(FlashOutcome::Refused("its answer to the hello is unreadable".into())),
+    let boot = match hello(d, session, robot, timeout, t0)? {
+        Ok(boot) => boot,
+        Err(outcome) => return Ok(outcome),
     };
     let ephemeral = sim_hal::net::random_key()?;
     let Some(sealed) = auth::seal(&ephemeral, &boot, d.run.get(), robot as u8, &d.team_key())
@@ -465,28 +496,6 @@ pub struct MonitorReport {
     pub seconds: f64,
 }
 
-/// Asks robot `robot`'s car process for its boot key.
-fn boot_of(
-    d: &Deployment,
-    session: &zenoh::Session,
-    robot: usize,
-    timeout: Duration,
-) -> Result<Option<u64>, NetError> {
-    let Some(answers) = ask(d, session, robot, d.signed(Body::Hello), timeout, Instant::now())?
-    else {
-        return Ok(None);
-    };
-    Ok(match answers.as_slice() {
-        [one] => match Envelope::decode(one, d.mission_file) {
-            Ok(Envelope { body: Body::HelloReply(h), .. }) if usize::from(h.robot) == robot => {
-                Some(auth::boot_id(&h.boot))
-            }
-            _ => None,
-        },
-        _ => None,
-    })
-}
-
 /// Starts the flashed team and watches it to the end: publishes the
 /// signed lights and start, prints a progress line per car on every
 /// change to `out`, checks the word and the safety of every shared service
@@ -535,10 +544,9 @@ pub fn monitor(
             let Some(i) = robot_of(s.key_expr().as_str()) else { continue };
             let bytes = s.payload().to_bytes();
             if d.run.get() == 0 {
-                if let Some(run) = claimed_run(d, &bytes) {
-                    d.run.set(run);
-                    if d.car_message(i, &bytes).is_none() {
-                        d.run.set(0);
+                if let Some((_, _, run, _)) = d.claimed(&bytes) {
+                    if d.car_message_of(run, i, &bytes).is_some() {
+                        d.run.set(run);
                     }
                 }
             }
@@ -714,7 +722,9 @@ pub fn monitor(
                 if let Some(last) = w.down.last_mut() {
                     last.1 = back_us;
                 }
-                let boot = boot_of(d, session, i, opts.flash_timeout)?;
+                let boot = hello(d, session, i, opts.flash_timeout, Instant::now())?
+                    .ok()
+                    .map(|b| auth::boot_id(&b));
                 if boot.is_some() && boot == cars[i].boot {
                     log(format!(
                         "{:7.2}s {} is back (the same car process: it was unreachable)",
@@ -948,15 +958,6 @@ pub fn monitor(
             return Ok(end(Verdict::Timeout, why, &word, vec![], reflashed, dropped));
         }
         std::thread::sleep(Duration::from_millis(2));
-    }
-}
-
-/// The run a car's tagged frame claims (unverified: the tag decides).
-fn claimed_run(d: &Deployment, bytes: &[u8]) -> Option<u64> {
-    let inner = bytes.get(..bytes.len().checked_sub(auth::TAG_LEN)?)?;
-    match Envelope::decode(inner, d.mission_file).ok()?.body {
-        Body::Status(st) => Some(st.run),
-        _ => None,
     }
 }
 
