@@ -5,26 +5,20 @@
 //! `shared_proto::deploy`; the conversation is in `docs/deployment.md`.
 
 use std::cell::Cell;
-use std::collections::HashMap;
-use std::fmt::Write as _;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
 use shared_proto::auth::{self, StationKey, TeamKey};
-use shared_proto::deploy::{
-    Body, CarStatus, Control, Envelope, Event, EventKind, FlashReply, Light, Phase, Refusal,
-    Resume, Stamp,
-};
-use shared_proto::table::{Action, Step, StrategyTable};
+use shared_proto::deploy::{Body, Envelope, FlashReply, Refusal, Resume};
+use shared_proto::table::{Step, StrategyTable};
 use sim_hal::net::{Keys, NetError, now_us};
 use zenoh::Wait;
 use zenoh::query::ConsolidationMode;
 use zenoh::sample::SampleKind;
 
-use crate::automata::Symbol;
 use crate::automata::regex::Ast;
 use crate::diagnostic::{InputError, read_text};
-use crate::mission::{Mission, VertexKind};
+use crate::mission::Mission;
 use crate::synthesis::strategy::{mission_file_hash, plan_hash};
 use crate::task::Task;
 
@@ -407,6 +401,9 @@ pub fn flash_team(
 
 pub use crate::simulation::Verdict;
 
+mod judge;
+pub use judge::{Input, Judge, MonitorReport, Output};
+
 /// Knobs of [`monitor`].
 #[derive(Clone, Debug)]
 pub struct MonitorOptions {
@@ -441,61 +438,6 @@ impl Default for MonitorOptions {
     }
 }
 
-/// One service in the team's word.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
-struct Service {
-    at_us: u64,
-    robot: usize,
-    step: u16,
-    request: u16,
-    occurrence: Option<u16>,
-    seq: u32,
-}
-
-/// A car as the station sees it.
-#[derive(Clone, Debug, Default)]
-struct Watch {
-    alive: bool,
-    /// Its last authenticated status.
-    status: Option<CarStatus>,
-    /// The boot id of the car process that runs the plan, and the events'
-    /// numbers taken from it.
-    boot: Option<u64>,
-    last_seq: Option<u32>,
-    /// The last step reached, and its vertex (kept across restarts: the
-    /// resume point of any number of crashes).
-    reached: Option<(u16, u16)>,
-    /// A service ended after `reached`.
-    ended: bool,
-    started: bool,
-    done: bool,
-    /// Liveliness gone, not yet back.
-    lost: bool,
-    /// When the car was down (liveliness gone), in Unix microseconds.
-    down: Vec<(u64, u64)>,
-}
-
-/// The end of a monitored run.
-#[derive(Clone, Debug, serde::Serialize)]
-pub struct MonitorReport {
-    /// How it ended.
-    pub verdict: Verdict,
-    /// Why, in words: the car and the event the verdict rests on.
-    pub reason: String,
-    /// The team's service word.
-    pub word: Vec<String>,
-    /// The task accepts the word.
-    pub accepted: bool,
-    /// Shared services that started before all owners were there.
-    pub safety_violations: Vec<String>,
-    /// Cars re-flashed after a restart.
-    pub reflashed: Vec<String>,
-    /// Frames dropped as unauthenticated (forged, replayed, of another run).
-    pub dropped: u64,
-    /// Wall time from the start to the end, in seconds.
-    pub seconds: f64,
-}
-
 /// Starts the flashed team and watches it to the end: publishes the
 /// signed lights and start, prints a progress line per car on every
 /// change to `out`, checks the word and the safety of every shared service
@@ -514,7 +456,6 @@ pub fn monitor(
 ) -> Result<MonitorReport, NetError> {
     let zerr = |what: &'static str| move |e: zenoh::Error| NetError(format!("{what}: {e}"));
     let keys = &d.keys;
-    let n = d.mission.robots.len();
     let status = session
         .declare_subscriber(keys.every_car("status"))
         .wait()
@@ -530,566 +471,59 @@ pub fn monitor(
         .wait()
         .map_err(zerr("liveliness subscriber"))?;
     let control = session.declare_publisher(keys.control()).wait().map_err(zerr("control"))?;
-    let mut cars = vec![Watch::default(); n];
     let robot_of = |key: &str| keys.car_of(key).and_then(|c| d.mission.robot(c));
-    let mut log = |line: String| out(&line);
-    let mut dropped = 0u64;
-
-    // 1. The team, flashed and armed. A monitor started on its own learns
-    // the run from the cars' status, which only the run's keys can tag.
-    let until = Instant::now() + opts.wait;
+    let mut judge = Judge::new(d, opts.clone(), now_us());
     loop {
-        drain_alive(&alive, &robot_of, &mut cars);
-        while let Ok(Some(s)) = status.try_recv() {
-            let Some(i) = robot_of(s.key_expr().as_str()) else { continue };
-            let bytes = s.payload().to_bytes();
-            if d.run.get() == 0 {
-                if let Some((_, _, run, _)) = d.claimed(&bytes) {
-                    if d.car_message_of(run, i, &bytes).is_some() {
-                        d.run.set(run);
-                    }
-                }
-            }
-            match d.car_message(i, &bytes) {
-                Some(Envelope { body: Body::Status(st), .. }) => {
-                    cars[i].status = Some(st);
-                    cars[i].boot = Some(st.boot);
-                }
-                _ => {
-                    // Before a flash a car's status is plain: a hint.
-                    if let Ok(Envelope { body: Body::Status(st), .. }) =
-                        Envelope::decode(&bytes, d.mission_file)
-                    {
-                        if st.phase != Phase::Unflashed {
-                            dropped += 1;
-                        } else if cars[i].status.is_none_or(|s| s.phase == Phase::Unflashed) {
-                            cars[i].status = Some(st);
-                        }
-                    } else {
-                        dropped += 1;
-                    }
-                }
+        // What the network delivered, in the order the judge reads it:
+        // liveliness first (a car down), then events, then status.
+        while let Ok(Some(s)) = alive.try_recv() {
+            if let Some(robot) = robot_of(s.key_expr().as_str()) {
+                let present = s.kind() == SampleKind::Put;
+                judge.handle(now_us(), Input::Alive { robot, present });
             }
         }
-        let armed =
-            |w: &Watch| w.status.is_some_and(|s| s.plan == d.plan && s.phase == Phase::Armed);
-        if cars.iter().all(armed) {
-            break;
-        }
-        if Instant::now() >= until {
-            let mut why = String::new();
-            for (i, w) in cars.iter().enumerate().filter(|(_, w)| !armed(w)) {
-                let state = match (w.alive, w.status) {
-                    (false, _) => "is not on the network".to_owned(),
-                    (true, None) => "has sent no status".to_owned(),
-                    (true, Some(s)) if s.plan != d.plan => {
-                        format!("has not taken this plan ({})", s.phase)
-                    }
-                    (true, Some(s)) => format!("is {}", s.phase),
+        for (sub, is_event) in [(&events, true), (&status, false)] {
+            while let Ok(Some(s)) = sub.try_recv() {
+                let Some(robot) = robot_of(s.key_expr().as_str()) else { continue };
+                let bytes = s.payload().to_bytes();
+                let input = if is_event {
+                    Input::Event { robot, bytes: &bytes }
+                } else {
+                    Input::Status { robot, bytes: &bytes }
                 };
-                let _ = write!(
-                    why,
-                    "{}car {} {state}",
-                    if why.is_empty() { "" } else { "; " },
-                    d.name(i)
-                );
-            }
-            return Err(NetError(format!(
-                "the team is not ready after {:.1} s: {why} (run `rule-car` for each robot and `rule-station flash` first)",
-                opts.wait.as_secs_f64()
-            )));
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-
-    // 2. Lights and the start, signed, each with a later stamp.
-    let intersections: Vec<(u16, String)> = d
-        .mission
-        .city
-        .vertices()
-        .filter(|&v| d.mission.city.kind(v) == VertexKind::Intersection)
-        .map(|v| (v.to_u16(), Keys::chunk(d.mission.city.name(v), v.to_u16())))
-        .collect();
-    let cycle = (opts.light_cycle.as_millis() as u64).clamp(100, 3_600_000);
-    let mut light_state: HashMap<u16, bool> = HashMap::new();
-    let t0 = Instant::now();
-    let lights_since_us = now_us();
-    let sim_ms =
-        |at: Instant| (at.duration_since(t0).as_secs_f64() * opts.time_scale * 1000.0) as u64;
-    let scale_milli = (opts.time_scale * 1000.0).round().clamp(1.0, 1_000_000.0) as u32;
-    let mut seq = 0u64;
-    let mut stamp = || {
-        // Wall-clock microseconds, strictly increasing: a later station
-        // process of the same run still stamps later than an earlier one.
-        seq = (seq + 1).max(now_us());
-        Stamp { run: d.run.get(), seq }
-    };
-    let start_control = Control::Start {
-        plan: d.plan,
-        time_scale_milli: scale_milli,
-        light_cycle_ms: cycle as u32,
-        lights_since_us,
-    };
-    let mut last_start = None::<Instant>;
-    let mut last_lights = None::<Instant>;
-    let mut shown: Vec<Option<String>> = vec![None; n];
-    let mut pending: Vec<Service> = Vec::new();
-    let mut word: Vec<Service> = Vec::new();
-    let mut reflashed = Vec::new();
-    let mut all_events: Vec<(usize, u64, EventKind)> = Vec::new();
-    // The task's derivative by the word judged so far.
-    let (mut terms, mut state) = crate::synthesis::task_automaton::terms_of(&d.task);
-    let mut judged = 0;
-    log(format!(
-        "{}: {} cars armed with plan {:016x}; starting (time x{})",
-        d.mission.name, n, d.plan, opts.time_scale
-    ));
-    let end = |verdict: Verdict,
-               reason: String,
-               word: &[Service],
-               viol: Vec<String>,
-               refl: Vec<String>,
-               dropped: u64| {
-        let syms: Vec<Symbol> =
-            word.iter().filter_map(|s| Symbol::new(usize::from(s.request))).collect();
-        MonitorReport {
-            verdict,
-            reason,
-            accepted: crate::synthesis::task_automaton::accepts(&d.task, &syms),
-            word: word.iter().map(|s| d.request_name(s.request).to_owned()).collect(),
-            safety_violations: viol,
-            reflashed: refl,
-            dropped,
-            seconds: t0.elapsed().as_secs_f64(),
-        }
-    };
-    let abort = |why: &str, stamp: &mut dyn FnMut() -> Stamp| {
-        // Repeated: a car that connects late must still hear it.
-        for _ in 0..5 {
-            let bytes = d.signed(Body::Control(stamp(), Control::Abort { plan: d.plan }));
-            let _ = control.put(bytes).wait();
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        why.to_owned()
-    };
-    loop {
-        let now = Instant::now();
-        // Start, repeated until every car has started (a put can precede a
-        // subscriber's arrival); lights on change and every second.
-        if cars.iter().any(|w| !w.started)
-            && last_start.is_none_or(|t| now.duration_since(t) >= Duration::from_millis(200))
-        {
-            let _ = control.put(d.signed(Body::Control(stamp(), start_control))).wait();
-            last_start = Some(now);
-        }
-        let t = sim_ms(now);
-        let refresh = last_lights.is_none_or(|l| now.duration_since(l) >= Duration::from_secs(1));
-        for (v, name) in &intersections {
-            let ew = shared_proto::deploy::light_east_west(*v, t, cycle);
-            if refresh || light_state.get(v) != Some(&ew) {
-                light_state.insert(*v, ew);
-                let bytes = d.signed(Body::Light(stamp(), Light { vertex: *v, east_west: ew }));
-                let _ = session.put(keys.light(name), bytes).wait();
+                judge.handle(now_us(), input);
             }
         }
-        if refresh {
-            last_lights = Some(now);
-        }
-
-        // Liveliness: a car is down exactly while its token is gone.
-        for (i, kind) in drain_alive(&alive, &robot_of, &mut cars) {
-            let w = &mut cars[i];
-            if w.done {
-                continue;
-            }
-            if kind == SampleKind::Delete && w.started && !w.lost {
-                w.lost = true;
-                w.down.push((now_us(), u64::MAX));
-                let at = w.reached.map_or("its start".to_owned(), |(k, v)| {
-                    format!("step {k} ({})", d.vertex_name(v))
-                });
-                log(format!(
-                    "{:7.2}s {} LOST (liveliness token gone) after {at}",
-                    secs(t0),
-                    d.name(i)
-                ));
-            }
-            if kind == SampleKind::Put && w.lost {
-                // Back: the same process (it was frozen or cut off), or a
-                // new one that needs its plan again.
-                let back_us = now_us();
-                w.lost = false;
-                if let Some(last) = w.down.last_mut() {
-                    last.1 = back_us;
+        judge.tick(now_us());
+        while let Some(o) = judge.poll_output() {
+            match o {
+                Output::Log(line) => out(&line),
+                Output::Control(bytes) => {
+                    let _ = control.put(bytes).wait();
                 }
-                let boot = hello(d, session, i, opts.flash_timeout, Instant::now())?
-                    .ok()
-                    .map(|b| auth::boot_id(&b));
-                if boot.is_some() && boot == cars[i].boot {
-                    log(format!(
-                        "{:7.2}s {} is back (the same car process: it was unreachable)",
-                        secs(t0),
-                        d.name(i)
-                    ));
-                    continue;
+                Output::Light { chunk, bytes } => {
+                    let _ = session.put(keys.light(&chunk), bytes).wait();
                 }
-                if !opts.reflash {
-                    let why = abort(
-                        &format!("{} restarted and re-flashing is off", d.name(i)),
-                        &mut stamp,
-                    );
-                    return Ok(end(Verdict::Aborted, why, &word, vec![], reflashed, dropped));
-                }
-                match resume_point(d, i, &cars, &mut pending, &mut word) {
-                    Err(why) => {
-                        let why = abort(&why, &mut stamp);
-                        log(format!("{:7.2}s ABORT: {why}", secs(t0)));
-                        return Ok(end(Verdict::Aborted, why, &word, vec![], reflashed, dropped));
-                    }
-                    Ok(mut r) => {
-                        r.time_scale_milli = scale_milli;
-                        match flash_one(d, session, i, Some(r), opts.flash_timeout)? {
-                            FlashOutcome::Accepted { boot, .. } => {
-                                log(format!(
-                                    "{:7.2}s {} re-flashed: resuming at step {} ({}{})",
-                                    secs(t0),
-                                    d.name(i),
-                                    r.step,
-                                    d.vertex_name(r.vertex),
-                                    if r.arrived { ", already there" } else { "" }
-                                ));
-                                reflashed.push(d.name(i).to_owned());
-                                cars[i].boot = Some(boot);
-                                cars[i].last_seq = None;
-                            }
-                            other => {
-                                let why = abort(
-                                    &format!(
-                                        "{} restarted and its re-flash failed: {other:?}",
-                                        d.name(i)
-                                    ),
-                                    &mut stamp,
-                                );
-                                return Ok(end(
-                                    Verdict::Aborted,
-                                    why,
-                                    &word,
-                                    vec![],
-                                    reflashed,
-                                    dropped,
-                                ));
-                            }
-                        }
+                Output::Abort(frames) => {
+                    for bytes in frames {
+                        let _ = control.put(bytes).wait();
+                        std::thread::sleep(Duration::from_millis(20));
                     }
                 }
-            }
-        }
-
-        // Events, authenticated, of the car's current process, in order.
-        while let Ok(Some(s)) = events.try_recv() {
-            let Some(i) = robot_of(s.key_expr().as_str()) else { continue };
-            let bytes = s.payload().to_bytes();
-            let ev: Event = match d.car_message(i, &bytes) {
-                Some(Envelope { body: Body::Event(ev), .. }) => ev,
-                _ => {
-                    dropped += 1;
-                    continue;
+                Output::Hello(robot) => {
+                    let boot = hello(d, session, robot, opts.flash_timeout, Instant::now())?
+                        .ok()
+                        .map(|b| auth::boot_id(&b));
+                    judge.handle(now_us(), Input::Hello { robot, boot });
                 }
-            };
-            let w = &mut cars[i];
-            if w.boot != Some(ev.boot) || w.last_seq.is_some_and(|l| ev.seq <= l) {
-                // An earlier process's, or a replay.
-                dropped += 1;
-                continue;
-            }
-            w.last_seq = Some(ev.seq);
-            all_events.push((i, ev.at_us, ev.kind));
-            match ev.kind {
-                EventKind::Started { .. } => w.started = true,
-                EventKind::Reached { step, vertex } => {
-                    w.reached = Some((step, vertex));
-                    w.ended = false;
+                Output::Reflash(robot, resume) => {
+                    let outcome = flash_one(d, session, robot, Some(resume), opts.flash_timeout)?;
+                    judge.handle(now_us(), Input::Flashed { robot, outcome });
                 }
-                EventKind::ServiceStart { request, occurrence } => {
-                    let step = w.reached.map_or(0, |r| r.0);
-                    pending.push(Service {
-                        at_us: ev.at_us,
-                        robot: i,
-                        step,
-                        request,
-                        occurrence,
-                        seq: ev.seq,
-                    });
-                }
-                EventKind::ServiceEnd { .. } => w.ended = true,
-                EventKind::StepTimeout { step, vertex } => log(format!(
-                    "{:7.2}s {} step {step} to {} overran its timeout",
-                    secs(t0),
-                    d.name(i),
-                    d.vertex_name(vertex)
-                )),
-                EventKind::Done => w.done = true,
-                EventKind::GaveUp { step } => {
-                    let why = abort(
-                        &format!(
-                            "{} gave the plan up at step {step} (its run timeout; event #{} of {})",
-                            d.name(i),
-                            ev.seq,
-                            d.name(i)
-                        ),
-                        &mut stamp,
-                    );
-                    log(format!("{:7.2}s ABORT: {why}", secs(t0)));
-                    return Ok(end(Verdict::Aborted, why, &word, vec![], reflashed, dropped));
-                }
-                EventKind::Aborted => {}
+                Output::NotReady(why) => return Err(NetError(why)),
+                Output::End(report) => return Ok(report),
             }
-        }
-
-        // Status: a progress line on every change.
-        while let Ok(Some(s)) = status.try_recv() {
-            let Some(i) = robot_of(s.key_expr().as_str()) else { continue };
-            let bytes = s.payload().to_bytes();
-            let st = match d.car_message(i, &bytes) {
-                Some(Envelope { body: Body::Status(st), .. }) if cars[i].boot == Some(st.boot) => {
-                    st
-                }
-                Some(_) => continue,
-                // A plain status: a restarted car, not yet re-flashed.
-                None => match Envelope::decode(&bytes, d.mission_file) {
-                    Ok(Envelope { body: Body::Status(st), .. }) if st.phase == Phase::Unflashed => {
-                        st
-                    }
-                    _ => {
-                        dropped += 1;
-                        continue;
-                    }
-                },
-            };
-            if st.phase != Phase::Unflashed {
-                cars[i].status = Some(st);
-            }
-            let line = progress_line(d, i, &st);
-            // A car that finished and then dropped its table (`--once`) has
-            // nothing more to say about this run.
-            let after_done = cars[i].done && st.phase == Phase::Unflashed;
-            if !after_done && shown[i].as_ref() != Some(&line) {
-                log(format!("{:7.2}s {line}", secs(t0)));
-                shown[i] = Some(line);
-            }
-        }
-
-        // The word, as it grows; each shared service checked once ripe.
-        let now_us = now_us();
-        let hold = opts.hold_back.as_micros() as u64;
-        let everyone_done = cars.iter().all(|w| w.done);
-        pending.sort();
-        let ripe = pending.iter().take_while(|s| everyone_done || s.at_us + hold <= now_us).count();
-        for s in pending.drain(..ripe).collect::<Vec<_>>() {
-            let dup = s.occurrence.is_some()
-                && word.iter().any(|w| w.request == s.request && w.occurrence == s.occurrence);
-            if let Some(v) = unsafe_service(d, &s, &all_events, &cars).into_iter().next() {
-                let why =
-                    abort(&format!("{v} (event #{} of {})", s.seq, d.name(s.robot)), &mut stamp);
-                log(format!("{:7.2}s VIOLATED: {why}", secs(t0)));
-                return Ok(end(
-                    Verdict::Violated,
-                    why.clone(),
-                    &word,
-                    vec![why],
-                    reflashed,
-                    dropped,
-                ));
-            }
-            if !dup {
-                word.push(s);
-            }
-        }
-        let syms: Vec<Symbol> =
-            word.iter().filter_map(|s| Symbol::new(usize::from(s.request))).collect();
-        for &a in &syms[judged..] {
-            state = terms.derive(state, a);
-        }
-        judged = syms.len();
-        if terms.is_empty_language(state) {
-            let names: Vec<&str> = word.iter().map(|s| d.request_name(s.request)).collect();
-            let last = word.last().map_or(String::new(), |s| {
-                format!(
-                    " ({} serving {}, event #{})",
-                    d.name(s.robot),
-                    d.request_name(s.request),
-                    s.seq
-                )
-            });
-            let why = abort(
-                &format!("the team's word {} left the task's language{last}", names.join(" ")),
-                &mut stamp,
-            );
-            log(format!("{:7.2}s VIOLATED: {why}", secs(t0)));
-            return Ok(end(Verdict::Violated, why, &word, vec![], reflashed, dropped));
-        }
-        if everyone_done && pending.is_empty() {
-            let (verdict, why) = if terms.nullable(state) {
-                (Verdict::Satisfied, "every car finished and the task accepts the word".to_owned())
-            } else {
-                (Verdict::Violated, "every car finished but the task rejects the word".to_owned())
-            };
-            return Ok(end(verdict, why, &word, vec![], reflashed, dropped));
-        }
-        if now.duration_since(t0) >= opts.timeout {
-            let waiting: Vec<String> = cars
-                .iter()
-                .enumerate()
-                .filter(|(_, w)| !w.done)
-                .map(|(i, w)| match w.status {
-                    Some(st) if !w.lost => progress_line(d, i, &st),
-                    _ if w.lost => format!("{} is down", d.name(i)),
-                    _ => format!("{} has sent no status", d.name(i)),
-                })
-                .collect();
-            let why = abort(
-                &format!(
-                    "no verdict after {:.0} s: {}",
-                    opts.timeout.as_secs_f64(),
-                    waiting.join("; ")
-                ),
-                &mut stamp,
-            );
-            return Ok(end(Verdict::Timeout, why, &word, vec![], reflashed, dropped));
         }
         std::thread::sleep(Duration::from_millis(2));
     }
-}
-
-fn secs(t0: Instant) -> f64 {
-    t0.elapsed().as_secs_f64()
-}
-
-type AliveSub =
-    zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
-
-fn drain_alive(
-    sub: &AliveSub,
-    robot_of: &dyn Fn(&str) -> Option<usize>,
-    cars: &mut [Watch],
-) -> Vec<(usize, SampleKind)> {
-    let mut changes = Vec::new();
-    while let Ok(Some(s)) = sub.try_recv() {
-        if let Some(i) = robot_of(s.key_expr().as_str()) {
-            cars[i].alive = s.kind() == SampleKind::Put;
-            changes.push((i, s.kind()));
-        }
-    }
-    changes
-}
-
-fn progress_line(d: &Deployment, i: usize, st: &CarStatus) -> String {
-    let what = match st.phase {
-        Phase::Unflashed => "no table".to_owned(),
-        Phase::Armed => "armed".to_owned(),
-        Phase::Moving => "moving".to_owned(),
-        Phase::Serving => "serving".to_owned(),
-        Phase::Meeting if st.waiting_on.0 != 0 => {
-            let who: Vec<&str> = (0..d.mission.robots.len())
-                .filter(|&r| st.waiting_on.contains(r))
-                .map(|r| d.name(r))
-                .collect();
-            format!("meeting, waiting for {}", who.join(", "))
-        }
-        Phase::Meeting => "meeting".to_owned(),
-        Phase::Done => "done".to_owned(),
-        Phase::Aborted => "aborted".to_owned(),
-    };
-    let step = if st.step == u16::MAX { st.steps } else { st.step };
-    format!("{} step {}/{} at {}: {what}", d.name(i), step, st.steps, d.vertex_name(st.vertex))
-}
-
-/// Where car `i`, restarted, picks its plan up, from what it reported
-/// before it was lost; removes an interrupted private service from the word.
-fn resume_point(
-    d: &Deployment,
-    i: usize,
-    cars: &[Watch],
-    pending: &mut Vec<Service>,
-    word: &mut Vec<Service>,
-) -> Result<Resume, String> {
-    let w = &cars[i];
-    let start = d.mission.robots[i].start.to_u16();
-    let Some((k, v)) = w.reached else {
-        return Ok(Resume { step: 0, vertex: start, arrived: false, time_scale_milli: 1000 });
-    };
-    let next =
-        Resume { step: k.saturating_add(1), vertex: v, arrived: false, time_scale_milli: 1000 };
-    let again = Resume { step: k, vertex: v, arrived: true, time_scale_milli: 1000 };
-    match d.steps[i].get(usize::from(k)).map(|s| s.action) {
-        None | Some(Action::None) => Ok(next),
-        Some(Action::Serve { .. }) if w.ended => Ok(next),
-        Some(Action::Serve { .. }) => {
-            // The interrupted service is done again from the start.
-            pending.retain(|s| !(s.robot == i && s.step == k));
-            word.retain(|s| !(s.robot == i && s.step == k));
-            Ok(again)
-        }
-        Some(Action::WaitAndLeave { .. }) if w.ended => Ok(next),
-        Some(Action::WaitAndLeave { request, occurrence, .. }) => {
-            let begun: Vec<&str> = pending
-                .iter()
-                .chain(word.iter())
-                .filter(|s| s.request == request && s.occurrence == Some(occurrence))
-                .map(|s| d.name(s.robot))
-                .collect();
-            if begun.is_empty() {
-                Ok(again)
-            } else {
-                Err(format!(
-                    "{} restarted during the shared service of {} (occurrence {}), which {} had begun: the plan cannot be resumed",
-                    d.name(i),
-                    d.request_name(request),
-                    occurrence + 1,
-                    begun.join(", ")
-                ))
-            }
-        }
-    }
-}
-
-/// Why one shared service was unsafe: an owner had not reached its meeting
-/// step for that occurrence when it began, or was down. Empty when safe
-/// (and for a private service).
-fn unsafe_service(
-    d: &Deployment,
-    s: &Service,
-    events: &[(usize, u64, EventKind)],
-    cars: &[Watch],
-) -> Vec<String> {
-    let Some(occ) = s.occurrence else { return Vec::new() };
-    let Some(sym) = Symbol::new(usize::from(s.request)) else { return Vec::new() };
-    let mut out = Vec::new();
-    for &o in d.mission.distribution.owners(sym) {
-        let meeting = d.steps.get(o).and_then(|steps| {
-            steps.iter().position(|st| {
-                matches!(st.action, Action::WaitAndLeave { request, occurrence, .. }
-                    if request == s.request && occurrence == occ)
-            })
-        });
-        let Some(k) = meeting else { continue };
-        let there = events.iter().any(|&(r, at, e)| {
-            r == o
-                && at <= s.at_us
-                && matches!(e, EventKind::Reached { step, .. } if usize::from(step) == k)
-        });
-        let what = format!(
-            "{} serviced {} (occurrence {})",
-            d.name(s.robot),
-            d.request_name(s.request),
-            occ + 1
-        );
-        if !there {
-            out.push(format!("{what} before {} was there", d.name(o)));
-        }
-        if cars[o].down.iter().any(|&(from, to)| from <= s.at_us && s.at_us < to) {
-            out.push(format!("{what} while {} was down", d.name(o)));
-        }
-    }
-    out
 }

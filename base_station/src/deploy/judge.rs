@@ -1,0 +1,1323 @@
+//! The station's judge of a deployed run, sans-IO: a state machine fed
+//! with what the network delivers (liveliness changes, car frames, answers
+//! to its own questions) and the wall clock, that answers with what to say
+//! (signed controls and lights, questions to a car, log lines) and, at the
+//! end, the verdict. [`super::monitor`] is its zenoh driver; the tests below
+//! drive it one state at a time, with no network.
+//!
+//! ```text
+//!   Judge::new ──► arming ──(every car armed with the plan)──► running ──► End(report)
+//!                    │                                           │
+//!                    └──(opts.wait passes)──► NotReady(why)      ├─ Hello(car)   ─► Input::Hello
+//!                                                                └─ Reflash(car) ─► Input::Flashed
+//! ```
+//!
+//! What it believes: only car frames tagged with the run's car key of the
+//! car's current process (boot), each event once and in increasing number.
+//! What it judges: the team's word by derivatives of the task as services
+//! ripen, each shared service's safety as it ripens, a car down exactly
+//! while its liveliness token is gone (a frozen car that comes back is the
+//! same process; a restarted one is re-flashed from the progress it
+//! reported, kept across any number of crashes), a car that gave up.
+
+use std::collections::{HashMap, VecDeque};
+use std::fmt::Write as _;
+
+use shared_proto::deploy::{
+    Body, CarStatus, Control, Envelope, Event, EventKind, Light, Phase, Resume, Stamp,
+};
+use shared_proto::table::Action;
+
+use super::{Deployment, FlashOutcome, MonitorOptions};
+use crate::automata::Symbol;
+use crate::automata::derive::{TermId, Terms};
+use crate::mission::VertexKind;
+use crate::simulation::Verdict;
+use sim_hal::net::Keys;
+
+/// What the network delivered to the station.
+#[derive(Clone, Debug)]
+pub enum Input<'a> {
+    /// Robot `robot`'s liveliness token appeared (`present`) or went away.
+    Alive {
+        /// The robot.
+        robot: usize,
+        /// Whether its token is there.
+        present: bool,
+    },
+    /// A frame on robot `robot`'s status key.
+    Status {
+        /// The robot whose key it came on.
+        robot: usize,
+        /// The frame.
+        bytes: &'a [u8],
+    },
+    /// A frame on robot `robot`'s events key.
+    Event {
+        /// The robot whose key it came on.
+        robot: usize,
+        /// The frame.
+        bytes: &'a [u8],
+    },
+    /// The answer to [`Output::Hello`]: the boot id of the one car process
+    /// that answered, or `None` (no answer, several, a refusal).
+    Hello {
+        /// The robot asked.
+        robot: usize,
+        /// Its process's boot id.
+        boot: Option<u64>,
+    },
+    /// The answer to [`Output::Reflash`].
+    Flashed {
+        /// The robot flashed.
+        robot: usize,
+        /// What it said.
+        outcome: FlashOutcome,
+    },
+}
+
+/// What the station is to do.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Output {
+    /// A progress line for the operator.
+    Log(String),
+    /// Publish this signed control on the mission's control key.
+    Control(Vec<u8>),
+    /// Publish this signed light on the key of intersection `chunk`
+    /// (`Keys::chunk` of its name).
+    Light {
+        /// The intersection's key chunk.
+        chunk: String,
+        /// The signed frame.
+        bytes: Vec<u8>,
+    },
+    /// Publish these signed aborts, a moment apart (a car that connects
+    /// late must still hear one); each has its own stamp.
+    Abort(Vec<Vec<u8>>),
+    /// Ask robot `.0`'s car process who it is (a signed hello) and answer
+    /// with [`Input::Hello`].
+    Hello(usize),
+    /// Re-flash robot `.0` with this resume point and answer with
+    /// [`Input::Flashed`].
+    Reflash(usize, Resume),
+    /// The team was not flashed and on the network in time: why, naming
+    /// each car that is not ready. The judge is done.
+    NotReady(String),
+    /// The run ended. The judge is done.
+    End(MonitorReport),
+}
+
+/// The end of a monitored run.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct MonitorReport {
+    /// How it ended.
+    pub verdict: Verdict,
+    /// Why, in words: the car and the event the verdict rests on.
+    pub reason: String,
+    /// The team's service word.
+    pub word: Vec<String>,
+    /// The task accepts the word.
+    pub accepted: bool,
+    /// Shared services that started before all owners were there.
+    pub safety_violations: Vec<String>,
+    /// Cars re-flashed after a restart.
+    pub reflashed: Vec<String>,
+    /// Frames dropped as unauthenticated (forged, replayed, of another run).
+    pub dropped: u64,
+    /// Wall time from the start to the end, in seconds.
+    pub seconds: f64,
+}
+
+/// One service in the team's word.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+struct Service {
+    at_us: u64,
+    robot: usize,
+    step: u16,
+    request: u16,
+    occurrence: Option<u16>,
+    seq: u32,
+}
+
+/// What the judge asked a car about, and waits for.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+enum Asking {
+    #[default]
+    Nothing,
+    /// Who it is, after its liveliness came back.
+    Hello,
+    /// To take its table again, resuming here.
+    Flash(Resume),
+}
+
+/// A car as the station sees it.
+#[derive(Clone, Debug, Default)]
+struct Watch {
+    alive: bool,
+    /// Its last authenticated status.
+    status: Option<CarStatus>,
+    /// The boot id of the car process that runs the plan, and the events'
+    /// numbers taken from it.
+    boot: Option<u64>,
+    last_seq: Option<u32>,
+    /// The last step reached, and its vertex (kept across restarts: the
+    /// resume point of any number of crashes).
+    reached: Option<(u16, u16)>,
+    /// A service ended after `reached`.
+    ended: bool,
+    started: bool,
+    done: bool,
+    /// Liveliness gone, not yet back.
+    lost: bool,
+    /// When the car was down (liveliness gone), in Unix microseconds.
+    down: Vec<(u64, u64)>,
+    asking: Asking,
+    /// The last progress line shown.
+    shown: Option<String>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Stage {
+    /// Waiting for every car to be armed with the plan, until this time.
+    Arming {
+        until_us: u64,
+    },
+    Running,
+    Ended,
+}
+
+/// The judge of one run. See the module's documentation.
+#[derive(Debug)]
+pub struct Judge<'d> {
+    d: &'d Deployment,
+    opts: MonitorOptions,
+    stage: Stage,
+    cars: Vec<Watch>,
+    dropped: u64,
+    out: VecDeque<Output>,
+    /// When the run started (the start of the lights' cycle), Unix µs.
+    t0_us: u64,
+    /// The intersections: vertex and key chunk.
+    intersections: Vec<(u16, String)>,
+    light_state: HashMap<u16, bool>,
+    cycle_ms: u64,
+    scale_milli: u32,
+    seq: u64,
+    last_start_us: Option<u64>,
+    last_lights_us: Option<u64>,
+    pending: Vec<Service>,
+    word: Vec<Service>,
+    reflashed: Vec<String>,
+    /// Shared services found unsafe.
+    unsafe_seen: Vec<String>,
+    /// Every believed event: robot, time, what.
+    events: Vec<(usize, u64, EventKind)>,
+    /// The task's derivative by the word judged so far.
+    terms: Terms,
+    state: TermId,
+    judged: usize,
+}
+
+impl<'d> Judge<'d> {
+    /// A judge of deployment `d`, created at `now_us` (Unix µs): it waits
+    /// up to `opts.wait` for every car to be armed with the plan. A judge
+    /// of a deployment whose run is 0 (a separate `monitor`) learns the
+    /// run from the first status tagged with a car key of it.
+    pub fn new(d: &'d Deployment, opts: MonitorOptions, now_us: u64) -> Judge<'d> {
+        let n = d.mission.robots.len();
+        let intersections = d
+            .mission
+            .city
+            .vertices()
+            .filter(|&v| d.mission.city.kind(v) == VertexKind::Intersection)
+            .map(|v| (v.to_u16(), Keys::chunk(d.mission.city.name(v), v.to_u16())))
+            .collect();
+        let cycle_ms = u64::try_from(opts.light_cycle.as_millis()).unwrap_or(u64::MAX);
+        let scale_milli = (opts.time_scale * 1000.0).round().clamp(1.0, 1_000_000.0) as u32;
+        let (terms, state) = crate::synthesis::task_automaton::terms_of(&d.task);
+        let wait = u64::try_from(opts.wait.as_micros()).unwrap_or(u64::MAX);
+        Judge {
+            d,
+            stage: Stage::Arming { until_us: now_us.saturating_add(wait) },
+            cars: vec![Watch::default(); n],
+            dropped: 0,
+            out: VecDeque::new(),
+            t0_us: now_us,
+            intersections,
+            light_state: HashMap::new(),
+            cycle_ms: cycle_ms.clamp(100, 3_600_000),
+            scale_milli,
+            seq: 0,
+            last_start_us: None,
+            last_lights_us: None,
+            pending: Vec::new(),
+            word: Vec::new(),
+            reflashed: Vec::new(),
+            unsafe_seen: Vec::new(),
+            events: Vec::new(),
+            terms,
+            state,
+            judged: 0,
+            opts,
+        }
+    }
+
+    /// The next thing to do, in order.
+    pub fn poll_output(&mut self) -> Option<Output> {
+        self.out.pop_front()
+    }
+
+    /// Whether the judge has ended (a verdict, or the team not ready).
+    pub fn is_done(&self) -> bool {
+        self.stage == Stage::Ended
+    }
+
+    /// Frames dropped so far as unauthenticated.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    /// Takes what the network delivered at `now_us`.
+    pub fn handle(&mut self, now_us: u64, input: Input<'_>) {
+        if self.stage == Stage::Ended {
+            return;
+        }
+        match input {
+            Input::Alive { robot, present } => self.on_alive(now_us, robot, present),
+            Input::Status { robot, bytes } => self.on_status(now_us, robot, bytes),
+            Input::Event { robot, bytes } => self.on_event(now_us, robot, bytes),
+            Input::Hello { robot, boot } => self.on_hello(now_us, robot, boot),
+            Input::Flashed { robot, outcome } => self.on_flashed(now_us, robot, outcome),
+        }
+    }
+
+    /// Lets time pass to `now_us`: the start, the lights, the word as it
+    /// ripens, the verdict, the time limits.
+    pub fn tick(&mut self, now_us: u64) {
+        match self.stage {
+            Stage::Ended => {}
+            Stage::Arming { until_us } => self.tick_arming(now_us, until_us),
+            Stage::Running => self.tick_running(now_us),
+        }
+    }
+
+    fn name(&self, i: usize) -> &'d str {
+        self.d.name(i)
+    }
+
+    fn secs(&self, now_us: u64) -> f64 {
+        now_us.saturating_sub(self.t0_us) as f64 / 1e6
+    }
+
+    fn log(&mut self, now_us: u64, line: impl std::fmt::Display) {
+        let s = format!("{:7.2}s {line}", self.secs(now_us));
+        self.out.push_back(Output::Log(s));
+    }
+
+    /// A stamp later than every earlier one: wall-clock microseconds,
+    /// strictly increasing, so a later station process of the same run
+    /// still stamps later than an earlier one.
+    fn stamp(&mut self, now_us: u64) -> Stamp {
+        self.seq = (self.seq + 1).max(now_us);
+        Stamp { run: self.d.run.get(), seq: self.seq }
+    }
+
+    fn on_alive(&mut self, now_us: u64, i: usize, present: bool) {
+        let Some(w) = self.cars.get_mut(i) else { return };
+        w.alive = present;
+        if self.stage != Stage::Running || w.done {
+            return;
+        }
+        if !present && w.started && !w.lost {
+            w.lost = true;
+            w.down.push((now_us, u64::MAX));
+            let at = w.reached.map_or("its start".to_owned(), |(k, v)| {
+                format!("step {k} ({})", self.d.vertex_name(v))
+            });
+            self.log(
+                now_us,
+                format_args!("{} LOST (liveliness token gone) after {at}", self.name(i)),
+            );
+        } else if present && w.lost {
+            // Back: the same process (it was frozen or cut off), or a new
+            // one that needs its plan again. Down time ends now.
+            w.lost = false;
+            if let Some(last) = w.down.last_mut() {
+                last.1 = now_us;
+            }
+            if w.asking == Asking::Nothing {
+                w.asking = Asking::Hello;
+                self.out.push_back(Output::Hello(i));
+            }
+        }
+    }
+
+    fn on_hello(&mut self, now_us: u64, i: usize, boot: Option<u64>) {
+        let Some(w) = self.cars.get_mut(i) else { return };
+        if w.asking != Asking::Hello {
+            return;
+        }
+        w.asking = Asking::Nothing;
+        if boot.is_some() && boot == w.boot {
+            self.log(
+                now_us,
+                format_args!("{} is back (the same car process: it was unreachable)", self.name(i)),
+            );
+            return;
+        }
+        if !self.opts.reflash {
+            let why = format!("{} restarted and re-flashing is off", self.name(i));
+            self.end_aborting(now_us, Verdict::Aborted, why, false);
+            return;
+        }
+        match self.resume_point(i) {
+            Err(why) => self.end_aborting(now_us, Verdict::Aborted, why, true),
+            Ok(mut r) => {
+                r.time_scale_milli = self.scale_milli;
+                self.cars[i].asking = Asking::Flash(r);
+                self.out.push_back(Output::Reflash(i, r));
+            }
+        }
+    }
+
+    fn on_flashed(&mut self, now_us: u64, i: usize, outcome: FlashOutcome) {
+        let Some(w) = self.cars.get_mut(i) else { return };
+        let Asking::Flash(r) = w.asking else { return };
+        w.asking = Asking::Nothing;
+        match outcome {
+            FlashOutcome::Accepted { boot, .. } => {
+                w.boot = Some(boot);
+                w.last_seq = None;
+                self.reflashed.push(self.name(i).to_owned());
+                self.log(
+                    now_us,
+                    format_args!(
+                        "{} re-flashed: resuming at step {} ({}{})",
+                        self.name(i),
+                        r.step,
+                        self.d.vertex_name(r.vertex),
+                        if r.arrived { ", already there" } else { "" }
+                    ),
+                );
+            }
+            other => {
+                let why = format!("{} restarted and its re-flash failed: {other:?}", self.name(i));
+                self.end_aborting(now_us, Verdict::Aborted, why, false);
+            }
+        }
+    }
+
+    fn on_status(&mut self, now_us: u64, i: usize, bytes: &[u8]) {
+        if i >= self.cars.len() {
+            return;
+        }
+        let d = self.d;
+        if d.run.get() == 0 {
+            // A separate monitor learns the run from the cars' status,
+            // which only the run's keys can tag.
+            if let Some((_, _, run, _)) = d.claimed(bytes) {
+                if d.car_message_of(run, i, bytes).is_some() {
+                    d.run.set(run);
+                }
+            }
+        }
+        let tagged = match d.car_message(i, bytes) {
+            Some(Envelope { body: Body::Status(st), .. }) => Some(st),
+            _ => None,
+        };
+        if let Stage::Arming { .. } = self.stage {
+            match tagged {
+                Some(st) => {
+                    self.cars[i].status = Some(st);
+                    self.cars[i].boot = Some(st.boot);
+                }
+                // Before a flash a car's status is plain: a hint.
+                None => match Envelope::decode(bytes, d.mission_file) {
+                    Ok(Envelope { body: Body::Status(st), .. }) if st.phase == Phase::Unflashed => {
+                        let w = &mut self.cars[i];
+                        if w.status.is_none_or(|s| s.phase == Phase::Unflashed) {
+                            w.status = Some(st);
+                        }
+                    }
+                    _ => self.dropped += 1,
+                },
+            }
+            return;
+        }
+        let st = match tagged {
+            Some(st) if self.cars[i].boot == Some(st.boot) => st,
+            // An earlier process's (it goes quiet).
+            Some(_) => return,
+            // A plain status: a restarted car, not yet re-flashed.
+            None => match Envelope::decode(bytes, d.mission_file) {
+                Ok(Envelope { body: Body::Status(st), .. }) if st.phase == Phase::Unflashed => st,
+                _ => {
+                    self.dropped += 1;
+                    return;
+                }
+            },
+        };
+        if st.phase != Phase::Unflashed {
+            self.cars[i].status = Some(st);
+        }
+        let line = progress_line(d, i, &st);
+        // A car that finished and then dropped its table (`--once`) has
+        // nothing more to say about this run.
+        let after_done = self.cars[i].done && st.phase == Phase::Unflashed;
+        if !after_done && self.cars[i].shown.as_ref() != Some(&line) {
+            self.log(now_us, &line);
+            self.cars[i].shown = Some(line);
+        }
+    }
+
+    fn on_event(&mut self, now_us: u64, i: usize, bytes: &[u8]) {
+        if i >= self.cars.len() || self.stage != Stage::Running {
+            return;
+        }
+        let ev: Event = match self.d.car_message(i, bytes) {
+            Some(Envelope { body: Body::Event(ev), .. }) => ev,
+            _ => {
+                self.dropped += 1;
+                return;
+            }
+        };
+        let w = &mut self.cars[i];
+        if w.boot != Some(ev.boot) || w.last_seq.is_some_and(|l| ev.seq <= l) {
+            // An earlier process's, or a replay.
+            self.dropped += 1;
+            return;
+        }
+        w.last_seq = Some(ev.seq);
+        self.events.push((i, ev.at_us, ev.kind));
+        match ev.kind {
+            EventKind::Started { .. } => w.started = true,
+            EventKind::Reached { step, vertex } => {
+                w.reached = Some((step, vertex));
+                w.ended = false;
+            }
+            EventKind::ServiceStart { request, occurrence } => {
+                let step = w.reached.map_or(0, |r| r.0);
+                self.pending.push(Service {
+                    at_us: ev.at_us,
+                    robot: i,
+                    step,
+                    request,
+                    occurrence,
+                    seq: ev.seq,
+                });
+            }
+            EventKind::ServiceEnd { .. } => w.ended = true,
+            EventKind::StepTimeout { step, vertex } => {
+                let v = self.d.vertex_name(vertex);
+                self.log(
+                    now_us,
+                    format_args!("{} step {step} to {v} overran its timeout", self.name(i)),
+                );
+            }
+            EventKind::Done => w.done = true,
+            EventKind::GaveUp { step } => {
+                let why = format!(
+                    "{} gave the plan up at step {step} (its run timeout; event #{} of {})",
+                    self.name(i),
+                    ev.seq,
+                    self.name(i)
+                );
+                self.end_aborting(now_us, Verdict::Aborted, why, true);
+            }
+            EventKind::Aborted => {}
+        }
+    }
+
+    fn tick_arming(&mut self, now_us: u64, until_us: u64) {
+        let d = self.d;
+        let armed =
+            |w: &Watch| w.status.is_some_and(|s| s.plan == d.plan && s.phase == Phase::Armed);
+        if self.cars.iter().all(armed) {
+            self.stage = Stage::Running;
+            self.t0_us = now_us;
+            self.out.push_back(Output::Log(format!(
+                "{}: {} cars armed with plan {:016x}; starting (time x{})",
+                d.mission.name,
+                self.cars.len(),
+                d.plan,
+                self.opts.time_scale
+            )));
+            self.tick_running(now_us);
+            return;
+        }
+        if now_us < until_us {
+            return;
+        }
+        let mut why = String::new();
+        for (i, w) in self.cars.iter().enumerate().filter(|(_, w)| !armed(w)) {
+            let state = match (w.alive, w.status) {
+                (false, _) => "is not on the network".to_owned(),
+                (true, None) => "has sent no status".to_owned(),
+                (true, Some(s)) if s.plan != d.plan => {
+                    format!("has not taken this plan ({})", s.phase)
+                }
+                (true, Some(s)) => format!("is {}", s.phase),
+            };
+            let sep = if why.is_empty() { "" } else { "; " };
+            let _ = write!(why, "{sep}car {} {state}", d.name(i));
+        }
+        self.stage = Stage::Ended;
+        self.out.push_back(Output::NotReady(format!(
+            "the team is not ready after {:.1} s: {why} (run `rule-car` for each robot and `rule-station flash` first)",
+            self.opts.wait.as_secs_f64()
+        )));
+    }
+
+    fn tick_running(&mut self, now_us: u64) {
+        let d = self.d;
+        // Start, repeated until every car has started (a put can precede a
+        // subscriber's arrival); lights on change and every second.
+        if self.cars.iter().any(|w| !w.started)
+            && self.last_start_us.is_none_or(|t| now_us.saturating_sub(t) >= 200_000)
+        {
+            let start = Control::Start {
+                plan: d.plan,
+                time_scale_milli: self.scale_milli,
+                light_cycle_ms: self.cycle_ms as u32,
+                lights_since_us: self.t0_us,
+            };
+            let stamp = self.stamp(now_us);
+            self.out.push_back(Output::Control(d.signed(Body::Control(stamp, start))));
+            self.last_start_us = Some(now_us);
+        }
+        let sim_ms =
+            (now_us.saturating_sub(self.t0_us) as f64 / 1000.0 * self.opts.time_scale) as u64;
+        let refresh = self.last_lights_us.is_none_or(|l| now_us.saturating_sub(l) >= 1_000_000);
+        for k in 0..self.intersections.len() {
+            let v = self.intersections[k].0;
+            let ew = shared_proto::deploy::light_east_west(v, sim_ms, self.cycle_ms);
+            if refresh || self.light_state.get(&v) != Some(&ew) {
+                self.light_state.insert(v, ew);
+                let stamp = self.stamp(now_us);
+                let bytes = d.signed(Body::Light(stamp, Light { vertex: v, east_west: ew }));
+                let chunk = self.intersections[k].1.clone();
+                self.out.push_back(Output::Light { chunk, bytes });
+            }
+        }
+        if refresh {
+            self.last_lights_us = Some(now_us);
+        }
+        self.judge_word(now_us);
+    }
+
+    /// The word, as it grows; each shared service checked once ripe; the
+    /// verdict when everyone is done; the run's time limit.
+    fn judge_word(&mut self, now_us: u64) {
+        let d = self.d;
+        let hold = u64::try_from(self.opts.hold_back.as_micros()).unwrap_or(u64::MAX);
+        let everyone_done = self.cars.iter().all(|w| w.done);
+        self.pending.sort();
+        let ripe = self
+            .pending
+            .iter()
+            .take_while(|s| everyone_done || s.at_us.saturating_add(hold) <= now_us)
+            .count();
+        for s in self.pending.drain(..ripe).collect::<Vec<_>>() {
+            let dup = s.occurrence.is_some()
+                && self.word.iter().any(|w| w.request == s.request && w.occurrence == s.occurrence);
+            if let Some(v) = self.unsafe_service(&s).into_iter().next() {
+                let why = format!("{v} (event #{} of {})", s.seq, self.name(s.robot));
+                self.unsafe_seen.push(why.clone());
+                self.end_aborting(now_us, Verdict::Violated, why, true);
+                return;
+            }
+            if !dup {
+                self.word.push(s);
+            }
+        }
+        for k in self.judged..self.word.len() {
+            if let Some(a) = Symbol::new(usize::from(self.word[k].request)) {
+                self.state = self.terms.derive(self.state, a);
+            }
+        }
+        self.judged = self.word.len();
+        if self.terms.is_empty_language(self.state) {
+            let names: Vec<&str> = self.word.iter().map(|s| d.request_name(s.request)).collect();
+            let last = self.word.last().map_or(String::new(), |s| {
+                format!(
+                    " ({} serving {}, event #{})",
+                    d.name(s.robot),
+                    d.request_name(s.request),
+                    s.seq
+                )
+            });
+            let why = format!("the team's word {} left the task's language{last}", names.join(" "));
+            self.end_aborting(now_us, Verdict::Violated, why, true);
+            return;
+        }
+        if everyone_done && self.pending.is_empty() {
+            let (verdict, why) = if self.terms.nullable(self.state) {
+                (Verdict::Satisfied, "every car finished and the task accepts the word")
+            } else {
+                (Verdict::Violated, "every car finished but the task rejects the word")
+            };
+            self.end(now_us, verdict, why.to_owned());
+            return;
+        }
+        let limit = u64::try_from(self.opts.timeout.as_micros()).unwrap_or(u64::MAX);
+        if now_us.saturating_sub(self.t0_us) >= limit {
+            let waiting: Vec<String> = self
+                .cars
+                .iter()
+                .enumerate()
+                .filter(|(_, w)| !w.done)
+                .map(|(i, w)| match w.status {
+                    _ if w.lost => format!("{} is down", d.name(i)),
+                    Some(st) => progress_line(d, i, &st),
+                    None => format!("{} has sent no status", d.name(i)),
+                })
+                .collect();
+            let why = format!(
+                "no verdict after {:.0} s: {}",
+                self.opts.timeout.as_secs_f64(),
+                waiting.join("; ")
+            );
+            self.end_aborting(now_us, Verdict::Timeout, why, false);
+        }
+    }
+
+    /// Ends the run: signed aborts for every car, a log line when `say`,
+    /// and the report.
+    fn end_aborting(&mut self, now_us: u64, verdict: Verdict, why: String, say: bool) {
+        let plan = self.d.plan;
+        let frames = (0..5)
+            .map(|_| {
+                let stamp = self.stamp(now_us);
+                self.d.signed(Body::Control(stamp, Control::Abort { plan }))
+            })
+            .collect();
+        self.out.push_back(Output::Abort(frames));
+        if say {
+            let label = if verdict == Verdict::Violated { "VIOLATED" } else { "ABORT" };
+            self.log(now_us, format_args!("{label}: {why}"));
+        }
+        self.end(now_us, verdict, why);
+    }
+
+    fn end(&mut self, now_us: u64, verdict: Verdict, reason: String) {
+        let d = self.d;
+        let syms: Vec<Symbol> =
+            self.word.iter().filter_map(|s| Symbol::new(usize::from(s.request))).collect();
+        let report = MonitorReport {
+            verdict,
+            accepted: crate::synthesis::task_automaton::accepts(&d.task, &syms),
+            word: self.word.iter().map(|s| d.request_name(s.request).to_owned()).collect(),
+            safety_violations: std::mem::take(&mut self.unsafe_seen),
+            reason,
+            reflashed: std::mem::take(&mut self.reflashed),
+            dropped: self.dropped,
+            seconds: self.secs(now_us),
+        };
+        self.stage = Stage::Ended;
+        self.out.push_back(Output::End(report));
+    }
+
+    /// Where car `i`, restarted, picks its plan up, from what it reported
+    /// before it was lost; removes an interrupted private service from the
+    /// word.
+    fn resume_point(&mut self, i: usize) -> Result<Resume, String> {
+        let d = self.d;
+        let w = &self.cars[i];
+        let start = d.mission.robots[i].start.to_u16();
+        let Some((k, v)) = w.reached else {
+            return Ok(Resume { step: 0, vertex: start, arrived: false, time_scale_milli: 1000 });
+        };
+        let next =
+            Resume { step: k.saturating_add(1), vertex: v, arrived: false, time_scale_milli: 1000 };
+        let again = Resume { step: k, vertex: v, arrived: true, time_scale_milli: 1000 };
+        match d.steps[i].get(usize::from(k)).map(|s| s.action) {
+            None | Some(Action::None) => Ok(next),
+            Some(Action::Serve { .. } | Action::WaitAndLeave { .. }) if w.ended => Ok(next),
+            Some(Action::Serve { .. }) => {
+                // The interrupted service is done again from the start.
+                self.pending.retain(|s| !(s.robot == i && s.step == k));
+                self.word.retain(|s| !(s.robot == i && s.step == k));
+                // The word is judged again from its start.
+                let (terms, state) = crate::synthesis::task_automaton::terms_of(&d.task);
+                (self.terms, self.state, self.judged) = (terms, state, 0);
+                Ok(again)
+            }
+            Some(Action::WaitAndLeave { request, occurrence, .. }) => {
+                let begun: Vec<&str> = self
+                    .pending
+                    .iter()
+                    .chain(self.word.iter())
+                    .filter(|s| s.request == request && s.occurrence == Some(occurrence))
+                    .map(|s| d.name(s.robot))
+                    .collect();
+                if begun.is_empty() {
+                    Ok(again)
+                } else {
+                    Err(format!(
+                        "{} restarted during the shared service of {} (occurrence {}), which {} had begun: the plan cannot be resumed",
+                        d.name(i),
+                        d.request_name(request),
+                        occurrence + 1,
+                        begun.join(", ")
+                    ))
+                }
+            }
+        }
+    }
+
+    /// Why one shared service was unsafe: an owner had not reached its
+    /// meeting step for that occurrence when it began, or was down. Empty
+    /// when safe (and for a private service).
+    fn unsafe_service(&self, s: &Service) -> Vec<String> {
+        let d = self.d;
+        let Some(occ) = s.occurrence else { return Vec::new() };
+        let Some(sym) = Symbol::new(usize::from(s.request)) else { return Vec::new() };
+        let mut out = Vec::new();
+        for &o in d.mission.distribution.owners(sym) {
+            let meeting = d.steps.get(o).and_then(|steps| {
+                steps.iter().position(|st| {
+                    matches!(st.action, Action::WaitAndLeave { request, occurrence, .. }
+                        if request == s.request && occurrence == occ)
+                })
+            });
+            let Some(k) = meeting else { continue };
+            let there = self.events.iter().any(|&(r, at, e)| {
+                r == o
+                    && at <= s.at_us
+                    && matches!(e, EventKind::Reached { step, .. } if usize::from(step) == k)
+            });
+            let what = format!(
+                "{} serviced {} (occurrence {})",
+                d.name(s.robot),
+                d.request_name(s.request),
+                occ + 1
+            );
+            if !there {
+                out.push(format!("{what} before {} was there", d.name(o)));
+            }
+            if self.cars[o].down.iter().any(|&(from, to)| from <= s.at_us && s.at_us < to) {
+                out.push(format!("{what} while {} was down", d.name(o)));
+            }
+        }
+        out
+    }
+}
+
+/// One car's progress in words.
+pub(super) fn progress_line(d: &Deployment, i: usize, st: &CarStatus) -> String {
+    let what = match st.phase {
+        Phase::Unflashed => "no table".to_owned(),
+        Phase::Armed => "armed".to_owned(),
+        Phase::Moving => "moving".to_owned(),
+        Phase::Serving => "serving".to_owned(),
+        Phase::Meeting if st.waiting_on.0 != 0 => {
+            let who: Vec<&str> = (0..d.mission.robots.len())
+                .filter(|&r| st.waiting_on.contains(r))
+                .map(|r| d.name(r))
+                .collect();
+            format!("meeting, waiting for {}", who.join(", "))
+        }
+        Phase::Meeting => "meeting".to_owned(),
+        Phase::Done => "done".to_owned(),
+        Phase::Aborted => "aborted".to_owned(),
+    };
+    let step = if st.step == u16::MAX { st.steps } else { st.step };
+    format!("{} step {}/{} at {}: {what}", d.name(i), step, st.steps, d.vertex_name(st.vertex))
+}
+
+#[cfg(test)]
+mod tests {
+    //! The judge, one state at a time: a team's events made from its
+    //! tables by a small scheduler of their own (meetings start when every
+    //! owner is there), tagged as the cars tag them, fed at the times they
+    //! happen; faults inserted where a scenario puts them.
+
+    use std::collections::HashMap;
+    use std::path::Path;
+    use std::time::Duration;
+
+    use shared_proto::auth::{self, StationKey};
+    use shared_proto::deploy::{Body, CarStatus, Control, Envelope, Event, EventKind, Phase};
+    use shared_proto::table::Action;
+
+    use super::{Input, Judge, MonitorReport, Output};
+    use crate::deploy::{Deployment, FlashOutcome, MonitorOptions, Verdict};
+    use crate::mission::Mission;
+    use crate::task::Task;
+
+    const T0: u64 = 1_800_000_000_000_000;
+    const RUN: u64 = 0x5eed;
+
+    fn deployment() -> Deployment {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/rule_city");
+        let mission = Mission::load(&dir.join("mission.toml")).expect("mission");
+        let task_path = dir.join("task.re");
+        let src = Task::read(&task_path).expect("task");
+        let task = Task::parse(&task_path, src, &mission.alphabet).expect("task parses");
+        let s = crate::synthesis::synthesize(&mission, &task, &Default::default()).expect("plans");
+        let tables = s.robots.iter().map(|p| p.table.clone()).collect();
+        let d = Deployment::new(mission, &task, tables, &dir, StationKey::from_secret([7; 32]))
+            .expect("deployment");
+        d.run.set(RUN);
+        d
+    }
+
+    fn opts() -> MonitorOptions {
+        MonitorOptions { wait: Duration::from_secs(5), ..MonitorOptions::default() }
+    }
+
+    /// A car process: its robot, boot id and the number of its next event.
+    #[derive(Clone, Copy)]
+    struct Car {
+        robot: u8,
+        boot: u64,
+        seq: u32,
+    }
+
+    fn tagged(d: &Deployment, car: Car, body: Body<'_>) -> Vec<u8> {
+        let plain = Envelope { mission: d.mission_file, body }.to_vec();
+        auth::tagged(&plain, &d.team_key().car_key(car.robot, car.boot))
+    }
+
+    fn status(d: &Deployment, car: Car, phase: Phase) -> Vec<u8> {
+        let st = CarStatus {
+            robot: car.robot,
+            run: d.run.get(),
+            boot: car.boot,
+            plan: d.plan,
+            phase,
+            step: 0,
+            steps: d.steps[usize::from(car.robot)].len() as u16,
+            vertex: 0,
+            waiting_on: Default::default(),
+        };
+        tagged(d, car, Body::Status(st))
+    }
+
+    fn event(d: &Deployment, car: &mut Car, at_us: u64, kind: EventKind) -> Vec<u8> {
+        let ev =
+            Event { robot: car.robot, run: d.run.get(), boot: car.boot, seq: car.seq, at_us, kind };
+        car.seq += 1;
+        tagged(d, *car, Body::Event(ev))
+    }
+
+    /// What the judge said, up to now.
+    fn drain(j: &mut Judge<'_>) -> Vec<Output> {
+        std::iter::from_fn(|| j.poll_output()).collect()
+    }
+
+    fn report(outs: &[Output]) -> Option<&MonitorReport> {
+        outs.iter().find_map(|o| match o {
+            Output::End(r) => Some(r),
+            _ => None,
+        })
+    }
+
+    /// The team's events from its tables: each car drives a step in 1 s,
+    /// serves in 0.5 s, and a meeting's service starts when its last owner
+    /// arrives. Sorted by time.
+    fn schedule(d: &Deployment, start: u64) -> Vec<(usize, u64, EventKind)> {
+        let n = d.steps.len();
+        let mut t = vec![start; n];
+        let mut k = vec![0usize; n];
+        let mut waiting = vec![false; n];
+        let mut arrived: HashMap<(u16, u16), Vec<(usize, u64)>> = HashMap::new();
+        let mut out: Vec<(usize, u64, EventKind)> =
+            (0..n).map(|i| (i, start, EventKind::Started { step: 0 })).collect();
+        while let Some(i) =
+            (0..n).filter(|&i| k[i] < d.steps[i].len() && !waiting[i]).min_by_key(|&i| t[i])
+        {
+            let st = d.steps[i][k[i]];
+            t[i] += 1_000_000;
+            out.push((i, t[i], EventKind::Reached { step: k[i] as u16, vertex: st.vertex }));
+            match st.action {
+                Action::None => k[i] += 1,
+                Action::Serve { request } => {
+                    out.push((i, t[i], EventKind::ServiceStart { request, occurrence: None }));
+                    t[i] += 500_000;
+                    out.push((i, t[i], EventKind::ServiceEnd { request }));
+                    k[i] += 1;
+                }
+                Action::WaitAndLeave { request, occurrence, peers } => {
+                    let here = arrived.entry((request, occurrence)).or_default();
+                    here.push((i, t[i]));
+                    waiting[i] = true;
+                    if here.len() == (0..n).filter(|&r| peers.contains(r)).count() + 1 {
+                        let at = here.iter().map(|h| h.1).max().unwrap_or(0);
+                        for &(r, _) in here.iter() {
+                            let occurrence = Some(occurrence);
+                            out.push((r, at, EventKind::ServiceStart { request, occurrence }));
+                            out.push((r, at + 500_000, EventKind::ServiceEnd { request }));
+                            t[r] = at + 500_000;
+                            k[r] += 1;
+                            waiting[r] = false;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(!waiting.contains(&true), "the plans deadlock in the schedule");
+        out.extend((0..n).map(|i| (i, t[i], EventKind::Done)));
+        out.sort_by_key(|e| e.1);
+        out
+    }
+
+    /// A judge with every car armed and the run started at `T0`.
+    fn started<'d>(d: &'d Deployment, cars: &[Car]) -> Judge<'d> {
+        let mut j = Judge::new(d, opts(), T0 - 1_000_000);
+        for (i, c) in cars.iter().enumerate() {
+            j.handle(T0 - 500_000, Input::Alive { robot: i, present: true });
+            j.handle(T0 - 500_000, Input::Status { robot: i, bytes: &status(d, *c, Phase::Armed) });
+        }
+        j.tick(T0);
+        let outs = drain(&mut j);
+        assert!(
+            outs.iter().any(|o| matches!(o, Output::Log(l) if l.contains("armed"))),
+            "{outs:?}"
+        );
+        j
+    }
+
+    fn team(d: &Deployment) -> Vec<Car> {
+        (0..d.steps.len()).map(|i| Car { robot: i as u8, boot: 100 + i as u64, seq: 0 }).collect()
+    }
+
+    /// Feeds the scheduled events (skipping those `skip` says) and ticks
+    /// to past the hold-back; the outputs.
+    fn feed(
+        d: &Deployment,
+        j: &mut Judge<'_>,
+        cars: &mut [Car],
+        events: &[(usize, u64, EventKind)],
+    ) -> Vec<Output> {
+        let mut outs = Vec::new();
+        for &(i, at, kind) in events {
+            let bytes = event(d, &mut cars[i], at, kind);
+            j.handle(at, Input::Event { robot: i, bytes: &bytes });
+            j.tick(at);
+            outs.extend(drain(j));
+            if j.is_done() {
+                return outs;
+            }
+        }
+        let last = events.last().map_or(T0, |e| e.1);
+        j.tick(last + 1_000_000);
+        outs.extend(drain(j));
+        outs
+    }
+
+    #[test]
+    fn the_start_and_the_lights_are_signed_and_stamped_later_each_time() {
+        let d = deployment();
+        let mut j = started(&d, &team(&d));
+        j.tick(T0 + 1);
+        j.tick(T0 + 2_000_000);
+        let outs = drain(&mut j);
+        let public = d.station.public();
+        let mut last = 0;
+        let mut starts = 0;
+        for o in &outs {
+            let bytes = match o {
+                Output::Control(b) | Output::Light { bytes: b, .. } => b,
+                _ => continue,
+            };
+            let inner = auth::open_signed(bytes, &public).expect("signed by the station");
+            let stamp = match Envelope::decode(inner, d.mission_file).expect("decodes").body {
+                Body::Control(s, Control::Start { plan, .. }) => {
+                    assert_eq!(plan, d.plan);
+                    starts += 1;
+                    s
+                }
+                Body::Light(s, _) => s,
+                other => panic!("unexpected {other:?}"),
+            };
+            assert_eq!(stamp.run, RUN);
+            assert!(stamp.seq > last, "stamps grow");
+            last = stamp.seq;
+        }
+        assert!(starts >= 1, "the start is repeated until the cars start");
+        assert!(outs.iter().any(|o| matches!(o, Output::Light { .. })));
+    }
+
+    #[test]
+    fn a_clean_run_is_satisfied_with_the_task_s_word() {
+        let d = deployment();
+        let mut cars = team(&d);
+        let mut j = started(&d, &cars);
+        let outs = feed(&d, &mut j, &mut cars, &schedule(&d, T0));
+        let r = report(&outs).expect("a verdict");
+        assert_eq!(r.verdict, Verdict::Satisfied, "{r:?}");
+        assert!(r.accepted && !r.word.is_empty() && r.safety_violations.is_empty());
+        assert_eq!(r.dropped, 0);
+    }
+
+    #[test]
+    fn the_team_not_ready_names_each_car_and_why() {
+        let d = deployment();
+        let cars = team(&d);
+        let mut j = Judge::new(&d, opts(), T0);
+        j.handle(T0, Input::Alive { robot: 0, present: true });
+        j.handle(T0, Input::Status { robot: 0, bytes: &status(&d, cars[0], Phase::Armed) });
+        j.tick(T0 + 4_000_000);
+        assert!(drain(&mut j).is_empty(), "still waiting within --wait");
+        j.tick(T0 + 5_000_000);
+        let outs = drain(&mut j);
+        let [Output::NotReady(why)] = &outs[..] else { panic!("{outs:?}") };
+        assert!(why.contains(&format!("car {} is not on the network", d.name(1))), "{why}");
+        assert!(!why.contains(&format!("car {} ", d.name(0))), "{why}");
+        assert!(j.is_done());
+    }
+
+    #[test]
+    fn forged_replayed_and_foreign_events_are_dropped_and_counted() {
+        let d = deployment();
+        let mut cars = team(&d);
+        let mut j = started(&d, &cars);
+        let events = schedule(&d, T0);
+        let serve = events
+            .iter()
+            .find(|e| matches!(e.2, EventKind::ServiceStart { .. }))
+            .copied()
+            .expect("a service");
+        let (i, at, kind) = serve;
+        // Tagged with another station's team key.
+        let other = StationKey::from_secret([9; 32]).team_key(RUN, d.plan);
+        let ev = Event { robot: i as u8, run: RUN, boot: cars[i].boot, seq: 0, at_us: at, kind };
+        let plain = Envelope { mission: d.mission_file, body: Body::Event(ev) }.to_vec();
+        let forged = auth::tagged(&plain, &other.car_key(i as u8, cars[i].boot));
+        // On the other car's key; of an earlier process; naming robot 9.
+        let mut elsewhere = cars[i];
+        let wrong_key = event(&d, &mut elsewhere, at, kind);
+        let mut stale = Car { boot: 1, ..cars[i] };
+        let earlier = event(&d, &mut stale, at, kind);
+        let mut ghost = Car { robot: 9, ..cars[i] };
+        let nine = event(&d, &mut ghost, at, kind);
+        for (robot, bytes) in
+            [(i, &forged), (1 - i, &wrong_key), (i, &earlier), (i, &nine), (i, &plain)]
+        {
+            j.handle(at, Input::Event { robot, bytes });
+        }
+        assert_eq!(j.dropped(), 5);
+        // A replay of a believed event counts once.
+        let first = event(&d, &mut cars[i], at, EventKind::Started { step: 0 });
+        j.handle(at, Input::Event { robot: i, bytes: &first });
+        j.handle(at, Input::Event { robot: i, bytes: &first });
+        assert_eq!(j.dropped(), 6);
+        j.tick(at + 10_000_000);
+        let outs = drain(&mut j);
+        assert!(report(&outs).is_none(), "nothing forged was believed: {outs:?}");
+    }
+
+    #[test]
+    fn a_car_frozen_at_a_meeting_and_back_is_the_same_process_and_the_run_is_satisfied() {
+        let d = deployment();
+        let mut cars = team(&d);
+        let mut j = started(&d, &cars);
+        let events = schedule(&d, T0);
+        // Freeze the first owner to arrive at the first meeting while it
+        // waits there; it is back before its peer arrives.
+        let arrive = events
+            .iter()
+            .position(|&(i, _, e)| {
+                matches!(e, EventKind::Reached { step, .. }
+                    if matches!(d.steps[i][usize::from(step)].action, Action::WaitAndLeave { .. }))
+            })
+            .expect("a meeting");
+        let (frozen, at, _) = events[arrive];
+        let mut outs = feed(&d, &mut j, &mut cars, &events[..=arrive]);
+        j.handle(at + 1, Input::Alive { robot: frozen, present: false });
+        outs.extend(drain(&mut j));
+        assert!(outs.iter().any(|o| matches!(o, Output::Log(l) if l.contains("LOST"))));
+        j.handle(at + 2, Input::Alive { robot: frozen, present: true });
+        assert_eq!(drain(&mut j), vec![Output::Hello(frozen)]);
+        j.handle(at + 3, Input::Hello { robot: frozen, boot: Some(cars[frozen].boot) });
+        let back = drain(&mut j);
+        assert!(matches!(&back[..], [Output::Log(l)] if l.contains("is back")), "{back:?}");
+        let outs = feed(&d, &mut j, &mut cars, &events[arrive + 1..]);
+        let r = report(&outs).expect("a verdict");
+        assert_eq!(r.verdict, Verdict::Satisfied, "{r:?}");
+        assert!(r.reflashed.is_empty());
+    }
+
+    #[test]
+    fn a_shared_service_while_an_owner_is_down_is_a_violation_naming_both() {
+        let d = deployment();
+        let mut cars = team(&d);
+        let mut j = started(&d, &cars);
+        let events = schedule(&d, T0);
+        let start = events
+            .iter()
+            .position(|e| matches!(e.2, EventKind::ServiceStart { occurrence: Some(_), .. }))
+            .expect("a shared service");
+        let (server, at, _) = events[start];
+        let peer = 1 - server;
+        let mut outs = feed(&d, &mut j, &mut cars, &events[..start]);
+        j.handle(at - 1, Input::Alive { robot: peer, present: false });
+        outs.extend(feed(&d, &mut j, &mut cars, &events[start..=start]));
+        j.tick(at + 1_000_000);
+        outs.extend(drain(&mut j));
+        let r = report(&outs).expect("a verdict");
+        assert_eq!(r.verdict, Verdict::Violated, "{r:?}");
+        let why = &r.safety_violations[0];
+        assert!(why.contains(&format!("while {} was down", d.name(peer))), "{why}");
+        assert!(why.contains(d.name(server)) && why.contains("event #"), "{why}");
+        assert!(outs.iter().any(|o| matches!(o, Output::Abort(f) if f.len() == 5)));
+    }
+
+    #[test]
+    fn a_shared_service_before_an_owner_arrived_is_a_violation() {
+        let d = deployment();
+        let mut cars = team(&d);
+        let mut j = started(&d, &cars);
+        let events = schedule(&d, T0);
+        // The first shared service, claimed by one owner before anyone
+        // reached the meeting.
+        let &(server, _, kind) = events
+            .iter()
+            .find(|e| matches!(e.2, EventKind::ServiceStart { occurrence: Some(_), .. }))
+            .expect("a shared service");
+        let outs = feed(&d, &mut j, &mut cars, &[(server, T0 + 10, kind)]);
+        let r = report(&outs).expect("a verdict");
+        assert_eq!(r.verdict, Verdict::Violated);
+        assert!(r.reason.contains("before") && r.reason.contains("was there"), "{}", r.reason);
+    }
+
+    #[test]
+    fn a_car_restarted_twice_resumes_from_its_reported_progress_both_times() {
+        let d = deployment();
+        let mut cars = team(&d);
+        let mut j = started(&d, &cars);
+        let events = schedule(&d, T0);
+        // Crash car 0 right after it reaches a step with nothing to do
+        // there, past its first steps.
+        let crash = events
+            .iter()
+            .position(|&(i, _, e)| {
+                i == 0
+                    && matches!(e, EventKind::Reached { step, .. }
+                    if step >= 2 && d.steps[0][usize::from(step)].action == Action::None)
+            })
+            .expect("a plain step of car 0");
+        let EventKind::Reached { step, vertex } = events[crash].2 else { unreachable!() };
+        let at = events[crash].1;
+        feed(&d, &mut j, &mut cars, &events[..=crash]);
+        let mut resumes = Vec::new();
+        for (k, boot) in [(1u64, 200u64), (2, 300)] {
+            j.handle(at + k * 10, Input::Alive { robot: 0, present: false });
+            j.handle(at + k * 10 + 1, Input::Alive { robot: 0, present: true });
+            let outs = drain(&mut j);
+            assert_eq!(outs.last(), Some(&Output::Hello(0)), "{outs:?}");
+            j.handle(at + k * 10 + 2, Input::Hello { robot: 0, boot: Some(boot) });
+            let outs = drain(&mut j);
+            let [Output::Reflash(0, r)] = outs[..] else { panic!("{outs:?}") };
+            resumes.push(r);
+            let accepted = FlashOutcome::Accepted { steps: 1, elapsed: Duration::ZERO, boot };
+            j.handle(at + k * 10 + 3, Input::Flashed { robot: 0, outcome: accepted });
+            let outs = drain(&mut j);
+            assert!(matches!(&outs[..], [Output::Log(l)] if l.contains("re-flashed")), "{outs:?}");
+            cars[0] = Car { robot: 0, boot, seq: 0 };
+        }
+        assert_eq!(resumes[0].step, step + 1);
+        assert_eq!(resumes[0].vertex, vertex);
+        assert_eq!(resumes[0], resumes[1], "the second crash resumes where the first did");
+        // The third process goes on from there: the run is satisfied, and
+        // an event of the second process (gone) is not believed.
+        let mut gone = Car { robot: 0, boot: 200, seq: 5 };
+        let stale = event(&d, &mut gone, at + 100, EventKind::Done);
+        j.handle(at + 100, Input::Event { robot: 0, bytes: &stale });
+        assert_eq!(j.dropped(), 1);
+        let mut rest = vec![(0, at + 40, EventKind::Started { step: step + 1 })];
+        rest.extend_from_slice(&events[crash + 1..]);
+        let outs = feed(&d, &mut j, &mut cars, &rest);
+        let r = report(&outs).expect("a verdict");
+        assert_eq!(r.verdict, Verdict::Satisfied, "{r:?}");
+        assert_eq!(r.reflashed, vec![d.name(0).to_owned(), d.name(0).to_owned()]);
+    }
+
+    #[test]
+    fn a_car_restarted_inside_a_begun_shared_service_aborts_the_run_naming_it() {
+        let d = deployment();
+        let mut cars = team(&d);
+        let mut j = started(&d, &cars);
+        let events = schedule(&d, T0);
+        let start = events
+            .iter()
+            .position(|e| matches!(e.2, EventKind::ServiceStart { occurrence: Some(_), .. }))
+            .expect("a shared service");
+        // Both owners began; the one that has not ended restarts.
+        let both = start + 2;
+        let (i, at, _) = events[both];
+        feed(&d, &mut j, &mut cars, &events[..both]);
+        j.handle(at, Input::Alive { robot: i, present: false });
+        j.handle(at + 1, Input::Alive { robot: i, present: true });
+        drain(&mut j);
+        j.handle(at + 2, Input::Hello { robot: i, boot: Some(999) });
+        let outs = drain(&mut j);
+        let r = report(&outs).expect("a verdict");
+        assert_eq!(r.verdict, Verdict::Aborted);
+        assert!(r.reason.contains("cannot be resumed") && r.reason.contains(d.name(i)), "{r:?}");
+    }
+
+    #[test]
+    fn a_car_that_gives_up_ends_the_run_aborted_naming_it_and_its_step() {
+        let d = deployment();
+        let mut cars = team(&d);
+        let mut j = started(&d, &cars);
+        let outs = feed(&d, &mut j, &mut cars, &[(1, T0 + 5, EventKind::GaveUp { step: 3 })]);
+        let r = report(&outs).expect("a verdict");
+        assert_eq!(r.verdict, Verdict::Aborted);
+        assert!(r.reason.contains(&format!("{} gave the plan up at step 3", d.name(1))), "{r:?}");
+        // The aborts are the station's, for this plan, each stamped later.
+        let Some(Output::Abort(frames)) = outs.iter().find(|o| matches!(o, Output::Abort(_)))
+        else {
+            panic!("{outs:?}")
+        };
+        let mut last = 0;
+        for f in frames {
+            let inner = auth::open_signed(f, &d.station.public()).expect("signed");
+            let Body::Control(s, Control::Abort { plan }) =
+                Envelope::decode(inner, d.mission_file).expect("decodes").body
+            else {
+                panic!("not an abort")
+            };
+            assert!(plan == d.plan && s.seq > last);
+            last = s.seq;
+        }
+        assert!(j.is_done());
+        j.tick(T0 + 100_000_000);
+        assert!(drain(&mut j).is_empty(), "an ended judge says nothing more");
+    }
+
+    #[test]
+    fn a_word_that_leaves_the_task_is_a_violation_naming_the_service() {
+        let d = deployment();
+        let mut cars = team(&d);
+        let mut j = started(&d, &cars);
+        // L5 first: no word of the task begins with it.
+        let l5 = d.mission.alphabet.names().iter().position(|n| n == "L5").expect("L5") as u16;
+        let owner =
+            d.mission.distribution.owners(crate::automata::Symbol::new(usize::from(l5)).unwrap())
+                [0];
+        let kind = EventKind::ServiceStart { request: l5, occurrence: None };
+        let outs = feed(&d, &mut j, &mut cars, &[(owner, T0 + 5, kind)]);
+        let r = report(&outs).expect("a verdict");
+        assert_eq!(r.verdict, Verdict::Violated);
+        assert!(r.reason.contains("left the task's language") && r.reason.contains("L5"), "{r:?}");
+        assert!(r.safety_violations.is_empty());
+    }
+
+    #[test]
+    fn no_verdict_in_time_is_a_timeout_naming_who_is_where() {
+        let d = deployment();
+        let cars = team(&d);
+        let mut j = started(&d, &cars);
+        j.handle(T0 + 10, Input::Alive { robot: 1, present: false });
+        j.tick(T0 + 3_599_000_000);
+        assert!(report(&drain(&mut j)).is_none());
+        j.tick(T0 + 3_600_000_000);
+        let outs = drain(&mut j);
+        let r = report(&outs).expect("a verdict");
+        assert_eq!(r.verdict, Verdict::Timeout);
+        assert!(r.reason.contains(d.name(0)), "{r:?}");
+    }
+}
