@@ -90,15 +90,21 @@ impl Drop for Procs {
 }
 
 fn car(dir: &Path, name: &str, port: u16) -> Child {
-    Command::new(CAR)
-        .current_dir(dir)
+    car_with(dir, name, port, &[])
+}
+
+/// [`car`] with more flags; a time limit in `more` replaces the default.
+fn car_with(dir: &Path, name: &str, port: u16, more: &[String]) -> Child {
+    let mut c = Command::new(CAR);
+    c.current_dir(dir)
         .args(["--name", name, "--mission", "mission.toml", "--once", "--tick-ms", "2"])
-        .args(["--connect", &format!("tcp/127.0.0.1:{port}")])
-        .args(["--idle-timeout", "60", "--run-timeout", "90"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
+        .args(["--connect", &format!("tcp/127.0.0.1:{port}")]);
+    for (flag, value) in [("--idle-timeout", "60"), ("--run-timeout", "90")] {
+        if !more.iter().any(|m| m == flag) {
+            c.args([flag, value]);
+        }
+    }
+    c.args(more).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap()
 }
 
 fn deploy(dir: &Path, port: u16) -> Command {
@@ -380,45 +386,112 @@ fn kill_and_restart_with(
     kill_at: impl Fn(&str) -> bool,
     restart_at: impl Fn(&str) -> bool,
 ) -> (serde_json::Value, String, Procs) {
-    let dir = example("rule_city");
-    let port = free_port();
-    let mut procs = Procs::default();
-    let names = robot_names(dir.path());
-    for n in &names {
-        procs.0.push(car(dir.path(), n, port));
-    }
-    let listen = format!("tcp/127.0.0.1:{port}");
-    let mut station = deploy_with(dir.path(), &["--listen", &listen], scale)
-        .args(extra)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let (tx, rx) = mpsc::channel();
-    let stderr = station.stderr.take().unwrap();
-    let reader = std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            let _ = tx.send(line);
+    let mut s = Scene::new(scale, extra, &[]);
+    s.until(kill_at);
+    s.kill(victim);
+    s.until(restart_at);
+    s.restart(victim);
+    s.verdict()
+}
+
+/// A monitored run of the paper's team, driven by the station's progress
+/// lines: a test waits for a line, then does something to a car or to the
+/// station, and at the end takes the verdict.
+struct Scene {
+    dir: tempdir::Dir,
+    port: u16,
+    names: Vec<String>,
+    procs: Procs,
+    car_args: Vec<String>,
+    station: Option<Child>,
+    lines: mpsc::Receiver<String>,
+    seen: Vec<String>,
+}
+
+impl Scene {
+    /// The cars of `examples/rule_city` (with `car_args` beside the usual
+    /// bounds) and `deploy` at time scale `scale` with `extra` options.
+    fn new(scale: &str, extra: &[&str], car_args: &[&str]) -> Scene {
+        let dir = example("rule_city");
+        let port = free_port();
+        let names = robot_names(dir.path());
+        let car_args: Vec<String> = car_args.iter().map(|a| (*a).to_owned()).collect();
+        let mut procs = Procs::default();
+        for n in &names {
+            procs.0.push(car_with(dir.path(), n, port, &car_args));
         }
-    });
-    let mut seen = Vec::new();
-    let next = |seen: &mut Vec<String>| {
-        let line = rx.recv_timeout(Duration::from_secs(60)).expect("the station went quiet");
-        seen.push(line.clone());
-        line
-    };
-    while !kill_at(&next(&mut seen)) {}
-    let k = names.iter().position(|n| n == victim).unwrap();
-    procs.0[k].kill().unwrap();
-    procs.0[k].wait().unwrap();
-    while !restart_at(&next(&mut seen)) {}
-    procs.0[k] = car(dir.path(), victim, port);
-    let out = station.wait_with_output().unwrap();
-    reader.join().unwrap();
-    seen.extend(rx.try_iter());
-    let log = seen.join("\n");
-    let v = json_of(&out);
-    (v, log, procs)
+        let listen = format!("tcp/127.0.0.1:{port}");
+        let mut station = deploy_with(dir.path(), &["--listen", &listen], scale)
+            .args(extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let (tx, lines) = mpsc::channel();
+        let stderr = station.stderr.take().unwrap();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                let _ = tx.send(line);
+            }
+        });
+        Scene { dir, port, names, procs, car_args, station: Some(station), lines, seen: Vec::new() }
+    }
+
+    /// Waits for the station's first line (from now on) that `pred`
+    /// accepts, and returns it.
+    fn until(&mut self, pred: impl Fn(&str) -> bool) -> String {
+        loop {
+            let line = self.lines.recv_timeout(Duration::from_secs(60)).unwrap_or_else(|_| {
+                panic!("the station went quiet; it said:\n{}", self.seen.join("\n"))
+            });
+            self.seen.push(line.clone());
+            if pred(&line) {
+                return line;
+            }
+        }
+    }
+
+    fn index(&self, name: &str) -> usize {
+        self.names.iter().position(|n| n == name).unwrap()
+    }
+
+    fn kill(&mut self, name: &str) {
+        let k = self.index(name);
+        self.procs.0[k].kill().unwrap();
+        self.procs.0[k].wait().unwrap();
+    }
+
+    fn restart(&mut self, name: &str) {
+        let k = self.index(name);
+        self.procs.0[k] = car_with(self.dir.path(), name, self.port, &self.car_args);
+    }
+
+    /// Sends `signal` to car `name` (`STOP` freezes it, `CONT` thaws it),
+    /// with procps' kill(1).
+    fn signal(&mut self, name: &str, signal: &str) {
+        let pid = self.procs.0[self.index(name)].id().to_string();
+        let st = Command::new("kill").args(["-s", signal, &pid]).status().unwrap();
+        assert!(st.success(), "kill -s {signal} {pid}");
+    }
+
+    /// Kills the station itself.
+    fn kill_station(&mut self) {
+        let mut st = self.station.take().unwrap();
+        st.kill().unwrap();
+        st.wait().unwrap();
+    }
+
+    /// The station's JSON verdict, its log, and the cars.
+    fn verdict(mut self) -> (serde_json::Value, String, Procs) {
+        let out = self.station.take().unwrap().wait_with_output().unwrap();
+        // The reader ends with the station's stderr.
+        while let Ok(line) = self.lines.recv_timeout(Duration::from_secs(10)) {
+            self.seen.push(line);
+        }
+        let log = self.seen.join("\n");
+        let v = json_of(&out);
+        (v, log, std::mem::take(&mut self.procs))
+    }
 }
 
 #[test]
@@ -469,6 +542,85 @@ fn a_shared_request_waits_for_a_car_that_died_at_the_meeting() {
     assert_eq!(v["verdict"], "satisfied", "{v}\n{log}");
     assert!(v["safety_violations"].as_array().unwrap().is_empty(), "{v}");
     assert_eq!(v["word"][0], "H1", "{v}");
+}
+
+/// The step of a "re-flashed: resuming at step N" line.
+fn resumed_step(line: &str) -> u32 {
+    let rest = line.split("resuming at step ").nth(1).expect("a resume line");
+    rest.split_whitespace().next().unwrap().parse().unwrap()
+}
+
+#[test]
+fn a_car_frozen_at_a_meeting_is_lost_then_back_and_the_run_is_satisfied() {
+    // C1 waits at H1's meeting; frozen (SIGSTOP) past its zenoh lease, it
+    // is lost; thawed, it is the same car process: no re-flash, no
+    // "serviced while down", and the two serve H1 together.
+    let mut s = Scene::new("5", &[], &[]);
+    s.until(|l| l.contains("C1 step") && l.contains("meeting, waiting for C2"));
+    s.signal("C1", "STOP");
+    s.until(|l| l.contains("C1 LOST"));
+    s.signal("C1", "CONT");
+    s.until(|l| l.contains("C1 is back"));
+    let (v, log, procs) = s.verdict();
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{log}");
+    assert!(v["safety_violations"].as_array().unwrap().is_empty(), "{v}");
+    assert_eq!(v["reflashed"], serde_json::json!([]), "{v}");
+    assert_eq!(v["word"][0], "H1", "{v}");
+    finish(procs);
+}
+
+#[test]
+fn a_car_killed_twice_in_a_row_resumes_where_it_was_both_times() {
+    let mut s = Scene::new("20", &[], &[]);
+    s.until(|l| l.contains("C2 step 3/"));
+    s.kill("C2");
+    s.until(|l| l.contains("C2 LOST"));
+    s.restart("C2");
+    let first = resumed_step(&s.until(|l| l.contains("C2 re-flashed: resuming at step")));
+    // At once, before the new process has gone anywhere.
+    s.kill("C2");
+    s.until(|l| l.contains("C2 LOST"));
+    s.restart("C2");
+    let second = resumed_step(&s.until(|l| l.contains("C2 re-flashed: resuming at step")));
+    assert!(first > 0 && second >= first, "resumed at {first}, then at {second}");
+    let (v, log, procs) = s.verdict();
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{log}");
+    assert_eq!(v["reflashed"], serde_json::json!(["C2", "C2"]), "{v}");
+    assert!(v["safety_violations"].as_array().unwrap().is_empty(), "{v}");
+    finish(procs);
+}
+
+#[test]
+fn cars_that_give_up_end_the_run_aborted_naming_the_car() {
+    // Real time and a 3 s run limit: the cars give the plan up long before
+    // it ends, and the station says so at once instead of waiting out its
+    // --timeout (90 s).
+    let s = Scene::new("1", &[], &["--run-timeout", "3"]);
+    let (v, log, mut procs) = s.verdict();
+    assert_eq!(v["verdict"], "aborted", "{v}\n{log}");
+    let reason = v["reason"].as_str().unwrap();
+    assert!(reason.contains("gave the plan up at step"), "{v}");
+    assert!(reason.starts_with("C1") || reason.starts_with("C2"), "{v}");
+    assert!(v["seconds"].as_f64().unwrap() < 60.0, "{v}");
+    for c in procs.0.drain(..) {
+        let out = c.wait_with_output().unwrap();
+        assert_eq!(out.status.code(), Some(1));
+        assert!(String::from_utf8_lossy(&out.stderr).contains("gave the plan up"));
+    }
+}
+
+#[test]
+fn when_the_station_dies_mid_run_the_cars_finish_their_plans() {
+    // The station is killed while both cars drive; they keep to the
+    // lights' rule of the start on their own and finish, as
+    // docs/deployment.md says.
+    let mut s = Scene::new("20", &[], &[]);
+    s.until(|l| l.contains("C1 step 2/"));
+    s.kill_station();
+    let logs = finish(std::mem::take(&mut s.procs));
+    for (name, log) in ["C1", "C2"].iter().zip(&logs) {
+        assert!(log.contains("plan done"), "{name}: {log}");
+    }
 }
 
 /// The test's own zenoh peer, listening where the car connects.
@@ -603,6 +755,8 @@ fn a_car_refuses_unsigned_replayed_malformed_foreign_and_corrupt_flashes() {
                     vertex: 0,
                     arrived: true,
                     time_scale_milli: 1000,
+                    light_cycle_ms: 8000,
+                    lights_since_us: 0,
                 }),
                 table,
             },

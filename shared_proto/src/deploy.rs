@@ -107,6 +107,12 @@ pub struct Resume {
     pub arrived: bool,
     /// The run's time scale (see [`Control::Start`]).
     pub time_scale_milli: u32,
+    /// The run's traffic-light cycle and its start (see [`Control::Start`]):
+    /// a resumed car follows the lights' rule on its own too when the
+    /// station falls silent.
+    pub light_cycle_ms: u32,
+    /// When the lights' cycle began, Unix microseconds.
+    pub lights_since_us: u64,
 }
 
 /// A car's answer to a flash.
@@ -472,7 +478,14 @@ mod test {
                 boot: [3; 32],
                 station_key: [4; 32],
                 sealed: [5; 32],
-                resume: Some(Resume { step: 3, vertex: 7, arrived: true, time_scale_milli: 1000 }),
+                resume: Some(Resume {
+                    step: 3,
+                    vertex: 7,
+                    arrived: true,
+                    time_scale_milli: 1000,
+                    light_cycle_ms: 8000,
+                    lights_since_us: 5,
+                }),
                 table,
             },
         }
@@ -495,7 +508,8 @@ mod test {
                 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, //
                 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, // sealed team key
                 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, //
-                1, 3, 7, 1, 0xe8, 0x07, // Some(Resume { 3, 7, true, 1000 })
+                1, 3, 7, 1, 0xe8, 0x07, // Some(Resume { 3, 7, true, 1000,
+                0xc0, 0x3e, 5, //                       8000, 5 })
                 4, 0x52, 0x53, 0x54, 0x42, // table, length-prefixed
             ]
         );

@@ -725,7 +725,10 @@ impl Node<'_> {
     /// car at that step's vertex when it has arrived, else at the previous
     /// step's (or at its start, for step 0), and a time scale cars accept.
     fn resume_fits(&self, t: &StrategyTable<'_>, r: Resume) -> bool {
-        if r.step > t.header().steps || !TIME_SCALE_MILLI.contains(&r.time_scale_milli) {
+        if r.step > t.header().steps
+            || !TIME_SCALE_MILLI.contains(&r.time_scale_milli)
+            || !LIGHT_CYCLE_MS.contains(&r.light_cycle_ms)
+        {
             return false;
         }
         if usize::from(r.vertex) >= self.cfg.world.vertices.len() {
@@ -880,6 +883,11 @@ impl Node<'_> {
                 self.status.step = p.resume.map_or(0, |r| r.step);
                 if let Some(r) = p.resume {
                     self.status.vertex = r.vertex;
+                    self.light_rule = Some((
+                        u64::from(r.light_cycle_ms),
+                        r.lights_since_us,
+                        u64::from(r.time_scale_milli),
+                    ));
                     return Ok(Some(p));
                 }
                 self.status.phase = Phase::Armed;

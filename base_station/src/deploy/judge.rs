@@ -374,6 +374,8 @@ impl<'d> Judge<'d> {
             Err(why) => self.end_aborting(now_us, Verdict::Aborted, why, true),
             Ok(mut r) => {
                 r.time_scale_milli = self.scale_milli;
+                r.light_cycle_ms = self.cycle_ms as u32;
+                r.lights_since_us = self.t0_us;
                 self.cars[i].asking = Asking::Flash(r);
                 self.out.push_back(Output::Reflash(i, r));
             }
@@ -724,12 +726,18 @@ impl<'d> Judge<'d> {
         let d = self.d;
         let w = &self.cars[i];
         let start = d.mission.robots[i].start.to_u16();
-        let Some((k, v)) = w.reached else {
-            return Ok(Resume { step: 0, vertex: start, arrived: false, time_scale_milli: 1000 });
+        // The run's time scale and lights are filled in by the caller.
+        let at = |step: u16, vertex: u16, arrived: bool| Resume {
+            step,
+            vertex,
+            arrived,
+            time_scale_milli: 1000,
+            light_cycle_ms: 8000,
+            lights_since_us: 0,
         };
-        let next =
-            Resume { step: k.saturating_add(1), vertex: v, arrived: false, time_scale_milli: 1000 };
-        let again = Resume { step: k, vertex: v, arrived: true, time_scale_milli: 1000 };
+        let Some((k, v)) = w.reached else { return Ok(at(0, start, false)) };
+        let next = at(k.saturating_add(1), v, false);
+        let again = at(k, v, true);
         match d.steps[i].get(usize::from(k)).map(|s| s.action) {
             None | Some(Action::None) => Ok(next),
             Some(Action::Serve { .. } | Action::WaitAndLeave { .. }) if w.ended => Ok(next),
