@@ -81,6 +81,20 @@ impl InputError {
         }))
     }
 
+    /// An error about a command-line flag, `flag` (as typed, `--tls-ca`).
+    pub fn flag(flag: &str, message: impl Into<String>) -> Self {
+        InputError(Box::new(Inner {
+            message: message.into(),
+            location: flag.to_owned(),
+            line: None,
+            column: None,
+            src: None,
+            span: None,
+            label: String::new(),
+            help: None,
+        }))
+    }
+
     /// Adds advice to the error.
     pub fn with_help(mut self, help: impl Into<String>) -> Self {
         self.0.help = Some(help.into());

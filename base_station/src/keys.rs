@@ -83,22 +83,7 @@ pub fn generate(dir: &Path, force: bool) -> Result<(PathBuf, PathBuf, StationPub
     let key = StationKey::from_secret(secret);
     std::fs::create_dir_all(dir)
         .map_err(|e| InputError::file(dir, format!("cannot create: {e}")))?;
-    let write = |p: &Path, text: String, private: bool| -> Result<(), InputError> {
-        let err = |e: std::io::Error| InputError::file(p, format!("cannot write: {e}"));
-        let _ = std::fs::remove_file(p);
-        let mut opts = std::fs::OpenOptions::new();
-        opts.write(true).create_new(true);
-        #[cfg(unix)]
-        if private {
-            use std::os::unix::fs::OpenOptionsExt;
-            opts.mode(0o600);
-        }
-        #[cfg(not(unix))]
-        let _ = private;
-        use std::io::Write;
-        opts.open(p).and_then(|mut f| f.write_all(text.as_bytes())).map_err(err)
-    };
-    write(
+    write_new(
         &secret_path,
         format!(
             "# rule-station secret key: it signs every flash, control and light. Keep it private.\n{}\n",
@@ -106,7 +91,7 @@ pub fn generate(dir: &Path, force: bool) -> Result<(PathBuf, PathBuf, StationPub
         ),
         true,
     )?;
-    write(
+    write_new(
         &public_path,
         format!(
             "# rule-station public key: give it to every car (rule-car --station-key).\n{}\n",
@@ -115,6 +100,27 @@ pub fn generate(dir: &Path, force: bool) -> Result<(PathBuf, PathBuf, StationPub
         false,
     )?;
     Ok((secret_path, public_path, key.public()))
+}
+
+/// Writes `text` to a new file `p` (replacing one there), readable by its
+/// owner only when `private`.
+///
+/// # Errors
+/// An unwritable place (naming the file).
+pub(crate) fn write_new(p: &Path, text: String, private: bool) -> Result<(), InputError> {
+    let err = |e: std::io::Error| InputError::file(p, format!("cannot write: {e}"));
+    let _ = std::fs::remove_file(p);
+    let mut opts = std::fs::OpenOptions::new();
+    opts.write(true).create_new(true);
+    #[cfg(unix)]
+    if private {
+        use std::os::unix::fs::OpenOptionsExt;
+        opts.mode(0o600);
+    }
+    #[cfg(not(unix))]
+    let _ = private;
+    use std::io::Write;
+    opts.open(p).and_then(|mut f| f.write_all(text.as_bytes())).map_err(err)
 }
 
 /// The short form of a public key people compare: its first 8 bytes in hex.

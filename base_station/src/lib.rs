@@ -19,6 +19,8 @@
 #![warn(missing_debug_implementations)]
 
 pub mod automata;
+#[cfg(feature = "zenoh")]
+pub mod certs;
 pub mod cli;
 #[cfg(feature = "zenoh")]
 pub mod deploy;

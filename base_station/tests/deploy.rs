@@ -628,6 +628,7 @@ fn peer(port: u16) -> zenoh::Session {
     sim_hal::net::open(&sim_hal::net::Endpoints {
         connect: vec![],
         listen: vec![format!("tcp/127.0.0.1:{port}")],
+        security: None,
     })
     .unwrap()
 }
@@ -823,6 +824,7 @@ fn forged_messages_of_every_kind_are_dropped() {
             match sim_hal::net::open(&sim_hal::net::Endpoints {
                 connect: vec![format!("tcp/127.0.0.1:{port}")],
                 listen: vec!["tcp/127.0.0.1:0".into()],
+                security: None,
             }) {
                 Ok(s) => break s,
                 Err(e) if t0.elapsed() < Duration::from_secs(20) => {

@@ -18,8 +18,9 @@ fn main() {
     let n: usize = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(5_000);
     let port = TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
     let listen = format!("tcp/127.0.0.1:{port}");
-    let a = open(&Endpoints { connect: vec![], listen: vec![listen.clone()] }).unwrap();
-    let b = open(&Endpoints::car(vec![listen], vec![])).unwrap();
+    let a =
+        open(&Endpoints { connect: vec![], listen: vec![listen.clone()], security: None }).unwrap();
+    let b = open(&Endpoints::car(vec![listen], vec![], None)).unwrap();
     let keys = Keys::new("latency").unwrap();
     let key = keys.sync("H1", 0);
     let t0 = Instant::now();

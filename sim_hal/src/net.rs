@@ -43,8 +43,14 @@ use crate::chassis::{Chassis, green_for_axis};
 use crate::spec::{Kind, WorldSpec};
 use crate::world::layout;
 
+mod security;
+pub use security::{AccessRules, ROUTER_NAME, STATION_NAME, Security, Tls, router_config};
+
 /// The station's default endpoint.
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+
+/// The station's default endpoint over TLS.
+pub const DEFAULT_TLS_ENDPOINT: &str = "tls/127.0.0.1:7447";
 
 /// A network failure.
 #[derive(Debug)]
@@ -171,35 +177,51 @@ pub struct Endpoints {
     pub connect: Vec<String>,
     /// Endpoints to listen on.
     pub listen: Vec<String>,
+    /// zenoh's transport security (mutual TLS and access rules), if on.
+    pub security: Option<Security>,
 }
 
 impl Endpoints {
-    /// A station's: listen on `listen` (default [`DEFAULT_ENDPOINT`]) unless
-    /// it connects somewhere, then on an ephemeral loopback port.
-    pub fn station(connect: Vec<String>, listen: Vec<String>) -> Self {
+    /// A station's: listen on `listen` (default [`DEFAULT_ENDPOINT`], or
+    /// [`DEFAULT_TLS_ENDPOINT`] with TLS) unless it connects somewhere,
+    /// then on an ephemeral loopback port.
+    pub fn station(connect: Vec<String>, listen: Vec<String>, security: Option<Security>) -> Self {
+        let (default, ephemeral) = Self::defaults(security.as_ref());
         let listen = match (connect.is_empty(), listen.is_empty()) {
             (_, false) => listen,
-            (true, true) => vec![DEFAULT_ENDPOINT.to_owned()],
-            (false, true) => vec!["tcp/127.0.0.1:0".to_owned()],
+            (true, true) => vec![default.to_owned()],
+            (false, true) => vec![ephemeral.to_owned()],
         };
-        Endpoints { connect, listen }
+        Endpoints { connect, listen, security }
     }
 
-    /// A car's: connect to `connect` (default [`DEFAULT_ENDPOINT`], also
-    /// when it listens somewhere given: a car must find its station); listen
-    /// on an ephemeral loopback port unless told where.
-    pub fn car(connect: Vec<String>, listen: Vec<String>) -> Self {
-        let connect = if connect.is_empty() { vec![DEFAULT_ENDPOINT.to_owned()] } else { connect };
-        let listen = if listen.is_empty() { vec!["tcp/127.0.0.1:0".to_owned()] } else { listen };
-        Endpoints { connect, listen }
+    /// A car's: connect to `connect` (default [`DEFAULT_ENDPOINT`], or
+    /// [`DEFAULT_TLS_ENDPOINT`] with TLS, also when it listens somewhere
+    /// given: a car must find its station); listen on an ephemeral loopback
+    /// port unless told where.
+    pub fn car(connect: Vec<String>, listen: Vec<String>, security: Option<Security>) -> Self {
+        let (default, ephemeral) = Self::defaults(security.as_ref());
+        let connect = if connect.is_empty() { vec![default.to_owned()] } else { connect };
+        let listen = if listen.is_empty() { vec![ephemeral.to_owned()] } else { listen };
+        Endpoints { connect, listen, security }
+    }
+
+    fn defaults(security: Option<&Security>) -> (&'static str, &'static str) {
+        match security {
+            None => (DEFAULT_ENDPOINT, "tcp/127.0.0.1:0"),
+            Some(_) => (DEFAULT_TLS_ENDPOINT, "tls/127.0.0.1:0"),
+        }
     }
 }
 
 /// The zenoh configuration of a session: peer mode, multicast scouting
-/// off, the given endpoints, quick reconnection.
+/// off, the given endpoints, quick reconnection, and the transport
+/// security asked for.
 ///
 /// # Errors
-/// An endpoint zenoh does not accept.
+/// An endpoint zenoh does not accept, endpoints that do not match the
+/// security asked for (TLS endpoints without certificates, or TCP ones
+/// with them), a missing certificate file.
 pub fn config(endpoints: &Endpoints) -> Result<zenoh::Config, NetError> {
     let mut c = zenoh::Config::default();
     let list = |v: &[String]| {
@@ -218,6 +240,8 @@ pub fn config(endpoints: &Endpoints) -> Result<zenoh::Config, NetError> {
         "connect/retry",
         "{period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2}",
     )?;
+    let all: Vec<&String> = endpoints.connect.iter().chain(&endpoints.listen).collect();
+    security::apply(&mut c, endpoints.security.as_ref(), &all)?;
     Ok(c)
 }
 
@@ -1149,11 +1173,11 @@ mod test {
 
     #[test]
     fn endpoints_default_to_loopback() {
-        let s = Endpoints::station(vec![], vec![]);
+        let s = Endpoints::station(vec![], vec![], None);
         assert_eq!(s.listen, [DEFAULT_ENDPOINT]);
-        let s = Endpoints::station(vec!["tcp/127.0.0.1:9000".into()], vec![]);
+        let s = Endpoints::station(vec!["tcp/127.0.0.1:9000".into()], vec![], None);
         assert_eq!(s.listen, ["tcp/127.0.0.1:0"]);
-        let c = Endpoints::car(vec![], vec![]);
+        let c = Endpoints::car(vec![], vec![], None);
         assert_eq!(
             (c.connect.as_slice(), c.listen.as_slice()),
             (&[DEFAULT_ENDPOINT.to_owned()][..], &["tcp/127.0.0.1:0".to_owned()][..])
@@ -1161,10 +1185,20 @@ mod test {
         assert!(config(&c).is_ok());
         // Listening elsewhere keeps the default connect: the car still
         // finds the station.
-        let c = Endpoints::car(vec![], vec!["tcp/127.0.0.1:7500".into()]);
+        let c = Endpoints::car(vec![], vec!["tcp/127.0.0.1:7500".into()], None);
         assert_eq!(c.connect, [DEFAULT_ENDPOINT]);
         assert_eq!(c.listen, ["tcp/127.0.0.1:7500"]);
-        let c = Endpoints::car(vec!["tcp/10.0.0.1:7447".into()], vec![]);
+        let c = Endpoints::car(vec!["tcp/10.0.0.1:7447".into()], vec![], None);
         assert_eq!(c.connect, ["tcp/10.0.0.1:7447"]);
+        // With TLS, the defaults are TLS endpoints on loopback.
+        let tls = Tls { ca: "ca.pem".into(), cert: "C1.pem".into(), key: "C1.key".into() };
+        let secure = Some(Security { tls, rules: None });
+        let c = Endpoints::car(vec![], vec![], secure.clone());
+        assert_eq!(
+            (c.connect[0].as_str(), c.listen[0].as_str()),
+            (DEFAULT_TLS_ENDPOINT, "tls/127.0.0.1:0")
+        );
+        let s = Endpoints::station(vec![], vec![], secure);
+        assert_eq!(s.listen, [DEFAULT_TLS_ENDPOINT]);
     }
 }

@@ -17,7 +17,7 @@ use rule_station::diagnostic::InputError;
 use rule_station::mission::Mission;
 use rule_station::simulation::city_spec;
 use rule_station::synthesis::strategy::mission_file_hash;
-use sim_hal::net::{CarConfig, CarExit, Endpoints, Keys, Level, open, peak_memory_kib, run_car};
+use sim_hal::net::{CarConfig, CarExit, Endpoints, Keys, Level, peak_memory_kib, run_car};
 use zenoh::Wait;
 
 /// Run one car of a deployment: a simulated body driven by the robot firmware, over zenoh.
@@ -41,6 +41,9 @@ struct Args {
     /// A zenoh endpoint to listen on (repeatable; default an ephemeral port on 127.0.0.1).
     #[arg(long, value_name = "ENDPOINT")]
     listen: Vec<String>,
+    /// zenoh's transport security (the car's certificate names it).
+    #[command(flatten)]
+    tls: args::TlsArgs,
     /// The car's speed, in m/s.
     #[arg(long, default_value_t = 0.25, value_parser = args::speed)]
     speed: f64,
@@ -130,8 +133,9 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
         linger: Duration::from_millis(500),
         lights_silence: Duration::from_secs(3),
     };
-    let endpoints = Endpoints::car(args.connect.clone(), args.listen.clone());
-    let session = open(&endpoints).map_err(|e| CliError::Failed(e.to_string()))?;
+    let security = rule_station::cli::cmd::net::security(&args.tls, &cfg.keys, &mission);
+    let endpoints = Endpoints::car(args.connect.clone(), args.listen.clone(), security);
+    let session = rule_station::cli::cmd::net::open_checked(&endpoints)?;
     let name = args.name.clone();
     let mut log = |level: Level, line: &str| match level {
         Level::Warn => tracing::warn!(target: "rule_car", "rule-car {name}: {line}"),

@@ -39,6 +39,8 @@ pub enum Command {
     Inspect(InspectArgs),
     /// Make the station's key pair: station.key signs, station.pub goes to every car.
     Keygen(KeygenArgs),
+    /// Make the team's TLS certificates for zenoh's mutual TLS (--tls-ca ...).
+    Certs(CertsArgs),
     /// Start the flashed team, watch it over zenoh and give the verdict.
     Monitor(MonitorArgs),
     /// Print a shell completion script (bash, zsh, fish, elvish, powershell).
@@ -270,6 +272,54 @@ pub struct NetArgs {
     /// (make it with `rule-station keygen`).
     #[arg(long, value_name = "FILE", default_value = crate::keys::SECRET_FILE)]
     pub key: PathBuf,
+    /// zenoh's transport security.
+    #[command(flatten)]
+    pub tls: TlsArgs,
+}
+
+/// zenoh's own transport security, for the station and the cars: mutual
+/// TLS with the team's certificates (`rule-station certs`), and the
+/// mission's access rules by certificate name.
+#[derive(Debug, Args, Clone, Default)]
+pub struct TlsArgs {
+    /// The team's certificate authority (PEM). With it zenoh runs over
+    /// mutual TLS: every endpoint is tls/HOST:PORT (the defaults become
+    /// tls/127.0.0.1:...) and every node must show a certificate it signed.
+    #[arg(long, value_name = "CA.pem", requires_all = ["tls_cert", "tls_key"])]
+    pub tls_ca: Option<PathBuf>,
+    /// This node's certificate (PEM): its common name, `station` or the
+    /// car's name, is its identity in the access rules.
+    #[arg(long, value_name = "CERT.pem", requires = "tls_ca")]
+    pub tls_cert: Option<PathBuf>,
+    /// This node's private key (PEM).
+    #[arg(long, value_name = "KEY.pem", requires = "tls_ca")]
+    pub tls_key: Option<PathBuf>,
+    /// With TLS, do not apply the mission's access rules (each car may then
+    /// publish on any key of the mission; signatures and tags still hold).
+    #[arg(long, requires = "tls_ca")]
+    pub no_access_rules: bool,
+}
+
+/// `rule-station certs M.toml [--out DIR] [--host H]... [--days N] [--force]`.
+#[derive(Debug, Args)]
+pub struct CertsArgs {
+    /// The mission: one certificate per robot, named as the robot.
+    pub mission: PathBuf,
+    /// Where to write ca.pem, ca.key, station.pem, station.key, router.pem,
+    /// router.key and ROBOT.pem, ROBOT.key for each robot.
+    #[arg(long, value_name = "DIR", default_value = "tls")]
+    pub out: PathBuf,
+    /// A host name or IP address the nodes are reached at, put in every
+    /// certificate (repeatable; default localhost and 127.0.0.1).
+    #[arg(long, value_name = "HOST")]
+    pub host: Vec<String>,
+    /// How many days the certificates are valid.
+    #[arg(long, value_name = "N", default_value_t = 365,
+          value_parser = clap::value_parser!(u32).range(1..=3650))]
+    pub days: u32,
+    /// Replace certificates already there.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `rule-station keygen [--out DIR] [--force]`.

@@ -37,7 +37,7 @@ pub fn run(args: &DeployArgs) -> Result<ExitCode, CliError> {
             out.display()
         ));
         let d = crate::deploy::Deployment::new(mission, &task, tables, &out, station)?;
-        let session = net::session(&args.net)?;
+        let session = net::session(&d, &args.net)?;
         net::flash(&d, &session, &args.net)?;
         net::run(&d, &session, &args.net, &args.run)
     }

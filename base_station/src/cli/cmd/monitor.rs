@@ -17,7 +17,7 @@ pub fn run(args: &MonitorArgs) -> Result<ExitCode, CliError> {
             net::beside(&args.outdir, args.mission.as_deref(), args.task.as_deref());
         let station = crate::keys::load_secret(&args.net.key)?;
         let d = crate::deploy::Deployment::load(&args.outdir, &mission, &task, station)?;
-        let s = net::session(&args.net)?;
+        let s = net::session(&d, &args.net)?;
         net::run(&d, &s, &args.net, &args.run)
     }
     #[cfg(not(feature = "zenoh"))]

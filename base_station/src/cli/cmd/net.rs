@@ -15,9 +15,11 @@ mod imp {
     use std::time::Duration;
 
     use crate::cli::CliError;
-    use sim_hal::net::{Endpoints, open};
+    use crate::diagnostic::InputError;
+    use crate::mission::Mission;
+    use sim_hal::net::{AccessRules, Endpoints, Keys, Security, Tls, open};
 
-    use crate::cli::args::{NetArgs, RunArgs};
+    use crate::cli::args::{NetArgs, RunArgs, TlsArgs};
     use crate::deploy::{Deployment, FlashOutcome, MonitorOptions, Verdict, flash_team, monitor};
 
     /// The mission and task paths for a compile output directory: the given
@@ -39,13 +41,47 @@ mod imp {
             .map_err(|_| CliError::Failed(format!("--{what} {s} is not a number of seconds")))
     }
 
+    /// The transport security the `--tls-*` flags ask for, with the
+    /// mission's access rules unless `--no-access-rules`.
+    pub fn security(tls: &TlsArgs, keys: &Keys, mission: &Mission) -> Option<Security> {
+        let ca = tls.tls_ca.clone()?;
+        let tls_files = Tls {
+            ca,
+            cert: tls.tls_cert.clone().unwrap_or_default(),
+            key: tls.tls_key.clone().unwrap_or_default(),
+        };
+        let rules = (!tls.no_access_rules).then(|| AccessRules {
+            root: keys.root().to_owned(),
+            robots: mission.robots.iter().map(|r| r.name.clone()).collect(),
+        });
+        Some(Security { tls: tls_files, rules })
+    }
+
+    /// Opens a session on `endpoints`: endpoints that do not fit the
+    /// security asked for, or missing certificates, are bad input (exit 2);
+    /// a port in use or a network failure exit 1.
+    ///
+    /// # Errors
+    /// As said.
+    pub fn open_checked(endpoints: &Endpoints) -> Result<zenoh::Session, CliError> {
+        sim_hal::net::config(endpoints).map_err(|e| {
+            let flag = if endpoints.security.is_some() { "--tls-ca" } else { "--connect/--listen" };
+            CliError::Input(InputError::flag(flag, e.0))
+        })?;
+        open(endpoints).map_err(|e| CliError::Failed(e.to_string()))
+    }
+
+    fn endpoints(d: &Deployment, net: &NetArgs) -> Endpoints {
+        let security = security(&net.tls, &d.keys, &d.mission);
+        Endpoints::station(net.connect.clone(), net.listen.clone(), security)
+    }
+
     /// Opens the station's session.
     ///
     /// # Errors
     /// A bad endpoint or a port in use.
-    pub fn session(net: &NetArgs) -> Result<zenoh::Session, CliError> {
-        let e = Endpoints::station(net.connect.clone(), net.listen.clone());
-        open(&e).map_err(|e| CliError::Failed(e.to_string()))
+    pub fn session(d: &Deployment, net: &NetArgs) -> Result<zenoh::Session, CliError> {
+        open_checked(&endpoints(d, net))
     }
 
     /// Flashes every car and prints a line per car.
@@ -58,7 +94,7 @@ mod imp {
         // Say what the station waits for, where, and for how long, before
         // a silence of up to `--wait` seconds.
         let names: Vec<&str> = d.mission.robots.iter().map(|r| r.name.as_str()).collect();
-        let e = Endpoints::station(net.connect.clone(), net.listen.clone());
+        let e = endpoints(d, net);
         let place = if e.connect.is_empty() {
             format!("listening on {}", e.listen.join(", "))
         } else {
