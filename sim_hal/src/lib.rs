@@ -19,6 +19,7 @@ pub mod car;
 pub mod chassis;
 #[cfg(feature = "zenoh")]
 pub mod net;
+pub mod node;
 pub mod qemu;
 pub mod radio;
 pub mod spec;

@@ -1,0 +1,1032 @@
+//! The car node, sans-IO: one car process's side of the deployment
+//! conversation (`docs/deployment.md`) as state machines with no network
+//! in them. [`CarNode`] holds what lasts across plans (the boot key, the
+//! plan's keys and stamps, the lights, the team's liveliness, the status
+//! and events it says); [`PlanRun`] runs one accepted plan on the
+//! simulated body with the `robot-fw` executor. They are fed bytes that
+//! arrived (table queries, controls, lights, wait-and-leave frames,
+//! liveliness changes) and the wall clock in Unix microseconds, and queue
+//! what to say ([`NodeOutput`]). `sim_hal::net::run_car` (feature `zenoh`)
+//! is their driver: it moves bytes between zenoh and these machines, and
+//! sleeps between passes.
+//!
+//! ```text
+//!            on_query (hello, flash)              on_control: Start
+//! Unflashed ──────────────────────────► Armed ───────────────────────► running (PlanRun)
+//!     ▲          on_query with a resume point ─────────────────────────►   │ tick: Done, GaveUp,
+//!     └──────────── forget_plan (after the linger) ◄──────── finish ◄──────┘ on_control: Abort
+//! ```
+
+use std::collections::{HashMap, VecDeque};
+use std::fmt;
+use std::time::Duration as WallDuration;
+
+use nalgebra::Point2;
+use robot_fw::Executor;
+use robot_fw::executor::{Phase as ExecPhase, State};
+use robot_fw::run::{perform, run_once};
+use robot_fw::time::Instant;
+use shared_proto::auth::{self, StationPublic, TeamKey};
+use shared_proto::deploy::{
+    Body, CarStatus, Control, DecodeError, Envelope, Event, EventKind, FlashReply, HelloReply,
+    LIGHT_CYCLE_MS, Light, Phase, Refusal, Resume, Stamp, TIME_SCALE_MILLI, light_east_west,
+};
+use shared_proto::sync::SyncMessage;
+use shared_proto::table::{PeerSet, StrategyTable, TableError};
+
+use crate::car::{CarIo, Report};
+use crate::chassis::{Chassis, green_for_axis};
+use crate::spec::{Kind, WorldSpec};
+use crate::world::layout;
+
+/// A network failure, or a name that cannot be a key.
+#[derive(Debug)]
+pub struct NetError(pub String);
+
+impl fmt::Display for NetError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for NetError {}
+
+/// Checks that `name` can be one chunk of a key expression: letters,
+/// digits, `_`, `-` and `.` only.
+///
+/// # Errors
+/// The name, and what it names, in words.
+pub fn check_chunk(what: &str, name: &str) -> Result<(), NetError> {
+    if !name.is_empty()
+        && name.bytes().all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'))
+    {
+        Ok(())
+    } else {
+        Err(NetError(format!(
+            "{what} `{name}` cannot be part of a zenoh key expression: use letters, digits, `_`, `-` and `.` only"
+        )))
+    }
+}
+
+/// The key expressions of one mission.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Keys {
+    root: String,
+}
+
+impl Keys {
+    /// The keys under `rule/<mission>`.
+    ///
+    /// # Errors
+    /// A mission name that cannot be a key chunk.
+    pub fn new(mission: &str) -> Result<Keys, NetError> {
+        check_chunk("mission name", mission)?;
+        Ok(Keys { root: format!("rule/{mission}") })
+    }
+
+    /// `rule/<mission>`.
+    pub fn root(&self) -> &str {
+        &self.root
+    }
+
+    /// Where a car takes its table.
+    pub fn table(&self, car: &str) -> String {
+        format!("{}/car/{car}/table", self.root)
+    }
+
+    /// A car's status.
+    pub fn status(&self, car: &str) -> String {
+        format!("{}/car/{car}/status", self.root)
+    }
+
+    /// A car's events.
+    pub fn events(&self, car: &str) -> String {
+        format!("{}/car/{car}/events", self.root)
+    }
+
+    /// A car's liveliness token.
+    pub fn alive(&self, car: &str) -> String {
+        format!("{}/car/{car}/alive", self.root)
+    }
+
+    /// Every car's `what` (`status`, `events`, `alive`).
+    pub fn every_car(&self, what: &str) -> String {
+        format!("{}/car/*/{what}", self.root)
+    }
+
+    /// Commands to the team.
+    pub fn control(&self) -> String {
+        format!("{}/control", self.root)
+    }
+
+    /// One intersection's lights.
+    pub fn light(&self, vertex: &str) -> String {
+        format!("{}/light/{vertex}", self.root)
+    }
+
+    /// Every intersection's lights.
+    pub fn lights(&self) -> String {
+        format!("{}/light/*", self.root)
+    }
+
+    /// The wait-and-leave messages of one occurrence of a shared request.
+    pub fn sync(&self, request: &str, occurrence: u16) -> String {
+        format!("{}/sync/{request}/{occurrence}", self.root)
+    }
+
+    /// Every wait-and-leave message.
+    pub fn every_sync(&self) -> String {
+        format!("{}/sync/**", self.root)
+    }
+
+    /// `name` as a key chunk, or `index` when the name has characters a key
+    /// expression cannot hold (request names may contain `'`).
+    pub fn chunk(name: &str, index: u16) -> String {
+        if check_chunk("", name).is_ok() { name.to_owned() } else { index.to_string() }
+    }
+
+    /// The car named in a key of [`Keys::every_car`], if it is one.
+    pub fn car_of<'k>(&self, key: &'k str) -> Option<&'k str> {
+        let rest = key.strip_prefix(self.root.as_str())?.strip_prefix("/car/")?;
+        rest.split('/').next()
+    }
+}
+
+/// One car process's setup.
+#[derive(Clone, Debug)]
+pub struct CarConfig {
+    /// The car's name.
+    pub name: String,
+    /// Its robot index in the mission.
+    pub robot: u8,
+    /// The hash of the mission file it loaded.
+    pub mission: u64,
+    /// The station's public key: the car acts only on what it signed.
+    pub station: StationPublic,
+    /// The mission's keys.
+    pub keys: Keys,
+    /// The city, the requests and the team (tables unused).
+    pub world: WorldSpec,
+    /// Its speed in m/s.
+    pub speed: f64,
+    /// Time from being in front of a lot to being parked (simulated).
+    pub park: robot_fw::time::Duration,
+    /// The firmware's timings (simulated).
+    pub executor: robot_fw::Config,
+    /// The loop period, in wall time.
+    pub tick: WallDuration,
+    /// Status is published on change and at least this often.
+    pub status_every: WallDuration,
+    /// Exit after one plan ends (done or aborted) instead of waiting for
+    /// the next flash.
+    pub once: bool,
+    /// Exit if no plan starts within this long (of the start, or of the
+    /// end of the last plan).
+    pub idle_limit: Option<WallDuration>,
+    /// Give a plan up after this long, in wall time.
+    pub run_limit: Option<WallDuration>,
+    /// After a plan ends, keep publishing the final status this long before
+    /// the next plan (or the exit), so watchers see it.
+    pub linger: WallDuration,
+    /// With no signed light from the station for this long, the car follows
+    /// the lights' rule on its own ([`light_east_west`], from the start's
+    /// cycle): a station that died does not leave the team at red lights.
+    pub lights_silence: WallDuration,
+}
+
+/// How a car process ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CarExit {
+    /// It finished its plan.
+    Done,
+    /// The station aborted the plan.
+    Aborted,
+    /// The car gave the plan up: its run limit passed.
+    GaveUp,
+    /// No plan started within the idle limit.
+    Idle,
+}
+
+/// How much a car log line matters: `rule-car` shows warnings always,
+/// information by default, and details with `-v`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Level {
+    /// Something went wrong or was refused.
+    Warn,
+    /// Connection, flash, start, every step, meetings, the end of the plan.
+    Info,
+    /// Every wait-and-leave message sent.
+    Debug,
+}
+
+/// What the node says.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum NodeOutput {
+    /// A log line.
+    Log(Level, String),
+    /// Publish this on the car's status key.
+    Status(Vec<u8>),
+    /// Publish this on the car's events key.
+    Event(Vec<u8>),
+    /// Publish this tagged wait-and-leave frame on the sync key of the
+    /// request (its name, or index) and occurrence.
+    Sync {
+        /// The request's key chunk ([`Keys::chunk`]).
+        request: String,
+        /// The occurrence.
+        occurrence: u16,
+        /// The tagged frame.
+        bytes: Vec<u8>,
+    },
+}
+
+/// The keys of a flashed plan.
+#[derive(Clone, Debug)]
+struct PlanKeys {
+    run: u64,
+    /// Tags the team's wait-and-leave frames.
+    team: TeamKey,
+    /// Tags this car's status, events and flash acceptance.
+    car: TeamKey,
+}
+
+/// A plan accepted by a flash.
+#[derive(Clone, Debug)]
+pub struct Plan {
+    table: Vec<u8>,
+    plan: u64,
+    steps: u16,
+    resume: Option<Resume>,
+    scale: u32,
+    keys: PlanKeys,
+}
+
+impl Plan {
+    /// The plan's hash.
+    pub fn hash(&self) -> u64 {
+        self.plan
+    }
+
+    /// The resume point it was flashed with.
+    pub fn resume(&self) -> Option<Resume> {
+        self.resume
+    }
+}
+
+/// What the station asked on the control key, kept until the node acts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Asked {
+    Start { plan: u64, scale: u32, cycle: u32, since_us: u64 },
+    Abort { plan: u64 },
+}
+
+/// Where a node stands between plans.
+#[derive(Clone, Debug)]
+enum Holding {
+    /// No plan.
+    Nothing,
+    /// A flashed plan, waiting for its start.
+    Armed(Plan),
+    /// A flashed plan with a resume point: it runs at once.
+    Resumed(Plan),
+}
+
+/// What [`CarNode::poll_idle`] says.
+#[derive(Debug)]
+pub enum Idle {
+    /// Still waiting for a plan.
+    Waiting,
+    /// Run this plan now.
+    Run(Plan),
+    /// No plan started within the idle limit.
+    TimedOut,
+}
+
+/// One car process's side of the conversation. See the module's docs.
+#[derive(Debug)]
+pub struct CarNode<'c> {
+    cfg: &'c CarConfig,
+    boot_secret: [u8; 32],
+    boot: [u8; 32],
+    /// Team members whose liveliness token is not on the network.
+    absent: PeerSet,
+    lights: HashMap<u16, bool>,
+    /// When each intersection's light last came from the station, Unix µs.
+    light_heard: HashMap<u16, u64>,
+    /// The lights' rule of the running plan: cycle (simulated ms), its
+    /// wall-clock start (µs) and the time scale (thousandths).
+    light_rule: Option<(u64, u64, u64)>,
+    pos: Vec<Point2<f64>>,
+    seq: u32,
+    status: CarStatus,
+    last_status_us: Option<u64>,
+    /// The keys of the plan it holds (armed or running).
+    keys: Option<PlanKeys>,
+    /// The last stamp taken on the control key, and per intersection.
+    last_control: u64,
+    last_light: HashMap<u16, u64>,
+    holding: Holding,
+    asked: Option<Asked>,
+    /// When the node began to wait for a plan, Unix µs.
+    idle_since_us: u64,
+    /// Frames dropped as unauthenticated since the last report, and when it was.
+    unreported: u64,
+    dropped_total: u64,
+    dropped_said_us: Option<u64>,
+    out: VecDeque<NodeOutput>,
+}
+
+impl<'c> CarNode<'c> {
+    /// A car process of `cfg` with boot key `boot_secret` (X25519, fresh
+    /// for each process), started at `now_us`; it says its status at once.
+    pub fn new(cfg: &'c CarConfig, boot_secret: [u8; 32], now_us: u64) -> CarNode<'c> {
+        let boot = auth::public_of(&boot_secret);
+        let mut node = CarNode {
+            cfg,
+            boot_secret,
+            boot,
+            absent: PeerSet(
+                (0..cfg.world.cars.len().min(64))
+                    .filter(|&i| i != usize::from(cfg.robot))
+                    .fold(0, |m, i| m | 1 << i),
+            ),
+            lights: HashMap::new(),
+            light_heard: HashMap::new(),
+            light_rule: None,
+            pos: layout(&cfg.world).into_iter().collect(),
+            seq: 0,
+            status: CarStatus {
+                robot: cfg.robot,
+                run: 0,
+                boot: auth::boot_id(&boot),
+                plan: 0,
+                phase: Phase::Unflashed,
+                step: 0,
+                steps: 0,
+                vertex: cfg.world.cars.get(usize::from(cfg.robot)).map_or(0, |c| c.start),
+                waiting_on: PeerSet::default(),
+            },
+            last_status_us: None,
+            keys: None,
+            last_control: 0,
+            last_light: HashMap::new(),
+            holding: Holding::Nothing,
+            asked: None,
+            idle_since_us: now_us,
+            unreported: 0,
+            dropped_total: 0,
+            dropped_said_us: None,
+            out: VecDeque::new(),
+        };
+        node.publish_status(now_us, true);
+        node
+    }
+
+    /// The next thing to say, in order.
+    pub fn poll_output(&mut self) -> Option<NodeOutput> {
+        self.out.pop_front()
+    }
+
+    /// The car's status as it last said it (or will say it).
+    pub fn status(&self) -> CarStatus {
+        self.status
+    }
+
+    /// Frames dropped as unauthenticated since the start.
+    pub fn dropped(&self) -> u64 {
+        self.dropped_total
+    }
+
+    /// The team members whose car process is gone.
+    pub fn absent(&self) -> PeerSet {
+        self.absent
+    }
+
+    fn log(&mut self, level: Level, line: impl Into<String>) {
+        self.out.push_back(NodeOutput::Log(level, line.into()));
+    }
+
+    fn envelope<'a>(&self, body: Body<'a>) -> Envelope<'a> {
+        Envelope { mission: self.cfg.mission, body }
+    }
+
+    /// Says the status when `force`, or when its period has passed.
+    pub fn publish_status(&mut self, now_us: u64, force: bool) {
+        let every = u64::try_from(self.cfg.status_every.as_micros()).unwrap_or(u64::MAX);
+        let due = self.last_status_us.is_none_or(|t| now_us.saturating_sub(t) >= every);
+        if force || due {
+            let plain = self.envelope(Body::Status(self.status)).to_vec();
+            // Tagged with the car key once there is one: before a flash a
+            // status is only a hint (the station decides nothing on it).
+            let bytes = match &self.keys {
+                Some(k) => auth::tagged(&plain, &k.car),
+                None => plain,
+            };
+            self.out.push_back(NodeOutput::Status(bytes));
+            self.last_status_us = Some(now_us);
+        }
+    }
+
+    fn event(&mut self, at_us: u64, kind: EventKind) {
+        let Some(keys) = &self.keys else { return };
+        let ev = Event {
+            robot: self.cfg.robot,
+            run: keys.run,
+            boot: self.status.boot,
+            seq: self.seq,
+            at_us,
+            kind,
+        };
+        let bytes = auth::tagged(&self.envelope(Body::Event(ev)).to_vec(), &keys.car);
+        self.seq = self.seq.wrapping_add(1);
+        self.out.push_back(NodeOutput::Event(bytes));
+    }
+
+    /// Counts a frame dropped as unauthenticated, and says how many at most
+    /// once a second (a flood is one line, not one per frame).
+    fn drop_frame(&mut self, now_us: u64, what: &str) {
+        self.unreported += 1;
+        self.dropped_total += 1;
+        if self.dropped_said_us.is_none_or(|t| now_us.saturating_sub(t) >= 1_000_000) {
+            let n = self.unreported;
+            self.log(Level::Warn, format!("dropped {n} unauthenticated frame(s), the last {what}"));
+            self.unreported = 0;
+            self.dropped_said_us = Some(now_us);
+        }
+    }
+
+    /// The message of a frame the station signed, or `None` (counted).
+    fn signed<'b>(&mut self, now_us: u64, bytes: &'b [u8], what: &str) -> Option<Envelope<'b>> {
+        let env = auth::open_signed(bytes, &self.cfg.station)
+            .ok()
+            .and_then(|m| Envelope::decode(m, self.cfg.mission).ok());
+        if env.is_none() {
+            self.drop_frame(now_us, what);
+        }
+        env
+    }
+
+    /// Answers one query on the car's table key (a hello or a flash) with
+    /// the bytes of its reply. `twin`: another car process of this name
+    /// has a table queryable on the network (a flash is then refused).
+    /// `running`: the plan and step the car runs (a flash is then refused
+    /// as busy). An accepted flash is held: armed, or, with a resume
+    /// point, to run at once ([`CarNode::poll_idle`]).
+    pub fn on_query(
+        &mut self,
+        now_us: u64,
+        bytes: &[u8],
+        twin: bool,
+        running: Option<(u64, u16)>,
+    ) -> Vec<u8> {
+        // One verification of the signature. Whatever does not decode as
+        // this mission's is dropped and counted; a signed flash of another
+        // mission file is refused by name.
+        let env = auth::open_signed(bytes, &self.cfg.station)
+            .map(|m| Envelope::decode(m, self.cfg.mission));
+        if !matches!(env, Ok(Ok(_))) {
+            self.drop_frame(now_us, "on the table key");
+        }
+        let env = match env {
+            Ok(Ok(env)) => Ok(env),
+            Ok(Err(DecodeError::ForeignMission { found, .. })) => {
+                Err(Refusal::ForeignMissionFile { found })
+            }
+            Ok(Err(_)) | Err(_) => Err(Refusal::Unauthenticated),
+        };
+        let (reply, plan) = match env {
+            Err(r) => (FlashReply::Refused(r), None),
+            Ok(Envelope { body: Body::Hello, .. }) => {
+                let hello = HelloReply { robot: self.cfg.robot, boot: self.boot };
+                return self.envelope(Body::HelloReply(hello)).to_vec();
+            }
+            Ok(env) => self.judge_flash(env, twin, running),
+        };
+        let plain = self.envelope(Body::FlashReply(reply)).to_vec();
+        match (reply, plan) {
+            (FlashReply::Accepted { plan: hash, steps }, Some(p)) => {
+                self.log(Level::Info, format!("flashed: plan {hash:016x}, {steps} steps"));
+                // The tag proves that this car opened the team key.
+                let out = auth::tagged(&plain, &p.keys.car);
+                self.hold(now_us, p);
+                out
+            }
+            (FlashReply::Refused(r), _) => {
+                self.log(Level::Warn, format!("refused a flash: {r}"));
+                plain
+            }
+            _ => plain,
+        }
+    }
+
+    /// Takes an accepted plan: its keys, fresh stamps, the status.
+    fn hold(&mut self, now_us: u64, p: Plan) {
+        self.keys = Some(p.keys.clone());
+        self.last_control = 0;
+        self.last_light.clear();
+        self.asked = None;
+        self.status.run = p.keys.run;
+        self.status.plan = p.plan;
+        self.status.steps = p.steps;
+        self.status.step = p.resume.map_or(0, |r| r.step);
+        if let Some(r) = p.resume {
+            self.status.vertex = r.vertex;
+            self.light_rule = Some((
+                u64::from(r.light_cycle_ms),
+                r.lights_since_us,
+                u64::from(r.time_scale_milli),
+            ));
+            self.holding = Holding::Resumed(p);
+        } else {
+            self.status.phase = Phase::Armed;
+            self.holding = Holding::Armed(p);
+            self.publish_status(now_us, true);
+        }
+    }
+
+    fn judge_flash(
+        &self,
+        env: Envelope<'_>,
+        twin: bool,
+        running: Option<(u64, u16)>,
+    ) -> (FlashReply, Option<Plan>) {
+        let refuse = |r| (FlashReply::Refused(r), None);
+        let Body::Flash { robot, run, boot, station_key, sealed, resume, table } = env.body else {
+            return refuse(Refusal::Malformed);
+        };
+        if let Some((plan, step)) = running {
+            return refuse(Refusal::Busy { plan, step });
+        }
+        if robot != self.cfg.robot {
+            return refuse(Refusal::WrongRobot { mine: self.cfg.robot, sent: robot });
+        }
+        if boot != self.boot {
+            // A flash recorded for another process (or replayed).
+            return refuse(Refusal::NotThisProcess);
+        }
+        if twin {
+            return refuse(Refusal::DuplicateName);
+        }
+        let Some(team) = auth::open(&self.boot_secret, &station_key, run, robot, &sealed) else {
+            return refuse(Refusal::Unauthenticated);
+        };
+        let t = match StrategyTable::from_bytes(table) {
+            Ok(t) => t,
+            Err(e) => return refuse(Refusal::Table(e)),
+        };
+        let header = *t.header();
+        if header.robot != self.cfg.robot {
+            return refuse(Refusal::Table(TableError::ForeignRobot {
+                expected: self.cfg.robot,
+                found: header.robot,
+            }));
+        }
+        if usize::from(header.team) != self.cfg.world.cars.len()
+            || usize::from(header.vertices) != self.cfg.world.vertices.len()
+            || usize::from(header.requests) != self.cfg.world.requests.len()
+        {
+            return refuse(Refusal::Table(TableError::BadHeader));
+        }
+        if let Some(r) = resume {
+            if !self.resume_fits(&t, r) {
+                return refuse(Refusal::BadResume);
+            }
+        }
+        let keys = PlanKeys { run, car: team.car_key(robot, auth::boot_id(&self.boot)), team };
+        let plan = Plan {
+            table: table.to_vec(),
+            plan: header.plan_hash,
+            steps: header.steps,
+            resume,
+            scale: resume.map_or(1000, |r| r.time_scale_milli),
+            keys,
+        };
+        (FlashReply::Accepted { plan: header.plan_hash, steps: header.steps }, Some(plan))
+    }
+
+    /// A resume point is one the plan can reach: a step of the table, the
+    /// car at that step's vertex when it has arrived, else at the previous
+    /// step's (or at its start, for step 0), and a time scale and light
+    /// cycle cars accept.
+    fn resume_fits(&self, t: &StrategyTable<'_>, r: Resume) -> bool {
+        if r.step > t.header().steps
+            || !TIME_SCALE_MILLI.contains(&r.time_scale_milli)
+            || !LIGHT_CYCLE_MS.contains(&r.light_cycle_ms)
+        {
+            return false;
+        }
+        if usize::from(r.vertex) >= self.cfg.world.vertices.len() {
+            return false;
+        }
+        let vertex_of = |k: u16| t.steps().nth(usize::from(k)).map(|s| s.vertex);
+        let start = self.cfg.world.cars.get(usize::from(self.cfg.robot)).map(|c| c.start);
+        match (r.arrived, r.step) {
+            (true, k) => vertex_of(k) == Some(r.vertex),
+            (false, 0) => start == Some(r.vertex) || vertex_of(0) == Some(r.vertex),
+            (false, k) => vertex_of(k - 1) == Some(r.vertex),
+        }
+    }
+
+    /// Drops the plan and its keys: back to waiting for a flash.
+    pub fn forget_plan(&mut self, now_us: u64) {
+        self.keys = None;
+        self.light_rule = None;
+        self.last_control = 0;
+        self.last_light.clear();
+        self.holding = Holding::Nothing;
+        self.asked = None;
+        self.status.phase = Phase::Unflashed;
+        self.status.plan = 0;
+        self.status.run = 0;
+        self.idle_since_us = now_us;
+        self.publish_status(now_us, true);
+    }
+
+    /// A team member's liveliness token appeared or went: a peer whose car
+    /// process is gone is absent, and no meeting with it starts its service.
+    pub fn on_alive(&mut self, name: &str, present: bool) {
+        let Some(i) = self.cfg.world.cars.iter().position(|c| c.name == name) else { return };
+        if i >= 64 || i == usize::from(self.cfg.robot) {
+            return;
+        }
+        let bit = 1u64 << i;
+        if present {
+            self.absent.0 &= !bit;
+        } else {
+            self.log(Level::Info, format!("peer {name} is gone"));
+            self.absent.0 |= bit;
+        }
+    }
+
+    /// `true` for a stamp of the plan's run, later than the last one taken
+    /// on its key (`light`: an intersection's, else the control key's).
+    fn fresh(&mut self, stamp: Stamp, light: Option<u16>) -> bool {
+        let Some(k) = &self.keys else { return false };
+        if stamp.run != k.run {
+            return false;
+        }
+        let last = match light {
+            Some(v) => self.last_light.entry(v).or_insert(0),
+            None => &mut self.last_control,
+        };
+        if stamp.seq <= *last {
+            return false;
+        }
+        *last = stamp.seq;
+        true
+    }
+
+    /// A frame on a light key: taken if the station signed it for this
+    /// run, later than the intersection's last.
+    pub fn on_light(&mut self, now_us: u64, bytes: &[u8]) {
+        let Some(env) = self.signed(now_us, bytes, "on a light key") else { return };
+        match env.body {
+            Body::Light(stamp, Light { vertex, east_west }) if self.fresh(stamp, Some(vertex)) => {
+                self.lights.insert(vertex, east_west);
+                self.light_heard.insert(vertex, now_us);
+            }
+            _ => self.drop_frame(now_us, "a stale or misplaced light"),
+        }
+    }
+
+    /// A frame on the control key: a start or an abort, taken if the
+    /// station signed it for this run, later than the last, and (a start)
+    /// with a time scale and light cycle cars accept.
+    pub fn on_control(&mut self, now_us: u64, bytes: &[u8]) {
+        let Some(env) = self.signed(now_us, bytes, "on the control key") else { return };
+        let Body::Control(stamp, control) = env.body else {
+            self.drop_frame(now_us, "a non-control message on the control key");
+            return;
+        };
+        if !self.fresh(stamp, None) {
+            self.drop_frame(now_us, "a stale control (another run, or replayed)");
+            return;
+        }
+        match control {
+            Control::Start { plan, time_scale_milli, light_cycle_ms, lights_since_us } => {
+                if !TIME_SCALE_MILLI.contains(&time_scale_milli)
+                    || !LIGHT_CYCLE_MS.contains(&light_cycle_ms)
+                {
+                    self.log(
+                        Level::Warn,
+                        format!(
+                            "refused a start: time scale {time_scale_milli}/1000 or light cycle {light_cycle_ms} ms out of range"
+                        ),
+                    );
+                    return;
+                }
+                self.asked = Some(Asked::Start {
+                    plan,
+                    scale: time_scale_milli,
+                    cycle: light_cycle_ms,
+                    since_us: lights_since_us,
+                });
+            }
+            Control::Abort { plan } => self.asked = Some(Asked::Abort { plan }),
+        }
+    }
+
+    /// A frame on a sync key: its wait-and-leave frame if tagged with the
+    /// team key of `plan`, else `None` (counted).
+    pub fn on_sync(&mut self, now_us: u64, bytes: &[u8], plan: &Plan) -> Option<Vec<u8>> {
+        match auth::open_tagged(bytes, &plan.keys.team) {
+            Ok(frame) => Some(frame.to_vec()),
+            Err(_) => {
+                self.drop_frame(now_us, "a wait-and-leave frame");
+                None
+            }
+        }
+    }
+
+    /// Between plans: the plan to run (armed and started, or resumed),
+    /// still waiting, or timed out (the idle limit passed). An abort of the
+    /// armed plan drops it.
+    pub fn poll_idle(&mut self, now_us: u64) -> Idle {
+        if let Holding::Resumed(_) = self.holding {
+            let Holding::Resumed(p) = std::mem::replace(&mut self.holding, Holding::Nothing) else {
+                unreachable!()
+            };
+            return Idle::Run(p);
+        }
+        let armed = match &self.holding {
+            Holding::Armed(p) => Some(p.plan),
+            _ => None,
+        };
+        match self.asked.take() {
+            Some(Asked::Start { plan, scale, cycle, since_us }) if armed == Some(plan) => {
+                let Holding::Armed(mut p) = std::mem::replace(&mut self.holding, Holding::Nothing)
+                else {
+                    unreachable!()
+                };
+                p.scale = scale;
+                self.light_rule = Some((u64::from(cycle), since_us, u64::from(scale)));
+                return Idle::Run(p);
+            }
+            Some(Asked::Abort { plan }) if armed == Some(plan) => self.forget_plan(now_us),
+            _ => {}
+        }
+        let limit = self.cfg.idle_limit.map(|l| u64::try_from(l.as_micros()).unwrap_or(u64::MAX));
+        if limit.is_some_and(|l| now_us.saturating_sub(self.idle_since_us) >= l) {
+            return Idle::TimedOut;
+        }
+        self.publish_status(now_us, false);
+        Idle::Waiting
+    }
+
+    /// Whether intersection `v` is green at `now_us` for an approach from
+    /// `from`: the station's last light, or, when it has been silent for
+    /// `lights_silence`, the lights' rule of the start.
+    pub fn green(&self, now_us: u64, v: u16, from: u16) -> bool {
+        let silence = u64::try_from(self.cfg.lights_silence.as_micros()).unwrap_or(u64::MAX);
+        let heard = self.light_heard.get(&v).is_some_and(|&t| now_us.saturating_sub(t) < silence);
+        let east_west = match (heard, self.light_rule) {
+            (true, _) | (false, None) => self.lights.get(&v).copied(),
+            (false, Some((cycle, since_us, scale))) => {
+                let sim_ms = (u128::from(now_us.saturating_sub(since_us)) * u128::from(scale)
+                    / 1_000_000) as u64;
+                Some(light_east_west(v, sim_ms, cycle))
+            }
+        };
+        east_west.is_some_and(|ew| green_for_axis(&self.pos, v, from, ew))
+    }
+
+    fn send_sync(&mut self, frame: &[u8], team: &TeamKey) {
+        let Ok(m) = SyncMessage::decode(frame) else { return };
+        let name = self.cfg.world.requests.get(usize::from(m.request)).map_or("", String::as_str);
+        let request = Keys::chunk(name, m.request);
+        self.log(
+            Level::Debug,
+            format!("wait-and-leave message for {name} (occurrence {})", m.occurrence + 1),
+        );
+        let bytes = auth::tagged(frame, team);
+        self.out.push_back(NodeOutput::Sync { request, occurrence: m.occurrence, bytes });
+    }
+
+    /// Turns the firmware's reports into events and status; `true` if the
+    /// status changed.
+    fn report(&mut self, at_us: u64, reports: Vec<Report>, exec: &Executor<'_>) -> bool {
+        let before = self.status;
+        let world = &self.cfg.world;
+        let vertex_name =
+            |v: u16| world.vertices.get(usize::from(v)).map_or("?".to_owned(), |x| x.name.clone());
+        let request_name =
+            |r: u16| world.requests.get(usize::from(r)).cloned().unwrap_or_else(|| format!("#{r}"));
+        let car_names = |mask: u64| -> String {
+            let names: Vec<&str> = (0..world.cars.len())
+                .filter(|&i| i < 64 && mask & (1 << i) != 0)
+                .map(|i| world.cars[i].name.as_str())
+                .collect();
+            names.join(", ")
+        };
+        for r in reports {
+            match r {
+                Report::Progress(step, vertex) => {
+                    self.log(Level::Info, format!("step {step}: at {}", vertex_name(vertex)));
+                    self.status.vertex = vertex;
+                    self.event(at_us, EventKind::Reached { step, vertex });
+                }
+                Report::Begin(request, occurrence) => {
+                    let what = match occurrence {
+                        // For people the first meeting is occurrence 1.
+                        Some(k) => format!(
+                            "meeting for {} (occurrence {}): every owner is here, serving",
+                            request_name(request),
+                            k + 1
+                        ),
+                        None => format!("serving {}", request_name(request)),
+                    };
+                    self.log(Level::Info, what);
+                    self.event(at_us, EventKind::ServiceStart { request, occurrence });
+                }
+                Report::End(request) => {
+                    self.log(Level::Debug, format!("served {}", request_name(request)));
+                    self.event(at_us, EventKind::ServiceEnd { request });
+                }
+                Report::Waiting(request, occurrence, missing) => {
+                    if missing != 0 && self.status.waiting_on != PeerSet(missing) {
+                        let line = format!(
+                            "at the meeting for {} (occurrence {}): waiting for {}",
+                            request_name(request),
+                            occurrence + 1,
+                            car_names(missing)
+                        );
+                        self.log(Level::Info, line);
+                    }
+                    self.status.waiting_on = PeerSet(missing);
+                }
+                Report::Fault(robot_fw::Fault::StepTimeout { step, vertex }) => {
+                    self.log(
+                        Level::Warn,
+                        format!("step {step} (to vertex {vertex}) overran its timeout"),
+                    );
+                    self.event(at_us, EventKind::StepTimeout { step, vertex });
+                }
+                Report::Fault(f) => self.log(Level::Warn, format!("firmware fault: {f:?}")),
+            }
+        }
+        let state = exec.state();
+        self.status.step = step_of(state);
+        self.status.phase = match state {
+            State::Ready | State::Moving { .. } => Phase::Moving,
+            State::Serving { .. } => Phase::Serving,
+            State::Meeting { meeting, .. } => {
+                if !matches!(meeting.phase, ExecPhase::Waiting) {
+                    self.status.waiting_on = PeerSet::default();
+                }
+                Phase::Meeting
+            }
+            State::Done => Phase::Done,
+        };
+        if !matches!(state, State::Meeting { .. }) {
+            self.status.waiting_on = PeerSet::default();
+        }
+        self.status != before
+    }
+}
+
+/// One accepted plan, running on the simulated body: the executor over
+/// the plan's table, the chassis, the firmware's queues. Fed the
+/// wait-and-leave frames that arrived ([`PlanRun::deliver`]) and the wall
+/// clock ([`PlanRun::tick`]); it says what it does through its node.
+#[derive(Debug)]
+pub struct PlanRun<'p> {
+    plan: &'p Plan,
+    exec: Executor<'p>,
+    body: Chassis,
+    io: CarIo,
+    t0_us: u64,
+    last_ms: u64,
+}
+
+impl<'p> PlanRun<'p> {
+    /// Starts `plan` (from its resume point, if any) at `now_us`.
+    ///
+    /// # Errors
+    /// A table accepted at the flash that does not load (a bug).
+    pub fn start(node: &mut CarNode<'_>, plan: &'p Plan, now_us: u64) -> Result<Self, NetError> {
+        let cfg = node.cfg;
+        let mut exec = Executor::new(&plan.table, plan.plan, cfg.robot, cfg.executor)
+            .map_err(|e| NetError(format!("a table accepted at the flash does not load: {e}")))?;
+        let start = plan.resume.map_or(node.status.vertex, |r| r.vertex);
+        let mut io = CarIo::default();
+        let step = plan.resume.map_or(0, |r| r.step);
+        node.log(
+            Level::Info,
+            format!(
+                "started at step {step} of {} (simulated time x{:.2})",
+                plan.steps,
+                plan.scale as f64 / 1000.0
+            ),
+        );
+        node.event(now_us, EventKind::Started { step });
+        let outputs = match plan.resume {
+            Some(r) => exec.resume(r.step, r.arrived, Instant::ZERO),
+            None => exec.handle(robot_fw::Input::Start, Instant::ZERO),
+        };
+        for o in &outputs {
+            let _ = perform(&mut io, o);
+        }
+        Ok(PlanRun {
+            plan,
+            exec,
+            body: Chassis::new(start, cfg.speed),
+            io,
+            t0_us: now_us,
+            last_ms: 0,
+        })
+    }
+
+    /// The step the executor is at.
+    pub fn step(&self) -> u16 {
+        step_of(self.exec.state())
+    }
+
+    /// The plan and step, as a flash refused as busy names them.
+    pub fn busy(&self) -> (u64, u16) {
+        (self.plan.plan, self.step())
+    }
+
+    /// A wait-and-leave frame that arrived (already checked by
+    /// [`CarNode::on_sync`]).
+    pub fn deliver(&mut self, frame: Vec<u8>) {
+        self.io.inbox.push_back(frame);
+    }
+
+    /// One pass at `now_us`: an abort of this plan, the run limit, the
+    /// body and the firmware, the frames and events they produce. The
+    /// end of the plan, when it ends.
+    pub fn tick(&mut self, node: &mut CarNode<'_>, now_us: u64) -> Option<CarExit> {
+        let cfg = node.cfg;
+        self.exec.set_absent(node.absent);
+        if let Some(Asked::Abort { plan }) = node.asked {
+            node.asked = None;
+            if plan == self.plan.plan {
+                let _ = perform(&mut self.io, &robot_fw::Output::Stop);
+                return Some(self.finish(node, now_us, CarExit::Aborted));
+            }
+        }
+        let elapsed = now_us.saturating_sub(self.t0_us);
+        let limit = cfg.run_limit.map(|l| u64::try_from(l.as_micros()).unwrap_or(u64::MAX));
+        if limit.is_some_and(|l| elapsed >= l) {
+            node.log(Level::Warn, "run limit reached: giving the plan up");
+            let _ = perform(&mut self.io, &robot_fw::Output::Stop);
+            return Some(self.finish(node, now_us, CarExit::GaveUp));
+        }
+        let now = (u128::from(elapsed) * u128::from(self.plan.scale) / 1_000_000) as u64;
+        let kinds =
+            |v: u16| cfg.world.vertices.get(usize::from(v)).map_or(Kind::Region, |v| v.kind);
+        {
+            let n = &*node;
+            let green = |v: u16, from: u16, _t: u64| n.green(now_us, v, from);
+            let dt = now.saturating_sub(self.last_ms);
+            self.body.advance(now, dt, kinds, cfg.park.total_millis(), green, &mut self.io.sensors);
+        }
+        self.last_ms = now;
+        self.io.now = Instant::from_millis(now);
+        let pass = run_once(&mut self.exec, &mut self.io).unwrap_or_default();
+        if pass.bad_frames > 0 {
+            node.log(Level::Warn, format!("refused {} malformed sync frame(s)", pass.bad_frames));
+        }
+        for cmd in std::mem::take(&mut self.io.commands) {
+            self.body.command(cmd, &node.pos);
+        }
+        for frame in std::mem::take(&mut self.io.outbox) {
+            node.send_sync(&frame, &self.plan.keys.team);
+        }
+        let changed = node.report(now_us, std::mem::take(&mut self.io.reports), &self.exec);
+        if self.exec.is_done() {
+            node.event(now_us, EventKind::Done);
+            return Some(self.finish(node, now_us, CarExit::Done));
+        }
+        node.publish_status(now_us, changed);
+        None
+    }
+
+    fn finish(&self, node: &mut CarNode<'_>, now_us: u64, exit: CarExit) -> CarExit {
+        match exit {
+            CarExit::Done => node.status.phase = Phase::Done,
+            CarExit::GaveUp => {
+                node.status.phase = Phase::Aborted;
+                let step = node.status.step;
+                node.event(now_us, EventKind::GaveUp { step });
+            }
+            CarExit::Aborted | CarExit::Idle => {
+                node.status.phase = Phase::Aborted;
+                node.event(now_us, EventKind::Aborted);
+            }
+        }
+        node.status.waiting_on = PeerSet::default();
+        node.publish_status(now_us, true);
+        exit
+    }
+}
+
+fn step_of(state: State) -> u16 {
+    match state {
+        State::Ready => 0,
+        State::Moving { step, .. } | State::Serving { step, .. } | State::Meeting { step, .. } => {
+            step
+        }
+        State::Done => u16::MAX,
+    }
+}
