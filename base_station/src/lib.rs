@@ -24,6 +24,7 @@ pub mod certs;
 pub mod cli;
 #[cfg(feature = "zenoh")]
 pub mod deploy;
+pub mod deployment;
 pub mod diagnostic;
 pub mod generate;
 pub mod keys;

@@ -2,7 +2,7 @@
 //! with what the network delivers (liveliness changes, car frames, answers
 //! to its own questions) and the wall clock, that answers with what to say
 //! (signed controls and lights, questions to a car, log lines) and, at the
-//! end, the verdict. [`super::monitor`] is its zenoh driver; the tests below
+//! end, the verdict. `crate::deploy::monitor` is its zenoh driver; the tests below
 //! drive it one state at a time, with no network.
 //!
 //! ```text
@@ -33,7 +33,7 @@ use crate::automata::Symbol;
 use crate::automata::derive::{TermId, Terms};
 use crate::mission::VertexKind;
 use crate::simulation::Verdict;
-use sim_hal::net::Keys;
+use sim_hal::node::Keys;
 
 /// What the network delivered to the station.
 #[derive(Clone, Debug)]
@@ -849,7 +849,7 @@ mod tests {
     use shared_proto::table::Action;
 
     use super::{Input, Judge, MonitorReport, Output};
-    use crate::deploy::{Deployment, FlashOutcome, MonitorOptions, Verdict};
+    use crate::deployment::{Deployment, FlashOutcome, MonitorOptions, Verdict};
     use crate::mission::Mission;
     use crate::task::Task;
 
