@@ -1,0 +1,467 @@
+//! The whole deployment conversation with no network: the station's
+//! sans-IO judge (`rule_station::deployment::Judge`) and one sans-IO car
+//! node per robot (`sim_hal::node::CarNode` and `PlanRun`, the firmware's
+//! executor on the simulated body) exchange their bytes through an
+//! in-memory bus that a test can make lossy, duplicating, or cut, on a
+//! clock of its own. The same machines run under zenoh in `rule-station
+//! deploy` and `rule-car`; here every run is deterministic from its seed and
+//! takes no wall time to speak of.
+
+use std::path::Path;
+use std::time::Duration;
+
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::{RngCore, SeedableRng};
+use rule_station::deployment::{Deployment, Input, Judge, MonitorOptions, MonitorReport, Output};
+use rule_station::mission::Mission;
+use rule_station::task::Task;
+use shared_proto::auth::StationKey;
+use shared_proto::deploy::Phase;
+use sim_hal::node::{CarConfig, CarNode, Idle, Keys, NodeOutput, Plan, PlanRun};
+
+const T0: u64 = 1_800_000_000_000_000;
+/// One pass of every machine, in wall microseconds.
+const PASS: u64 = 2_000;
+
+fn deployment(example: &str) -> Deployment {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples").join(example);
+    let mission = Mission::load(&dir.join("mission.toml")).unwrap();
+    let path = dir.join("task.re");
+    let task = Task::parse(&path, Task::read(&path).unwrap(), &mission.alphabet).unwrap();
+    let s = rule_station::synthesis::synthesize(&mission, &task, &Default::default()).unwrap();
+    let tables = s.robots.iter().map(|p| p.table.clone()).collect();
+    let d =
+        Deployment::new(mission, &task, tables, &dir, StationKey::from_secret([3; 32])).unwrap();
+    d.run.set(0x0b5e_55ed);
+    d
+}
+
+fn config(d: &Deployment, robot: usize) -> CarConfig {
+    let name = d.mission.robots[robot].name.clone();
+    CarConfig {
+        name,
+        robot: robot as u8,
+        mission: d.mission_file,
+        station: d.station.public(),
+        keys: Keys::new(&d.mission.name).unwrap(),
+        world: rule_station::simulation::city_spec(&d.mission),
+        speed: 0.25,
+        park: robot_fw::time::Duration::from_millis(800),
+        executor: robot_fw::Config::new(
+            robot_fw::time::Duration::from_millis(2000),
+            robot_fw::time::Duration::from_millis(200),
+            robot_fw::time::Duration::from_secs(8),
+        ),
+        tick: Duration::from_millis(2),
+        status_every: Duration::from_millis(500),
+        once: true,
+        idle_limit: None,
+        run_limit: None,
+        linger: Duration::from_millis(500),
+        lights_silence: Duration::from_secs(3),
+    }
+}
+
+/// One car process: its node and, once started, its run.
+struct Car<'c> {
+    node: CarNode<'c>,
+    run: Option<PlanRun<'static>>,
+    plan: Option<&'static Plan>,
+}
+
+/// When a car crashes: a test of its status.
+type When = fn(&shared_proto::deploy::CarStatus) -> bool;
+
+/// What a scenario does to the bus and the cars.
+#[derive(Default)]
+struct Faults {
+    /// Each wait-and-leave frame is lost with this probability, and
+    /// delivered twice with this one.
+    loss: f64,
+    dup: f64,
+    /// The station is gone from this time on (nothing it says arrives, it
+    /// hears nothing).
+    station_dies_at: Option<u64>,
+    /// Car `.0` crashes at the first pass where its status says `.1`, and
+    /// a new process of it comes up `.2` µs later.
+    crash: Option<(usize, When, u64)>,
+}
+
+struct World<'c> {
+    d: &'c Deployment,
+    cfgs: &'c [CarConfig],
+    cars: Vec<Option<Car<'c>>>,
+    judge: Judge<'c>,
+    rng: ChaCha8Rng,
+    faults: Faults,
+    now: u64,
+    report: Option<MonitorReport>,
+    log: Vec<String>,
+}
+
+impl<'c> World<'c> {
+    fn new(d: &'c Deployment, cfgs: &'c [CarConfig], faults: Faults, seed: u64) -> World<'c> {
+        let opts = MonitorOptions {
+            time_scale: 20.0,
+            timeout: Duration::from_secs(300),
+            ..Default::default()
+        };
+        let mut w = World {
+            d,
+            cfgs,
+            cars: Vec::new(),
+            judge: Judge::new(d, opts, T0),
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            faults,
+            now: T0,
+            report: None,
+            log: Vec::new(),
+        };
+        for i in 0..cfgs.len() {
+            let car = w.boot(i);
+            w.cars.push(Some(car));
+            w.flash(i, None);
+        }
+        w
+    }
+
+    fn station_alive(&self) -> bool {
+        self.faults.station_dies_at.is_none_or(|t| self.now < t)
+    }
+
+    fn boot(&mut self, i: usize) -> Car<'c> {
+        let mut secret = [0u8; 32];
+        self.rng.fill_bytes(&mut secret);
+        let mut node = CarNode::new(&self.cfgs[i], secret, self.now);
+        // Liveliness with history: it hears of every car process up.
+        for (k, c) in self.cars.iter().enumerate() {
+            if c.is_some() && k != i {
+                node.on_alive(&self.cfgs[k].name, true);
+            }
+        }
+        if self.station_alive() {
+            self.judge.handle(self.now, Input::Alive { robot: i, present: true });
+        }
+        for (k, c) in self.cars.iter_mut().enumerate() {
+            if let (Some(c), true) = (c, k != i) {
+                c.node.on_alive(&self.cfgs[i].name, true);
+            }
+        }
+        Car { node, run: None, plan: None }
+    }
+
+    /// The station's hello and flash to car `i`, as `deploy::flash_one`
+    /// sends them; the outcome.
+    fn flash(
+        &mut self,
+        i: usize,
+        resume: Option<shared_proto::deploy::Resume>,
+    ) -> rule_station::deployment::FlashOutcome {
+        let now = self.now;
+        let Some(car) = self.cars[i].as_mut() else {
+            return rule_station::deployment::FlashOutcome::Missing;
+        };
+        let hello = car.node.on_query(now, &self.d.hello_request(), false, None);
+        let boot = match self.d.hello_answer(i, &[hello]) {
+            Ok(b) => b,
+            Err(o) => return o,
+        };
+        let mut eph = [0u8; 32];
+        self.rng.fill_bytes(&mut eph);
+        let flash = match self.d.flash_request(i, &boot, resume, &eph) {
+            Ok(f) => f,
+            Err(o) => return o,
+        };
+        let reply = car.node.on_query(now, &flash, false, None);
+        self.d.flash_answer(i, &boot, &[reply], Duration::ZERO)
+    }
+
+    /// One pass: every car runs, the bus carries what they said, the
+    /// judge hears it, ticks, and what it says reaches the cars.
+    fn pass(&mut self) {
+        self.now += PASS;
+        let now = self.now;
+        // A crash, and the new process.
+        if let Some((i, when, after)) = self.faults.crash {
+            if self.cars[i].as_ref().is_some_and(|c| when(&c.node.status()) && c.run.is_some()) {
+                self.cars[i] = None;
+                self.log.push(format!("{:.2}s crash of car {i}", (now - T0) as f64 / 1e6));
+                if self.station_alive() {
+                    self.judge.handle(now, Input::Alive { robot: i, present: false });
+                }
+                let name = self.cfgs[i].name.clone();
+                for c in self.cars.iter_mut().flatten() {
+                    c.node.on_alive(&name, false);
+                }
+                self.faults.crash = Some((i, |_| false, now + after));
+            } else if self.cars[i].is_none() && now >= after {
+                let car = self.boot(i);
+                self.cars[i] = Some(car);
+                self.faults.crash = None;
+            }
+        }
+        let mut said: Vec<(usize, NodeOutput)> = Vec::new();
+        for (i, slot) in self.cars.iter_mut().enumerate() {
+            let Some(car) = slot else { continue };
+            if car.run.is_none() && car.node.status().phase != Phase::Done {
+                if let Idle::Run(plan) = car.node.poll_idle(now) {
+                    let plan: &'static Plan = Box::leak(Box::new(plan));
+                    car.plan = Some(plan);
+                    car.run = Some(PlanRun::start(&mut car.node, plan, now).unwrap());
+                }
+            }
+            if let Some(run) = car.run.as_mut() {
+                if run.tick(&mut car.node, now).is_some() {
+                    car.run = None;
+                }
+            } else {
+                car.node.publish_status(now, false);
+            }
+            while let Some(o) = car.node.poll_output() {
+                said.push((i, o));
+            }
+        }
+        for (i, o) in said {
+            match o {
+                NodeOutput::Log(_, line) => self.log.push(format!("{} {line}", self.cfgs[i].name)),
+                NodeOutput::Status(bytes) if self.station_alive() => {
+                    self.judge.handle(now, Input::Status { robot: i, bytes: &bytes });
+                }
+                NodeOutput::Event(bytes) if self.station_alive() => {
+                    self.judge.handle(now, Input::Event { robot: i, bytes: &bytes });
+                }
+                NodeOutput::Sync { bytes, .. } => {
+                    for (k, slot) in self.cars.iter_mut().enumerate() {
+                        let Some(car) = slot else { continue };
+                        if k == i
+                            || self.rng.next_u64() as f64 / (u64::MAX as f64) < self.faults.loss
+                        {
+                            continue;
+                        }
+                        let copies =
+                            if (self.rng.next_u64() as f64 / u64::MAX as f64) < self.faults.dup {
+                                2
+                            } else {
+                                1
+                            };
+                        for _ in 0..copies {
+                            if let (Some(plan), Some(run)) = (car.plan, car.run.as_mut()) {
+                                if let Some(frame) = car.node.on_sync(now, &bytes, plan) {
+                                    run.deliver(frame);
+                                }
+                            }
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
+        if !self.station_alive() {
+            return;
+        }
+        self.judge.tick(now);
+        while let Some(o) = self.judge.poll_output() {
+            match o {
+                Output::Log(l) => self.log.push(l),
+                Output::Control(b) => {
+                    self.cars.iter_mut().flatten().for_each(|c| c.node.on_control(now, &b))
+                }
+                Output::Light { bytes, .. } => {
+                    self.cars.iter_mut().flatten().for_each(|c| c.node.on_light(now, &bytes))
+                }
+                Output::Abort(frames) => {
+                    for b in frames {
+                        self.cars.iter_mut().flatten().for_each(|c| c.node.on_control(now, &b));
+                    }
+                }
+                Output::Hello(i) => {
+                    let boot = self.cars[i].as_mut().and_then(|car| {
+                        let hello = car.node.on_query(now, &self.d.hello_request(), false, None);
+                        self.d.hello_answer(i, &[hello]).ok()
+                    });
+                    let boot = boot.map(|b| shared_proto::auth::boot_id(&b));
+                    self.judge.handle(now, Input::Hello { robot: i, boot });
+                }
+                Output::Reflash(i, r) => {
+                    let outcome = self.flash(i, Some(r));
+                    self.judge.handle(now, Input::Flashed { robot: i, outcome });
+                }
+                Output::NotReady(why) => panic!("not ready: {why}"),
+                Output::End(r) => self.report = Some(r),
+            }
+        }
+    }
+
+    /// Runs until the judge's verdict, or (the station dead) every car is
+    /// done, within `limit_s` seconds of the bus's clock.
+    fn run(&mut self, limit_s: u64) {
+        let until = T0 + limit_s * 1_000_000;
+        while self.now < until {
+            self.pass();
+            if self.report.is_some() {
+                return;
+            }
+            let all_done = self.cars.iter().flatten().all(|c| c.node.status().phase == Phase::Done);
+            if !self.station_alive() && all_done {
+                return;
+            }
+        }
+        panic!("no end within {limit_s} s:\n{}", self.log.join("\n"));
+    }
+}
+
+fn configs(d: &Deployment) -> Vec<CarConfig> {
+    (0..d.mission.robots.len()).map(|i| config(d, i)).collect()
+}
+
+#[test]
+fn the_paper_s_team_runs_to_a_satisfied_verdict_with_no_network() {
+    let d = deployment("rule_city");
+    let cfgs = configs(&d);
+    let mut w = World::new(&d, &cfgs, Faults::default(), 1);
+    w.run(120);
+    let r = w.report.as_ref().unwrap();
+    assert_eq!(
+        r.verdict,
+        rule_station::deployment::Verdict::Satisfied,
+        "{r:?}\n{}",
+        w.log.join("\n")
+    );
+    assert_eq!(r.word.join(" "), "H1 L1 L2 H2 L3 L1");
+    assert_eq!(r.dropped, 0);
+}
+
+#[test]
+fn five_cars_satisfy_their_task_over_a_lossy_duplicating_bus() {
+    let d = deployment("five_cars");
+    let cfgs = configs(&d);
+    for seed in 0..3 {
+        let faults = Faults { loss: 0.3, dup: 0.2, ..Faults::default() };
+        let mut w = World::new(&d, &cfgs, faults, seed);
+        w.run(300);
+        let r = w.report.as_ref().unwrap();
+        assert_eq!(r.verdict, rule_station::deployment::Verdict::Satisfied, "seed {seed}: {r:?}");
+        assert!(r.safety_violations.is_empty());
+    }
+}
+
+#[test]
+fn a_car_that_crashes_at_a_meeting_is_reflashed_there_and_the_run_is_satisfied() {
+    let d = deployment("rule_city");
+    let cfgs = configs(&d);
+    let faults = Faults {
+        crash: Some((0, |st| st.phase == Phase::Meeting, 1_500_000)),
+        ..Faults::default()
+    };
+    let mut w = World::new(&d, &cfgs, faults, 7);
+    w.run(120);
+    let r = w.report.as_ref().unwrap();
+    let log = w.log.join("\n");
+    assert_eq!(r.verdict, rule_station::deployment::Verdict::Satisfied, "{r:?}\n{log}");
+    assert_eq!(r.reflashed, vec![d.mission.robots[0].name.clone()], "{log}");
+    assert!(log.contains("already there"), "{log}");
+}
+
+#[test]
+fn when_the_station_dies_the_cars_finish_on_the_lights_rule() {
+    let d = deployment("rule_city");
+    let cfgs = configs(&d);
+    let faults = Faults { station_dies_at: Some(T0 + 1_000_000), ..Faults::default() };
+    let mut w = World::new(&d, &cfgs, faults, 3);
+    w.run(300);
+    assert!(w.report.is_none());
+    for c in w.cars.iter().flatten() {
+        assert_eq!(c.node.status().phase, Phase::Done, "{}", w.log.join("\n"));
+    }
+}
+
+#[test]
+fn a_forged_wait_and_leave_frame_is_dropped_and_counted() {
+    let d = deployment("rule_city");
+    let cfgs = configs(&d);
+    let mut w = World::new(&d, &cfgs, Faults::default(), 5);
+    // Run until car 0 runs its plan, then hand it a frame tagged with a
+    // key of another run.
+    while w.cars[0].as_ref().is_none_or(|c| c.run.is_none()) {
+        w.pass();
+    }
+    let other = StationKey::from_secret([8; 32]).team_key(1, d.plan);
+    let frame = shared_proto::auth::tagged(b"not a sync message", &other);
+    let car = w.cars[0].as_mut().unwrap();
+    let before = car.node.dropped();
+    assert!(car.node.on_sync(w.now, &frame, car.plan.unwrap()).is_none());
+    assert_eq!(car.node.dropped(), before + 1);
+    w.run(120);
+    assert_eq!(w.report.as_ref().unwrap().verdict, rule_station::deployment::Verdict::Satisfied);
+}
+
+#[test]
+fn a_car_node_refuses_what_it_must_one_query_at_a_time() {
+    use shared_proto::deploy::{Body, Envelope, FlashReply, Refusal};
+    let d = deployment("rule_city");
+    let cfg = config(&d, 0);
+    let mut node = CarNode::new(&cfg, [5; 32], T0);
+    let refusal = |bytes: &[u8]| match Envelope::decode(bytes, d.mission_file).unwrap().body {
+        Body::FlashReply(FlashReply::Refused(r)) => r,
+        other => panic!("not a refusal: {other:?}"),
+    };
+    // A hello answers with the boot key; a flash sealed for another boot
+    // key, or while another process of the name is up, or of another
+    // robot's table, is refused; nothing unsigned is taken.
+    let hello = node.on_query(T0, &d.hello_request(), false, None);
+    let boot = d.hello_answer(0, &[hello]).unwrap();
+    let eph = [6; 32];
+    let other_boot = shared_proto::auth::public_of(&[7; 32]);
+    let foreign = d.flash_request(0, &other_boot, None, &eph).unwrap();
+    assert_eq!(refusal(&node.on_query(T0, &foreign, false, None)), Refusal::NotThisProcess);
+    let good = d.flash_request(0, &boot, None, &eph).unwrap();
+    assert_eq!(refusal(&node.on_query(T0, &good, true, None)), Refusal::DuplicateName);
+    assert_eq!(
+        refusal(&node.on_query(T0, &good, false, Some((9, 3)))),
+        Refusal::Busy { plan: 9, step: 3 }
+    );
+    let mut unsigned = good.clone();
+    unsigned[10] ^= 1;
+    assert_eq!(refusal(&node.on_query(T0, &unsigned, false, None)), Refusal::Unauthenticated);
+    assert_eq!(node.dropped(), 1);
+    let wrong = d.flash_request(1, &boot, None, &eph).unwrap();
+    assert!(matches!(refusal(&node.on_query(T0, &wrong, false, None)), Refusal::WrongRobot { .. }));
+    assert_eq!(node.status().phase, Phase::Unflashed);
+    // The good flash arms it; a start of another plan, or an unsigned
+    // one, does not run it; an abort of its plan disarms it.
+    let reply = node.on_query(T0, &good, false, None);
+    assert!(matches!(
+        d.flash_answer(0, &boot, &[reply], Duration::ZERO),
+        rule_station::deployment::FlashOutcome::Accepted { .. }
+    ));
+    assert_eq!(node.status().phase, Phase::Armed);
+    let mut j = Judge::new(&d, MonitorOptions::default(), T0);
+    // The judge's own start (and lights) for this plan, and its abort.
+    let cfg1 = config(&d, 1);
+    let mut peer = CarNode::new(&cfg1, [9; 32], T0);
+    let hello = peer.on_query(T0, &d.hello_request(), false, None);
+    let peer_boot = d.hello_answer(1, &[hello]).unwrap();
+    peer.on_query(T0, &d.flash_request(1, &peer_boot, None, &eph).unwrap(), false, None);
+    for (i, n) in [&mut node, &mut peer].into_iter().enumerate() {
+        while let Some(o) = n.poll_output() {
+            if let NodeOutput::Status(b) = o {
+                j.handle(T0, Input::Status { robot: i, bytes: &b });
+            }
+        }
+    }
+    j.tick(T0 + 1);
+    let start = std::iter::from_fn(|| j.poll_output())
+        .find_map(|o| if let Output::Control(b) = o { Some(b) } else { None })
+        .expect("the judge starts the armed team");
+    let mut forged = start.clone();
+    let n = forged.len();
+    forged[n - 1] ^= 1;
+    node.on_control(T0 + 2, &forged);
+    assert!(matches!(node.poll_idle(T0 + 2), Idle::Waiting));
+    node.on_control(T0 + 3, &start);
+    assert!(matches!(node.poll_idle(T0 + 3), Idle::Run(_)));
+    // Replayed, the same start is stale.
+    let before = node.dropped();
+    node.on_control(T0 + 4, &start);
+    assert_eq!(node.dropped(), before + 1);
+}
