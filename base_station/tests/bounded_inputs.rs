@@ -144,6 +144,27 @@ fn a_long_task_compiles() {
 }
 
 #[test]
+fn a_task_longer_than_the_bound_stops_at_the_bound_in_every_construction() {
+    // 300,000 requests in a row under --max-states 10000: each construction
+    // stops as its automaton passes the bound (Thompson's construction
+    // checked it only at the end; the on-demand path built each robot's
+    // local automata with the default bound), naming what grew.
+    let dir = scratch("longer");
+    let task = vec!["L1"; 300_000].join(" ");
+    std::fs::write(dir.join("task.re"), task).unwrap();
+    for (construction, said) in
+        [("explicit", "the task's NFA"), ("on-demand", "robot C1's local automaton")]
+    {
+        let path = dir.join("task.re");
+        let args = ["compile", s(&path), "--construction", construction, "--max-states", "10000"];
+        let o = rule_station(&args);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "{construction}: {e}");
+        assert!(e.contains(said) && e.contains("more than 10000 states"), "{construction}: {e}");
+    }
+}
+
+#[test]
 fn a_refused_flash_leaves_the_previous_images() {
     let dir = scratch("images");
     let o = rule_station(&["compile", s(&dir.join("task.re"))]);

@@ -349,7 +349,8 @@ fn one_bound_on_the_work_names_what_grew_and_what_to_try() {
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     let e = stderr(&o);
     assert!(e.contains("more than 5 states") && e.contains("--max-states"), "{e}");
-    // On demand, the search stops at the bound and says so.
+    // On demand, every step is within the bound too: here a robot's local
+    // automaton (whose NFA grows with the task's text) outgrows it first.
     let o = rule_station(&[
         "compile",
         s(&dir.join("task.re")),
@@ -360,10 +361,9 @@ fn one_bound_on_the_work_names_what_grew_and_what_to_try() {
         "--json",
     ]);
     assert_eq!(o.status.code(), Some(1));
-    let j = json(&o);
-    assert_eq!(j["status"], "no_solution_found");
-    assert!(j["reason"].as_str().unwrap().contains("--max-states"), "{}", j["reason"]);
-    assert_eq!(j["search"]["bounded"], true);
+    let e = stderr(&o);
+    assert!(e.contains("robot C1's local automaton") && e.contains("more than 3 states"), "{e}");
+    assert!(e.contains("--max-states"), "{e}");
     // With the default bound both find the paper's plans.
     for construction in ["explicit", "on-demand"] {
         let o = rule_station(&[

@@ -105,6 +105,10 @@ impl Nfa {
                 }
             };
             frags[i] = Some(frag);
+            // As it grows, not at the end: a long task stops at the limit.
+            if nfa.states.len() > limit {
+                return Err(TooLarge { stage: Stage::Thompson, limit });
+            }
         }
         let root = frags[ast.root().index()].take().expect("the root is built last");
         nfa.add_start(root.start);

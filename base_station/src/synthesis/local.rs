@@ -4,7 +4,7 @@
 //! the implementable automata A_i^E = collapse(T_i (x) Â_i) (Definition 6),
 //! one robot at a time, so never exponential in the team.
 
-use crate::automata::compile::min_dfa;
+use crate::automata::compile::min_dfa_with_limit;
 use crate::automata::determinize::determinize_with_limit;
 use crate::automata::regex::{Ast, NodeId, NodeKind};
 use crate::automata::{Dfa, Nfa, TooLarge, minimize, project};
@@ -34,19 +34,26 @@ fn erase(ast: &Ast, keep: &crate::automata::SymbolSet) -> Ast {
     b.finish(root)
 }
 
-/// A_i = A|Sigma_i for every robot, from the erased expressions.
+/// A_i = A|Sigma_i for every robot, from the erased expressions, each
+/// within `limit` states.
 ///
 /// # Errors
-/// A projection's automaton exceeds the determinization limit.
-pub fn projections(mission: &Mission, task: &Task) -> Result<Vec<Dfa>, TooLarge> {
+/// A projection's automaton exceeds `limit` states: the robot's index,
+/// and the stage that grew.
+pub fn projections(
+    mission: &Mission,
+    task: &Task,
+    limit: usize,
+) -> Result<Vec<Dfa>, (usize, TooLarge)> {
     mission
         .distribution
         .parts()
         .iter()
-        .map(|p| {
+        .enumerate()
+        .map(|(i, p)| {
             let erased = erase(&task.ast, p);
-            let d = min_dfa(&erased, &mission.alphabet)?;
-            project(&d, p)
+            let d = min_dfa_with_limit(&erased, &mission.alphabet, limit).map_err(|e| (i, e))?;
+            project(&d, p).map_err(|e| (i, e))
         })
         .collect()
 }
@@ -73,15 +80,18 @@ pub fn collapse(product: Option<&Nfa>, a_i: &Dfa, limit: usize) -> Result<Dfa, T
 /// collapsed).
 ///
 /// # Errors
-/// A determinization exceeds `limit` states.
+/// A determinization exceeds `limit` states: the robot's index, and the
+/// stage.
 pub fn implementable(
     mission: &Mission,
     projected: &[Dfa],
     limit: usize,
-) -> Result<Vec<Dfa>, TooLarge> {
+) -> Result<Vec<Dfa>, (usize, TooLarge)> {
     projected
         .iter()
         .enumerate()
-        .map(|(i, a)| collapse(motion_product(mission, i, a).as_ref(), a, limit))
+        .map(|(i, a)| {
+            collapse(motion_product(mission, i, a).as_ref(), a, limit).map_err(|e| (i, e))
+        })
         .collect()
 }

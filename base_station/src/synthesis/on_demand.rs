@@ -21,15 +21,20 @@ pub(super) fn synthesize_on_demand(
     use search::{Limits, Mode, Visit};
     let mut clock = Clock::new();
     let dist = &mission.distribution;
-    let projected = local::projections(mission, task)?;
+    // Per robot, so never exponential in the team, and within --max-states
+    // like every other step (a long task makes long local automata).
+    let too_large = |what: &str, (i, e): (usize, crate::automata::TooLarge)| {
+        let robot = mission.robots.get(i).map_or("?", |r| r.name.as_str());
+        SynthesisError::TooLarge(format!(
+            "robot {robot}'s {what}: {e} (raise --max-states; it grows with the task's length, not with the team)"
+        ))
+    };
+    let projected = local::projections(mission, task, config.max_states).map_err(|e| {
+        too_large("local automaton A_i (the task with the other robots' requests erased)", e)
+    })?;
     clock.lap("projections");
-    // Per robot, so never exponential in the team: the default limit of a
-    // determinization (--max-states bounds the search below).
-    let implementable = local::implementable(
-        mission,
-        &projected,
-        crate::automata::determinize::DEFAULT_STATE_LIMIT,
-    )?;
+    let implementable = local::implementable(mission, &projected, config.max_states)
+        .map_err(|e| too_large("implementable automaton A_i^E", e))?;
     clock.lap("implementable");
     let automata = Automata { global: None, projected, implementable, product: None, ag: None };
     let mut out = Synthesis::unsolved(automata, hash, config.objective);
