@@ -189,6 +189,3 @@ pub fn assert_ms_plan(mission: &Mission, robot: usize, plan: &[MsEntry]) {
 pub fn cases(default: u32) -> u32 {
     std::env::var("PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(default)
 }
-
-pub mod explore;
-pub mod wait_and_leave;

@@ -1,4 +1,4 @@
-//! A model of wait-and-leave for [`crate::explore`]: the **real**
+//! A model of wait-and-leave for [`super::explore`]: the **real**
 //! `robot_fw` executor, one per robot, each with a table of meeting steps,
 //! over a network that may lose, duplicate, reorder and delay every frame,
 //! with crashes. Time enters as inputs: a robot's timer fires (its clock
@@ -33,7 +33,7 @@ use robot_fw::{Config, Executor, Input, Output};
 use shared_proto::sync::SyncMessage;
 use shared_proto::table::{Action, Header, Interrupts, PeerSet, Primitive, Step, encode};
 
-use crate::explore::Model;
+use super::explore::Model;
 
 const PLAN: u64 = 0x5afe_0000_0000_0001;
 
@@ -322,11 +322,6 @@ impl WalModel {
             })
             .collect();
         WalModel { scenario, tables, symmetries }
-    }
-
-    /// The scenario.
-    pub fn scenario(&self) -> &Scenario {
-        &self.scenario
     }
 
     fn executor(&self, r: usize) -> Executor<'static> {
@@ -698,18 +693,5 @@ impl Model for WalModel {
 
     fn is_goal(&self, s: &WalState) -> bool {
         s.aborted || s.robots.iter().all(|r| r.up && r.exec.is_done())
-    }
-}
-
-impl WalState {
-    /// Each robot's executor state, for a report.
-    pub fn describe(&self) -> Vec<String> {
-        self.robots
-            .iter()
-            .enumerate()
-            .map(|(i, r)| {
-                format!("robot {i}: {}{}", r.exec.state(), if r.up { "" } else { " (down)" })
-            })
-            .collect()
     }
 }

@@ -9,7 +9,7 @@
 //!
 //! States are merged by a fingerprint the model computes (so it can
 //! abstract what does not matter, such as absolute time); the explorer is
-//! itself tested on models with planted bugs (`tests/tests/model_check.rs`).
+//! itself tested on models with planted bugs (`robot_fw/tests/model_check.rs`).
 
 use std::collections::HashMap;
 use std::fmt::Debug;

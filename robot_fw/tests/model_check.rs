@@ -1,13 +1,15 @@
 //! Wait-and-leave checked exhaustively on the real `robot_fw` executor
-//! (`rule_tests::wait_and_leave` over `rule_tests::explore`): every
+//! (`model::wait_and_leave` over `model::explore`): every
 //! interleaving of timers, deliveries, duplicates, reorderings, losses and
 //! crashes of small teams, within a state bound. The explorer is tested on
 //! planted bugs first: a checker that finds nothing proves nothing. The
 //! state counts and times are printed (`--nocapture`); the facts are in
 //! `docs/wait-and-leave.md`.
 
-use rule_tests::explore::{Report, explore};
-use rule_tests::wait_and_leave::{Act, Faults, Planted, Scenario, WalModel};
+mod model;
+
+use model::explore::{Report, explore};
+use model::wait_and_leave::{Act, Faults, Planted, Scenario, WalModel};
 
 /// The bound of the runs in CI: the 2- and 3-robot configurations are
 /// explored completely within it; 4 robots are explored up to it
