@@ -69,23 +69,19 @@ impl InputError {
 
     /// An error about the file `path` as a whole.
     pub fn file(path: &Path, message: impl Into<String>) -> Self {
-        InputError(Box::new(Inner {
-            message: message.into(),
-            location: path.display().to_string(),
-            line: None,
-            column: None,
-            src: None,
-            span: None,
-            label: String::new(),
-            help: None,
-        }))
+        Self::about(path.display().to_string(), message.into())
     }
 
     /// An error about a command-line flag, `flag` (as typed, `--tls-ca`).
     pub fn flag(flag: &str, message: impl Into<String>) -> Self {
+        Self::about(flag.to_owned(), message.into())
+    }
+
+    /// An error about `location` as a whole (no line, no snippet).
+    fn about(location: String, message: String) -> Self {
         InputError(Box::new(Inner {
-            message: message.into(),
-            location: flag.to_owned(),
+            message,
+            location,
             line: None,
             column: None,
             src: None,
