@@ -59,7 +59,7 @@ fn planted_bugs_are_found() {
     // trace that leads to it.
     let r = check(Scenario::one_meeting(3, fair()).with_bug(Planted::ServeOneShort));
     let (why, trace) = r.violation.expect("serving one owner short is found");
-    assert!(why.contains("before robot"), "{why}");
+    assert!(why.contains("is at the meeting") || why.contains("before robot"), "{why}");
     assert!(!trace.is_empty());
     // Never merge `ready`: every robot then leaves only by the linger; on a
     // lossy network a robot can leave a peer that never heard that all

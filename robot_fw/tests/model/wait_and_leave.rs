@@ -444,6 +444,39 @@ impl WalModel {
         }
     }
 
+    /// Knowledge soundness, in every state: what a robot at a meeting
+    /// believes of its peers is true. Every owner in its `present` has
+    /// reached the meeting (it is there, or served it), and every owner in
+    /// its `ready` has begun serving it. Services are safe because of this.
+    fn unsound(s: &WalState) -> Option<String> {
+        let at = |o: usize, req: u16, occ: u16| {
+            s.served[o].contains(&(req, occ))
+                || matches!(s.robots[o].exec.state(), State::Meeting { meeting, .. }
+                    if meeting.request == req && meeting.occurrence == occ)
+        };
+        for (r, robot) in s.robots.iter().enumerate() {
+            let State::Meeting { meeting: m, .. } = robot.exec.state() else { continue };
+            if !robot.up {
+                continue;
+            }
+            for o in (0..s.robots.len()).filter(|&o| o != r) {
+                if m.present.contains(o) && !at(o, m.request, m.occurrence) {
+                    return Some(format!(
+                        "robot {r} believes robot {o} is at the meeting for request {} occurrence {}, and it is not",
+                        m.request, m.occurrence
+                    ));
+                }
+                if m.ready.contains(o) && !s.served[o].contains(&(m.request, m.occurrence)) {
+                    return Some(format!(
+                        "robot {r} believes robot {o} is ready for request {} occurrence {}, and it has not begun serving",
+                        m.request, m.occurrence
+                    ));
+                }
+            }
+        }
+        None
+    }
+
     /// The hash of `s` with robot `i` renamed `p[i]`.
     fn hash_under(&self, s: &WalState, p: &[usize]) -> u64 {
         let mut h = std::collections::hash_map::DefaultHasher::new();
@@ -688,7 +721,7 @@ impl Model for WalModel {
     }
 
     fn violation(&self, s: &WalState) -> Option<String> {
-        s.violation.clone()
+        s.violation.clone().or_else(|| Self::unsound(s))
     }
 
     fn is_goal(&self, s: &WalState) -> bool {
