@@ -45,10 +45,11 @@ fn lossy() -> Faults {
     Faults { loss: true, ..Faults::default() }
 }
 
-/// Safe, and (when complete) nobody stranded under fair delivery.
+/// Safe, explored completely, and nobody stranded under fair delivery.
 fn safe_and_live(s: Scenario) -> Report<Act> {
     let r = check(s);
     assert!(r.violation.is_none(), "{:?}", r.violation);
+    assert!(r.complete, "bounded: raise RULE_MODEL_STATES");
     assert!(r.stranded.is_none(), "stranded: {:?}", r.stranded);
     r
 }
@@ -77,7 +78,7 @@ fn planted_bugs_are_found() {
 #[test]
 fn one_meeting_of_two_and_three_owners_is_safe_and_live() {
     for n in 2..=3 {
-        assert!(safe_and_live(Scenario::one_meeting(n, fair())).complete, "{n}");
+        safe_and_live(Scenario::one_meeting(n, fair()));
     }
 }
 
@@ -99,16 +100,16 @@ fn one_meeting_of_four_owners_is_safe_within_the_bound() {
 
 #[test]
 fn two_occurrences_never_mix() {
-    for n in 2..=3 {
-        let r = safe_and_live(Scenario::two_occurrences(n, fair()));
-        assert!(r.complete || n == 3, "{n}");
-    }
+    safe_and_live(Scenario::two_occurrences(2, fair()));
+    // Three owners, two occurrences: safe within the bound.
+    let r = check(Scenario::two_occurrences(3, fair()));
+    assert!(r.violation.is_none(), "{:?}", r.violation);
 }
 
 #[test]
 fn two_requests_with_different_owners_and_a_late_owner_are_safe_and_live() {
-    assert!(safe_and_live(Scenario::two_requests(fair())).complete);
-    assert!(safe_and_live(Scenario::late_owner(fair())).complete);
+    safe_and_live(Scenario::two_requests(fair()));
+    safe_and_live(Scenario::late_owner(fair()));
 }
 
 #[test]

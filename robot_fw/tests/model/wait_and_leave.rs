@@ -184,6 +184,10 @@ pub struct WalState {
     /// Which robots heard a frame at their current meeting (a planted bug
     /// uses it).
     heard: u64,
+    /// Each robot's clock (ms) when it last had news at its meeting: its
+    /// arrival, the end of its service, or a frame of an owner that was
+    /// not ready (the linger rule's base, kept apart from the executor's).
+    news: Vec<u64>,
     violation: Option<String>,
 }
 
@@ -444,6 +448,54 @@ impl WalModel {
         }
     }
 
+    /// After robot `r` moved from state `before` (on a frame `heard`, or a
+    /// timer): the ghost news of the linger rule, and the rule itself: a
+    /// robot leaves a meeting before every owner is known ready only after
+    /// `linger` without news.
+    fn follow(&self, s: &mut WalState, r: usize, before: State, heard: Option<Msg>) {
+        let now = s.robots[r].now.total_millis();
+        let after = s.robots[r].exec.state();
+        let meeting = |st: State| match st {
+            State::Meeting { meeting, .. } => Some(meeting),
+            _ => None,
+        };
+        let (b, a) = (meeting(before), meeting(after));
+        let same = |x: &robot_fw::executor::Meeting, y: &robot_fw::executor::Meeting| {
+            x.request == y.request && x.occurrence == y.occurrence
+        };
+        match (b, a) {
+            (Some(x), Some(y)) if same(&x, &y) => {
+                if !matches!(x.phase, Phase::Leaving) && matches!(y.phase, Phase::Leaving) {
+                    s.news[r] = now;
+                }
+            }
+            (Some(x), _) => {
+                s.heard &= !(1 << r);
+                // It left meeting x.
+                let told = heard.map_or(0, |m| {
+                    if m.request == x.request && m.occurrence == x.occurrence { m.ready } else { 0 }
+                });
+                let all_ready = (x.ready.0 | told) & x.owners.0 == x.owners.0;
+                if !all_ready && now.saturating_sub(s.news[r]) < LINGER && s.violation.is_none() {
+                    s.violation = Some(format!(
+                        "robot {r} left the meeting for request {} occurrence {} {} ms after news, before every owner was known ready",
+                        x.request,
+                        x.occurrence,
+                        now.saturating_sub(s.news[r])
+                    ));
+                }
+                if a.is_some() {
+                    s.news[r] = now;
+                }
+            }
+            (None, Some(_)) => {
+                s.heard &= !(1 << r);
+                s.news[r] = now;
+            }
+            (None, None) => {}
+        }
+    }
+
     /// Knowledge soundness, in every state: what a robot at a meeting
     /// believes of its peers is true. Every owner in its `present` has
     /// reached the meeting (it is there, or served it), and every owner in
@@ -503,6 +555,11 @@ impl WalModel {
                         Phase::Servicing(end) => (1, rel(end, now)),
                         Phase::Leaving => (2, since(m.last_news, now, LINGER)),
                     };
+                    // The ghost news matters only while leaving (it is set
+                    // when leaving begins).
+                    if matches!(m.phase, Phase::Leaving) {
+                        now.total_millis().saturating_sub(s.news[i]).min(LINGER).hash(&mut h);
+                    }
                     let sets = (remap(m.present.0, p), remap(m.ready.0, p));
                     (4u8, step, m.request, m.occurrence, sets).hash(&mut h);
                     (phase, rel(m.next_broadcast, now)).hash(&mut h);
@@ -576,6 +633,7 @@ impl Model for WalModel {
             crashes_left: u8::from(self.scenario.faults.crash != 0),
             aborted: false,
             heard: 0,
+            news: vec![0; n],
             violation: None,
         };
         for r in 0..n {
@@ -627,11 +685,9 @@ impl Model for WalModel {
                 let at = s.robots[r].exec.poll_at()?;
                 let now = if at > s.robots[r].now { at } else { s.robots[r].now };
                 s.robots[r].now = now;
-                let before = Self::meeting_of(&s.robots[r].exec);
+                let before = s.robots[r].exec.state();
                 let outs = s.robots[r].exec.handle(Input::Tick, now);
-                if Self::meeting_of(&s.robots[r].exec) != before {
-                    s.heard &= !(1 << r);
-                }
+                self.follow(&mut s, r, before, None);
                 self.outputs(&mut s, r, &outs);
             }
             Act::Deliver { to, msg, keep } => {
@@ -643,15 +699,16 @@ impl Model for WalModel {
                     return None;
                 }
                 let seen = self.corrupt(&s, r, msg);
-                let before = Self::meeting_of(&s.robots[r].exec);
-                if before == Some((msg.request, msg.occurrence)) {
-                    s.heard |= 1 << r;
-                }
+                let before = s.robots[r].exec.state();
                 let now = s.robots[r].now;
-                let outs = s.robots[r].exec.handle(Input::Radio(seen.sync()), now);
-                if Self::meeting_of(&s.robots[r].exec) != before {
-                    s.heard &= !(1 << r);
+                if Self::meeting_of(&s.robots[r].exec) == Some((msg.request, msg.occurrence)) {
+                    s.heard |= 1 << r;
+                    if seen.ready & (1 << seen.sender) == 0 {
+                        s.news[r] = now.total_millis();
+                    }
                 }
+                let outs = s.robots[r].exec.handle(Input::Radio(seen.sync()), now);
+                self.follow(&mut s, r, before, Some(seen));
                 self.outputs(&mut s, r, &outs);
             }
             Act::Lose { to, msg } => {
@@ -703,6 +760,7 @@ impl Model for WalModel {
                     }
                 }
                 s.heard &= !(1 << r);
+                s.news[r] = now.total_millis();
                 self.outputs(&mut s, r, &outs);
             }
         }
