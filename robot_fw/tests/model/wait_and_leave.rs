@@ -154,8 +154,15 @@ impl Scenario {
 /// (a rebroadcast comes sooner than the end of a service, which comes
 /// sooner than the linger), not their size.
 pub fn config() -> Config {
-    Config::new(Duration::from_millis(1), Duration::from_millis(1), Duration::from_millis(LINGER))
+    Config::new(
+        Duration::from_millis(SERVICE),
+        Duration::from_millis(1),
+        Duration::from_millis(LINGER),
+    )
 }
+
+/// The service time of the model's executors, in its milliseconds.
+const SERVICE: u64 = 1;
 
 /// The linger of the model's executors, in its milliseconds.
 const LINGER: u64 = 2;
@@ -188,6 +195,8 @@ pub struct WalState {
     /// arrival, the end of its service, or a frame of an owner that was
     /// not ready (the linger rule's base, kept apart from the executor's).
     news: Vec<u64>,
+    /// Each robot's clock when its current shared service began.
+    began: Vec<u64>,
     violation: Option<String>,
 }
 
@@ -363,6 +372,34 @@ impl WalModel {
                 Output::ServiceStart { request, occurrence: Some(k) } => {
                     self.check_service(s, r, request, k);
                     s.served[r].push((request, k));
+                    s.began[r] = s.robots[r].now.total_millis();
+                }
+                Output::ServiceEnd { request } => {
+                    // A shared service lasts the configured service time.
+                    let lasted = s.robots[r].now.total_millis().saturating_sub(s.began[r]);
+                    if lasted < SERVICE && s.violation.is_none() {
+                        s.violation = Some(format!(
+                            "robot {r} ended its service of request {request} after {lasted} ms, less than the service time"
+                        ));
+                    }
+                }
+                Output::Waiting { request, occurrence, missing } => {
+                    // The report of whom it waits for is the owners it has
+                    // not heard (the station's progress lines show it).
+                    let heard = match s.robots[r].exec.state() {
+                        State::Meeting { meeting, .. }
+                            if meeting.request == request && meeting.occurrence == occurrence =>
+                        {
+                            Some(meeting.owners.0 & !meeting.present.0)
+                        }
+                        _ => None,
+                    };
+                    if heard != Some(missing.0) && s.violation.is_none() {
+                        s.violation = Some(format!(
+                            "robot {r} reported waiting for {:#b} at request {request} occurrence {occurrence}, but it has not heard {heard:?}",
+                            missing.0
+                        ));
+                    }
                 }
                 _ => {}
             }
@@ -560,6 +597,9 @@ impl WalModel {
                     if matches!(m.phase, Phase::Leaving) {
                         now.total_millis().saturating_sub(s.news[i]).min(LINGER).hash(&mut h);
                     }
+                    if matches!(m.phase, Phase::Servicing(_)) {
+                        now.total_millis().saturating_sub(s.began[i]).min(SERVICE).hash(&mut h);
+                    }
                     let sets = (remap(m.present.0, p), remap(m.ready.0, p));
                     (4u8, step, m.request, m.occurrence, sets).hash(&mut h);
                     (phase, rel(m.next_broadcast, now)).hash(&mut h);
@@ -634,6 +674,7 @@ impl Model for WalModel {
             aborted: false,
             heard: 0,
             news: vec![0; n],
+            began: vec![0; n],
             violation: None,
         };
         for r in 0..n {
