@@ -197,6 +197,8 @@ pub struct WalState {
     news: Vec<u64>,
     /// Each robot's clock when its current shared service began.
     began: Vec<u64>,
+    /// Each robot's last report of whom it waits for.
+    reported: Vec<Option<u64>>,
     violation: Option<String>,
 }
 
@@ -400,6 +402,7 @@ impl WalModel {
                             missing.0
                         ));
                     }
+                    s.reported[r] = Some(missing.0);
                 }
                 _ => {}
             }
@@ -548,6 +551,15 @@ impl WalModel {
             if !robot.up {
                 continue;
             }
+            // While it waits, its last report of whom it waits for is
+            // current (the station shows it).
+            let missing = m.owners.0 & !m.present.0;
+            if matches!(m.phase, Phase::Waiting) && s.reported[r] != Some(missing) {
+                return Some(format!(
+                    "robot {r} waits for {missing:#b} at request {} occurrence {}, but last reported {:?}",
+                    m.request, m.occurrence, s.reported[r]
+                ));
+            }
             for o in (0..s.robots.len()).filter(|&o| o != r) {
                 if m.present.contains(o) && !at(o, m.request, m.occurrence) {
                     return Some(format!(
@@ -599,6 +611,9 @@ impl WalModel {
                     }
                     if matches!(m.phase, Phase::Servicing(_)) {
                         now.total_millis().saturating_sub(s.began[i]).min(SERVICE).hash(&mut h);
+                    }
+                    if matches!(m.phase, Phase::Waiting) {
+                        s.reported[i].map(|b| remap(b, p)).hash(&mut h);
                     }
                     let sets = (remap(m.present.0, p), remap(m.ready.0, p));
                     (4u8, step, m.request, m.occurrence, sets).hash(&mut h);
@@ -675,6 +690,7 @@ impl Model for WalModel {
             heard: 0,
             news: vec![0; n],
             began: vec![0; n],
+            reported: vec![None; n],
             violation: None,
         };
         for r in 0..n {
