@@ -122,10 +122,8 @@ pub fn generate(
     }
     let keys = sim_hal::net::Keys::new(&mission.name)
         .map_err(|e| InputError::file(&mission.path, e.to_string()))?;
-    let rules = sim_hal::net::AccessRules {
-        root: keys.root().to_owned(),
-        robots: mission.robots.iter().map(|r| r.name.clone()).collect(),
-    };
+    let rules =
+        sim_hal::net::AccessRules::new(&keys, mission.robots.iter().map(|r| r.name.clone()));
     let tls = sim_hal::net::Tls {
         ca: ca_path.clone(),
         cert: cert_path(dir, ROUTER_NAME),

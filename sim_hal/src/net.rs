@@ -97,10 +97,7 @@ impl Endpoints {
 /// with them), a missing certificate file.
 pub fn config(endpoints: &Endpoints) -> Result<zenoh::Config, NetError> {
     let mut c = zenoh::Config::default();
-    let list = |v: &[String]| {
-        let quoted: Vec<String> = v.iter().map(|e| format!("{e:?}")).collect();
-        format!("[{}]", quoted.join(","))
-    };
+    let list = |v: &[String]| serde_json::Value::from(v.to_vec()).to_string();
     let set = |c: &mut zenoh::Config, key: &str, value: &str| {
         c.insert_json5(key, value).map_err(|e| NetError(format!("zenoh configuration {key}: {e}")))
     };
@@ -123,7 +120,14 @@ pub fn config(endpoints: &Endpoints) -> Result<zenoh::Config, NetError> {
 /// # Errors
 /// A bad endpoint, or a listen address in use.
 pub fn open(endpoints: &Endpoints) -> Result<zenoh::Session, NetError> {
-    let c = config(endpoints)?;
+    open_with(config(endpoints)?, endpoints)
+}
+
+/// Opens a session of configuration `c` ([`config`] of `endpoints`).
+///
+/// # Errors
+/// A listen address in use, or another failure to open.
+pub fn open_with(c: zenoh::Config, endpoints: &Endpoints) -> Result<zenoh::Session, NetError> {
     zenoh::open(c).wait().map_err(|e| {
         let text = e.to_string();
         // A port in use is the usual case (a second station): say it in one

@@ -11,7 +11,9 @@
 //! certificate is stolen from publishing as another car or as the station
 //! (`docs/deployment.md`, "Transport security").
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+use serde_json::{Value, json};
 
 use super::NetError;
 
@@ -58,8 +60,13 @@ pub struct Security {
 }
 
 impl AccessRules {
-    /// The rules as zenoh's `access_control` configuration (JSON).
-    pub fn to_json(&self) -> String {
+    /// The rules of a mission of keys `keys` and robots `robots`.
+    pub fn new(keys: &super::Keys, robots: impl IntoIterator<Item = String>) -> AccessRules {
+        AccessRules { root: keys.root().to_owned(), robots: robots.into_iter().collect() }
+    }
+
+    /// The rules as zenoh's `access_control` configuration.
+    pub fn to_value(&self) -> Value {
         let root = &self.root;
         let all = [
             "put",
@@ -72,28 +79,21 @@ impl AccessRules {
             "declare_liveliness_subscriber",
             "liveliness_query",
         ];
-        let list = |v: &[&str]| {
-            let q: Vec<String> = v.iter().map(|s| format!("{s:?}")).collect();
-            format!("[{}]", q.join(","))
-        };
-        let rule = |id: &str, flows: &[&str], messages: &[&str], keys: &[&str]| {
-            format!(
-                r#"{{"id":{id:?},"permission":"allow","flows":{},"messages":{},"key_exprs":{}}}"#,
-                list(flows),
-                list(messages),
-                list(keys)
-            )
-        };
+        let rule = |id: &str, flows: &[&str], messages: &[&str], keys: &[&str]| json!({ "id": id, "permission": "allow", "flows": flows, "messages": messages, "key_exprs": keys });
         let mission = format!("{root}/**");
         let mut rules = vec![rule("trusted", &["ingress", "egress"], &all, &[&mission])];
-        let mut subjects = vec![format!(
-            r#"{{"id":"trusted","cert_common_names":[{STATION_NAME:?},{ROUTER_NAME:?}]}}"#
-        )];
-        let mut policies = vec![r#"{"rules":["trusted"],"subjects":["trusted"]}"#.to_owned()];
+        let mut subjects =
+            vec![json!({ "id": "trusted", "cert_common_names": [STATION_NAME, ROUTER_NAME] })];
+        let mut policies = vec![json!({ "rules": ["trusted"], "subjects": ["trusted"] })];
         for (i, name) in self.robots.iter().enumerate() {
             let own = format!("{root}/car/{name}/**");
             let sync = format!("{root}/sync/**");
-            let ids = [format!("car{i}-says"), format!("car{i}-own"), format!("car{i}-hears")];
+            let ids = [
+                format!("car{i}-says"),
+                format!("car{i}-own"),
+                format!("car{i}-hears"),
+                format!("car{i}-hears-from-us"),
+            ];
             rules.push(rule(&ids[0], &["ingress"], &["put", "delete"], &[&own, &sync]));
             rules.push(rule(
                 &ids[1],
@@ -109,21 +109,24 @@ impl AccessRules {
                 &["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"],
                 &[&mission],
             ));
-            let out = format!("car{i}-hears-from-us");
-            rules.push(rule(&out, &["egress"], &all, &[&mission]));
-            subjects.push(format!(r#"{{"id":"car{i}","cert_common_names":[{name:?}]}}"#));
-            policies.push(format!(
-                r#"{{"rules":[{:?},{:?},{:?},{out:?}],"subjects":["car{i}"]}}"#,
-                ids[0], ids[1], ids[2]
-            ));
+            rules.push(rule(&ids[3], &["egress"], &all, &[&mission]));
+            let subject = format!("car{i}");
+            subjects.push(json!({ "id": subject, "cert_common_names": [name] }));
+            policies.push(json!({ "rules": ids, "subjects": [subject] }));
         }
-        format!(
-            r#"{{"enabled":true,"default_permission":"deny","rules":[{}],"subjects":[{}],"policies":[{}]}}"#,
-            rules.join(","),
-            subjects.join(","),
-            policies.join(",")
-        )
+        json!({
+            "enabled": true,
+            "default_permission": "deny",
+            "rules": rules,
+            "subjects": subjects,
+            "policies": policies,
+        })
     }
+}
+
+/// A path as a JSON string.
+fn path(p: &Path) -> String {
+    Value::from(p.display().to_string()).to_string()
 }
 
 /// A configuration file for a site's zenoh router (`zenohd -c FILE`)
@@ -131,22 +134,22 @@ impl AccessRules {
 /// listening on `listen`, mutual TLS with `tls` (the router's
 /// certificate) and the mission's access `rules`.
 pub fn router_config(tls: &Tls, rules: &AccessRules, listen: &str) -> String {
-    let path = |p: &PathBuf| format!("{:?}", p.display().to_string());
     format!(
         "// zenohd configuration for a router between the station and the cars of\n\
-         // mission {root:?}: run it as `zenohd -c THIS_FILE`. Listen where the\n\
+         // mission {root}: run it as `zenohd -c THIS_FILE`. Listen where the\n\
          // cars reach it (tls/HOST:PORT); the paths are as `rule-station certs` wrote them.\n\
          {{\n  mode: \"router\",\n  scouting: {{ multicast: {{ enabled: false }} }},\n  \
-         listen: {{ endpoints: [{listen:?}] }},\n  transport: {{ link: {{ tls: {{\n    \
+         listen: {{ endpoints: [{listen}] }},\n  transport: {{ link: {{ tls: {{\n    \
          root_ca_certificate: {ca},\n    listen_certificate: {cert},\n    listen_private_key: {key},\n    \
          connect_certificate: {cert},\n    connect_private_key: {key},\n    \
          enable_mtls: true,\n    verify_name_on_connect: true,\n  }} }} }},\n  \
          access_control: {acl},\n}}\n",
-        root = rules.root,
+        root = Value::from(rules.root.as_str()),
+        listen = Value::from(listen),
         ca = path(&tls.ca),
         cert = path(&tls.cert),
         key = path(&tls.key),
-        acl = rules.to_json(),
+        acl = rules.to_value(),
     )
 }
 
@@ -187,7 +190,6 @@ pub fn apply(
     let set = |c: &mut zenoh::Config, key: &str, value: String| {
         c.insert_json5(key, &value).map_err(|e| NetError(format!("zenoh configuration {key}: {e}")))
     };
-    let path = |p: &PathBuf| format!("{:?}", p.display().to_string());
     let tls = "transport/link/tls";
     set(c, &format!("{tls}/root_ca_certificate"), path(&s.tls.ca))?;
     for side in ["listen", "connect"] {
@@ -197,7 +199,7 @@ pub fn apply(
     set(c, &format!("{tls}/enable_mtls"), "true".into())?;
     set(c, &format!("{tls}/verify_name_on_connect"), "true".into())?;
     if let Some(rules) = &s.rules {
-        set(c, "access_control", rules.to_json())?;
+        set(c, "access_control", rules.to_value().to_string())?;
     }
     Ok(())
 }
@@ -213,8 +215,8 @@ mod tests {
     #[test]
     fn the_access_rules_are_a_configuration_zenoh_accepts() {
         let mut c = zenoh::Config::default();
-        c.insert_json5("access_control", &rules().to_json()).unwrap();
-        let json = rules().to_json();
+        c.insert_json5("access_control", &rules().to_value().to_string()).unwrap();
+        let json = rules().to_value().to_string();
         assert!(json.contains(r#""cert_common_names":["C2"]"#), "{json}");
         assert!(json.contains(r#""key_exprs":["rule/m/car/C1/**","rule/m/sync/**"]"#), "{json}");
     }

@@ -17,7 +17,7 @@ mod imp {
     use crate::cli::CliError;
     use crate::diagnostic::InputError;
     use crate::mission::Mission;
-    use sim_hal::net::{AccessRules, Endpoints, Keys, Security, Tls, open};
+    use sim_hal::net::{AccessRules, Endpoints, Keys, Security, Tls, open_with};
 
     use crate::cli::args::{NetArgs, RunArgs, TlsArgs};
     use crate::deploy::{Deployment, FlashOutcome, MonitorOptions, Verdict, flash_team, monitor};
@@ -50,10 +50,8 @@ mod imp {
             cert: tls.tls_cert.clone().unwrap_or_default(),
             key: tls.tls_key.clone().unwrap_or_default(),
         };
-        let rules = (!tls.no_access_rules).then(|| AccessRules {
-            root: keys.root().to_owned(),
-            robots: mission.robots.iter().map(|r| r.name.clone()).collect(),
-        });
+        let rules = (!tls.no_access_rules)
+            .then(|| AccessRules::new(keys, mission.robots.iter().map(|r| r.name.clone())));
         Some(Security { tls: tls_files, rules })
     }
 
@@ -64,11 +62,11 @@ mod imp {
     /// # Errors
     /// As said.
     pub fn open_checked(endpoints: &Endpoints) -> Result<zenoh::Session, CliError> {
-        sim_hal::net::config(endpoints).map_err(|e| {
+        let c = sim_hal::net::config(endpoints).map_err(|e| {
             let flag = if endpoints.security.is_some() { "--tls-ca" } else { "--connect/--listen" };
             CliError::Input(InputError::flag(flag, e.0))
         })?;
-        open(endpoints).map_err(|e| CliError::Failed(e.to_string()))
+        open_with(c, endpoints).map_err(|e| CliError::Failed(e.to_string()))
     }
 
     fn endpoints(d: &Deployment, net: &NetArgs) -> Endpoints {
