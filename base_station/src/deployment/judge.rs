@@ -372,10 +372,7 @@ impl<'d> Judge<'d> {
         }
         match self.resume_point(i) {
             Err(why) => self.end_aborting(now_us, Verdict::Aborted, why, true),
-            Ok(mut r) => {
-                r.time_scale_milli = self.scale_milli;
-                r.light_cycle_ms = self.cycle_ms as u32;
-                r.lights_since_us = self.t0_us;
+            Ok(r) => {
                 self.cars[i].asking = Asking::Flash(r);
                 self.out.push_back(Output::Reflash(i, r));
             }
@@ -632,12 +629,7 @@ impl<'d> Judge<'d> {
                 self.word.push(s);
             }
         }
-        for k in self.judged..self.word.len() {
-            if let Some(a) = Symbol::new(usize::from(self.word[k].request)) {
-                self.state = self.terms.derive(self.state, a);
-            }
-        }
-        self.judged = self.word.len();
+        self.derive_word();
         if self.terms.is_empty_language(self.state) {
             let names: Vec<&str> = self.word.iter().map(|s| d.request_name(s.request)).collect();
             let last = self.word.last().map_or(String::new(), |s| {
@@ -701,13 +693,22 @@ impl<'d> Judge<'d> {
         self.end(now_us, verdict, why);
     }
 
+    /// The task's derivative by the whole word, from where it was judged.
+    fn derive_word(&mut self) {
+        for k in self.judged..self.word.len() {
+            if let Some(a) = Symbol::new(usize::from(self.word[k].request)) {
+                self.state = self.terms.derive(self.state, a);
+            }
+        }
+        self.judged = self.word.len();
+    }
+
     fn end(&mut self, now_us: u64, verdict: Verdict, reason: String) {
         let d = self.d;
-        let syms: Vec<Symbol> =
-            self.word.iter().filter_map(|s| Symbol::new(usize::from(s.request))).collect();
+        self.derive_word();
         let report = MonitorReport {
             verdict,
-            accepted: crate::synthesis::task_automaton::accepts(&d.task, &syms),
+            accepted: self.terms.nullable(self.state),
             word: self.word.iter().map(|s| d.request_name(s.request).to_owned()).collect(),
             safety_violations: std::mem::take(&mut self.unsafe_seen),
             reason,
@@ -726,14 +727,16 @@ impl<'d> Judge<'d> {
         let d = self.d;
         let w = &self.cars[i];
         let start = d.mission.robots[i].start.to_u16();
-        // The run's time scale and lights are filled in by the caller.
+        // With the run's time scale and lights, as in its start.
+        let (time_scale_milli, light_cycle_ms, lights_since_us) =
+            (self.scale_milli, self.cycle_ms as u32, self.t0_us);
         let at = |step: u16, vertex: u16, arrived: bool| Resume {
             step,
             vertex,
             arrived,
-            time_scale_milli: 1000,
-            light_cycle_ms: 8000,
-            lights_since_us: 0,
+            time_scale_milli,
+            light_cycle_ms,
+            lights_since_us,
         };
         let Some((k, v)) = w.reached else { return Ok(at(0, start, false)) };
         let next = at(k.saturating_add(1), v, false);
