@@ -742,28 +742,18 @@ impl<'c> CarNode<'c> {
     /// still waiting, or timed out (the idle limit passed). An abort of the
     /// armed plan drops it.
     pub fn poll_idle(&mut self, now_us: u64) -> Idle {
-        if let Holding::Resumed(_) = self.holding {
-            let Holding::Resumed(p) = std::mem::replace(&mut self.holding, Holding::Nothing) else {
-                unreachable!()
-            };
-            return Idle::Run(p);
-        }
-        let armed = match &self.holding {
-            Holding::Armed(p) => Some(p.plan),
-            _ => None,
-        };
-        match self.asked.take() {
-            Some(Asked::Start { plan, scale, cycle, since_us }) if armed == Some(plan) => {
-                let Holding::Armed(mut p) = std::mem::replace(&mut self.holding, Holding::Nothing)
-                else {
-                    unreachable!()
-                };
-                p.scale = scale;
-                self.light_rule = Some((u64::from(cycle), since_us, u64::from(scale)));
-                return Idle::Run(p);
-            }
-            Some(Asked::Abort { plan }) if armed == Some(plan) => self.forget_plan(now_us),
-            _ => {}
+        match std::mem::replace(&mut self.holding, Holding::Nothing) {
+            Holding::Resumed(p) => return Idle::Run(p),
+            Holding::Armed(mut p) => match self.asked.take() {
+                Some(Asked::Start { plan, scale, cycle, since_us }) if plan == p.plan => {
+                    p.scale = scale;
+                    self.light_rule = Some((u64::from(cycle), since_us, u64::from(scale)));
+                    return Idle::Run(p);
+                }
+                Some(Asked::Abort { plan }) if plan == p.plan => self.forget_plan(now_us),
+                _ => self.holding = Holding::Armed(p),
+            },
+            Holding::Nothing => self.asked = None,
         }
         let limit = self.cfg.idle_limit.map(|l| u64::try_from(l.as_micros()).unwrap_or(u64::MAX));
         if limit.is_some_and(|l| now_us.saturating_sub(self.idle_since_us) >= l) {
