@@ -91,12 +91,8 @@ fn init_logging(args: &Args) {
     );
 }
 
-fn seconds(what: &str, s: f64) -> Result<Duration, CliError> {
-    Duration::try_from_secs_f64(s)
-        .map_err(|_| CliError::Failed(format!("--{what} {s} is not a number of seconds")))
-}
-
 fn run(args: &Args) -> Result<ExitCode, CliError> {
+    use rule_station::cli::cmd::net::{open_checked, seconds, security};
     let mission = Mission::load(&args.mission)?;
     let robot = mission.robot(&args.name).ok_or_else(|| {
         let names: Vec<&str> = mission.robots.iter().map(|r| r.name.as_str()).collect();
@@ -133,9 +129,9 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
         linger: Duration::from_millis(500),
         lights_silence: Duration::from_secs(3),
     };
-    let security = rule_station::cli::cmd::net::security(&args.tls, &cfg.keys, &mission);
+    let security = security(&args.tls, &cfg.keys, &mission);
     let endpoints = Endpoints::car(args.connect.clone(), args.listen.clone(), security);
-    let session = rule_station::cli::cmd::net::open_checked(&endpoints)?;
+    let session = open_checked(&endpoints)?;
     let name = args.name.clone();
     let mut log = |level: Level, line: &str| match level {
         Level::Warn => tracing::warn!(target: "rule_car", "rule-car {name}: {line}"),

@@ -36,7 +36,11 @@ mod imp {
         )
     }
 
-    fn seconds(what: &str, s: f64) -> Result<Duration, CliError> {
+    /// `s` seconds of flag `--what`, as a duration.
+    ///
+    /// # Errors
+    /// Not a number of seconds (the flags' parsers bound them first).
+    pub fn seconds(what: &str, s: f64) -> Result<Duration, CliError> {
         Duration::try_from_secs_f64(s)
             .map_err(|_| CliError::Failed(format!("--{what} {s} is not a number of seconds")))
     }
