@@ -202,6 +202,29 @@ pub struct WalState {
     violation: Option<String>,
 }
 
+impl WalState {
+    /// Whether robot `o` is now at the meeting for `(request, occurrence)`.
+    fn in_meeting(&self, o: usize, request: u16, occurrence: u16) -> bool {
+        matches!(self.robots[o].exec.state(), State::Meeting { meeting, .. }
+            if meeting.request == request && meeting.occurrence == occurrence)
+    }
+
+    /// Whether robot `o` has reached the meeting for `(request,
+    /// occurrence)`: it is there, or it has served it.
+    fn reached(&self, o: usize, request: u16, occurrence: u16) -> bool {
+        self.served[o].contains(&(request, occurrence)) || self.in_meeting(o, request, occurrence)
+    }
+
+    /// Tells every robot that is up which others are known to be down.
+    fn tell_absent(&mut self) {
+        for (k, robot) in self.robots.iter_mut().enumerate() {
+            if robot.up {
+                robot.exec.set_absent(PeerSet(self.noticed & !(1 << k)));
+            }
+        }
+    }
+}
+
 /// A frame, ordered for the set of frames in flight.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct Msg {
@@ -431,10 +454,7 @@ impl WalModel {
             return;
         }
         for o in (0..s.robots.len()).filter(|&o| o != r && owners.contains(o)) {
-            let there = s.served[o].contains(&(request, k))
-                || matches!(s.robots[o].exec.state(), State::Meeting { meeting, .. }
-                    if meeting.request == request && meeting.occurrence == k);
-            if !there {
+            if !s.reached(o, request, k) {
                 s.violation = Some(format!(
                     "robot {r} served request {request} occurrence {k} before robot {o} was there"
                 ));
@@ -453,19 +473,13 @@ impl WalModel {
     /// later: to a robot that is done, or for a meeting it has left (the
     /// executor ignores both).
     fn prune(&self, s: &mut WalState) {
-        let robots = &s.robots;
-        let served = &s.served;
-        s.net.retain(|&(to, m)| {
-            let r = usize::from(to);
-            let exec = &robots[r].exec;
-            if exec.is_done() {
-                return false;
-            }
-            let left = served[r].contains(&(m.request, m.occurrence))
-                && !matches!(exec.state(), State::Meeting { meeting, .. }
-                    if meeting.request == m.request && meeting.occurrence == m.occurrence);
-            !left
-        });
+        let keep = |s: &WalState, r: usize, m: &Msg| {
+            let left = s.served[r].contains(&(m.request, m.occurrence))
+                && !s.in_meeting(r, m.request, m.occurrence);
+            !s.robots[r].exec.is_done() && !left
+        };
+        let net = std::mem::take(&mut s.net);
+        s.net = net.into_iter().filter(|(to, m)| keep(s, usize::from(*to), m)).collect();
     }
 
     /// A frame as the planted bug makes the receiver see it.
@@ -541,11 +555,6 @@ impl WalModel {
     /// reached the meeting (it is there, or served it), and every owner in
     /// its `ready` has begun serving it. Services are safe because of this.
     fn unsound(s: &WalState) -> Option<String> {
-        let at = |o: usize, req: u16, occ: u16| {
-            s.served[o].contains(&(req, occ))
-                || matches!(s.robots[o].exec.state(), State::Meeting { meeting, .. }
-                    if meeting.request == req && meeting.occurrence == occ)
-        };
         for (r, robot) in s.robots.iter().enumerate() {
             let State::Meeting { meeting: m, .. } = robot.exec.state() else { continue };
             if !robot.up {
@@ -561,7 +570,7 @@ impl WalModel {
                 ));
             }
             for o in (0..s.robots.len()).filter(|&o| o != r) {
-                if m.present.contains(o) && !at(o, m.request, m.occurrence) {
+                if m.present.contains(o) && !s.reached(o, m.request, m.occurrence) {
                     return Some(format!(
                         "robot {r} believes robot {o} is at the meeting for request {} occurrence {}, and it is not",
                         m.request, m.occurrence
@@ -635,13 +644,6 @@ impl WalModel {
         let bits = (remap(s.noticed, p), remap(s.heard, p));
         (bits, s.crashes_left, s.aborted, s.violation.is_some()).hash(&mut h);
         h.finish()
-    }
-
-    fn meeting_of(exec: &Executor<'_>) -> Option<(u16, u16)> {
-        match exec.state() {
-            State::Meeting { meeting, .. } => Some((meeting.request, meeting.occurrence)),
-            _ => None,
-        }
     }
 }
 
@@ -758,7 +760,7 @@ impl Model for WalModel {
                 let seen = self.corrupt(&s, r, msg);
                 let before = s.robots[r].exec.state();
                 let now = s.robots[r].now;
-                if Self::meeting_of(&s.robots[r].exec) == Some((msg.request, msg.occurrence)) {
+                if s.in_meeting(r, msg.request, msg.occurrence) {
                     s.heard |= 1 << r;
                     if seen.ready & (1 << seen.sender) == 0 {
                         s.news[r] = now.total_millis();
@@ -779,12 +781,7 @@ impl Model for WalModel {
             }
             Act::Notice(r) => {
                 s.noticed |= 1 << r;
-                let absent = PeerSet(s.noticed);
-                for (k, robot) in s.robots.iter_mut().enumerate() {
-                    if robot.up {
-                        robot.exec.set_absent(PeerSet(absent.0 & !(1 << k)));
-                    }
-                }
+                s.tell_absent();
             }
             Act::Restart(r) => {
                 let r = usize::from(r);
@@ -811,11 +808,7 @@ impl Model for WalModel {
                 let outs = exec.resume(step, true, now);
                 s.robots[r] = Robot { exec, now, up: true };
                 s.noticed &= !(1 << r);
-                for (k, robot) in s.robots.iter_mut().enumerate() {
-                    if robot.up {
-                        robot.exec.set_absent(PeerSet(s.noticed & !(1 << k)));
-                    }
-                }
+                s.tell_absent();
                 s.heard &= !(1 << r);
                 s.news[r] = now.total_millis();
                 self.outputs(&mut s, r, &outs);
