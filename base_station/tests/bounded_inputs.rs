@@ -4,29 +4,14 @@
 //! The findings of "Trust nothing" as regression tests.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn rule_station(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_rule-station")).args(args).output().unwrap()
-}
+mod common;
 
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use common::{rule_station, s, stderr};
 
 fn scratch(tag: &str) -> PathBuf {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/rule_city");
-    let dir = std::env::temp_dir().join(format!("rule-bounded-{}-{tag}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    for f in ["task.re", "mission.toml"] {
-        std::fs::copy(src.join(f), dir.join(f)).unwrap();
-    }
-    dir
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
+    common::scratch_example("bounded", "rule_city", tag)
 }
 
 /// Exit 2, naming `what` on standard error, and no panic.

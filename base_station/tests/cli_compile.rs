@@ -1,32 +1,17 @@
 //! `rule-station compile` and `rule-station inspect`, end to end.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::PathBuf;
+use std::process::Output;
 
 use serde_json::Value;
 
-fn rule_station(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_rule-station")).args(args).output().unwrap()
-}
+mod common;
 
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use common::{rule_station, s, stderr};
 
 /// A copy of `examples/<name>` in a fresh scratch directory.
 fn scratch_example(name: &str, tag: &str) -> PathBuf {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples").join(name);
-    let dir = std::env::temp_dir().join(format!("rule-compile-{}-{tag}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    for f in ["task.re", "mission.toml"] {
-        std::fs::copy(src.join(f), dir.join(f)).unwrap();
-    }
-    dir
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
+    common::scratch_example("compile", name, tag)
 }
 
 fn json(o: &Output) -> Value {

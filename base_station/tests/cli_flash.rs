@@ -1,29 +1,19 @@
 //! `rule-station flash OUTDIR --image DIR`: per-robot firmware images.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::PathBuf;
+use std::process::Command;
 
 use shared_proto::link::Slot;
 use shared_proto::table::StrategyTable;
 
-fn rule_station(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_rule-station")).args(args).output().unwrap()
-}
+mod common;
 
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use common::{rule_station, stderr};
 
 /// The paper's example compiled in a scratch directory, and a stand-in
 /// firmware file (the images copy it; QEMU runs are in tests/tests/qemu.rs).
 fn compiled(tag: &str) -> (PathBuf, PathBuf) {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/rule_city");
-    let dir = std::env::temp_dir().join(format!("rule-flash-{}-{tag}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    for f in ["task.re", "mission.toml"] {
-        std::fs::copy(src.join(f), dir.join(f)).unwrap();
-    }
+    let dir = common::scratch_example("flash", "rule_city", tag);
     let o = rule_station(&["compile", dir.join("task.re").to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let fw = dir.join("firmware.elf");

@@ -1,11 +1,10 @@
 //! `rule-station sim`, end to end.
 
 use std::path::Path;
-use std::process::{Command, Output};
 
-fn rule_station(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_rule-station")).args(args).output().unwrap()
-}
+mod common;
+
+use common::rule_station;
 
 fn example(p: &str) -> String {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples").join(p).display().to_string()

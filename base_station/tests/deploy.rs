@@ -7,8 +7,7 @@
 //! free port, so parallel runs do not collide.
 
 use std::io::{BufRead, BufReader};
-use std::net::TcpListener;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
 use std::sync::mpsc;
 use std::time::Duration;
@@ -17,25 +16,18 @@ use shared_proto::auth;
 use shared_proto::deploy::{Body, Envelope, FlashReply, Refusal};
 use zenoh::Wait;
 
+mod common;
+
+use common::{Dir, Procs, free_port, scratch_dir, scratch_example};
+
 const STATION: &str = env!("CARGO_BIN_EXE_rule-station");
 const CAR: &str = env!("CARGO_BIN_EXE_rule-car");
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_owned()
-}
-
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
-}
-
-/// A copy of an example in a fresh directory (each test writes its own out/).
-/// A copy of `examples/<name>` with a station key pair (station.key and
-/// station.pub, where the station and the cars look by default).
-fn example(name: &str) -> tempdir::Dir {
-    let dir = tempdir::Dir::new(name);
-    for f in ["mission.toml", "task.re"] {
-        std::fs::copy(repo().join("examples").join(name).join(f), dir.path().join(f)).unwrap();
-    }
+/// A copy of `examples/<name>` in a fresh directory (each test writes its
+/// own out/), with a station key pair (station.key and station.pub, where
+/// the station and the cars look by default).
+fn example(name: &str) -> Dir {
+    let dir = Dir(scratch_example("deploy", name, name));
     keygen(dir.path());
     dir
 }
@@ -44,49 +36,6 @@ fn example(name: &str) -> tempdir::Dir {
 fn keygen(dir: &Path) {
     let o = Command::new(STATION).current_dir(dir).arg("keygen").output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-}
-
-mod tempdir {
-    use std::path::{Path, PathBuf};
-
-    /// A directory removed when dropped.
-    pub struct Dir(PathBuf);
-
-    impl Dir {
-        pub fn new(tag: &str) -> Dir {
-            let p = std::env::temp_dir().join(format!(
-                "rule-deploy-{tag}-{}-{:?}",
-                std::process::id(),
-                std::thread::current().id()
-            ));
-            let _ = std::fs::remove_dir_all(&p);
-            std::fs::create_dir_all(&p).unwrap();
-            Dir(p)
-        }
-
-        pub fn path(&self) -> &Path {
-            &self.0
-        }
-    }
-
-    impl Drop for Dir {
-        fn drop(&mut self) {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
-}
-
-/// Child processes killed when the test ends, however it ends.
-#[derive(Default)]
-struct Procs(Vec<Child>);
-
-impl Drop for Procs {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
 }
 
 fn car(dir: &Path, name: &str, port: u16) -> Child {
@@ -165,7 +114,7 @@ fn run_team(example_name: &str) {
     run_team_in(&example(example_name));
 }
 
-fn run_team_in(dir: &tempdir::Dir) {
+fn run_team_in(dir: &Dir) {
     let port = free_port();
     let names = robot_names(dir.path());
     assert!(names.len() >= 2, "{names:?}");
@@ -254,7 +203,7 @@ fn a_team_too_wide_for_a_task_dfa_deploys() {
     // it on demand and the station judges the word by derivatives.
     use rule_station::generate::{Family, mission};
     let g = mission(Family::Joined, 24, 1, 2, 7);
-    let dir = tempdir::Dir::new("wide");
+    let dir = Dir(scratch_dir("deploy", "wide"));
     std::fs::write(dir.path().join("mission.toml"), &g.mission).unwrap();
     std::fs::write(dir.path().join("task.re"), &g.task).unwrap();
     keygen(dir.path());
@@ -398,7 +347,7 @@ fn kill_and_restart_with(
 /// lines: a test waits for a line, then does something to a car or to the
 /// station, and at the end takes the verdict.
 struct Scene {
-    dir: tempdir::Dir,
+    dir: Dir,
     port: u16,
     names: Vec<String>,
     procs: Procs,

@@ -6,43 +6,24 @@
 //! never arrives. Every process is bounded (`--once`, timeouts, `--wait`)
 //! and killed when its test ends.
 
-use std::net::TcpListener;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use sim_hal::net::{AccessRules, Endpoints, Security, Tls};
 use zenoh::Wait;
 
+mod common;
+
+use common::{Dir, Procs, free_port, scratch_example};
+
 const STATION: &str = env!("CARGO_BIN_EXE_rule-station");
 const CAR: &str = env!("CARGO_BIN_EXE_rule-car");
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_owned()
-}
-
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
-}
-
-/// A directory removed when dropped.
-struct Dir(PathBuf);
-
-impl Drop for Dir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 /// The paper's example with a station key pair and the team's
 /// certificates in tls/ (and, in other/, those of another authority).
 fn example(tag: &str) -> Dir {
-    let p = std::env::temp_dir().join(format!("rule-tls-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&p);
-    std::fs::create_dir_all(&p).unwrap();
-    for f in ["mission.toml", "task.re"] {
-        std::fs::copy(repo().join("examples/rule_city").join(f), p.join(f)).unwrap();
-    }
+    let p = scratch_example("tls", "rule_city", tag);
     for args in
         [&["keygen"][..], &["certs", "mission.toml"], &["certs", "mission.toml", "--out", "other"]]
     {
@@ -50,19 +31,6 @@ fn example(tag: &str) -> Dir {
         assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
     }
     Dir(p)
-}
-
-/// Child processes killed when the test ends.
-#[derive(Default)]
-struct Procs(Vec<Child>);
-
-impl Drop for Procs {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
 }
 
 fn tls_flags(ca: &str, cert: &str) -> Vec<String> {
