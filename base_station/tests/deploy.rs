@@ -502,18 +502,22 @@ fn resumed_step(line: &str) -> u32 {
 #[test]
 fn a_car_frozen_at_a_meeting_is_lost_then_back_and_the_run_is_satisfied() {
     // C1 waits at H1's meeting; frozen (SIGSTOP) past its zenoh lease, it
-    // is lost; thawed, it is the same car process: no re-flash, no
-    // "serviced while down", and the two serve H1 together.
+    // is lost. Thawed, it finds the gap past its fence (the station might
+    // have given its plan to another process), stops the plan, and is
+    // flashed again where it was: no "serviced while down", and the two
+    // serve H1 together.
     let mut s = Scene::new("5", &[], &[]);
     s.until(|l| l.contains("C1 step") && l.contains("meeting, waiting for C2"));
     s.signal("C1", "STOP");
     s.until(|l| l.contains("C1 LOST"));
     s.signal("C1", "CONT");
-    s.until(|l| l.contains("C1 is back"));
+    s.until(|l| l.contains("C1 stopped its plan"));
+    let resumed = s.until(|l| l.contains("C1 re-flashed: resuming at step"));
+    assert!(resumed.contains("already there"), "{resumed}");
     let (v, log, procs) = s.verdict();
     assert_eq!(v["verdict"], "satisfied", "{v}\n{log}");
     assert!(v["safety_violations"].as_array().unwrap().is_empty(), "{v}");
-    assert_eq!(v["reflashed"], serde_json::json!([]), "{v}");
+    assert_eq!(v["reflashed"], serde_json::json!(["C1"]), "{v}");
     assert_eq!(v["word"][0], "H1", "{v}");
     finish(procs);
 }

@@ -59,6 +59,7 @@ fn config(d: &Deployment, robot: usize) -> CarConfig {
         run_limit: None,
         linger: Duration::from_millis(500),
         lights_silence: Duration::from_secs(3),
+        fence: Duration::from_secs(5),
     }
 }
 

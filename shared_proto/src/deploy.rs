@@ -87,7 +87,7 @@ pub struct HelloReply {
 /// What makes a signed control or light fresh: its run, and its place in
 /// the station's sequence (a car takes each key's messages in increasing
 /// order only, so a recorded message replayed is dropped).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Stamp {
     /// The run of the flash.
     pub run: u64,
@@ -96,7 +96,7 @@ pub struct Stamp {
 }
 
 /// Where a restarted car picks its plan up.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Resume {
     /// The step to execute.
     pub step: u16,
@@ -252,7 +252,7 @@ pub struct Light {
 }
 
 /// What a car is doing.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum Phase {
     /// No table yet.
     Unflashed,
@@ -293,7 +293,7 @@ impl fmt::Display for Phase {
 
 /// A car's state (the deployment's; `rule_station::synthesis::Status` is
 /// a synthesis outcome).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct CarStatus {
     /// Its robot index.
     pub robot: u8,
@@ -318,7 +318,7 @@ pub struct CarStatus {
 /// Something a car did. Cars number their events from 0 in each run, so a
 /// watcher sees gaps; the time lets a watcher order the events of several
 /// cars of one machine (or of machines with synchronised clocks).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Event {
     /// Its robot index.
     pub robot: u8,
@@ -335,7 +335,7 @@ pub struct Event {
 }
 
 /// What happened.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum EventKind {
     /// The car started (or resumed) the plan at this step.
     Started {

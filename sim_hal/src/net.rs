@@ -366,6 +366,14 @@ pub fn run_car(
             }
             std::thread::sleep(cfg.tick);
         };
+        if exit == CarExit::Fenced {
+            // It waits for a flash at once, `once` or not: the station
+            // flashes it again from its progress (a flash taken while it
+            // lingered would be forgotten after).
+            node.forget_plan(now_us());
+            w.flush(&mut node, log);
+            continue;
+        }
         // Linger: the final status stays on the network a moment.
         let until = now_us().saturating_add(u64::try_from(cfg.linger.as_micros()).unwrap_or(0));
         while now_us() < until {

@@ -17,8 +17,9 @@
 //!     └──────────── forget_plan (after the linger) ◄──────── finish ◄──────┘ on_control: Abort
 //! ```
 
-use std::collections::{HashMap, VecDeque};
+use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::fmt;
+use std::hash::{Hash, Hasher};
 use std::time::Duration as WallDuration;
 
 use nalgebra::Point2;
@@ -192,6 +193,12 @@ pub struct CarConfig {
     /// the lights' rule on its own ([`light_east_west`], from the start's
     /// cycle): a station that died does not leave the team at red lights.
     pub lights_silence: WallDuration,
+    /// A running car that finds this long since its last pass was frozen
+    /// or starved long enough for the network to see its liveliness token
+    /// go: the station may have given its plan to another process of its
+    /// name. It stops the plan at once ([`CarExit::Fenced`]) and waits to
+    /// be flashed again. Keep it below the network's liveliness lease.
+    pub fence: WallDuration,
 }
 
 /// How a car process ended.
@@ -205,11 +212,14 @@ pub enum CarExit {
     GaveUp,
     /// No plan started within the idle limit.
     Idle,
+    /// It stopped its plan after a pass came later than the fence: it had
+    /// been frozen or starved. It waits for a flash again.
+    Fenced,
 }
 
 /// How much a car log line matters: `rule-car` shows warnings always,
 /// information by default, and details with `-v`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Level {
     /// Something went wrong or was refused.
     Warn,
@@ -220,7 +230,7 @@ pub enum Level {
 }
 
 /// What the node says.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
 pub enum NodeOutput {
     /// A log line.
     Log(Level, String),
@@ -261,6 +271,14 @@ pub struct Plan {
     keys: PlanKeys,
 }
 
+impl Hash for Plan {
+    /// A plan is what it was flashed as: its table, run, resume point and
+    /// time scale (its keys follow from the run).
+    fn hash<H: Hasher>(&self, h: &mut H) {
+        (&self.table, self.plan, self.resume, self.scale, self.keys.run).hash(h);
+    }
+}
+
 impl Plan {
     /// The plan's hash.
     pub fn hash(&self) -> u64 {
@@ -274,14 +292,14 @@ impl Plan {
 }
 
 /// What the station asked on the control key, kept until the node acts.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 enum Asked {
     Start { plan: u64, scale: u32, cycle: u32, since_us: u64 },
     Abort { plan: u64 },
 }
 
 /// Where a node stands between plans.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Hash)]
 enum Holding {
     /// No plan.
     Nothing,
@@ -303,7 +321,9 @@ pub enum Idle {
 }
 
 /// One car process's side of the conversation. See the module's docs.
-#[derive(Debug)]
+/// It clones, and hashes its logical state (everything but its setup and
+/// the queue of what it has yet to say), for model checking.
+#[derive(Clone, Debug)]
 pub struct CarNode<'c> {
     cfg: &'c CarConfig,
     boot_secret: [u8; 32],
@@ -329,11 +349,27 @@ pub struct CarNode<'c> {
     asked: Option<Asked>,
     /// When the node began to wait for a plan, Unix µs.
     idle_since_us: u64,
+    /// The last pass of the running plan, Unix µs.
+    last_pass_us: Option<u64>,
     /// Frames dropped as unauthenticated since the last report, and when it was.
     unreported: u64,
     dropped_total: u64,
     dropped_said_us: Option<u64>,
     out: VecDeque<NodeOutput>,
+}
+
+impl Hash for CarNode<'_> {
+    fn hash<H: Hasher>(&self, h: &mut H) {
+        let sorted =
+            |m: &HashMap<u16, u64>| m.iter().map(|(&k, &v)| (k, v)).collect::<BTreeMap<_, _>>();
+        let lights: BTreeMap<u16, bool> = self.lights.iter().map(|(&k, &v)| (k, v)).collect();
+        (self.boot, self.absent, lights, sorted(&self.light_heard), self.light_rule).hash(h);
+        (self.seq, self.status, self.last_status_us, self.keys.as_ref().map(|k| k.run)).hash(h);
+        (self.last_control, sorted(&self.last_light), &self.holding, self.asked).hash(h);
+        (self.idle_since_us, self.last_pass_us, self.unreported, self.dropped_total).hash(h);
+        self.dropped_said_us.hash(h);
+        self.out.hash(h);
+    }
 }
 
 impl<'c> CarNode<'c> {
@@ -373,6 +409,7 @@ impl<'c> CarNode<'c> {
             holding: Holding::Nothing,
             asked: None,
             idle_since_us: now_us,
+            last_pass_us: None,
             unreported: 0,
             dropped_total: 0,
             dropped_said_us: None,
@@ -792,9 +829,80 @@ impl<'c> CarNode<'c> {
         self.out.push_back(NodeOutput::Sync { request, occurrence: m.occurrence, bytes });
     }
 
-    /// Turns the firmware's reports into events and status; `true` if the
-    /// status changed.
-    fn report(&mut self, at_us: u64, reports: Vec<Report>, exec: &Executor<'_>) -> bool {
+    /// A plan begins to run at `now_us` (from its resume point, if any):
+    /// the log line and the `Started` event.
+    pub fn begin(&mut self, now_us: u64, plan: &Plan) {
+        let step = plan.resume.map_or(0, |r| r.step);
+        let scale = plan.scale as f64 / 1000.0;
+        self.log(
+            Level::Info,
+            format!("started at step {step} of {} (simulated time x{scale:.2})", plan.steps),
+        );
+        self.event(now_us, EventKind::Started { step });
+        self.last_pass_us = Some(now_us);
+    }
+
+    /// One pass of the running plan at `now_us`: `true` if it came later
+    /// than the fence after the last one (the process was frozen or
+    /// starved; it must not act on the plan any more).
+    pub fn fenced(&mut self, now_us: u64) -> bool {
+        let fence = u64::try_from(self.cfg.fence.as_micros()).unwrap_or(u64::MAX);
+        let gap = self.last_pass_us.map_or(0, |t| now_us.saturating_sub(t));
+        self.last_pass_us = Some(now_us);
+        if gap < fence {
+            return false;
+        }
+        self.log(
+            Level::Warn,
+            format!(
+                "no pass for {:.1} s (frozen or starved): another process may run this plan now; stopping it and waiting for a flash",
+                gap as f64 / 1e6
+            ),
+        );
+        true
+    }
+
+    /// Whether the station asked to abort `plan`, the running plan (an
+    /// abort of another plan is forgotten).
+    pub fn abort_asked(&mut self, plan: &Plan) -> bool {
+        match self.asked {
+            Some(Asked::Abort { plan: p }) => {
+                self.asked = None;
+                p == plan.plan
+            }
+            _ => false,
+        }
+    }
+
+    /// The running plan ended as `exit` at `now_us`: the last event
+    /// (`Done`, `GaveUp`, `Aborted`) and the final status.
+    pub fn finish(&mut self, now_us: u64, exit: CarExit) -> CarExit {
+        match exit {
+            CarExit::Done => {
+                self.event(now_us, EventKind::Done);
+                self.status.phase = Phase::Done;
+            }
+            CarExit::GaveUp => {
+                self.status.phase = Phase::Aborted;
+                let step = self.status.step;
+                self.event(now_us, EventKind::GaveUp { step });
+            }
+            CarExit::Aborted | CarExit::Idle | CarExit::Fenced => {
+                self.status.phase = Phase::Aborted;
+                self.event(now_us, EventKind::Aborted);
+            }
+        }
+        self.last_pass_us = None;
+        self.status.waiting_on = PeerSet::default();
+        self.publish_status(now_us, true);
+        exit
+    }
+
+    /// Turns what the firmware reported into events and status, the
+    /// firmware being `at` after them; `true` if the status changed.
+    /// [`PlanRun`] calls it each pass; a model of the car's body may call it
+    /// with reports of its own.
+    pub fn firmware_said(&mut self, at_us: u64, reports: Vec<Report>, at: Progress) -> bool {
         let before = self.status;
         let world = &self.cfg.world;
         let vertex_name =
@@ -854,20 +962,9 @@ impl<'c> CarNode<'c> {
                 Report::Fault(f) => self.log(Level::Warn, format!("firmware fault: {f:?}")),
             }
         }
-        let state = exec.state();
-        self.status.step = step_of(state);
-        self.status.phase = match state {
-            State::Ready | State::Moving { .. } => Phase::Moving,
-            State::Serving { .. } => Phase::Serving,
-            State::Meeting { meeting, .. } => {
-                if !matches!(meeting.phase, ExecPhase::Waiting) {
-                    self.status.waiting_on = PeerSet::default();
-                }
-                Phase::Meeting
-            }
-            State::Done => Phase::Done,
-        };
-        if !matches!(state, State::Meeting { .. }) {
+        self.status.step = at.step;
+        self.status.phase = at.phase;
+        if !at.waiting {
             self.status.waiting_on = PeerSet::default();
         }
         self.status != before
@@ -899,16 +996,7 @@ impl<'p> PlanRun<'p> {
             .map_err(|e| NetError(format!("a table accepted at the flash does not load: {e}")))?;
         let start = plan.resume.map_or(node.status.vertex, |r| r.vertex);
         let mut io = CarIo::default();
-        let step = plan.resume.map_or(0, |r| r.step);
-        node.log(
-            Level::Info,
-            format!(
-                "started at step {step} of {} (simulated time x{:.2})",
-                plan.steps,
-                plan.scale as f64 / 1000.0
-            ),
-        );
-        node.event(now_us, EventKind::Started { step });
+        node.begin(now_us, plan);
         let outputs = match plan.resume {
             Some(r) => exec.resume(r.step, r.arrived, Instant::ZERO),
             None => exec.handle(robot_fw::Input::Start, Instant::ZERO),
@@ -947,20 +1035,21 @@ impl<'p> PlanRun<'p> {
     /// end of the plan, when it ends.
     pub fn tick(&mut self, node: &mut CarNode<'_>, now_us: u64) -> Option<CarExit> {
         let cfg = node.cfg;
+        if node.fenced(now_us) {
+            let _ = perform(&mut self.io, &robot_fw::Output::Stop);
+            return Some(node.finish(now_us, CarExit::Fenced));
+        }
         self.exec.set_absent(node.absent);
-        if let Some(Asked::Abort { plan }) = node.asked {
-            node.asked = None;
-            if plan == self.plan.plan {
-                let _ = perform(&mut self.io, &robot_fw::Output::Stop);
-                return Some(self.finish(node, now_us, CarExit::Aborted));
-            }
+        if node.abort_asked(self.plan) {
+            let _ = perform(&mut self.io, &robot_fw::Output::Stop);
+            return Some(node.finish(now_us, CarExit::Aborted));
         }
         let elapsed = now_us.saturating_sub(self.t0_us);
         let limit = cfg.run_limit.map(|l| u64::try_from(l.as_micros()).unwrap_or(u64::MAX));
         if limit.is_some_and(|l| elapsed >= l) {
             node.log(Level::Warn, "run limit reached: giving the plan up");
             let _ = perform(&mut self.io, &robot_fw::Output::Stop);
-            return Some(self.finish(node, now_us, CarExit::GaveUp));
+            return Some(node.finish(now_us, CarExit::GaveUp));
         }
         let now = (u128::from(elapsed) * u128::from(self.plan.scale) / 1_000_000) as u64;
         let kinds =
@@ -983,31 +1072,40 @@ impl<'p> PlanRun<'p> {
         for frame in std::mem::take(&mut self.io.outbox) {
             node.send_sync(&frame, &self.plan.keys.team);
         }
-        let changed = node.report(now_us, std::mem::take(&mut self.io.reports), &self.exec);
+        let at = Progress::of(self.exec.state());
+        let changed = node.firmware_said(now_us, std::mem::take(&mut self.io.reports), at);
         if self.exec.is_done() {
-            node.event(now_us, EventKind::Done);
-            return Some(self.finish(node, now_us, CarExit::Done));
+            return Some(node.finish(now_us, CarExit::Done));
         }
         node.publish_status(now_us, changed);
         None
     }
+}
 
-    fn finish(&self, node: &mut CarNode<'_>, now_us: u64, exit: CarExit) -> CarExit {
-        match exit {
-            CarExit::Done => node.status.phase = Phase::Done,
-            CarExit::GaveUp => {
-                node.status.phase = Phase::Aborted;
-                let step = node.status.step;
-                node.event(now_us, EventKind::GaveUp { step });
+/// Where the firmware is, as the status says it: its step, the phase, and
+/// whether it waits at a meeting (else the status names nobody it waits for).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Progress {
+    /// The step (`u16::MAX` once done).
+    pub step: u16,
+    /// The phase.
+    pub phase: Phase,
+    /// Waiting at a meeting for peers.
+    pub waiting: bool,
+}
+
+impl Progress {
+    /// Where an executor in `state` is.
+    pub fn of(state: State) -> Progress {
+        let (phase, waiting) = match state {
+            State::Ready | State::Moving { .. } => (Phase::Moving, false),
+            State::Serving { .. } => (Phase::Serving, false),
+            State::Meeting { meeting, .. } => {
+                (Phase::Meeting, matches!(meeting.phase, ExecPhase::Waiting))
             }
-            CarExit::Aborted | CarExit::Idle => {
-                node.status.phase = Phase::Aborted;
-                node.event(now_us, EventKind::Aborted);
-            }
-        }
-        node.status.waiting_on = PeerSet::default();
-        node.publish_status(now_us, true);
-        exit
+            State::Done => (Phase::Done, false),
+        };
+        Progress { step: step_of(state), phase, waiting }
     }
 }
 

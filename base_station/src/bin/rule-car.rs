@@ -128,6 +128,8 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
         run_limit: args.run_timeout.map(|s| seconds("run-timeout", s)).transpose()?,
         linger: Duration::from_millis(500),
         lights_silence: Duration::from_secs(3),
+        // Half of zenoh's default liveliness lease (10 s).
+        fence: Duration::from_secs(5),
     };
     let security = security(&args.tls, &cfg.keys, &mission);
     let endpoints = Endpoints::car(args.connect.clone(), args.listen.clone(), security);
@@ -155,7 +157,7 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
             log(Level::Info, "plan done");
             ExitCode::SUCCESS
         }
-        CarExit::Aborted => {
+        CarExit::Aborted | CarExit::Fenced => {
             log(Level::Warn, "plan aborted");
             ExitCode::from(1)
         }

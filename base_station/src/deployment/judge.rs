@@ -20,8 +20,9 @@
 //! same process; a restarted one is re-flashed from the progress it
 //! reported, kept across any number of crashes), a car that gave up.
 
-use std::collections::{HashMap, VecDeque};
+use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::fmt::Write as _;
+use std::hash::{Hash, Hasher};
 
 use shared_proto::deploy::{
     Body, CarStatus, Control, Envelope, Event, EventKind, Light, Phase, Resume, Stamp,
@@ -129,7 +130,7 @@ pub struct MonitorReport {
 }
 
 /// One service in the team's word.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 struct Service {
     at_us: u64,
     robot: usize,
@@ -140,7 +141,7 @@ struct Service {
 }
 
 /// What the judge asked a car about, and waits for.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 enum Asking {
     #[default]
     Nothing,
@@ -151,7 +152,7 @@ enum Asking {
 }
 
 /// A car as the station sees it.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, Hash)]
 struct Watch {
     alive: bool,
     /// Its last authenticated status.
@@ -169,6 +170,9 @@ struct Watch {
     done: bool,
     /// Liveliness gone, not yet back.
     lost: bool,
+    /// Its process stopped the plan by itself (it found it had been frozen
+    /// or starved past its fence) and waits for a flash.
+    stopped: bool,
     /// When the car was down (liveliness gone), in Unix microseconds.
     down: Vec<(u64, u64)>,
     asking: Asking,
@@ -176,7 +180,7 @@ struct Watch {
     shown: Option<String>,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 enum Stage {
     /// Waiting for every car to be armed with the plan, until this time.
     Arming {
@@ -186,8 +190,10 @@ enum Stage {
     Ended,
 }
 
-/// The judge of one run. See the module's documentation.
-#[derive(Debug)]
+/// The judge of one run. See the module's documentation. It clones, and
+/// hashes its logical state (what it believes and has judged, not its
+/// deployment and options), for model checking.
+#[derive(Clone, Debug)]
 pub struct Judge<'d> {
     d: &'d Deployment,
     opts: MonitorOptions,
@@ -216,6 +222,18 @@ pub struct Judge<'d> {
     terms: Terms,
     state: TermId,
     judged: usize,
+}
+
+impl Hash for Judge<'_> {
+    fn hash<H: Hasher>(&self, h: &mut H) {
+        let lights: BTreeMap<u16, bool> = self.light_state.iter().map(|(&k, &v)| (k, v)).collect();
+        (self.d.run.get(), self.stage, &self.cars, self.dropped, self.out.len(), self.t0_us)
+            .hash(h);
+        (lights, self.seq, self.last_start_us, self.last_lights_us, &self.pending).hash(h);
+        (&self.word, &self.reflashed, &self.unsafe_seen, &self.events).hash(h);
+        // The derivative follows from the word judged so far.
+        self.judged.hash(h);
+    }
 }
 
 impl<'d> Judge<'d> {
@@ -358,7 +376,7 @@ impl<'d> Judge<'d> {
             return;
         }
         w.asking = Asking::Nothing;
-        if boot.is_some() && boot == w.boot {
+        if boot.is_some() && boot == w.boot && !w.stopped {
             self.log(
                 now_us,
                 format_args!("{} is back (the same car process: it was unreachable)", self.name(i)),
@@ -386,6 +404,7 @@ impl<'d> Judge<'d> {
         match outcome {
             FlashOutcome::Accepted { boot, .. } => {
                 w.boot = Some(boot);
+                w.stopped = false;
                 w.last_seq = None;
                 self.reflashed.push(self.name(i).to_owned());
                 self.log(
@@ -522,6 +541,25 @@ impl<'d> Judge<'d> {
                     self.name(i)
                 );
                 self.end_aborting(now_us, Verdict::Aborted, why, true);
+            }
+            // Before the station's abort, a car aborts only when it fences
+            // itself: it is to be flashed again, from its progress.
+            EventKind::Aborted if !w.done => {
+                w.stopped = true;
+                let ask = w.asking == Asking::Nothing;
+                if ask {
+                    w.asking = Asking::Hello;
+                }
+                self.log(
+                    now_us,
+                    format_args!(
+                        "{} stopped its plan (frozen or starved past its fence); flashing it again",
+                        self.name(i)
+                    ),
+                );
+                if ask {
+                    self.out.push_back(Output::Hello(i));
+                }
             }
             EventKind::Aborted => {}
         }

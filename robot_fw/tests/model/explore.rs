@@ -58,7 +58,9 @@ pub struct Report<A> {
 }
 
 struct Node<S, A> {
-    state: S,
+    /// The state, until it is expanded (then only its trace and edges are
+    /// needed: memory is the frontier's, not every state's).
+    state: Option<S>,
     parent: usize,
     action: Option<A>,
     depth: usize,
@@ -73,11 +75,13 @@ pub fn explore<M: Model>(model: &M, max_states: usize) -> Report<M::Action> {
     let mut fair: Vec<Vec<usize>> = Vec::new();
     let mut edges = 0usize;
     let mut violation = None;
+    // The goal states, found as they are expanded.
+    let mut goals = Vec::new();
     for s in model.init() {
         let fp = model.fingerprint(&s);
         if let std::collections::hash_map::Entry::Vacant(e) = index.entry(fp) {
             e.insert(nodes.len());
-            nodes.push(Node { state: s, parent: usize::MAX, action: None, depth: 0 });
+            nodes.push(Node { state: Some(s), parent: usize::MAX, action: None, depth: 0 });
             fair.push(Vec::new());
         }
     }
@@ -91,7 +95,7 @@ pub fn explore<M: Model>(model: &M, max_states: usize) -> Report<M::Action> {
         t
     };
     for n in &nodes {
-        if let Some(why) = model.violation(&n.state) {
+        if let Some(why) = n.state.as_ref().and_then(|s| model.violation(s)) {
             violation = Some((why, Vec::new()));
         }
     }
@@ -104,9 +108,13 @@ pub fn explore<M: Model>(model: &M, max_states: usize) -> Report<M::Action> {
             break;
         }
         actions.clear();
-        model.actions(&nodes[next].state, &mut actions);
+        let Some(here) = nodes[next].state.take() else { break };
+        if model.is_goal(&here) {
+            goals.push(next);
+        }
+        model.actions(&here, &mut actions);
         for a in actions.drain(..) {
-            let Some(s) = model.next(&nodes[next].state, &a) else { continue };
+            let Some(s) = model.next(&here, &a) else { continue };
             edges += 1;
             let fp = model.fingerprint(&s);
             let to = match index.get(&fp) {
@@ -116,7 +124,12 @@ pub fn explore<M: Model>(model: &M, max_states: usize) -> Report<M::Action> {
                     index.insert(fp, j);
                     let bad = model.violation(&s);
                     let depth = nodes[next].depth + 1;
-                    nodes.push(Node { state: s, parent: next, action: Some(a.clone()), depth });
+                    nodes.push(Node {
+                        state: Some(s),
+                        parent: next,
+                        action: Some(a.clone()),
+                        depth,
+                    });
                     fair.push(Vec::new());
                     if let Some(why) = bad {
                         violation = Some((why, trace(&nodes, j)));
@@ -144,8 +157,7 @@ pub fn explore<M: Model>(model: &M, max_states: usize) -> Report<M::Action> {
             }
         }
         let mut can = vec![false; nodes.len()];
-        let mut stack: Vec<usize> =
-            (0..nodes.len()).filter(|&i| model.is_goal(&nodes[i].state)).collect();
+        let mut stack = goals;
         for &i in &stack {
             can[i] = true;
         }
