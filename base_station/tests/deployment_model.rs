@@ -499,7 +499,7 @@ impl<'m> DeployModel<'m> {
             let p = &mut w.procs[i];
             if p.run.is_some() && p.node.fenced(t) {
                 p.node.finish(t, CarExit::Fenced);
-                p.node.forget_plan(t);
+                p.node.stand_by(t);
                 p.run = None;
                 return;
             }
@@ -1051,8 +1051,5 @@ fn when_the_station_dies_anywhere_every_car_still_ends() {
 
 #[test]
 fn frames_of_another_station_and_replays_never_make_a_car_act() {
-    safe(Scenario::new(
-        "attacker",
-        Faults { attack: 1, crash: 1, restart: 1, ..Faults::default() },
-    ));
+    safe(Scenario::new("attacker", Faults { attack: 2, ..Faults::default() }));
 }

@@ -370,7 +370,7 @@ pub fn run_car(
             // It waits for a flash at once, `once` or not: the station
             // flashes it again from its progress (a flash taken while it
             // lingered would be forgotten after).
-            node.forget_plan(now_us());
+            node.stand_by(now_us());
             w.flush(&mut node, log);
             continue;
         }

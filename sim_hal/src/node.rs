@@ -664,6 +664,16 @@ impl<'c> CarNode<'c> {
         }
     }
 
+    /// After its fence stopped the plan ([`CarExit::Fenced`]): back to
+    /// waiting for a flash, keeping the run's keys so that its status (and
+    /// its `Aborted` phase) stays tagged, which the station believes.
+    pub fn stand_by(&mut self, now_us: u64) {
+        self.holding = Holding::Nothing;
+        self.asked = None;
+        self.idle_since_us = now_us;
+        self.publish_status(now_us, true);
+    }
+
     /// Drops the plan and its keys: back to waiting for a flash.
     pub fn forget_plan(&mut self, now_us: u64) {
         self.keys = None;

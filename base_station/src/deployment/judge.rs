@@ -478,6 +478,13 @@ impl<'d> Judge<'d> {
         if st.phase != Phase::Unflashed {
             self.cars[i].status = Some(st);
         }
+        // Aborted before the station's abort: the car stopped its plan by
+        // itself (its `Aborted` event may have been lost while its links
+        // came back; its status says it again, tagged, every period).
+        let w = &self.cars[i];
+        if st.phase == Phase::Aborted && w.boot == Some(st.boot) && w.started && !w.done {
+            self.on_stopped(now_us, i);
+        }
         let line = progress_line(d, i, &st);
         // A car that finished and then dropped its table (`--once`) has
         // nothing more to say about this run.
@@ -485,6 +492,30 @@ impl<'d> Judge<'d> {
         if !after_done && self.cars[i].shown.as_ref() != Some(&line) {
             self.log(now_us, &line);
             self.cars[i].shown = Some(line);
+        }
+    }
+
+    /// Car `i`'s process stopped its plan by itself (its fence): it is to
+    /// be flashed again from its progress.
+    fn on_stopped(&mut self, now_us: u64, i: usize) {
+        let w = &mut self.cars[i];
+        if w.stopped {
+            return;
+        }
+        w.stopped = true;
+        let ask = w.asking == Asking::Nothing;
+        if ask {
+            w.asking = Asking::Hello;
+        }
+        self.log(
+            now_us,
+            format_args!(
+                "{} stopped its plan (frozen or starved past its fence); flashing it again",
+                self.name(i)
+            ),
+        );
+        if ask {
+            self.out.push_back(Output::Hello(i));
         }
     }
 
@@ -544,23 +575,7 @@ impl<'d> Judge<'d> {
             }
             // Before the station's abort, a car aborts only when it fences
             // itself: it is to be flashed again, from its progress.
-            EventKind::Aborted if !w.done => {
-                w.stopped = true;
-                let ask = w.asking == Asking::Nothing;
-                if ask {
-                    w.asking = Asking::Hello;
-                }
-                self.log(
-                    now_us,
-                    format_args!(
-                        "{} stopped its plan (frozen or starved past its fence); flashing it again",
-                        self.name(i)
-                    ),
-                );
-                if ask {
-                    self.out.push_back(Output::Hello(i));
-                }
-            }
+            EventKind::Aborted if !w.done => self.on_stopped(now_us, i),
             EventKind::Aborted => {}
         }
     }
