@@ -466,3 +466,37 @@ fn a_car_node_refuses_what_it_must_one_query_at_a_time() {
     node.on_control(T0 + 4, &start);
     assert_eq!(node.dropped(), before + 1);
 }
+
+#[test]
+fn a_car_whose_pass_comes_after_its_fence_stops_its_plan_and_is_flashed_again_where_it_was() {
+    // The deployment model check's counterexample: a car frozen past its
+    // lease must not go on when it thaws (the station may have given its
+    // plan to another process of its name).
+    let d = deployment("rule_city");
+    let cfgs = configs(&d);
+    let mut w = World::new(&d, &cfgs, Faults::default(), 11);
+    while w.cars[0].as_ref().is_none_or(|c| c.node.status().phase != Phase::Meeting) {
+        w.pass();
+    }
+    let fence = u64::try_from(cfgs[0].fence.as_micros()).unwrap();
+    w.now += fence + 1;
+    let now = w.now;
+    let car = w.cars[0].as_mut().unwrap();
+    let exit = car.run.as_mut().unwrap().tick(&mut car.node, now);
+    assert_eq!(exit, Some(sim_hal::node::CarExit::Fenced));
+    assert_eq!(car.node.status().phase, Phase::Aborted);
+    car.run = None;
+    car.node.stand_by(now);
+    // The bus's clock jumped for the whole team (a machine suspended):
+    // C2 fences at its next pass too. The station hears each (its status
+    // stays tagged), asks, and flashes the same processes again where they
+    // were; the run is satisfied.
+    w.run(120);
+    let r = w.report.as_ref().unwrap();
+    let log = w.log.join("\n");
+    assert_eq!(r.verdict, rule_station::deployment::Verdict::Satisfied, "{r:?}\n{log}");
+    let mut reflashed = r.reflashed.clone();
+    reflashed.sort();
+    assert_eq!(reflashed, ["C1", "C2"], "{log}");
+    assert!(log.contains("stopped its plan") && log.contains("already there"), "{log}");
+}

@@ -1204,6 +1204,76 @@ mod tests {
     }
 
     #[test]
+    fn a_car_that_fenced_itself_is_flashed_again_where_it_was_even_if_its_event_was_lost() {
+        // The model check's counterexample, on the station's side: a car
+        // frozen past its lease stops its plan when it thaws (it may have
+        // been replaced); its `Aborted` event is lost while its links come
+        // back, and its tagged status says `aborted`. The station asks who
+        // it is, and the same process is flashed again from its progress.
+        let d = deployment();
+        let mut cars = team(&d);
+        let mut j = started(&d, &cars);
+        let events = schedule(&d, T0);
+        let arrive = events
+            .iter()
+            .position(|e| {
+                matches!(e.2, EventKind::Reached { step, .. }
+                    if matches!(d.steps[e.0][usize::from(step)].action, Action::WaitAndLeave { .. }))
+            })
+            .expect("a meeting");
+        let (frozen, at, _) = events[arrive];
+        feed(&d, &mut j, &mut cars, &events[..=arrive]);
+        j.handle(at + 1, Input::Alive { robot: frozen, present: false });
+        j.handle(at + 2, Input::Alive { robot: frozen, present: true });
+        assert_eq!(drain(&mut j).last(), Some(&Output::Hello(frozen)));
+        j.handle(at + 3, Input::Hello { robot: frozen, boot: Some(cars[frozen].boot) });
+        assert!(drain(&mut j).iter().any(|o| matches!(o, Output::Log(l) if l.contains("is back"))));
+        // A forged plain status changes nothing; the tagged one does.
+        let plain = Envelope {
+            mission: d.mission_file,
+            body: Body::Status(CarStatus {
+                robot: frozen as u8,
+                run: 0,
+                boot: cars[frozen].boot,
+                plan: 0,
+                phase: Phase::Aborted,
+                step: 0,
+                steps: 0,
+                vertex: 0,
+                waiting_on: Default::default(),
+            }),
+        }
+        .to_vec();
+        j.handle(at + 4, Input::Status { robot: frozen, bytes: &plain });
+        assert!(!drain(&mut j).iter().any(|o| matches!(o, Output::Hello(_))));
+        let aborted = status(&d, cars[frozen], Phase::Aborted);
+        j.handle(at + 5, Input::Status { robot: frozen, bytes: &aborted });
+        let outs = drain(&mut j);
+        assert!(outs.iter().any(|o| matches!(o, Output::Log(l) if l.contains("stopped its plan"))));
+        assert!(outs.contains(&Output::Hello(frozen)), "{outs:?}");
+        j.handle(at + 6, Input::Hello { robot: frozen, boot: Some(cars[frozen].boot) });
+        let outs = drain(&mut j);
+        let Some(Output::Reflash(r, resume)) = outs.last() else { panic!("{outs:?}") };
+        assert_eq!(*r, frozen);
+        let step = match events[arrive].2 {
+            EventKind::Reached { step, .. } => step,
+            _ => unreachable!(),
+        };
+        assert!(resume.arrived && resume.step == step, "{resume:?}");
+        let boot = cars[frozen].boot;
+        let outcome = FlashOutcome::Accepted {
+            steps: d.steps[frozen].len() as u16,
+            elapsed: Duration::ZERO,
+            boot,
+        };
+        j.handle(at + 7, Input::Flashed { robot: frozen, outcome });
+        let outs = feed(&d, &mut j, &mut cars, &events[arrive + 1..]);
+        let r = report(&outs).expect("a verdict");
+        assert_eq!(r.verdict, Verdict::Satisfied, "{r:?}");
+        assert_eq!(r.reflashed, vec![d.name(frozen).to_owned()]);
+    }
+
+    #[test]
     fn a_shared_service_while_an_owner_is_down_is_a_violation_naming_both() {
         let d = deployment();
         let mut cars = team(&d);
