@@ -29,12 +29,14 @@
 //!   re-flashed with a resume point never repeats a shared service);
 //! - a verdict of "satisfied" only when every robot did its whole plan, and
 //!   never when a shared service was unsafe;
-//! - and the run ends: a living station gives a verdict, every car process
-//!   ends.
+//! - and the run ends: a living station gives a verdict (or says the team
+//!   is not ready), and no car process is left running a plan (one left
+//!   waiting for a flash ends by its idle limit).
 //!
 //! State counts and times are printed (`--nocapture`); the facts are in
 //! `docs/deployment.md`.
 
+mod common;
 #[path = "../../robot_fw/tests/model/explore.rs"]
 mod explore;
 
@@ -51,7 +53,7 @@ use shared_proto::auth::{self, StationKey};
 use shared_proto::deploy::{Body, Control, Envelope, Phase, Stamp};
 use shared_proto::table::{Action, PeerSet, Step};
 use sim_hal::car::Report as Said;
-use sim_hal::node::{CarConfig, CarExit, CarNode, Idle, Keys, NodeOutput, Plan, Progress};
+use sim_hal::node::{CarConfig, CarExit, CarNode, Idle, NodeOutput, Plan, Progress};
 
 const T0: u64 = 1_800_000_000_000_000;
 /// One tick of the model's clock, in wall microseconds.
@@ -83,27 +85,11 @@ fn deployment(task: &str, station: [u8; 32]) -> Deployment {
 
 fn config(d: &Deployment, robot: usize, fence: u32) -> CarConfig {
     CarConfig {
-        name: d.mission.robots[robot].name.clone(),
-        robot: robot as u8,
-        mission: d.mission_file,
-        station: d.station.public(),
-        keys: Keys::new(&d.mission.name).unwrap(),
-        world: rule_station::simulation::city_spec(&d.mission),
-        speed: 0.25,
-        park: robot_fw::time::Duration::from_millis(800),
-        executor: robot_fw::Config::new(
-            robot_fw::time::Duration::from_millis(2000),
-            robot_fw::time::Duration::from_millis(200),
-            robot_fw::time::Duration::from_secs(8),
-        ),
-        tick: Duration::from_millis(2),
-        status_every: Duration::from_millis(500),
-        once: true,
         idle_limit: Some(Duration::from_micros(14 * TICK)),
         run_limit: Some(Duration::from_micros(12 * TICK)),
         linger: Duration::ZERO,
-        lights_silence: Duration::from_secs(3),
         fence: Duration::from_micros(u64::from(fence) * TICK),
+        ..common::car_config(d, robot)
     }
 }
 
@@ -965,15 +951,18 @@ impl<'m> Model for DeployModel<'m> {
         None
     }
 
+    /// The station has given its verdict (or is dead), and no car process
+    /// up runs a plan: each left ends by its idle limit, as nothing can
+    /// flash it any more.
     fn is_goal(&self, w: &World<'m>) -> bool {
         let station_done = w.judge.is_none() || w.ending.is_some();
-        station_done && w.procs.iter().all(|p| p.life != Life::Up)
+        station_done && w.procs.iter().all(|p| p.life != Life::Up || p.run.is_none())
     }
 }
 
 /// The state bound (`RULE_MODEL_STATES` raises it for a longer run).
 fn bound() -> usize {
-    std::env::var("RULE_MODEL_STATES").ok().and_then(|s| s.parse().ok()).unwrap_or(200_000)
+    std::env::var("RULE_MODEL_STATES").ok().and_then(|s| s.parse().ok()).unwrap_or(500_000)
 }
 
 fn check(s: Scenario) -> Report<Act> {

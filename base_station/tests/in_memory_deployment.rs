@@ -7,6 +7,8 @@
 //! deploy` and `rule-car`; here every run is deterministic from its seed and
 //! takes no wall time to speak of.
 
+mod common;
+
 use std::path::Path;
 use std::time::Duration;
 
@@ -17,7 +19,7 @@ use rule_station::mission::Mission;
 use rule_station::task::Task;
 use shared_proto::auth::StationKey;
 use shared_proto::deploy::Phase;
-use sim_hal::node::{CarConfig, CarNode, Idle, Keys, NodeOutput, Plan, PlanRun};
+use sim_hal::node::{CarConfig, CarNode, Idle, NodeOutput, Plan, PlanRun};
 
 const T0: u64 = 1_800_000_000_000_000;
 /// One pass of every machine, in wall microseconds.
@@ -37,30 +39,7 @@ fn deployment(example: &str) -> Deployment {
 }
 
 fn config(d: &Deployment, robot: usize) -> CarConfig {
-    let name = d.mission.robots[robot].name.clone();
-    CarConfig {
-        name,
-        robot: robot as u8,
-        mission: d.mission_file,
-        station: d.station.public(),
-        keys: Keys::new(&d.mission.name).unwrap(),
-        world: rule_station::simulation::city_spec(&d.mission),
-        speed: 0.25,
-        park: robot_fw::time::Duration::from_millis(800),
-        executor: robot_fw::Config::new(
-            robot_fw::time::Duration::from_millis(2000),
-            robot_fw::time::Duration::from_millis(200),
-            robot_fw::time::Duration::from_secs(8),
-        ),
-        tick: Duration::from_millis(2),
-        status_every: Duration::from_millis(500),
-        once: true,
-        idle_limit: None,
-        run_limit: None,
-        linger: Duration::from_millis(500),
-        lights_silence: Duration::from_secs(3),
-        fence: Duration::from_secs(5),
-    }
+    common::car_config(d, robot)
 }
 
 /// One car process: its node and, once started, its run.

@@ -1042,6 +1042,17 @@ mod tests {
         j
     }
 
+    /// The first arrival of an owner at a meeting in `events`.
+    fn first_at_a_meeting(d: &Deployment, events: &[(usize, u64, EventKind)]) -> usize {
+        events
+            .iter()
+            .position(|&(i, _, e)| {
+                matches!(e, EventKind::Reached { step, .. }
+                    if matches!(d.steps[i][usize::from(step)].action, Action::WaitAndLeave { .. }))
+            })
+            .expect("a meeting")
+    }
+
     fn team(d: &Deployment) -> Vec<Car> {
         (0..d.steps.len()).map(|i| Car { robot: i as u8, boot: 100 + i as u64, seq: 0 }).collect()
     }
@@ -1180,13 +1191,7 @@ mod tests {
         let events = schedule(&d, T0);
         // Freeze the first owner to arrive at the first meeting while it
         // waits there; it is back before its peer arrives.
-        let arrive = events
-            .iter()
-            .position(|&(i, _, e)| {
-                matches!(e, EventKind::Reached { step, .. }
-                    if matches!(d.steps[i][usize::from(step)].action, Action::WaitAndLeave { .. }))
-            })
-            .expect("a meeting");
+        let arrive = first_at_a_meeting(&d, &events);
         let (frozen, at, _) = events[arrive];
         let mut outs = feed(&d, &mut j, &mut cars, &events[..=arrive]);
         j.handle(at + 1, Input::Alive { robot: frozen, present: false });
@@ -1214,13 +1219,7 @@ mod tests {
         let mut cars = team(&d);
         let mut j = started(&d, &cars);
         let events = schedule(&d, T0);
-        let arrive = events
-            .iter()
-            .position(|e| {
-                matches!(e.2, EventKind::Reached { step, .. }
-                    if matches!(d.steps[e.0][usize::from(step)].action, Action::WaitAndLeave { .. }))
-            })
-            .expect("a meeting");
+        let arrive = first_at_a_meeting(&d, &events);
         let (frozen, at, _) = events[arrive];
         feed(&d, &mut j, &mut cars, &events[..=arrive]);
         j.handle(at + 1, Input::Alive { robot: frozen, present: false });

@@ -83,3 +83,35 @@ impl Drop for Procs {
         }
     }
 }
+
+/// A car process's setup for robot `robot` of `d`, as `rule-car` makes it
+/// (with the paper's timings and no limits): the sans-IO tests' cars.
+pub fn car_config(
+    d: &rule_station::deployment::Deployment,
+    robot: usize,
+) -> sim_hal::node::CarConfig {
+    let name = d.mission.robots[robot].name.clone();
+    sim_hal::node::CarConfig {
+        name,
+        robot: robot as u8,
+        mission: d.mission_file,
+        station: d.station.public(),
+        keys: sim_hal::node::Keys::new(&d.mission.name).unwrap(),
+        world: rule_station::simulation::city_spec(&d.mission),
+        speed: 0.25,
+        park: robot_fw::time::Duration::from_millis(800),
+        executor: robot_fw::Config::new(
+            robot_fw::time::Duration::from_millis(2000),
+            robot_fw::time::Duration::from_millis(200),
+            robot_fw::time::Duration::from_secs(8),
+        ),
+        tick: std::time::Duration::from_millis(2),
+        status_every: std::time::Duration::from_millis(500),
+        once: true,
+        idle_limit: None,
+        run_limit: None,
+        linger: std::time::Duration::from_millis(500),
+        lights_silence: std::time::Duration::from_secs(3),
+        fence: std::time::Duration::from_secs(5),
+    }
+}
