@@ -294,8 +294,17 @@ impl Plan {
 /// What the station asked on the control key, kept until the node acts.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 enum Asked {
-    Start { plan: u64, scale: u32, cycle: u32, since_us: u64 },
-    Abort { plan: u64 },
+    /// A start, and when it was heard (Unix µs, the car's clock).
+    Start {
+        plan: u64,
+        scale: u32,
+        cycle: u32,
+        since_us: u64,
+        heard_us: u64,
+    },
+    Abort {
+        plan: u64,
+    },
 }
 
 /// Where a node stands between plans.
@@ -767,6 +776,7 @@ impl<'c> CarNode<'c> {
                     scale: time_scale_milli,
                     cycle: light_cycle_ms,
                     since_us: lights_since_us,
+                    heard_us: now_us,
                 });
             }
             Control::Abort { plan } => self.asked = Some(Asked::Abort { plan }),
@@ -792,7 +802,16 @@ impl<'c> CarNode<'c> {
         match std::mem::replace(&mut self.holding, Holding::Nothing) {
             Holding::Resumed(p) => return Idle::Run(p),
             Holding::Armed(mut p) => match self.asked.take() {
-                Some(Asked::Start { plan, scale, cycle, since_us }) if plan == p.plan => {
+                Some(Asked::Start { plan, heard_us, .. })
+                    if plan == p.plan && now_us.saturating_sub(heard_us) >= self.fence_us() =>
+                {
+                    // Heard before the car froze: the run may be over (its
+                    // abort missed). A start of a run still on comes again.
+                    let ago = now_us.saturating_sub(heard_us) as f64 / 1e6;
+                    self.log(Level::Warn, format!("dropped a start heard {ago:.1} s ago"));
+                    self.holding = Holding::Armed(p);
+                }
+                Some(Asked::Start { plan, scale, cycle, since_us, .. }) if plan == p.plan => {
                     p.scale = scale;
                     self.light_rule = Some((u64::from(cycle), since_us, u64::from(scale)));
                     return Idle::Run(p);
@@ -852,11 +871,15 @@ impl<'c> CarNode<'c> {
         self.last_pass_us = Some(now_us);
     }
 
+    fn fence_us(&self) -> u64 {
+        u64::try_from(self.cfg.fence.as_micros()).unwrap_or(u64::MAX)
+    }
+
     /// One pass of the running plan at `now_us`: `true` if it came later
     /// than the fence after the last one (the process was frozen or
     /// starved; it must not act on the plan any more).
     pub fn fenced(&mut self, now_us: u64) -> bool {
-        let fence = u64::try_from(self.cfg.fence.as_micros()).unwrap_or(u64::MAX);
+        let fence = self.fence_us();
         let gap = self.last_pass_us.map_or(0, |t| now_us.saturating_sub(t));
         self.last_pass_us = Some(now_us);
         if gap < fence {
