@@ -479,3 +479,43 @@ fn a_car_whose_pass_comes_after_its_fence_stops_its_plan_and_is_flashed_again_wh
     assert_eq!(reflashed, ["C1", "C2"], "{log}");
     assert!(log.contains("stopped its plan") && log.contains("already there"), "{log}");
 }
+
+#[test]
+fn a_start_heard_longer_ago_than_the_fence_is_dropped_and_a_fresh_one_is_taken() {
+    // The model check's second counterexample: a car frozen between
+    // hearing the start and acting on it may have missed the run's abort.
+    let d = deployment("rule_city");
+    let cfgs = configs(&d);
+    let mut nodes: Vec<CarNode<'_>> =
+        cfgs.iter().enumerate().map(|(i, c)| CarNode::new(c, [i as u8 + 1; 32], T0)).collect();
+    let mut j = Judge::new(&d, MonitorOptions::default(), T0);
+    for (i, n) in nodes.iter_mut().enumerate() {
+        let hello = n.on_query(T0, &d.hello_request(), false, None);
+        let boot = d.hello_answer(i, &[hello]).unwrap();
+        n.on_query(T0, &d.flash_request(i, &boot, None, &[6; 32]).unwrap(), false, None);
+        while let Some(o) = n.poll_output() {
+            if let NodeOutput::Status(b) = o {
+                j.handle(T0, Input::Status { robot: i, bytes: &b });
+            }
+        }
+    }
+    let starts = |j: &mut Judge<'_>, at: u64| -> Vec<Vec<u8>> {
+        j.tick(at);
+        std::iter::from_fn(|| j.poll_output())
+            .filter_map(|o| if let Output::Control(b) = o { Some(b) } else { None })
+            .collect()
+    };
+    let first = starts(&mut j, T0 + 1);
+    assert_eq!(first.len(), 1, "the judge starts the armed team");
+    let fence = u64::try_from(cfgs[0].fence.as_micros()).unwrap();
+    nodes[0].on_control(T0 + 2, &first[0]);
+    assert!(matches!(nodes[0].poll_idle(T0 + 2 + fence), Idle::Waiting));
+    let line = std::iter::from_fn(|| nodes[0].poll_output())
+        .find_map(|o| if let NodeOutput::Log(_, l) = o { Some(l) } else { None });
+    assert!(line.is_some_and(|l| l.contains("dropped a start heard")));
+    // The judge repeats the start until every car has started.
+    let again = starts(&mut j, T0 + 2 + fence);
+    assert_eq!(again.len(), 1);
+    nodes[0].on_control(T0 + 3 + fence, &again[0]);
+    assert!(matches!(nodes[0].poll_idle(T0 + 3 + fence), Idle::Run(_)));
+}
