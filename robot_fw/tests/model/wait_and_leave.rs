@@ -588,6 +588,34 @@ impl WalModel {
     }
 
     /// The hash of `s` with robot `i` renamed `p[i]`.
+    /// What robot `i`'s part of `s` is, whatever the robots' names: its
+    /// state with sets of robots as their sizes, its services, the frames
+    /// to and from it.
+    fn signature(s: &WalState, i: usize) -> u64 {
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        let r = &s.robots[i];
+        r.up.hash(&mut h);
+        match r.exec.state() {
+            State::Ready => 0u8.hash(&mut h),
+            State::Done => 1u8.hash(&mut h),
+            State::Moving { step, .. } => (2u8, step).hash(&mut h),
+            State::Serving { step, .. } => (3u8, step).hash(&mut h),
+            State::Meeting { step, meeting: m } => {
+                let phase = match m.phase {
+                    Phase::Waiting => 0u8,
+                    Phase::Servicing(_) => 1,
+                    Phase::Leaving => 2,
+                };
+                (4u8, step, phase, m.present.0.count_ones(), m.ready.0.count_ones()).hash(&mut h);
+            }
+        }
+        s.served[i].hash(&mut h);
+        let to = s.net.iter().filter(|(t, _)| usize::from(*t) == i).count();
+        let from = s.net.iter().filter(|(_, m)| usize::from(m.sender) == i).count();
+        (to, from, s.noticed >> i & 1, s.heard >> i & 1).hash(&mut h);
+        h.finish()
+    }
+
     fn hash_under(&self, s: &WalState, p: &[usize]) -> u64 {
         let mut h = std::collections::hash_map::DefaultHasher::new();
         let n = s.robots.len();
@@ -820,8 +848,27 @@ impl Model for WalModel {
 
     fn fingerprint(&self, s: &WalState) -> u64 {
         // The least hash over the robots' permutations that map the
-        // scenario onto itself: symmetric states are one state.
-        self.symmetries.iter().map(|p| self.hash_under(s, p)).min().unwrap_or(0)
+        // scenario onto itself: symmetric states are one state. Only the
+        // permutations that order the robots' signatures (which renaming
+        // does not change) least are hashed: for a renamed state they are
+        // the same images, so the least hash is the same, at the cost of
+        // one or a few hashes instead of one per symmetry.
+        let n = s.robots.len();
+        let sig: Vec<u64> = (0..n).map(|i| Self::signature(s, i)).collect();
+        let image = |p: &Vec<usize>| {
+            let mut v = vec![0u64; n];
+            for (i, &j) in p.iter().enumerate() {
+                v[j] = sig[i];
+            }
+            v
+        };
+        let least = self.symmetries.iter().map(image).min().unwrap_or_default();
+        self.symmetries
+            .iter()
+            .filter(|p| image(p) == least)
+            .map(|p| self.hash_under(s, p))
+            .min()
+            .unwrap_or(0)
     }
 
     fn is_fault(&self, a: &Act) -> bool {
