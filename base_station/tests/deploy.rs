@@ -355,22 +355,36 @@ struct Scene {
     station: Option<Child>,
     lines: mpsc::Receiver<String>,
     seen: Vec<String>,
+    /// The site's router, when the scene has one.
+    _router: Option<zenoh::Session>,
 }
 
 impl Scene {
     /// The cars of `examples/rule_city` (with `car_args` beside the usual
     /// bounds) and `deploy` at time scale `scale` with `extra` options.
     fn new(scale: &str, extra: &[&str], car_args: &[&str]) -> Scene {
+        Scene::start(scale, extra, car_args, false)
+    }
+
+    /// As [`Scene::new`], with a site's router on the port that the cars
+    /// and the station connect to.
+    fn via_router(scale: &str, extra: &[&str], car_args: &[&str]) -> Scene {
+        Scene::start(scale, extra, car_args, true)
+    }
+
+    fn start(scale: &str, extra: &[&str], car_args: &[&str], routed: bool) -> Scene {
         let dir = example("rule_city");
         let port = free_port();
+        let router = routed.then(|| router(port).0);
         let names = robot_names(dir.path());
         let car_args: Vec<String> = car_args.iter().map(|a| (*a).to_owned()).collect();
         let mut procs = Procs::default();
         for n in &names {
             procs.0.push(car_with(dir.path(), n, port, &car_args));
         }
-        let listen = format!("tcp/127.0.0.1:{port}");
-        let mut station = deploy_with(dir.path(), &["--listen", &listen], scale)
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let at = if routed { "--connect" } else { "--listen" };
+        let mut station = deploy_with(dir.path(), &[at, &endpoint], scale)
             .args(extra)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -383,7 +397,17 @@ impl Scene {
                 let _ = tx.send(line);
             }
         });
-        Scene { dir, port, names, procs, car_args, station: Some(station), lines, seen: Vec::new() }
+        Scene {
+            dir,
+            port,
+            names,
+            procs,
+            car_args,
+            station: Some(station),
+            lines,
+            seen: Vec::new(),
+            _router: router,
+        }
     }
 
     /// Waits for the station's first line (from now on) that `pred`
@@ -506,7 +530,10 @@ fn a_car_frozen_at_a_meeting_is_lost_then_back_and_the_run_is_satisfied() {
     // have given its plan to another process), stops the plan, and is
     // flashed again where it was: no "serviced while down", and the two
     // serve H1 together.
-    let mut s = Scene::new("5", &[], &[]);
+    // Through a site's router: in a mesh of peers, a car thawed after its
+    // lease does not always find its peers' links again under load (zenoh
+    // gossip), and would then wait at the meeting for good.
+    let mut s = Scene::via_router("5", &[], &["-v"]);
     s.until(|l| l.contains("C1 step") && l.contains("meeting, waiting for C2"));
     s.signal("C1", "STOP");
     s.until(|l| l.contains("C1 LOST"));
@@ -514,8 +541,15 @@ fn a_car_frozen_at_a_meeting_is_lost_then_back_and_the_run_is_satisfied() {
     s.until(|l| l.contains("C1 stopped its plan"));
     let resumed = s.until(|l| l.contains("C1 re-flashed: resuming at step"));
     assert!(resumed.contains("already there"), "{resumed}");
-    let (v, log, procs) = s.verdict();
-    assert_eq!(v["verdict"], "satisfied", "{v}\n{log}");
+    let (v, log, mut procs) = s.verdict();
+    if v["verdict"] != "satisfied" {
+        let cars: Vec<String> = procs
+            .0
+            .drain(..)
+            .map(|c| String::from_utf8_lossy(&c.wait_with_output().unwrap().stderr).into_owned())
+            .collect();
+        panic!("{v}\n{log}\n{}", cars.join("\n----\n"));
+    }
     assert!(v["safety_violations"].as_array().unwrap().is_empty(), "{v}");
     assert_eq!(v["reflashed"], serde_json::json!(["C1"]), "{v}");
     assert_eq!(v["word"][0], "H1", "{v}");

@@ -463,7 +463,7 @@ fn a_car_whose_pass_comes_after_its_fence_stops_its_plan_and_is_flashed_again_wh
     let car = w.cars[0].as_mut().unwrap();
     let exit = car.run.as_mut().unwrap().tick(&mut car.node, now);
     assert_eq!(exit, Some(sim_hal::node::CarExit::Fenced));
-    assert_eq!(car.node.status().phase, Phase::Aborted);
+    assert_eq!(car.node.status().phase, Phase::Fenced);
     car.run = None;
     car.node.stand_by(now);
     // The bus's clock jumped for the whole team (a machine suspended):

@@ -268,6 +268,9 @@ pub enum Phase {
     Done,
     /// The plan was aborted.
     Aborted,
+    /// The car stopped its plan by itself: a pass came later than its
+    /// fence (it was frozen or starved). It waits to be flashed again.
+    Fenced,
 }
 
 impl Phase {
@@ -281,6 +284,7 @@ impl Phase {
             Phase::Meeting => "meeting",
             Phase::Done => "done",
             Phase::Aborted => "aborted",
+            Phase::Fenced => "fenced",
         }
     }
 }

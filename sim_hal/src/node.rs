@@ -675,7 +675,7 @@ impl<'c> CarNode<'c> {
 
     /// After its fence stopped the plan ([`CarExit::Fenced`]): back to
     /// waiting for a flash, keeping the run's keys so that its status (and
-    /// its `Aborted` phase) stays tagged, which the station believes.
+    /// its `Fenced` phase) stays tagged, which the station believes.
     pub fn stand_by(&mut self, now_us: u64) {
         self.holding = Holding::Nothing;
         self.asked = None;
@@ -920,8 +920,12 @@ impl<'c> CarNode<'c> {
                 let step = self.status.step;
                 self.event(now_us, EventKind::GaveUp { step });
             }
-            CarExit::Aborted | CarExit::Idle | CarExit::Fenced => {
+            CarExit::Aborted | CarExit::Idle => {
                 self.status.phase = Phase::Aborted;
+                self.event(now_us, EventKind::Aborted);
+            }
+            CarExit::Fenced => {
+                self.status.phase = Phase::Fenced;
                 self.event(now_us, EventKind::Aborted);
             }
         }

@@ -478,11 +478,11 @@ impl<'d> Judge<'d> {
         if st.phase != Phase::Unflashed {
             self.cars[i].status = Some(st);
         }
-        // Aborted before the station's abort: the car stopped its plan by
-        // itself (its `Aborted` event may have been lost while its links
-        // came back; its status says it again, tagged, every period).
+        // The car stopped its plan by itself (its `Aborted` event may have
+        // been lost while its links came back; its status says it again,
+        // tagged, every period).
         let w = &self.cars[i];
-        if st.phase == Phase::Aborted && w.boot == Some(st.boot) && w.started && !w.done {
+        if st.phase == Phase::Fenced && w.boot == Some(st.boot) && w.started && !w.done {
             self.on_stopped(now_us, i);
         }
         let line = progress_line(d, i, &st);
@@ -884,6 +884,7 @@ pub(super) fn progress_line(d: &Deployment, i: usize, st: &CarStatus) -> String 
         Phase::Meeting => "meeting".to_owned(),
         Phase::Done => "done".to_owned(),
         Phase::Aborted => "aborted".to_owned(),
+        Phase::Fenced => "stopped (frozen or starved), waiting for a flash".to_owned(),
     };
     let step = if st.step == u16::MAX { st.steps } else { st.step };
     format!("{} step {}/{} at {}: {what}", d.name(i), step, st.steps, d.vertex_name(st.vertex))
@@ -1235,7 +1236,7 @@ mod tests {
                 run: 0,
                 boot: cars[frozen].boot,
                 plan: 0,
-                phase: Phase::Aborted,
+                phase: Phase::Fenced,
                 step: 0,
                 steps: 0,
                 vertex: 0,
@@ -1245,7 +1246,7 @@ mod tests {
         .to_vec();
         j.handle(at + 4, Input::Status { robot: frozen, bytes: &plain });
         assert!(!drain(&mut j).iter().any(|o| matches!(o, Output::Hello(_))));
-        let aborted = status(&d, cars[frozen], Phase::Aborted);
+        let aborted = status(&d, cars[frozen], Phase::Fenced);
         j.handle(at + 5, Input::Status { robot: frozen, bytes: &aborted });
         let outs = drain(&mut j);
         assert!(outs.iter().any(|o| matches!(o, Output::Log(l) if l.contains("stopped its plan"))));
