@@ -84,7 +84,7 @@ fn one_meeting_of_two_and_three_owners_is_safe_and_live() {
 
 #[test]
 fn one_meeting_of_four_owners_is_safe_within_the_bound() {
-    // A quarter of the bound: each state is hashed under the 24 renamings.
+    // A quarter of the bound: 4 owners have far more states than 3.
     let s = Scenario::one_meeting(4, fair());
     let r = explore(&WalModel::new(s), bound() / 4);
     eprintln!(
