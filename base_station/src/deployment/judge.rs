@@ -1214,7 +1214,7 @@ mod tests {
         // The model check's counterexample, on the station's side: a car
         // frozen past its lease stops its plan when it thaws (it may have
         // been replaced); its `Aborted` event is lost while its links come
-        // back, and its tagged status says `aborted`. The station asks who
+        // back, and its tagged status says `fenced`. The station asks who
         // it is, and the same process is flashed again from its progress.
         let d = deployment();
         let mut cars = team(&d);
