@@ -151,6 +151,20 @@ enum Asking {
     Flash(Resume),
 }
 
+/// A car process's fence, as the station sees it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+enum Fence {
+    /// It runs (or has not stopped by itself).
+    #[default]
+    Clear,
+    /// It stopped its plan and waits for a flash.
+    Stopped,
+    /// It was flashed again; what it said before that flash (its
+    /// `Fenced` status, its `Aborted` event) may still arrive, and is
+    /// stale until it says something of the new run of its plan.
+    Reflashed,
+}
+
 /// A car as the station sees it.
 #[derive(Clone, Debug, Default, Hash)]
 struct Watch {
@@ -170,9 +184,8 @@ struct Watch {
     done: bool,
     /// Liveliness gone, not yet back.
     lost: bool,
-    /// Its process stopped the plan by itself (it found it had been frozen
-    /// or starved past its fence) and waits for a flash.
-    stopped: bool,
+    /// Whether its process stopped the plan by itself (its fence).
+    fence: Fence,
     /// When the car was down (liveliness gone), in Unix microseconds.
     down: Vec<(u64, u64)>,
     asking: Asking,
@@ -376,7 +389,7 @@ impl<'d> Judge<'d> {
             return;
         }
         w.asking = Asking::Nothing;
-        if boot.is_some() && boot == w.boot && !w.stopped {
+        if boot.is_some() && boot == w.boot && w.fence != Fence::Stopped {
             self.log(
                 now_us,
                 format_args!("{} is back (the same car process: it was unreachable)", self.name(i)),
@@ -404,7 +417,9 @@ impl<'d> Judge<'d> {
         match outcome {
             FlashOutcome::Accepted { boot, .. } => {
                 w.boot = Some(boot);
-                w.stopped = false;
+                if w.fence == Fence::Stopped {
+                    w.fence = Fence::Reflashed;
+                }
                 w.last_seq = None;
                 self.reflashed.push(self.name(i).to_owned());
                 self.log(
@@ -481,9 +496,11 @@ impl<'d> Judge<'d> {
         // The car stopped its plan by itself (its `Aborted` event may have
         // been lost while its links came back; its status says it again,
         // tagged, every period).
-        let w = &self.cars[i];
+        let w = &mut self.cars[i];
         if st.phase == Phase::Fenced && w.boot == Some(st.boot) && w.started && !w.done {
             self.on_stopped(now_us, i);
+        } else if w.fence == Fence::Reflashed && st.phase != Phase::Fenced {
+            w.fence = Fence::Clear;
         }
         let line = progress_line(d, i, &st);
         // A car that finished and then dropped its table (`--once`) has
@@ -499,10 +516,10 @@ impl<'d> Judge<'d> {
     /// be flashed again from its progress.
     fn on_stopped(&mut self, now_us: u64, i: usize) {
         let w = &mut self.cars[i];
-        if w.stopped {
+        if w.fence != Fence::Clear {
             return;
         }
-        w.stopped = true;
+        w.fence = Fence::Stopped;
         let ask = w.asking == Asking::Nothing;
         if ask {
             w.asking = Asking::Hello;
@@ -539,7 +556,14 @@ impl<'d> Judge<'d> {
         w.last_seq = Some(ev.seq);
         self.events.push((i, ev.at_us, ev.kind));
         match ev.kind {
-            EventKind::Started { .. } => w.started = true,
+            EventKind::Started { .. } => {
+                w.started = true;
+                // The new run of a re-flashed process: what it says from
+                // now on is current.
+                if w.fence == Fence::Reflashed {
+                    w.fence = Fence::Clear;
+                }
+            }
             EventKind::Reached { step, vertex } => {
                 w.reached = Some((step, vertex));
                 w.ended = false;
@@ -1043,15 +1067,33 @@ mod tests {
         j
     }
 
-    /// The first arrival of an owner at a meeting in `events`.
-    fn first_at_a_meeting(d: &Deployment, events: &[(usize, u64, EventKind)]) -> usize {
-        events
+    /// Feeds `events` up to the first arrival of an owner at a meeting;
+    /// that car's token goes (LOST) and comes back, and the hello finds the
+    /// same process (`is back`). The arrival's index, the car and its time.
+    fn frozen_at_a_meeting_and_back(
+        d: &Deployment,
+        j: &mut Judge<'_>,
+        cars: &mut [Car],
+        events: &[(usize, u64, EventKind)],
+    ) -> (usize, usize, u64) {
+        let arrive = events
             .iter()
             .position(|&(i, _, e)| {
                 matches!(e, EventKind::Reached { step, .. }
                     if matches!(d.steps[i][usize::from(step)].action, Action::WaitAndLeave { .. }))
             })
-            .expect("a meeting")
+            .expect("a meeting");
+        let (frozen, at, _) = events[arrive];
+        let mut outs = feed(d, j, cars, &events[..=arrive]);
+        j.handle(at + 1, Input::Alive { robot: frozen, present: false });
+        outs.extend(drain(j));
+        assert!(outs.iter().any(|o| matches!(o, Output::Log(l) if l.contains("LOST"))));
+        j.handle(at + 2, Input::Alive { robot: frozen, present: true });
+        assert_eq!(drain(j), vec![Output::Hello(frozen)]);
+        j.handle(at + 3, Input::Hello { robot: frozen, boot: Some(cars[frozen].boot) });
+        let back = drain(j);
+        assert!(matches!(&back[..], [Output::Log(l)] if l.contains("is back")), "{back:?}");
+        (arrive, frozen, at)
     }
 
     fn team(d: &Deployment) -> Vec<Car> {
@@ -1190,19 +1232,8 @@ mod tests {
         let mut cars = team(&d);
         let mut j = started(&d, &cars);
         let events = schedule(&d, T0);
-        // Freeze the first owner to arrive at the first meeting while it
-        // waits there; it is back before its peer arrives.
-        let arrive = first_at_a_meeting(&d, &events);
-        let (frozen, at, _) = events[arrive];
-        let mut outs = feed(&d, &mut j, &mut cars, &events[..=arrive]);
-        j.handle(at + 1, Input::Alive { robot: frozen, present: false });
-        outs.extend(drain(&mut j));
-        assert!(outs.iter().any(|o| matches!(o, Output::Log(l) if l.contains("LOST"))));
-        j.handle(at + 2, Input::Alive { robot: frozen, present: true });
-        assert_eq!(drain(&mut j), vec![Output::Hello(frozen)]);
-        j.handle(at + 3, Input::Hello { robot: frozen, boot: Some(cars[frozen].boot) });
-        let back = drain(&mut j);
-        assert!(matches!(&back[..], [Output::Log(l)] if l.contains("is back")), "{back:?}");
+        // Frozen at the meeting; back before its peer arrives.
+        let (arrive, _, _) = frozen_at_a_meeting_and_back(&d, &mut j, &mut cars, &events);
         let outs = feed(&d, &mut j, &mut cars, &events[arrive + 1..]);
         let r = report(&outs).expect("a verdict");
         assert_eq!(r.verdict, Verdict::Satisfied, "{r:?}");
@@ -1220,14 +1251,7 @@ mod tests {
         let mut cars = team(&d);
         let mut j = started(&d, &cars);
         let events = schedule(&d, T0);
-        let arrive = first_at_a_meeting(&d, &events);
-        let (frozen, at, _) = events[arrive];
-        feed(&d, &mut j, &mut cars, &events[..=arrive]);
-        j.handle(at + 1, Input::Alive { robot: frozen, present: false });
-        j.handle(at + 2, Input::Alive { robot: frozen, present: true });
-        assert_eq!(drain(&mut j).last(), Some(&Output::Hello(frozen)));
-        j.handle(at + 3, Input::Hello { robot: frozen, boot: Some(cars[frozen].boot) });
-        assert!(drain(&mut j).iter().any(|o| matches!(o, Output::Log(l) if l.contains("is back"))));
+        let (arrive, frozen, at) = frozen_at_a_meeting_and_back(&d, &mut j, &mut cars, &events);
         // A forged plain status changes nothing; the tagged one does.
         let plain = Envelope {
             mission: d.mission_file,
@@ -1246,8 +1270,8 @@ mod tests {
         .to_vec();
         j.handle(at + 4, Input::Status { robot: frozen, bytes: &plain });
         assert!(!drain(&mut j).iter().any(|o| matches!(o, Output::Hello(_))));
-        let aborted = status(&d, cars[frozen], Phase::Fenced);
-        j.handle(at + 5, Input::Status { robot: frozen, bytes: &aborted });
+        let fenced = status(&d, cars[frozen], Phase::Fenced);
+        j.handle(at + 5, Input::Status { robot: frozen, bytes: &fenced });
         let outs = drain(&mut j);
         assert!(outs.iter().any(|o| matches!(o, Output::Log(l) if l.contains("stopped its plan"))));
         assert!(outs.contains(&Output::Hello(frozen)), "{outs:?}");
@@ -1267,6 +1291,12 @@ mod tests {
             boot,
         };
         j.handle(at + 7, Input::Flashed { robot: frozen, outcome });
+        // A `fenced` status it said before that flash, arriving after it,
+        // is stale: no second hello (a second flash of the running car
+        // would be refused as busy and abort the run).
+        j.handle(at + 8, Input::Status { robot: frozen, bytes: &fenced });
+        let outs = drain(&mut j);
+        assert!(!outs.iter().any(|o| matches!(o, Output::Hello(_))), "{outs:?}");
         let outs = feed(&d, &mut j, &mut cars, &events[arrive + 1..]);
         let r = report(&outs).expect("a verdict");
         assert_eq!(r.verdict, Verdict::Satisfied, "{r:?}");
