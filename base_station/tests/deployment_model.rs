@@ -150,7 +150,7 @@ enum Life {
     Exited,
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Hash)]
 struct Proc<'m> {
     robot: usize,
     /// Which process of the robot (its boot key's seed).
@@ -167,13 +167,6 @@ struct Proc<'m> {
     moved: bool,
 }
 
-impl Hash for Proc<'_> {
-    fn hash<H: Hasher>(&self, h: &mut H) {
-        (self.robot, self.nth, &self.node, &self.run, self.life, &self.up).hash(h);
-        (self.seen, self.moved).hash(h);
-    }
-}
-
 /// How the station's side ended.
 #[derive(Clone, Debug, Hash, PartialEq, Eq)]
 enum Ending {
@@ -184,7 +177,7 @@ enum Ending {
     Verdict(String, Vec<String>, usize),
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Hash)]
 struct World<'m> {
     tick: u32,
     judge: Option<Judge<'m>>,
@@ -208,13 +201,6 @@ struct World<'m> {
     heard: Vec<Vec<u8>>,
     left: Faults,
     faulty: bool,
-}
-
-impl Hash for World<'_> {
-    fn hash<H: Hasher>(&self, h: &mut H) {
-        (self.tick, &self.judge, &self.ending, &self.procs, &self.served, &self.ready).hash(h);
-        (&self.finished, &self.actor, self.twice, &self.heard, self.left, self.faulty).hash(h);
-    }
 }
 
 #[derive(Clone, Debug)]
@@ -589,15 +575,16 @@ impl<'m> DeployModel<'m> {
         knows && w.procs[i].node.absent().0 & peers.0 == 0
     }
 
-    /// Process `i`'s car makes one step of progress; `None` if it cannot.
+    /// Process `i`'s car makes one step of progress; `None` if it cannot
+    /// ([`DeployModel::can_drive`]).
     fn drive(&self, w: &mut World<'m>, i: usize) -> Option<()> {
+        if !self.can_drive(w, i) {
+            return None;
+        }
         let t = now(w.tick);
         let r = w.procs[i].robot;
         let steps = self.steps(r);
         let run = w.procs[i].run.as_ref()?;
-        if run.plan.hash() != self.d.plan {
-            return None;
-        }
         let (k, at) = (run.k, run.at);
         let step = steps[usize::from(k)];
         let nth = w.procs[i].nth;
@@ -619,10 +606,7 @@ impl<'m> DeployModel<'m> {
                     Action::WaitAndLeave { .. } => Some(At::Waiting),
                 }
             }
-            (At::Waiting, Action::WaitAndLeave { request, occurrence, peers }) => {
-                if !Self::may_serve(w, i, request, occurrence, peers) {
-                    return None;
-                }
+            (At::Waiting, Action::WaitAndLeave { request, occurrence, .. }) => {
                 said.push(Said::Begin(request, Some(occurrence)));
                 Some(At::Serving)
             }

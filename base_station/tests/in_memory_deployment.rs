@@ -38,10 +38,6 @@ fn deployment(example: &str) -> Deployment {
     d
 }
 
-fn config(d: &Deployment, robot: usize) -> CarConfig {
-    common::car_config(d, robot)
-}
-
 /// One car process: its node and, once started, its run.
 struct Car<'c> {
     node: CarNode<'c>,
@@ -291,7 +287,7 @@ impl<'c> World<'c> {
 }
 
 fn configs(d: &Deployment) -> Vec<CarConfig> {
-    (0..d.mission.robots.len()).map(|i| config(d, i)).collect()
+    (0..d.mission.robots.len()).map(|i| common::car_config(d, i)).collect()
 }
 
 #[test]
@@ -379,7 +375,7 @@ fn a_forged_wait_and_leave_frame_is_dropped_and_counted() {
 fn a_car_node_refuses_what_it_must_one_query_at_a_time() {
     use shared_proto::deploy::{Body, Envelope, FlashReply, Refusal};
     let d = deployment("rule_city");
-    let cfg = config(&d, 0);
+    let cfg = common::car_config(&d, 0);
     let mut node = CarNode::new(&cfg, [5; 32], T0);
     let refusal = |bytes: &[u8]| match Envelope::decode(bytes, d.mission_file).unwrap().body {
         Body::FlashReply(FlashReply::Refused(r)) => r,
@@ -417,7 +413,7 @@ fn a_car_node_refuses_what_it_must_one_query_at_a_time() {
     assert_eq!(node.status().phase, Phase::Armed);
     let mut j = Judge::new(&d, MonitorOptions::default(), T0);
     // The judge's own start (and lights) for this plan, and its abort.
-    let cfg1 = config(&d, 1);
+    let cfg1 = common::car_config(&d, 1);
     let mut peer = CarNode::new(&cfg1, [9; 32], T0);
     let hello = peer.on_query(T0, &d.hello_request(), false, None);
     let peer_boot = d.hello_answer(1, &[hello]).unwrap();
