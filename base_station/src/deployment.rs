@@ -66,7 +66,7 @@ impl Deployment {
     ) -> Result<Self, InputError> {
         let mission = Mission::load(mission_path)?;
         let task_src = read_text(task_path)?;
-        let task = Task::parse(task_path, task_src, &mission.alphabet)?;
+        let task = Task::for_mission(task_path, task_src, &mission)?;
         let mut tables = Vec::new();
         for r in &mission.robots {
             let path = outdir.join(format!("{}.strat", r.name));

@@ -329,7 +329,7 @@ mod mission_test {
                 .unwrap_or_else(|e| panic!("{e}\n{}", g.mission));
             assert_eq!(m.city.len(), g.vertices);
             assert_eq!(m.robots.len(), 3);
-            Task::parse(std::path::Path::new("gen.re"), g.task.clone(), &m.alphabet)
+            Task::for_mission(std::path::Path::new("gen.re"), g.task.clone(), &m)
                 .unwrap_or_else(|e| panic!("{e}\n{}", g.task));
         }
         assert_eq!(city_vertices(2), 16);

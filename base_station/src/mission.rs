@@ -30,6 +30,137 @@ pub enum Location {
     Many(Vec<String>),
 }
 
+impl Location {
+    fn names(&self) -> Vec<&String> {
+        match self {
+            Location::One(v) => vec![v],
+            Location::Many(vs) => vs.iter().collect(),
+        }
+    }
+}
+
+/// Who may serve a request: any `count` robots that list `capability` in
+/// their `can` (written `{ at = .., by = "crane", count = 2 }`).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Capability {
+    /// The capability the robots must have.
+    pub name: String,
+    /// How many of them serve each occurrence together.
+    pub count: usize,
+}
+
+/// A request's value in `[requests]`: where it occurs and, for a request
+/// any capable robots may serve, who.
+#[derive(Clone, Debug)]
+struct RawRequest {
+    at: Location,
+    by: Option<Capability>,
+}
+
+/// Reads the value of request `name`: a vertex, a list of vertices, or a
+/// table `{ at = .., by = "capability", count = k }`.
+fn raw_request(
+    path: &Path,
+    src: &str,
+    name: &str,
+    value: &Spanned<toml::Value>,
+) -> Result<RawRequest, InputError> {
+    let at = |msg: String, label: &str| InputError::at(path, src, value.span(), msg, label, None);
+    let location = |v: &toml::Value| {
+        Location::deserialize(v.clone()).map_err(|_| {
+            at(
+                format!("the location of request `{name}` must be a vertex name or a list of them"),
+                "expected a string or a list of strings",
+            )
+        })
+    };
+    let toml::Value::Table(t) = value.get_ref() else {
+        return Ok(RawRequest { at: location(value.get_ref())?, by: None });
+    };
+    if let Some(k) = t.keys().find(|k| !matches!(k.as_str(), "at" | "by" | "count")) {
+        return Err(at(
+            format!("request `{name}` has an unknown key `{k}`"),
+            "expected `at`, `by` and `count`",
+        ));
+    }
+    let Some(place) = t.get("at") else {
+        return Err(at(
+            format!("request `{name}` says who serves it but not where it occurs"),
+            "add `at = \"VERTEX\"`",
+        ));
+    };
+    let place = location(place)?;
+    let by = match t.get("by") {
+        None => None,
+        Some(toml::Value::String(c)) if !c.is_empty() => Some(c.clone()),
+        Some(_) => {
+            return Err(at(
+                format!("`by` of request `{name}` must name a capability"),
+                "expected a non-empty string",
+            ));
+        }
+    };
+    let count = match t.get("count") {
+        None => 1,
+        Some(toml::Value::Integer(k)) if (1..=MAX_TEAM as i64).contains(k) => *k as usize,
+        Some(_) => {
+            return Err(at(
+                format!(
+                    "`count` of request `{name}` must be a number of robots from 1 to {MAX_TEAM}"
+                ),
+                "here",
+            ));
+        }
+    };
+    match by {
+        Some(name) => Ok(RawRequest { at: place, by: Some(Capability { name, count }) }),
+        None if t.contains_key("count") => Err(at(
+            format!("request `{name}` has a `count` but no `by`"),
+            "add `by = \"CAPABILITY\"`",
+        )),
+        None => Ok(RawRequest { at: place, by: None }),
+    }
+}
+
+/// The most teams one request may be allocated among: the robots' copies
+/// of it, C(capable, count), each a symbol of the alphabet.
+pub const MAX_TEAMS: usize = 4096;
+
+/// The requests as the mission declares them, and their copies.
+///
+/// The task language speaks of the declared requests. A request with fixed
+/// owners is one symbol of [`Mission::alphabet`]; a request that any
+/// `count` robots with a capability may serve stands for one copy per team
+/// of capable robots (`pick@C2`, `lift@C1+C3`), each served by that team:
+/// a task's `pick` means "one of the copies" (a substitution), so which
+/// team serves which occurrence is chosen by the synthesis together with
+/// the plans (`docs/synthesis.md`, Allocation).
+#[derive(Clone, Debug)]
+pub struct Requests {
+    /// The declared names, in declaration order: the task's alphabet.
+    pub names: Alphabet,
+    /// Per declared request, its symbols in [`Mission::alphabet`]: one for
+    /// fixed owners, one per team for a capability.
+    pub copies: Vec<Vec<Symbol>>,
+    /// Per declared request, the capability that allocates it.
+    pub by: Vec<Option<Capability>>,
+    /// Per symbol of [`Mission::alphabet`], the declared request it serves.
+    pub origin: Vec<Symbol>,
+}
+
+impl Requests {
+    /// `true` when some request is allocated by capability.
+    pub fn allocates(&self) -> bool {
+        self.by.iter().any(Option::is_some)
+    }
+
+    /// The declared request that symbol `sym` of the mission's alphabet
+    /// serves.
+    pub fn origin(&self, sym: Symbol) -> Symbol {
+        self.origin[sym.index()]
+    }
+}
+
 #[derive(Debug, Deserialize)]
 struct RawMission {
     name: Option<String>,
@@ -80,19 +211,7 @@ impl MissionAlphabet {
         }
         let mut alphabet = Alphabet::default();
         for (name, value) in requests.get_ref() {
-            Location::deserialize(value.get_ref().clone()).map_err(|_| {
-                InputError::at(
-                    path,
-                    src,
-                    value.span(),
-                    format!(
-                        "the location of request `{}` must be a vertex name or a list of them",
-                        name.get_ref()
-                    ),
-                    "expected a string or a list of strings",
-                    None,
-                )
-            })?;
+            raw_request(path, src, name.get_ref(), value)?;
             alphabet.push(name.get_ref().clone()).map_err(|e| {
                 let label = match e {
                     AlphabetError::Duplicate(_) => "declared again here",
@@ -283,8 +402,11 @@ pub struct Robot {
     pub name: String,
     /// Where it starts (v_0i).
     pub start: Vertex,
-    /// The requests it can serve (Sigma_i).
+    /// The requests it can serve (Sigma_i), copies of capability requests
+    /// included.
     pub serves: SymbolSet,
+    /// Its capabilities (`can`).
+    pub can: Vec<String>,
     /// `avoid[v]` is `true` for vertices it may not enter.
     pub avoid: Vec<bool>,
 }
@@ -306,8 +428,12 @@ pub struct Mission {
     pub path: PathBuf,
     /// The file's text (hashed into the strategy tables).
     pub source: String,
-    /// The requests, in declaration order.
+    /// The symbols robots serve, which tables, events and words speak of:
+    /// the declared requests with fixed owners, and the copies of those any
+    /// capable robots may serve ([`Requests`]), in declaration order.
     pub alphabet: Alphabet,
+    /// The requests as declared, the task language's alphabet.
+    pub requests: Requests,
     /// The environment graph.
     pub city: City,
     /// `locations[r]`: the vertices where request r occurs, a(r).
@@ -325,7 +451,7 @@ pub struct Mission {
 struct RawFull {
     name: Option<String>,
     city: Option<RawCity>,
-    requests: Option<Spanned<IndexMap<Spanned<String>, Spanned<Location>>>>,
+    requests: Option<Spanned<IndexMap<Spanned<String>, Spanned<toml::Value>>>>,
     robot: Option<Vec<Spanned<RawRobot>>>,
     comm: Option<RawComm>,
 }
@@ -366,7 +492,8 @@ struct RawLots {
 struct RawRobot {
     name: Spanned<String>,
     start: Spanned<String>,
-    serves: Vec<Spanned<String>>,
+    serves: Option<Vec<Spanned<String>>>,
+    can: Option<Vec<Spanned<String>>>,
     avoid: Option<Vec<Spanned<String>>>,
 }
 
@@ -564,29 +691,27 @@ impl Mission {
                 "no requests declared",
             ));
         }
-        let mut alphabet = Alphabet::default();
-        let mut locations = Vec::new();
+        let mut names = Alphabet::default();
+        let mut declared: Vec<(Vec<Vertex>, Option<Capability>)> = Vec::new();
         let mut request_spans = Vec::new();
-        for (name, loc) in requests.get_ref() {
-            alphabet
+        for (name, value) in requests.get_ref() {
+            names
                 .push(name.get_ref().clone())
                 .map_err(|e| at(name.span(), e.to_string(), "not a valid request name"))?;
-            let names: Vec<&String> = match loc.get_ref() {
-                Location::One(v) => vec![v],
-                Location::Many(vs) => vs.iter().collect(),
-            };
-            if names.is_empty() {
+            let raw = raw_request(path, &src, name.get_ref(), value)?;
+            let vertex_names = raw.at.names();
+            if vertex_names.is_empty() {
                 return Err(at(
-                    loc.span(),
+                    value.span(),
                     format!("request `{}` occurs nowhere", name.get_ref()),
                     "empty list",
                 ));
             }
             let mut vs = Vec::new();
-            for n in names {
+            for n in vertex_names {
                 let v = city.lookup(n).ok_or_else(|| {
                     at(
-                        loc.span(),
+                        value.span(),
                         format!("request `{}` occurs at unknown vertex `{n}`", name.get_ref()),
                         "not a vertex of the city",
                     )
@@ -595,8 +720,8 @@ impl Mission {
                     vs.push(v);
                 }
             }
-            locations.push(vs);
-            request_spans.push(name.span());
+            declared.push((vs, raw.by));
+            request_spans.push((name.span(), value.span()));
         }
 
         // Robots.
@@ -614,6 +739,8 @@ impl Mission {
             ));
         }
         let mut robots: Vec<Robot> = Vec::new();
+        // Per robot, the declared requests it serves by name.
+        let mut fixed: Vec<Vec<Symbol>> = Vec::new();
         for raw_robot in &raw_robots {
             let r = raw_robot.get_ref();
             let name = r.name.get_ref();
@@ -645,15 +772,39 @@ impl Mission {
                 )
             })?;
             let mut serves = Vec::new();
-            for s in &r.serves {
-                let sym = alphabet.lookup(s.get_ref()).ok_or_else(|| {
+            for s in r.serves.iter().flatten() {
+                let sym = names.lookup(s.get_ref()).ok_or_else(|| {
                     at(
                         s.span(),
                         format!("robot `{name}` serves unknown request `{}`", s.get_ref()),
                         "not declared under [requests]",
                     )
                 })?;
+                if let Some(c) = &declared[sym.index()].1 {
+                    return Err(at(
+                        s.span(),
+                        format!(
+                            "robot `{name}` lists `{}` in `serves`, but any robot that can `{}` serves it",
+                            s.get_ref(),
+                            c.name
+                        ),
+                        "allocated by capability",
+                    )
+                    .with_help(format!(
+                        "remove it from `serves`; give the robot `can = [\"{}\"]` instead",
+                        c.name
+                    )));
+                }
                 serves.push(sym);
+            }
+            let mut can: Vec<String> = Vec::new();
+            for c in r.can.iter().flatten() {
+                if c.get_ref().is_empty() {
+                    return Err(at(c.span(), "a capability cannot be empty".into(), "here"));
+                }
+                if !can.contains(c.get_ref()) {
+                    can.push(c.get_ref().clone());
+                }
             }
             let mut avoid = vec![false; city.len()];
             for a in r.avoid.iter().flatten() {
@@ -670,19 +821,115 @@ impl Mission {
                 }
                 avoid[v.index()] = true;
             }
+            fixed.push(serves);
             robots.push(Robot {
                 name: name.clone(),
                 start,
-                serves: SymbolSet::new(alphabet.len(), serves),
+                serves: SymbolSet::new(0, []),
+                can,
                 avoid,
             });
         }
+
+        // The symbols robots serve: each declared request with fixed
+        // owners, and one copy per team of a capability request.
+        let mut alphabet = Alphabet::default();
+        let mut locations = Vec::new();
+        let mut copies = Vec::new();
+        let mut origin = Vec::new();
+        let mut owners_of: Vec<Vec<usize>> = Vec::new();
+        let mut by = Vec::new();
+        for (r, (vs, capability)) in names.symbols().zip(&declared) {
+            let rname = names.name(r);
+            let too_many = |span| at(span, "too many requests and copies".into(), "here");
+            let mut mine = Vec::new();
+            match capability {
+                None => {
+                    let sym = alphabet
+                        .push_copy(rname.to_owned())
+                        .map_err(|_| too_many(request_spans[r.index()].0.clone()))?;
+                    mine.push(sym);
+                    owners_of.push((0..robots.len()).filter(|&i| fixed[i].contains(&r)).collect());
+                }
+                Some(c) => {
+                    let capable: Vec<usize> =
+                        (0..robots.len()).filter(|&i| robots[i].can.contains(&c.name)).collect();
+                    let span = request_spans[r.index()].1.clone();
+                    if capable.len() < c.count {
+                        let who = match capable.len() {
+                            0 => "no robot can".to_owned(),
+                            _ => format!(
+                                "only {} can",
+                                capable
+                                    .iter()
+                                    .map(|&i| robots[i].name.as_str())
+                                    .collect::<Vec<_>>()
+                                    .join(", ")
+                            ),
+                        };
+                        let need = match c.count {
+                            1 => "a robot".to_owned(),
+                            k => format!("{k} robots"),
+                        };
+                        return Err(at(
+                            span,
+                            format!(
+                                "request `{rname}` needs {need} that can `{}`, but {who}",
+                                c.name
+                            ),
+                            "allocated by capability",
+                        )
+                        .with_help(format!(
+                            "add `can = [\"{}\"]` to the robots that can serve it",
+                            c.name
+                        )));
+                    }
+                    let teams = combinations(&capable, c.count, MAX_TEAMS).ok_or_else(|| {
+                        at(
+                            span.clone(),
+                            format!(
+                                "request `{rname}` by any {} of the {} robots that can `{}` has more than {MAX_TEAMS} possible teams",
+                                c.count,
+                                capable.len(),
+                                c.name
+                            ),
+                            "allocated by capability",
+                        )
+                        .with_help("narrow the capability to fewer robots, or lower `count`")
+                    })?;
+                    for team in teams {
+                        let copy = format!(
+                            "{rname}@{}",
+                            team.iter()
+                                .map(|&i| robots[i].name.as_str())
+                                .collect::<Vec<_>>()
+                                .join("+")
+                        );
+                        mine.push(alphabet.push_copy(copy).map_err(|_| too_many(span.clone()))?);
+                        owners_of.push(team);
+                    }
+                }
+            }
+            for _ in &mine {
+                locations.push(vs.clone());
+                origin.push(r);
+            }
+            copies.push(mine);
+            by.push(capability.clone());
+        }
+        for (i, robot) in robots.iter_mut().enumerate() {
+            robot.serves = SymbolSet::new(
+                alphabet.len(),
+                alphabet.symbols().filter(|s| owners_of[s.index()].contains(&i)),
+            );
+        }
+        let requests = Requests { names, copies, by, origin };
         let parts: Vec<SymbolSet> = robots.iter().map(|r| r.serves.clone()).collect();
         let distribution = match Distribution::new(alphabet.len(), parts) {
             Ok(d) => d,
             Err(DistributionError::Uncovered(s)) => {
                 return Err(at(
-                    request_spans[s.index()].clone(),
+                    request_spans[requests.origin(s).index()].0.clone(),
                     format!("request `{}` is served by no robot", alphabet.name(s)),
                     "declared here",
                 )
@@ -710,10 +957,10 @@ impl Mission {
         for s in alphabet.symbols().filter(|&s| distribution.is_shared(s)) {
             if let Some(v) = locations[s.index()].iter().find(|v| !comm[v.index()]) {
                 return Err(at(
-                    request_spans[s.index()].clone(),
+                    request_spans[requests.origin(s).index()].0.clone(),
                     format!(
                         "request `{}` is shared, but it occurs at `{}`, where robots cannot communicate",
-                        alphabet.name(s),
+                        requests.names.name(requests.origin(s)),
                         city.name(*v)
                     ),
                     "shared request",
@@ -730,6 +977,7 @@ impl Mission {
             path: path.to_owned(),
             source: src,
             alphabet,
+            requests,
             city,
             locations,
             robots,
@@ -751,6 +999,27 @@ impl Mission {
     /// The robot called `name`.
     pub fn robot(&self, name: &str) -> Option<usize> {
         self.robots.iter().position(|r| r.name == name)
+    }
+}
+
+/// The `k`-element subsets of `items`, in lexicographic order, or `None`
+/// when there are more than `limit`.
+fn combinations(items: &[usize], k: usize, limit: usize) -> Option<Vec<Vec<usize>>> {
+    let mut out = Vec::new();
+    let mut pick: Vec<usize> = (0..k).collect();
+    loop {
+        if out.len() == limit {
+            return None;
+        }
+        out.push(pick.iter().map(|&j| items[j]).collect());
+        // The rightmost index that can still move right.
+        let Some(i) = (0..k).rev().find(|&i| pick[i] < items.len() - k + i) else {
+            return Some(out);
+        };
+        pick[i] += 1;
+        for j in i + 1..k {
+            pick[j] = pick[j - 1] + 1;
+        }
     }
 }
 
@@ -939,6 +1208,116 @@ serves = ["H1"]
         assert_eq!(e.line(), Some(4));
         let e = Mission::parse(Path::new("m.toml"), OK_REST.to_owned()).unwrap_err();
         assert!(e.message().contains("no [city]"), "{e}");
+    }
+
+    const CAN_REST: &str = r#"[requests]
+L1 = "P1"
+pick = { at = "P1", by = "crane" }
+lift = { at = ["P1"], by = "crane", count = 2 }
+[[robot]]
+name = "C1"
+start = "R1l"
+serves = ["L1"]
+can = ["crane"]
+[[robot]]
+name = "C2"
+start = "R1r"
+can = ["crane", "crane"]
+[[robot]]
+name = "C3"
+start = "R1r"
+can = ["crane"]
+"#;
+
+    #[test]
+    fn a_capability_request_stands_for_one_copy_per_team() {
+        let m = full(CAN_REST).unwrap();
+        assert_eq!(m.requests.names.names(), &["L1", "pick", "lift"]);
+        assert_eq!(
+            m.alphabet.names(),
+            &["L1", "pick@C1", "pick@C2", "pick@C3", "lift@C1+C2", "lift@C1+C3", "lift@C2+C3"]
+        );
+        let sym = |n: &str| m.alphabet.lookup(n).unwrap();
+        assert_eq!(m.distribution.owners(sym("pick@C2")), &[1]);
+        assert_eq!(m.distribution.owners(sym("lift@C1+C3")), &[0, 2]);
+        assert!(m.distribution.is_shared(sym("lift@C2+C3")));
+        assert_eq!(m.requests.origin(sym("lift@C2+C3")), m.requests.names.lookup("lift").unwrap());
+        assert_eq!(m.locations(sym("pick@C3")), m.locations(sym("pick@C1")));
+        assert_eq!(m.robots[1].can, ["crane"], "duplicates dropped");
+        assert_eq!(m.requests.by[2], Some(Capability { name: "crane".into(), count: 2 }));
+        assert!(m.requests.allocates());
+        // The task speaks of `pick`, and means any of its copies.
+        let t = crate::task::Task::for_mission(Path::new("t.re"), "pick L1".into(), &m).unwrap();
+        assert_eq!(t.ast.to_text(&m.alphabet), "((pick@C1 + pick@C2 + pick@C3) L1)");
+        let e = crate::task::Task::for_mission(Path::new("t.re"), "pick@C1".into(), &m);
+        assert!(e.is_err(), "a copy is not a name of the task language");
+    }
+
+    #[test]
+    fn capability_errors_name_the_request() {
+        let bad = |from: &str, to: &str| {
+            assert!(CAN_REST.contains(from), "{from}");
+            full(&CAN_REST.replacen(from, to, 1)).unwrap_err()
+        };
+        let e = bad("by = \"crane\", count = 2", "by = \"crane\", count = 4");
+        assert_eq!(
+            e.message(),
+            "request `lift` needs 4 robots that can `crane`, but only C1, C2, C3 can"
+        );
+        assert_eq!(at(&e), (13, 8), "the value of `lift`");
+        let e = bad("by = \"crane\" }", "by = \"drill\" }");
+        assert_eq!(e.message(), "request `pick` needs a robot that can `drill`, but no robot can");
+        assert_eq!(e.help(), Some("add `can = [\"drill\"]` to the robots that can serve it"));
+        let e = bad("serves = [\"L1\"]", "serves = [\"L1\", \"pick\"]");
+        assert_eq!(
+            e.message(),
+            "robot `C1` lists `pick` in `serves`, but any robot that can `crane` serves it"
+        );
+        let e = bad("count = 2", "count = 0");
+        assert!(e.message().contains("`count` of request `lift` must be"), "{e}");
+        let e = bad("count = 2", "cont = 2");
+        assert_eq!(e.message(), "request `lift` has an unknown key `cont`");
+        let e = bad("{ at = \"P1\", by = \"crane\" }", "{ by = \"crane\" }");
+        assert!(e.message().contains("not where it occurs"), "{e}");
+        let e = bad("{ at = \"P1\", by = \"crane\" }", "{ at = \"P1\", count = 2 }");
+        assert_eq!(e.message(), "request `pick` has a `count` but no `by`");
+        let e = bad("{ at = \"P1\", by = \"crane\" }", "{ at = \"P9\", by = \"crane\" }");
+        assert_eq!(e.message(), "request `pick` occurs at unknown vertex `P9`");
+        let e = bad("can = [\"crane\", \"crane\"]", "can = [\"\"]");
+        assert_eq!(e.message(), "a capability cannot be empty");
+        // A shared copy needs communication where it occurs.
+        let e = full(&format!("{CAN_REST}[comm]\nat = [\"I1\"]\n")).unwrap_err();
+        assert_eq!(
+            e.message(),
+            "request `lift` is shared, but it occurs at `P1`, where robots cannot communicate"
+        );
+        // Too many teams is an error, not a giant alphabet.
+        let mut many = String::from("[requests]\nx = { at = \"P1\", by = \"c\", count = 6 }\n");
+        for i in 0..20 {
+            many.push_str(&format!("[[robot]]\nname = \"R{i}\"\nstart = \"R1l\"\ncan = [\"c\"]\n"));
+        }
+        let e = full(&many).unwrap_err();
+        assert!(e.message().contains("more than 4096 possible teams"), "{e}");
+        // The alphabet-only reader accepts the table form.
+        let a = parse(CAN_REST).unwrap();
+        assert_eq!(a.alphabet.names(), &["L1", "pick", "lift"]);
+    }
+
+    #[test]
+    fn combinations_are_every_subset_once() {
+        let c = combinations(&[0, 1, 2, 3], 2, 100).unwrap();
+        assert_eq!(c, [[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]]);
+        assert_eq!(combinations(&[5, 6], 2, 100).unwrap(), [[5, 6]]);
+        assert_eq!(combinations(&[0, 1, 2, 3], 2, 6).map(|c| c.len()), Some(6));
+        assert_eq!(combinations(&[0, 1, 2, 3], 2, 5), None);
+        for n in 1..8usize {
+            for k in 1..=n {
+                let items: Vec<usize> = (0..n).collect();
+                let c = combinations(&items, k, 10_000).unwrap();
+                let binom = (0..k).fold(1usize, |a, i| a * (n - i) / (i + 1));
+                assert_eq!(c.len(), binom, "C({n},{k})");
+            }
+        }
     }
 
     #[test]

@@ -5,6 +5,7 @@ use std::path::Path;
 use crate::automata::regex::{Ast, ParseError, parse};
 use crate::automata::{Alphabet, Dfa};
 use crate::diagnostic::{InputError, read_text};
+use crate::mission::Mission;
 
 /// A parsed task and its source.
 #[derive(Clone, Debug)]
@@ -30,6 +31,23 @@ impl Task {
             Ok(ast) => Ok(Task { source: src, ast }),
             Err(e) => Err(parse_error(path, &src, &e)),
         }
+    }
+
+    /// Parses the task `src`, read from `path`, over the requests of
+    /// `mission`, and substitutes for each request that capable robots
+    /// may serve the union of its copies (`mission::Requests`): the task
+    /// the synthesis, the simulator and the station work with, over
+    /// `mission.alphabet`.
+    ///
+    /// # Errors
+    /// A syntax error or an unknown request, located in `path`.
+    pub fn for_mission(path: &Path, src: String, mission: &Mission) -> Result<Task, InputError> {
+        let requests = &mission.requests;
+        let ast = parse(&src, &requests.names).map_err(|e| parse_error(path, &src, &e))?;
+        let ast = ast
+            .substitute(|s| requests.copies[s.index()].clone())
+            .expect("every declared request has at least one symbol");
+        Ok(Task { source: src, ast })
     }
 
     /// Reads and parses the task file `path`.

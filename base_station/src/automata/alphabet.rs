@@ -89,6 +89,24 @@ impl Alphabet {
         Ok(sym)
     }
 
+    /// Appends the name of a robots' own copy of a request that any
+    /// capable robots may serve (`pick@C2`, `lift@C1+C3`, see
+    /// `mission::Requests`). Such names hold `@` and `+`, which no request
+    /// name can, so a copy never collides with a declared request and the
+    /// task language cannot spell it.
+    ///
+    /// # Errors
+    /// The name repeats an earlier one, or the alphabet is full.
+    pub(crate) fn push_copy(&mut self, name: String) -> Result<Symbol, AlphabetError> {
+        if self.index.contains_key(&name) {
+            return Err(AlphabetError::Duplicate(name));
+        }
+        let sym = Symbol::new(self.names.len()).ok_or(AlphabetError::TooMany)?;
+        self.index.insert(name.clone(), sym);
+        self.names.push(name);
+        Ok(sym)
+    }
+
     /// The number of requests.
     pub fn len(&self) -> usize {
         self.names.len()

@@ -942,7 +942,7 @@ mod tests {
         let mission = Mission::load(&dir.join("mission.toml")).expect("mission");
         let task_path = dir.join("task.re");
         let src = Task::read(&task_path).expect("task");
-        let task = Task::parse(&task_path, src, &mission.alphabet).expect("task parses");
+        let task = Task::for_mission(&task_path, src, &mission).expect("task parses");
         let s = crate::synthesis::synthesize(&mission, &task, &Default::default()).expect("plans");
         let tables = s.robots.iter().map(|p| p.table.clone()).collect();
         let d = Deployment::new(mission, &task, tables, &dir, StationKey::from_secret([7; 32]))

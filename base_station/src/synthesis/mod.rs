@@ -25,6 +25,7 @@
 //! occurrence is chosen by a bounded backtracking search once a word is
 //! fixed, and the next word is tried when the meetings cannot be arranged.
 
+pub mod allocation;
 pub mod centralized;
 pub mod explain;
 mod explicit;

@@ -2,10 +2,12 @@
 //! connects is synthesized part by part and the plans are combined.
 
 use super::*;
+use crate::automata::regex::NodeId;
 
-/// The groups of top-level shuffle operands that no robot connects, as task
-/// texts, when there are at least two.
-pub(super) fn decompose(mission: &Mission, task: &Task) -> Option<Vec<String>> {
+/// The groups of top-level shuffle operands that no robot connects, as
+/// tasks of their own (their text for reports, their expression cut from
+/// the task's), when there are at least two.
+pub(super) fn decompose(mission: &Mission, task: &Task) -> Option<Vec<Task>> {
     use crate::automata::regex::NodeKind;
     let ast = &task.ast;
     let NodeKind::Shuffle(items) = ast.node(ast.root()).kind() else { return None };
@@ -50,16 +52,27 @@ pub(super) fn decompose(mission: &Mission, task: &Task) -> Option<Vec<String>> {
             }
         }
     }
-    let mut texts: Vec<(usize, Vec<String>)> = Vec::new();
+    let mut groups: Vec<(usize, Vec<NodeId>)> = Vec::new();
     for (k, &item) in items.iter().enumerate() {
         let root = find(&mut group, k);
-        let text = format!("({})", &task.source[ast.node(item).span()]);
-        match texts.iter_mut().find(|(r, _)| *r == root) {
-            Some((_, v)) => v.push(text),
-            None => texts.push((root, vec![text])),
+        match groups.iter_mut().find(|(r, _)| *r == root) {
+            Some((_, v)) => v.push(item),
+            None => groups.push((root, vec![item])),
         }
     }
-    (texts.len() > 1).then(|| texts.into_iter().map(|(_, v)| v.join(" & ")).collect())
+    let text = |id: NodeId| match task.source.get(ast.node(id).span()) {
+        Some(t) if !t.is_empty() => format!("({t})"),
+        _ => ast.subtree(id).to_text(&mission.alphabet),
+    };
+    (groups.len() > 1).then(|| {
+        groups
+            .into_iter()
+            .map(|(_, ids)| Task {
+                source: ids.iter().map(|&id| text(id)).collect::<Vec<_>>().join(" & "),
+                ast: ast.shuffle_of(&ids),
+            })
+            .collect()
+    })
 }
 
 /// Synthesizes each independent group of the task and combines the plans.
@@ -67,17 +80,14 @@ pub(super) fn synthesize_parts(
     mission: &Mission,
     task: &Task,
     config: &Config,
-    groups: &[String],
+    groups: &[Task],
     hash: u64,
 ) -> Result<Synthesis, SynthesisError> {
     let mut results = Vec::new();
     let mut parts = Vec::new();
-    for text in groups {
-        let part = Task::parse(std::path::Path::new("task part"), text.clone(), &mission.alphabet)
-            .map_err(|e| {
-                SynthesisError::Unverified(format!("a part of the task does not parse: {e}"))
-            })?;
-        let s = synthesize_whole(mission, &part, config, hash)?;
+    for part in groups {
+        let text = &part.source;
+        let s = synthesize_whole(mission, part, config, hash)?;
         let used: Vec<Symbol> = part
             .ast
             .nodes()

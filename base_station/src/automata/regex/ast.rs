@@ -5,6 +5,7 @@
 //! order (children before parents) and dropping an AST frees one vector, so
 //! no operation recurses, however deep the nesting.
 
+use std::collections::HashMap;
 use std::ops::Range;
 
 use crate::automata::ids::Symbol;
@@ -112,6 +113,142 @@ impl Ast {
             order.push(id);
         }
         order
+    }
+
+    /// The expression with every request `s` replaced by the union of
+    /// `to(s)` (a substitution of letters by sets of letters), where an
+    /// empty set is the empty language: a concatenation or shuffle with an
+    /// empty operand is empty, a union drops it, and `E*` and `E?` of an
+    /// empty `E` are the empty word. `None` when the whole expression
+    /// denotes the empty language. Each new node keeps the span of the node
+    /// it replaces.
+    pub fn substitute(&self, to: impl Fn(Symbol) -> Vec<Symbol>) -> Option<Ast> {
+        let mut b = AstBuilder::default();
+        // The new node of each old one; `None` for the empty language.
+        let mut new: Vec<Option<NodeId>> = vec![None; self.nodes.len()];
+        for id in self.post_order() {
+            let node = self.node(id);
+            let span = node.span();
+            let kids: Vec<Option<NodeId>> =
+                node.kind.children().iter().map(|c| new[c.index()]).collect();
+            let several =
+                |b: &mut AstBuilder, v: Vec<NodeId>, join: fn(Vec<NodeId>) -> NodeKind| match v
+                    .len()
+                {
+                    0 => None,
+                    1 => Some(v[0]),
+                    _ => Some(b.push(join(v), span.clone())),
+                };
+            new[id.index()] = match &node.kind {
+                NodeKind::Symbol(s) => {
+                    let leaves: Vec<NodeId> = to(*s)
+                        .into_iter()
+                        .map(|t| b.push(NodeKind::Symbol(t), span.clone()))
+                        .collect();
+                    several(&mut b, leaves, NodeKind::Union)
+                }
+                NodeKind::Empty => Some(b.push(NodeKind::Empty, span.clone())),
+                NodeKind::Concat(_) => kids
+                    .into_iter()
+                    .collect::<Option<Vec<_>>>()
+                    .and_then(|v| several(&mut b, v, NodeKind::Concat)),
+                NodeKind::Shuffle(_) => kids
+                    .into_iter()
+                    .collect::<Option<Vec<_>>>()
+                    .and_then(|v| several(&mut b, v, NodeKind::Shuffle)),
+                NodeKind::Union(_) => {
+                    several(&mut b, kids.into_iter().flatten().collect(), NodeKind::Union)
+                }
+                NodeKind::Star(_) => Some(match kids[0] {
+                    Some(k) => b.push(NodeKind::Star(k), span.clone()),
+                    None => b.push(NodeKind::Empty, span.clone()),
+                }),
+                NodeKind::Optional(_) => Some(match kids[0] {
+                    Some(k) => b.push(NodeKind::Optional(k), span.clone()),
+                    None => b.push(NodeKind::Empty, span.clone()),
+                }),
+            };
+        }
+        new[self.root.index()].map(|root| b.finish(root))
+    }
+
+    /// The expression as text over `alphabet`, in the task language's
+    /// syntax with a pair of parentheses around every operator, without
+    /// recursion. Names of copies (`pick@C2`) print as they are.
+    pub fn to_text(&self, alphabet: &crate::automata::Alphabet) -> String {
+        let mut text: Vec<Option<String>> = vec![None; self.nodes.len()];
+        for id in self.post_order() {
+            let node = self.node(id);
+            let kid =
+                |c: &NodeId, text: &[Option<String>]| text[c.index()].clone().unwrap_or_default();
+            let join = |v: &[NodeId], sep: &str, text: &[Option<String>]| {
+                let parts: Vec<String> = v.iter().map(|c| kid(c, text)).collect();
+                format!("({})", parts.join(sep))
+            };
+            let t = match &node.kind {
+                NodeKind::Symbol(s) => alphabet.name(*s).to_owned(),
+                NodeKind::Empty => "()".to_owned(),
+                NodeKind::Concat(v) => join(v, " ", &text),
+                NodeKind::Union(v) => join(v, " + ", &text),
+                NodeKind::Shuffle(v) => join(v, " & ", &text),
+                NodeKind::Star(c) => format!("({})*", kid(c, &text)),
+                NodeKind::Optional(c) => format!("({})?", kid(c, &text)),
+            };
+            text[id.index()] = Some(t);
+        }
+        text[self.root.index()].take().unwrap_or_default()
+    }
+
+    /// The sub-expression rooted at `id`, as an expression of its own
+    /// (spans unchanged).
+    pub fn subtree(&self, id: NodeId) -> Ast {
+        self.shuffle_of(&[id])
+    }
+
+    /// The shuffle of the sub-expressions rooted at `ids` (one or more), as
+    /// an expression of its own; with one id, that sub-expression.
+    pub fn shuffle_of(&self, ids: &[NodeId]) -> Ast {
+        let top = ids.iter().map(|i| i.index()).max().expect("at least one sub-expression");
+        // Children have smaller ids than their parents: the reachable
+        // nodes in index order come children first.
+        let mut reach = vec![false; top + 1];
+        for id in ids {
+            reach[id.index()] = true;
+        }
+        for i in (0..=top).rev() {
+            if reach[i] {
+                for c in self.nodes[i].kind.children() {
+                    reach[c.index()] = true;
+                }
+            }
+        }
+        let mut b = AstBuilder::default();
+        let mut new: HashMap<NodeId, NodeId> = HashMap::new();
+        for (i, node) in self.nodes[..=top].iter().enumerate() {
+            if !reach[i] {
+                continue;
+            }
+            let map = |v: &[NodeId]| v.iter().map(|c| new[c]).collect::<Vec<_>>();
+            let kind = match &node.kind {
+                NodeKind::Symbol(s) => NodeKind::Symbol(*s),
+                NodeKind::Empty => NodeKind::Empty,
+                NodeKind::Concat(v) => NodeKind::Concat(map(v)),
+                NodeKind::Union(v) => NodeKind::Union(map(v)),
+                NodeKind::Shuffle(v) => NodeKind::Shuffle(map(v)),
+                NodeKind::Star(c) => NodeKind::Star(new[c]),
+                NodeKind::Optional(c) => NodeKind::Optional(new[c]),
+            };
+            new.insert(NodeId(i as u32), b.push(kind, node.span()));
+        }
+        if let [id] = ids {
+            return b.finish(new[id]);
+        }
+        let span = ids
+            .iter()
+            .map(|i| self.node(*i).span())
+            .fold(usize::MAX..0, |a, s| a.start.min(s.start)..a.end.max(s.end));
+        let root = b.push(NodeKind::Shuffle(ids.iter().map(|i| new[i]).collect()), span);
+        b.finish(root)
     }
 
     /// The number of request occurrences in the task.

@@ -13,6 +13,7 @@ use crate::cli::CliError;
 use crate::cli::args::CompileArgs;
 use crate::diagnostic::InputError;
 use crate::mission::Mission;
+use crate::synthesis::allocation::{Choice, allocation};
 use crate::synthesis::motion::{MsEntry, motion_plan};
 use crate::synthesis::strategy::describe;
 use crate::synthesis::{Config, Status, Synthesis, synthesize};
@@ -130,6 +131,7 @@ pub fn to_json(mission: &Mission, s: &Synthesis, out: &Path) -> Value {
         "makespan_s": s.quality.map(|q| q.makespan_s),
         "distance_m": s.quality.map(|q| q.distance_m),
         "candidates_compared": s.compared,
+        "allocation": s.word.as_ref().map(|w| allocation(mission, w)),
         "baseline": s.baseline.as_ref().map(|(q, w)| json!({
             "word": names(alpha, w),
             "makespan_s": q.makespan_s,
@@ -138,6 +140,29 @@ pub fn to_json(mission: &Mission, s: &Synthesis, out: &Path) -> Value {
         "robots": robots,
         "timings_us": timings,
     })
+}
+
+/// The allocation lines of the summary: who serves each occurrence of a
+/// request that capable robots may serve, and why.
+fn write_allocation(t: &mut String, mission: &Mission, s: &Synthesis, word: &[Symbol]) {
+    let all = allocation(mission, word);
+    if all.is_empty() {
+        return;
+    }
+    let _ = writeln!(t, "allocation:");
+    for a in all {
+        let why = match a.choice {
+            Choice::Forced => "forced: the only team that can".to_owned(),
+            Choice::Chosen if s.objective == crate::synthesis::Objective::Any => {
+                format!("chosen among {} teams: the first plans found", a.teams)
+            }
+            Choice::Chosen => format!(
+                "chosen among {} teams with the plans, for the objective ({} plan sets compared)",
+                a.teams, s.compared
+            ),
+        };
+        let _ = writeln!(t, "  {} #{} by {}: {why}", a.request, a.occurrence, a.by.join(", "));
+    }
 }
 
 /// The readable summary of a synthesis.
@@ -276,6 +301,9 @@ pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> Str
             if let Some(w) = &s.word {
                 let _ = writeln!(t, "word w_g: {}", alpha.format_word(w));
             }
+            if let Some(w) = &s.word {
+                write_allocation(&mut t, mission, s, w);
+            }
             if let Some(q) = &s.quality {
                 let _ = writeln!(
                     t,
@@ -385,7 +413,7 @@ pub fn run(args: &CompileArgs) -> Result<ExitCode, CliError> {
     let src = Task::read(&args.task)?;
     let mission_path = crate::mission::mission_path_for(&args.task, args.mission.as_deref())?;
     let mission = Mission::load(&mission_path)?;
-    let task = Task::parse(&args.task, src, &mission.alphabet)?;
+    let task = Task::for_mission(&args.task, src, &mission)?;
     let config = Config {
         search_depth: args.search_depth,
         search_words: args.search_words,
