@@ -18,8 +18,9 @@ pub fn example(path: &str) -> PathBuf {
 /// Loads an example's mission and task.
 pub fn load_example(dir: &str) -> (Mission, Task) {
     let mission = Mission::load(&example(&format!("{dir}/mission.toml"))).expect("example mission");
-    let task =
-        Task::load(&example(&format!("{dir}/task.re")), &mission.alphabet).expect("example task");
+    let path = example(&format!("{dir}/task.re"));
+    let src = Task::read(&path).expect("example task");
+    let task = Task::for_mission(&path, src, &mission).expect("example task");
     (mission, task)
 }
 

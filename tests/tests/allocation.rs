@@ -1,0 +1,278 @@
+//! Property tests of allocation: requests that any `count` robots with a
+//! capability may serve, on random small missions, against brute force.
+//!
+//! - Completeness against every assignment: for each way of fixing one
+//!   team per capability request (a mission of fixed owners, synthesized
+//!   as the paper's missions are), when one of them has plans, the
+//!   allocating synthesis has plans too; when it says "no solution exists",
+//!   none of them has plans.
+//! - Completeness against brute force over the copies: a set of
+//!   implementable plans over robots' copies (words of length <= 4) whose
+//!   every interleaving the task accepts means the synthesis has plans.
+//! - Theorem 1 on the copies: every interleaving of the plans, read back
+//!   as declared requests (a copy `pick@C2` is the request `pick`), is
+//!   accepted by the task's own Thompson NFA over the declared requests,
+//!   every plan is a trajectory of its robot, and every shared copy is
+//!   served only by its whole team (its owners are exactly the team).
+//! - The objective: with `--objective makespan`, the chosen plans are no
+//!   worse than the first plans found (the paper's arbitrary choice).
+
+use std::path::Path;
+
+use proptest::prelude::*;
+use rule_station::automata::regex::parse;
+use rule_station::automata::{Nfa, Symbol};
+use rule_station::mission::Mission;
+use rule_station::synthesis::allocation::allocation;
+use rule_station::synthesis::{Config, Objective, Status, synthesize};
+use rule_station::task::Task;
+use rule_tests::{assert_ms_plan, interleavings, team_can_serve};
+
+const NAMES: [&str; 3] = ["a", "b", "c"];
+
+fn regex_text() -> impl Strategy<Value = String> {
+    let leaf = (0..3usize).prop_map(|i| NAMES[i].to_owned());
+    leaf.prop_recursive(3, 8, 2, |inner| {
+        prop_oneof![
+            3 => (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a} {b})")),
+            2 => (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a} + {b})")),
+            1 => (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a} & {b})")),
+            1 => inner.prop_map(|a| format!("({a})?")),
+        ]
+    })
+}
+
+#[derive(Debug, Clone)]
+struct Spec {
+    vertices: usize,
+    edges: Vec<bool>,
+    locations: Vec<usize>,
+    robots: usize,
+    /// Per request: `None` for fixed owners (the bit set of `fixed`), or
+    /// the team size of a capability request.
+    count: Vec<Option<usize>>,
+    fixed: Vec<u8>,
+    /// Per robot, whether it has the capability.
+    can: Vec<bool>,
+    starts: Vec<usize>,
+    task: String,
+}
+
+fn spec() -> impl Strategy<Value = Spec> {
+    (2usize..=4, 2usize..=3).prop_flat_map(|(n, robots)| {
+        (
+            proptest::collection::vec(prop::bool::weighted(0.5), n * n),
+            proptest::collection::vec(0..n, 3),
+            proptest::collection::vec(prop::option::weighted(0.6, 1usize..=2), 3),
+            proptest::collection::vec(1u8..(1 << robots), 3),
+            proptest::collection::vec(prop::bool::weighted(0.7), robots),
+            proptest::collection::vec(0..n, robots),
+            regex_text(),
+        )
+            .prop_map(move |(edges, locations, count, fixed, mut can, starts, task)| {
+                // Enough capable robots for every team size asked.
+                let need = count.iter().flatten().copied().max().unwrap_or(0);
+                for c in can.iter_mut().take(need) {
+                    *c = true;
+                }
+                Spec { vertices: n, edges, locations, robots, count, fixed, can, starts, task }
+            })
+    })
+}
+
+/// The mission's text; `assign[r]`, when given, fixes the team of
+/// capability request `r` (a bit set of robots) instead.
+fn mission_toml(s: &Spec, assign: &[Option<u8>]) -> String {
+    let mut t = String::from("[city.vertices]\n");
+    for v in 0..s.vertices {
+        t.push_str(&format!("V{v} = {{ kind = \"region\" }}\n"));
+    }
+    let edges: Vec<String> = (0..s.vertices * s.vertices)
+        .filter(|&k| s.edges[k] && k / s.vertices != k % s.vertices)
+        .map(|k| format!("[\"V{}\", \"V{}\"]", k / s.vertices, k % s.vertices))
+        .collect();
+    t.push_str(&format!("[city]\nedges = [{}]\n[requests]\n", edges.join(", ")));
+    // Who serves each request by name: fixed owners, or the assigned team.
+    let mut owners = [0u8; 3];
+    for r in 0..3 {
+        match (s.count[r], assign.get(r).copied().flatten()) {
+            (Some(k), None) => t.push_str(&format!(
+                "{} = {{ at = \"V{}\", by = \"x\", count = {k} }}\n",
+                NAMES[r], s.locations[r]
+            )),
+            (Some(_), Some(team)) => {
+                owners[r] = team;
+                t.push_str(&format!("{} = \"V{}\"\n", NAMES[r], s.locations[r]));
+            }
+            (None, _) => {
+                owners[r] = s.fixed[r];
+                t.push_str(&format!("{} = \"V{}\"\n", NAMES[r], s.locations[r]));
+            }
+        }
+    }
+    for i in 0..s.robots {
+        let serves: Vec<String> = (0..3)
+            .filter(|&r| owners[r] & (1 << i) != 0)
+            .map(|r| format!("\"{}\"", NAMES[r]))
+            .collect();
+        t.push_str(&format!(
+            "[[robot]]\nname = \"C{i}\"\nstart = \"V{}\"\nserves = [{}]\n",
+            s.starts[i],
+            serves.join(", ")
+        ));
+        if s.can[i] {
+            t.push_str("can = [\"x\"]\n");
+        }
+    }
+    t
+}
+
+/// Every assignment of one team (a bit set of capable robots of the right
+/// size) to each capability request.
+fn assignments(s: &Spec) -> Vec<Vec<Option<u8>>> {
+    let capable: u8 = (0..s.robots).filter(|&i| s.can[i]).map(|i| 1 << i).sum();
+    let mut all = vec![vec![]];
+    for r in 0..3 {
+        let teams: Vec<Option<u8>> = match s.count[r] {
+            None => vec![None],
+            Some(k) => (1u8..(1 << s.robots))
+                .filter(|t| t & !capable == 0 && t.count_ones() as usize == k)
+                .map(Some)
+                .collect(),
+        };
+        all = all
+            .into_iter()
+            .flat_map(|a: Vec<Option<u8>>| {
+                teams.iter().map(move |t| {
+                    let mut b = a.clone();
+                    b.push(*t);
+                    b
+                })
+            })
+            .collect();
+    }
+    all
+}
+
+fn config() -> Config {
+    Config { search_depth: 8, ..Config::default() }
+}
+
+/// The declared request of each symbol of `mission`'s alphabet, as a
+/// symbol of the declared requests.
+fn declared(mission: &Mission, w: &[Symbol]) -> Vec<Symbol> {
+    w.iter().map(|&s| mission.requests.origin(s)).collect()
+}
+
+/// Plans over the copies, by brute force over words of length <= 4: a
+/// word of copies whose declared requests the task accepts, that the team
+/// can serve, and whose every interleaving the task accepts.
+fn brute_force_solution(mission: &Mission, nfa: &Nfa) -> Option<Vec<Symbol>> {
+    let k = mission.alphabet.len();
+    let mut layer: Vec<Vec<Symbol>> = vec![vec![]];
+    let mut all = vec![vec![]];
+    for _ in 0..4 {
+        layer = layer
+            .iter()
+            .flat_map(|w| {
+                (0..k).map(move |s| {
+                    let mut v = w.clone();
+                    v.push(Symbol::new(s).unwrap());
+                    v
+                })
+            })
+            .collect();
+        all.extend(layer.iter().cloned());
+    }
+    all.into_iter().find(|w| {
+        if !nfa.accepts(&declared(mission, w)) {
+            return false;
+        }
+        let plans: Vec<Vec<Symbol>> = mission
+            .distribution
+            .parts()
+            .iter()
+            .map(|p| w.iter().copied().filter(|&s| p.contains(s)).collect())
+            .collect();
+        team_can_serve(mission, w)
+            && interleavings(mission, &plans).iter().all(|u| nfa.accepts(&declared(mission, u)))
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(rule_tests::cases(300)))]
+
+    #[test]
+    fn allocation_agrees_with_every_assignment_and_brute_force(spec in spec()) {
+        let toml = mission_toml(&spec, &[]);
+        let mission = Mission::parse(Path::new("alloc.toml"), toml.clone())
+            .unwrap_or_else(|e| panic!("{e}\n{toml}"));
+        let task = Task::for_mission(Path::new("alloc.re"), spec.task.clone(), &mission).unwrap();
+        let s = synthesize(&mission, &task, &config()).unwrap();
+        // The task over the declared requests, independent of the copies.
+        let nfa = Nfa::thompson(
+            &parse(&spec.task, &mission.requests.names).unwrap(),
+            mission.requests.names.full_set(),
+        ).unwrap();
+
+        // Every assignment of fixed teams, as a mission of its own.
+        let mut fixed_ok = None;
+        for assign in assignments(&spec) {
+            let t = mission_toml(&spec, &assign);
+            let m = Mission::parse(Path::new("fixed.toml"), t.clone()).unwrap();
+            let task = Task::for_mission(Path::new("fixed.re"), spec.task.clone(), &m).unwrap();
+            let f = synthesize(&m, &task, &config()).unwrap();
+            if f.status == Status::Ok {
+                fixed_ok = Some(t);
+                break;
+            }
+        }
+        if let Some(t) = &fixed_ok {
+            prop_assert_eq!(s.status, Status::Ok,
+                "{:?} ({:?}) though a fixed assignment has plans for {}\n{}\nthe assignment:\n{}",
+                s.status, s.reason, spec.task, toml, t);
+        }
+        match s.status {
+            Status::Ok => {
+                for (i, p) in s.robots.iter().enumerate() {
+                    assert_ms_plan(&mission, i, &p.ms_plan);
+                }
+                let plans: Vec<Vec<Symbol>> = s.robots.iter().map(|p| p.service_plan.clone()).collect();
+                let team = interleavings(&mission, &plans);
+                prop_assert!(!team.is_empty(), "deadlock for {}\n{}", spec.task, toml);
+                for w in &team {
+                    prop_assert!(nfa.accepts(&declared(&mission, w)),
+                        "team word {} rejected by {}\n{}", mission.alphabet.format_word(w), spec.task, toml);
+                }
+                // Each occurrence of a copy is served by its whole team,
+                // and the report names exactly that team.
+                let word = s.word.clone().unwrap();
+                let alloc = allocation(&mission, &word);
+                for a in &alloc {
+                    let sym = word[a.position];
+                    let team: Vec<String> = mission.distribution.owners(sym).iter()
+                        .map(|&i| mission.robots[i].name.clone()).collect();
+                    prop_assert_eq!(&a.by, &team);
+                    for &i in mission.distribution.owners(sym) {
+                        prop_assert!(plans[i].contains(&sym), "{} does not serve {}", i, mission.alphabet.name(sym));
+                    }
+                }
+                let copies = word.iter().filter(|&&x| {
+                    mission.requests.by[mission.requests.origin(x).index()].is_some()
+                }).count();
+                prop_assert_eq!(alloc.len(), copies);
+                if let (Some(q), Some((b, _))) = (s.quality, &s.baseline) {
+                    prop_assert!(q.makespan_s <= b.makespan_s + 1e-9);
+                }
+                prop_assert_eq!(s.objective, Objective::Makespan);
+            }
+            Status::NoSolutionExists => {
+                let found = brute_force_solution(&mission, &nfa);
+                prop_assert!(found.is_none(),
+                    "no solution exists ({:?}) but {} works for {}\n{}",
+                    s.reason, mission.alphabet.format_word(found.as_deref().unwrap_or(&[])), spec.task, toml);
+            }
+            Status::NoSolutionFound => prop_assert!(s.reason.is_some()),
+        }
+    }
+}
