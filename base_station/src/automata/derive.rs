@@ -24,6 +24,11 @@ use std::collections::HashMap;
 use crate::automata::regex::{Ast, NodeId, NodeKind};
 use crate::automata::{Distribution, Symbol};
 
+/// An expression written from a term would pass its node limit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("the expression has more than {0} nodes")]
+pub struct ExprTooLarge(pub usize);
+
 /// A term, by index in its [`Terms`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct TermId(u32);
@@ -109,6 +114,63 @@ impl Terms {
             done.insert(id, (t, depth));
         }
         done[&ast.root()]
+    }
+
+    /// The term `t` as an expression (`None` for the empty language), so a
+    /// derivative of a task (what is left of it after a word) can go
+    /// through every construction a task goes through. Expressions are
+    /// trees, so a term shared by several parents is written once per
+    /// parent; without recursion, within `limit` nodes.
+    ///
+    /// # Errors
+    /// The expression would have more than `limit` nodes.
+    pub fn to_ast(&self, t: TermId, limit: usize) -> Result<Option<Ast>, ExprTooLarge> {
+        use crate::automata::regex::AstBuilder;
+        enum Frame {
+            Enter(TermId),
+            Exit(TermId),
+        }
+        if t == Terms::EMPTY {
+            return Ok(None);
+        }
+        let kids = |id: TermId| -> &[TermId] {
+            match &self.terms[id.0 as usize] {
+                Term::Cat(v) | Term::Alt(v) | Term::Shuf(v) => v,
+                Term::Star(c) => std::slice::from_ref(c),
+                _ => &[],
+            }
+        };
+        let mut b = AstBuilder::default();
+        let mut made = 0usize;
+        let mut values: Vec<NodeId> = Vec::new();
+        let mut stack = vec![Frame::Enter(t)];
+        while let Some(frame) = stack.pop() {
+            match frame {
+                Frame::Enter(id) => {
+                    stack.push(Frame::Exit(id));
+                    stack.extend(kids(id).iter().rev().map(|&k| Frame::Enter(k)));
+                }
+                Frame::Exit(id) => {
+                    made += 1;
+                    if made > limit {
+                        return Err(ExprTooLarge(limit));
+                    }
+                    let n = kids(id).len();
+                    let children = values.split_off(values.len() - n);
+                    let kind = match &self.terms[id.0 as usize] {
+                        // `∅` never survives inside a term.
+                        Term::Empty | Term::Eps => NodeKind::Empty,
+                        Term::Sym(s) => NodeKind::Symbol(*s),
+                        Term::Cat(_) => NodeKind::Concat(children),
+                        Term::Alt(_) => NodeKind::Union(children),
+                        Term::Shuf(_) => NodeKind::Shuffle(children),
+                        Term::Star(_) => NodeKind::Star(children[0]),
+                    };
+                    values.push(b.push(kind, 0..0));
+                }
+            }
+        }
+        Ok(Some(b.finish(values[0])))
     }
 
     fn intern(&mut self, t: Term) -> TermId {

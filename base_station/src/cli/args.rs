@@ -84,6 +84,11 @@ pub struct CompileArgs {
     /// Write every automaton of the pipeline as Graphviz DOT into DIR.
     #[arg(long, value_name = "DIR")]
     pub dot: Option<PathBuf>,
+    /// Plan what is left after a run's progress instead: the services
+    /// done, where the robots stand and which are lost (JSON:
+    /// `{"served": [..], "at": {"C1": "P2"}, "lost": ["C5"]}`).
+    #[arg(long, value_name = "P.json")]
+    pub progress: Option<PathBuf>,
     /// The longest word the exact search examines when A_G is empty.
     #[arg(long, value_name = "N", default_value_t = 16, value_parser = count(1, 1000))]
     pub search_depth: usize,

@@ -14,6 +14,7 @@ use serde::Serialize;
 
 use crate::automata::Symbol;
 use crate::mission::{Mission, Vertex};
+use crate::synthesis::replan::Progress;
 
 /// Whether a team was the only one that could serve an occurrence.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -83,14 +84,30 @@ pub fn able_teams(mission: &Mission, reach: &[Vec<bool>], sym: Symbol) -> Vec<Sy
 }
 
 /// The allocation in `word`: one entry per occurrence of a request that
-/// capable robots may serve, in word order.
-pub fn allocation(mission: &Mission, word: &[Symbol]) -> Vec<Allocated> {
+/// capable robots may serve, in word order. After a replan's `progress`,
+/// occurrences count on from those served, and teams with a lost robot do
+/// not count.
+pub fn allocation(
+    mission: &Mission,
+    word: &[Symbol],
+    progress: Option<&Progress>,
+) -> Vec<Allocated> {
     let requests = &mission.requests;
     if !requests.allocates() {
         return Vec::new();
     }
-    let reach = reachable(mission);
+    let mut reach = reachable(mission);
     let mut seen = vec![0usize; requests.names.len()];
+    if let Some(p) = progress {
+        for &s in &p.served {
+            seen[requests.origin(s).index()] += 1;
+        }
+        for (i, lost) in p.lost.iter().enumerate() {
+            if *lost {
+                reach[i].fill(false);
+            }
+        }
+    }
     let mut out = Vec::new();
     for (position, &s) in word.iter().enumerate() {
         let origin = requests.origin(s);

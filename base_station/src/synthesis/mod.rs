@@ -35,6 +35,7 @@ mod on_demand;
 mod parts;
 mod plans;
 pub mod progress;
+pub mod replan;
 pub mod search;
 pub mod strategy;
 pub mod task_automaton;

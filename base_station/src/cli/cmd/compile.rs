@@ -15,6 +15,7 @@ use crate::diagnostic::InputError;
 use crate::mission::Mission;
 use crate::synthesis::allocation::{Choice, allocation};
 use crate::synthesis::motion::{MsEntry, motion_plan};
+use crate::synthesis::replan::{Progress, Replan, replan};
 use crate::synthesis::strategy::describe;
 use crate::synthesis::{Config, Status, Synthesis, synthesize};
 use crate::task::Task;
@@ -54,10 +55,24 @@ pub fn out_dir(task: &Path, out: Option<&Path>) -> PathBuf {
 /// # Errors
 /// `out` cannot be written (exit 2, naming it).
 pub fn write_tables(out: &Path, mission: &Mission, s: &Synthesis) -> Result<(), CliError> {
+    write_tables_of(out, mission, s, &vec![false; mission.robots.len()])
+}
+
+/// Writes one `<robot>.strat` per robot into `out`, except for the robots
+/// `lost` marks.
+///
+/// # Errors
+/// As for [`write_tables`].
+pub fn write_tables_of(
+    out: &Path,
+    mission: &Mission,
+    s: &Synthesis,
+    lost: &[bool],
+) -> Result<(), CliError> {
     let io =
         |e: std::io::Error| CliError::Input(InputError::file(out, format!("cannot write: {e}")));
     std::fs::create_dir_all(out).map_err(io)?;
-    for (r, p) in mission.robots.iter().zip(&s.robots) {
+    for ((r, p), _) in mission.robots.iter().zip(&s.robots).zip(lost).filter(|(_, l)| !**l) {
         let path = table_path(out, &r.name);
         std::fs::write(&path, &p.table).map_err(io)?;
         crate::cli::note(format!("wrote {}", path.display()));
@@ -67,6 +82,16 @@ pub fn write_tables(out: &Path, mission: &Mission, s: &Synthesis) -> Result<(), 
 
 /// The stable JSON report of a synthesis.
 pub fn to_json(mission: &Mission, s: &Synthesis, out: &Path) -> Value {
+    to_json_after(mission, s, out, None)
+}
+
+/// The JSON report of a synthesis, after a replan's `progress` when given.
+pub fn to_json_after(
+    mission: &Mission,
+    s: &Synthesis,
+    out: &Path,
+    progress: Option<&Progress>,
+) -> Value {
     let alpha = &mission.alphabet;
     let robots: Vec<Value> = mission
         .robots
@@ -131,7 +156,7 @@ pub fn to_json(mission: &Mission, s: &Synthesis, out: &Path) -> Value {
         "makespan_s": s.quality.map(|q| q.makespan_s),
         "distance_m": s.quality.map(|q| q.distance_m),
         "candidates_compared": s.compared,
-        "allocation": s.word.as_ref().map(|w| allocation(mission, w)),
+        "allocation": s.word.as_ref().map(|w| allocation(mission, w, progress)),
         "baseline": s.baseline.as_ref().map(|(q, w)| json!({
             "word": names(alpha, w),
             "makespan_s": q.makespan_s,
@@ -144,8 +169,14 @@ pub fn to_json(mission: &Mission, s: &Synthesis, out: &Path) -> Value {
 
 /// The allocation lines of the summary: who serves each occurrence of a
 /// request that capable robots may serve, and why.
-fn write_allocation(t: &mut String, mission: &Mission, s: &Synthesis, word: &[Symbol]) {
-    let all = allocation(mission, word);
+fn write_allocation(
+    t: &mut String,
+    mission: &Mission,
+    s: &Synthesis,
+    word: &[Symbol],
+    progress: Option<&Progress>,
+) {
+    let all = allocation(mission, word, progress);
     if all.is_empty() {
         return;
     }
@@ -167,6 +198,18 @@ fn write_allocation(t: &mut String, mission: &Mission, s: &Synthesis, word: &[Sy
 
 /// The readable summary of a synthesis.
 pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> String {
+    to_text_after(mission, task, s, out, None)
+}
+
+/// The readable summary of a synthesis, after a replan's `progress` when
+/// given.
+pub fn to_text_after(
+    mission: &Mission,
+    task: &Path,
+    s: &Synthesis,
+    out: &Path,
+    progress: Option<&Progress>,
+) -> String {
     let alpha = &mission.alphabet;
     let mut t = String::new();
     let _ = writeln!(
@@ -302,7 +345,7 @@ pub fn to_text(mission: &Mission, task: &Path, s: &Synthesis, out: &Path) -> Str
                 let _ = writeln!(t, "word w_g: {}", alpha.format_word(w));
             }
             if let Some(w) = &s.word {
-                write_allocation(&mut t, mission, s, w);
+                write_allocation(&mut t, mission, s, w, progress);
             }
             if let Some(q) = &s.quality {
                 let _ = writeln!(
@@ -404,6 +447,42 @@ fn write_dots(dir: &Path, mission: &Mission, s: &Synthesis) -> Result<(), CliErr
     Ok(())
 }
 
+/// The `replan` object of the JSON: what the plans continue from.
+pub fn replan_json(mission: &Mission, progress: &Progress, r: &Replan) -> Value {
+    json!({
+        "served": names(&mission.alphabet, &progress.served),
+        "lost": mission.robots.iter().zip(&progress.lost).filter(|(_, l)| **l)
+            .map(|(x, _)| &x.name).collect::<Vec<_>>(),
+        "at": mission.robots.iter().enumerate().map(|(i, x)| {
+            let at = r.residual.as_ref().map_or(x.start, |res| res.mission.robots[i].start);
+            (x.name.clone(), json!(mission.city.name(at)))
+        }).collect::<serde_json::Map<_, _>>(),
+        "residual_task": r.residual.as_ref().map(|res| res.task.ast.to_text(&mission.alphabet)),
+    })
+}
+
+/// The replan lines before the summary.
+pub fn replan_text(mission: &Mission, progress: &Progress, r: &Replan) -> String {
+    let mut t = String::new();
+    let lost: Vec<&str> = mission
+        .robots
+        .iter()
+        .zip(&progress.lost)
+        .filter(|(_, l)| **l)
+        .map(|(x, _)| x.name.as_str())
+        .collect();
+    let _ = writeln!(
+        t,
+        "replanning after: {} (lost: {})",
+        mission.alphabet.format_word(&progress.served),
+        if lost.is_empty() { "none".to_owned() } else { lost.join(", ") }
+    );
+    if let Some(res) = &r.residual {
+        let _ = writeln!(t, "what is left:     {}", res.task.ast.to_text(&mission.alphabet));
+    }
+    t
+}
+
 /// Runs the command.
 ///
 /// # Errors
@@ -414,6 +493,10 @@ pub fn run(args: &CompileArgs) -> Result<ExitCode, CliError> {
     let mission_path = crate::mission::mission_path_for(&args.task, args.mission.as_deref())?;
     let mission = Mission::load(&mission_path)?;
     let task = Task::for_mission(&args.task, src, &mission)?;
+    let progress = match &args.progress {
+        Some(p) => Some((p, Progress::load(p, &mission)?)),
+        None => None,
+    };
     let config = Config {
         search_depth: args.search_depth,
         search_words: args.search_words,
@@ -424,14 +507,43 @@ pub fn run(args: &CompileArgs) -> Result<ExitCode, CliError> {
         progress: !crate::cli::quiet(),
         ..Config::default()
     };
+    let failed = |e: crate::synthesis::SynthesisError| CliError::Failed(e.to_string());
+    let out = out_dir(&args.task, args.out.as_deref());
+    if let Some((path, progress)) = progress {
+        if args.method == crate::cli::args::SynthesisMethod::Centralized {
+            return Err(CliError::Input(InputError::flag(
+                "--progress",
+                "replanning runs Algorithm 1 (leave out --method centralized)",
+            )));
+        }
+        let r = replan(&mission, &task, &progress, &config)
+            .map_err(failed)?
+            .map_err(|e| CliError::Input(InputError::file(path, e.to_string())))?;
+        let m = r.residual.as_ref().map_or(&mission, |x| &x.mission);
+        let s = &r.synthesis;
+        if s.status == Status::Ok {
+            write_tables_of(&out, m, s, &progress.lost)?;
+        }
+        if args.json {
+            let mut j = to_json_after(m, s, &out, Some(&progress));
+            j["replan"] = replan_json(&mission, &progress, &r);
+            println!("{j}");
+        } else {
+            print!("{}", replan_text(&mission, &progress, &r));
+            match &r.residual {
+                Some(_) => print!("{}", to_text_after(m, &args.task, s, &out, Some(&progress))),
+                None => println!("\nno solution exists: {}", s.reason.as_deref().unwrap_or("?")),
+            }
+        }
+        return Ok(if s.status == Status::Ok { ExitCode::SUCCESS } else { ExitCode::from(1) });
+    }
     let s = match args.method {
         crate::cli::args::SynthesisMethod::TopDown => synthesize(&mission, &task, &config),
         crate::cli::args::SynthesisMethod::Centralized => {
             crate::synthesis::synthesize_centralized(&mission, &task, &config)
         }
     }
-    .map_err(|e| CliError::Failed(e.to_string()))?;
-    let out = out_dir(&args.task, args.out.as_deref());
+    .map_err(failed)?;
     if s.status == Status::Ok {
         write_tables(&out, &mission, &s)?;
     }

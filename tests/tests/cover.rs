@@ -1,5 +1,7 @@
-//! Property tests of allocation: requests that any `count` robots with a
-//! capability may serve, on random small missions, against brute force.
+//! Property tests of teams that cover for each other, on random small
+//! missions, against brute force: allocation (requests that any `count`
+//! robots with a capability may serve) and replanning (what is left after
+//! part of a run, for the robots that are left).
 //!
 //! - Completeness against every assignment: for each way of fixing one
 //!   team per capability request (a mission of fixed owners, synthesized
@@ -16,6 +18,15 @@
 //!   served only by its whole team (its owners are exactly the team).
 //! - The objective: with `--objective makespan`, the chosen plans are no
 //!   worse than the first plans found (the paper's arbitrary choice).
+//! - Replanning after a random prefix of the plans' word, with the robots
+//!   where they served last and perhaps one robot lost: the served prefix
+//!   followed by any interleaving of the new plans is a word of the task
+//!   (by its Thompson NFA over the declared requests); lost robots serve
+//!   nothing; every wait-and-leave occurrence continues after those
+//!   served. With nobody lost, the rest of the old plans is a witness, so
+//!   a plan must be found. "Can no longer be done" is confirmed by a
+//!   subset search of the NFA after the prefix over the requests a
+//!   survivor can still serve.
 
 use std::path::Path;
 
@@ -24,9 +35,12 @@ use rule_station::automata::regex::parse;
 use rule_station::automata::{Nfa, Symbol};
 use rule_station::mission::Mission;
 use rule_station::synthesis::allocation::allocation;
+use rule_station::synthesis::motion::MsEntry;
+use rule_station::synthesis::replan::{Progress, replan};
 use rule_station::synthesis::{Config, Objective, Status, synthesize};
 use rule_station::task::Task;
 use rule_tests::{assert_ms_plan, interleavings, team_can_serve};
+use shared_proto::table::Action;
 
 const NAMES: [&str; 3] = ["a", "b", "c"];
 
@@ -247,7 +261,7 @@ proptest! {
                 // Each occurrence of a copy is served by its whole team,
                 // and the report names exactly that team.
                 let word = s.word.clone().unwrap();
-                let alloc = allocation(&mission, &word);
+                let alloc = allocation(&mission, &word, None);
                 for a in &alloc {
                     let sym = word[a.position];
                     let team: Vec<String> = mission.distribution.owners(sym).iter()
@@ -273,6 +287,148 @@ proptest! {
                     s.reason, mission.alphabet.format_word(found.as_deref().unwrap_or(&[])), spec.task, toml);
             }
             Status::NoSolutionFound => prop_assert!(s.reason.is_some()),
+        }
+    }
+}
+
+/// `true` when the NFA, after reading `prefix`, accepts some word over
+/// `allowed` (a subset search, independent of the derivatives).
+fn accepts_some_continuation(nfa: &Nfa, prefix: &[Symbol], allowed: &[Symbol]) -> bool {
+    use std::collections::{BTreeSet, VecDeque};
+    let states = nfa.states();
+    let close = |set: BTreeSet<usize>| {
+        let mut out = set.clone();
+        let mut stack: Vec<usize> = set.into_iter().collect();
+        while let Some(q) = stack.pop() {
+            for e in &states[q].eps {
+                if out.insert(e.index()) {
+                    stack.push(e.index());
+                }
+            }
+        }
+        out
+    };
+    let step = |set: &BTreeSet<usize>, a: Symbol| {
+        close(
+            set.iter()
+                .flat_map(|&q| {
+                    states[q].trans.iter().filter(|(s, _)| *s == a).map(|(_, r)| r.index())
+                })
+                .collect(),
+        )
+    };
+    let mut cur = close(nfa.start().iter().map(|q| q.index()).collect());
+    for &a in prefix {
+        cur = step(&cur, a);
+    }
+    let mut seen = BTreeSet::from([cur.clone()]);
+    let mut queue = VecDeque::from([cur]);
+    while let Some(set) = queue.pop_front() {
+        if set.iter().any(|&q| states[q].accepting) {
+            return true;
+        }
+        for &a in allowed {
+            let next = step(&set, a);
+            if !next.is_empty() && seen.insert(next.clone()) {
+                queue.push_back(next);
+            }
+        }
+    }
+    false
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(rule_tests::cases(300)))]
+
+    #[test]
+    fn replanned_plans_continue_the_served_prefix_inside_the_task(
+        spec in spec(),
+        cut in 0usize..8,
+        lose in prop::option::weighted(0.5, 0usize..3),
+    ) {
+        let toml = mission_toml(&spec, &[]);
+        let mission = Mission::parse(Path::new("replan.toml"), toml.clone()).unwrap();
+        let task = Task::for_mission(Path::new("replan.re"), spec.task.clone(), &mission).unwrap();
+        let s = synthesize(&mission, &task, &config()).unwrap();
+        prop_assume!(s.status == Status::Ok);
+        let word = s.word.clone().unwrap();
+        let k = cut.min(word.len());
+        let served = word[..k].to_vec();
+        // Where each robot served last in the prefix (or its start).
+        let mut progress = Progress::start(&mission);
+        progress.served = served.clone();
+        for (i, p) in s.robots.iter().enumerate() {
+            let mine = served.iter().filter(|x| mission.distribution.owners(**x).contains(&i)).count();
+            let mut done = 0;
+            let mut at = None;
+            for e in &p.ms_plan {
+                match *e {
+                    MsEntry::Visit(v) if done < mine || at.is_none() => at = Some(v),
+                    MsEntry::Serve(_) => {
+                        done += 1;
+                        if done == mine { break; }
+                    }
+                    _ => {}
+                }
+            }
+            progress.at[i] = if mine == 0 { None } else { at };
+        }
+        if let Some(l) = lose.filter(|&l| l < spec.robots) {
+            progress.lost[l] = true;
+        }
+        let nfa = Nfa::thompson(
+            &parse(&spec.task, &mission.requests.names).unwrap(),
+            mission.requests.names.full_set(),
+        ).unwrap();
+        let r = replan(&mission, &task, &progress, &config()).unwrap().unwrap();
+        let rs = &r.synthesis;
+        if !progress.lost.contains(&true) {
+            prop_assert_eq!(rs.status, Status::Ok, "{:?} for {} after {}\n{}",
+                rs.reason, spec.task, mission.alphabet.format_word(&served), toml);
+        }
+        match rs.status {
+            Status::Ok => {
+                let m = &r.residual.as_ref().unwrap().mission;
+                for (i, p) in rs.robots.iter().enumerate() {
+                    assert_ms_plan(m, i, &p.ms_plan);
+                    if progress.lost[i] {
+                        prop_assert!(p.service_plan.is_empty(), "a lost robot serves");
+                    }
+                    // Occurrences continue after the served ones.
+                    let mut nth = vec![0u16; mission.alphabet.len()];
+                    for step in &p.steps {
+                        if let Action::WaitAndLeave { request, occurrence, .. } = step.action {
+                            let x = usize::from(request);
+                            let before = served.iter().filter(|y| y.index() == x).count() as u16;
+                            prop_assert_eq!(occurrence, before + nth[x]);
+                            nth[x] += 1;
+                        }
+                    }
+                }
+                let plans: Vec<Vec<Symbol>> = rs.robots.iter().map(|p| p.service_plan.clone()).collect();
+                let team = interleavings(&mission, &plans);
+                prop_assert!(!team.is_empty());
+                for u in &team {
+                    let mut whole = served.clone();
+                    whole.extend_from_slice(u);
+                    prop_assert!(nfa.accepts(&declared(&mission, &whole)),
+                        "{} then {} is not in {}\n{}", mission.alphabet.format_word(&served),
+                        mission.alphabet.format_word(u), spec.task, toml);
+                }
+            }
+            Status::NoSolutionExists if r.residual.is_none() => {
+                // Nothing a survivor can serve finishes the task.
+                let allowed: Vec<Symbol> = mission.requests.names.symbols().filter(|&d| {
+                    mission.requests.copies[d.index()].iter().any(|&c| {
+                        mission.distribution.owners(c).iter().all(|&i| !progress.lost[i])
+                    })
+                }).collect();
+                prop_assert!(!accepts_some_continuation(&nfa, &declared(&mission, &served), &allowed),
+                    "said impossible ({:?}) for {} after {}\n{}", rs.reason, spec.task,
+                    mission.alphabet.format_word(&served), toml);
+                prop_assert!(rs.reason.as_deref().is_some_and(|r| r.contains("can no longer be done")));
+            }
+            _ => prop_assert!(rs.reason.is_some()),
         }
     }
 }
