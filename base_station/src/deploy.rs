@@ -14,8 +14,18 @@ use zenoh::query::ConsolidationMode;
 use zenoh::sample::SampleKind;
 
 pub use crate::deployment::{
-    Deployment, FlashOutcome, Input, Judge, MonitorOptions, MonitorReport, Output, Verdict,
+    Deployment, FlashOutcome, Input, Judge, MonitorOptions, MonitorReport, Output, Replanning,
+    Verdict,
 };
+
+/// How a monitored run ended.
+#[derive(Debug)]
+pub enum Ended {
+    /// With a verdict.
+    Report(MonitorReport),
+    /// Robots were lost for good and the team stopped: replan from here.
+    Replan(Box<Replanning>),
+}
 
 /// Waits until every car's liveliness token is on the network, or `wait`
 /// passes; returns the cars still missing.
@@ -143,12 +153,31 @@ pub fn flash_team(
     wait: Duration,
     timeout: Duration,
 ) -> Result<Vec<FlashOutcome>, NetError> {
+    flash_team_without(d, session, wait, timeout, &[])
+}
+
+/// [`flash_team`] but for the robots `gone` marks (lost for good): they
+/// are neither waited for nor flashed, and their outcome is `Missing`.
+///
+/// # Errors
+/// A zenoh failure.
+pub fn flash_team_without(
+    d: &Deployment,
+    session: &zenoh::Session,
+    wait: Duration,
+    timeout: Duration,
+    gone: &[bool],
+) -> Result<Vec<FlashOutcome>, NetError> {
     let r = sim_hal::net::random_key()?;
     d.run.set(u64::from_le_bytes([r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]]).max(1));
-    let missing = await_cars(d, session, wait)?;
+    let gone_at = |i: usize| gone.get(i).copied().unwrap_or(false);
+    let mut missing = await_cars(d, session, wait)?;
+    if missing.iter().all(|&i| gone_at(i)) {
+        missing.clear();
+    }
     let mut out = Vec::new();
     for i in 0..d.mission.robots.len() {
-        if missing.contains(&i) {
+        if gone_at(i) || missing.contains(&i) {
             out.push(FlashOutcome::Missing);
         } else {
             out.push(flash_one(d, session, i, None, timeout)?);
@@ -170,8 +199,9 @@ pub fn monitor(
     d: &Deployment,
     session: &zenoh::Session,
     opts: &MonitorOptions,
+    gone: &[bool],
     out: &mut dyn FnMut(&str),
-) -> Result<MonitorReport, NetError> {
+) -> Result<Ended, NetError> {
     let zerr = |what: &'static str| move |e: zenoh::Error| NetError(format!("{what}: {e}"));
     let keys = &d.keys;
     let status = session
@@ -188,9 +218,11 @@ pub fn monitor(
         .history(true)
         .wait()
         .map_err(zerr("liveliness subscriber"))?;
+    let requests =
+        session.declare_subscriber(keys.station()).wait().map_err(zerr("station subscriber"))?;
     let control = session.declare_publisher(keys.control()).wait().map_err(zerr("control"))?;
     let robot_of = |key: &str| keys.car_of(key).and_then(|c| d.mission.robot(c));
-    let mut judge = Judge::new(d, opts.clone(), now_us());
+    let mut judge = Judge::new(d, opts.clone(), now_us()).without(gone);
     loop {
         // What the network delivered, in the order the judge reads it:
         // liveliness first (a car down), then events, then status.
@@ -211,6 +243,9 @@ pub fn monitor(
                 };
                 judge.handle(now_us(), input);
             }
+        }
+        while let Ok(Some(s)) = requests.try_recv() {
+            judge.handle(now_us(), Input::Replan { bytes: &s.payload().to_bytes() });
         }
         judge.tick(now_us());
         while let Some(o) = judge.poll_output() {
@@ -239,9 +274,68 @@ pub fn monitor(
                     judge.handle(now_us(), Input::Flashed { robot, outcome });
                 }
                 Output::NotReady(why) => return Err(NetError(why)),
-                Output::End(report) => return Ok(report),
+                Output::End(report) => return Ok(Ended::Report(report)),
+                Output::Replan(r) => return Ok(Ended::Replan(r)),
             }
         }
         std::thread::sleep(Duration::from_millis(2));
     }
+}
+
+/// Asks the running station to give the robots `drop` up and replan: learns
+/// the run and the plan from a car's status that the run's car key tagged
+/// (only the station's key derives it), then puts the signed request on
+/// the station's key a few times (a put can precede the station's
+/// subscriber). The run and plan asked about.
+///
+/// # Errors
+/// No car of a running team heard within `wait`, or a zenoh failure.
+pub fn ask_replan(
+    d: &Deployment,
+    session: &zenoh::Session,
+    drop: shared_proto::table::PeerSet,
+    wait: Duration,
+) -> Result<(u64, u64), NetError> {
+    use shared_proto::deploy::{Body, Phase};
+    let status = session
+        .declare_subscriber(d.keys.every_car("status"))
+        .wait()
+        .map_err(|e| NetError(format!("status subscriber: {e}")))?;
+    let until = Instant::now() + wait;
+    let found = loop {
+        let left = until.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            return Err(NetError(format!(
+                "no running car of mission {} was heard within {:.1} s: is its station monitoring it?",
+                d.mission.name,
+                wait.as_secs_f64()
+            )));
+        }
+        let Ok(Some(s)) = status.recv_timeout(left.min(Duration::from_millis(50))) else {
+            continue;
+        };
+        let bytes = s.payload().to_bytes();
+        let Some((env, who, run, boot)) = d.claimed(&bytes) else { continue };
+        let Body::Status(st) = env.body else { continue };
+        if st.plan == 0
+            || !matches!(st.phase, Phase::Armed | Phase::Moving | Phase::Serving | Phase::Meeting)
+        {
+            continue;
+        }
+        let key = d.station.team_key(run, st.plan).car_key(who, boot);
+        if auth::open_tagged(&bytes, &key).is_ok() {
+            break (run, st.plan);
+        }
+    };
+    let (run, plan) = found;
+    let publisher = session
+        .declare_publisher(d.keys.station())
+        .wait()
+        .map_err(|e| NetError(format!("station publisher: {e}")))?;
+    for _ in 0..5 {
+        let frame = d.replan_request(run, now_us(), plan, drop);
+        publisher.put(frame).wait().map_err(|e| NetError(format!("replan request: {e}")))?;
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    Ok((run, plan))
 }

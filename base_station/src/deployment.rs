@@ -22,7 +22,7 @@ use crate::task::Task;
 pub use crate::simulation::Verdict;
 
 mod judge;
-pub use judge::{Input, Judge, MonitorReport, Output};
+pub use judge::{Input, Judge, MonitorReport, Output, Replanning};
 
 /// A compiled mission, ready to be flashed: the tables and what the
 /// station needs to watch them run.
@@ -34,6 +34,8 @@ pub struct Deployment {
     /// derivatives: a task synthesized on demand may have no DFA small
     /// enough to build.
     pub task: Ast,
+    /// The task's text (with the mission's, what the plan hash is of).
+    pub task_source: String,
     /// Each robot's table, in robot order.
     pub tables: Vec<Vec<u8>>,
     /// Each robot's steps, decoded.
@@ -108,6 +110,7 @@ impl Deployment {
             mission_file: mission_file_hash(&mission.source),
             mission,
             task: task.ast.clone(),
+            task_source: task.source.clone(),
             tables,
             steps,
             plan,
@@ -209,6 +212,20 @@ pub enum FlashOutcome {
 }
 
 impl Deployment {
+    /// An operator's signed request to the station running `plan` in run
+    /// `run` to give the robots `drop` up and replan (`rule-station
+    /// replan`); `seq` orders requests (later ones only are taken).
+    pub fn replan_request(
+        &self,
+        run: u64,
+        seq: u64,
+        plan: u64,
+        drop: shared_proto::table::PeerSet,
+    ) -> Vec<u8> {
+        let stamp = shared_proto::deploy::Stamp { run, seq };
+        self.signed(Body::Replan(stamp, shared_proto::deploy::ReplanRequest { plan, drop }))
+    }
+
     /// The signed hello that asks a car process for its boot key.
     pub fn hello_request(&self) -> Vec<u8> {
         self.signed(Body::Hello)
@@ -326,6 +343,93 @@ impl Deployment {
     }
 }
 
+/// What follows a run that stopped for a replan ([`Output::Replan`]).
+#[derive(Debug)]
+pub enum NextRun {
+    /// The survivors' plans for what is left of the task: flash them to
+    /// the robots not lost, and judge the run without the lost ones.
+    Plans {
+        /// The deployment of the new tables (its mission: the team where
+        /// it stopped; its task: what is left).
+        deployment: Deployment,
+        /// The replan in words (its word and who serves what).
+        line: String,
+    },
+    /// Nothing left can be done: these tables park the survivors.
+    Park {
+        /// The deployment of the parking tables (task `()`).
+        deployment: Deployment,
+        /// Why nothing left can be done (which requests only lost robots
+        /// could serve, and by whom they could have been served).
+        why: String,
+    },
+}
+
+impl Deployment {
+    /// The run after `stopped` (the progress of one run that stopped for a
+    /// replan): folds it into `progress` (the services done, positions and
+    /// losses since the first run of this deployment, whose mission and
+    /// task `self` holds), then plans what is left of the task for the
+    /// robots not lost, or, when nothing is left that they can do, parks
+    /// them.
+    ///
+    /// # Errors
+    /// A synthesis or table failure, in words.
+    pub fn next_run(
+        &self,
+        progress: &mut crate::synthesis::replan::Progress,
+        stopped: &crate::synthesis::replan::Progress,
+        config: &crate::synthesis::Config,
+    ) -> Result<NextRun, String> {
+        use crate::synthesis::replan::{park, replan};
+        progress.served.extend_from_slice(&stopped.served);
+        for i in 0..progress.at.len() {
+            if let Some(v) = stopped.at.get(i).copied().flatten() {
+                progress.at[i] = Some(v);
+            }
+            progress.lost[i] |= stopped.lost.get(i).copied().unwrap_or(false);
+        }
+        let task = Task { source: self.task_source.clone(), ast: self.task.clone() };
+        let rp = replan(&self.mission, &task, progress, config)
+            .map_err(|e| e.to_string())?
+            .map_err(|e| e.to_string())?;
+        let origin = self.mission.path.clone();
+        match (&rp.residual, rp.synthesis.status) {
+            (Some(res), crate::synthesis::Status::Ok) => {
+                let word = rp.synthesis.word.as_deref().unwrap_or(&[]);
+                let alloc =
+                    crate::synthesis::allocation::allocation(&self.mission, word, Some(progress));
+                let who: Vec<String> = alloc
+                    .iter()
+                    .map(|a| format!("{} #{} by {}", a.request, a.occurrence, a.by.join("+")))
+                    .collect();
+                let line = format!(
+                    "replanned what is left: {}{}",
+                    self.mission.alphabet.format_word(word),
+                    if who.is_empty() { String::new() } else { format!(" ({})", who.join(", ")) }
+                );
+                let tables = rp.synthesis.robots.iter().map(|p| p.table.clone()).collect();
+                let deployment = Deployment::new(
+                    res.mission.clone(),
+                    &res.task,
+                    tables,
+                    &origin,
+                    self.station.clone(),
+                )
+                .map_err(|e| e.to_string())?;
+                Ok(NextRun::Plans { deployment, line })
+            }
+            _ => {
+                let why = rp.synthesis.reason.clone().unwrap_or_else(|| "no plan".into());
+                let (m, t, tables) = park(&self.mission, progress).map_err(|e| e.to_string())?;
+                let deployment = Deployment::new(m, &t, tables, &origin, self.station.clone())
+                    .map_err(|e| e.to_string())?;
+                Ok(NextRun::Park { deployment, why })
+            }
+        }
+    }
+}
+
 /// Knobs of the station's judge (and of `deploy::monitor`).
 #[derive(Clone, Debug)]
 pub struct MonitorOptions {
@@ -344,6 +448,10 @@ pub struct MonitorOptions {
     pub reflash: bool,
     /// How long a flash may take.
     pub flash_timeout: Duration,
+    /// A car down longer than this is lost for good: the others stop and
+    /// the rest of the task is replanned for them (`None`: wait for it to
+    /// come back, however long).
+    pub grace: Option<Duration>,
 }
 
 impl Default for MonitorOptions {
@@ -356,6 +464,7 @@ impl Default for MonitorOptions {
             hold_back: Duration::from_millis(200),
             reflash: true,
             flash_timeout: Duration::from_secs(5),
+            grace: None,
         }
     }
 }

@@ -409,6 +409,7 @@ impl<'m> DeployModel<'m> {
                     w.judge.as_mut().unwrap().handle(t, Input::Flashed { robot: r, outcome });
                 }
                 Output::NotReady(_) => w.ending = Some(Ending::NotReady),
+                Output::Replan(_) => panic!("the model runs without --grace and no operator"),
                 Output::End(report) => {
                     w.ending = Some(Ending::Verdict(
                         report.verdict.to_string(),

@@ -29,7 +29,7 @@ fn deployment(example: &str) -> Deployment {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples").join(example);
     let mission = Mission::load(&dir.join("mission.toml")).unwrap();
     let path = dir.join("task.re");
-    let task = Task::parse(&path, Task::read(&path).unwrap(), &mission.alphabet).unwrap();
+    let task = Task::for_mission(&path, Task::read(&path).unwrap(), &mission).unwrap();
     let s = rule_station::synthesis::synthesize(&mission, &task, &Default::default()).unwrap();
     let tables = s.robots.iter().map(|p| p.table.clone()).collect();
     let d =
@@ -46,7 +46,7 @@ struct Car<'c> {
 }
 
 /// When a car crashes: a test of its status.
-type When = fn(&shared_proto::deploy::CarStatus) -> bool;
+type When = std::rc::Rc<dyn Fn(&shared_proto::deploy::CarStatus) -> bool>;
 
 /// What a scenario does to the bus and the cars.
 #[derive(Default)]
@@ -61,10 +61,22 @@ struct Faults {
     /// Car `.0` crashes at the first pass where its status says `.1`, and
     /// a new process of it comes up `.2` µs later.
     crash: Option<(usize, When, u64)>,
+    /// Robots lost for good after this long down (`--grace`).
+    grace: Option<Duration>,
 }
 
 struct World<'c> {
+    /// The deployment of the first run (its mission and task), and of the
+    /// current one (a replan's).
+    first: &'c Deployment,
     d: &'c Deployment,
+    /// Services done, positions and losses, over the replans.
+    progress: rule_station::synthesis::replan::Progress,
+    /// The runs that stopped for a replan, and why the task could not be
+    /// finished (parking).
+    stopped: Vec<MonitorReport>,
+    parked: Option<String>,
+    opts: MonitorOptions,
     cfgs: &'c [CarConfig],
     cars: Vec<Option<Car<'c>>>,
     judge: Judge<'c>,
@@ -80,10 +92,16 @@ impl<'c> World<'c> {
         let opts = MonitorOptions {
             time_scale: 20.0,
             timeout: Duration::from_secs(300),
+            grace: faults.grace,
             ..Default::default()
         };
         let mut w = World {
+            first: d,
             d,
+            progress: rule_station::synthesis::replan::Progress::start(&d.mission),
+            stopped: Vec::new(),
+            parked: None,
+            opts: opts.clone(),
             cfgs,
             cars: Vec::new(),
             judge: Judge::new(d, opts, T0),
@@ -158,7 +176,7 @@ impl<'c> World<'c> {
         self.now += PASS;
         let now = self.now;
         // A crash, and the new process.
-        if let Some((i, when, after)) = self.faults.crash {
+        if let Some((i, when, after)) = self.faults.crash.clone() {
             if self.cars[i].as_ref().is_some_and(|c| when(&c.node.status()) && c.run.is_some()) {
                 self.cars[i] = None;
                 self.log.push(format!("{:.2}s crash of car {i}", (now - T0) as f64 / 1e6));
@@ -169,7 +187,8 @@ impl<'c> World<'c> {
                 for c in self.cars.iter_mut().flatten() {
                     c.node.on_alive(&name, false);
                 }
-                self.faults.crash = Some((i, |_| false, now + after));
+                self.faults.crash =
+                    Some((i, std::rc::Rc::new(|_| false), now.saturating_add(after)));
             } else if self.cars[i].is_none() && now >= after {
                 let car = self.boot(i);
                 self.cars[i] = Some(car);
@@ -264,8 +283,53 @@ impl<'c> World<'c> {
                 }
                 Output::NotReady(why) => panic!("not ready: {why}"),
                 Output::End(r) => self.report = Some(r),
+                Output::Replan(r) => self.replan(now, *r),
             }
         }
+    }
+
+    /// The station's part after a run stopped for a replan, as `deploy`
+    /// does it: the next run's tables (the rest of the task, or parking),
+    /// flashed to the robots not lost, and a judge of that run.
+    fn replan(&mut self, now: u64, r: rule_station::deployment::Replanning) {
+        let config = rule_station::synthesis::Config::default();
+        let next = self.first.next_run(&mut self.progress, &r.progress, &config).unwrap();
+        self.stopped.push(r.report);
+        let d = match next {
+            rule_station::deployment::NextRun::Plans { deployment, line } => {
+                self.log.push(line);
+                deployment
+            }
+            rule_station::deployment::NextRun::Park { deployment, why } => {
+                self.log.push(format!("parking: {why}"));
+                self.parked = Some(why);
+                deployment
+            }
+        };
+        let d: &'static Deployment = Box::leak(Box::new(d));
+        d.run.set(self.first.run.get() + self.stopped.len() as u64);
+        self.d = d;
+        for i in 0..self.cars.len() {
+            if !self.progress.lost[i] {
+                let outcome = self.flash(i, None);
+                assert!(
+                    matches!(outcome, rule_station::deployment::FlashOutcome::Accepted { .. }),
+                    "{i}: {outcome:?}\n{}",
+                    self.log.join("\n")
+                );
+            }
+        }
+        self.judge = Judge::new(d, self.opts.clone(), now).without(&self.progress.lost);
+    }
+
+    /// The team's whole word over every run, as symbols.
+    fn whole_word(&self) -> Vec<rule_station::automata::Symbol> {
+        let a = &self.first.mission.alphabet;
+        self.stopped
+            .iter()
+            .chain(self.report.as_ref())
+            .flat_map(|r| r.word.iter().map(|w| a.lookup(w).unwrap()))
+            .collect()
     }
 
     /// Runs until the judge's verdict, or (the station dead) every car is
@@ -326,7 +390,7 @@ fn a_car_that_crashes_at_a_meeting_is_reflashed_there_and_the_run_is_satisfied()
     let d = deployment("rule_city");
     let cfgs = configs(&d);
     let faults = Faults {
-        crash: Some((0, |st| st.phase == Phase::Meeting, 1_500_000)),
+        crash: Some((0, std::rc::Rc::new(|st| st.phase == Phase::Meeting), 1_500_000)),
         ..Faults::default()
     };
     let mut w = World::new(&d, &cfgs, faults, 7);
@@ -514,4 +578,154 @@ fn a_start_heard_longer_ago_than_the_fence_is_dropped_and_a_fresh_one_is_taken()
     assert_eq!(again.len(), 1);
     nodes[0].on_control(T0 + 3 + fence, &again[0]);
     assert!(matches!(nodes[0].poll_idle(T0 + 3 + fence), Idle::Run(_)));
+}
+
+/// Car `robot` of `d` crashes for good once it has left the meeting of its
+/// first shared service (before its next service).
+fn lost_after_first_meeting(d: &Deployment, robot: usize) -> (usize, When, u64) {
+    let k = d.steps[robot]
+        .iter()
+        .position(|s| matches!(s.action, shared_proto::table::Action::WaitAndLeave { .. }))
+        .unwrap() as u16;
+    (robot, std::rc::Rc::new(move |st| st.step > k + 1 && st.phase == Phase::Moving), u64::MAX)
+}
+
+#[test]
+fn a_lost_lifter_s_part_goes_to_another_lifter_and_the_task_is_done() {
+    // examples/cover: C5 serves L5 and is one of the three lifters of H3.
+    // Lost for good on its way to L5, its part goes to the others: C4
+    // serves L4 instead, and three lifters without C5 serve H3.
+    let d = deployment("cover");
+    let c5 = d.mission.robot("C5").unwrap();
+    let plan: Vec<&str> = d.steps[c5]
+        .iter()
+        .filter_map(|s| match s.action {
+            shared_proto::table::Action::None => None,
+            shared_proto::table::Action::Serve { request }
+            | shared_proto::table::Action::WaitAndLeave { request, .. } => Some(
+                d.mission
+                    .alphabet
+                    .name(rule_station::automata::Symbol::new(usize::from(request)).unwrap()),
+            ),
+        })
+        .collect();
+    assert_eq!(plan.len(), 3, "the scenario needs C5 to serve H1, L5 and H3: {plan:?}");
+    let cfgs = configs(&d);
+    let faults = Faults {
+        crash: Some(lost_after_first_meeting(&d, c5)),
+        grace: Some(Duration::from_secs(2)),
+        ..Faults::default()
+    };
+    let mut w = World::new(&d, &cfgs, faults, 3);
+    w.run(300);
+    let log = w.log.join("\n");
+    if std::env::var_os("SHOW_LOG").is_some() {
+        println!("{log}");
+    }
+    let r = w.report.as_ref().unwrap();
+    assert_eq!(r.verdict, rule_station::deployment::Verdict::Satisfied, "{r:?}\n{log}");
+    assert!(r.safety_violations.is_empty(), "{log}");
+    assert!(log.contains("C5 lost for good"), "{log}");
+    assert_eq!(w.stopped.len(), 1, "one replan");
+    assert!(w.parked.is_none());
+    let word = w.whole_word();
+    let a = &d.mission.alphabet;
+    assert!(
+        rule_station::synthesis::task_automaton::accepts(&d.task, &word),
+        "the whole word {} is not in the task",
+        a.format_word(&word)
+    );
+    let names: Vec<&str> = word.iter().map(|&s| a.name(s)).collect();
+    assert!(names.contains(&"L4") && !names.contains(&"L5"), "{names:?}");
+    let h3 = names.iter().find(|n| n.starts_with("H3@")).expect("H3 served");
+    assert!(!h3.contains("C5"), "{h3}");
+    // Every shared service was served by exactly its team, and only after
+    // it: the judge found none unsafe; the replanned tables' meetings
+    // number their occurrences after the served ones.
+    assert_eq!(w.progress.lost, [false, false, false, false, true]);
+}
+
+#[test]
+fn with_a_fixed_owner_lost_the_station_names_what_cannot_be_done_and_parks_the_others() {
+    // examples/five_cars: C5 owns H3 (with C1 and C4). Lost for good after
+    // H1, the task can no longer be finished: the station says so, naming
+    // H3 and its owners, and parks the four others.
+    let d = deployment("five_cars");
+    let c5 = d.mission.robot("C5").unwrap();
+    let cfgs = configs(&d);
+    let faults = Faults {
+        crash: Some(lost_after_first_meeting(&d, c5)),
+        grace: Some(Duration::from_secs(2)),
+        ..Faults::default()
+    };
+    let mut w = World::new(&d, &cfgs, faults, 5);
+    w.run(300);
+    let log = w.log.join("\n");
+    let why = w.parked.clone().unwrap_or_else(|| panic!("not parked:\n{log}"));
+    assert_eq!(
+        why,
+        "with C5 lost, what is left of the task can no longer be done: it needs H3 (served by C1, C4, C5)"
+    );
+    // The parking run ends with every survivor in a parking lot.
+    let r = w.report.as_ref().unwrap();
+    assert_eq!(r.verdict, rule_station::deployment::Verdict::Satisfied, "{r:?}\n{log}");
+    for (i, car) in w.cars.iter().enumerate() {
+        let Some(car) = car else { continue };
+        let v = d.mission.city.vertices().nth(usize::from(car.node.status().vertex)).unwrap();
+        assert_eq!(
+            d.mission.city.kind(v),
+            rule_station::mission::VertexKind::Lot,
+            "{} ends at {}",
+            d.mission.robots[i].name,
+            d.mission.city.name(v)
+        );
+    }
+    assert_eq!(w.stopped[0].word.first().map(String::as_str), Some("H1"));
+}
+
+#[test]
+fn only_a_replan_request_the_station_signed_for_this_run_is_taken() {
+    // A request signed with another key changes nothing; the station's own
+    // drops C5 before H1 (which needs all five lifters), so nothing can be
+    // done, and the others park.
+    let d = deployment("cover");
+    let cfgs = configs(&d);
+    let c5 = shared_proto::table::PeerSet::default().with(4);
+    let forged = {
+        let other = Deployment::new(
+            d.mission.clone(),
+            &Task { source: d.task_source.clone(), ast: d.task.clone() },
+            d.tables.clone(),
+            Path::new("."),
+            StationKey::from_secret([9; 32]),
+        )
+        .unwrap();
+        other.replan_request(d.run.get(), T0 + 1, d.plan, c5)
+    };
+    let mut w = World::new(&d, &cfgs, Faults::default(), 11);
+    for _ in 0..50 {
+        w.pass();
+    }
+    let before = w.judge.dropped();
+    w.judge.handle(w.now, Input::Replan { bytes: &forged });
+    assert_eq!(w.judge.dropped(), before + 1, "a forged request is dropped");
+    // A request for another plan, or replayed, is dropped too.
+    let stale = d.replan_request(d.run.get(), w.now, d.plan ^ 1, c5);
+    w.judge.handle(w.now, Input::Replan { bytes: &stale });
+    assert_eq!(w.judge.dropped(), before + 2);
+    // The station's own request is taken, once: the same frame again is
+    // a replay.
+    let ok = d.replan_request(d.run.get(), w.now, d.plan, c5);
+    w.judge.handle(w.now, Input::Replan { bytes: &ok });
+    let taken = w.judge.dropped();
+    w.judge.handle(w.now, Input::Replan { bytes: &ok });
+    assert_eq!(w.judge.dropped(), taken + 1, "a replayed request is dropped");
+    w.run(300);
+    let log = w.log.join("\n");
+    assert!(log.contains("the operator dropped C5"), "{log}");
+    let why = w.parked.clone().unwrap_or_else(|| panic!("not parked:\n{log}"));
+    assert!(
+        why.contains("it needs H1 (served by 5 of C1, C2, C3, C4, C5 that can `lift`)"),
+        "{why}"
+    );
 }

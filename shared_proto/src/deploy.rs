@@ -73,6 +73,21 @@ pub enum Body<'a> {
     Status(CarStatus),
     /// Car to anyone: something that happened, in order.
     Event(Event),
+    /// Operator to station, on the station's key: give up on these robots
+    /// and replan the rest of the task for the others
+    /// (`rule-station replan OUTDIR --drop C3`). Signed with the station's
+    /// key, like everything the station acts on; the stamp names the run
+    /// and is later than the last one the station took.
+    Replan(Stamp, ReplanRequest),
+}
+
+/// What an operator asks of the running station ([`Body::Replan`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct ReplanRequest {
+    /// The plan being run (a request for another plan is stale).
+    pub plan: u64,
+    /// The robots lost for good, as a mask of robot indices.
+    pub drop: PeerSet,
 }
 
 /// A car's answer to [`Body::Hello`].

@@ -383,10 +383,12 @@ pub fn run_car(
             w.flush(&mut node, log);
             std::thread::sleep(cfg.tick);
         }
-        if cfg.once {
+        // A plan flashed during the linger (a replan) runs next, `once`
+        // or not.
+        if cfg.once && !node.holds_plan() {
             return Ok(exit);
         }
-        node.forget_plan(now_us());
+        node.end_linger(now_us());
         w.flush(&mut node, log);
     }
 }

@@ -140,6 +140,12 @@ impl Keys {
         format!("{}/sync/**", self.root)
     }
 
+    /// The station's own key: an operator's signed requests to the running
+    /// station (a replan without lost robots).
+    pub fn station(&self) -> String {
+        format!("{}/station", self.root)
+    }
+
     /// `name` as a key chunk, or `index` when the name has characters a key
     /// expression cannot hold (request names may contain `'`).
     pub fn chunk(name: &str, index: u16) -> String {
@@ -681,6 +687,21 @@ impl<'c> CarNode<'c> {
         self.asked = None;
         self.idle_since_us = now_us;
         self.publish_status(now_us, true);
+    }
+
+    /// Whether the node holds a plan that was flashed and has not run yet
+    /// (armed, or to resume).
+    pub fn holds_plan(&self) -> bool {
+        !matches!(self.holding, Holding::Nothing)
+    }
+
+    /// After the linger of a plan that ended: back to waiting for a flash,
+    /// unless a flash came during the linger (a station that replans
+    /// flashes the team as soon as it stopped): that plan is kept.
+    pub fn end_linger(&mut self, now_us: u64) {
+        if !self.holds_plan() {
+            self.forget_plan(now_us);
+        }
     }
 
     /// Drops the plan and its keys: back to waiting for a flash.

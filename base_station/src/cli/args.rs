@@ -49,6 +49,27 @@ pub enum Command {
     Man(ManArgs),
     /// Compile, then run the team in the simulated city.
     Sim(SimArgs),
+    /// Ask the running station to give robots up and replan the rest of the task for the others.
+    Replan(ReplanArgs),
+}
+
+/// `rule-station replan OUTDIR --drop C3 [--connect E]`.
+#[derive(Debug, Args)]
+pub struct ReplanArgs {
+    /// The directory `compile` (or `deploy`) wrote the tables into.
+    pub outdir: PathBuf,
+    /// A robot lost for good (repeatable, or comma-separated).
+    #[arg(long, value_name = "ROBOT", value_delimiter = ',', required = true)]
+    pub drop: Vec<String>,
+    /// The mission (default: mission.toml in OUTDIR's parent).
+    #[arg(long, value_name = "M.toml")]
+    pub mission: Option<PathBuf>,
+    /// The task (default: task.re in OUTDIR's parent).
+    #[arg(long, value_name = "T.re")]
+    pub task: Option<PathBuf>,
+    /// The network (default: connect to the station at tcp/127.0.0.1:7447).
+    #[command(flatten)]
+    pub net: NetArgs,
 }
 
 /// `rule-station dfa TASK.re [--mission M.toml] [--json | --dot]`.
@@ -351,6 +372,13 @@ pub struct RunArgs {
     /// Abort, instead of re-flashing, when a car restarts mid-run.
     #[arg(long)]
     pub no_reflash: bool,
+    /// A car down longer than this many seconds is lost for good: the
+    /// others stop, the rest of the task is replanned for them (its
+    /// requests go to other capable robots where the mission allows) and
+    /// they go on; when nothing left can be done, they park and the run
+    /// ends non-zero. Without it the station waits for the car to return.
+    #[arg(long, value_name = "S", value_parser = run_seconds)]
+    pub grace: Option<f64>,
     /// The traffic-light cycle in simulated seconds (half of it green for
     /// east-west approaches, half for north-south ones).
     #[arg(long, value_name = "S", default_value_t = 8.0, value_parser = light_seconds)]

@@ -59,6 +59,7 @@ pub fn run() -> Result<ExitCode, CliError> {
         args::Command::Certs(a) => cmd::certs::run(&a),
         args::Command::Monitor(a) => cmd::monitor::run(&a),
         args::Command::Sim(a) => cmd::sim::run(&a),
+        args::Command::Replan(a) => cmd::replan::run(&a),
     }
 }
 

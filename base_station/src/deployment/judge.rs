@@ -34,6 +34,8 @@ use crate::automata::Symbol;
 use crate::automata::derive::{TermId, Terms};
 use crate::mission::VertexKind;
 use crate::simulation::Verdict;
+use crate::synthesis::replan::Progress;
+use shared_proto::auth;
 use sim_hal::node::Keys;
 
 /// What the network delivered to the station.
@@ -75,6 +77,12 @@ pub enum Input<'a> {
         /// What it said.
         outcome: FlashOutcome,
     },
+    /// A frame on the station's key: an operator's signed replan request
+    /// ([`Body::Replan`]).
+    Replan {
+        /// The frame.
+        bytes: &'a [u8],
+    },
 }
 
 /// What the station is to do.
@@ -106,6 +114,23 @@ pub enum Output {
     NotReady(String),
     /// The run ended. The judge is done.
     End(MonitorReport),
+    /// Robots are lost for good and the team has stopped: plan what is
+    /// left of the task from this progress, for the others, and run that
+    /// (`deploy`'s driver does). The judge is done.
+    Replan(Box<Replanning>),
+}
+
+/// What a replan starts from ([`Output::Replan`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Replanning {
+    /// The services done in this run, where each robot stopped, and every
+    /// robot lost (earlier or now).
+    pub progress: Progress,
+    /// Why, in words.
+    pub why: String,
+    /// The run so far: its word (the services done), re-flashes, dropped
+    /// frames and time; its verdict is `aborted`.
+    pub report: MonitorReport,
 }
 
 /// The end of a monitored run.
@@ -123,6 +148,8 @@ pub struct MonitorReport {
     pub safety_violations: Vec<String>,
     /// Cars re-flashed after a restart.
     pub reflashed: Vec<String>,
+    /// Cars lost for good, whose part was replanned for the others.
+    pub lost: Vec<String>,
     /// Frames dropped as unauthenticated (forged, replayed, of another run).
     pub dropped: u64,
     /// Wall time from the start to the end, in seconds.
@@ -186,6 +213,9 @@ struct Watch {
     lost: bool,
     /// Whether its process stopped the plan by itself (its fence).
     fence: Fence,
+    /// It stopped its plan for a replan (its `Aborted` event, or a final
+    /// status, came).
+    halted: bool,
     /// When the car was down (liveliness gone), in Unix microseconds.
     down: Vec<(u64, u64)>,
     asking: Asking,
@@ -200,6 +230,11 @@ enum Stage {
         until_us: u64,
     },
     Running,
+    /// Robots are lost for good: the others were told to stop, and are
+    /// waited for until this time, before the replan.
+    Stopping {
+        until_us: u64,
+    },
     Ended,
 }
 
@@ -235,6 +270,14 @@ pub struct Judge<'d> {
     terms: Terms,
     state: TermId,
     judged: usize,
+    /// Robots lost for good before this run (a replan's): they have no
+    /// part in it.
+    gone: Vec<bool>,
+    /// Robots found lost for good in this run, and why.
+    losing: Vec<bool>,
+    why_losing: String,
+    /// The last stamp taken on the station's key.
+    last_request: u64,
 }
 
 impl Hash for Judge<'_> {
@@ -244,6 +287,7 @@ impl Hash for Judge<'_> {
             .hash(h);
         (lights, self.seq, self.last_start_us, self.last_lights_us, &self.pending).hash(h);
         (&self.word, &self.reflashed, &self.unsafe_seen, &self.events).hash(h);
+        (&self.gone, &self.losing, self.last_request).hash(h);
         // The derivative follows from the word judged so far.
         self.judged.hash(h);
     }
@@ -289,8 +333,25 @@ impl<'d> Judge<'d> {
             terms,
             state,
             judged: 0,
+            gone: vec![false; n],
+            losing: vec![false; n],
+            why_losing: String::new(),
+            last_request: 0,
             opts,
         }
+    }
+
+    /// The judge of a run without the robots `gone` marks (lost for good
+    /// before it, in a replan): they are neither waited for nor judged.
+    pub fn without(mut self, gone: &[bool]) -> Judge<'d> {
+        for (i, w) in self.cars.iter_mut().enumerate() {
+            if gone.get(i).copied().unwrap_or(false) {
+                self.gone[i] = true;
+                w.done = true;
+                w.started = true;
+            }
+        }
+        self
     }
 
     /// The next thing to do, in order.
@@ -319,6 +380,7 @@ impl<'d> Judge<'d> {
             Input::Event { robot, bytes } => self.on_event(now_us, robot, bytes),
             Input::Hello { robot, boot } => self.on_hello(now_us, robot, boot),
             Input::Flashed { robot, outcome } => self.on_flashed(now_us, robot, outcome),
+            Input::Replan { bytes } => self.on_replan_request(now_us, bytes),
         }
     }
 
@@ -329,6 +391,7 @@ impl<'d> Judge<'d> {
             Stage::Ended => {}
             Stage::Arming { until_us } => self.tick_arming(now_us, until_us),
             Stage::Running => self.tick_running(now_us),
+            Stage::Stopping { until_us } => self.tick_stopping(now_us, until_us),
         }
     }
 
@@ -493,6 +556,11 @@ impl<'d> Judge<'d> {
         if st.phase != Phase::Unflashed {
             self.cars[i].status = Some(st);
         }
+        if matches!(self.stage, Stage::Stopping { .. })
+            && matches!(st.phase, Phase::Aborted | Phase::Done | Phase::Fenced)
+        {
+            self.cars[i].halted = true;
+        }
         // The car stopped its plan by itself (its `Aborted` event may have
         // been lost while its links came back; its status says it again,
         // tagged, every period).
@@ -537,7 +605,8 @@ impl<'d> Judge<'d> {
     }
 
     fn on_event(&mut self, now_us: u64, i: usize, bytes: &[u8]) {
-        if i >= self.cars.len() || self.stage != Stage::Running {
+        let stopping = matches!(self.stage, Stage::Stopping { .. });
+        if i >= self.cars.len() || (self.stage != Stage::Running && !stopping) {
             return;
         }
         let ev: Event = match self.d.car_message(i, bytes) {
@@ -597,6 +666,8 @@ impl<'d> Judge<'d> {
                 );
                 self.end_aborting(now_us, Verdict::Aborted, why, true);
             }
+            // Stopped for a replan.
+            EventKind::Aborted if stopping => w.halted = true,
             // Before the station's abort, a car aborts only when it fences
             // itself: it is to be flashed again, from its progress.
             EventKind::Aborted if !w.done => self.on_stopped(now_us, i),
@@ -608,13 +679,14 @@ impl<'d> Judge<'d> {
         let d = self.d;
         let armed =
             |w: &Watch| w.status.is_some_and(|s| s.plan == d.plan && s.phase == Phase::Armed);
-        if self.cars.iter().all(armed) {
+        let gone = &self.gone;
+        if self.cars.iter().enumerate().all(|(i, w)| gone[i] || armed(w)) {
             self.stage = Stage::Running;
             self.t0_us = now_us;
             self.out.push_back(Output::Log(format!(
                 "{}: {} cars armed with plan {:016x}; starting (time x{})",
                 d.mission.name,
-                self.cars.len(),
+                self.gone.iter().filter(|g| !**g).count(),
                 d.plan,
                 self.opts.time_scale
             )));
@@ -625,7 +697,7 @@ impl<'d> Judge<'d> {
             return;
         }
         let mut why = String::new();
-        for (i, w) in self.cars.iter().enumerate().filter(|(_, w)| !armed(w)) {
+        for (i, w) in self.cars.iter().enumerate().filter(|(i, w)| !gone[*i] && !armed(w)) {
             let state = match (w.alive, w.status) {
                 (false, _) => "is not on the network".to_owned(),
                 (true, None) => "has sent no status".to_owned(),
@@ -678,7 +750,216 @@ impl<'d> Judge<'d> {
         if refresh {
             self.last_lights_us = Some(now_us);
         }
+        if self.past_grace(now_us) {
+            return;
+        }
         self.judge_word(now_us);
+    }
+
+    /// With `--grace`, a car down longer than the grace is lost for good:
+    /// the team stops to replan without it. `true` if that began.
+    fn past_grace(&mut self, now_us: u64) -> bool {
+        let Some(grace) = self.opts.grace else { return false };
+        let grace_us = u64::try_from(grace.as_micros()).unwrap_or(u64::MAX);
+        let lost: Vec<usize> = (0..self.cars.len())
+            .filter(|&i| {
+                let w = &self.cars[i];
+                w.lost
+                    && !w.done
+                    && w.down
+                        .last()
+                        .is_some_and(|&(from, _)| now_us.saturating_sub(from) >= grace_us)
+            })
+            .collect();
+        if lost.is_empty() {
+            return false;
+        }
+        let names: Vec<&str> = lost.iter().map(|&i| self.name(i)).collect();
+        let why = format!(
+            "{} lost for good (down longer than the grace of {:.1} s)",
+            names.join(", "),
+            grace.as_secs_f64()
+        );
+        self.begin_replan(now_us, &lost, why);
+        true
+    }
+
+    /// An operator's replan request on the station's key: taken when the
+    /// station signed it for this run and plan, later than the last.
+    fn on_replan_request(&mut self, now_us: u64, bytes: &[u8]) {
+        let d = self.d;
+        let req = auth::open_signed(bytes, &d.station.public())
+            .ok()
+            .and_then(|m| Envelope::decode(m, d.mission_file).ok())
+            .and_then(|env| match env.body {
+                Body::Replan(stamp, req) => Some((stamp, req)),
+                _ => None,
+            });
+        let n = self.cars.len();
+        let Some((stamp, req)) = req.filter(|(stamp, req)| {
+            stamp.run == d.run.get()
+                && stamp.seq > self.last_request
+                && req.plan == d.plan
+                && req.drop.0 != 0
+                && (n >= 64 || req.drop.0 >> n == 0)
+        }) else {
+            self.dropped += 1;
+            return;
+        };
+        self.last_request = stamp.seq;
+        if self.stage != Stage::Running {
+            return;
+        }
+        let lost: Vec<usize> = (0..n).filter(|&i| req.drop.contains(i) && !self.gone[i]).collect();
+        if lost.is_empty() || (0..n).all(|i| self.gone[i] || req.drop.contains(i)) {
+            self.log(now_us, "refused a replan request: it drops nobody left, or everybody");
+            return;
+        }
+        let names: Vec<&str> = lost.iter().map(|&i| self.name(i)).collect();
+        let why = format!("the operator dropped {}", names.join(", "));
+        self.begin_replan(now_us, &lost, why);
+    }
+
+    /// Robots `lost` are lost for good: every car is told to stop (an
+    /// abort of the plan), and the judge waits for the others to stop
+    /// before it hands over the replan.
+    fn begin_replan(&mut self, now_us: u64, lost: &[usize], why: String) {
+        if self.stage != Stage::Running {
+            return;
+        }
+        for &i in lost {
+            self.losing[i] = true;
+        }
+        let left: Vec<&str> = (0..self.cars.len())
+            .filter(|&i| !self.gone[i] && !self.losing[i])
+            .map(|i| self.name(i))
+            .collect();
+        self.log(
+            now_us,
+            format_args!("{why}: stopping the team to replan for {}", left.join(", ")),
+        );
+        self.why_losing = why;
+        let plan = self.d.plan;
+        let frames = (0..5)
+            .map(|_| {
+                let stamp = self.stamp(now_us);
+                self.d.signed(Body::Control(stamp, Control::Abort { plan }))
+            })
+            .collect();
+        self.out.push_back(Output::Abort(frames));
+        let wait = u64::try_from(self.opts.flash_timeout.as_micros()).unwrap_or(u64::MAX);
+        self.stage = Stage::Stopping { until_us: now_us.saturating_add(wait) };
+    }
+
+    /// Waiting for the team to stop for a replan: every car that is on
+    /// the network and still has a part stops (its `Aborted` event or a
+    /// final status), or the wait ends; a car still down then is lost
+    /// too, one still running ends the run.
+    fn tick_stopping(&mut self, now_us: u64, until_us: u64) {
+        let running: Vec<usize> = (0..self.cars.len())
+            .filter(|&i| {
+                let w = &self.cars[i];
+                !self.gone[i] && !w.done && !w.halted && !(w.lost || !w.alive && self.losing[i])
+            })
+            .collect();
+        let down: Vec<usize> = (0..self.cars.len())
+            .filter(|&i| {
+                !self.gone[i] && !self.losing[i] && !self.cars[i].done && self.cars[i].lost
+            })
+            .collect();
+        if running.is_empty() && down.is_empty() {
+            self.finish_replan(now_us);
+            return;
+        }
+        if now_us < until_us {
+            return;
+        }
+        if let Some(&i) = running.first() {
+            let why = format!(
+                "{} did not stop for the replan within {:.1} s",
+                self.name(i),
+                self.opts.flash_timeout.as_secs_f64()
+            );
+            self.end_aborting(now_us, Verdict::Aborted, why, true);
+            return;
+        }
+        for i in down {
+            self.losing[i] = true;
+            self.log(now_us, format_args!("{} is still down: lost for good too", self.name(i)));
+        }
+        self.finish_replan(now_us);
+    }
+
+    /// The team has stopped: what it served, where each car stands, and
+    /// who is lost, for the replan.
+    fn finish_replan(&mut self, now_us: u64) {
+        let d = self.d;
+        let served = self.served_so_far();
+        let at = self
+            .cars
+            .iter()
+            .map(|w| w.reached.map(|(_, v)| crate::mission::Vertex::from_usize(usize::from(v))))
+            .collect();
+        let lost = (0..self.cars.len()).map(|i| self.gone[i] || self.losing[i]).collect();
+        let progress = Progress { served: served.clone(), at, lost };
+        let why = std::mem::take(&mut self.why_losing);
+        let report = MonitorReport {
+            verdict: Verdict::Aborted,
+            reason: why.clone(),
+            word: served.iter().map(|&s| d.mission.alphabet.name(s).to_owned()).collect(),
+            accepted: false,
+            safety_violations: std::mem::take(&mut self.unsafe_seen),
+            reflashed: std::mem::take(&mut self.reflashed),
+            lost: self.gone_names(),
+            dropped: self.dropped,
+            seconds: self.secs(now_us),
+        };
+        self.stage = Stage::Ended;
+        self.out.push_back(Output::Replan(Box::new(Replanning { progress, why, report })));
+    }
+
+    /// The services done so far, in the order they began: a car's service
+    /// is done when the car ended it or moved past its step, and a shared
+    /// one when every owner's part is done (one under way when the team
+    /// stopped, or with a car that was lost, is not).
+    fn served_so_far(&self) -> Vec<Symbol> {
+        let d = self.d;
+        let part_done = |robot: usize, step: usize| {
+            let w = &self.cars[robot];
+            w.reached
+                .is_some_and(|(k, _)| usize::from(k) > step || (usize::from(k) == step && w.ended))
+        };
+        let mut all: Vec<Service> = self.word.iter().chain(&self.pending).copied().collect();
+        all.sort();
+        let mut seen: Vec<(u16, u16)> = Vec::new();
+        let mut out = Vec::new();
+        for s in all {
+            let Some(sym) = Symbol::new(usize::from(s.request)) else { continue };
+            let done = match s.occurrence {
+                None => part_done(s.robot, usize::from(s.step)),
+                Some(occ) => {
+                    if seen.contains(&(s.request, occ)) {
+                        continue;
+                    }
+                    seen.push((s.request, occ));
+                    d.mission.distribution.owners(sym).iter().all(|&o| {
+                        d.steps
+                            .get(o)
+                            .and_then(|steps| {
+                                steps.iter().position(|st| {
+                                matches!(st.action, Action::WaitAndLeave { request, occurrence, .. }
+                                    if request == s.request && occurrence == occ)
+                            })
+                            })
+                            .is_some_and(|k| part_done(o, k))
+                    })
+                }
+            };
+            if done {
+                out.push(sym);
+            }
+        }
+        out
     }
 
     /// The word, as it grows; each shared service checked once ripe; the
@@ -770,6 +1051,13 @@ impl<'d> Judge<'d> {
         self.end(now_us, verdict, why);
     }
 
+    fn gone_names(&self) -> Vec<String> {
+        (0..self.cars.len())
+            .filter(|&i| self.gone[i] || self.losing[i])
+            .map(|i| self.name(i).to_owned())
+            .collect()
+    }
+
     /// The task's derivative by the whole word, from where it was judged.
     fn derive_word(&mut self) {
         for k in self.judged..self.word.len() {
@@ -790,6 +1078,7 @@ impl<'d> Judge<'d> {
             safety_violations: std::mem::take(&mut self.unsafe_seen),
             reason,
             reflashed: std::mem::take(&mut self.reflashed),
+            lost: self.gone_names(),
             dropped: self.dropped,
             seconds: self.secs(now_us),
         };

@@ -28,6 +28,7 @@ use std::path::Path;
 use indexmap::IndexMap;
 use serde::Deserialize;
 
+use super::motion::MsEntry;
 use super::*;
 use crate::automata::derive::Terms;
 use crate::diagnostic::InputError;
@@ -328,6 +329,83 @@ pub fn replan(
         }
     }
     Ok(Ok(Replan { residual: Some(r), synthesis: s }))
+}
+
+/// Where the team goes when nothing that is left can be done: every robot
+/// that is not lost drives from where it stands to the nearest parking lot
+/// it may enter (it stays where it is when it is in one, or when none is
+/// reachable), serving nothing. The mission with those starts, the task
+/// `()` (so a run of these tables is judged done when every car parked),
+/// and one table per robot, all under one plan hash of their own.
+///
+/// # Errors
+/// A table that does not fit the format.
+pub fn park(
+    mission: &Mission,
+    progress: &Progress,
+) -> Result<(Mission, Task, Vec<Vec<u8>>), SynthesisError> {
+    let mut m = mission.clone();
+    for (r, at) in m.robots.iter_mut().zip(&progress.at) {
+        if let Some(v) = at {
+            r.start = *v;
+        }
+    }
+    let mut source = String::from("# park: nothing that is left of the task can be done\n# at:");
+    for r in &m.robots {
+        source.push_str(&format!(" {}={}", r.name, m.city.name(r.start)));
+    }
+    source.push('\n');
+    let task = Task { source, ast: crate::automata::regex::Ast::epsilon() };
+    let hash = strategy::plan_hash(&m.source, &task.source);
+    let mut tables = Vec::new();
+    for i in 0..m.robots.len() {
+        let plan: Vec<MsEntry> = if progress.lost.get(i).copied().unwrap_or(false) {
+            vec![MsEntry::Visit(m.robots[i].start)]
+        } else {
+            nearest_lot(&m, i).into_iter().map(MsEntry::Visit).collect()
+        };
+        let steps = strategy::steps(&m, &m.distribution, i, &plan, &[]);
+        tables.push(encode_table(&m, hash, i, &steps)?);
+    }
+    Ok((m, task, tables))
+}
+
+/// The shortest path (by edge length) from robot `i`'s start to the
+/// nearest parking lot it may enter; just its start when it is in one or
+/// none is reachable.
+fn nearest_lot(m: &Mission, i: usize) -> Vec<Vertex> {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    let r = &m.robots[i];
+    let city = &m.city;
+    let mut dist = vec![u64::MAX; city.len()];
+    let mut prev: Vec<Option<Vertex>> = vec![None; city.len()];
+    let mut heap = BinaryHeap::from([Reverse((0u64, r.start))]);
+    dist[r.start.index()] = 0;
+    let mut goal = r.start;
+    while let Some(Reverse((d, v))) = heap.pop() {
+        if d > dist[v.index()] {
+            continue;
+        }
+        if city.kind(v) == crate::mission::VertexKind::Lot {
+            goal = v;
+            break;
+        }
+        for &w in city.successors(v) {
+            let nd = d.saturating_add((city.edge_length(v, w) * 1e6).round() as u64);
+            if r.may_enter(w) && nd < dist[w.index()] {
+                dist[w.index()] = nd;
+                prev[w.index()] = Some(v);
+                heap.push(Reverse((nd, w)));
+            }
+        }
+    }
+    let mut path = vec![goal];
+    while let Some(p) = prev[path[path.len() - 1].index()] {
+        path.push(p);
+    }
+    path.reverse();
+    path
 }
 
 /// Automata for a synthesis that built none.

@@ -78,6 +78,13 @@ pub struct Ast {
 }
 
 impl Ast {
+    /// The expression `()`: the empty word alone.
+    pub fn epsilon() -> Ast {
+        let mut b = AstBuilder::default();
+        let root = b.push(NodeKind::Empty, 0..0);
+        b.finish(root)
+    }
+
     /// Every node; children come before their parents.
     pub fn nodes(&self) -> &[Node] {
         &self.nodes

@@ -12,4 +12,5 @@ pub mod inspect;
 pub mod keygen;
 pub mod monitor;
 pub mod net;
+pub mod replan;
 pub mod sim;

@@ -20,7 +20,12 @@ mod imp {
     use sim_hal::net::{AccessRules, Endpoints, Keys, Security, Tls, open_with};
 
     use crate::cli::args::{NetArgs, RunArgs, TlsArgs};
-    use crate::deploy::{Deployment, FlashOutcome, MonitorOptions, Verdict, flash_team, monitor};
+    use crate::deploy::{
+        Deployment, Ended, FlashOutcome, MonitorOptions, MonitorReport, Verdict, flash_team,
+        monitor,
+    };
+    use crate::deployment::NextRun;
+    use crate::synthesis::replan::Progress;
 
     /// The mission and task paths for a compile output directory: the given
     /// ones, else `mission.toml` and `task.re` in its parent.
@@ -149,7 +154,12 @@ mod imp {
         })
     }
 
-    /// Starts and watches the run; exit 0 when satisfied.
+    /// Starts and watches the run; exit 0 when satisfied. With `--grace`,
+    /// or when an operator asks (`rule-station replan`), robots lost for
+    /// good are given up: the others stop, what is left of the task is
+    /// planned for them from the services done and where they stand, they
+    /// are flashed the new tables and go on, as many times as it takes;
+    /// when nothing left can be done, they park and the run ends non-zero.
     ///
     /// # Errors
     /// The team not ready, a network failure.
@@ -166,6 +176,7 @@ mod imp {
             reflash: !run.no_reflash,
             light_cycle: seconds("light-cycle", run.light_cycle)?,
             flash_timeout: seconds("flash-timeout", net.flash_timeout)?,
+            grace: run.grace.map(|g| seconds("grace", g)).transpose()?,
             ..MonitorOptions::default()
         };
         let json = run.json;
@@ -176,9 +187,138 @@ mod imp {
                 println!("{line}");
             }
         };
-        let report = monitor(d, s, &opts, &mut out).map_err(|e| CliError::Failed(e.to_string()))?;
+        let failed = |e: &dyn std::fmt::Display| CliError::Failed(e.to_string());
+        let mut progress = Progress::start(&d.mission);
+        let mut before: Vec<MonitorReport> = Vec::new();
+        let mut owned: Option<Deployment> = None;
+        let report = loop {
+            let cur = owned.as_ref().unwrap_or(d);
+            let r =
+                match monitor(cur, s, &opts, &progress.lost, &mut out).map_err(|e| failed(&e))? {
+                    Ended::Report(report) => break report,
+                    Ended::Replan(r) => r,
+                };
+            before.push(r.report.clone());
+            let config = crate::synthesis::Config::default();
+            let next =
+                match d.next_run(&mut progress, &r.progress, &config).map_err(|e| failed(&e))? {
+                    NextRun::Plans { deployment, line } => {
+                        out(&line);
+                        deployment
+                    }
+                    NextRun::Park { deployment: park, why } => {
+                        out(&format!("cannot finish the task: {why}; parking the others"));
+                        flash_without(&park, s, net, &progress.lost)?;
+                        let parked = match monitor(&park, s, &opts, &progress.lost, &mut out)
+                            .map_err(|e| failed(&e))?
+                        {
+                            Ended::Report(p) => p,
+                            Ended::Replan(p) => p.report,
+                        };
+                        let parked_ok = parked.verdict == Verdict::Satisfied;
+                        before.push(parked);
+                        let mut report = combine(&before);
+                        report.verdict = Verdict::Aborted;
+                        report.reason = format!(
+                            "{why}; the others {}",
+                            if parked_ok { "parked" } else { "did not all park" }
+                        );
+                        report.lost = lost_names(&d.mission, &progress);
+                        report.word = progress
+                            .served
+                            .iter()
+                            .map(|&x| d.mission.alphabet.name(x).to_owned())
+                            .collect();
+                        return finish(&report, json);
+                    }
+                };
+            flash_without(&next, s, net, &progress.lost)?;
+            owned = Some(next);
+        };
+        before.push(report);
+        let mut report = combine(&before);
+        report.lost = lost_names(&d.mission, &progress);
+        if before.len() > 1 {
+            // The whole word: the services of every run, the last one's
+            // judged against what was left of the task.
+            let last = before.last().map_or(Verdict::Aborted, |r| r.verdict);
+            report.verdict = last;
+            report.accepted = crate::synthesis::task_automaton::accepts(
+                &d.task,
+                &report
+                    .word
+                    .iter()
+                    .filter_map(|w| d.mission.alphabet.lookup(w))
+                    .collect::<Vec<_>>(),
+            );
+        }
+        finish(&report, json)
+    }
+
+    /// Flashes the robots `gone` does not mark, with a line per car.
+    fn flash_without(
+        d: &Deployment,
+        s: &zenoh::Session,
+        net: &NetArgs,
+        gone: &[bool],
+    ) -> Result<(), CliError> {
+        let wait = seconds("wait", net.wait)?;
+        let timeout = seconds("flash-timeout", net.flash_timeout)?;
+        let outcomes = crate::deploy::flash_team_without(d, s, wait, timeout, gone)
+            .map_err(|e| CliError::Failed(e.to_string()))?;
+        let mut failures = Vec::new();
+        for (i, o) in outcomes.iter().enumerate().filter(|(i, _)| !gone[*i]) {
+            let name = &d.mission.robots[i].name;
+            match o {
+                FlashOutcome::Accepted { steps, .. } => {
+                    crate::cli::note(format!("{name}: took its new table ({steps} steps)"));
+                }
+                other => failures.push(format!("car {name}: {other:?}")),
+            }
+        }
+        if failures.is_empty() {
+            Ok(())
+        } else {
+            Err(CliError::Failed(format!("the replan's flash failed: {}", failures.join("; "))))
+        }
+    }
+
+    fn lost_names(mission: &Mission, progress: &Progress) -> Vec<String> {
+        mission
+            .robots
+            .iter()
+            .zip(&progress.lost)
+            .filter(|(_, l)| **l)
+            .map(|(r, _)| r.name.clone())
+            .collect()
+    }
+
+    /// One report of the runs of a deployment, in order: their words,
+    /// re-flashes, dropped frames, time; the last one's verdict.
+    fn combine(runs: &[MonitorReport]) -> MonitorReport {
+        let mut all = runs.last().cloned().unwrap_or_else(|| MonitorReport {
+            verdict: Verdict::Aborted,
+            reason: String::new(),
+            word: Vec::new(),
+            accepted: false,
+            safety_violations: Vec::new(),
+            reflashed: Vec::new(),
+            lost: Vec::new(),
+            dropped: 0,
+            seconds: 0.0,
+        });
+        all.word = runs.iter().flat_map(|r| r.word.iter().cloned()).collect();
+        all.safety_violations =
+            runs.iter().flat_map(|r| r.safety_violations.iter().cloned()).collect();
+        all.reflashed = runs.iter().flat_map(|r| r.reflashed.iter().cloned()).collect();
+        all.dropped = runs.iter().map(|r| r.dropped).sum();
+        all.seconds = runs.iter().map(|r| r.seconds).sum();
+        all
+    }
+
+    fn finish(report: &MonitorReport, json: bool) -> Result<ExitCode, CliError> {
         if json {
-            println!("{}", serde_json::to_string(&report).unwrap_or_default());
+            println!("{}", serde_json::to_string(report).unwrap_or_default());
         } else {
             println!(
                 "verdict: {} ({}); word: {}",
