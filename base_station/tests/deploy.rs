@@ -44,9 +44,16 @@ fn car(dir: &Path, name: &str, port: u16) -> Child {
 
 /// [`car`] with more flags; a time limit in `more` replaces the default.
 fn car_with(dir: &Path, name: &str, port: u16, more: &[String]) -> Child {
+    car_cmd(dir, name, port, true, more)
+}
+
+/// A car process that ends after one plan (`once`) or waits for the next
+/// flash until its idle limit (a team that may be replanned).
+fn car_cmd(dir: &Path, name: &str, port: u16, once: bool, more: &[String]) -> Child {
     let mut c = Command::new(CAR);
     c.current_dir(dir)
-        .args(["--name", name, "--mission", "mission.toml", "--once", "--tick-ms", "2"])
+        .args(["--name", name, "--mission", "mission.toml", "--tick-ms", "2"])
+        .args(once.then_some("--once"))
         .args(["--connect", &format!("tcp/127.0.0.1:{port}")]);
     for (flag, value) in [("--idle-timeout", "60"), ("--run-timeout", "90")] {
         if !more.iter().any(|m| m == flag) {
@@ -363,24 +370,37 @@ impl Scene {
     /// The cars of `examples/rule_city` (with `car_args` beside the usual
     /// bounds) and `deploy` at time scale `scale` with `extra` options.
     fn new(scale: &str, extra: &[&str], car_args: &[&str]) -> Scene {
-        Scene::start(scale, extra, car_args, false)
+        Scene::start("rule_city", scale, extra, car_args, false)
+    }
+
+    /// As [`Scene::new`], with the team of `examples/<example>`, whose cars
+    /// wait for the next flash after a plan (a replan's) until they have
+    /// been idle 30 s.
+    fn of(example: &str, scale: &str, extra: &[&str]) -> Scene {
+        Scene::start(example, scale, extra, &["--stay", "--idle-timeout", "30"], false)
     }
 
     /// As [`Scene::new`], with a site's router on the port that the cars
     /// and the station connect to.
     fn via_router(scale: &str, extra: &[&str], car_args: &[&str]) -> Scene {
-        Scene::start(scale, extra, car_args, true)
+        Scene::start("rule_city", scale, extra, car_args, true)
     }
 
-    fn start(scale: &str, extra: &[&str], car_args: &[&str], routed: bool) -> Scene {
-        let dir = example("rule_city");
+    fn start(
+        example_name: &str,
+        scale: &str,
+        extra: &[&str],
+        car_args: &[&str],
+        routed: bool,
+    ) -> Scene {
+        let dir = example(example_name);
         let port = free_port();
         let router = routed.then(|| router(port).0);
         let names = robot_names(dir.path());
         let car_args: Vec<String> = car_args.iter().map(|a| (*a).to_owned()).collect();
         let mut procs = Procs::default();
         for n in &names {
-            procs.0.push(car_with(dir.path(), n, port, &car_args));
+            procs.0.push(Scene::car(dir.path(), n, port, &car_args));
         }
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let at = if routed { "--connect" } else { "--listen" };
@@ -424,6 +444,14 @@ impl Scene {
         }
     }
 
+    /// A car of the scene: `--stay` in `car_args` (the scene's own marker)
+    /// leaves `--once` out.
+    fn car(dir: &Path, name: &str, port: u16, car_args: &[String]) -> Child {
+        let stay = car_args.iter().any(|a| a == "--stay");
+        let more: Vec<String> = car_args.iter().filter(|a| *a != "--stay").cloned().collect();
+        car_cmd(dir, name, port, !stay, &more)
+    }
+
     fn index(&self, name: &str) -> usize {
         self.names.iter().position(|n| n == name).unwrap()
     }
@@ -436,7 +464,7 @@ impl Scene {
 
     fn restart(&mut self, name: &str) {
         let k = self.index(name);
-        self.procs.0[k] = car_with(self.dir.path(), name, self.port, &self.car_args);
+        self.procs.0[k] = Scene::car(self.dir.path(), name, self.port, &self.car_args);
     }
 
     /// Sends `signal` to car `name` (`STOP` freezes it, `CONT` thaws it),
@@ -445,6 +473,34 @@ impl Scene {
         let pid = self.procs.0[self.index(name)].id().to_string();
         let st = Command::new("kill").args(["-s", signal, &pid]).status().unwrap();
         assert!(st.success(), "kill -s {signal} {pid}");
+    }
+
+    /// Waits until car `name` has been at `at` and left it (a line of its
+    /// progress at another vertex), then kills it for good.
+    fn kill_after_leaving(&mut self, name: &str, at: &str) {
+        let (who, there) = (format!("{name} step "), format!(" at {at}:"));
+        self.until(|l| l.contains(&who) && l.contains(&there));
+        self.until(|l| l.contains(&who) && !l.contains(&there));
+        self.kill(name);
+    }
+
+    /// The logs of the cars (which wait for a next flash: they are
+    /// stopped here).
+    fn car_logs(procs: Procs) -> Vec<String> {
+        let mut procs = procs;
+        procs
+            .0
+            .drain(..)
+            .map(|mut c| {
+                let _ = c.kill();
+                let _ = c.wait();
+                let mut err = String::new();
+                if let Some(mut e) = c.stderr.take() {
+                    let _ = std::io::Read::read_to_string(&mut e, &mut err);
+                }
+                err
+            })
+            .collect()
     }
 
     /// Kills the station itself.
@@ -462,7 +518,11 @@ impl Scene {
             self.seen.push(line);
         }
         let log = self.seen.join("\n");
-        let v = json_of(&out);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let line = stdout.lines().last().unwrap_or_default();
+        let v = serde_json::from_str(line).unwrap_or_else(|e| {
+            panic!("no JSON verdict ({e}): stdout {stdout}\nthe station said:\n{log}")
+        });
         (v, log, std::mem::take(&mut self.procs))
     }
 }
@@ -1059,4 +1119,125 @@ fn the_team_deploys_across_two_hosts() {
         assert!(log.contains("plan done"), "{log}");
     }
     drop(hosts);
+}
+
+#[test]
+fn a_lifter_lost_for_good_is_replaced_and_the_cover_team_satisfies_its_task() {
+    // examples/cover: C5 serves L5 and is one of the three lifters of H3.
+    // Killed for good on its way to L5, it is given up after the grace:
+    // the others stop, C4 serves L4 instead, and three lifters without C5
+    // serve H3.
+    let mut s = Scene::of("cover", "20", &["--grace", "2"]);
+    s.kill_after_leaving("C5", "P4");
+    let (v, log, procs) = s.verdict();
+    assert!(log.contains("C5 lost for good (down longer than the grace of 2.0 s)"), "{log}");
+    assert!(log.contains("replanned what is left: "), "{log}");
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{log}");
+    assert_eq!(v["accepted"], true, "{v}");
+    assert_eq!(v["lost"], serde_json::json!(["C5"]), "{v}");
+    assert!(v["safety_violations"].as_array().unwrap().is_empty(), "{v}");
+    let word: Vec<&str> =
+        v["word"].as_array().unwrap().iter().map(|w| w.as_str().unwrap()).collect();
+    assert!(word.contains(&"L4") && !word.contains(&"L5"), "{word:?}");
+    let h3: Vec<&&str> = word.iter().filter(|w| w.starts_with("H3@")).collect();
+    assert_eq!(h3.len(), 1, "{word:?}");
+    assert!(!h3[0].contains("C5"), "{word:?}");
+    let logs = Scene::car_logs(procs);
+    assert!(logs.iter().any(|l| l.contains("halted by the station for a replan")), "{logs:?}");
+}
+
+#[test]
+fn a_crane_lost_for_good_leaves_its_pick_ups_to_the_other_crane() {
+    // examples/cranes: K2 picks up at P5, then P3. Killed for good after
+    // P5, its pick-up at P3 goes to K1, the other crane.
+    let mut s = Scene::of("cranes", "20", &["--grace", "2"]);
+    s.kill_after_leaving("K2", "P5");
+    let (v, log, procs) = s.verdict();
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{log}");
+    assert_eq!(v["lost"], serde_json::json!(["K2"]), "{v}");
+    let word: Vec<&str> =
+        v["word"].as_array().unwrap().iter().map(|w| w.as_str().unwrap()).collect();
+    assert!(word.contains(&"pick5@K2") && word.contains(&"pick3@K1"), "{word:?}\n{log}");
+    Scene::car_logs(procs);
+}
+
+#[test]
+fn with_a_fixed_owner_lost_for_good_the_station_names_what_cannot_be_done_and_parks_the_team() {
+    // examples/five_cars: C5 owns H3 with C1 and C4. Lost for good after
+    // H1, the task cannot be finished: the station says which request
+    // and whose, parks the four others in lots, and exits non-zero.
+    let mut s = Scene::of("five_cars", "20", &["--grace", "2"]);
+    s.kill_after_leaving("C5", "P4");
+    let station = s.station.take().unwrap();
+    let out = station.wait_with_output().unwrap();
+    while let Ok(line) = s.lines.recv_timeout(Duration::from_secs(10)) {
+        s.seen.push(line);
+    }
+    let log = s.seen.join("\n");
+    let v = json_of(&out);
+    assert_eq!(out.status.code(), Some(1), "{v}\n{log}");
+    assert_eq!(v["verdict"], "aborted", "{v}\n{log}");
+    assert_eq!(
+        v["reason"],
+        "with C5 lost, what is left of the task can no longer be done: it needs H3 (served by C1, C4, C5); the others parked",
+        "{log}"
+    );
+    assert_eq!(v["word"][0], "H1", "{v}");
+    assert_eq!(v["lost"], serde_json::json!(["C5"]), "{v}");
+    Scene::car_logs(std::mem::take(&mut s.procs));
+}
+
+#[test]
+fn an_operator_drops_a_car_with_rule_station_replan_and_the_rest_goes_on() {
+    // examples/cover: the operator gives C4 up once H1 is served (`replan
+    // out --drop C4`, signed with the station's key); the station stops
+    // the team, replans the rest for the four others, and the task is done.
+    let mut s = Scene::of("cover", "20", &[]);
+    s.until(|l| l.contains("C4 step ") && l.contains(" at P4:"));
+    s.until(|l| l.contains("C1 step ") && !l.contains(" at P4:") && !l.contains("step 0/"));
+    let o = Command::new(STATION)
+        .current_dir(s.dir.path())
+        .args(["replan", "out", "--drop", "C4", "--wait", "20"])
+        .args(["--connect", &format!("tcp/127.0.0.1:{}", s.port)])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stdout)
+            .contains("asked the station of cover to replan without C4")
+    );
+    let (v, log, procs) = s.verdict();
+    assert!(log.contains("the operator dropped C4"), "{log}");
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{log}");
+    assert_eq!(v["lost"], serde_json::json!(["C4"]), "{v}");
+    let word: Vec<&str> =
+        v["word"].as_array().unwrap().iter().map(|w| w.as_str().unwrap()).collect();
+    assert!(
+        word.iter().filter(|w| w.contains("C4") && !w.starts_with("H1@")).count() == 0,
+        "{word:?}"
+    );
+    Scene::car_logs(procs);
+}
+
+#[test]
+fn rule_station_replan_checks_its_flags() {
+    let dir = example("cover");
+    compile(dir.path());
+    let run = |args: &[&str]| {
+        Command::new(STATION).current_dir(dir.path()).arg("replan").args(args).output().unwrap()
+    };
+    let o = run(&["out", "--drop", "C9"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--drop: unknown robot `C9`"), "{o:?}");
+    let o = run(&["out", "--drop", "C1,C2,C3,C4,C5"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("the whole team"), "{o:?}");
+    let port = free_port().to_string();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let o = run(&["out", "--drop", "C1", "--wait", "1", "--listen", &endpoint]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("no running car of mission cover"),
+        "{o:?}"
+    );
 }

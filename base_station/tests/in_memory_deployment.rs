@@ -729,3 +729,42 @@ fn only_a_replan_request_the_station_signed_for_this_run_is_taken() {
         "{why}"
     );
 }
+
+#[test]
+fn a_shared_service_under_way_with_the_lost_car_is_not_counted_and_is_served_again() {
+    // examples/cover: C5 crashes for good in the middle of H3 with C1 and
+    // C2 (every owner there, the service begun). The occurrence is not
+    // done: the replan gives H3 to three other lifters, who serve it.
+    let d = deployment("cover");
+    let c5 = d.mission.robot("C5").unwrap();
+    let h3 = d.steps[c5]
+        .iter()
+        .rposition(|s| matches!(s.action, shared_proto::table::Action::WaitAndLeave { .. }))
+        .unwrap() as u16;
+    let cfgs = configs(&d);
+    let when: When = std::rc::Rc::new(move |st| {
+        st.step == h3 && st.phase == Phase::Meeting && st.waiting_on.0 == 0
+    });
+    let faults = Faults {
+        crash: Some((c5, when, u64::MAX)),
+        grace: Some(Duration::from_secs(2)),
+        ..Faults::default()
+    };
+    let mut w = World::new(&d, &cfgs, faults, 21);
+    w.run(300);
+    let log = w.log.join("\n");
+    let r = w.report.as_ref().unwrap();
+    assert_eq!(r.verdict, rule_station::deployment::Verdict::Satisfied, "{r:?}\n{log}");
+    let a = &d.mission.alphabet;
+    assert!(
+        log.contains("C5 meeting for H3@C1+C2+C5 (occurrence 1): every owner is here, serving"),
+        "C5 crashed before the service began:\n{log}"
+    );
+    let stopped: Vec<&str> = w.stopped[0].word.iter().map(String::as_str).collect();
+    assert!(!stopped.iter().any(|s| s.starts_with("H3")), "counted as done: {stopped:?}\n{log}");
+    let word = w.whole_word();
+    let h3s: Vec<&str> = word.iter().map(|&s| a.name(s)).filter(|n| n.starts_with("H3")).collect();
+    assert_eq!(h3s.len(), 1, "{h3s:?}");
+    assert!(!h3s[0].contains("C5"), "{h3s:?}");
+    assert!(rule_station::synthesis::task_automaton::accepts(&d.task, &word), "{log}");
+}

@@ -238,6 +238,13 @@ pub enum Control {
         /// The plan to abort.
         plan: u64,
     },
+    /// Stop driving at once and wait for a new table: robots are lost for
+    /// good and the station replans what is left of the task for the
+    /// others (a car stopped so stands by, however it was started).
+    Halt {
+        /// The plan to stop.
+        plan: u64,
+    },
 }
 
 /// The time scales a car accepts, in thousandths: 0.001 to 1000 times the
@@ -286,6 +293,9 @@ pub enum Phase {
     /// The car stopped its plan by itself: a pass came later than its
     /// fence (it was frozen or starved). It waits to be flashed again.
     Fenced,
+    /// The station stopped the plan for a replan ([`Control::Halt`]); the
+    /// car waits for its new table.
+    Halted,
 }
 
 impl Phase {
@@ -300,6 +310,7 @@ impl Phase {
             Phase::Done => "done",
             Phase::Aborted => "aborted",
             Phase::Fenced => "fenced",
+            Phase::Halted => "halted",
         }
     }
 }

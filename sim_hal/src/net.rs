@@ -366,7 +366,7 @@ pub fn run_car(
             }
             std::thread::sleep(cfg.tick);
         };
-        if exit == CarExit::Fenced {
+        if matches!(exit, CarExit::Fenced | CarExit::Halted) {
             // It waits for a flash at once, `once` or not: the station
             // flashes it again from its progress (a flash taken while it
             // lingered would be forgotten after).
@@ -383,9 +383,7 @@ pub fn run_car(
             w.flush(&mut node, log);
             std::thread::sleep(cfg.tick);
         }
-        // A plan flashed during the linger (a replan) runs next, `once`
-        // or not.
-        if cfg.once && !node.holds_plan() {
+        if cfg.once {
             return Ok(exit);
         }
         node.end_linger(now_us());

@@ -221,6 +221,9 @@ pub enum CarExit {
     /// It stopped its plan after a pass came later than the fence: it had
     /// been frozen or starved. It waits for a flash again.
     Fenced,
+    /// The station stopped the plan for a replan: it waits for its new
+    /// table.
+    Halted,
 }
 
 /// How much a car log line matters: `rule-car` shows warnings always,
@@ -309,6 +312,9 @@ enum Asked {
         heard_us: u64,
     },
     Abort {
+        plan: u64,
+    },
+    Halt {
         plan: u64,
     },
 }
@@ -679,9 +685,11 @@ impl<'c> CarNode<'c> {
         }
     }
 
-    /// After its fence stopped the plan ([`CarExit::Fenced`]): back to
+    /// After its fence stopped the plan ([`CarExit::Fenced`]), or the
+    /// station halted it for a replan ([`CarExit::Halted`]): back to
     /// waiting for a flash, keeping the run's keys so that its status (and
-    /// its `Fenced` phase) stays tagged, which the station believes.
+    /// its `Fenced` or `Halted` phase) stays tagged, which the station
+    /// believes.
     pub fn stand_by(&mut self, now_us: u64) {
         self.holding = Holding::Nothing;
         self.asked = None;
@@ -801,6 +809,7 @@ impl<'c> CarNode<'c> {
                 });
             }
             Control::Abort { plan } => self.asked = Some(Asked::Abort { plan }),
+            Control::Halt { plan } => self.asked = Some(Asked::Halt { plan }),
         }
     }
 
@@ -837,7 +846,9 @@ impl<'c> CarNode<'c> {
                     self.light_rule = Some((u64::from(cycle), since_us, u64::from(scale)));
                     return Idle::Run(p);
                 }
-                Some(Asked::Abort { plan }) if plan == p.plan => self.forget_plan(now_us),
+                Some(Asked::Abort { plan } | Asked::Halt { plan }) if plan == p.plan => {
+                    self.forget_plan(now_us);
+                }
                 _ => self.holding = Holding::Armed(p),
             },
             Holding::Nothing => self.asked = None,
@@ -928,6 +939,18 @@ impl<'c> CarNode<'c> {
         }
     }
 
+    /// Whether the station asked to halt `plan`, the running plan, for a
+    /// replan (a halt of another plan is forgotten).
+    pub fn halt_asked(&mut self, plan: &Plan) -> bool {
+        match self.asked {
+            Some(Asked::Halt { plan: p }) => {
+                self.asked = None;
+                p == plan.plan
+            }
+            _ => false,
+        }
+    }
+
     /// The running plan ended as `exit` at `now_us`: the last event
     /// (`Done`, `GaveUp`, `Aborted`) and the final status.
     pub fn finish(&mut self, now_us: u64, exit: CarExit) -> CarExit {
@@ -947,6 +970,10 @@ impl<'c> CarNode<'c> {
             }
             CarExit::Fenced => {
                 self.status.phase = Phase::Fenced;
+                self.event(now_us, EventKind::Aborted);
+            }
+            CarExit::Halted => {
+                self.status.phase = Phase::Halted;
                 self.event(now_us, EventKind::Aborted);
             }
         }
@@ -1101,6 +1128,11 @@ impl<'p> PlanRun<'p> {
         if node.abort_asked(self.plan) {
             let _ = perform(&mut self.io, &robot_fw::Output::Stop);
             return Some(node.finish(now_us, CarExit::Aborted));
+        }
+        if node.halt_asked(self.plan) {
+            node.log(Level::Info, "halted by the station for a replan; waiting for a new table");
+            let _ = perform(&mut self.io, &robot_fw::Output::Stop);
+            return Some(node.finish(now_us, CarExit::Halted));
         }
         let elapsed = now_us.saturating_sub(self.t0_us);
         let limit = cfg.run_limit.map(|l| u64::try_from(l.as_micros()).unwrap_or(u64::MAX));

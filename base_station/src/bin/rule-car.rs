@@ -157,7 +157,7 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
             log(Level::Info, "plan done");
             ExitCode::SUCCESS
         }
-        CarExit::Aborted | CarExit::Fenced => {
+        CarExit::Aborted | CarExit::Fenced | CarExit::Halted => {
             log(Level::Warn, "plan aborted");
             ExitCode::from(1)
         }

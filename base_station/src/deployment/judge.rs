@@ -557,7 +557,7 @@ impl<'d> Judge<'d> {
             self.cars[i].status = Some(st);
         }
         if matches!(self.stage, Stage::Stopping { .. })
-            && matches!(st.phase, Phase::Aborted | Phase::Done | Phase::Fenced)
+            && matches!(st.phase, Phase::Halted | Phase::Aborted | Phase::Done | Phase::Fenced)
         {
             self.cars[i].halted = true;
         }
@@ -820,8 +820,8 @@ impl<'d> Judge<'d> {
         self.begin_replan(now_us, &lost, why);
     }
 
-    /// Robots `lost` are lost for good: every car is told to stop (an
-    /// abort of the plan), and the judge waits for the others to stop
+    /// Robots `lost` are lost for good: every car is told to stop (a halt
+    /// of the plan: it then waits for a new table), and the judge waits for the others to stop
     /// before it hands over the replan.
     fn begin_replan(&mut self, now_us: u64, lost: &[usize], why: String) {
         if self.stage != Stage::Running {
@@ -843,7 +843,7 @@ impl<'d> Judge<'d> {
         let frames = (0..5)
             .map(|_| {
                 let stamp = self.stamp(now_us);
-                self.d.signed(Body::Control(stamp, Control::Abort { plan }))
+                self.d.signed(Body::Control(stamp, Control::Halt { plan }))
             })
             .collect();
         self.out.push_back(Output::Abort(frames));
@@ -900,7 +900,11 @@ impl<'d> Judge<'d> {
             .iter()
             .map(|w| w.reached.map(|(_, v)| crate::mission::Vertex::from_usize(usize::from(v))))
             .collect();
-        let lost = (0..self.cars.len()).map(|i| self.gone[i] || self.losing[i]).collect();
+        // A car process that is not on the network (lost, or one that
+        // ended after its plan) cannot take a new table.
+        let lost = (0..self.cars.len())
+            .map(|i| self.gone[i] || self.losing[i] || !self.cars[i].alive)
+            .collect();
         let progress = Progress { served: served.clone(), at, lost };
         let why = std::mem::take(&mut self.why_losing);
         let report = MonitorReport {
@@ -1198,6 +1202,7 @@ pub(super) fn progress_line(d: &Deployment, i: usize, st: &CarStatus) -> String 
         Phase::Done => "done".to_owned(),
         Phase::Aborted => "aborted".to_owned(),
         Phase::Fenced => "stopped (frozen or starved), waiting for a flash".to_owned(),
+        Phase::Halted => "halted for a replan".to_owned(),
     };
     let step = if st.step == u16::MAX { st.steps } else { st.step };
     format!("{} step {}/{} at {}: {what}", d.name(i), step, st.steps, d.vertex_name(st.vertex))
