@@ -125,11 +125,20 @@ pub enum Family {
     /// Concatenated choices and shuffles, not trace-closed:
     /// `((r0_0 | r0_1) & (r1_0 | r1_1) & ..) H0 (r0_2 r1_2 + (r0_2 & r1_2 & ..) H0)`.
     Mixed,
+    /// Allocation: half the requests are served by any robot of a group of
+    /// four that has the group's capability (robot i has `g<i/4>`, and
+    /// each group as many requests as its robots have of their own):
+    /// `(r0_0 r0_1) & .. & p0 & p1 & ..`.
+    Allocated,
+    /// Allocation from a pool: half the requests are served by any robot
+    /// of the team (every robot has the capability), a meeting of all
+    /// closing: `((r0_0 & ..) & (p0 & p1 & ..)) H0`.
+    Pooled,
 }
 
 impl Family {
     /// Every family.
-    pub const ALL: [Family; 7] = [
+    pub const ALL: [Family; 9] = [
         Family::Chains,
         Family::Joined,
         Family::Choices,
@@ -137,6 +146,8 @@ impl Family {
         Family::Tailed,
         Family::Looped,
         Family::Mixed,
+        Family::Allocated,
+        Family::Pooled,
     ];
 
     /// The family's name.
@@ -149,6 +160,8 @@ impl Family {
             Family::Tailed => "tailed",
             Family::Looped => "looped",
             Family::Mixed => "mixed",
+            Family::Allocated => "allocated",
+            Family::Pooled => "pooled",
         }
     }
 }
@@ -229,14 +242,24 @@ pub fn mission(family: Family, robots: usize, len: usize, n: usize, seed: u64) -
     let chains = match family {
         Family::Choices => len + 1,
         Family::Tailed => 2,
-        Family::Looped => 1,
+        Family::Looped | Family::Pooled => 1,
         Family::Mixed => 3,
         _ => len,
     };
     let shared = match family {
         Family::Joined => len,
-        Family::Untraceable | Family::Tailed | Family::Looped | Family::Mixed => 1,
-        Family::Chains | Family::Choices => 0,
+        Family::Untraceable | Family::Tailed | Family::Looped | Family::Mixed | Family::Pooled => 1,
+        Family::Chains | Family::Choices | Family::Allocated => 0,
+    };
+    // Requests any capable robot serves: as many as the robots' own.
+    let allocated = match family {
+        Family::Allocated => robots * chains,
+        Family::Pooled => robots,
+        _ => 0,
+    };
+    let group = |k: usize| match family {
+        Family::Allocated => format!("g{}", k / (4 * chains)),
+        _ => "any".to_owned(),
     };
     // The newer families meet at one of two places.
     let places = match family {
@@ -257,6 +280,10 @@ pub fn mission(family: Family, robots: usize, len: usize, n: usize, seed: u64) -
             let _ = writeln!(t, "H{k} = [\"{a}\", \"{b}\"]");
         }
     }
+    for k in 0..allocated {
+        let _ =
+            writeln!(t, "p{k} = {{ at = \"{}\", by = \"{}\" }}", pick(&mut rng, &lots), group(k));
+    }
     for i in 0..robots {
         let mut serves: Vec<String> = (0..chains).map(|k| format!("\"{}\"", own(i, k))).collect();
         serves.extend((0..shared).map(|k| format!("\"H{k}\"")));
@@ -266,6 +293,13 @@ pub fn mission(family: Family, robots: usize, len: usize, n: usize, seed: u64) -
             pick(&mut rng, &lanes),
             serves.join(", ")
         );
+        if allocated > 0 {
+            let can = match family {
+                Family::Allocated => format!("g{}", i / 4),
+                _ => "any".to_owned(),
+            };
+            let _ = writeln!(t, "can = [\"{can}\"]");
+        }
     }
     let chain =
         |i: usize, ks: std::ops::Range<usize>| ks.map(|k| own(i, k)).collect::<Vec<_>>().join(" ");
@@ -303,6 +337,16 @@ pub fn mission(family: Family, robots: usize, len: usize, n: usize, seed: u64) -
         ),
         Family::Looped => {
             format!("(({}) H0)* H0", shuffle((0..robots).map(|i| own(i, 0)).collect()))
+        }
+        Family::Allocated => {
+            let mut parts: Vec<String> = (0..robots).map(|i| chain(i, 0..len)).collect();
+            parts.extend((0..allocated).map(|k| format!("p{k}")));
+            shuffle(parts)
+        }
+        Family::Pooled => {
+            let mut parts: Vec<String> = (0..robots).map(|i| own(i, 0)).collect();
+            parts.extend((0..allocated).map(|k| format!("p{k}")));
+            format!("({}) H0", shuffle(parts))
         }
         Family::Mixed => format!(
             "({}) H0 ({} + ({}) H0)",

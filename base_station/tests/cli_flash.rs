@@ -104,15 +104,20 @@ fn needs_a_target_and_a_firmware() {
     let out = dir.join("out");
     if cfg!(feature = "zenoh") {
         // Over the network, with no car running: the cars are named.
+        let k = rule_station(&["keygen", "--out", dir.to_str().unwrap()]);
+        assert!(k.status.success(), "{}", stderr(&k));
+        let key = dir.join("station.key");
         let o = rule_station(&[
             "flash",
             out.to_str().unwrap(),
+            "--key",
+            key.to_str().unwrap(),
             "--wait",
             "0.3",
             "--listen",
             "tcp/127.0.0.1:0",
         ]);
-        assert_eq!(o.status.code(), Some(1));
+        assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
         assert!(stderr(&o).contains("car C1 is not on the network"), "{}", stderr(&o));
     } else {
         // A build without the network: say how to get it, or to write images.

@@ -537,10 +537,12 @@ impl Terms {
                 last: union(&acc.last, &k.last),
                 closed: acc.closed && k.closed,
             }),
+            // A shuffle of closed languages is closed, whatever their
+            // requests: two adjacent independent requests of a word of
+            // E & F are adjacent in E's word or F's (swap them there), or
+            // one is E's and the other F's (interleave them the other way).
             Term::Shuf(_) => kids.iter().map(kid).fold(none, |acc, k| Facts {
-                closed: acc.closed
-                    && k.closed
-                    && acc.alph.iter().all(|&x| k.alph.iter().all(|&y| !dep(x, y))),
+                closed: acc.closed && k.closed,
                 alph: union(&acc.alph, &k.alph),
                 last: union(&acc.last, &k.last),
             }),

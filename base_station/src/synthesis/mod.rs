@@ -276,6 +276,8 @@ pub struct Synthesis {
     /// The task, when its words are judged by derivatives: it was
     /// synthesized on demand or in parts (`automata.global` is then `None`).
     pub lazy_task: Option<crate::automata::regex::Ast>,
+    /// How the teams of requests that capable robots may serve were chosen.
+    pub allocation: allocation::Mode,
 }
 
 /// How a synthesis was carried out.
@@ -364,6 +366,7 @@ impl Synthesis {
             compared: 0,
             provenance: Provenance::Explicit,
             lazy_task: None,
+            allocation: allocation::Mode::None,
         }
     }
 
@@ -463,6 +466,46 @@ pub fn team_language(mission: &Mission, plans: &[Vec<Symbol>]) -> Result<Dfa, Pr
 /// An automaton too large to build, or a strategy that does not fit the
 /// table format. "No plan" is not an error: it is a [`Status`].
 pub fn synthesize(
+    mission: &Mission,
+    task: &Task,
+    config: &Config,
+) -> Result<Synthesis, SynthesisError> {
+    if !allocation::has_choices(mission, &task.ast) {
+        return synthesize_fixed(mission, task, config);
+    }
+    // Requests that capable robots may serve: first with every team's copy
+    // in the search, so the teams are chosen with the plans; past a bound
+    // (the copies multiply the states), each choice fixed to the nearest
+    // team, and the same pipeline again.
+    let exact = Config { max_states: config.max_states.min(allocation::EXACT_STATES), ..*config };
+    let why = match synthesize_fixed(mission, task, &exact) {
+        Ok(mut s) if s.status != Status::NoSolutionFound => {
+            s.allocation = allocation::Mode::Exact;
+            return Ok(s);
+        }
+        Ok(s) => s.reason.unwrap_or_default(),
+        Err(SynthesisError::TooLarge(why)) => why,
+        Err(e) => return Err(e),
+    };
+    let fixed = Task {
+        source: task.source.clone(),
+        ast: allocation::nearest(mission, &task.ast, config.speed, config.service),
+    };
+    let mut s = synthesize_fixed(mission, &fixed, config)?;
+    s.allocation = allocation::Mode::Nearest;
+    if s.status != Status::Ok {
+        s.status = Status::NoSolutionFound;
+        s.reason = Some(format!(
+            "with every team's copy, the search was bounded ({why}); with each request given to its nearest capable team: {}",
+            s.reason.as_deref().unwrap_or("no plan")
+        ));
+    }
+    Ok(s)
+}
+
+/// [`synthesize`] of a task whose teams are fixed (or chosen by the search
+/// among the copies in it).
+fn synthesize_fixed(
     mission: &Mission,
     task: &Task,
     config: &Config,

@@ -132,7 +132,8 @@ mod test {
         assert!(closed("a h b"), "h separates a and b");
         assert!(!closed("a b"), "b a is missing");
         assert!(!closed("(a b)*"));
-        assert!(!closed("a & h"), "a and h share robot 0");
+        assert!(closed("a & h"), "both orders are in, although a and h share robot 0");
+        assert!(closed("(a h) & (h b)"), "a shuffle of closed parts, dependent or not");
         assert!(!closed("(a & b) (a & b)"), "a b a b is in, a a b b is not");
     }
 

@@ -179,6 +179,40 @@ impl Ast {
         new[self.root.index()].map(|root| b.finish(root))
     }
 
+    /// The expression with the operands of unions that `drop(union,
+    /// operand)` picks left out (a union left with one operand is that
+    /// operand; one left with none keeps its first). Spans unchanged.
+    pub fn without_operands(&self, drop: impl Fn(NodeId, NodeId) -> bool) -> Ast {
+        let mut b = AstBuilder::default();
+        let mut new: Vec<Option<NodeId>> = vec![None; self.nodes.len()];
+        for id in self.post_order() {
+            let node = self.node(id);
+            let map = |c: &NodeId| new[c.index()].expect("children come first");
+            let kind = match &node.kind {
+                NodeKind::Symbol(s) => NodeKind::Symbol(*s),
+                NodeKind::Empty => NodeKind::Empty,
+                NodeKind::Concat(v) => NodeKind::Concat(v.iter().map(map).collect()),
+                NodeKind::Shuffle(v) => NodeKind::Shuffle(v.iter().map(map).collect()),
+                NodeKind::Star(c) => NodeKind::Star(map(c)),
+                NodeKind::Optional(c) => NodeKind::Optional(map(c)),
+                NodeKind::Union(v) => {
+                    let mut kept: Vec<NodeId> =
+                        v.iter().filter(|&&c| !drop(id, c)).map(map).collect();
+                    if kept.is_empty() {
+                        kept.push(map(&v[0]));
+                    }
+                    if kept.len() == 1 {
+                        new[id.index()] = Some(kept[0]);
+                        continue;
+                    }
+                    NodeKind::Union(kept)
+                }
+            };
+            new[id.index()] = Some(b.push(kind, node.span()));
+        }
+        b.finish(new[self.root.index()].expect("the root is reached"))
+    }
+
     /// The expression as text over `alphabet`, in the task language's
     /// syntax with a pair of parentheses around every operator, without
     /// recursion. Names of copies (`pick@C2`) print as they are.

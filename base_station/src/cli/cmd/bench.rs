@@ -109,6 +109,7 @@ fn run_case(case: Case) -> Result<ExitCode, CliError> {
             // Stable types: numbers or null, and the construction by name.
             let construction = s.provenance.name();
             j["construction"] = json!(construction);
+            j["allocation"] = json!(s.allocation);
             j["global_dfa_states"] =
                 json!(s.automata.global.as_ref().map(|g| g.live_state_count()));
             j["parts"] = json!(s.parts().len());

@@ -157,6 +157,7 @@ pub fn to_json_after(
         "distance_m": s.quality.map(|q| q.distance_m),
         "candidates_compared": s.compared,
         "allocation": s.word.as_ref().map(|w| allocation(mission, w, progress)),
+        "allocation_mode": s.allocation,
         "baseline": s.baseline.as_ref().map(|(q, w)| json!({
             "word": names(alpha, w),
             "makespan_s": q.makespan_s,
@@ -184,6 +185,12 @@ fn write_allocation(
     for a in all {
         let why = match a.choice {
             Choice::Forced => "forced: the only team that can".to_owned(),
+            Choice::Chosen if s.allocation == crate::synthesis::allocation::Mode::Nearest => {
+                format!(
+                    "the nearest of {} teams (the search among every team's copy passed its bound)",
+                    a.teams
+                )
+            }
             Choice::Chosen if s.objective == crate::synthesis::Objective::Any => {
                 format!("chosen among {} teams: the first plans found", a.teams)
             }
