@@ -859,7 +859,8 @@ impl<'d> Judge<'d> {
         let running: Vec<usize> = (0..self.cars.len())
             .filter(|&i| {
                 let w = &self.cars[i];
-                !self.gone[i] && !w.done && !w.halted && !(w.lost || !w.alive && self.losing[i])
+                let stopped = self.gone[i] || w.done || w.halted || w.lost;
+                !stopped && (w.alive || !self.losing[i])
             })
             .collect();
         let down: Vec<usize> = (0..self.cars.len())

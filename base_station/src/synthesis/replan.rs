@@ -193,7 +193,7 @@ pub struct Residual {
 #[derive(Clone, Debug)]
 pub enum Left {
     /// A residual task to plan.
-    Task(Residual),
+    Task(Box<Residual>),
     /// No word is left once the lost robots' requests are gone: these
     /// requests (symbols of the alphabet, each needed by every way the task
     /// could still be finished, or together when none is alone) only lost
@@ -270,7 +270,7 @@ pub fn residual(
         source.push_str(&format!(" {}={}", r.name, m.city.name(r.start)));
     }
     source.push('\n');
-    Ok(Left::Task(Residual { mission: m, task: Task { source, ast: left } }))
+    Ok(Left::Task(Box::new(Residual { mission: m, task: Task { source, ast: left } })))
 }
 
 /// A replan: the residual synthesis, with tables that continue the run.
@@ -310,7 +310,7 @@ pub fn replan(
             s.reason = Some(unservable(mission, progress, &needs));
             return Ok(Ok(Replan { residual: None, synthesis: s }));
         }
-        Left::Task(r) => r,
+        Left::Task(r) => *r,
     };
     let mut s = synthesize(&r.mission, &r.task, config)?;
     if s.status == Status::Ok {

@@ -284,10 +284,9 @@ impl Ast {
         if let [id] = ids {
             return b.finish(new[id]);
         }
-        let span = ids
-            .iter()
-            .map(|i| self.node(*i).span())
-            .fold(usize::MAX..0, |a, s| a.start.min(s.start)..a.end.max(s.end));
+        let start = ids.iter().map(|i| self.node(*i).span().start).min().unwrap_or(0);
+        let end = ids.iter().map(|i| self.node(*i).span().end).max().unwrap_or(0);
+        let span = start..end;
         let root = b.push(NodeKind::Shuffle(ids.iter().map(|i| new[i]).collect()), span);
         b.finish(root)
     }
