@@ -382,3 +382,89 @@ fn generate_writes_a_mission_that_compiles_and_bounds_its_sizes() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn capability_requests_are_allocated_and_reported() {
+    let dir = scratch_example("cranes", "alloc");
+    let o = rule_station(&["compile", s(&dir.join("task.re")), "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let j = json(&o);
+    assert_eq!(j["allocation_mode"], "exact");
+    let alloc = j["allocation"].as_array().unwrap();
+    assert_eq!(alloc.len(), 3, "one entry per pick-up: {alloc:?}");
+    let word: Vec<&str> =
+        j["word"].as_array().unwrap().iter().map(|w| w.as_str().unwrap()).collect();
+    for a in alloc {
+        // The entry names the copy's team, at its place in the word.
+        let at = word[a["position"].as_u64().unwrap() as usize];
+        let team = a["by"][0].as_str().unwrap();
+        assert_eq!(at, format!("{}@{team}", a["request"].as_str().unwrap()));
+        assert_eq!(a["choice"], "chosen");
+        assert_eq!(a["teams"], 2);
+    }
+    // Every K1 or K2 copy is in exactly its team's plan.
+    for r in j["robots"].as_array().unwrap() {
+        let name = r["name"].as_str().unwrap();
+        for x in r["service_plan"].as_array().unwrap() {
+            let x = x.as_str().unwrap();
+            assert!(!x.contains('@') || x.ends_with(&format!("@{name}")), "{name} serves {x}");
+        }
+    }
+    // A capability nobody has is bad input, located.
+    let m = std::fs::read_to_string(dir.join("mission.toml")).unwrap();
+    std::fs::write(
+        dir.join("mission.toml"),
+        m.replace(
+            "pick5 = { at = \"P5\", by = \"crane\" }",
+            "pick5 = { at = \"P5\", by = \"drill\" }",
+        ),
+    )
+    .unwrap();
+    let o = rule_station(&["compile", s(&dir.join("task.re"))]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(e.contains("request `pick5` needs a robot that can `drill`, but no robot can"), "{e}");
+    assert!(e.contains("mission.toml:") && e.contains('^'), "{e}");
+}
+
+#[test]
+fn progress_files_are_checked_and_replanned() {
+    let dir = scratch_example("cover", "progress");
+    let task = dir.join("task.re");
+    let write = |text: &str| {
+        let p = dir.join("p.json");
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    let run =
+        |p: &std::path::Path| rule_station(&["compile", s(&task), "--progress", s(p), "--json"]);
+    // Nothing lost: the rest of the plan from where the cars stand.
+    let p = write(r#"{"served": ["H1@C1+C2+C3+C4+C5", "L1"], "at": {"C1": "P1"}}"#);
+    let o = run(&p);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let j = json(&o);
+    assert_eq!(j["replan"]["served"], serde_json::json!(["H1@C1+C2+C3+C4+C5", "L1"]));
+    assert_eq!(j["replan"]["at"]["C1"], "P1");
+    assert_eq!(j["robots"][0]["ms_plan"][0], "P1", "C1 starts where it stands");
+    let word: Vec<&str> =
+        j["word"].as_array().unwrap().iter().map(|w| w.as_str().unwrap()).collect();
+    assert!(!word.contains(&"L1") && !word.iter().any(|w| w.starts_with("H1")), "{word:?}");
+    // Bad input, each named (exit 2).
+    for (text, says) in [
+        (r#"{"served": ["H1"]}"#, "`H1` is served by any 5 robot(s) that can `lift`"),
+        (r#"{"served": ["L9"]}"#, "unknown request `L9`"),
+        (
+            r#"{"served": ["L1", "L1"]}"#,
+            "the served word leaves the task at `L1` (service 1 of the word)",
+        ),
+        (r#"{"lost": ["C9"]}"#, "unknown robot `C9`"),
+        (r#"{"at": {"C1": "Q"}}"#, "robot `C1` is at unknown vertex `Q`"),
+        (r#"{"lost": ["C1", "C2", "C3", "C4", "C5"]}"#, "every robot is lost"),
+        (r#"{"served": [}"#, "invalid progress"),
+        (r#"{"servd": []}"#, "unknown field `servd`"),
+    ] {
+        let o = run(&write(text));
+        assert_eq!(o.status.code(), Some(2), "{text}: {}", stderr(&o));
+        assert!(stderr(&o).contains(says), "{text}: {}", stderr(&o));
+    }
+}
