@@ -186,6 +186,27 @@ pub fn assert_ms_plan(mission: &Mission, robot: usize, plan: &[MsEntry]) {
     }
 }
 
+/// Every word of length at most `bound` over the first `k` symbols, by
+/// length.
+pub fn words(k: usize, bound: usize) -> Vec<Vec<Symbol>> {
+    let mut all = vec![vec![]];
+    let mut layer: Vec<Vec<Symbol>> = vec![vec![]];
+    for _ in 0..bound {
+        layer = layer
+            .iter()
+            .flat_map(|w| {
+                (0..k).map(move |s| {
+                    let mut v = w.clone();
+                    v.push(Symbol::new(s).unwrap());
+                    v
+                })
+            })
+            .collect();
+        all.extend(layer.iter().cloned());
+    }
+    all
+}
+
 /// The number of proptest cases: `PROPTEST_CASES` when set, else `default`.
 pub fn cases(default: u32) -> u32 {
     std::env::var("PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(default)

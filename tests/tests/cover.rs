@@ -39,7 +39,7 @@ use rule_station::synthesis::motion::MsEntry;
 use rule_station::synthesis::replan::{Progress, replan};
 use rule_station::synthesis::{Config, Objective, Status, synthesize};
 use rule_station::task::Task;
-use rule_tests::{assert_ms_plan, interleavings, team_can_serve};
+use rule_tests::{assert_ms_plan, interleavings, team_can_serve, words};
 use shared_proto::table::Action;
 
 const NAMES: [&str; 3] = ["a", "b", "c"];
@@ -182,22 +182,7 @@ fn declared(mission: &Mission, w: &[Symbol]) -> Vec<Symbol> {
 /// word of copies whose declared requests the task accepts, that the team
 /// can serve, and whose every interleaving the task accepts.
 fn brute_force_solution(mission: &Mission, nfa: &Nfa) -> Option<Vec<Symbol>> {
-    let k = mission.alphabet.len();
-    let mut layer: Vec<Vec<Symbol>> = vec![vec![]];
-    let mut all = vec![vec![]];
-    for _ in 0..4 {
-        layer = layer
-            .iter()
-            .flat_map(|w| {
-                (0..k).map(move |s| {
-                    let mut v = w.clone();
-                    v.push(Symbol::new(s).unwrap());
-                    v
-                })
-            })
-            .collect();
-        all.extend(layer.iter().cloned());
-    }
+    let all = words(mission.alphabet.len(), 4);
     all.into_iter().find(|w| {
         if !nfa.accepts(&declared(mission, w)) {
             return false;

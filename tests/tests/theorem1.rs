@@ -22,7 +22,7 @@ use rule_station::automata::{Nfa, Symbol};
 use rule_station::mission::Mission;
 use rule_station::synthesis::{Config, Construction, Status, Synthesis, synthesize};
 use rule_station::task::Task;
-use rule_tests::{assert_ms_plan, interleavings, team_can_serve};
+use rule_tests::{assert_ms_plan, interleavings, team_can_serve, words};
 
 const NAMES: [&str; 3] = ["a", "b", "c"];
 
@@ -108,25 +108,6 @@ fn mission_toml(s: &Spec) -> String {
         }
     }
     t
-}
-
-fn words(k: usize, bound: usize) -> Vec<Vec<Symbol>> {
-    let mut all = vec![vec![]];
-    let mut layer: Vec<Vec<Symbol>> = vec![vec![]];
-    for _ in 0..bound {
-        layer = layer
-            .iter()
-            .flat_map(|w| {
-                (0..k).map(move |s| {
-                    let mut v = w.clone();
-                    v.push(Symbol::new(s).unwrap());
-                    v
-                })
-            })
-            .collect();
-        all.extend(layer.iter().cloned());
-    }
-    all
 }
 
 /// Plans {w|Sigma_i} that every robot can implement and whose every

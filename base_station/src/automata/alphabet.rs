@@ -80,13 +80,7 @@ impl Alphabet {
         if let Some(ch) = name.chars().find(|&c| !is_name_char(c)) {
             return Err(AlphabetError::BadChar { name, ch });
         }
-        if self.index.contains_key(&name) {
-            return Err(AlphabetError::Duplicate(name));
-        }
-        let sym = Symbol::new(self.names.len()).ok_or(AlphabetError::TooMany)?;
-        self.index.insert(name.clone(), sym);
-        self.names.push(name);
-        Ok(sym)
+        self.push_copy(name)
     }
 
     /// Appends the name of a robots' own copy of a request that any

@@ -839,13 +839,7 @@ impl<'d> Judge<'d> {
             format_args!("{why}: stopping the team to replan for {}", left.join(", ")),
         );
         self.why_losing = why;
-        let plan = self.d.plan;
-        let frames = (0..5)
-            .map(|_| {
-                let stamp = self.stamp(now_us);
-                self.d.signed(Body::Control(stamp, Control::Halt { plan }))
-            })
-            .collect();
+        let frames = self.five(now_us, Control::Halt { plan: self.d.plan });
         self.out.push_back(Output::Abort(frames));
         let wait = u64::try_from(self.opts.flash_timeout.as_micros()).unwrap_or(u64::MAX);
         self.stage = Stage::Stopping { until_us: now_us.saturating_add(wait) };
@@ -1038,16 +1032,21 @@ impl<'d> Judge<'d> {
         }
     }
 
+    /// Five signed copies of `control`, each with its own stamp (a car that
+    /// connects late must still hear one).
+    fn five(&mut self, now_us: u64, control: Control) -> Vec<Vec<u8>> {
+        (0..5)
+            .map(|_| {
+                let stamp = self.stamp(now_us);
+                self.d.signed(Body::Control(stamp, control))
+            })
+            .collect()
+    }
+
     /// Ends the run: signed aborts for every car, a log line when `say`,
     /// and the report.
     fn end_aborting(&mut self, now_us: u64, verdict: Verdict, why: String, say: bool) {
-        let plan = self.d.plan;
-        let frames = (0..5)
-            .map(|_| {
-                let stamp = self.stamp(now_us);
-                self.d.signed(Body::Control(stamp, Control::Abort { plan }))
-            })
-            .collect();
+        let frames = self.five(now_us, Control::Abort { plan: self.d.plan });
         self.out.push_back(Output::Abort(frames));
         if say {
             let label = if verdict == Verdict::Violated { "VIOLATED" } else { "ABORT" };
