@@ -42,18 +42,12 @@ use rule_station::task::Task;
 use rule_tests::{assert_ms_plan, interleavings, team_can_serve, words};
 use shared_proto::table::Action;
 
-const NAMES: [&str; 3] = ["a", "b", "c"];
+mod common;
+
+use common::NAMES;
 
 fn regex_text() -> impl Strategy<Value = String> {
-    let leaf = (0..3usize).prop_map(|i| NAMES[i].to_owned());
-    leaf.prop_recursive(3, 8, 2, |inner| {
-        prop_oneof![
-            3 => (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a} {b})")),
-            2 => (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a} + {b})")),
-            1 => (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a} & {b})")),
-            1 => inner.prop_map(|a| format!("({a})?")),
-        ]
-    })
+    common::regex_text(8, false)
 }
 
 #[derive(Debug, Clone)]
