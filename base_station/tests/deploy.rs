@@ -1127,7 +1127,7 @@ fn a_lifter_lost_for_good_is_replaced_and_the_cover_team_satisfies_its_task() {
     // Killed for good on its way to L5, it is given up after the grace:
     // the others stop, C4 serves L4 instead, and three lifters without C5
     // serve H3.
-    let mut s = Scene::of("cover", "20", &["--grace", "2"]);
+    let mut s = Scene::of("cover", "10", &["--grace", "2"]);
     s.kill_after_leaving("C5", "P4");
     let (v, log, procs) = s.verdict();
     assert!(log.contains("C5 lost for good (down longer than the grace of 2.0 s)"), "{log}");
@@ -1150,7 +1150,7 @@ fn a_lifter_lost_for_good_is_replaced_and_the_cover_team_satisfies_its_task() {
 fn a_crane_lost_for_good_leaves_its_pick_ups_to_the_other_crane() {
     // examples/cranes: K2 picks up at P5, then P3. Killed for good after
     // P5, its pick-up at P3 goes to K1, the other crane.
-    let mut s = Scene::of("cranes", "20", &["--grace", "2"]);
+    let mut s = Scene::of("cranes", "10", &["--grace", "2"]);
     s.kill_after_leaving("K2", "P5");
     let (v, log, procs) = s.verdict();
     assert_eq!(v["verdict"], "satisfied", "{v}\n{log}");
@@ -1192,7 +1192,7 @@ fn an_operator_drops_a_car_with_rule_station_replan_and_the_rest_goes_on() {
     // examples/cover: the operator gives C4 up once H1 is served (`replan
     // out --drop C4`, signed with the station's key); the station stops
     // the team, replans the rest for the four others, and the task is done.
-    let mut s = Scene::of("cover", "20", &[]);
+    let mut s = Scene::of("cover", "10", &[]);
     s.until(|l| l.contains("C4 step ") && l.contains(" at P4:"));
     s.until(|l| l.contains("C1 step ") && !l.contains(" at P4:") && !l.contains("step 0/"));
     let o = Command::new(STATION)
