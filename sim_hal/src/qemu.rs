@@ -1,9 +1,10 @@
 //! Hardware in the loop: a car whose firmware runs on an emulated Cortex-M4F
 //! (QEMU `mps2-an386`), attached to the simulated world through its UART0.
 //!
-//! QEMU's UART0 is a TCP chardev server on 127.0.0.1; the bridge connects,
-//! reads the firmware's `Hello` (or its refusal), and then drives it in
-//! lockstep with the world: each tick it forwards the car's sensor
+//! QEMU's UART0 is a TCP chardev client of the bridge's listener on
+//! 127.0.0.1 (the bridge binds the port and keeps it); once connected, the
+//! bridge reads the firmware's `Hello` (or its refusal), and then drives it
+//! in lockstep with the world: each tick it forwards the car's sensor
 //! interrupts and received radio frames and collects the firmware's
 //! commands, broadcasts and reports until `Idle` (`shared_proto::link`).
 //! Ticks in which nothing happens to the car and no timer of the firmware
@@ -138,11 +139,6 @@ impl Drop for QemuCar {
     }
 }
 
-fn free_port() -> Result<u16, QemuError> {
-    let l = TcpListener::bind("127.0.0.1:0").map_err(|e| QemuError::Launch(e.to_string()))?;
-    l.local_addr().map(|a| a.port()).map_err(|e| QemuError::Launch(e.to_string()))
-}
-
 impl QemuCar {
     /// Boots the firmware with `slot` (identity and table) in its flash.
     ///
@@ -158,9 +154,14 @@ impl QemuCar {
         let path = std::env::temp_dir().join(format!("rule-slot-{}-{tag}.bin", std::process::id()));
         std::fs::write(&path, slot).map_err(|e| QemuError::Launch(e.to_string()))?;
         let slot_file = tempfile_path::TempPath(path.clone());
-        let port = free_port()?;
-        let chardev =
-            format!("socket,id=u0,host=127.0.0.1,port={port},server=on,wait=on,nodelay=on");
+        // The bridge listens and QEMU connects to it (a client chardev):
+        // the port stays ours from the bind to the connection, so two
+        // boards started at once never race for one port.
+        let launch = |e: std::io::Error| QemuError::Launch(e.to_string());
+        let listener = TcpListener::bind("127.0.0.1:0").map_err(launch)?;
+        let port = listener.local_addr().map_err(launch)?.port();
+        listener.set_nonblocking(true).map_err(launch)?;
+        let chardev = format!("socket,id=u0,host=127.0.0.1,port={port},server=off,nodelay=on");
         let mut child = Command::new(&options.qemu)
             .args(qemu_args(&options.firmware, &path, Some(&chardev)))
             .args(&options.extra)
@@ -171,9 +172,9 @@ impl QemuCar {
             .map_err(|e| QemuError::Launch(format!("{}: {e}", options.qemu.display())))?;
         let deadline = StdInstant::now() + StdDuration::from_secs(20);
         let stream = loop {
-            match TcpStream::connect(("127.0.0.1", port)) {
-                Ok(s) => break s,
-                Err(e) => {
+            match listener.accept() {
+                Ok((s, _)) => break s,
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
                     if let Ok(Some(status)) = child.try_wait() {
                         let mut err = String::new();
                         if let Some(mut s) = child.stderr.take() {
@@ -186,12 +187,19 @@ impl QemuCar {
                     }
                     if StdInstant::now() > deadline {
                         let _ = child.kill();
-                        return Err(QemuError::Launch(format!("QEMU's UART on port {port}: {e}")));
+                        return Err(QemuError::Launch(format!(
+                            "QEMU did not connect its UART to 127.0.0.1:{port} within 20 s"
+                        )));
                     }
                     std::thread::sleep(StdDuration::from_millis(20));
                 }
+                Err(e) => {
+                    let _ = child.kill();
+                    return Err(launch(e));
+                }
             }
         };
+        stream.set_nonblocking(false).map_err(|e| QemuError::Link(e.to_string()))?;
         let timeout = Some(StdDuration::from_secs(20));
         stream.set_read_timeout(timeout).map_err(|e| QemuError::Link(e.to_string()))?;
         stream.set_nodelay(true).map_err(|e| QemuError::Link(e.to_string()))?;
