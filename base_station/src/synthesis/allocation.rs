@@ -8,7 +8,7 @@
 //! chosen together with the plans, for the objective, and Theorem 1 is
 //! checked on the copies, whose owners are exactly the team.
 
-use std::collections::{HashMap, VecDeque};
+use std::collections::{HashMap, HashSet};
 
 use serde::Serialize;
 
@@ -47,23 +47,8 @@ pub struct Allocated {
 /// `reach[i][v]`: robot `i` can drive from its start to `v` without
 /// entering a vertex its `avoid` forbids.
 pub fn reachable(mission: &Mission) -> Vec<Vec<bool>> {
-    mission
-        .robots
-        .iter()
-        .map(|r| {
-            let mut seen = vec![false; mission.city.len()];
-            let mut queue = VecDeque::from([r.start]);
-            seen[r.start.index()] = true;
-            while let Some(u) = queue.pop_front() {
-                for &v in mission.city.successors(u) {
-                    if !seen[v.index()] && r.may_enter(v) {
-                        seen[v.index()] = true;
-                        queue.push_back(v);
-                    }
-                }
-            }
-            seen
-        })
+    (0..mission.robots.len())
+        .map(|i| super::motion::reachable(mission, i, &[mission.robots[i].start]))
         .collect()
 }
 
@@ -201,14 +186,14 @@ pub fn nearest(mission: &Mission, ast: &Ast, speed: f64, service: f64) -> Ast {
     let mut busy = vec![0.0f64; n];
     let mut dist_from: HashMap<Vertex, Vec<f64>> = HashMap::new();
     // The copies that are choices of a union: not served by themselves.
-    let mut options: HashMap<NodeId, ()> = HashMap::new();
+    let mut options: HashSet<NodeId> = HashSet::new();
     for node in ast.nodes() {
         if let NodeKind::Union(kids) = node.kind() {
             let groups = choice_groups(mission, ast, kids);
             for &k in kids {
                 if let NodeKind::Symbol(s) = ast.node(k).kind() {
                     if groups.iter().any(|g| g.contains(s)) {
-                        options.insert(k, ());
+                        options.insert(k);
                     }
                 }
             }
@@ -217,7 +202,7 @@ pub fn nearest(mission: &Mission, ast: &Ast, speed: f64, service: f64) -> Ast {
     let mut keep: HashMap<NodeId, Vec<Symbol>> = HashMap::new();
     for id in ast.post_order() {
         match ast.node(id).kind() {
-            NodeKind::Symbol(s) if !options.contains_key(&id) => {
+            NodeKind::Symbol(s) if !options.contains(&id) => {
                 serve(mission, *s, (speed, service), &mut at, &mut busy, &mut dist_from);
             }
             NodeKind::Union(kids) => {
@@ -246,7 +231,7 @@ pub fn nearest(mission: &Mission, ast: &Ast, speed: f64, service: f64) -> Ast {
     }
     ast.without_operands(|union, operand| {
         let Some(kept) = keep.get(&union) else { return false };
-        options.contains_key(&operand)
+        options.contains(&operand)
             && matches!(ast.node(operand).kind(), NodeKind::Symbol(s)
                 if !kept.contains(s)
                     && kept.iter().any(|k| mission.requests.origin(*k) == mission.requests.origin(*s)))
@@ -285,25 +270,8 @@ fn serve(
     last + service
 }
 
-/// Shortest distances (edge lengths) from `from` to every vertex.
+/// Shortest distances (edge lengths, metres) from `from` to every vertex.
 fn distances(mission: &Mission, from: Vertex) -> Vec<f64> {
-    use std::cmp::Reverse;
-    use std::collections::BinaryHeap;
-    let city = &mission.city;
-    let mut dist = vec![u64::MAX; city.len()];
-    dist[from.index()] = 0;
-    let mut heap = BinaryHeap::from([Reverse((0u64, from))]);
-    while let Some(Reverse((d, v))) = heap.pop() {
-        if d > dist[v.index()] {
-            continue;
-        }
-        for &w in city.successors(v) {
-            let nd = d.saturating_add((city.edge_length(v, w) * 1e6).round() as u64);
-            if nd < dist[w.index()] {
-                dist[w.index()] = nd;
-                heap.push(Reverse((nd, w)));
-            }
-        }
-    }
+    let (dist, _) = super::motion::distances(mission, from, |_| true);
     dist.into_iter().map(|d| if d == u64::MAX { f64::INFINITY } else { d as f64 / 1e6 }).collect()
 }

@@ -90,6 +90,37 @@ pub fn reachable(mission: &Mission, robot: usize, from: &[Vertex]) -> Vec<bool> 
     seen
 }
 
+/// Shortest paths by edge length from `from` through the vertices `enter`
+/// allows: per vertex its distance in micrometres (`u64::MAX` when
+/// unreachable, so sums are exact and deterministic) and its predecessor on
+/// a shortest path (Dijkstra; among equal distances, lower vertex ids are
+/// settled first).
+pub fn distances(
+    mission: &Mission,
+    from: Vertex,
+    enter: impl Fn(Vertex) -> bool,
+) -> (Vec<u64>, Vec<Option<Vertex>>) {
+    let city = &mission.city;
+    let mut dist = vec![u64::MAX; city.len()];
+    let mut prev: Vec<Option<Vertex>> = vec![None; city.len()];
+    dist[from.index()] = 0;
+    let mut heap = BinaryHeap::from([Reverse((0u64, from))]);
+    while let Some(Reverse((d, v))) = heap.pop() {
+        if d > dist[v.index()] {
+            continue;
+        }
+        for &w in city.successors(v) {
+            let nd = d.saturating_add((city.edge_length(v, w) * 1e6).round() as u64);
+            if enter(w) && nd < dist[w.index()] {
+                dist[w.index()] = nd;
+                prev[w.index()] = Some(v);
+                heap.push(Reverse((nd, w)));
+            }
+        }
+    }
+    (dist, prev)
+}
+
 /// One entry of an MS plan (Definition 5): visit a vertex, or serve a
 /// request at the vertex just visited.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

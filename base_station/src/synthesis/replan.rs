@@ -155,10 +155,38 @@ impl Progress {
         Ok(p)
     }
 
-    /// `true` when nothing was served, nobody moved and nobody is lost.
-    pub fn is_start(&self) -> bool {
-        self.served.is_empty() && self.at.iter().all(Option::is_none) && !self.lost.contains(&true)
+    /// The names of the robots lost for good, in team order.
+    pub fn lost_names<'m>(&self, mission: &'m Mission) -> Vec<&'m str> {
+        mission
+            .robots
+            .iter()
+            .zip(&self.lost)
+            .filter(|(_, l)| **l)
+            .map(|(r, _)| r.name.as_str())
+            .collect()
     }
+
+    /// `mission` with every robot starting where it stands.
+    pub fn placed(&self, mission: &Mission) -> Mission {
+        let mut m = mission.clone();
+        for (r, at) in m.robots.iter_mut().zip(&self.at) {
+            if let Some(v) = at {
+                r.start = *v;
+            }
+        }
+        m
+    }
+}
+
+/// `# at: C1=P2 C2=R3l ...`, where the robots of `m` start, for a plan's
+/// source (and so its hash).
+fn positions_line(m: &Mission) -> String {
+    let mut line = String::from("# at:");
+    for r in &m.robots {
+        line.push_str(&format!(" {}={}", r.name, m.city.name(r.start)));
+    }
+    line.push('\n');
+    line
 }
 
 /// Why there is no residual task.
@@ -249,27 +277,12 @@ pub fn residual(
             theirs.iter().copied().filter(|&x| erase(&rest, &|s| s == x).is_none()).collect();
         return Ok(Left::Impossible(if alone.is_empty() { theirs } else { alone }));
     };
-    let mut m = mission.clone();
-    for (r, at) in m.robots.iter_mut().zip(&progress.at) {
-        if let Some(v) = at {
-            r.start = *v;
-        }
-    }
+    let m = progress.placed(mission);
     let mut source = task.source.clone();
     source.push_str("\n# replanned after: ");
     source.push_str(&mission.alphabet.format_word(&progress.served));
-    let lost: Vec<&str> = mission
-        .robots
-        .iter()
-        .zip(&progress.lost)
-        .filter(|(_, l)| **l)
-        .map(|(r, _)| r.name.as_str())
-        .collect();
-    source.push_str(&format!("\n# lost: {}\n# at:", lost.join(" ")));
-    for r in &m.robots {
-        source.push_str(&format!(" {}={}", r.name, m.city.name(r.start)));
-    }
-    source.push('\n');
+    source.push_str(&format!("\n# lost: {}\n", progress.lost_names(mission).join(" ")));
+    source.push_str(&positions_line(&m));
     Ok(Left::Task(Box::new(Residual { mission: m, task: Task { source, ast: left } })))
 }
 
@@ -344,17 +357,9 @@ pub fn park(
     mission: &Mission,
     progress: &Progress,
 ) -> Result<(Mission, Task, Vec<Vec<u8>>), SynthesisError> {
-    let mut m = mission.clone();
-    for (r, at) in m.robots.iter_mut().zip(&progress.at) {
-        if let Some(v) = at {
-            r.start = *v;
-        }
-    }
-    let mut source = String::from("# park: nothing that is left of the task can be done\n# at:");
-    for r in &m.robots {
-        source.push_str(&format!(" {}={}", r.name, m.city.name(r.start)));
-    }
-    source.push('\n');
+    let m = progress.placed(mission);
+    let source =
+        format!("# park: nothing that is left of the task can be done\n{}", positions_line(&m));
     let task = Task { source, ast: crate::automata::regex::Ast::epsilon() };
     let hash = strategy::plan_hash(&m.source, &task.source);
     let mut tables = Vec::new();
@@ -372,34 +377,20 @@ pub fn park(
 
 /// The shortest path (by edge length) from robot `i`'s start to the
 /// nearest parking lot it may enter; just its start when it is in one or
-/// none is reachable.
+/// none is reachable. Among lots equally near, the lowest vertex id.
 fn nearest_lot(m: &Mission, i: usize) -> Vec<Vertex> {
-    use std::cmp::Reverse;
-    use std::collections::BinaryHeap;
     let r = &m.robots[i];
     let city = &m.city;
-    let mut dist = vec![u64::MAX; city.len()];
-    let mut prev: Vec<Option<Vertex>> = vec![None; city.len()];
-    let mut heap = BinaryHeap::from([Reverse((0u64, r.start))]);
-    dist[r.start.index()] = 0;
-    let mut goal = r.start;
-    while let Some(Reverse((d, v))) = heap.pop() {
-        if d > dist[v.index()] {
-            continue;
-        }
-        if city.kind(v) == crate::mission::VertexKind::Lot {
-            goal = v;
-            break;
-        }
-        for &w in city.successors(v) {
-            let nd = d.saturating_add((city.edge_length(v, w) * 1e6).round() as u64);
-            if r.may_enter(w) && nd < dist[w.index()] {
-                dist[w.index()] = nd;
-                prev[w.index()] = Some(v);
-                heap.push(Reverse((nd, w)));
-            }
-        }
-    }
+    let (dist, prev) = super::motion::distances(m, r.start, |v| r.may_enter(v));
+    let lot = |v: &Vertex| city.kind(*v) == crate::mission::VertexKind::Lot;
+    let goal = if lot(&r.start) {
+        r.start
+    } else {
+        city.vertices()
+            .filter(|v| lot(v) && dist[v.index()] != u64::MAX)
+            .min_by_key(|v| (dist[v.index()], *v))
+            .unwrap_or(r.start)
+    };
     let mut path = vec![goal];
     while let Some(p) = prev[path[path.len() - 1].index()] {
         path.push(p);

@@ -458,8 +458,7 @@ fn write_dots(dir: &Path, mission: &Mission, s: &Synthesis) -> Result<(), CliErr
 pub fn replan_json(mission: &Mission, progress: &Progress, r: &Replan) -> Value {
     json!({
         "served": names(&mission.alphabet, &progress.served),
-        "lost": mission.robots.iter().zip(&progress.lost).filter(|(_, l)| **l)
-            .map(|(x, _)| &x.name).collect::<Vec<_>>(),
+        "lost": progress.lost_names(mission),
         "at": mission.robots.iter().enumerate().map(|(i, x)| {
             let at = r.residual.as_ref().map_or(x.start, |res| res.mission.robots[i].start);
             (x.name.clone(), json!(mission.city.name(at)))
@@ -471,13 +470,7 @@ pub fn replan_json(mission: &Mission, progress: &Progress, r: &Replan) -> Value 
 /// The replan lines before the summary.
 pub fn replan_text(mission: &Mission, progress: &Progress, r: &Replan) -> String {
     let mut t = String::new();
-    let lost: Vec<&str> = mission
-        .robots
-        .iter()
-        .zip(&progress.lost)
-        .filter(|(_, l)| **l)
-        .map(|(x, _)| x.name.as_str())
-        .collect();
+    let lost = progress.lost_names(mission);
     let _ = writeln!(
         t,
         "replanning after: {} (lost: {})",

@@ -200,44 +200,47 @@ mod imp {
                 };
             before.push(r.report.clone());
             let config = crate::synthesis::Config::default();
-            let next =
-                match d.next_run(&mut progress, &r.progress, &config).map_err(|e| failed(&e))? {
-                    NextRun::Plans { deployment, line } => {
-                        out(&line);
-                        deployment
-                    }
-                    NextRun::Park { deployment: park, why } => {
-                        out(&format!("cannot finish the task: {why}; parking the others"));
-                        flash_without(&park, s, net, &progress.lost)?;
-                        let parked = match monitor(&park, s, &opts, &progress.lost, &mut out)
-                            .map_err(|e| failed(&e))?
-                        {
-                            Ended::Report(p) => p,
-                            Ended::Replan(p) => p.report,
-                        };
-                        let parked_ok = parked.verdict == Verdict::Satisfied;
-                        before.push(parked);
-                        let mut report = combine(&before);
-                        report.verdict = Verdict::Aborted;
-                        report.reason = format!(
-                            "{why}; the others {}",
-                            if parked_ok { "parked" } else { "did not all park" }
-                        );
-                        report.lost = lost_names(&d.mission, &progress);
-                        report.word = progress
-                            .served
-                            .iter()
-                            .map(|&x| d.mission.alphabet.name(x).to_owned())
-                            .collect();
-                        return finish(&report, json);
-                    }
-                };
+            let next = match d
+                .next_run(&mut progress, &r.progress, &config)
+                .map_err(|e| failed(&e))?
+            {
+                NextRun::Plans { deployment, line } => {
+                    out(&line);
+                    deployment
+                }
+                NextRun::Park { deployment: park, why } => {
+                    out(&format!("cannot finish the task: {why}; parking the others"));
+                    flash_without(&park, s, net, &progress.lost)?;
+                    let parked = match monitor(&park, s, &opts, &progress.lost, &mut out)
+                        .map_err(|e| failed(&e))?
+                    {
+                        Ended::Report(p) => p,
+                        Ended::Replan(p) => p.report,
+                    };
+                    let parked_ok = parked.verdict == Verdict::Satisfied;
+                    before.push(parked);
+                    let mut report = combine(&before);
+                    report.verdict = Verdict::Aborted;
+                    report.reason = format!(
+                        "{why}; the others {}",
+                        if parked_ok { "parked" } else { "did not all park" }
+                    );
+                    report.lost =
+                        progress.lost_names(&d.mission).into_iter().map(str::to_owned).collect();
+                    report.word = progress
+                        .served
+                        .iter()
+                        .map(|&x| d.mission.alphabet.name(x).to_owned())
+                        .collect();
+                    return finish(&report, json);
+                }
+            };
             flash_without(&next, s, net, &progress.lost)?;
             owned = Some(next);
         };
         before.push(report);
         let mut report = combine(&before);
-        report.lost = lost_names(&d.mission, &progress);
+        report.lost = progress.lost_names(&d.mission).into_iter().map(str::to_owned).collect();
         if before.len() > 1 {
             // The whole word: the services of every run, the last one's
             // judged against what was left of the task.
@@ -281,16 +284,6 @@ mod imp {
         } else {
             Err(CliError::Failed(format!("the replan's flash failed: {}", failures.join("; "))))
         }
-    }
-
-    fn lost_names(mission: &Mission, progress: &Progress) -> Vec<String> {
-        mission
-            .robots
-            .iter()
-            .zip(&progress.lost)
-            .filter(|(_, l)| **l)
-            .map(|(r, _)| r.name.clone())
-            .collect()
     }
 
     /// One report of the runs of a deployment, in order: their words,
