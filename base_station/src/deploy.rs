@@ -27,8 +27,9 @@ pub enum Ended {
     Replan(Box<Replanning>),
 }
 
-/// Waits until every car's liveliness token is on the network, or `wait`
-/// passes; returns the cars still missing.
+/// Waits until the liveliness token of every car but those `gone` marks
+/// is on the network, or `wait` passes; returns the cars still missing
+/// (gone ones not counted).
 ///
 /// # Errors
 /// A zenoh failure.
@@ -36,6 +37,7 @@ pub fn await_cars(
     d: &Deployment,
     session: &zenoh::Session,
     wait: Duration,
+    gone: &[bool],
 ) -> Result<Vec<usize>, NetError> {
     let sub = session
         .liveliness()
@@ -43,7 +45,9 @@ pub fn await_cars(
         .history(true)
         .wait()
         .map_err(|e| NetError(format!("liveliness subscriber: {e}")))?;
-    let mut alive = vec![false; d.mission.robots.len()];
+    // A car given up counts as there: nobody waits for it.
+    let gone_at = |i: usize| gone.get(i).copied().unwrap_or(false);
+    let mut alive: Vec<bool> = (0..d.mission.robots.len()).map(gone_at).collect();
     let until = Instant::now() + wait;
     while alive.iter().any(|a| !a) {
         let left = until.saturating_duration_since(Instant::now());
@@ -52,7 +56,7 @@ pub fn await_cars(
         }
         if let Ok(Some(s)) = sub.recv_timeout(left.min(Duration::from_millis(50))) {
             if let Some(i) = d.keys.car_of(s.key_expr().as_str()).and_then(|n| d.mission.robot(n)) {
-                alive[i] = s.kind() == SampleKind::Put;
+                alive[i] = gone_at(i) || s.kind() == SampleKind::Put;
             }
         }
     }
@@ -142,8 +146,10 @@ pub fn flash_one(
     Ok(d.flash_answer(robot, &boot, &replies, t0.elapsed()))
 }
 
-/// Flashes every car: draws a fresh run, waits up to `wait` for the team to
-/// be on the network, then sends each car its table.
+/// Flashes every car but those `gone` marks (lost for good, in a replan):
+/// draws a fresh run, waits up to `wait` for the team to be on the network,
+/// then sends each car its table. A car gone is neither waited for nor
+/// flashed; its outcome is `Missing`.
 ///
 /// # Errors
 /// A zenoh failure.
@@ -152,32 +158,14 @@ pub fn flash_team(
     session: &zenoh::Session,
     wait: Duration,
     timeout: Duration,
-) -> Result<Vec<FlashOutcome>, NetError> {
-    flash_team_without(d, session, wait, timeout, &[])
-}
-
-/// [`flash_team`] but for the robots `gone` marks (lost for good): they
-/// are neither waited for nor flashed, and their outcome is `Missing`.
-///
-/// # Errors
-/// A zenoh failure.
-pub fn flash_team_without(
-    d: &Deployment,
-    session: &zenoh::Session,
-    wait: Duration,
-    timeout: Duration,
     gone: &[bool],
 ) -> Result<Vec<FlashOutcome>, NetError> {
     let r = sim_hal::net::random_key()?;
     d.run.set(u64::from_le_bytes([r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]]).max(1));
-    let gone_at = |i: usize| gone.get(i).copied().unwrap_or(false);
-    let mut missing = await_cars(d, session, wait)?;
-    if missing.iter().all(|&i| gone_at(i)) {
-        missing.clear();
-    }
+    let missing = await_cars(d, session, wait, gone)?;
     let mut out = Vec::new();
     for i in 0..d.mission.robots.len() {
-        if gone_at(i) || missing.contains(&i) {
+        if gone.get(i).copied().unwrap_or(false) || missing.contains(&i) {
             out.push(FlashOutcome::Missing);
         } else {
             out.push(flash_one(d, session, i, None, timeout)?);
@@ -296,7 +284,7 @@ pub fn ask_replan(
     drop: shared_proto::table::PeerSet,
     wait: Duration,
 ) -> Result<(u64, u64), NetError> {
-    use shared_proto::deploy::{Body, Phase};
+    use shared_proto::deploy::{Body, Envelope, Phase};
     let status = session
         .declare_subscriber(d.keys.every_car("status"))
         .wait()
@@ -315,15 +303,15 @@ pub fn ask_replan(
             continue;
         };
         let bytes = s.payload().to_bytes();
-        let Some((env, who, run, boot)) = d.claimed(&bytes) else { continue };
-        let Body::Status(st) = env.body else { continue };
+        let Some((Envelope { body: Body::Status(st), .. }, ..)) = d.claimed(&bytes) else {
+            continue;
+        };
         if st.plan == 0
             || !matches!(st.phase, Phase::Armed | Phase::Moving | Phase::Serving | Phase::Meeting)
         {
             continue;
         }
-        let key = d.station.team_key(run, st.plan).car_key(who, boot);
-        if auth::open_tagged(&bytes, &key).is_ok() {
+        if let Some((_, _, run, _)) = d.tagged(&bytes, st.plan) {
             break (run, st.plan);
         }
     };

@@ -160,18 +160,41 @@ impl Deployment {
         robot: usize,
         bytes: &'b [u8],
     ) -> Option<Envelope<'b>> {
-        let (env, who, claimed_run, boot) = self.claimed(bytes)?;
-        if usize::from(who) != robot || claimed_run != run {
-            return None;
-        }
-        let key = self.station.team_key(run, self.plan).car_key(robot as u8, boot);
+        let (env, who, claimed_run, _) = self.tagged(bytes, self.plan)?;
+        (usize::from(who) == robot && claimed_run == run).then_some(env)
+    }
+
+    /// A car's frame (status, event), if it is tagged with the car key of
+    /// the robot, run and boot id it claims, in a run of `plan`: the
+    /// message and those claims.
+    pub(crate) fn tagged<'b>(
+        &self,
+        bytes: &'b [u8],
+        plan: u64,
+    ) -> Option<(Envelope<'b>, u8, u64, u64)> {
+        let (env, who, run, boot) = self.claimed(bytes)?;
+        let key = self.station.team_key(run, plan).car_key(who, boot);
         auth::open_tagged(bytes, &key).ok()?;
-        Some(env)
+        Some((env, who, run, boot))
     }
 
     /// [`Deployment::car_message_of`] in the deployment's run.
     pub(crate) fn car_message<'b>(&self, robot: usize, bytes: &'b [u8]) -> Option<Envelope<'b>> {
         self.car_message_of(self.run.get(), robot, bytes)
+    }
+
+    /// The step of robot `robot`'s table where it meets for `occurrence` of
+    /// shared request `request`.
+    pub(crate) fn meeting_step(
+        &self,
+        robot: usize,
+        request: u16,
+        occurrence: u16,
+    ) -> Option<usize> {
+        self.steps.get(robot)?.iter().position(|st| {
+            matches!(st.action, shared_proto::table::Action::WaitAndLeave { request: r, occurrence: o, .. }
+                if r == request && o == occurrence)
+        })
     }
 
     pub(crate) fn name(&self, robot: usize) -> &str {

@@ -492,8 +492,8 @@ impl<'m> DeployModel<'m> {
                     Idle::Waiting => {}
                 },
                 Some(run) => {
-                    if p.node.abort_asked(&run.plan) {
-                        p.node.finish(t, CarExit::Aborted);
+                    if let Some(exit) = p.node.stop_asked(&run.plan) {
+                        p.node.finish(t, exit);
                         exited = true;
                     } else if w.tick - run.since >= 12 {
                         p.node.finish(t, CarExit::GaveUp);

@@ -927,28 +927,17 @@ impl<'c> CarNode<'c> {
         true
     }
 
-    /// Whether the station asked to abort `plan`, the running plan (an
-    /// abort of another plan is forgotten).
-    pub fn abort_asked(&mut self, plan: &Plan) -> bool {
-        match self.asked {
-            Some(Asked::Abort { plan: p }) => {
-                self.asked = None;
-                p == plan.plan
-            }
-            _ => false,
-        }
-    }
-
-    /// Whether the station asked to halt `plan`, the running plan, for a
-    /// replan (a halt of another plan is forgotten).
-    pub fn halt_asked(&mut self, plan: &Plan) -> bool {
-        match self.asked {
-            Some(Asked::Halt { plan: p }) => {
-                self.asked = None;
-                p == plan.plan
-            }
-            _ => false,
-        }
+    /// Whether the station asked to stop `plan`, the running plan: to
+    /// abort it ([`CarExit::Aborted`]), or to halt it for a replan
+    /// ([`CarExit::Halted`]). A stop of another plan is forgotten.
+    pub fn stop_asked(&mut self, plan: &Plan) -> Option<CarExit> {
+        let (p, exit) = match self.asked {
+            Some(Asked::Abort { plan }) => (plan, CarExit::Aborted),
+            Some(Asked::Halt { plan }) => (plan, CarExit::Halted),
+            _ => return None,
+        };
+        self.asked = None;
+        (p == plan.plan).then_some(exit)
     }
 
     /// The running plan ended as `exit` at `now_us`: the last event
@@ -1125,14 +1114,15 @@ impl<'p> PlanRun<'p> {
             return Some(node.finish(now_us, CarExit::Fenced));
         }
         self.exec.set_absent(node.absent);
-        if node.abort_asked(self.plan) {
+        if let Some(exit) = node.stop_asked(self.plan) {
+            if exit == CarExit::Halted {
+                node.log(
+                    Level::Info,
+                    "halted by the station for a replan; waiting for a new table",
+                );
+            }
             let _ = perform(&mut self.io, &robot_fw::Output::Stop);
-            return Some(node.finish(now_us, CarExit::Aborted));
-        }
-        if node.halt_asked(self.plan) {
-            node.log(Level::Info, "halted by the station for a replan; waiting for a new table");
-            let _ = perform(&mut self.io, &robot_fw::Output::Stop);
-            return Some(node.finish(now_us, CarExit::Halted));
+            return Some(node.finish(now_us, exit));
         }
         let elapsed = now_us.saturating_sub(self.t0_us);
         let limit = cfg.run_limit.map(|l| u64::try_from(l.as_micros()).unwrap_or(u64::MAX));

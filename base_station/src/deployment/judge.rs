@@ -942,15 +942,7 @@ impl<'d> Judge<'d> {
                     }
                     seen.push((s.request, occ));
                     d.mission.distribution.owners(sym).iter().all(|&o| {
-                        d.steps
-                            .get(o)
-                            .and_then(|steps| {
-                                steps.iter().position(|st| {
-                                matches!(st.action, Action::WaitAndLeave { request, occurrence, .. }
-                                    if request == s.request && occurrence == occ)
-                            })
-                            })
-                            .is_some_and(|k| part_done(o, k))
+                        d.meeting_step(o, s.request, occ).is_some_and(|k| part_done(o, k))
                     })
                 }
             };
@@ -1155,13 +1147,7 @@ impl<'d> Judge<'d> {
         let Some(sym) = Symbol::new(usize::from(s.request)) else { return Vec::new() };
         let mut out = Vec::new();
         for &o in d.mission.distribution.owners(sym) {
-            let meeting = d.steps.get(o).and_then(|steps| {
-                steps.iter().position(|st| {
-                    matches!(st.action, Action::WaitAndLeave { request, occurrence, .. }
-                        if request == s.request && occurrence == occ)
-                })
-            });
-            let Some(k) = meeting else { continue };
+            let Some(k) = d.meeting_step(o, s.request, occ) else { continue };
             let there = self.events.iter().any(|&(r, at, e)| {
                 r == o
                     && at <= s.at_us

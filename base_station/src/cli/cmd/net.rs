@@ -21,8 +21,7 @@ mod imp {
 
     use crate::cli::args::{NetArgs, RunArgs, TlsArgs};
     use crate::deploy::{
-        Deployment, Ended, FlashOutcome, MonitorOptions, MonitorReport, Verdict, flash_team,
-        monitor,
+        Deployment, Ended, FlashOutcome, MonitorOptions, MonitorReport, Verdict, monitor,
     };
     use crate::deployment::NextRun;
     use crate::synthesis::replan::Progress;
@@ -96,11 +95,29 @@ mod imp {
     /// # Errors
     /// A car missing, refusing or not answering (named).
     pub fn flash(d: &Deployment, s: &zenoh::Session, net: &NetArgs) -> Result<(), CliError> {
+        flash_without(d, s, net, &[])
+    }
+
+    /// [`flash`] for every car but those `gone` marks (lost for good, in a
+    /// replan): they are neither waited for nor flashed.
+    ///
+    /// # Errors
+    /// As for [`flash`].
+    fn flash_without(
+        d: &Deployment,
+        s: &zenoh::Session,
+        net: &NetArgs,
+        gone: &[bool],
+    ) -> Result<(), CliError> {
+        let gone_at = |i: usize| gone.get(i).copied().unwrap_or(false);
         let wait = seconds("wait", net.wait)?;
         let timeout = seconds("flash-timeout", net.flash_timeout)?;
         // Say what the station waits for, where, and for how long, before
         // a silence of up to `--wait` seconds.
-        let names: Vec<&str> = d.mission.robots.iter().map(|r| r.name.as_str()).collect();
+        let names: Vec<&str> = (0..d.mission.robots.len())
+            .filter(|&i| !gone_at(i))
+            .map(|i| d.mission.robots[i].name.as_str())
+            .collect();
         let e = endpoints(d, net);
         let place = if e.connect.is_empty() {
             format!("listening on {}", e.listen.join(", "))
@@ -113,11 +130,11 @@ mod imp {
             names.join(", "),
             d.mission.name
         ));
-        let outcomes =
-            flash_team(d, s, wait, timeout).map_err(|e| CliError::Failed(e.to_string()))?;
+        let outcomes = crate::deploy::flash_team(d, s, wait, timeout, gone)
+            .map_err(|e| CliError::Failed(e.to_string()))?;
         let mut failures = Vec::new();
         let mut refused = false;
-        for (i, o) in outcomes.iter().enumerate() {
+        for (i, o) in outcomes.iter().enumerate().filter(|(i, _)| !gone_at(*i)) {
             let name = &d.mission.robots[i].name;
             match o {
                 FlashOutcome::Accepted { steps, elapsed, .. } => println!(
@@ -256,34 +273,6 @@ mod imp {
             );
         }
         finish(&report, json)
-    }
-
-    /// Flashes the robots `gone` does not mark, with a line per car.
-    fn flash_without(
-        d: &Deployment,
-        s: &zenoh::Session,
-        net: &NetArgs,
-        gone: &[bool],
-    ) -> Result<(), CliError> {
-        let wait = seconds("wait", net.wait)?;
-        let timeout = seconds("flash-timeout", net.flash_timeout)?;
-        let outcomes = crate::deploy::flash_team_without(d, s, wait, timeout, gone)
-            .map_err(|e| CliError::Failed(e.to_string()))?;
-        let mut failures = Vec::new();
-        for (i, o) in outcomes.iter().enumerate().filter(|(i, _)| !gone[*i]) {
-            let name = &d.mission.robots[i].name;
-            match o {
-                FlashOutcome::Accepted { steps, .. } => {
-                    crate::cli::note(format!("{name}: took its new table ({steps} steps)"));
-                }
-                other => failures.push(format!("car {name}: {other:?}")),
-            }
-        }
-        if failures.is_empty() {
-            Ok(())
-        } else {
-            Err(CliError::Failed(format!("the replan's flash failed: {}", failures.join("; "))))
-        }
     }
 
     /// One report of the runs of a deployment, in order: their words,
