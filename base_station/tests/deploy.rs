@@ -651,8 +651,9 @@ fn cars_that_give_up_end_the_run_aborted_naming_the_car() {
     assert!(v["seconds"].as_f64().unwrap() < 60.0, "{v}");
     for c in procs.0.drain(..) {
         let out = c.wait_with_output().unwrap();
-        assert_eq!(out.status.code(), Some(1));
-        assert!(String::from_utf8_lossy(&out.stderr).contains("gave the plan up"));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{err}");
+        assert!(err.contains("gave the plan up"), "{err}");
     }
 }
 

@@ -1104,7 +1104,7 @@ impl<'p> PlanRun<'p> {
         self.io.inbox.push_back(frame);
     }
 
-    /// One pass at `now_us`: an abort of this plan, the run limit, the
+    /// One pass at `now_us`: the run limit, a stop of this plan, the
     /// body and the firmware, the frames and events they produce. The
     /// end of the plan, when it ends.
     pub fn tick(&mut self, node: &mut CarNode<'_>, now_us: u64) -> Option<CarExit> {
@@ -1114,6 +1114,15 @@ impl<'p> PlanRun<'p> {
             return Some(node.finish(now_us, CarExit::Fenced));
         }
         self.exec.set_absent(node.absent);
+        // The run limit first: a car starved past it gave the plan up
+        // then, even when the station's stop reaches it in the same pass.
+        let elapsed = now_us.saturating_sub(self.t0_us);
+        let limit = cfg.run_limit.map(|l| u64::try_from(l.as_micros()).unwrap_or(u64::MAX));
+        if limit.is_some_and(|l| elapsed >= l) {
+            node.log(Level::Warn, "run limit reached: giving the plan up");
+            let _ = perform(&mut self.io, &robot_fw::Output::Stop);
+            return Some(node.finish(now_us, CarExit::GaveUp));
+        }
         if let Some(exit) = node.stop_asked(self.plan) {
             if exit == CarExit::Halted {
                 node.log(
@@ -1123,13 +1132,6 @@ impl<'p> PlanRun<'p> {
             }
             let _ = perform(&mut self.io, &robot_fw::Output::Stop);
             return Some(node.finish(now_us, exit));
-        }
-        let elapsed = now_us.saturating_sub(self.t0_us);
-        let limit = cfg.run_limit.map(|l| u64::try_from(l.as_micros()).unwrap_or(u64::MAX));
-        if limit.is_some_and(|l| elapsed >= l) {
-            node.log(Level::Warn, "run limit reached: giving the plan up");
-            let _ = perform(&mut self.io, &robot_fw::Output::Stop);
-            return Some(node.finish(now_us, CarExit::GaveUp));
         }
         let now = (u128::from(elapsed) * u128::from(self.plan.scale) / 1_000_000) as u64;
         let kinds =
