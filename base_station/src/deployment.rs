@@ -64,11 +64,12 @@ impl Deployment {
         outdir: &Path,
         mission_path: &Path,
         task_path: &Path,
+        logic: crate::task::Logic,
         station: StationKey,
     ) -> Result<Self, InputError> {
         let mission = Mission::load(mission_path)?;
         let task_src = read_text(task_path)?;
-        let task = Task::for_mission(task_path, task_src, &mission)?;
+        let task = Task::for_mission_as(task_path, task_src, &mission, logic)?;
         let mut tables = Vec::new();
         for r in &mission.robots {
             let path = outdir.join(format!("{}.strat", r.name));

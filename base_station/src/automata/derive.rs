@@ -16,6 +16,22 @@
 //! d_a(E*)    = d_a(E) E*
 //! ```
 //!
+//! The logic operators of formulas (LTLf tasks, [`crate::automata::ltlf`])
+//! have derivatives too, which are the formula's progression: with `Σ*`
+//! written `⊤` and `Σ+` (`!()`) written `⊤+`,
+//!
+//! ```text
+//! d_a(!E)      = !d_a(E)            d_a(E && F) = d_a(E) && d_a(F)
+//! d_a(X E)     = E && ⊤+            (a next position exists, and E holds there)
+//! d_a(E U F)   = d_a(F) + (d_a(E) && ⊤+ && E U F)
+//! ```
+//!
+//! `X E` is never nullable and `E U F` is when `F` is. Intersections are
+//! kept flattened, sorted and distributed over unions (a union of
+//! intersections of operands that are neither), and complements of
+//! complements cancel, so the progressions of a formula are finitely many
+//! terms like the derivatives of an expression.
+//!
 //! Derivation recurses on the term's structure; callers bound the depth of
 //! the expressions they hand in (`from_ast` reports it).
 
@@ -42,7 +58,15 @@ enum Term {
     Alt(Vec<TermId>),
     Shuf(Vec<TermId>),
     Star(TermId),
+    Not(TermId),
+    And(Vec<TermId>),
+    Next(TermId),
+    Until(TermId, TermId),
 }
+
+/// The most intersections a distribution over a union may make before the
+/// intersection is kept undistributed.
+const DISTRIBUTE: usize = 256;
 
 /// A store of hash-consed terms with their nullability and memoized
 /// derivatives.
@@ -85,12 +109,18 @@ impl Terms {
     pub const EMPTY: TermId = TermId(0);
     /// The empty word.
     pub const EPS: TermId = TermId(1);
+    /// Every word, `Σ*` (`!∅`).
+    pub const ANY: TermId = TermId(2);
+    /// Every non-empty word, `Σ+` (`!ε`).
+    pub const NONEMPTY: TermId = TermId(3);
 
-    /// A store with `∅` and `ε`.
+    /// A store with `∅`, `ε`, `Σ*` and `Σ+`.
     pub fn new() -> Terms {
         let mut t = Terms::default();
         t.intern(Term::Empty);
         t.intern(Term::Eps);
+        t.intern(Term::Not(Terms::EMPTY));
+        t.intern(Term::Not(Terms::EPS));
         t
     }
 
@@ -110,6 +140,11 @@ impl Terms {
                 NodeKind::Shuffle(_) => self.shuf(kids),
                 NodeKind::Star(_) => self.star(kids[0]),
                 NodeKind::Optional(_) => self.alt(vec![kids[0], Terms::EPS]),
+                NodeKind::Any => Terms::ANY,
+                NodeKind::Not(_) => self.not(kids[0]),
+                NodeKind::And(_) => self.and(kids),
+                NodeKind::Next(_) => self.next(kids[0]),
+                NodeKind::Until(_) => self.until(kids[0], kids[1]),
             };
             done.insert(id, (t, depth));
         }
@@ -133,12 +168,11 @@ impl Terms {
         if t == Terms::EMPTY {
             return Ok(None);
         }
-        let kids = |id: TermId| -> &[TermId] {
-            match &self.terms[id.0 as usize] {
-                Term::Cat(v) | Term::Alt(v) | Term::Shuf(v) => v,
-                Term::Star(c) => std::slice::from_ref(c),
-                _ => &[],
+        let kids = |id: TermId| -> Vec<TermId> {
+            if id == Terms::ANY {
+                return Vec::new();
             }
+            self.children(id)
         };
         let mut b = AstBuilder::default();
         let mut made = 0usize;
@@ -148,7 +182,7 @@ impl Terms {
             match frame {
                 Frame::Enter(id) => {
                     stack.push(Frame::Exit(id));
-                    stack.extend(kids(id).iter().rev().map(|&k| Frame::Enter(k)));
+                    stack.extend(kids(id).into_iter().rev().map(Frame::Enter));
                 }
                 Frame::Exit(id) => {
                     made += 1;
@@ -158,8 +192,13 @@ impl Terms {
                     let n = kids(id).len();
                     let children = values.split_off(values.len() - n);
                     let kind = match &self.terms[id.0 as usize] {
+                        _ if id == Terms::ANY => NodeKind::Any,
                         // `∅` never survives inside a term.
                         Term::Empty | Term::Eps => NodeKind::Empty,
+                        Term::Not(_) => NodeKind::Not(children[0]),
+                        Term::And(_) => NodeKind::And(children),
+                        Term::Next(_) => NodeKind::Next(children[0]),
+                        Term::Until(..) => NodeKind::Until([children[0], children[1]]),
                         Term::Sym(s) => NodeKind::Symbol(*s),
                         Term::Cat(_) => NodeKind::Concat(children),
                         Term::Alt(_) => NodeKind::Union(children),
@@ -180,12 +219,15 @@ impl Terms {
         let nullable = match &t {
             Term::Empty | Term::Sym(_) => false,
             Term::Eps | Term::Star(_) => true,
-            Term::Cat(v) | Term::Shuf(v) => v.iter().all(|&c| self.nullable(c)),
+            Term::Cat(v) | Term::Shuf(v) | Term::And(v) => v.iter().all(|&c| self.nullable(c)),
             Term::Alt(v) => v.iter().any(|&c| self.nullable(c)),
+            Term::Not(c) => !self.nullable(*c),
+            Term::Next(_) => false,
+            Term::Until(_, c) => self.nullable(*c),
         };
         let id = TermId(u32::try_from(self.terms.len()).unwrap_or(u32::MAX));
         self.cells += 1 + match &t {
-            Term::Cat(v) | Term::Alt(v) | Term::Shuf(v) => v.len(),
+            Term::Cat(v) | Term::Alt(v) | Term::Shuf(v) | Term::And(v) => v.len(),
             _ => 0,
         };
         self.terms.push(t.clone());
@@ -221,6 +263,16 @@ impl Terms {
         t == Terms::EMPTY
     }
 
+    /// The operands of `t`, in order.
+    fn children(&self, t: TermId) -> Vec<TermId> {
+        match &self.terms[t.0 as usize] {
+            Term::Cat(v) | Term::Alt(v) | Term::Shuf(v) | Term::And(v) => v.clone(),
+            Term::Star(c) | Term::Not(c) | Term::Next(c) => vec![*c],
+            Term::Until(a, b) => vec![*a, *b],
+            Term::Empty | Term::Eps | Term::Sym(_) => Vec::new(),
+        }
+    }
+
     fn sym(&mut self, s: Symbol) -> TermId {
         self.intern(Term::Sym(s))
     }
@@ -253,11 +305,105 @@ impl Terms {
         }
         v.sort_unstable();
         v.dedup();
+        // `Σ*` absorbs a union (only formulas make it).
+        if v.contains(&Terms::ANY) {
+            return Terms::ANY;
+        }
         match v.len() {
             0 => Terms::EMPTY,
             1 => v[0],
             _ => self.intern(Term::Alt(v)),
         }
+    }
+
+    /// The complement of `t`.
+    fn not(&mut self, t: TermId) -> TermId {
+        match &self.terms[t.0 as usize] {
+            Term::Not(inner) => *inner,
+            _ => self.intern(Term::Not(t)),
+        }
+    }
+
+    /// The intersection of `parts`: flattened, without `Σ*`, sorted, `∅`
+    /// when two parts complement each other, and distributed over the
+    /// unions among them (within [`DISTRIBUTE`] intersections).
+    fn and(&mut self, parts: Vec<TermId>) -> TermId {
+        let mut v = Vec::with_capacity(parts.len());
+        for p in parts {
+            match &self.terms[p.0 as usize] {
+                Term::Empty => return Terms::EMPTY,
+                _ if p == Terms::ANY => {}
+                Term::And(inner) => v.extend_from_slice(inner),
+                _ => v.push(p),
+            }
+        }
+        v.sort_unstable();
+        v.dedup();
+        if v.iter().any(|&p| matches!(self.terms[p.0 as usize], Term::Not(q) if v.contains(&q))) {
+            return Terms::EMPTY;
+        }
+        // `ε && E` is `ε` or `∅`, `Σ+ && E` is `E` without `ε`.
+        if v.contains(&Terms::EPS) {
+            return if v.iter().all(|&p| self.nullable(p)) { Terms::EPS } else { Terms::EMPTY };
+        }
+        if v.contains(&Terms::NONEMPTY)
+            && v.iter().all(|&p| p == Terms::NONEMPTY || !self.nullable(p))
+        {
+            v.retain(|&p| p != Terms::NONEMPTY);
+            if v.is_empty() {
+                return Terms::NONEMPTY;
+            }
+        }
+        let unions: usize = v
+            .iter()
+            .map(|&p| match &self.terms[p.0 as usize] {
+                Term::Alt(alts) => alts.len(),
+                _ => 1,
+            })
+            .try_fold(1usize, |acc, n| acc.checked_mul(n).filter(|&m| m <= DISTRIBUTE))
+            .unwrap_or(usize::MAX);
+        if unions > 1 && unions <= DISTRIBUTE {
+            let choices: Vec<Vec<TermId>> = v
+                .iter()
+                .map(|&p| match &self.terms[p.0 as usize] {
+                    Term::Alt(alts) => alts.clone(),
+                    _ => vec![p],
+                })
+                .collect();
+            let mut combos: Vec<Vec<TermId>> = vec![Vec::new()];
+            for c in &choices {
+                combos = combos
+                    .into_iter()
+                    .flat_map(|pre| {
+                        c.iter().map(move |&x| {
+                            let mut p = pre.clone();
+                            p.push(x);
+                            p
+                        })
+                    })
+                    .collect();
+            }
+            let ands = combos.into_iter().map(|c| self.and(c)).collect();
+            return self.alt(ands);
+        }
+        match v.len() {
+            0 => Terms::ANY,
+            1 => v[0],
+            _ => self.intern(Term::And(v)),
+        }
+    }
+
+    /// LTLf's strong next of `t`.
+    fn next(&mut self, t: TermId) -> TermId {
+        if t == Terms::EMPTY { Terms::EMPTY } else { self.intern(Term::Next(t)) }
+    }
+
+    /// LTLf's `a U b`.
+    fn until(&mut self, a: TermId, b: TermId) -> TermId {
+        if b == Terms::EMPTY || a == Terms::EMPTY {
+            return b;
+        }
+        self.intern(Term::Until(a, b))
     }
 
     fn shuf(&mut self, parts: Vec<TermId>) -> TermId {
@@ -334,6 +480,21 @@ impl Terms {
                 let di = self.derive(inner, a);
                 self.cat(vec![di, t])
             }
+            Term::Not(inner) => {
+                let di = self.derive(inner, a);
+                self.not(di)
+            }
+            Term::And(v) => {
+                let ds = v.iter().map(|&c| self.derive(c, a)).collect();
+                self.and(ds)
+            }
+            Term::Next(inner) => self.and(vec![inner, Terms::NONEMPTY]),
+            Term::Until(e, f) => {
+                let df = self.derive(f, a);
+                let de = self.derive(e, a);
+                let rest = self.and(vec![de, Terms::NONEMPTY, t]);
+                self.alt(vec![df, rest])
+            }
         };
         self.derivs.insert((t, a), d);
         d
@@ -348,9 +509,12 @@ impl Terms {
         }
         let term = self.terms[t.0 as usize].clone();
         let m: Vec<Symbol> = match &term {
-            Term::Empty | Term::Eps | Term::Star(_) => Vec::new(),
+            Term::Empty | Term::Eps | Term::Star(_) | Term::Not(_) => Vec::new(),
             Term::Sym(a) => vec![*a],
-            Term::Cat(v) | Term::Shuf(v) => {
+            // A word of `X E` ends with one of `E`, a word of `E U F` with
+            // one of `F`.
+            Term::Next(k) | Term::Until(_, k) => self.must(*k),
+            Term::Cat(v) | Term::Shuf(v) | Term::And(v) => {
                 let mut all: Vec<Symbol> = v.iter().flat_map(|&k| self.must(k)).collect();
                 all.sort_unstable();
                 all.dedup();
@@ -416,6 +580,19 @@ impl Terms {
                 .into_iter()
                 .map(|(_, most)| (0, if most == 0 { 0 } else { u32::MAX }))
                 .collect(),
+            Term::And(v) => {
+                let mut c = vec![(0, u32::MAX); universe];
+                for &k in v {
+                    for (e, k) in c.iter_mut().zip(self.counts(k, universe)) {
+                        *e = (e.0.max(k.0), e.1.min(k.1));
+                    }
+                }
+                c
+            }
+            Term::Next(k) | Term::Until(_, k) => {
+                self.counts(*k, universe).into_iter().map(|(least, _)| (least, u32::MAX)).collect()
+            }
+            Term::Not(_) => vec![(0, u32::MAX); universe],
         };
         self.counts.insert(t, c.clone());
         c
@@ -437,9 +614,14 @@ impl Terms {
         let term = self.terms[t.0 as usize].clone();
         match &term {
             Term::Empty | Term::Eps | Term::Sym(_) => t,
+            Term::Not(_) | Term::Next(_) | Term::Until(..) => t,
             Term::Alt(v) => {
                 let kids: Vec<TermId> = v.iter().map(|&k| self.restrict_counts(k, need)).collect();
                 self.alt(kids)
+            }
+            Term::And(v) => {
+                let kids: Vec<TermId> = v.iter().map(|&k| self.restrict_counts(k, need)).collect();
+                self.and(kids)
             }
             Term::Cat(v) | Term::Shuf(v) => {
                 // Each part gets what the others leave: at least the need's
@@ -489,7 +671,11 @@ impl Terms {
     ///   request of `F`, or every possible last request of `E` depends on
     ///   every request of `E` and `F` (it is then the unique maximum of any
     ///   word of `E`, and everything of `F` comes after it);
-    /// - `E*` is, when `E` is and `E E` is by the rule above.
+    /// - `E*` is, when `E` is and `E E` is by the rule above;
+    /// - a complement or an intersection of closed terms is (the traces
+    ///   partition the words);
+    /// - `F p` (`Σ* U p Σ*`, for a proposition `p` or a union of them) is:
+    ///   its words are those that hold a `p`.
     ///
     /// The facts are memoized per term: use one distribution per store.
     pub fn trace_closed(&mut self, t: TermId, dist: &Distribution) -> bool {
@@ -503,11 +689,7 @@ impl Terms {
                 continue;
             }
             let term = self.terms[u.0 as usize].clone();
-            let kids: Vec<TermId> = match &term {
-                Term::Cat(v) | Term::Alt(v) | Term::Shuf(v) => v.clone(),
-                Term::Star(k) => vec![*k],
-                Term::Empty | Term::Eps | Term::Sym(_) => Vec::new(),
-            };
+            let kids = self.children(u);
             if !expanded && kids.iter().any(|k| !self.facts.contains_key(k)) {
                 stack.push((u, true));
                 stack.extend(kids.iter().map(|&k| (k, false)));
@@ -529,7 +711,14 @@ impl Terms {
         };
         let kid = |k: &TermId| &self.facts[k];
         let none = Facts { alph: Vec::new(), last: Vec::new(), closed: true };
+        // The logic operators' words may hold any request, end with any.
+        let every: Vec<Symbol> = (0..dist.universe()).filter_map(Symbol::new).collect();
+        let logic = |closed: bool| Facts { alph: every.clone(), last: every.clone(), closed };
         match term {
+            Term::Not(k) => logic(kid(k).closed),
+            Term::And(v) => logic(v.iter().all(|k| kid(k).closed)),
+            Term::Next(_) => logic(false),
+            Term::Until(e, f) => logic(*e == Terms::ANY && self.is_proposition(*f)),
             Term::Empty | Term::Eps => none,
             Term::Sym(s) => Facts { alph: vec![*s], last: vec![*s], closed: true },
             Term::Alt(_) => kids.iter().map(kid).fold(none, |acc, k| Facts {
@@ -563,6 +752,70 @@ impl Terms {
                 Facts { closed: f.closed && cat_ok(f, f), ..f.clone() }
             }
         }
+    }
+
+    /// `true` when `t` is a proposition `p Σ*`, `p` a request or a union of
+    /// requests, or a union of propositions.
+    fn is_proposition(&self, t: TermId) -> bool {
+        let letters = |x: TermId| match &self.terms[x.0 as usize] {
+            Term::Sym(_) => true,
+            Term::Alt(v) => v.iter().all(|k| matches!(self.terms[k.0 as usize], Term::Sym(_))),
+            _ => false,
+        };
+        match &self.terms[t.0 as usize] {
+            Term::Cat(v) => v.len() == 2 && letters(v[0]) && v[1] == Terms::ANY,
+            Term::Alt(v) => v.iter().all(|&k| {
+                matches!(&self.terms[k.0 as usize], Term::Cat(c) if c.len() == 2 && letters(c[0]) && c[1] == Terms::ANY)
+            }),
+            _ => false,
+        }
+    }
+
+    /// The minimal-to-be DFA of `t` over `alphabet`, one state per
+    /// derivative reached (a formula's progressions), within `limit`
+    /// states; minimize it for the minimal DFA.
+    ///
+    /// # Errors
+    /// More than `limit` derivatives.
+    pub fn dfa(
+        &mut self,
+        t: TermId,
+        alphabet: &crate::automata::SymbolSet,
+        limit: usize,
+    ) -> Result<crate::automata::Dfa, crate::automata::TooLarge> {
+        use crate::automata::dfa::DfaBuilder;
+        use crate::automata::{Stage, StateId, TooLarge};
+        let mut b = DfaBuilder::new(alphabet.clone());
+        let mut state: HashMap<TermId, StateId> = HashMap::new();
+        let mut work = Vec::new();
+        let start = b.add_state(self.nullable(t));
+        if t != Terms::EMPTY {
+            state.insert(t, start);
+            work.push(t);
+        }
+        while let Some(u) = work.pop() {
+            let from = state[&u];
+            for (c, &a) in alphabet.symbols().iter().enumerate() {
+                let d = self.derive(u, a);
+                if d == Terms::EMPTY {
+                    continue;
+                }
+                let to = match state.get(&d) {
+                    Some(&to) => to,
+                    None => {
+                        if b.len() > limit {
+                            return Err(TooLarge { stage: Stage::Derivatives, limit });
+                        }
+                        let to = b.add_state(self.nullable(d));
+                        state.insert(d, to);
+                        work.push(d);
+                        to
+                    }
+                };
+                b.set(from, c, to);
+            }
+        }
+        Ok(b.build(start))
     }
 
     /// `true` when `word` is in the term's language.

@@ -19,6 +19,7 @@ pub mod determinize;
 pub mod dfa;
 pub mod dot;
 pub mod ids;
+pub mod ltlf;
 pub mod minimize;
 pub mod nfa;
 pub mod product;
@@ -77,6 +78,8 @@ pub enum Stage {
     Determinization,
     /// A product (intersection or synchronous product).
     Product,
+    /// The automaton of a formula (or an expression) by its derivatives.
+    Derivatives,
 }
 
 impl std::fmt::Display for Stage {
@@ -86,6 +89,7 @@ impl std::fmt::Display for Stage {
             Stage::Shuffle => "the automaton of a shuffle",
             Stage::Determinization => "the automaton after determinization",
             Stage::Product => "the product",
+            Stage::Derivatives => "the task's automaton by derivatives (formula progression)",
         })
     }
 }

@@ -89,6 +89,23 @@ impl Nfa {
                     nfa.add_eps(f.end, e);
                     Fragment { start: s, end: e }
                 }
+                NodeKind::Any => {
+                    let s = nfa.add_state(false);
+                    for &a in nfa.alphabet.symbols().to_vec().iter() {
+                        nfa.add_transition(s, a, s);
+                    }
+                    Fragment { start: s, end: s }
+                }
+                // A formula's operator: its sub-expression's automaton by
+                // derivatives (its operands' fragments are not needed).
+                NodeKind::Not(_) | NodeKind::And(_) | NodeKind::Next(_) | NodeKind::Until(_) => {
+                    for &c in node.kind().children() {
+                        take(c);
+                    }
+                    let id = super::regex::NodeId::from_index(i);
+                    let d = super::compile::derivative_dfa(&ast.subtree(id), &nfa.alphabet, limit)?;
+                    nfa.embed(&d)
+                }
                 NodeKind::Shuffle(items) => {
                     // Shuffle minimal DFAs, not Thompson fragments: the
                     // product of the operands' minimal automata, minimized

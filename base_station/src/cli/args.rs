@@ -18,6 +18,11 @@ pub struct Cli {
     /// Show no notes (files written, cars awaited) and no progress.
     #[arg(short, long, global = true)]
     pub quiet: bool,
+    /// The language of the task file: a regular expression or a formula of
+    /// LTL over finite runs [default: by the file's extension, `.ltl` and
+    /// `.ltlf` are formulas].
+    #[arg(long, global = true, value_enum, value_name = "LANGUAGE")]
+    pub logic: Option<crate::task::Logic>,
 }
 
 /// The subcommands.

@@ -43,6 +43,7 @@ impl CliError {
 pub fn run() -> Result<ExitCode, CliError> {
     let cli = args::Cli::parse();
     QUIET.store(cli.quiet, std::sync::atomic::Ordering::Relaxed);
+    let _ = LOGIC.set(cli.logic);
     #[cfg(feature = "zenoh")]
     init_network_logging(cli.verbose);
     match cli.command {
@@ -64,6 +65,14 @@ pub fn run() -> Result<ExitCode, CliError> {
 }
 
 static QUIET: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+static LOGIC: std::sync::OnceLock<Option<crate::task::Logic>> = std::sync::OnceLock::new();
+
+/// The language of the task file `path`: `--logic` when given, else its
+/// extension's ([`crate::task::Logic::of_path`]).
+pub fn logic(path: &std::path::Path) -> crate::task::Logic {
+    crate::task::Logic::choose(LOGIC.get().copied().flatten(), path)
+}
 
 /// `true` under `-q`: notes and progress are not shown.
 pub fn quiet() -> bool {

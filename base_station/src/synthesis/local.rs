@@ -1,6 +1,8 @@
 //! Steps 2-3 on demand: the local automata A_i = A|Sigma_i, from the
 //! expression with the other robots' requests erased (projection is a
-//! homomorphism, so it commutes with every operator, shuffle included), and
+//! homomorphism, so it commutes with every operator of a regular
+//! expression, shuffle included; for a formula, whose complements it does
+//! not commute with, see [`projections`]), and
 //! the implementable automata A_i^E = collapse(T_i (x) Â_i) (Definition 6),
 //! one robot at a time, so never exponential in the team.
 
@@ -11,7 +13,8 @@ use crate::automata::{Dfa, Nfa, TooLarge, minimize, project};
 use crate::mission::Mission;
 use crate::task::Task;
 
-/// The task with every request outside `keep` erased (replaced by ε).
+/// The task with every request outside `keep` erased (replaced by ε): its
+/// projection, for an expression without logic operators.
 fn erase(ast: &Ast, keep: &crate::automata::SymbolSet) -> Ast {
     use crate::automata::regex::AstBuilder;
     let mut b = AstBuilder::default();
@@ -22,11 +25,10 @@ fn erase(ast: &Ast, keep: &crate::automata::SymbolSet) -> Ast {
         let kind = match node.kind() {
             NodeKind::Symbol(s) if keep.contains(*s) => NodeKind::Symbol(*s),
             NodeKind::Symbol(_) | NodeKind::Empty => NodeKind::Empty,
-            NodeKind::Concat(c) => NodeKind::Concat(c.iter().map(m).collect()),
-            NodeKind::Union(c) => NodeKind::Union(c.iter().map(m).collect()),
-            NodeKind::Shuffle(c) => NodeKind::Shuffle(c.iter().map(m).collect()),
-            NodeKind::Star(c) => NodeKind::Star(m(c)),
-            NodeKind::Optional(c) => NodeKind::Optional(m(c)),
+            other => {
+                let kids: Vec<NodeId> = other.children().iter().map(m).collect();
+                other.with_children(&kids)
+            }
         };
         map[id.index()] = Some(b.push(kind, node.span()));
     }
@@ -36,6 +38,15 @@ fn erase(ast: &Ast, keep: &crate::automata::SymbolSet) -> Ast {
 
 /// A_i = A|Sigma_i for every robot, from the erased expressions, each
 /// within `limit` states.
+///
+/// A formula's conjuncts are projected one by one (a conjunct without
+/// logic operators by erasing, one with them from its automaton by
+/// derivatives) and intersected: a language that holds A|Sigma_i, exactly
+/// it when there is one conjunct, and never exponential in the team when
+/// each conjunct speaks of a few requests. A conjunct whose automaton
+/// passes `limit` states counts as Sigma_i*. That is sound for the search,
+/// which keeps the task's own derivatives beside the A_i^E: a larger A_i
+/// only prunes less.
 ///
 /// # Errors
 /// A projection's automaton exceeds `limit` states: the robot's index,
@@ -50,12 +61,56 @@ pub fn projections(
         .parts()
         .iter()
         .enumerate()
-        .map(|(i, p)| {
-            let erased = erase(&task.ast, p);
-            let d = min_dfa_with_limit(&erased, &mission.alphabet, limit).map_err(|e| (i, e))?;
-            project(&d, p).map_err(|e| (i, e))
-        })
+        .map(|(i, p)| projection(&task.ast, &mission.alphabet, p, limit).map_err(|e| (i, e)))
         .collect()
+}
+
+/// A_i of the task `ast` onto `part` (see [`projections`]).
+fn projection(
+    ast: &Ast,
+    alphabet: &crate::automata::Alphabet,
+    part: &crate::automata::SymbolSet,
+    limit: usize,
+) -> Result<Dfa, TooLarge> {
+    if !ast.uses_logic() {
+        let d = min_dfa_with_limit(&erase(ast, part), alphabet, limit)?;
+        return project(&d, part);
+    }
+    let mut conjuncts = Vec::new();
+    let mut stack = vec![ast.root()];
+    while let Some(n) = stack.pop() {
+        match ast.node(n).kind() {
+            NodeKind::And(kids) => stack.extend(kids.iter().copied()),
+            _ => conjuncts.push(ast.subtree(n)),
+        }
+    }
+    let mut parts = Vec::new();
+    for c in conjuncts {
+        let d = if c.uses_logic() {
+            match crate::automata::compile::derivative_dfa(&c, &alphabet.full_set(), limit) {
+                Ok(d) => project(&d, part)?,
+                Err(_) => Dfa::empty(part.clone()).complement(),
+            }
+        } else {
+            project(&min_dfa_with_limit(&erase(&c, part), alphabet, limit)?, part)?
+        };
+        if d.is_empty() {
+            return Ok(d);
+        }
+        parts.push(d);
+    }
+    // One by one, minimized after each: the intersection stays as small as
+    // its language allows.
+    let mut acc = parts.pop().unwrap_or_else(|| Dfa::empty(part.clone()).complement());
+    for d in parts {
+        acc = crate::automata::product::synchronous_product_with_limit(&[&acc, &d], limit)
+            .map(|p| minimize(&p))
+            .map_err(|e| match e {
+                crate::automata::product::ProductError::TooLarge(t) => t,
+                _ => TooLarge { stage: crate::automata::Stage::Product, limit },
+            })?;
+    }
+    Ok(acc)
 }
 
 /// P_i = T_i (x) Â_i of robot `i` (Definition 6), or `None` when the robot

@@ -24,11 +24,7 @@ pub(super) fn decompose(mission: &Mission, task: &Task) -> Option<Vec<Task>> {
                             own[i] = true;
                         }
                     }
-                    NodeKind::Empty => {}
-                    NodeKind::Star(c) | NodeKind::Optional(c) => stack.push(*c),
-                    NodeKind::Concat(cs) | NodeKind::Union(cs) | NodeKind::Shuffle(cs) => {
-                        stack.extend(cs.iter().copied());
-                    }
+                    other => stack.extend(other.children().iter().copied()),
                 }
             }
             own

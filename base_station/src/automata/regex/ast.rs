@@ -19,6 +19,11 @@ impl NodeId {
     pub fn index(self) -> usize {
         self.0 as usize
     }
+
+    /// The id of the node at `index`.
+    pub(crate) fn from_index(index: usize) -> NodeId {
+        NodeId(u32::try_from(index).expect("task sources are below 4 GiB"))
+    }
 }
 
 /// What a node denotes.
@@ -38,15 +43,57 @@ pub enum NodeKind {
     Star(NodeId),
     /// `?`: zero or one occurrence.
     Optional(NodeId),
+    /// Every word (Σ*): LTLf's `true`.
+    Any,
+    /// The words not in the operand's language (complement in Σ*): LTLf's
+    /// `!`.
+    Not(NodeId),
+    /// The words in every operand's language (intersection, two or more):
+    /// LTLf's `&&`.
+    And(Vec<NodeId>),
+    /// LTLf's strong next `X φ` on the suffixes of a word: a request, then
+    /// a non-empty word of the operand's language.
+    Next(NodeId),
+    /// LTLf's `φ U ψ` on the suffixes of a word: some suffix is in `ψ`'s
+    /// language and every longer one in `φ`'s.
+    Until([NodeId; 2]),
 }
 
 impl NodeKind {
     /// The node's operands, in order.
     pub fn children(&self) -> &[NodeId] {
         match self {
-            NodeKind::Symbol(_) | NodeKind::Empty => &[],
-            NodeKind::Concat(c) | NodeKind::Union(c) | NodeKind::Shuffle(c) => c,
-            NodeKind::Star(c) | NodeKind::Optional(c) => std::slice::from_ref(c),
+            NodeKind::Symbol(_) | NodeKind::Empty | NodeKind::Any => &[],
+            NodeKind::Concat(c) | NodeKind::Union(c) | NodeKind::Shuffle(c) | NodeKind::And(c) => c,
+            NodeKind::Star(c) | NodeKind::Optional(c) | NodeKind::Not(c) | NodeKind::Next(c) => {
+                std::slice::from_ref(c)
+            }
+            NodeKind::Until(c) => c,
+        }
+    }
+
+    /// `true` for the operators of temporal logic (complement,
+    /// intersection, next, until), which a formula's expression holds and
+    /// a regular expression never does.
+    pub fn is_logic(&self) -> bool {
+        matches!(self, NodeKind::Not(_) | NodeKind::And(_) | NodeKind::Next(_) | NodeKind::Until(_))
+    }
+
+    /// The same operator over `children` (as many as `self` has).
+    pub(crate) fn with_children(&self, children: &[NodeId]) -> NodeKind {
+        match self {
+            NodeKind::Symbol(s) => NodeKind::Symbol(*s),
+            NodeKind::Empty => NodeKind::Empty,
+            NodeKind::Any => NodeKind::Any,
+            NodeKind::Concat(_) => NodeKind::Concat(children.to_vec()),
+            NodeKind::Union(_) => NodeKind::Union(children.to_vec()),
+            NodeKind::Shuffle(_) => NodeKind::Shuffle(children.to_vec()),
+            NodeKind::And(_) => NodeKind::And(children.to_vec()),
+            NodeKind::Star(_) => NodeKind::Star(children[0]),
+            NodeKind::Optional(_) => NodeKind::Optional(children[0]),
+            NodeKind::Not(_) => NodeKind::Not(children[0]),
+            NodeKind::Next(_) => NodeKind::Next(children[0]),
+            NodeKind::Until(_) => NodeKind::Until([children[0], children[1]]),
         }
     }
 }
@@ -174,6 +221,23 @@ impl Ast {
                     Some(k) => b.push(NodeKind::Optional(k), span.clone()),
                     None => b.push(NodeKind::Empty, span.clone()),
                 }),
+                NodeKind::Any => Some(b.push(NodeKind::Any, span.clone())),
+                // The complement of the empty language is every word.
+                NodeKind::Not(_) => Some(match kids[0] {
+                    Some(k) => b.push(NodeKind::Not(k), span.clone()),
+                    None => b.push(NodeKind::Any, span.clone()),
+                }),
+                NodeKind::And(_) => kids
+                    .into_iter()
+                    .collect::<Option<Vec<_>>>()
+                    .and_then(|v| several(&mut b, v, NodeKind::And)),
+                NodeKind::Next(_) => kids[0].map(|k| b.push(NodeKind::Next(k), span.clone())),
+                // `φ U ∅` never holds; `∅ U ψ` is `ψ`.
+                NodeKind::Until(_) => match (kids[0], kids[1]) {
+                    (_, None) => None,
+                    (None, Some(k)) => Some(k),
+                    (Some(a), Some(k)) => Some(b.push(NodeKind::Until([a, k]), span.clone())),
+                },
             };
         }
         new[self.root.index()].map(|root| b.finish(root))
@@ -189,12 +253,6 @@ impl Ast {
             let node = self.node(id);
             let map = |c: &NodeId| new[c.index()].expect("children come first");
             let kind = match &node.kind {
-                NodeKind::Symbol(s) => NodeKind::Symbol(*s),
-                NodeKind::Empty => NodeKind::Empty,
-                NodeKind::Concat(v) => NodeKind::Concat(v.iter().map(map).collect()),
-                NodeKind::Shuffle(v) => NodeKind::Shuffle(v.iter().map(map).collect()),
-                NodeKind::Star(c) => NodeKind::Star(map(c)),
-                NodeKind::Optional(c) => NodeKind::Optional(map(c)),
                 NodeKind::Union(v) => {
                     let mut kept: Vec<NodeId> =
                         v.iter().filter(|&&c| !drop(id, c)).map(map).collect();
@@ -206,6 +264,10 @@ impl Ast {
                         continue;
                     }
                     NodeKind::Union(kept)
+                }
+                other => {
+                    let kids: Vec<NodeId> = other.children().iter().map(map).collect();
+                    other.with_children(&kids)
                 }
             };
             new[id.index()] = Some(b.push(kind, node.span()));
@@ -234,6 +296,11 @@ impl Ast {
                 NodeKind::Shuffle(v) => join(v, " & ", &text),
                 NodeKind::Star(c) => format!("({})*", kid(c, &text)),
                 NodeKind::Optional(c) => format!("({})?", kid(c, &text)),
+                NodeKind::Any => "true".to_owned(),
+                NodeKind::Not(c) => format!("!({})", kid(c, &text)),
+                NodeKind::And(v) => join(v, " && ", &text),
+                NodeKind::Next(c) => format!("X({})", kid(c, &text)),
+                NodeKind::Until([a, c]) => format!("({} U {})", kid(a, &text), kid(c, &text)),
             };
             text[id.index()] = Some(t);
         }
@@ -269,16 +336,8 @@ impl Ast {
             if !reach[i] {
                 continue;
             }
-            let map = |v: &[NodeId]| v.iter().map(|c| new[c]).collect::<Vec<_>>();
-            let kind = match &node.kind {
-                NodeKind::Symbol(s) => NodeKind::Symbol(*s),
-                NodeKind::Empty => NodeKind::Empty,
-                NodeKind::Concat(v) => NodeKind::Concat(map(v)),
-                NodeKind::Union(v) => NodeKind::Union(map(v)),
-                NodeKind::Shuffle(v) => NodeKind::Shuffle(map(v)),
-                NodeKind::Star(c) => NodeKind::Star(new[c]),
-                NodeKind::Optional(c) => NodeKind::Optional(new[c]),
-            };
+            let kids: Vec<NodeId> = node.kind.children().iter().map(|c| new[c]).collect();
+            let kind = node.kind.with_children(&kids);
             new.insert(NodeId(i as u32), b.push(kind, node.span()));
         }
         if let [id] = ids {
@@ -288,6 +347,31 @@ impl Ast {
         let end = ids.iter().map(|i| self.node(*i).span().end).max().unwrap_or(0);
         let span = start..end;
         let root = b.push(NodeKind::Shuffle(ids.iter().map(|i| new[i]).collect()), span);
+        b.finish(root)
+    }
+
+    /// `true` when the expression holds an operator of temporal logic
+    /// ([`NodeKind::is_logic`]): a formula's, whose constructions go by
+    /// derivatives (formula progression) rather than Thompson's.
+    pub fn uses_logic(&self) -> bool {
+        self.nodes.iter().any(|n| n.kind.is_logic())
+    }
+
+    /// The intersection of two expressions (their nodes side by side).
+    pub fn and(&self, other: &Ast) -> Ast {
+        let mut b = AstBuilder::default();
+        let mut roots = Vec::new();
+        for ast in [self, other] {
+            let offset = b.nodes.len() as u32;
+            for node in &ast.nodes {
+                let kids: Vec<NodeId> =
+                    node.kind.children().iter().map(|c| NodeId(c.0 + offset)).collect();
+                b.push(node.kind.with_children(&kids), node.span());
+            }
+            roots.push(NodeId(ast.root.0 + offset));
+        }
+        let span = self.node(self.root).span();
+        let root = b.push(NodeKind::And(roots), span);
         b.finish(root)
     }
 
@@ -308,6 +392,10 @@ impl AstBuilder {
         let id = NodeId(u32::try_from(self.nodes.len()).expect("task sources are below 4 GiB"));
         self.nodes.push(Node { kind, span });
         id
+    }
+
+    pub(crate) fn kind(&self, id: NodeId) -> &NodeKind {
+        &self.nodes[id.index()].kind
     }
 
     pub(crate) fn span(&self, id: NodeId) -> Range<usize> {

@@ -195,7 +195,7 @@ fn lex(src: &str, alphabet: &Alphabet) -> Result<Vec<(Tok, Range<usize>)>, Parse
 }
 
 /// The declared name closest to `text` (edit distance at most 2), if any.
-fn suggest(text: &str, alphabet: &Alphabet) -> Option<String> {
+pub(crate) fn suggest(text: &str, alphabet: &Alphabet) -> Option<String> {
     alphabet
         .names()
         .iter()

@@ -492,7 +492,7 @@ pub fn run(args: &CompileArgs) -> Result<ExitCode, CliError> {
     let src = Task::read(&args.task)?;
     let mission_path = crate::mission::mission_path_for(&args.task, args.mission.as_deref())?;
     let mission = Mission::load(&mission_path)?;
-    let task = Task::for_mission(&args.task, src, &mission)?;
+    let task = Task::for_mission_as(&args.task, src, &mission, crate::cli::logic(&args.task))?;
     let progress = match &args.progress {
         Some(p) => Some((p, Progress::load(p, &mission)?)),
         None => None,

@@ -72,7 +72,7 @@ pub fn run(args: &DfaArgs) -> Result<ExitCode, CliError> {
     let src = Task::read(&args.task)?;
     let mission_path = crate::mission::mission_path_for(&args.task, args.mission.as_deref())?;
     let mission = MissionAlphabet::load(&mission_path)?;
-    let task = Task::parse(&args.task, src, &mission.alphabet)?;
+    let task = Task::parse_as(&args.task, src, &mission.alphabet, crate::cli::logic(&args.task))?;
     let dfa = task.min_dfa(&mission.alphabet).map_err(|e| CliError::Failed(e.to_string()))?;
     let title = args.task.display().to_string();
     if args.json {

@@ -46,7 +46,13 @@ fn flash_network(args: &FlashArgs) -> Result<ExitCode, CliError> {
         let (mission, task) =
             net::beside(&args.outdir, args.mission.as_deref(), args.task.as_deref());
         let station = crate::keys::load_secret(&args.net.key)?;
-        let d = crate::deploy::Deployment::load(&args.outdir, &mission, &task, station)?;
+        let d = crate::deploy::Deployment::load(
+            &args.outdir,
+            &mission,
+            &task,
+            crate::cli::logic(&task),
+            station,
+        )?;
         let s = net::session(&d, &args.net)?;
         net::flash(&d, &s, &args.net)?;
         Ok(ExitCode::SUCCESS)

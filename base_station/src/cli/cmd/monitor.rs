@@ -16,7 +16,13 @@ pub fn run(args: &MonitorArgs) -> Result<ExitCode, CliError> {
         let (mission, task) =
             net::beside(&args.outdir, args.mission.as_deref(), args.task.as_deref());
         let station = crate::keys::load_secret(&args.net.key)?;
-        let d = crate::deploy::Deployment::load(&args.outdir, &mission, &task, station)?;
+        let d = crate::deploy::Deployment::load(
+            &args.outdir,
+            &mission,
+            &task,
+            crate::cli::logic(&task),
+            station,
+        )?;
         let s = net::session(&d, &args.net)?;
         net::run(&d, &s, &args.net, &args.run)
     }

@@ -21,7 +21,13 @@ pub fn run(args: &ReplanArgs) -> Result<ExitCode, CliError> {
         let (mission, task) =
             net::beside(&args.outdir, args.mission.as_deref(), args.task.as_deref());
         let station = crate::keys::load_secret(&args.net.key)?;
-        let d = crate::deploy::Deployment::load(&args.outdir, &mission, &task, station)?;
+        let d = crate::deploy::Deployment::load(
+            &args.outdir,
+            &mission,
+            &task,
+            crate::cli::logic(&task),
+            station,
+        )?;
         let mut drop = PeerSet::default();
         for name in &args.drop {
             let i = d.mission.robot(name).ok_or_else(|| {

@@ -31,7 +31,7 @@ pub fn compile_plans(
     let src = Task::read(task_path)?;
     let mission_path = crate::mission::mission_path_for(task_path, mission)?;
     let mission = Mission::load(&mission_path)?;
-    let task = Task::for_mission(task_path, src, &mission)?;
+    let task = Task::for_mission_as(task_path, src, &mission, crate::cli::logic(task_path))?;
     let s = synthesize(
         &mission,
         &task,
