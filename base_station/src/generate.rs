@@ -134,11 +134,24 @@ pub enum Family {
     /// of the team (every robot has the capability), a meeting of all
     /// closing: `((r0_0 & ..) & (p0 & p1 & ..)) H0`.
     Pooled,
+    /// A formula (LTLf): every robot serves its request eventually,
+    /// `F r0_0 && F r1_0 && ..` (trace-closed).
+    Visits,
+    /// [`Family::Visits`] as a regular expression:
+    /// `(Σ* r0_0 Σ*) & (Σ* r1_0 Σ*) & ..`, `Σ` the union of every request.
+    VisitsRe,
+    /// A formula (LTLf): every robot serves its request before the team
+    /// first meets, and the team meets, `(!H0 U r0_0) && .. && F H0`; H0 at
+    /// two places.
+    Rendezvous,
+    /// [`Family::Rendezvous`] as a regular expression:
+    /// `((Σ'* r0_0 Σ'*) & ..) H0 Σ*`, `Σ'` every request but H0.
+    RendezvousRe,
 }
 
 impl Family {
     /// Every family.
-    pub const ALL: [Family; 9] = [
+    pub const ALL: [Family; 13] = [
         Family::Chains,
         Family::Joined,
         Family::Choices,
@@ -148,6 +161,10 @@ impl Family {
         Family::Mixed,
         Family::Allocated,
         Family::Pooled,
+        Family::Visits,
+        Family::VisitsRe,
+        Family::Rendezvous,
+        Family::RendezvousRe,
     ];
 
     /// The family's name.
@@ -162,6 +179,18 @@ impl Family {
             Family::Mixed => "mixed",
             Family::Allocated => "allocated",
             Family::Pooled => "pooled",
+            Family::Visits => "visits",
+            Family::VisitsRe => "visits-re",
+            Family::Rendezvous => "rendezvous",
+            Family::RendezvousRe => "rendezvous-re",
+        }
+    }
+
+    /// The language the family's tasks are written in.
+    pub fn logic(self) -> crate::task::Logic {
+        match self {
+            Family::Visits | Family::Rendezvous => crate::task::Logic::Ltlf,
+            _ => crate::task::Logic::Regex,
         }
     }
 }
@@ -185,6 +214,8 @@ pub struct Generated {
     pub mission: String,
     /// The task.
     pub task: String,
+    /// The task's language.
+    pub logic: crate::task::Logic,
     /// The number of vertices of the city.
     pub vertices: usize,
 }
@@ -243,13 +274,24 @@ pub fn mission(family: Family, robots: usize, len: usize, n: usize, seed: u64) -
         Family::Choices => len + 1,
         Family::Tailed => 2,
         Family::Looped | Family::Pooled => 1,
+        Family::Visits | Family::VisitsRe | Family::Rendezvous | Family::RendezvousRe => 1,
         Family::Mixed => 3,
         _ => len,
     };
     let shared = match family {
         Family::Joined => len,
-        Family::Untraceable | Family::Tailed | Family::Looped | Family::Mixed | Family::Pooled => 1,
-        Family::Chains | Family::Choices | Family::Allocated => 0,
+        Family::Untraceable
+        | Family::Tailed
+        | Family::Looped
+        | Family::Mixed
+        | Family::Pooled
+        | Family::Rendezvous
+        | Family::RendezvousRe => 1,
+        Family::Chains
+        | Family::Choices
+        | Family::Allocated
+        | Family::Visits
+        | Family::VisitsRe => 0,
     };
     // Requests any capable robot serves: as many as the robots' own.
     let allocated = match family {
@@ -263,7 +305,11 @@ pub fn mission(family: Family, robots: usize, len: usize, n: usize, seed: u64) -
     };
     // The newer families meet at one of two places.
     let places = match family {
-        Family::Tailed | Family::Looped | Family::Mixed => 2,
+        Family::Tailed
+        | Family::Looped
+        | Family::Mixed
+        | Family::Rendezvous
+        | Family::RendezvousRe => 2,
         _ => 1,
     };
     t.push_str("\n[requests]\n");
@@ -354,8 +400,33 @@ pub fn mission(family: Family, robots: usize, len: usize, n: usize, seed: u64) -
             (0..robots.min(2)).map(|i| own(i, 2)).collect::<Vec<_>>().join(" "),
             shuffle((0..robots).map(|i| own(i, 2)).collect())
         ),
+        Family::Visits => {
+            (0..robots).map(|i| format!("F {}", own(i, 0))).collect::<Vec<_>>().join(" && ")
+        }
+        Family::Rendezvous => {
+            let mut parts: Vec<String> =
+                (0..robots).map(|i| format!("(!H0 U {})", own(i, 0))).collect();
+            parts.push("F H0".into());
+            parts.join(" && ")
+        }
+        Family::VisitsRe | Family::RendezvousRe => {
+            let mine: Vec<String> = (0..robots).map(|i| own(i, 0)).collect();
+            let sigma = format!("({})*", mine.join(" + "));
+            let holds = |r: &String| format!("{sigma} {r} {sigma}");
+            let all = shuffle(mine.iter().map(holds).collect());
+            if family == Family::VisitsRe {
+                all
+            } else {
+                format!("({all}) H0 ({} + H0)*", mine.join(" + "))
+            }
+        }
     };
-    Generated { mission: t, task: task.trim().to_owned(), vertices: city_vertices(n) }
+    Generated {
+        mission: t,
+        task: task.trim().to_owned(),
+        logic: family.logic(),
+        vertices: city_vertices(n),
+    }
 }
 
 #[cfg(test)]
@@ -373,7 +444,7 @@ mod mission_test {
                 .unwrap_or_else(|e| panic!("{e}\n{}", g.mission));
             assert_eq!(m.city.len(), g.vertices);
             assert_eq!(m.robots.len(), 3);
-            Task::for_mission(std::path::Path::new("gen.re"), g.task.clone(), &m)
+            Task::for_mission_as(std::path::Path::new("gen"), g.task.clone(), &m, g.logic)
                 .unwrap_or_else(|e| panic!("{e}\n{}", g.task));
         }
         assert_eq!(city_vertices(2), 16);

@@ -203,6 +203,12 @@ fn the_certificate_proves_the_patterns_that_only_count() {
     assert!(closed("F (a || b) -> !F c"));
     assert!(!closed("a && F b"), "b a is not in, a b is");
     assert!(!closed("!b U a"), "a and b are independent: b a and a b are one trace");
+    // Determined by the order of requests that one robot serves.
+    assert!(closed("!c U a"), "a before the first c, and a and c are robot 0's");
+    assert!(closed("(!c U a) && (!c U b) && F c"), "a rendezvous: a and b before c");
+    assert!(closed("G (c -> F a)"));
+    assert!(!closed("G (a -> F b)"), "a b is in, b a is not");
+    assert!(!closed("!c U X a"), "X counts the requests in between");
 }
 
 #[test]

@@ -95,6 +95,54 @@ struct Facts {
     alph: Vec<Symbol>,
     last: Vec<Symbol>,
     closed: bool,
+    /// The requests the term names.
+    mentions: Vec<Symbol>,
+    /// For a term whose value at each position of a word does not change
+    /// when a request it does not name is inserted elsewhere: what it is
+    /// at such a request (`None` for other terms).
+    foreign: Option<Foreign>,
+}
+
+/// The value of a formula's term at a request it does not name, `x`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Foreign {
+    /// `x w` is never in the term.
+    False,
+    /// `x w` always is.
+    True,
+    /// `x w` is when `w` is (`ε` included): the term is blind to `x`, and
+    /// so determined by a word's projection onto the requests it names.
+    Same,
+}
+
+impl Foreign {
+    fn not(self) -> Foreign {
+        match self {
+            Foreign::False => Foreign::True,
+            Foreign::True => Foreign::False,
+            Foreign::Same => Foreign::Same,
+        }
+    }
+
+    /// The intersection's (`absorb` False) or the union's (`absorb` True).
+    fn join(values: impl Iterator<Item = Option<Foreign>>, absorb: Foreign) -> Option<Foreign> {
+        let (mut same, mut constant, mut absorbed) = (false, false, false);
+        for v in values {
+            match v? {
+                Foreign::Same => same = true,
+                x if x == absorb => absorbed = true,
+                _ => constant = true,
+            }
+        }
+        // `Same || False` is not blind: at `x` it is the first operand's
+        // value on the rest, on the rest it is both operands'.
+        match (absorbed, same, constant) {
+            (true, ..) => Some(absorb),
+            (false, true, true) => None,
+            (false, true, false) => Some(Foreign::Same),
+            (false, false, _) => Some(absorb.not()),
+        }
+    }
 }
 
 fn union(a: &[Symbol], b: &[Symbol]) -> Vec<Symbol> {
@@ -706,62 +754,134 @@ impl Terms {
         let dep = |a: Symbol, b: Symbol| a == b || !dist.independent(a, b);
         let all_dep =
             |xs: &[Symbol], ys: &[Symbol]| xs.iter().all(|&x| ys.iter().all(|&y| dep(x, y)));
+        let mut f = self.shape_facts(term, kids, dist);
+        // A language determined by the projection onto pairwise dependent
+        // requests is trace-closed: a trace's words have one projection
+        // onto them.
+        f.closed |= f.foreign == Some(Foreign::Same) && all_dep(&f.mentions, &f.mentions);
+        f
+    }
+
+    /// [`Terms::facts_of`] before the projection rule.
+    fn shape_facts(&self, term: &Term, kids: &[TermId], dist: &Distribution) -> Facts {
+        let dep = |a: Symbol, b: Symbol| a == b || !dist.independent(a, b);
+        let all_dep =
+            |xs: &[Symbol], ys: &[Symbol]| xs.iter().all(|&x| ys.iter().all(|&y| dep(x, y)));
         let cat_ok = |e: &Facts, f: &Facts| {
             all_dep(&e.alph, &f.alph) || all_dep(&e.last, &union(&e.alph, &f.alph))
         };
         let kid = |k: &TermId| &self.facts[k];
-        let none = Facts { alph: Vec::new(), last: Vec::new(), closed: true };
+        let mentions = kids.iter().fold(Vec::new(), |acc, k| union(&acc, &kid(k).mentions));
+        let none = Facts {
+            alph: Vec::new(),
+            last: Vec::new(),
+            closed: true,
+            mentions: Vec::new(),
+            foreign: None,
+        };
         // The logic operators' words may hold any request, end with any.
         let every: Vec<Symbol> = (0..dist.universe()).filter_map(Symbol::new).collect();
-        let logic = |closed: bool| Facts { alph: every.clone(), last: every.clone(), closed };
+        let logic = |closed: bool, foreign: Option<Foreign>| Facts {
+            alph: every.clone(),
+            last: every.clone(),
+            closed,
+            mentions: mentions.clone(),
+            foreign,
+        };
+        let foreign = |absorb| Foreign::join(kids.iter().map(|k| kid(k).foreign), absorb);
         match term {
-            Term::Not(k) => logic(kid(k).closed),
-            Term::And(v) => logic(v.iter().all(|k| kid(k).closed)),
-            Term::Next(_) => logic(false),
-            Term::Until(e, f) => logic(*e == Terms::ANY && self.is_proposition(*f)),
-            Term::Empty | Term::Eps => none,
-            Term::Sym(s) => Facts { alph: vec![*s], last: vec![*s], closed: true },
-            Term::Alt(_) => kids.iter().map(kid).fold(none, |acc, k| Facts {
-                alph: union(&acc.alph, &k.alph),
-                last: union(&acc.last, &k.last),
-                closed: acc.closed && k.closed,
-            }),
+            Term::Empty | Term::Eps => Facts { foreign: Some(Foreign::False), ..none },
+            Term::Not(k) => {
+                let k = kid(k);
+                logic(k.closed, k.foreign.map(Foreign::not))
+            }
+            Term::And(v) => logic(v.iter().all(|k| kid(k).closed), foreign(Foreign::False)),
+            // `X a` at the request before an inserted one looks at it.
+            Term::Next(_) => logic(false, None),
+            Term::Until(e, f) => {
+                let (a, b) = (kid(e).foreign, kid(f).foreign);
+                // At a request `x` neither names, `x w` is in `a U b` when
+                // `w` is, if `a` holds at `x` or is blind to it, and `b`
+                // is blind to it, or fails at it where `a` holds. `b` must
+                // not be nullable: a last `x` would make `a U b` hold at
+                // the positions before it.
+                let a_ok = matches!(a, Some(Foreign::True | Foreign::Same));
+                let b_ok = b == Some(Foreign::Same)
+                    || (b == Some(Foreign::False) && a == Some(Foreign::True));
+                let blind = a_ok && b_ok && !self.nullable(*f);
+                let contains = *e == Terms::ANY && self.is_proposition(*f);
+                logic(contains, blind.then_some(Foreign::Same))
+            }
+            Term::Sym(s) => {
+                Facts { alph: vec![*s], last: vec![*s], closed: true, mentions: vec![*s], ..none }
+            }
+            Term::Alt(_) => {
+                let mut f = kids.iter().map(kid).fold(none, |acc, k| Facts {
+                    alph: union(&acc.alph, &k.alph),
+                    last: union(&acc.last, &k.last),
+                    closed: acc.closed && k.closed,
+                    ..acc
+                });
+                f.mentions = mentions.clone();
+                f.foreign = foreign(Foreign::True);
+                f
+            }
             // A shuffle of closed languages is closed, whatever their
             // requests: two adjacent independent requests of a word of
             // E & F are adjacent in E's word or F's (swap them there), or
             // one is E's and the other F's (interleave them the other way).
-            Term::Shuf(_) => kids.iter().map(kid).fold(none, |acc, k| Facts {
-                closed: acc.closed && k.closed,
-                alph: union(&acc.alph, &k.alph),
-                last: union(&acc.last, &k.last),
-            }),
-            Term::Cat(_) => kids.iter().fold(none, |acc, k| {
-                let f = kid(k);
-                Facts {
-                    closed: acc.closed && f.closed && cat_ok(&acc, f),
-                    alph: union(&acc.alph, &f.alph),
-                    last: if self.nullable(*k) {
-                        union(&acc.last, &f.last)
-                    } else {
-                        f.last.clone()
-                    },
-                }
-            }),
+            Term::Shuf(_) => {
+                let f = kids.iter().map(kid).fold(none, |acc, k| Facts {
+                    closed: acc.closed && k.closed,
+                    alph: union(&acc.alph, &k.alph),
+                    last: union(&acc.last, &k.last),
+                    ..acc
+                });
+                Facts { mentions: mentions.clone(), ..f }
+            }
+            Term::Cat(v) => {
+                let f = kids.iter().fold(none, |acc, k| {
+                    let f = kid(k);
+                    Facts {
+                        closed: acc.closed && f.closed && cat_ok(&acc, f),
+                        alph: union(&acc.alph, &f.alph),
+                        last: if self.nullable(*k) {
+                            union(&acc.last, &f.last)
+                        } else {
+                            f.last.clone()
+                        },
+                        ..acc
+                    }
+                });
+                // `p Σ*` is false at a request it does not name.
+                let prop = v.len() == 2 && v[1] == Terms::ANY && self.is_letters(v[0]);
+                Facts { mentions: mentions.clone(), foreign: prop.then_some(Foreign::False), ..f }
+            }
             Term::Star(k) => {
                 let f = kid(k);
-                Facts { closed: f.closed && cat_ok(f, f), ..f.clone() }
+                Facts {
+                    closed: f.closed && cat_ok(f, f),
+                    mentions: mentions.clone(),
+                    foreign: None,
+                    ..f.clone()
+                }
             }
+        }
+    }
+
+    /// `true` for a request or a union of requests.
+    fn is_letters(&self, x: TermId) -> bool {
+        match &self.terms[x.0 as usize] {
+            Term::Sym(_) => true,
+            Term::Alt(v) => v.iter().all(|k| matches!(self.terms[k.0 as usize], Term::Sym(_))),
+            _ => false,
         }
     }
 
     /// `true` when `t` is a proposition `p Σ*`, `p` a request or a union of
     /// requests, or a union of propositions.
     fn is_proposition(&self, t: TermId) -> bool {
-        let letters = |x: TermId| match &self.terms[x.0 as usize] {
-            Term::Sym(_) => true,
-            Term::Alt(v) => v.iter().all(|k| matches!(self.terms[k.0 as usize], Term::Sym(_))),
-            _ => false,
-        };
+        let letters = |x: TermId| self.is_letters(x);
         match &self.terms[t.0 as usize] {
             Term::Cat(v) => v.len() == 2 && letters(v[0]) && v[1] == Terms::ANY,
             Term::Alt(v) => v.iter().all(|&k| {
@@ -816,6 +936,42 @@ impl Terms {
             }
         }
         Ok(b.build(start))
+    }
+
+    /// A shortest word of `t` over `symbols`, by a breadth-first walk of
+    /// its derivatives: `Some(None)` when it has none, `None` when more
+    /// than `limit` derivatives were built before either was known.
+    pub fn shortest_word(
+        &mut self,
+        t: TermId,
+        symbols: &[Symbol],
+        limit: usize,
+    ) -> Option<Option<Vec<Symbol>>> {
+        let mut back: HashMap<TermId, Option<(TermId, Symbol)>> = HashMap::from([(t, None)]);
+        let mut queue = std::collections::VecDeque::from([t]);
+        while let Some(u) = queue.pop_front() {
+            if self.nullable(u) {
+                let mut word = Vec::new();
+                let mut at = u;
+                while let Some(Some((from, a))) = back.get(&at) {
+                    word.push(*a);
+                    at = *from;
+                }
+                word.reverse();
+                return Some(Some(word));
+            }
+            for &a in symbols {
+                let d = self.derive(u, a);
+                if d != Terms::EMPTY && !back.contains_key(&d) {
+                    if back.len() >= limit {
+                        return None;
+                    }
+                    back.insert(d, Some((u, a)));
+                    queue.push_back(d);
+                }
+            }
+        }
+        Some(None)
     }
 
     /// `true` when `word` is in the term's language.

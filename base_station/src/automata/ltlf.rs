@@ -342,10 +342,27 @@ impl Parser<'_> {
                 lhs = self.binary(op, lhs, rhs);
             }
         } else {
+            // `&&` and `||` chains make one node of all their operands (the
+            // product of their automata is measured across all of them).
+            let mut operands = vec![lhs];
             while let Some(op) = self.peek().filter(|t| ops.contains(t)) {
                 self.pos += 1;
                 let rhs = self.operand(op, level + 1, depth)?;
-                lhs = self.binary(op, lhs, rhs);
+                if matches!(op, Tok::And | Tok::Or) {
+                    operands.push(rhs);
+                } else {
+                    lhs = self.binary(op, lhs, rhs);
+                    operands = vec![lhs];
+                }
+            }
+            if operands.len() > 1 {
+                let span = self.join(operands[0], operands[operands.len() - 1]);
+                let kind = if ops.contains(&Tok::And) {
+                    NodeKind::And(operands)
+                } else {
+                    NodeKind::Union(operands)
+                };
+                lhs = self.push(kind, span);
             }
         }
         Ok(lhs)

@@ -229,13 +229,16 @@ pub fn nearest(mission: &Mission, ast: &Ast, speed: f64, service: f64) -> Ast {
             _ => {}
         }
     }
-    ast.without_operands(|union, operand| {
+    let fixed = ast.without_operands(|union, operand| {
         let Some(kept) = keep.get(&union) else { return false };
         options.contains(&operand)
             && matches!(ast.node(operand).kind(), NodeKind::Symbol(s)
                 if !kept.contains(s)
                     && kept.iter().any(|k| mission.requests.origin(*k) == mission.requests.origin(*s)))
-    })
+    });
+    // Under a formula's complements, fewer choices may mean more words:
+    // keep the task's own words only.
+    if ast.uses_logic() { ast.and(&fixed) } else { fixed }
 }
 
 /// Symbol `s` served: each owner drives from where it was sent last to

@@ -229,6 +229,10 @@ pub enum Left {
     Impossible(Vec<Symbol>),
 }
 
+/// The most derivatives built to decide whether a formula's residual has a
+/// word without the lost robots' requests.
+const RESIDUAL_SEARCH: usize = 100_000;
+
 /// What is left of `task` after `progress`: the derivative by the served
 /// word, without the lost robots' requests, for the team standing where it
 /// stands.
@@ -259,7 +263,20 @@ pub fn residual(
         .expect("a non-empty derivative");
     let gone = |s: Symbol| mission.distribution.owners(s).iter().any(|&i| progress.lost[i]);
     let erase = |ast: &crate::automata::regex::Ast, drop: &dyn Fn(Symbol) -> bool| {
-        ast.substitute(|s| if drop(s) { vec![] } else { vec![s] })
+        if !ast.uses_logic() {
+            return ast.substitute(|s| if drop(s) { vec![] } else { vec![s] });
+        }
+        // A formula's words without the dropped requests: substituting ∅
+        // under a complement would add words, so intersect instead, and
+        // look for a word (within a bound; past it, the synthesis judges).
+        let keep: Vec<Symbol> = mission.alphabet.symbols().filter(|&s| !drop(s)).collect();
+        let left = ast.and(&crate::automata::regex::Ast::words_over(&keep));
+        let mut terms = Terms::new();
+        let (t, _) = terms.from_ast(&left);
+        match terms.shortest_word(t, &keep, RESIDUAL_SEARCH) {
+            Some(None) => None,
+            _ => Some(left),
+        }
     };
     let Some(left) = erase(&rest, &gone) else {
         // Which of the lost robots' requests every remaining way needs.

@@ -56,7 +56,9 @@ pub fn shape(ast: &Ast) -> Shape {
         }
         a.sort_unstable();
         a.dedup();
-        if let NodeKind::Shuffle(_) = kind {
+        // A shuffle's automaton, and a formula's intersection's, is the
+        // product of its operands'.
+        if let NodeKind::Shuffle(_) | NodeKind::And(_) = kind {
             let size = children
                 .iter()
                 .fold(1u64, |acc, c| acc.saturating_mul(alph[c.index()].len() as u64 + 1));

@@ -357,6 +357,22 @@ impl Ast {
         self.nodes.iter().any(|n| n.kind.is_logic())
     }
 
+    /// `(s1 + s2 + ...)*`: every word over `symbols` (`()` for none).
+    pub fn words_over(symbols: &[Symbol]) -> Ast {
+        let mut b = AstBuilder::default();
+        let leaves: Vec<NodeId> =
+            symbols.iter().map(|&s| b.push(NodeKind::Symbol(s), 0..0)).collect();
+        let root = match leaves.len() {
+            0 => b.push(NodeKind::Empty, 0..0),
+            1 => b.push(NodeKind::Star(leaves[0]), 0..0),
+            _ => {
+                let u = b.push(NodeKind::Union(leaves), 0..0);
+                b.push(NodeKind::Star(u), 0..0)
+            }
+        };
+        b.finish(root)
+    }
+
     /// The intersection of two expressions (their nodes side by side).
     pub fn and(&self, other: &Ast) -> Ast {
         let mut b = AstBuilder::default();

@@ -89,7 +89,8 @@ fn peak_kib() -> Option<u64> {
 fn run_case(case: Case) -> Result<ExitCode, CliError> {
     let g = mission(case.family, case.robots, 2, case.grid, 1);
     let m = Mission::parse(Path::new("generated.toml"), g.mission).map_err(CliError::Input)?;
-    let t = Task::for_mission(Path::new("generated.re"), g.task, &m).map_err(CliError::Input)?;
+    let t = Task::for_mission_as(Path::new("generated"), g.task, &m, g.logic)
+        .map_err(CliError::Input)?;
     let config = Config::default();
     let start = Instant::now();
     let s = if case.centralized {

@@ -19,7 +19,10 @@ pub fn run(args: &GenerateArgs) -> Result<ExitCode, CliError> {
     };
     std::fs::create_dir_all(&args.out).map_err(|e| io(&args.out, e))?;
     let mission_path = args.out.join("mission.toml");
-    let task_path = args.out.join("task.re");
+    let task_path = args.out.join(match g.logic {
+        crate::task::Logic::Regex => "task.re",
+        crate::task::Logic::Ltlf => "task.ltl",
+    });
     std::fs::write(&mission_path, &g.mission).map_err(|e| io(&mission_path, e))?;
     std::fs::write(&task_path, format!("{}\n", g.task)).map_err(|e| io(&task_path, e))?;
     println!(
