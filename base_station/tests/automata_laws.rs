@@ -113,6 +113,9 @@ fn language(ast: &Ast, bound: usize) -> HashSet<Word> {
                 l.insert(vec![]);
                 l
             }
+            k => panic!(
+                "this oracle enumerates regular expressions; formulas ({k:?}) have theirs in tests/tests/ltlf.rs"
+            ),
         };
         langs.push(l);
     }

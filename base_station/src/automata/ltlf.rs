@@ -36,7 +36,7 @@ use super::regex::{Ast, AstBuilder, NodeId, NodeKind};
 
 /// How deep a formula may nest (parentheses and operators): the parser and
 /// the derivatives recurse on it.
-pub const MAX_NESTING: usize = 500;
+pub const MAX_NESTING: usize = 256;
 
 /// A syntax error in a formula, with the byte range of the offending text.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -329,43 +329,46 @@ impl Parser<'_> {
         }
     }
 
-    fn formula(&mut self, level: usize, depth: usize) -> Result<NodeId, FormulaError> {
+    /// A formula whose binary operators bind at least as tightly as
+    /// level `min` of [`LEVELS`] (precedence climbing: two frames per
+    /// nesting, so [`MAX_NESTING`] fits any stack).
+    fn formula(&mut self, min: usize, depth: usize) -> Result<NodeId, FormulaError> {
         if depth > MAX_NESTING {
             return Err(self.too_deep());
         }
-        let Some(&(ops, right)) = LEVELS.get(level) else { return self.unary(depth) };
-        let mut lhs = self.formula(level + 1, depth + 1)?;
-        if right {
-            if let Some(op) = self.peek().filter(|t| ops.contains(t)) {
-                self.pos += 1;
-                let rhs = self.operand(op, level, depth)?;
-                lhs = self.binary(op, lhs, rhs);
+        let mut lhs = self.unary(depth)?;
+        // `&&` and `||` chains make one node of all their operands (the
+        // product of their automata is measured across all of them).
+        let mut chain: (Option<Tok>, Vec<NodeId>) = (None, Vec::new());
+        while let Some(op) = self.peek().filter(|&t| is_binary(t)) {
+            let (level, right) = level_of(op);
+            if level < min {
+                break;
             }
-        } else {
-            // `&&` and `||` chains make one node of all their operands (the
-            // product of their automata is measured across all of them).
-            let mut operands = vec![lhs];
-            while let Some(op) = self.peek().filter(|t| ops.contains(t)) {
-                self.pos += 1;
-                let rhs = self.operand(op, level + 1, depth)?;
+            self.pos += 1;
+            let rhs = self.operand(op, if right { level } else { level + 1 }, depth)?;
+            if matches!(op, Tok::And | Tok::Or) && chain.0 == Some(op) {
+                chain.1.push(rhs);
+            } else {
+                lhs = self.chain(lhs, std::mem::take(&mut chain));
                 if matches!(op, Tok::And | Tok::Or) {
-                    operands.push(rhs);
+                    chain = (Some(op), vec![rhs]);
                 } else {
                     lhs = self.binary(op, lhs, rhs);
-                    operands = vec![lhs];
                 }
             }
-            if operands.len() > 1 {
-                let span = self.join(operands[0], operands[operands.len() - 1]);
-                let kind = if ops.contains(&Tok::And) {
-                    NodeKind::And(operands)
-                } else {
-                    NodeKind::Union(operands)
-                };
-                lhs = self.push(kind, span);
-            }
         }
-        Ok(lhs)
+        Ok(self.chain(lhs, chain))
+    }
+
+    /// `lhs op rest[0] op rest[1] ..` as one node.
+    fn chain(&mut self, lhs: NodeId, (op, rest): (Option<Tok>, Vec<NodeId>)) -> NodeId {
+        let Some(&last) = rest.last() else { return lhs };
+        let span = self.join(lhs, last);
+        let mut all = vec![lhs];
+        all.extend(rest);
+        let kind = if op == Some(Tok::And) { NodeKind::And(all) } else { NodeKind::Union(all) };
+        self.push(kind, span)
     }
 
     /// The right operand of `op`, parsed at `level`.
@@ -490,7 +493,6 @@ impl Parser<'_> {
     }
 
     fn unexpected(&self, t: Tok, span: Range<usize>) -> FormulaError {
-        let _ = self.alphabet;
         match t {
             Tok::Close => error(span, "unbalanced `)`".into(), "no `(` to close", None),
             t if is_binary(t) => error(
@@ -501,10 +503,15 @@ impl Parser<'_> {
             ),
             t => error(
                 span,
-                format!(
-                    "expected an operator, found `{}`",
-                    if let Tok::Name(_) = t { "a request" } else { t.text() }
-                ),
+                match t {
+                    Tok::Name(s) => {
+                        format!(
+                            "expected an operator, found the request `{}`",
+                            self.alphabet.name(s)
+                        )
+                    }
+                    t => format!("expected an operator, found `{}`", t.text()),
+                },
                 "two formulas side by side",
                 Some("join formulas with an operator such as `&&`, `||` or `U`".into()),
             ),
@@ -514,6 +521,16 @@ impl Parser<'_> {
 
 fn is_binary(t: Tok) -> bool {
     LEVELS.iter().any(|(ops, _)| ops.contains(&t))
+}
+
+/// The level of the binary operator `t` in [`LEVELS`], and whether it
+/// groups to the right.
+fn level_of(t: Tok) -> (usize, bool) {
+    LEVELS
+        .iter()
+        .enumerate()
+        .find(|(_, (ops, _))| ops.contains(&t))
+        .map_or((0, false), |(i, (_, right))| (i, *right))
 }
 
 /// Parses the LTLf formula `src` over the requests of `alphabet` into the
@@ -542,4 +559,101 @@ pub fn parse(src: &str, alphabet: &Alphabet) -> Result<Ast, FormulaError> {
     let nonempty = p.push(NodeKind::Not(eps), span.clone());
     let top = p.push(NodeKind::And(vec![root, nonempty]), span);
     Ok(p.b.finish(top))
+}
+
+#[cfg(test)]
+mod test {
+    use super::*;
+
+    fn alpha() -> Alphabet {
+        Alphabet::new(["L1", "L2", "H1", "F1", "a-b"]).unwrap()
+    }
+
+    fn err(src: &str) -> FormulaError {
+        parse(src, &alpha()).unwrap_err()
+    }
+
+    #[test]
+    fn errors_point_at_the_offending_text() {
+        let cases: [(&str, &str, std::ops::Range<usize>); 11] = [
+            ("", "the task is empty", 0..0),
+            ("F L9", "unknown request `L9`", 2..4),
+            ("F L1 &&", "missing operand after `&&`", 5..7),
+            ("&& L1", "missing operand before `&&`", 0..2),
+            ("(F L1", "unclosed `(`", 0..1),
+            ("F L1)", "unbalanced `)`", 4..5),
+            ("L1 L2", "expected an operator, found the request `L2`", 3..5),
+            ("L1 ^ L2", "unexpected character `^`", 3..4),
+            ("()", "empty parentheses", 0..2),
+            ("\"L1", "unclosed `\"`", 0..3),
+            ("X", "missing operand after `X`", 0..1),
+        ];
+        for (src, message, span) in cases {
+            let e = err(src);
+            assert_eq!(e.message, message, "{src:?}");
+            assert_eq!(e.span, span, "{src:?}");
+        }
+        assert_eq!(
+            err("FL1").help.as_deref(),
+            Some("write `F L1`: an operator and a request are separate words")
+        );
+        assert_eq!(err("G L3").help.as_deref(), Some("did you mean `L1`?"));
+    }
+
+    #[test]
+    fn names_that_clash_with_operators_are_quoted_and_names_keep_their_characters() {
+        assert!(parse("F \"F1\" && a-b -> L1", &alpha()).is_ok());
+        // `F1` is a declared request, not `F` and `1`.
+        assert!(parse("F1", &alpha()).is_ok());
+        // `a-b->L1`: the name stops before `->`.
+        assert!(parse("a-b->L1", &alpha()).is_ok());
+    }
+
+    #[test]
+    fn nesting_is_bounded_not_a_stack_overflow() {
+        let deep = format!("{}L1{}", "(".repeat(100_000), ")".repeat(100_000));
+        assert!(err(&deep).message.contains("nests deeper"));
+        let deep = format!("{}L1", "X ".repeat(100_000));
+        assert!(err(&deep).message.contains("nests deeper"));
+        let ok = format!("{}L1{}", "(".repeat(MAX_NESTING - 2), ")".repeat(MAX_NESTING - 2));
+        assert!(parse(&ok, &alpha()).is_ok());
+        let ok = format!("{}L1", "F !X ".repeat(MAX_NESTING / 3 - 1));
+        let ast = parse(&ok, &alpha()).unwrap();
+        // The derivatives recurse on it too.
+        assert!(crate::automata::compile::min_dfa(&ast, &alpha()).is_ok());
+        let chain = vec!["L1"; 2 * MAX_NESTING].join(" U ");
+        assert!(err(&chain).message.contains("nests deeper"));
+    }
+
+    #[test]
+    fn precedence_is_ltlf2dfas() {
+        let a = Alphabet::new(["a", "b", "c"]).unwrap();
+        let dfa = |src: &str| {
+            crate::automata::compile::min_dfa(&parse(src, &a).unwrap(), &a).unwrap().canonical()
+        };
+        for (loose, grouped) in [
+            ("a || b && c", "a || (b && c)"),
+            ("!a U b", "(!a) U b"),
+            ("a -> b -> c", "a -> (b -> c)"),
+            ("a U b U c", "a U (b U c)"),
+            ("a && b U c", "a && (b U c)"),
+            ("a U b R c", "a U (b R c)"),
+            ("F a && G !b", "(F a) && (G (!b))"),
+            ("X a || WX b -> c", "((X a) || (WX b)) -> c"),
+            ("a <-> b || c", "a <-> (b || c)"),
+            ("a W b U c", "a W (b U c)"),
+        ] {
+            assert_eq!(dfa(loose), dfa(grouped), "{loose}");
+        }
+        assert_ne!(dfa("a U b U c"), dfa("(a U b) U c"));
+    }
+
+    #[test]
+    fn chains_of_conjunctions_make_one_node() {
+        let ast = parse("F L1 && F L2 && F H1", &alpha()).unwrap();
+        // The root: the formula && !(); the formula: one && of three.
+        let NodeKind::And(top) = ast.node(ast.root()).kind() else { panic!() };
+        let NodeKind::And(parts) = ast.node(top[0]).kind() else { panic!() };
+        assert_eq!(parts.len(), 3);
+    }
 }
