@@ -211,3 +211,81 @@ pub fn words(k: usize, bound: usize) -> Vec<Vec<Symbol>> {
 pub fn cases(default: u32) -> u32 {
     std::env::var("PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(default)
 }
+
+/// A formula of LTL over finite runs, as a brute-force evaluator sees it:
+/// the semantics by the definitions, sharing no code with the translation.
+#[derive(Clone, Debug)]
+pub enum F {
+    Prop(usize),
+    True,
+    False,
+    Last,
+    Not(Box<F>),
+    And(Box<F>, Box<F>),
+    Or(Box<F>, Box<F>),
+    Implies(Box<F>, Box<F>),
+    Iff(Box<F>, Box<F>),
+    Next(Box<F>),
+    WeakNext(Box<F>),
+    Eventually(Box<F>),
+    Always(Box<F>),
+    Until(Box<F>, Box<F>),
+    Release(Box<F>, Box<F>),
+    WeakUntil(Box<F>, Box<F>),
+}
+
+impl F {
+    /// The formula in the task syntax, fully parenthesized.
+    pub fn text(&self, names: &[&str]) -> String {
+        let b = |x: &F, op: &str, y: &F| format!("({} {op} {})", x.text(names), y.text(names));
+        match self {
+            F::Prop(i) => names[*i].to_owned(),
+            F::True => "true".into(),
+            F::False => "false".into(),
+            F::Last => "last".into(),
+            F::Not(x) => format!("!{}", x.text(names)),
+            F::Next(x) => format!("X {}", x.text(names)),
+            F::WeakNext(x) => format!("WX {}", x.text(names)),
+            F::Eventually(x) => format!("F {}", x.text(names)),
+            F::Always(x) => format!("G {}", x.text(names)),
+            F::And(x, y) => b(x, "&&", y),
+            F::Or(x, y) => b(x, "||", y),
+            F::Implies(x, y) => b(x, "->", y),
+            F::Iff(x, y) => b(x, "<->", y),
+            F::Until(x, y) => b(x, "U", y),
+            F::Release(x, y) => b(x, "R", y),
+            F::WeakUntil(x, y) => b(x, "W", y),
+        }
+    }
+
+    /// `w, i |= self` by the definitions (w non-empty, i < |w|).
+    pub fn holds(&self, w: &[usize], i: usize) -> bool {
+        let n = w.len();
+        match self {
+            F::Prop(p) => w[i] == *p,
+            F::True => true,
+            F::False => false,
+            F::Last => i + 1 == n,
+            F::Not(x) => !x.holds(w, i),
+            F::And(x, y) => x.holds(w, i) && y.holds(w, i),
+            F::Or(x, y) => x.holds(w, i) || y.holds(w, i),
+            F::Implies(x, y) => !x.holds(w, i) || y.holds(w, i),
+            F::Iff(x, y) => x.holds(w, i) == y.holds(w, i),
+            F::Next(x) => i + 1 < n && x.holds(w, i + 1),
+            F::WeakNext(x) => i + 1 >= n || x.holds(w, i + 1),
+            F::Eventually(x) => (i..n).any(|j| x.holds(w, j)),
+            F::Always(x) => (i..n).all(|j| x.holds(w, j)),
+            F::Until(x, y) => (i..n).any(|j| y.holds(w, j) && (i..j).all(|k| x.holds(w, k))),
+            F::Release(x, y) => (i..n).all(|j| y.holds(w, j) || (i..j).any(|k| x.holds(w, k))),
+            F::WeakUntil(x, y) => {
+                F::Until(x.clone(), y.clone()).holds(w, i) || (i..n).all(|j| x.holds(w, j))
+            }
+        }
+    }
+
+    /// `true` when the run `w` (never empty) satisfies the formula.
+    pub fn satisfied_by(&self, w: &[Symbol]) -> bool {
+        let w: Vec<usize> = w.iter().map(|s| s.index()).collect();
+        !w.is_empty() && self.holds(&w, 0)
+    }
+}

@@ -9,112 +9,14 @@
 //! minimal DFA's language must be.
 
 use proptest::prelude::*;
+
+mod common;
+
+use common::formula;
 use rule_station::automata::derive::Terms;
 use rule_station::automata::{
     Alphabet, Distribution, Symbol, SymbolSet, check_trace_closed, determinize, minimize,
 };
-
-/// A formula, as the evaluator sees it.
-#[derive(Clone, Debug)]
-enum F {
-    Prop(usize),
-    True,
-    False,
-    Last,
-    Not(Box<F>),
-    And(Box<F>, Box<F>),
-    Or(Box<F>, Box<F>),
-    Implies(Box<F>, Box<F>),
-    Iff(Box<F>, Box<F>),
-    Next(Box<F>),
-    WeakNext(Box<F>),
-    Eventually(Box<F>),
-    Always(Box<F>),
-    Until(Box<F>, Box<F>),
-    Release(Box<F>, Box<F>),
-    WeakUntil(Box<F>, Box<F>),
-}
-
-const NAMES: [&str; 3] = ["a", "b", "c"];
-
-impl F {
-    /// The formula in the task syntax, fully parenthesized.
-    fn text(&self) -> String {
-        let b = |x: &F, op: &str, y: &F| format!("({} {op} {})", x.text(), y.text());
-        match self {
-            F::Prop(i) => NAMES[*i].to_owned(),
-            F::True => "true".into(),
-            F::False => "false".into(),
-            F::Last => "last".into(),
-            F::Not(x) => format!("!{}", x.text()),
-            F::Next(x) => format!("X {}", x.text()),
-            F::WeakNext(x) => format!("WX {}", x.text()),
-            F::Eventually(x) => format!("F {}", x.text()),
-            F::Always(x) => format!("G {}", x.text()),
-            F::And(x, y) => b(x, "&&", y),
-            F::Or(x, y) => b(x, "||", y),
-            F::Implies(x, y) => b(x, "->", y),
-            F::Iff(x, y) => b(x, "<->", y),
-            F::Until(x, y) => b(x, "U", y),
-            F::Release(x, y) => b(x, "R", y),
-            F::WeakUntil(x, y) => b(x, "W", y),
-        }
-    }
-
-    /// `w, i |= self` by the definitions (w non-empty, i < |w|).
-    fn holds(&self, w: &[usize], i: usize) -> bool {
-        let n = w.len();
-        match self {
-            F::Prop(p) => w[i] == *p,
-            F::True => true,
-            F::False => false,
-            F::Last => i + 1 == n,
-            F::Not(x) => !x.holds(w, i),
-            F::And(x, y) => x.holds(w, i) && y.holds(w, i),
-            F::Or(x, y) => x.holds(w, i) || y.holds(w, i),
-            F::Implies(x, y) => !x.holds(w, i) || y.holds(w, i),
-            F::Iff(x, y) => x.holds(w, i) == y.holds(w, i),
-            F::Next(x) => i + 1 < n && x.holds(w, i + 1),
-            F::WeakNext(x) => i + 1 >= n || x.holds(w, i + 1),
-            F::Eventually(x) => (i..n).any(|j| x.holds(w, j)),
-            F::Always(x) => (i..n).all(|j| x.holds(w, j)),
-            F::Until(x, y) => (i..n).any(|j| y.holds(w, j) && (i..j).all(|k| x.holds(w, k))),
-            F::Release(x, y) => (i..n).all(|j| y.holds(w, j) || (i..j).any(|k| x.holds(w, k))),
-            F::WeakUntil(x, y) => {
-                F::Until(x.clone(), y.clone()).holds(w, i) || (i..n).all(|j| x.holds(w, j))
-            }
-        }
-    }
-}
-
-fn formula() -> impl Strategy<Value = F> {
-    let leaf = prop_oneof![
-        6 => (0..3usize).prop_map(F::Prop),
-        1 => Just(F::True),
-        1 => Just(F::False),
-        1 => Just(F::Last),
-    ];
-    leaf.prop_recursive(4, 14, 2, |inner| {
-        let u = |f: fn(Box<F>) -> F| inner.clone().prop_map(move |x| f(Box::new(x)));
-        let b = |f: fn(Box<F>, Box<F>) -> F| {
-            (inner.clone(), inner.clone()).prop_map(move |(x, y)| f(Box::new(x), Box::new(y)))
-        };
-        prop_oneof![
-            u(F::Not),
-            u(F::Next),
-            u(F::WeakNext),
-            u(F::Eventually),
-            u(F::Always),
-            b(F::And),
-            b(F::Or),
-            b(F::Implies),
-            b(F::Iff),
-            b(F::Until),
-            b(F::Release),
-            b(F::WeakUntil),
-        ]
-    })
-}
 
 /// Every word over three requests of length 1 to `len`.
 fn words(len: usize) -> Vec<Vec<usize>> {
@@ -145,8 +47,8 @@ proptest! {
 
     #[test]
     fn the_translation_accepts_exactly_the_runs_that_satisfy_the_formula(f in formula(), shared in any::<bool>()) {
-        let alpha = Alphabet::new(NAMES).unwrap();
-        let text = f.text();
+        let alpha = Alphabet::new(common::NAMES).unwrap();
+        let text = f.text(&common::NAMES);
         let ast = rule_station::automata::ltlf::parse(&text, &alpha).unwrap();
         let dfa = rule_station::automata::compile::min_dfa(&ast, &alpha).unwrap();
         let nfa = rule_station::automata::Nfa::thompson(&ast, alpha.full_set()).unwrap();
@@ -186,7 +88,7 @@ proptest! {
 
 #[test]
 fn the_certificate_proves_the_patterns_that_only_count() {
-    let alpha = Alphabet::new(NAMES).unwrap();
+    let alpha = Alphabet::new(common::NAMES).unwrap();
     let dist = Distribution::new(
         3,
         vec![SymbolSet::new(3, [sym(0), sym(2)]), SymbolSet::new(3, [sym(1), sym(2)])],

@@ -15,6 +15,9 @@
 //!   neither was bounded, never "no solution exists" where the explicit one
 //!   has plans, Theorem 1 on the on-demand plans by brute force, and "no
 //!   solution exists" confirmed by brute force.
+//! - The same for tasks written as formulas of LTLf: random formulas of
+//!   every operator, judged by a brute-force evaluator of the semantics
+//!   (`rule_tests::F`) rather than by any automaton of the code under test.
 
 use proptest::prelude::*;
 use rule_station::automata::regex::parse;
@@ -22,14 +25,20 @@ use rule_station::automata::{Nfa, Symbol};
 use rule_station::mission::Mission;
 use rule_station::synthesis::{Config, Construction, Status, Synthesis, synthesize};
 use rule_station::task::Task;
-use rule_tests::{assert_ms_plan, interleavings, team_can_serve, words};
+use rule_tests::{F, assert_ms_plan, interleavings, team_can_serve, words};
 
 mod common;
 
 use common::NAMES;
 
-fn regex_text() -> impl Strategy<Value = String> {
-    common::regex_text(10, true)
+/// A task: its text, and the formula when it is one (`None`: a regular
+/// expression).
+fn regex_text() -> BoxedStrategy<(String, Option<F>)> {
+    common::regex_text(10, true).prop_map(|t| (t, None)).boxed()
+}
+
+fn formula_text() -> BoxedStrategy<(String, Option<F>)> {
+    common::formula().prop_map(|f| (f.text(&NAMES), Some(f))).boxed()
 }
 
 #[derive(Debug, Clone)]
@@ -43,10 +52,54 @@ struct Spec {
     starts: Vec<usize>,
     avoid: Vec<Option<usize>>,
     task: String,
+    formula: Option<F>,
+}
+
+impl Spec {
+    fn logic(&self) -> rule_station::task::Logic {
+        if self.formula.is_some() {
+            rule_station::task::Logic::Ltlf
+        } else {
+            rule_station::task::Logic::Regex
+        }
+    }
+
+    fn parse(&self, mission: &Mission) -> Task {
+        Task::parse_as(
+            std::path::Path::new("random"),
+            self.task.clone(),
+            &mission.alphabet,
+            self.logic(),
+        )
+        .unwrap_or_else(|e| panic!("{e}\n{}", self.task))
+    }
+
+    /// The oracle: the regular expression's Thompson NFA, or the
+    /// formula's brute-force evaluator.
+    fn oracle(&self, mission: &Mission) -> Box<dyn Fn(&[Symbol]) -> bool> {
+        match &self.formula {
+            Some(f) => {
+                let f = f.clone();
+                Box::new(move |w| f.satisfied_by(w))
+            }
+            None => {
+                let nfa = Nfa::thompson(
+                    &parse(&self.task, &mission.alphabet).unwrap(),
+                    mission.alphabet.full_set(),
+                )
+                .unwrap();
+                Box::new(move |w| nfa.accepts(w))
+            }
+        }
+    }
 }
 
 fn spec() -> impl Strategy<Value = Spec> {
-    (2usize..=5, 2usize..=3).prop_flat_map(|(n, robots)| {
+    spec_with(regex_text())
+}
+
+fn spec_with(tasks: BoxedStrategy<(String, Option<F>)>) -> impl Strategy<Value = Spec> {
+    (2usize..=5, 2usize..=3).prop_flat_map(move |(n, robots)| {
         (
             proptest::collection::vec(prop::bool::weighted(0.45), n * n),
             proptest::collection::vec((0..n, prop::option::weighted(0.2, 0..n)), 3),
@@ -54,19 +107,22 @@ fn spec() -> impl Strategy<Value = Spec> {
             proptest::collection::vec(any::<u8>(), robots),
             proptest::collection::vec(0..n, robots),
             proptest::collection::vec(prop::option::weighted(0.3, 0..n), robots),
-            regex_text(),
+            tasks.clone(),
         )
-            .prop_map(move |(edges, locations, owner, extra, starts, avoid, task)| Spec {
-                vertices: n,
-                edges,
-                locations,
-                robots,
-                owner,
-                extra,
-                starts,
-                avoid,
-                task,
-            })
+            .prop_map(
+                move |(edges, locations, owner, extra, starts, avoid, (task, formula))| Spec {
+                    vertices: n,
+                    edges,
+                    locations,
+                    robots,
+                    owner,
+                    extra,
+                    starts,
+                    avoid,
+                    task,
+                    formula,
+                },
+            )
     })
 }
 
@@ -105,9 +161,12 @@ fn mission_toml(s: &Spec) -> String {
 
 /// Plans {w|Sigma_i} that every robot can implement and whose every
 /// interleaving the task accepts, found by brute force over short words.
-fn brute_force_solution(mission: &Mission, nfa: &Nfa) -> Option<Vec<Symbol>> {
+fn brute_force_solution(
+    mission: &Mission,
+    accepts: &dyn Fn(&[Symbol]) -> bool,
+) -> Option<Vec<Symbol>> {
     words(3, 4).into_iter().find(|w| {
-        if !nfa.accepts(w) {
+        if !accepts(w) {
             return false;
         }
         let plans: Vec<Vec<Symbol>> = mission
@@ -116,7 +175,7 @@ fn brute_force_solution(mission: &Mission, nfa: &Nfa) -> Option<Vec<Symbol>> {
             .iter()
             .map(|p| w.iter().copied().filter(|&s| p.contains(s)).collect())
             .collect();
-        team_can_serve(mission, w) && interleavings(mission, &plans).iter().all(|u| nfa.accepts(u))
+        team_can_serve(mission, w) && interleavings(mission, &plans).iter().all(|u| accepts(u))
     })
 }
 
@@ -132,9 +191,7 @@ fn check_theorem_1(
     mission: &Mission,
     s: &Synthesis,
 ) -> Result<(), TestCaseError> {
-    let nfa =
-        Nfa::thompson(&parse(&spec.task, &mission.alphabet).unwrap(), mission.alphabet.full_set())
-            .unwrap();
+    let accepts = spec.oracle(mission);
     for (i, p) in s.robots.iter().enumerate() {
         assert_ms_plan(mission, i, &p.ms_plan);
     }
@@ -142,7 +199,7 @@ fn check_theorem_1(
     let team = interleavings(mission, &plans);
     prop_assert!(!team.is_empty(), "deadlock for {}\n{}", spec.task, toml);
     for w in &team {
-        prop_assert!(nfa.accepts(w), "team word {:?} rejected by {}\n{}", w, spec.task, toml);
+        prop_assert!(accepts(w), "team word {:?} rejected by {}\n{}", w, spec.task, toml);
         prop_assert!(s.accepts(w));
     }
     let config = sim_hal::SimConfig { seed: spec.extra[0].into(), loss: 0.2, ..Default::default() };
@@ -168,64 +225,115 @@ proptest! {
 
     #[test]
     fn theorem_1_and_completeness(spec in spec()) {
-        let toml = mission_toml(&spec);
-        let mission = Mission::parse(std::path::Path::new("random.toml"), toml.clone())
-            .unwrap_or_else(|e| panic!("{e}\n{toml}"));
-        let task = Task::parse(std::path::Path::new("random.re"), spec.task.clone(), &mission.alphabet).unwrap();
-        let nfa = Nfa::thompson(&parse(&spec.task, &mission.alphabet).unwrap(), mission.alphabet.full_set()).unwrap();
-        let s = synthesize(&mission, &task, &Config { search_depth: 8, search_words: 100_000, ..Config::default() }).unwrap();
-        if s.status == Status::Ok {
-            prop_assert!(s.method.is_some());
-            check_theorem_1(&spec, &toml, &mission, &s)?;
-        } else {
-            prop_assert!(s.reason.is_some());
-            let bounded = s.search.is_some_and(|r| r.words_checked >= 100_000);
-            if !bounded {
-                let found = brute_force_solution(&mission, &nfa);
-                prop_assert!(
-                    found.is_none(),
-                    "the compiler said {:?} ({:?}) but {:?} works for {}\n{}",
-                    s.status, s.reason, found, spec.task, toml
-                );
-            }
-        }
+        theorem_1_and_completeness_of(&spec)?;
+    }
+
+    #[test]
+    fn theorem_1_and_completeness_for_formulas(spec in spec_with(formula_text())) {
+        theorem_1_and_completeness_of(&spec)?;
+    }
+
+    #[test]
+    fn on_demand_synthesis_agrees_with_the_explicit_one_for_formulas(spec in spec_with(formula_text())) {
+        on_demand_agrees_with_explicit(&spec)?;
     }
 
     #[test]
     fn on_demand_synthesis_agrees_with_the_explicit_one(spec in spec()) {
-        // The on-demand pipeline forced on small tasks, against the paper's
-        // steps literally (eager minimal DFAs): the same answer where
-        // neither was bounded; its plans judged by the independent oracle
-        // (Theorem 1 by brute force); "no solution exists" checked by brute
-        // force too.
-        let toml = mission_toml(&spec);
-        let mission = Mission::parse(std::path::Path::new("random.toml"), toml.clone()).unwrap();
-        let task = Task::parse(std::path::Path::new("random.re"), spec.task.clone(), &mission.alphabet).unwrap();
-        let base = Config { search_depth: 8, ..Config::default() };
-        let lazy = synthesize(&mission, &task, &Config { construction: Construction::OnDemand, ..base }).unwrap();
-        let explicit = synthesize(&mission, &task, &Config { construction: Construction::Explicit, ..base }).unwrap();
-        let decided = |s: &Synthesis| s.status != Status::NoSolutionFound;
-        if decided(&lazy) && decided(&explicit) {
-            prop_assert_eq!(lazy.status, explicit.status,
-                "on demand {:?} ({:?}), explicit {:?} ({:?}) for {}\n{}",
-                lazy.status, lazy.reason, explicit.status, explicit.reason, spec.task, toml);
-        }
-        if explicit.status == Status::Ok {
-            prop_assert!(lazy.status != Status::NoSolutionExists,
-                "on demand says none exists ({:?}) for {}\n{}", lazy.reason, spec.task, toml);
-        }
-        match lazy.status {
-            Status::Ok => {
-                prop_assert!(lazy.automata.global.is_none(), "not built on demand");
-                check_theorem_1(&spec, &toml, &mission, &lazy)?;
-            }
-            Status::NoSolutionExists => {
-                let nfa = Nfa::thompson(&parse(&spec.task, &mission.alphabet).unwrap(), mission.alphabet.full_set()).unwrap();
-                let found = brute_force_solution(&mission, &nfa);
-                prop_assert!(found.is_none(), "on demand said none exists ({:?}) but {:?} works for {}\n{}",
-                    lazy.reason, found, spec.task, toml);
-            }
-            Status::NoSolutionFound => prop_assert!(lazy.reason.is_some()),
+        on_demand_agrees_with_explicit(&spec)?;
+    }
+}
+
+fn theorem_1_and_completeness_of(spec: &Spec) -> Result<(), TestCaseError> {
+    let toml = mission_toml(spec);
+    let mission = Mission::parse(std::path::Path::new("random.toml"), toml.clone())
+        .unwrap_or_else(|e| panic!("{e}\n{toml}"));
+    let task = spec.parse(&mission);
+    let accepts = spec.oracle(&mission);
+    let s = synthesize(
+        &mission,
+        &task,
+        &Config { search_depth: 8, search_words: 100_000, ..Config::default() },
+    )
+    .unwrap();
+    if s.status == Status::Ok {
+        prop_assert!(s.method.is_some());
+        check_theorem_1(spec, &toml, &mission, &s)?;
+    } else {
+        prop_assert!(s.reason.is_some());
+        let bounded = s.search.is_some_and(|r| r.words_checked >= 100_000);
+        if !bounded {
+            let found = brute_force_solution(&mission, &*accepts);
+            prop_assert!(
+                found.is_none(),
+                "the compiler said {:?} ({:?}) but {:?} works for {}\n{}",
+                s.status,
+                s.reason,
+                found,
+                spec.task,
+                toml
+            );
         }
     }
+    Ok(())
+}
+
+fn on_demand_agrees_with_explicit(spec: &Spec) -> Result<(), TestCaseError> {
+    // The on-demand pipeline forced on small tasks, against the paper's
+    // steps literally (eager minimal DFAs): the same answer where
+    // neither was bounded; its plans judged by the independent oracle
+    // (Theorem 1 by brute force); "no solution exists" checked by brute
+    // force too.
+    let toml = mission_toml(spec);
+    let mission = Mission::parse(std::path::Path::new("random.toml"), toml.clone()).unwrap();
+    let task = spec.parse(&mission);
+    let base = Config { search_depth: 8, ..Config::default() };
+    let lazy =
+        synthesize(&mission, &task, &Config { construction: Construction::OnDemand, ..base })
+            .unwrap();
+    let explicit =
+        synthesize(&mission, &task, &Config { construction: Construction::Explicit, ..base })
+            .unwrap();
+    let decided = |s: &Synthesis| s.status != Status::NoSolutionFound;
+    if decided(&lazy) && decided(&explicit) {
+        prop_assert_eq!(
+            lazy.status,
+            explicit.status,
+            "on demand {:?} ({:?}), explicit {:?} ({:?}) for {}\n{}",
+            lazy.status,
+            lazy.reason,
+            explicit.status,
+            explicit.reason,
+            spec.task,
+            toml
+        );
+    }
+    if explicit.status == Status::Ok {
+        prop_assert!(
+            lazy.status != Status::NoSolutionExists,
+            "on demand says none exists ({:?}) for {}\n{}",
+            lazy.reason,
+            spec.task,
+            toml
+        );
+    }
+    match lazy.status {
+        Status::Ok => {
+            prop_assert!(lazy.automata.global.is_none(), "not built on demand");
+            check_theorem_1(spec, &toml, &mission, &lazy)?;
+        }
+        Status::NoSolutionExists => {
+            let found = brute_force_solution(&mission, &*spec.oracle(&mission));
+            prop_assert!(
+                found.is_none(),
+                "on demand said none exists ({:?}) but {:?} works for {}\n{}",
+                lazy.reason,
+                found,
+                spec.task,
+                toml
+            );
+        }
+        Status::NoSolutionFound => prop_assert!(lazy.reason.is_some()),
+    }
+    Ok(())
 }
