@@ -39,15 +39,21 @@ use rule_station::synthesis::motion::MsEntry;
 use rule_station::synthesis::replan::{Progress, replan};
 use rule_station::synthesis::{Config, Objective, Status, synthesize};
 use rule_station::task::Task;
-use rule_tests::{assert_ms_plan, interleavings, team_can_serve, words};
+use rule_tests::{F, assert_ms_plan, interleavings, team_can_serve, words};
 use shared_proto::table::Action;
 
 mod common;
 
 use common::NAMES;
 
-fn regex_text() -> impl Strategy<Value = String> {
-    common::regex_text(8, false)
+/// A task: its text, and the formula when it is one (`None`: a regular
+/// expression).
+fn regex_text() -> BoxedStrategy<(String, Option<F>)> {
+    common::regex_text(8, false).prop_map(|t| (t, None)).boxed()
+}
+
+fn formula_text() -> BoxedStrategy<(String, Option<F>)> {
+    common::formula().prop_map(|f| (f.text(&NAMES), Some(f))).boxed()
 }
 
 #[derive(Debug, Clone)]
@@ -64,10 +70,87 @@ struct Spec {
     can: Vec<bool>,
     starts: Vec<usize>,
     task: String,
+    formula: Option<F>,
+}
+
+impl Spec {
+    fn logic(&self) -> rule_station::task::Logic {
+        if self.formula.is_some() {
+            rule_station::task::Logic::Ltlf
+        } else {
+            rule_station::task::Logic::Regex
+        }
+    }
+
+    fn task(&self, mission: &Mission) -> Task {
+        Task::for_mission_as(Path::new("random"), self.task.clone(), mission, self.logic())
+            .unwrap_or_else(|e| panic!("{e}\n{}", self.task))
+    }
+}
+
+/// The task over the declared requests, independent of the copies and of
+/// the derivatives: a regular expression's Thompson NFA, or a formula's
+/// brute-force evaluator.
+enum Oracle {
+    Nfa(Nfa),
+    Formula(F),
+}
+
+impl Oracle {
+    fn of(spec: &Spec, mission: &Mission) -> Oracle {
+        match &spec.formula {
+            Some(f) => Oracle::Formula(f.clone()),
+            None => Oracle::Nfa(
+                Nfa::thompson(
+                    &parse(&spec.task, &mission.requests.names).unwrap(),
+                    mission.requests.names.full_set(),
+                )
+                .unwrap(),
+            ),
+        }
+    }
+
+    fn accepts(&self, w: &[Symbol]) -> bool {
+        match self {
+            Oracle::Nfa(n) => n.accepts(w),
+            Oracle::Formula(f) => f.satisfied_by(w),
+        }
+    }
+
+    /// `true` when some continuation over `allowed` of `prefix` is
+    /// accepted (for a formula, among those of up to 6 requests).
+    fn continues(&self, prefix: &[Symbol], allowed: &[Symbol]) -> bool {
+        match self {
+            Oracle::Nfa(n) => accepts_some_continuation(n, prefix, allowed),
+            Oracle::Formula(f) => {
+                let mut layer = vec![prefix.to_vec()];
+                for _ in 0..=6 {
+                    if layer.iter().any(|w| f.satisfied_by(w)) {
+                        return true;
+                    }
+                    layer = layer
+                        .iter()
+                        .flat_map(|w| {
+                            allowed.iter().map(move |&a| {
+                                let mut v = w.clone();
+                                v.push(a);
+                                v
+                            })
+                        })
+                        .collect();
+                }
+                false
+            }
+        }
+    }
 }
 
 fn spec() -> impl Strategy<Value = Spec> {
-    (2usize..=4, 2usize..=3).prop_flat_map(|(n, robots)| {
+    spec_with(regex_text())
+}
+
+fn spec_with(tasks: BoxedStrategy<(String, Option<F>)>) -> impl Strategy<Value = Spec> {
+    (2usize..=4, 2usize..=3).prop_flat_map(move |(n, robots)| {
         (
             proptest::collection::vec(prop::bool::weighted(0.5), n * n),
             proptest::collection::vec(0..n, 3),
@@ -75,16 +158,29 @@ fn spec() -> impl Strategy<Value = Spec> {
             proptest::collection::vec(1u8..(1 << robots), 3),
             proptest::collection::vec(prop::bool::weighted(0.7), robots),
             proptest::collection::vec(0..n, robots),
-            regex_text(),
+            tasks.clone(),
         )
-            .prop_map(move |(edges, locations, count, fixed, mut can, starts, task)| {
-                // Enough capable robots for every team size asked.
-                let need = count.iter().flatten().copied().max().unwrap_or(0);
-                for c in can.iter_mut().take(need) {
-                    *c = true;
-                }
-                Spec { vertices: n, edges, locations, robots, count, fixed, can, starts, task }
-            })
+            .prop_map(
+                move |(edges, locations, count, fixed, mut can, starts, (task, formula))| {
+                    // Enough capable robots for every team size asked.
+                    let need = count.iter().flatten().copied().max().unwrap_or(0);
+                    for c in can.iter_mut().take(need) {
+                        *c = true;
+                    }
+                    Spec {
+                        vertices: n,
+                        edges,
+                        locations,
+                        robots,
+                        count,
+                        fixed,
+                        can,
+                        starts,
+                        task,
+                        formula,
+                    }
+                },
+            )
     })
 }
 
@@ -175,7 +271,7 @@ fn declared(mission: &Mission, w: &[Symbol]) -> Vec<Symbol> {
 /// Plans over the copies, by brute force over words of length <= 4: a
 /// word of copies whose declared requests the task accepts, that the team
 /// can serve, and whose every interleaving the task accepts.
-fn brute_force_solution(mission: &Mission, nfa: &Nfa) -> Option<Vec<Symbol>> {
+fn brute_force_solution(mission: &Mission, nfa: &Oracle) -> Option<Vec<Symbol>> {
     let all = words(mission.alphabet.len(), 4);
     all.into_iter().find(|w| {
         if !nfa.accepts(&declared(mission, w)) {
@@ -197,77 +293,110 @@ proptest! {
 
     #[test]
     fn allocation_agrees_with_every_assignment_and_brute_force(spec in spec()) {
-        let toml = mission_toml(&spec, &[]);
-        let mission = Mission::parse(Path::new("alloc.toml"), toml.clone())
-            .unwrap_or_else(|e| panic!("{e}\n{toml}"));
-        let task = Task::for_mission(Path::new("alloc.re"), spec.task.clone(), &mission).unwrap();
-        let s = synthesize(&mission, &task, &config()).unwrap();
-        // The task over the declared requests, independent of the copies.
-        let nfa = Nfa::thompson(
-            &parse(&spec.task, &mission.requests.names).unwrap(),
-            mission.requests.names.full_set(),
-        ).unwrap();
+        allocation_agrees(&spec)?;
+    }
 
-        // Every assignment of fixed teams, as a mission of its own.
-        let mut fixed_ok = None;
-        for assign in assignments(&spec) {
-            let t = mission_toml(&spec, &assign);
-            let m = Mission::parse(Path::new("fixed.toml"), t.clone()).unwrap();
-            let task = Task::for_mission(Path::new("fixed.re"), spec.task.clone(), &m).unwrap();
-            let f = synthesize(&m, &task, &config()).unwrap();
-            if f.status == Status::Ok {
-                fixed_ok = Some(t);
-                break;
-            }
-        }
-        if let Some(t) = &fixed_ok {
-            prop_assert_eq!(s.status, Status::Ok,
-                "{:?} ({:?}) though a fixed assignment has plans for {}\n{}\nthe assignment:\n{}",
-                s.status, s.reason, spec.task, toml, t);
-        }
-        match s.status {
-            Status::Ok => {
-                for (i, p) in s.robots.iter().enumerate() {
-                    assert_ms_plan(&mission, i, &p.ms_plan);
-                }
-                let plans: Vec<Vec<Symbol>> = s.robots.iter().map(|p| p.service_plan.clone()).collect();
-                let team = interleavings(&mission, &plans);
-                prop_assert!(!team.is_empty(), "deadlock for {}\n{}", spec.task, toml);
-                for w in &team {
-                    prop_assert!(nfa.accepts(&declared(&mission, w)),
-                        "team word {} rejected by {}\n{}", mission.alphabet.format_word(w), spec.task, toml);
-                }
-                // Each occurrence of a copy is served by its whole team,
-                // and the report names exactly that team.
-                let word = s.word.clone().unwrap();
-                let alloc = allocation(&mission, &word, None);
-                for a in &alloc {
-                    let sym = word[a.position];
-                    let team: Vec<String> = mission.distribution.owners(sym).iter()
-                        .map(|&i| mission.robots[i].name.clone()).collect();
-                    prop_assert_eq!(&a.by, &team);
-                    for &i in mission.distribution.owners(sym) {
-                        prop_assert!(plans[i].contains(&sym), "{} does not serve {}", i, mission.alphabet.name(sym));
-                    }
-                }
-                let copies = word.iter().filter(|&&x| {
-                    mission.requests.by[mission.requests.origin(x).index()].is_some()
-                }).count();
-                prop_assert_eq!(alloc.len(), copies);
-                if let (Some(q), Some((b, _))) = (s.quality, &s.baseline) {
-                    prop_assert!(q.makespan_s <= b.makespan_s + 1e-9);
-                }
-                prop_assert_eq!(s.objective, Objective::Makespan);
-            }
-            Status::NoSolutionExists => {
-                let found = brute_force_solution(&mission, &nfa);
-                prop_assert!(found.is_none(),
-                    "no solution exists ({:?}) but {} works for {}\n{}",
-                    s.reason, mission.alphabet.format_word(found.as_deref().unwrap_or(&[])), spec.task, toml);
-            }
-            Status::NoSolutionFound => prop_assert!(s.reason.is_some()),
+    #[test]
+    fn allocation_agrees_with_every_assignment_and_brute_force_for_formulas(spec in spec_with(formula_text())) {
+        allocation_agrees(&spec)?;
+    }
+}
+
+fn allocation_agrees(spec: &Spec) -> Result<(), TestCaseError> {
+    let toml = mission_toml(spec, &[]);
+    let mission = Mission::parse(Path::new("alloc.toml"), toml.clone())
+        .unwrap_or_else(|e| panic!("{e}\n{toml}"));
+    let task = spec.task(&mission);
+    let s = synthesize(&mission, &task, &config()).unwrap();
+    let nfa = Oracle::of(spec, &mission);
+
+    // Every assignment of fixed teams, as a mission of its own.
+    let mut fixed_ok = None;
+    for assign in assignments(spec) {
+        let t = mission_toml(spec, &assign);
+        let m = Mission::parse(Path::new("fixed.toml"), t.clone()).unwrap();
+        let task = spec.task(&m);
+        let f = synthesize(&m, &task, &config()).unwrap();
+        if f.status == Status::Ok {
+            fixed_ok = Some(t);
+            break;
         }
     }
+    if let Some(t) = &fixed_ok {
+        prop_assert_eq!(
+            s.status,
+            Status::Ok,
+            "{:?} ({:?}) though a fixed assignment has plans for {}\n{}\nthe assignment:\n{}",
+            s.status,
+            s.reason,
+            spec.task,
+            toml,
+            t
+        );
+    }
+    match s.status {
+        Status::Ok => {
+            for (i, p) in s.robots.iter().enumerate() {
+                assert_ms_plan(&mission, i, &p.ms_plan);
+            }
+            let plans: Vec<Vec<Symbol>> = s.robots.iter().map(|p| p.service_plan.clone()).collect();
+            let team = interleavings(&mission, &plans);
+            prop_assert!(!team.is_empty(), "deadlock for {}\n{}", spec.task, toml);
+            for w in &team {
+                prop_assert!(
+                    nfa.accepts(&declared(&mission, w)),
+                    "team word {} rejected by {}\n{}",
+                    mission.alphabet.format_word(w),
+                    spec.task,
+                    toml
+                );
+            }
+            // Each occurrence of a copy is served by its whole team,
+            // and the report names exactly that team.
+            let word = s.word.clone().unwrap();
+            let alloc = allocation(&mission, &word, None);
+            for a in &alloc {
+                let sym = word[a.position];
+                let team: Vec<String> = mission
+                    .distribution
+                    .owners(sym)
+                    .iter()
+                    .map(|&i| mission.robots[i].name.clone())
+                    .collect();
+                prop_assert_eq!(&a.by, &team);
+                for &i in mission.distribution.owners(sym) {
+                    prop_assert!(
+                        plans[i].contains(&sym),
+                        "{} does not serve {}",
+                        i,
+                        mission.alphabet.name(sym)
+                    );
+                }
+            }
+            let copies = word
+                .iter()
+                .filter(|&&x| mission.requests.by[mission.requests.origin(x).index()].is_some())
+                .count();
+            prop_assert_eq!(alloc.len(), copies);
+            if let (Some(q), Some((b, _))) = (s.quality, &s.baseline) {
+                prop_assert!(q.makespan_s <= b.makespan_s + 1e-9);
+            }
+            prop_assert_eq!(s.objective, Objective::Makespan);
+        }
+        Status::NoSolutionExists => {
+            let found = brute_force_solution(&mission, &nfa);
+            prop_assert!(
+                found.is_none(),
+                "no solution exists ({:?}) but {} works for {}\n{}",
+                s.reason,
+                mission.alphabet.format_word(found.as_deref().unwrap_or(&[])),
+                spec.task,
+                toml
+            );
+        }
+        Status::NoSolutionFound => prop_assert!(s.reason.is_some()),
+    }
+    Ok(())
 }
 
 /// `true` when the NFA, after reading `prefix`, accepts some word over
@@ -325,89 +454,129 @@ proptest! {
         cut in 0usize..8,
         lose in prop::option::weighted(0.5, 0usize..3),
     ) {
-        let toml = mission_toml(&spec, &[]);
-        let mission = Mission::parse(Path::new("replan.toml"), toml.clone()).unwrap();
-        let task = Task::for_mission(Path::new("replan.re"), spec.task.clone(), &mission).unwrap();
-        let s = synthesize(&mission, &task, &config()).unwrap();
-        prop_assume!(s.status == Status::Ok);
-        let word = s.word.clone().unwrap();
-        let k = cut.min(word.len());
-        let served = word[..k].to_vec();
-        // Where each robot served last in the prefix (or its start).
-        let mut progress = Progress::start(&mission);
-        progress.served = served.clone();
-        for (i, p) in s.robots.iter().enumerate() {
-            let mine = served.iter().filter(|x| mission.distribution.owners(**x).contains(&i)).count();
-            let mut done = 0;
-            let mut at = None;
-            for e in &p.ms_plan {
-                match *e {
-                    MsEntry::Visit(v) if done < mine || at.is_none() => at = Some(v),
-                    MsEntry::Serve(_) => {
-                        done += 1;
-                        if done == mine { break; }
-                    }
-                    _ => {}
-                }
-            }
-            progress.at[i] = if mine == 0 { None } else { at };
-        }
-        if let Some(l) = lose.filter(|&l| l < spec.robots) {
-            progress.lost[l] = true;
-        }
-        let nfa = Nfa::thompson(
-            &parse(&spec.task, &mission.requests.names).unwrap(),
-            mission.requests.names.full_set(),
-        ).unwrap();
-        let r = replan(&mission, &task, &progress, &config()).unwrap().unwrap();
-        let rs = &r.synthesis;
-        if !progress.lost.contains(&true) {
-            prop_assert_eq!(rs.status, Status::Ok, "{:?} for {} after {}\n{}",
-                rs.reason, spec.task, mission.alphabet.format_word(&served), toml);
-        }
-        match rs.status {
-            Status::Ok => {
-                let m = &r.residual.as_ref().unwrap().mission;
-                for (i, p) in rs.robots.iter().enumerate() {
-                    assert_ms_plan(m, i, &p.ms_plan);
-                    if progress.lost[i] {
-                        prop_assert!(p.service_plan.is_empty(), "a lost robot serves");
-                    }
-                    // Occurrences continue after the served ones.
-                    let mut nth = vec![0u16; mission.alphabet.len()];
-                    for step in &p.steps {
-                        if let Action::WaitAndLeave { request, occurrence, .. } = step.action {
-                            let x = usize::from(request);
-                            let before = served.iter().filter(|y| y.index() == x).count() as u16;
-                            prop_assert_eq!(occurrence, before + nth[x]);
-                            nth[x] += 1;
-                        }
-                    }
-                }
-                let plans: Vec<Vec<Symbol>> = rs.robots.iter().map(|p| p.service_plan.clone()).collect();
-                let team = interleavings(&mission, &plans);
-                prop_assert!(!team.is_empty());
-                for u in &team {
-                    let mut whole = served.clone();
-                    whole.extend_from_slice(u);
-                    prop_assert!(nfa.accepts(&declared(&mission, &whole)),
-                        "{} then {} is not in {}\n{}", mission.alphabet.format_word(&served),
-                        mission.alphabet.format_word(u), spec.task, toml);
-                }
-            }
-            Status::NoSolutionExists if r.residual.is_none() => {
-                // Nothing a survivor can serve finishes the task.
-                let allowed: Vec<Symbol> = mission.requests.names.symbols().filter(|&d| {
-                    mission.requests.copies[d.index()].iter().any(|&c| {
-                        mission.distribution.owners(c).iter().all(|&i| !progress.lost[i])
-                    })
-                }).collect();
-                prop_assert!(!accepts_some_continuation(&nfa, &declared(&mission, &served), &allowed),
-                    "said impossible ({:?}) for {} after {}\n{}", rs.reason, spec.task,
-                    mission.alphabet.format_word(&served), toml);
-                prop_assert!(rs.reason.as_deref().is_some_and(|r| r.contains("can no longer be done")));
-            }
-            _ => prop_assert!(rs.reason.is_some()),
-        }
+        replanned_plans_continue(&spec, cut, lose)?;
     }
+
+    #[test]
+    fn replanned_plans_continue_the_served_prefix_inside_the_task_for_formulas(
+        spec in spec_with(formula_text()),
+        cut in 0usize..8,
+        lose in prop::option::weighted(0.5, 0usize..3),
+    ) {
+        replanned_plans_continue(&spec, cut, lose)?;
+    }
+}
+
+fn replanned_plans_continue(
+    spec: &Spec,
+    cut: usize,
+    lose: Option<usize>,
+) -> Result<(), TestCaseError> {
+    let toml = mission_toml(spec, &[]);
+    let mission = Mission::parse(Path::new("replan.toml"), toml.clone()).unwrap();
+    let task = spec.task(&mission);
+    let s = synthesize(&mission, &task, &config()).unwrap();
+    prop_assume!(s.status == Status::Ok);
+    let word = s.word.clone().unwrap();
+    let k = cut.min(word.len());
+    let served = word[..k].to_vec();
+    // Where each robot served last in the prefix (or its start).
+    let mut progress = Progress::start(&mission);
+    progress.served = served.clone();
+    for (i, p) in s.robots.iter().enumerate() {
+        let mine = served.iter().filter(|x| mission.distribution.owners(**x).contains(&i)).count();
+        let mut done = 0;
+        let mut at = None;
+        for e in &p.ms_plan {
+            match *e {
+                MsEntry::Visit(v) if done < mine || at.is_none() => at = Some(v),
+                MsEntry::Serve(_) => {
+                    done += 1;
+                    if done == mine {
+                        break;
+                    }
+                }
+                _ => {}
+            }
+        }
+        progress.at[i] = if mine == 0 { None } else { at };
+    }
+    if let Some(l) = lose.filter(|&l| l < spec.robots) {
+        progress.lost[l] = true;
+    }
+    let nfa = Oracle::of(spec, &mission);
+    let r = replan(&mission, &task, &progress, &config()).unwrap().unwrap();
+    let rs = &r.synthesis;
+    if !progress.lost.contains(&true) {
+        prop_assert_eq!(
+            rs.status,
+            Status::Ok,
+            "{:?} for {} after {}\n{}",
+            rs.reason,
+            spec.task,
+            mission.alphabet.format_word(&served),
+            toml
+        );
+    }
+    match rs.status {
+        Status::Ok => {
+            let m = &r.residual.as_ref().unwrap().mission;
+            for (i, p) in rs.robots.iter().enumerate() {
+                assert_ms_plan(m, i, &p.ms_plan);
+                if progress.lost[i] {
+                    prop_assert!(p.service_plan.is_empty(), "a lost robot serves");
+                }
+                // Occurrences continue after the served ones.
+                let mut nth = vec![0u16; mission.alphabet.len()];
+                for step in &p.steps {
+                    if let Action::WaitAndLeave { request, occurrence, .. } = step.action {
+                        let x = usize::from(request);
+                        let before = served.iter().filter(|y| y.index() == x).count() as u16;
+                        prop_assert_eq!(occurrence, before + nth[x]);
+                        nth[x] += 1;
+                    }
+                }
+            }
+            let plans: Vec<Vec<Symbol>> =
+                rs.robots.iter().map(|p| p.service_plan.clone()).collect();
+            let team = interleavings(&mission, &plans);
+            prop_assert!(!team.is_empty());
+            for u in &team {
+                let mut whole = served.clone();
+                whole.extend_from_slice(u);
+                prop_assert!(
+                    nfa.accepts(&declared(&mission, &whole)),
+                    "{} then {} is not in {}\n{}",
+                    mission.alphabet.format_word(&served),
+                    mission.alphabet.format_word(u),
+                    spec.task,
+                    toml
+                );
+            }
+        }
+        Status::NoSolutionExists if r.residual.is_none() => {
+            // Nothing a survivor can serve finishes the task.
+            let allowed: Vec<Symbol> = mission
+                .requests
+                .names
+                .symbols()
+                .filter(|&d| {
+                    mission.requests.copies[d.index()]
+                        .iter()
+                        .any(|&c| mission.distribution.owners(c).iter().all(|&i| !progress.lost[i]))
+                })
+                .collect();
+            prop_assert!(
+                !nfa.continues(&declared(&mission, &served), &allowed),
+                "said impossible ({:?}) for {} after {}\n{}",
+                rs.reason,
+                spec.task,
+                mission.alphabet.format_word(&served),
+                toml
+            );
+            prop_assert!(rs.reason.as_deref().is_some_and(|r| r.contains("can no longer be done")));
+        }
+        _ => prop_assert!(rs.reason.is_some()),
+    }
+    Ok(())
 }
