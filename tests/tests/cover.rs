@@ -31,8 +31,7 @@
 use std::path::Path;
 
 use proptest::prelude::*;
-use rule_station::automata::regex::parse;
-use rule_station::automata::{Nfa, Symbol};
+use rule_station::automata::Symbol;
 use rule_station::mission::Mission;
 use rule_station::synthesis::allocation::allocation;
 use rule_station::synthesis::motion::MsEntry;
@@ -44,7 +43,7 @@ use shared_proto::table::Action;
 
 mod common;
 
-use common::NAMES;
+use common::{NAMES, Oracle};
 
 /// A task: its text, and the formula when it is one (`None`: a regular
 /// expression).
@@ -85,63 +84,6 @@ impl Spec {
     fn task(&self, mission: &Mission) -> Task {
         Task::for_mission_as(Path::new("random"), self.task.clone(), mission, self.logic())
             .unwrap_or_else(|e| panic!("{e}\n{}", self.task))
-    }
-}
-
-/// The task over the declared requests, independent of the copies and of
-/// the derivatives: a regular expression's Thompson NFA, or a formula's
-/// brute-force evaluator.
-enum Oracle {
-    Nfa(Nfa),
-    Formula(F),
-}
-
-impl Oracle {
-    fn of(spec: &Spec, mission: &Mission) -> Oracle {
-        match &spec.formula {
-            Some(f) => Oracle::Formula(f.clone()),
-            None => Oracle::Nfa(
-                Nfa::thompson(
-                    &parse(&spec.task, &mission.requests.names).unwrap(),
-                    mission.requests.names.full_set(),
-                )
-                .unwrap(),
-            ),
-        }
-    }
-
-    fn accepts(&self, w: &[Symbol]) -> bool {
-        match self {
-            Oracle::Nfa(n) => n.accepts(w),
-            Oracle::Formula(f) => f.satisfied_by(w),
-        }
-    }
-
-    /// `true` when some continuation over `allowed` of `prefix` is
-    /// accepted (for a formula, among those of up to 6 requests).
-    fn continues(&self, prefix: &[Symbol], allowed: &[Symbol]) -> bool {
-        match self {
-            Oracle::Nfa(n) => accepts_some_continuation(n, prefix, allowed),
-            Oracle::Formula(f) => {
-                let mut layer = vec![prefix.to_vec()];
-                for _ in 0..=6 {
-                    if layer.iter().any(|w| f.satisfied_by(w)) {
-                        return true;
-                    }
-                    layer = layer
-                        .iter()
-                        .flat_map(|w| {
-                            allowed.iter().map(move |&a| {
-                                let mut v = w.clone();
-                                v.push(a);
-                                v
-                            })
-                        })
-                        .collect();
-                }
-                false
-            }
-        }
     }
 }
 
@@ -308,7 +250,7 @@ fn allocation_agrees(spec: &Spec) -> Result<(), TestCaseError> {
         .unwrap_or_else(|e| panic!("{e}\n{toml}"));
     let task = spec.task(&mission);
     let s = synthesize(&mission, &task, &config()).unwrap();
-    let nfa = Oracle::of(spec, &mission);
+    let nfa = Oracle::new(&spec.task, spec.formula.as_ref(), &mission.requests.names);
 
     // Every assignment of fixed teams, as a mission of its own.
     let mut fixed_ok = None;
@@ -399,52 +341,6 @@ fn allocation_agrees(spec: &Spec) -> Result<(), TestCaseError> {
     Ok(())
 }
 
-/// `true` when the NFA, after reading `prefix`, accepts some word over
-/// `allowed` (a subset search, independent of the derivatives).
-fn accepts_some_continuation(nfa: &Nfa, prefix: &[Symbol], allowed: &[Symbol]) -> bool {
-    use std::collections::{BTreeSet, VecDeque};
-    let states = nfa.states();
-    let close = |set: BTreeSet<usize>| {
-        let mut out = set.clone();
-        let mut stack: Vec<usize> = set.into_iter().collect();
-        while let Some(q) = stack.pop() {
-            for e in &states[q].eps {
-                if out.insert(e.index()) {
-                    stack.push(e.index());
-                }
-            }
-        }
-        out
-    };
-    let step = |set: &BTreeSet<usize>, a: Symbol| {
-        close(
-            set.iter()
-                .flat_map(|&q| {
-                    states[q].trans.iter().filter(|(s, _)| *s == a).map(|(_, r)| r.index())
-                })
-                .collect(),
-        )
-    };
-    let mut cur = close(nfa.start().iter().map(|q| q.index()).collect());
-    for &a in prefix {
-        cur = step(&cur, a);
-    }
-    let mut seen = BTreeSet::from([cur.clone()]);
-    let mut queue = VecDeque::from([cur]);
-    while let Some(set) = queue.pop_front() {
-        if set.iter().any(|&q| states[q].accepting) {
-            return true;
-        }
-        for &a in allowed {
-            let next = step(&set, a);
-            if !next.is_empty() && seen.insert(next.clone()) {
-                queue.push_back(next);
-            }
-        }
-    }
-    false
-}
-
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(rule_tests::cases(300)))]
 
@@ -504,7 +400,7 @@ fn replanned_plans_continue(
     if let Some(l) = lose.filter(|&l| l < spec.robots) {
         progress.lost[l] = true;
     }
-    let nfa = Oracle::of(spec, &mission);
+    let nfa = Oracle::new(&spec.task, spec.formula.as_ref(), &mission.requests.names);
     let r = replan(&mission, &task, &progress, &config()).unwrap().unwrap();
     let rs = &r.synthesis;
     if !progress.lost.contains(&true) {

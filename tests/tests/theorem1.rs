@@ -20,8 +20,7 @@
 //!   (`rule_tests::F`) rather than by any automaton of the code under test.
 
 use proptest::prelude::*;
-use rule_station::automata::regex::parse;
-use rule_station::automata::{Nfa, Symbol};
+use rule_station::automata::Symbol;
 use rule_station::mission::Mission;
 use rule_station::synthesis::{Config, Construction, Status, Synthesis, synthesize};
 use rule_station::task::Task;
@@ -29,7 +28,7 @@ use rule_tests::{F, assert_ms_plan, interleavings, team_can_serve, words};
 
 mod common;
 
-use common::NAMES;
+use common::{NAMES, Oracle};
 
 /// A task: its text, and the formula when it is one (`None`: a regular
 /// expression).
@@ -76,21 +75,8 @@ impl Spec {
 
     /// The oracle: the regular expression's Thompson NFA, or the
     /// formula's brute-force evaluator.
-    fn oracle(&self, mission: &Mission) -> Box<dyn Fn(&[Symbol]) -> bool> {
-        match &self.formula {
-            Some(f) => {
-                let f = f.clone();
-                Box::new(move |w| f.satisfied_by(w))
-            }
-            None => {
-                let nfa = Nfa::thompson(
-                    &parse(&self.task, &mission.alphabet).unwrap(),
-                    mission.alphabet.full_set(),
-                )
-                .unwrap();
-                Box::new(move |w| nfa.accepts(w))
-            }
-        }
+    fn oracle(&self, mission: &Mission) -> Oracle {
+        Oracle::new(&self.task, self.formula.as_ref(), &mission.alphabet)
     }
 }
 
@@ -161,12 +147,9 @@ fn mission_toml(s: &Spec) -> String {
 
 /// Plans {w|Sigma_i} that every robot can implement and whose every
 /// interleaving the task accepts, found by brute force over short words.
-fn brute_force_solution(
-    mission: &Mission,
-    accepts: &dyn Fn(&[Symbol]) -> bool,
-) -> Option<Vec<Symbol>> {
+fn brute_force_solution(mission: &Mission, oracle: &Oracle) -> Option<Vec<Symbol>> {
     words(3, 4).into_iter().find(|w| {
-        if !accepts(w) {
+        if !oracle.accepts(w) {
             return false;
         }
         let plans: Vec<Vec<Symbol>> = mission
@@ -175,7 +158,8 @@ fn brute_force_solution(
             .iter()
             .map(|p| w.iter().copied().filter(|&s| p.contains(s)).collect())
             .collect();
-        team_can_serve(mission, w) && interleavings(mission, &plans).iter().all(|u| accepts(u))
+        team_can_serve(mission, w)
+            && interleavings(mission, &plans).iter().all(|u| oracle.accepts(u))
     })
 }
 
@@ -199,7 +183,7 @@ fn check_theorem_1(
     let team = interleavings(mission, &plans);
     prop_assert!(!team.is_empty(), "deadlock for {}\n{}", spec.task, toml);
     for w in &team {
-        prop_assert!(accepts(w), "team word {:?} rejected by {}\n{}", w, spec.task, toml);
+        prop_assert!(accepts.accepts(w), "team word {:?} rejected by {}\n{}", w, spec.task, toml);
         prop_assert!(s.accepts(w));
     }
     let config = sim_hal::SimConfig { seed: spec.extra[0].into(), loss: 0.2, ..Default::default() };
@@ -263,7 +247,7 @@ fn theorem_1_and_completeness_of(spec: &Spec) -> Result<(), TestCaseError> {
         prop_assert!(s.reason.is_some());
         let bounded = s.search.is_some_and(|r| r.words_checked >= 100_000);
         if !bounded {
-            let found = brute_force_solution(&mission, &*accepts);
+            let found = brute_force_solution(&mission, &accepts);
             prop_assert!(
                 found.is_none(),
                 "the compiler said {:?} ({:?}) but {:?} works for {}\n{}",
@@ -323,7 +307,7 @@ fn on_demand_agrees_with_explicit(spec: &Spec) -> Result<(), TestCaseError> {
             check_theorem_1(spec, &toml, &mission, &lazy)?;
         }
         Status::NoSolutionExists => {
-            let found = brute_force_solution(&mission, &*spec.oracle(&mission));
+            let found = brute_force_solution(&mission, &spec.oracle(&mission));
             prop_assert!(
                 found.is_none(),
                 "on demand said none exists ({:?}) but {:?} works for {}\n{}",

@@ -1,6 +1,9 @@
 //! Proptest strategies shared by the integration tests.
 
 use proptest::prelude::*;
+use rule_station::automata::regex::parse;
+use rule_station::automata::{Alphabet, Nfa, Symbol};
+use rule_tests::F;
 
 /// The request names of the random tasks.
 pub const NAMES: [&str; 3] = ["a", "b", "c"];
@@ -53,4 +56,107 @@ pub fn formula() -> impl Strategy<Value = rule_tests::F> {
             b(F::WeakUntil),
         ]
     })
+}
+
+/// A task judged independently of the derivatives: a regular expression's
+/// Thompson NFA, or a formula's brute-force evaluator.
+#[allow(dead_code)]
+pub enum Oracle {
+    Nfa(Nfa),
+    Formula(F),
+}
+
+#[allow(dead_code)]
+impl Oracle {
+    /// The oracle of the task `text` over `names`: `formula` when it is
+    /// one.
+    pub fn new(text: &str, formula: Option<&F>, names: &Alphabet) -> Oracle {
+        match formula {
+            Some(f) => Oracle::Formula(f.clone()),
+            None => {
+                Oracle::Nfa(Nfa::thompson(&parse(text, names).unwrap(), names.full_set()).unwrap())
+            }
+        }
+    }
+
+    pub fn accepts(&self, w: &[Symbol]) -> bool {
+        match self {
+            Oracle::Nfa(n) => n.accepts(w),
+            Oracle::Formula(f) => f.satisfied_by(w),
+        }
+    }
+
+    /// `true` when some continuation over `allowed` of `prefix` is
+    /// accepted (for a formula, among those of up to 6 requests).
+    pub fn continues(&self, prefix: &[Symbol], allowed: &[Symbol]) -> bool {
+        match self {
+            Oracle::Nfa(n) => accepts_some_continuation(n, prefix, allowed),
+            Oracle::Formula(f) => {
+                let mut layer = vec![prefix.to_vec()];
+                for _ in 0..=6 {
+                    if layer.iter().any(|w| f.satisfied_by(w)) {
+                        return true;
+                    }
+                    layer = layer
+                        .iter()
+                        .flat_map(|w| {
+                            allowed.iter().map(move |&a| {
+                                let mut v = w.clone();
+                                v.push(a);
+                                v
+                            })
+                        })
+                        .collect();
+                }
+                false
+            }
+        }
+    }
+}
+
+/// `true` when the NFA, after reading `prefix`, accepts some word over
+/// `allowed` (a subset search, independent of the derivatives).
+#[allow(dead_code)]
+fn accepts_some_continuation(nfa: &Nfa, prefix: &[Symbol], allowed: &[Symbol]) -> bool {
+    use std::collections::{BTreeSet, VecDeque};
+    let states = nfa.states();
+    let close = |set: BTreeSet<usize>| {
+        let mut out = set.clone();
+        let mut stack: Vec<usize> = set.into_iter().collect();
+        while let Some(q) = stack.pop() {
+            for e in &states[q].eps {
+                if out.insert(e.index()) {
+                    stack.push(e.index());
+                }
+            }
+        }
+        out
+    };
+    let step = |set: &BTreeSet<usize>, a: Symbol| {
+        close(
+            set.iter()
+                .flat_map(|&q| {
+                    states[q].trans.iter().filter(|(s, _)| *s == a).map(|(_, r)| r.index())
+                })
+                .collect(),
+        )
+    };
+    let mut cur = close(nfa.start().iter().map(|q| q.index()).collect());
+    for &a in prefix {
+        cur = step(&cur, a);
+    }
+    let mut seen = BTreeSet::from([cur.clone()]);
+    let mut queue = VecDeque::from([cur]);
+    while let Some(set) = queue.pop_front() {
+        if set.iter().any(|&q| states[q].accepting) {
+            return true;
+        }
+        for &a in allowed {
+            let next = step(&set, a);
+            if !next.is_empty() && seen.insert(next.clone()) {
+                queue.push_back(next);
+            }
+        }
+    }
+    false
 }
