@@ -26,9 +26,15 @@ const T0: u64 = 1_800_000_000_000_000;
 const PASS: u64 = 2_000;
 
 fn deployment(example: &str) -> Deployment {
+    deployment_of(example, "task.re")
+}
+
+/// The deployment of an example's task file `task` (`task.re`, or a formula
+/// `task.ltl`).
+fn deployment_of(example: &str, task: &str) -> Deployment {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples").join(example);
     let mission = Mission::load(&dir.join("mission.toml")).unwrap();
-    let path = dir.join("task.re");
+    let path = dir.join(task);
     let task = Task::for_mission(&path, Task::read(&path).unwrap(), &mission).unwrap();
     let s = rule_station::synthesis::synthesize(&mission, &task, &Default::default()).unwrap();
     let tables = s.robots.iter().map(|p| p.table.clone()).collect();
@@ -595,7 +601,20 @@ fn a_lost_lifter_s_part_goes_to_another_lifter_and_the_task_is_done() {
     // examples/cover: C5 serves L5 and is one of the three lifters of H3.
     // Lost for good on its way to L5, its part goes to the others: C4
     // serves L4 instead, and three lifters without C5 serve H3.
-    let d = deployment("cover");
+    a_lost_lifter_s_part_goes_to_another_lifter(&deployment("cover"));
+}
+
+#[test]
+fn a_lost_lifter_s_part_goes_to_another_lifter_when_the_task_is_a_formula() {
+    // The same, from examples/cover/task.ltl: the judge, the replan of
+    // what is left (progression, then the words without C5's requests)
+    // and the new tables, from a formula.
+    let d = deployment_of("cover", "task.ltl");
+    assert!(d.task.uses_logic());
+    a_lost_lifter_s_part_goes_to_another_lifter(&d);
+}
+
+fn a_lost_lifter_s_part_goes_to_another_lifter(d: &Deployment) {
     let c5 = d.mission.robot("C5").unwrap();
     let plan: Vec<&str> = d.steps[c5]
         .iter()
@@ -610,13 +629,13 @@ fn a_lost_lifter_s_part_goes_to_another_lifter_and_the_task_is_done() {
         })
         .collect();
     assert_eq!(plan.len(), 3, "the scenario needs C5 to serve H1, L5 and H3: {plan:?}");
-    let cfgs = configs(&d);
+    let cfgs = configs(d);
     let faults = Faults {
-        crash: Some(lost_after_first_meeting(&d, c5)),
+        crash: Some(lost_after_first_meeting(d, c5)),
         grace: Some(Duration::from_secs(2)),
         ..Faults::default()
     };
-    let mut w = World::new(&d, &cfgs, faults, 3);
+    let mut w = World::new(d, &cfgs, faults, 3);
     w.run(300);
     let log = w.log.join("\n");
     if std::env::var_os("SHOW_LOG").is_some() {

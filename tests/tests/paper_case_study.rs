@@ -71,3 +71,42 @@ fn paper_plans() {
         assert!(handshakes.iter().all(|h| h.2.contains(1 - i) && h.1 == 0));
     }
 }
+
+/// The paper's task written as a formula of LTLf (`task.ltl`) is the same
+/// language: the same minimal automaton, word, plans and steps; only the
+/// plan hash (of the task's text) differs. Its tables run in the simulated
+/// city, over a lossy radio, to a run the formula accepts.
+#[test]
+fn the_paper_task_as_a_formula_gives_the_same_plans() {
+    use rule_station::task::Task;
+    let (mission, task) = load_example("rule_city");
+    let path = rule_tests::example("rule_city/task.ltl");
+    let formula =
+        Task::for_mission(&path, Task::read(&path).unwrap(), &mission).expect("the formula parses");
+    assert!(formula.ast.uses_logic());
+    let a = task.min_dfa(&mission.alphabet).unwrap();
+    let b = formula.min_dfa(&mission.alphabet).unwrap();
+    assert_eq!(a.equivalent(&b), Ok(true));
+    assert_eq!(a.live_state_count(), b.live_state_count());
+    let config = Config::default();
+    let (r, f) = (
+        synthesize(&mission, &task, &config).unwrap(),
+        synthesize(&mission, &formula, &config).unwrap(),
+    );
+    assert_eq!(f.status, Status::Ok, "{:?}", f.reason);
+    assert_eq!(r.method, f.method);
+    assert_eq!(r.word, f.word);
+    assert_ne!(r.plan_hash, f.plan_hash);
+    for (x, y) in r.robots.iter().zip(&f.robots) {
+        assert_eq!(x.ms_plan, y.ms_plan);
+        assert_eq!(x.steps, y.steps);
+    }
+    let report = sim_hal::simulate(
+        &rule_station::simulation::world_spec(&mission, &f),
+        &sim_hal::SimConfig { loss: 0.2, ..Default::default() },
+    )
+    .unwrap();
+    let (verdict, _) = rule_station::simulation::judge(&report, &f);
+    assert_eq!(verdict, rule_station::simulation::Verdict::Satisfied);
+    assert!(!report.word.is_empty());
+}
