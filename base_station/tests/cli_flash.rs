@@ -137,3 +137,35 @@ fn needs_a_target_and_a_firmware() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("no firmware image here"), "{}", stderr(&o));
 }
+
+#[test]
+fn the_task_beside_the_tables_is_the_one_they_were_compiled_from() {
+    // examples/rule_city holds task.re and task.ltl: tables compiled from
+    // the formula are flashed with the formula, found by their plan hash
+    // (with task.re they would be refused as another compilation's).
+    let dir = common::scratch_example("flash", "rule_city", "formula");
+    let o = rule_station(&["compile", dir.join("task.ltl").to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let fw = dir.join("firmware.elf");
+    std::fs::write(&fw, b"\x7fELF stand-in").unwrap();
+    let flash = || {
+        rule_station(&[
+            "flash",
+            dir.join("out").to_str().unwrap(),
+            "--image",
+            dir.join("images").to_str().unwrap(),
+            "--firmware",
+            fw.to_str().unwrap(),
+        ])
+    };
+    let o = flash();
+    assert!(o.status.success(), "{}", stderr(&o));
+    // Compiled from task.re instead: that one is found.
+    let o = rule_station(&["compile", dir.join("task.re").to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(flash().status.success());
+    // Only the other task beside them: refused, naming the compilation.
+    std::fs::remove_file(dir.join("task.re")).unwrap();
+    let o = flash();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}

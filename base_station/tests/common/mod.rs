@@ -44,8 +44,11 @@ pub fn scratch_dir(file: &str, tag: &str) -> PathBuf {
 /// `examples/<name>`'s task and mission copied into [`scratch_dir`].
 pub fn scratch_example(file: &str, name: &str, tag: &str) -> PathBuf {
     let dir = scratch_dir(file, tag);
-    for f in ["task.re", "mission.toml"] {
-        std::fs::copy(repo().join("examples").join(name).join(f), dir.join(f)).unwrap();
+    for f in ["task.re", "task.ltl", "mission.toml"] {
+        let from = repo().join("examples").join(name).join(f);
+        if from.is_file() {
+            std::fs::copy(from, dir.join(f)).unwrap();
+        }
     }
     dir
 }

@@ -43,15 +43,11 @@ fn flash_network(args: &FlashArgs) -> Result<ExitCode, CliError> {
     #[cfg(feature = "zenoh")]
     {
         use super::net;
-        let (mission, task) =
-            net::beside(&args.outdir, args.mission.as_deref(), args.task.as_deref());
-        let station = crate::keys::load_secret(&args.net.key)?;
-        let d = crate::deploy::Deployment::load(
+        let d = net::deployment(
             &args.outdir,
-            &mission,
-            &task,
-            crate::cli::logic(&task),
-            station,
+            args.mission.as_deref(),
+            args.task.as_deref(),
+            &args.net.key,
         )?;
         let s = net::session(&d, &args.net)?;
         net::flash(&d, &s, &args.net)?;
@@ -99,7 +95,7 @@ pub fn run(args: &FlashArgs) -> Result<ExitCode, CliError> {
     };
     let parent = args.outdir.parent().unwrap_or(Path::new(".")).to_owned();
     let mission_path = args.mission.clone().unwrap_or_else(|| parent.join("mission.toml"));
-    let task_path = args.task.clone().unwrap_or_else(|| parent.join("task.re"));
+    let (_, task_path) = super::net::beside(&args.outdir, None, args.task.as_deref());
     let mission = Mission::load(&mission_path)?;
     let task_src = read_text(&task_path)?;
     let hash = plan_hash(&mission.source, &task_src);

@@ -13,15 +13,11 @@ pub fn run(args: &MonitorArgs) -> Result<ExitCode, CliError> {
     #[cfg(feature = "zenoh")]
     {
         use super::net;
-        let (mission, task) =
-            net::beside(&args.outdir, args.mission.as_deref(), args.task.as_deref());
-        let station = crate::keys::load_secret(&args.net.key)?;
-        let d = crate::deploy::Deployment::load(
+        let d = net::deployment(
             &args.outdir,
-            &mission,
-            &task,
-            crate::cli::logic(&task),
-            station,
+            args.mission.as_deref(),
+            args.task.as_deref(),
+            &args.net.key,
         )?;
         let s = net::session(&d, &args.net)?;
         net::run(&d, &s, &args.net, &args.run)

@@ -5,6 +5,63 @@
 /// The message for a build without the `zenoh` feature.
 pub const NO_ZENOH: &str = "this rule-station was built without network deployment; rebuild it with `cargo build --release -p rule-station --features zenoh`";
 
+/// The mission and task paths for a compile output directory: the given
+/// ones, else `mission.toml` and the task file in its parent that the
+/// tables were compiled from: `task.re`, `task.ltl` or `task.ltlf`, the
+/// one there is, or, of several, the one whose plan hash the tables
+/// carry.
+pub fn beside(
+    outdir: &std::path::Path,
+    mission: Option<&std::path::Path>,
+    task: Option<&std::path::Path>,
+) -> (std::path::PathBuf, std::path::PathBuf) {
+    let parent = outdir.parent().unwrap_or(std::path::Path::new(".")).to_owned();
+    let mission = mission.map_or_else(|| parent.join("mission.toml"), std::path::Path::to_owned);
+    let task =
+        task.map_or_else(|| compiled_from(outdir, &parent, &mission), std::path::Path::to_owned);
+    (mission, task)
+}
+
+/// The task file beside `outdir` its tables were compiled from (see
+/// [`beside`]); `task.re` when none can be told.
+fn compiled_from(
+    outdir: &std::path::Path,
+    parent: &std::path::Path,
+    mission: &std::path::Path,
+) -> std::path::PathBuf {
+    let candidates: Vec<std::path::PathBuf> = ["task.re", "task.ltl", "task.ltlf"]
+        .iter()
+        .map(|f| parent.join(f))
+        .filter(|p| p.is_file())
+        .collect();
+    let hash = || -> Option<u64> {
+        let table = std::fs::read_dir(outdir)
+            .ok()?
+            .filter_map(Result::ok)
+            .map(|e| e.path())
+            .find(|p| p.extension().is_some_and(|x| x == "strat"))?;
+        let bytes = crate::diagnostic::read_capped(&table).ok()?;
+        let t = shared_proto::table::StrategyTable::from_bytes(&bytes).ok()?;
+        Some(t.header().plan_hash)
+    };
+    let matching = || -> Option<std::path::PathBuf> {
+        let want = hash()?;
+        let m = std::fs::read_to_string(mission).ok()?;
+        candidates
+            .iter()
+            .find(|c| {
+                std::fs::read_to_string(c)
+                    .is_ok_and(|t| crate::synthesis::strategy::plan_hash(&m, &t) == want)
+            })
+            .cloned()
+    };
+    match candidates.len() {
+        0 => parent.join("task.re"),
+        1 => candidates[0].clone(),
+        _ => matching().unwrap_or_else(|| candidates[0].clone()),
+    }
+}
+
 #[cfg(feature = "zenoh")]
 pub use imp::*;
 
@@ -26,18 +83,22 @@ mod imp {
     use crate::deployment::NextRun;
     use crate::synthesis::replan::Progress;
 
-    /// The mission and task paths for a compile output directory: the given
-    /// ones, else `mission.toml` and `task.re` in its parent.
-    pub fn beside(
+    use super::beside;
+
+    /// The deployment of the tables in `outdir` (see [`beside`] for the
+    /// mission and task), with the station's secret key from `key`.
+    ///
+    /// # Errors
+    /// An unreadable key, bad input or refused tables.
+    pub fn deployment(
         outdir: &Path,
         mission: Option<&Path>,
         task: Option<&Path>,
-    ) -> (std::path::PathBuf, std::path::PathBuf) {
-        let parent = outdir.parent().unwrap_or(Path::new(".")).to_owned();
-        (
-            mission.map_or_else(|| parent.join("mission.toml"), Path::to_owned),
-            task.map_or_else(|| parent.join("task.re"), Path::to_owned),
-        )
+        key: &Path,
+    ) -> Result<Deployment, CliError> {
+        let (mission, task) = beside(outdir, mission, task);
+        let station = crate::keys::load_secret(key)?;
+        Ok(Deployment::load(outdir, &mission, &task, crate::cli::logic(&task), station)?)
     }
 
     /// `s` seconds of flag `--what`, as a duration.

@@ -18,15 +18,11 @@ pub fn run(args: &ReplanArgs) -> Result<ExitCode, CliError> {
         use crate::diagnostic::InputError;
         use shared_proto::table::PeerSet;
 
-        let (mission, task) =
-            net::beside(&args.outdir, args.mission.as_deref(), args.task.as_deref());
-        let station = crate::keys::load_secret(&args.net.key)?;
-        let d = crate::deploy::Deployment::load(
+        let d = net::deployment(
             &args.outdir,
-            &mission,
-            &task,
-            crate::cli::logic(&task),
-            station,
+            args.mission.as_deref(),
+            args.task.as_deref(),
+            &args.net.key,
         )?;
         let mut drop = PeerSet::default();
         for name in &args.drop {
