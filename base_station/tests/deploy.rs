@@ -86,7 +86,12 @@ fn robot_names(dir: &Path) -> Vec<String> {
 
 /// `rule-station compile task.re` in `dir`: the tables in `dir/out/`.
 fn compile(dir: &Path) {
-    let out = Command::new(STATION).current_dir(dir).args(["compile", "task.re"]).output().unwrap();
+    compile_task(dir, "task.re");
+}
+
+/// `rule-station compile TASK` in `dir` (a regular expression or a formula).
+fn compile_task(dir: &Path, task: &str) {
+    let out = Command::new(STATION).current_dir(dir).args(["compile", task]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
 }
 
@@ -228,6 +233,18 @@ fn a_team_too_wide_for_a_task_dfa_deploys() {
 fn flash_then_monitor_as_separate_station_runs() {
     // compile, flash and monitor are three processes; the cars reconnect to
     // each station run (the same endpoint) and keep their tables between.
+    flash_then_monitor("task.re");
+}
+
+#[test]
+fn flash_then_monitor_a_task_written_as_a_formula() {
+    // The paper's task as a formula: flash and monitor find task.ltl beside
+    // out/ (task.re is there too) by the tables' plan hash, and the station
+    // judges the run by the formula.
+    flash_then_monitor("task.ltl");
+}
+
+fn flash_then_monitor(task: &str) {
     let dir = example("rule_city");
     let port = free_port();
     let listen = format!("tcp/127.0.0.1:{port}");
@@ -237,7 +254,7 @@ fn flash_then_monitor_as_separate_station_runs() {
     }
     let station =
         |args: &[&str]| Command::new(STATION).current_dir(dir.path()).args(args).output().unwrap();
-    compile(dir.path());
+    compile_task(dir.path(), task);
     let out = station(&["flash", "out", "--wait", "20", "--listen", &listen]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let said = String::from_utf8_lossy(&out.stdout);
