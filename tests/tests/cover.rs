@@ -74,11 +74,7 @@ struct Spec {
 
 impl Spec {
     fn logic(&self) -> rule_station::task::Logic {
-        if self.formula.is_some() {
-            rule_station::task::Logic::Ltlf
-        } else {
-            rule_station::task::Logic::Regex
-        }
+        common::logic(self.formula.as_ref())
     }
 
     fn task(&self, mission: &Mission) -> Task {

@@ -160,3 +160,12 @@ fn accepts_some_continuation(nfa: &Nfa, prefix: &[Symbol], allowed: &[Symbol]) -
     }
     false
 }
+
+/// The language of a random task: a formula's when it has one.
+#[allow(dead_code)]
+pub fn logic(formula: Option<&F>) -> rule_station::task::Logic {
+    match formula {
+        Some(_) => rule_station::task::Logic::Ltlf,
+        None => rule_station::task::Logic::Regex,
+    }
+}
