@@ -128,3 +128,25 @@ fn formulas_with_many_requests_have_few_progressions_along_one_run() {
     assert!(!terms.accepts(root, &word[1..]));
     assert!(terms.len() < 2_000, "{}", terms.len());
 }
+
+#[test]
+fn an_unsatisfiable_formula_is_said_so_with_either_construction() {
+    use rule_station::synthesis::{Config, Construction, Status, synthesize};
+    let (mission, _) = rule_tests::load_example("rule_city");
+    for text in ["false", "L1 && L2", "F L1 && G !L1", "G X true"] {
+        let task = rule_station::task::Task::parse_as(
+            std::path::Path::new("t.ltl"),
+            text.into(),
+            &mission.alphabet,
+            rule_station::task::Logic::Ltlf,
+        )
+        .unwrap();
+        for construction in [Construction::Explicit, Construction::OnDemand] {
+            let s = synthesize(&mission, &task, &Config { construction, ..Config::default() })
+                .unwrap();
+            assert_eq!(s.status, Status::NoSolutionExists, "{text}");
+            let reason = s.reason.unwrap();
+            assert!(reason.contains("formula is unsatisfiable"), "{text}: {reason}");
+        }
+    }
+}

@@ -65,6 +65,19 @@ pub fn uses(dfa: &Dfa, sym: Symbol) -> bool {
     dfa.live_transitions().any(|(_, s, _)| s == sym)
 }
 
+/// Why a task has no plan when its own language is empty: an
+/// unsatisfiable formula (the event semantics: one request a step, so
+/// `L1 && L2` never holds), or an expression of no word.
+pub fn why_task_empty(task: &crate::task::Task) -> String {
+    if task.ast.uses_logic() {
+        "the task's formula is unsatisfiable: no run of the team, one request served at each \
+         step, satisfies it"
+            .into()
+    } else {
+        "the task's expression denotes no word".into()
+    }
+}
+
 /// Why the synchronous product of the implementable local tasks is empty.
 pub fn why_product_empty(mission: &Mission, projected: &[Dfa], implementable: &[Dfa]) -> String {
     for (i, ae) in implementable.iter().enumerate() {

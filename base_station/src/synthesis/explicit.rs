@@ -130,11 +130,16 @@ pub(super) fn synthesize_explicit(
         Automata { global: Some(global), projected, implementable, product: None, ag: None };
     let mut out = Synthesis::unsolved(automata, hash, config.objective);
     if product.is_empty() {
-        out.reason = Some(explain::why_product_empty(
-            mission,
-            &out.automata.projected,
-            &out.automata.implementable,
-        ));
+        let empty_task = out.automata.global.as_ref().is_some_and(Dfa::is_empty);
+        out.reason = Some(if empty_task {
+            explain::why_task_empty(task)
+        } else {
+            explain::why_product_empty(
+                mission,
+                &out.automata.projected,
+                &out.automata.implementable,
+            )
+        });
         out.automata.product = Some(product);
         out.timings = clock.timings;
         return Ok(out);

@@ -41,12 +41,20 @@ pub(super) fn synthesize_on_demand(
     out.lazy_task = Some(task.ast.clone());
     out.provenance = Provenance::OnDemand;
     if out.automata.implementable.iter().any(Dfa::is_empty) {
-        // Certain at once: a robot can carry out none of its local words.
-        out.reason = Some(explain::why_product_empty(
-            mission,
-            &out.automata.projected,
-            &out.automata.implementable,
-        ));
+        // Certain at once: a robot can carry out none of its local words,
+        // or the task has none (an unsatisfiable formula).
+        let (mut terms, root) = task_automaton::terms_of(&task.ast);
+        let all: Vec<Symbol> = mission.alphabet.symbols().collect();
+        let empty_task = terms.shortest_word(root, &all, EMPTINESS_CHECK) == Some(None);
+        out.reason = Some(if empty_task {
+            explain::why_task_empty(task)
+        } else {
+            explain::why_product_empty(
+                mission,
+                &out.automata.projected,
+                &out.automata.implementable,
+            )
+        });
         out.timings = clock.timings;
         return Ok(out);
     }
@@ -155,6 +163,13 @@ pub(super) fn synthesize_on_demand(
     let Some((q, word, ms)) = best else {
         let certain = outcome.exhausted && undecided == 0;
         out.status = if certain { Status::NoSolutionExists } else { Status::NoSolutionFound };
+        let all: Vec<Symbol> = mission.alphabet.symbols().collect();
+        if task.ast.uses_logic() && terms.shortest_word(root, &all, EMPTINESS_CHECK) == Some(None) {
+            out.status = Status::NoSolutionExists;
+            out.reason = Some(explain::why_task_empty(task));
+            out.timings = clock.timings;
+            return Ok(out);
+        }
         let limit = if outcome.bounded {
             format!(
                 "the on-demand search was bounded: {} states built, words up to length {} \
@@ -199,6 +214,10 @@ pub(super) fn synthesize_on_demand(
     out.timings = clock.timings;
     Ok(out)
 }
+
+/// The most derivatives built to tell an empty task from one that no
+/// robot can carry out.
+const EMPTINESS_CHECK: usize = 100_000;
 
 /// What the on-demand search's words gave.
 #[derive(Default)]
