@@ -142,8 +142,8 @@ fn an_unsatisfiable_formula_is_said_so_with_either_construction() {
         )
         .unwrap();
         for construction in [Construction::Explicit, Construction::OnDemand] {
-            let s = synthesize(&mission, &task, &Config { construction, ..Config::default() })
-                .unwrap();
+            let s =
+                synthesize(&mission, &task, &Config { construction, ..Config::default() }).unwrap();
             assert_eq!(s.status, Status::NoSolutionExists, "{text}");
             let reason = s.reason.unwrap();
             assert!(reason.contains("formula is unsatisfiable"), "{text}: {reason}");

@@ -938,37 +938,38 @@ impl Terms {
         Ok(b.build(start))
     }
 
-    /// A shortest word of `t` over `symbols`, by a breadth-first walk of
-    /// its derivatives: `Some(None)` when it has none, `None` when more
-    /// than `limit` derivatives were built before either was known.
-    pub fn shortest_word(
+    /// A word of `t` over `symbols`, by a depth-first walk of its
+    /// derivatives (it reaches a word of `F a0 && .. && F a63` in 64 steps
+    /// where a breadth-first walk would visit 2^64 sets of requests):
+    /// `Some(None)` when it has none, `None` when more than `limit`
+    /// derivatives were built before either was known.
+    pub fn some_word(
         &mut self,
         t: TermId,
         symbols: &[Symbol],
         limit: usize,
     ) -> Option<Option<Vec<Symbol>>> {
-        let mut back: HashMap<TermId, Option<(TermId, Symbol)>> = HashMap::from([(t, None)]);
-        let mut queue = std::collections::VecDeque::from([t]);
-        while let Some(u) = queue.pop_front() {
-            if self.nullable(u) {
-                let mut word = Vec::new();
-                let mut at = u;
-                while let Some(Some((from, a))) = back.get(&at) {
-                    word.push(*a);
-                    at = *from;
-                }
-                word.reverse();
+        let mut seen: std::collections::HashSet<TermId> = std::collections::HashSet::from([t]);
+        // The path: each term with the index of the next symbol to try.
+        let mut path: Vec<(TermId, usize)> = vec![(t, 0)];
+        let mut word: Vec<Symbol> = Vec::new();
+        while let Some(&mut (u, ref mut next)) = path.last_mut() {
+            if *next == 0 && self.nullable(u) {
                 return Some(Some(word));
             }
-            for &a in symbols {
-                let d = self.derive(u, a);
-                if d != Terms::EMPTY && !back.contains_key(&d) {
-                    if back.len() >= limit {
-                        return None;
-                    }
-                    back.insert(d, Some((u, a)));
-                    queue.push_back(d);
+            let Some(&a) = symbols.get(*next) else {
+                path.pop();
+                word.pop();
+                continue;
+            };
+            *next += 1;
+            let d = self.derive(u, a);
+            if d != Terms::EMPTY && seen.insert(d) {
+                if seen.len() > limit {
+                    return None;
                 }
+                path.push((d, 0));
+                word.push(a);
             }
         }
         Some(None)
@@ -1081,6 +1082,31 @@ mod test {
             }
         }
         assert!(checked > 100, "{checked}");
+    }
+
+    #[test]
+    fn some_word_finds_a_word_of_the_term_or_proves_there_is_none() {
+        let alpha = alphabet();
+        let all: Vec<Symbol> = alpha.symbols().collect();
+        for src in ["a", "a b", "(a & b) c", "(a b)* c", "a (b + c)* & d", "()"] {
+            let mut terms = Terms::new();
+            let (t, _) = terms.from_ast(&parse(src, &alpha).unwrap());
+            let w = terms.some_word(t, &all, 1_000).unwrap().expect("a word");
+            assert!(terms.accepts(t, &w), "{src}: {w:?}");
+        }
+        for src in ["F a && G !a", "a && b", "G X true"] {
+            let mut terms = Terms::new();
+            let (t, _) = terms.from_ast(&crate::automata::ltlf::parse(src, &alpha).unwrap());
+            assert_eq!(terms.some_word(t, &all, 1_000), Some(None), "{src}");
+        }
+        // Within its bound: the shuffle of 12 requests has 2^12 derivatives
+        // but a word 12 deep.
+        let names: Vec<String> = (0..12).map(|i| format!("x{i}")).collect();
+        let wide = Alphabet::new(names.iter().map(String::as_str)).unwrap();
+        let mut terms = Terms::new();
+        let (t, _) = terms.from_ast(&parse(&names.join(" & "), &wide).unwrap());
+        let all: Vec<Symbol> = wide.symbols().collect();
+        assert_eq!(terms.some_word(t, &all, 100).unwrap().map(|w| w.len()), Some(12));
     }
 
     #[test]

@@ -45,7 +45,7 @@ pub(super) fn synthesize_on_demand(
         // or the task has none (an unsatisfiable formula).
         let (mut terms, root) = task_automaton::terms_of(&task.ast);
         let all: Vec<Symbol> = mission.alphabet.symbols().collect();
-        let empty_task = terms.shortest_word(root, &all, EMPTINESS_CHECK) == Some(None);
+        let empty_task = terms.some_word(root, &all, EMPTINESS_CHECK) == Some(None);
         out.reason = Some(if empty_task {
             explain::why_task_empty(task)
         } else {
@@ -164,7 +164,7 @@ pub(super) fn synthesize_on_demand(
         let certain = outcome.exhausted && undecided == 0;
         out.status = if certain { Status::NoSolutionExists } else { Status::NoSolutionFound };
         let all: Vec<Symbol> = mission.alphabet.symbols().collect();
-        if task.ast.uses_logic() && terms.shortest_word(root, &all, EMPTINESS_CHECK) == Some(None) {
+        if task.ast.uses_logic() && terms.some_word(root, &all, EMPTINESS_CHECK) == Some(None) {
             out.status = Status::NoSolutionExists;
             out.reason = Some(explain::why_task_empty(task));
             out.timings = clock.timings;

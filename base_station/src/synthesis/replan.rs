@@ -273,7 +273,7 @@ pub fn residual(
         let left = ast.and(&crate::automata::regex::Ast::words_over(&keep));
         let mut terms = Terms::new();
         let (t, _) = terms.from_ast(&left);
-        match terms.shortest_word(t, &keep, RESIDUAL_SEARCH) {
+        match terms.some_word(t, &keep, RESIDUAL_SEARCH) {
             Some(None) => None,
             _ => Some(left),
         }
