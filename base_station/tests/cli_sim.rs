@@ -59,7 +59,88 @@ fn sim_text_and_svg() {
     let drawing = std::fs::read_to_string(&svg).unwrap();
     assert!(drawing.starts_with("<svg"));
     assert_eq!(drawing.matches("<polyline").count(), 5, "one trajectory per car");
+    assert_eq!(
+        drawing.matches("marker-end=\"url(#arrow").count(),
+        10,
+        "arrows on trajectories and legend"
+    );
     assert!(drawing.contains(">P4</text>"));
+    assert!(drawing.contains("<title>five-cars: ") && drawing.contains("satisfied, makespan"));
+    assert!(
+        drawing.contains(r#"<g class="legend">"#) && drawing.contains("C5 (direction of travel)")
+    );
+    // All five meet at P4 for H1, and three at P2 for H3: one numbered
+    // diamond each, naming the team.
+    assert!(
+        drawing.contains(r#"class="meeting" data-n="1" data-request="H1" data-vertex="P4""#)
+            && drawing.contains(r#"data-cars="C1 C2 C3 C4 C5""#),
+        "{drawing}"
+    );
+    assert_eq!(drawing.matches(r#"class="meeting""#).count(), 3, "H1, H2, H3");
+}
+
+/// The picture's numbered markers against the run's own report (the same
+/// seed, `--json`): one service marker per service of a request of one
+/// owner, where and when it happened, in order of time; C1's two services
+/// of L1 at P1 are two markers.
+#[test]
+fn the_picture_marks_every_service_where_and_when_it_happened() {
+    let svg = std::env::temp_dir().join(format!("rule-sim-marks-{}.svg", std::process::id()));
+    let task = example("rule_city/task.re");
+    let o = rule_station(&["sim", &task, "--svg", svg.to_str().unwrap()]);
+    assert!(o.status.success());
+    let o = rule_station(&["sim", &task, "--json"]);
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let drawing = std::fs::read_to_string(&svg).unwrap();
+    let _ = std::fs::remove_file(&svg);
+    let mut expected: Vec<(f64, String, String, String)> = Vec::new();
+    for car in j["cars"].as_array().unwrap() {
+        for s in car["services"].as_array().unwrap() {
+            let r = s["request"].as_str().unwrap();
+            if r.starts_with('L') {
+                expected.push((
+                    s["t_start"].as_f64().unwrap(),
+                    r.to_owned(),
+                    s["vertex"].as_str().unwrap().to_owned(),
+                    car["name"].as_str().unwrap().to_owned(),
+                ));
+            }
+        }
+    }
+    let marks: Vec<&str> =
+        drawing.match_indices(r#"<g class="service""#).map(|(i, _)| &drawing[i..]).collect();
+    assert_eq!(marks.len(), expected.len(), "{drawing}");
+    for (t, r, v, car) in &expected {
+        let want =
+            format!(r#"data-request="{r}" data-vertex="{v}" data-t="{t:.1}" data-cars="{car}""#);
+        assert!(
+            marks.iter().any(|m| m.split('>').next().is_some_and(|head| head.contains(&want))),
+            "{want}\n{drawing}"
+        );
+    }
+    let at_p1 = drawing.matches(r#"data-request="L1" data-vertex="P1""#).count();
+    assert_eq!(at_p1, 2, "C1 serves L1 at P1 twice");
+    assert_eq!(drawing.matches(r#"class="meeting""#).count(), 2, "H1 and H2");
+    // Numbered in order of time: 1..n over services and meetings.
+    let n = drawing.matches(r#"data-n=""#).count();
+    for k in 1..=n {
+        assert!(drawing.contains(&format!(r#"data-n="{k}""#)));
+    }
+    // The list beside the map: the first meeting, when its first owner
+    // started.
+    let h1 = j["cars"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|c| c["services"].as_array().unwrap())
+        .filter(|s| s["request"] == "H1")
+        .map(|s| s["t_start"].as_f64().unwrap())
+        .fold(f64::INFINITY, f64::min);
+    let line = format!("1. {h1:.1} s  H1 at P4, meeting of C1, C2");
+    assert!(
+        drawing.contains("Services and meetings") && drawing.contains(&line),
+        "{line}\n{drawing}"
+    );
 }
 
 #[test]

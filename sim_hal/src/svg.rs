@@ -1,4 +1,7 @@
-//! An SVG drawing of the city and each car's trajectory.
+//! An SVG picture of a run: the city, each car's trajectory with arrows in
+//! its direction of travel, numbered markers where and when requests were
+//! served (a diamond where the owners of a shared request met), a title, a
+//! legend and the list of services beside the map.
 
 use std::fmt::Write;
 
@@ -8,25 +11,77 @@ use crate::world::SimReport;
 const COLORS: [&str; 8] =
     ["#d62728", "#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf"];
 
-/// The SVG text: vertices (intersections as squares, lots as circles,
-/// lanes as dots) with their names, the edges `edges` in grey, and each
-/// car's path through the vertices it reached, in its own colour.
-pub fn draw(spec: &WorldSpec, edges: &[(u16, u16)], report: &SimReport) -> String {
+/// The width of the panel beside the map (legend and services), in pixels.
+const PANEL: f64 = 330.0;
+/// The height of the title band.
+const TITLE: f64 = 34.0;
+
+/// A numbered marker: a service, or the meeting of a shared request's
+/// owners.
+#[derive(Clone, Debug, PartialEq)]
+struct Marker {
+    request: String,
+    vertex: u16,
+    /// When it started (the first owner's start for a meeting).
+    t: f64,
+    /// The cars that served it, by index.
+    cars: Vec<usize>,
+    meeting: bool,
+}
+
+/// The services and meetings of a run, in order of time: one marker per
+/// service of a request of one owner, one per occurrence of a shared one.
+fn markers(spec: &WorldSpec, report: &SimReport) -> Vec<Marker> {
+    let mut out: Vec<(Marker, Option<u16>)> = Vec::new();
+    for (k, car) in report.cars.iter().enumerate() {
+        for s in &car.services {
+            let r = usize::from(s.request);
+            let request = spec.requests.get(r).cloned().unwrap_or_else(|| format!("#{r}"));
+            let shared = spec.owners.get(r).is_some_and(|o| o.len() > 1);
+            let same = out.iter_mut().find(|(m, occ)| {
+                shared && m.meeting && m.request == request && *occ == s.occurrence
+            });
+            match same {
+                Some((m, _)) => {
+                    m.t = m.t.min(s.t_start);
+                    m.cars.push(k);
+                }
+                None => out.push((
+                    Marker {
+                        request,
+                        vertex: s.vertex,
+                        t: s.t_start,
+                        cars: vec![k],
+                        meeting: shared,
+                    },
+                    s.occurrence,
+                )),
+            }
+        }
+    }
+    let mut out: Vec<Marker> = out.into_iter().map(|(m, _)| m).collect();
+    out.sort_by(|a, b| a.t.total_cmp(&b.t));
+    out
+}
+
+/// The picture of `report`'s run in `spec`'s city (edges `edges`), under
+/// `title`.
+pub fn draw(spec: &WorldSpec, edges: &[(u16, u16)], report: &SimReport, title: &str) -> String {
     let cars: Vec<(&str, Vec<u16>)> = report
         .cars
         .iter()
         .map(|c| (c.name.as_str(), c.vertices.iter().map(|&(v, _)| v).collect()))
         .collect();
-    render(spec, edges, &report.positions, &cars)
+    render(spec, edges, &report.positions, &cars, &markers(spec, report), title)
 }
 
 /// The city alone, each car's name at its start: the map to look at when
 /// there is no plan to run.
-pub fn draw_map(spec: &WorldSpec, edges: &[(u16, u16)]) -> String {
+pub fn draw_map(spec: &WorldSpec, edges: &[(u16, u16)], title: &str) -> String {
     let pos: Vec<[f64; 2]> = crate::world::layout(spec).iter().map(|p| [p.x, p.y]).collect();
     let cars: Vec<(&str, Vec<u16>)> =
         spec.cars.iter().map(|c| (c.name.as_str(), vec![c.start])).collect();
-    render(spec, edges, &pos, &cars)
+    render(spec, edges, &pos, &cars, &[], title)
 }
 
 fn render(
@@ -34,6 +89,8 @@ fn render(
     edges: &[(u16, u16)],
     pos: &[[f64; 2]],
     cars: &[(&str, Vec<u16>)],
+    marks: &[Marker],
+    title: &str,
 ) -> String {
     let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
     for p in pos {
@@ -47,18 +104,38 @@ fn render(
     }
     let margin = 0.4;
     let scale = 200.0;
-    let w = (x1 - x0 + 2.0 * margin) * scale;
-    let h = (y1 - y0 + 2.0 * margin) * scale;
+    let map_w = (x1 - x0 + 2.0 * margin) * scale;
+    let map_h = (y1 - y0 + 2.0 * margin) * scale;
+    // The panel lists every marker: make room for them.
+    let panel_h = 60.0 + 18.0 * (cars.len() + 5 + marks.len()) as f64;
+    let w = map_w + PANEL;
+    let h = TITLE + map_h.max(panel_h);
     // SVG's y axis points down; the city's up.
-    let px = |p: [f64; 2]| ((p[0] - x0 + margin) * scale, (y1 - p[1] + margin) * scale);
+    let px = |p: [f64; 2]| ((p[0] - x0 + margin) * scale, (y1 - p[1] + margin) * scale + TITLE);
+    let at = |v: u16| pos.get(usize::from(v)).map_or((0.0, 0.0), |&p| px(p));
     let mut s = String::new();
     let _ = writeln!(
         s,
         r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.0}" height="{h:.0}" viewBox="0 0 {w:.0} {h:.0}" font-family="sans-serif" font-size="11">"#
     );
+    let _ = writeln!(s, "<title>{}</title>", escape(title));
+    // One arrowhead per car colour, turned along the path.
+    s.push_str("<defs>\n");
+    for (k, color) in COLORS.iter().enumerate() {
+        let _ = writeln!(
+            s,
+            r#"<marker id="arrow{k}" viewBox="0 0 10 10" refX="6" refY="5" markerWidth="7" markerHeight="7" orient="auto"><path d="M0,1 L10,5 L0,9 z" fill="{color}"/></marker>"#
+        );
+    }
+    s.push_str("</defs>\n");
     let _ = writeln!(s, r##"<rect width="100%" height="100%" fill="#fafafa"/>"##);
+    let _ = writeln!(
+        s,
+        r##"<text class="title" x="12" y="22" font-size="15" font-weight="bold" fill="#222">{}</text>"##,
+        escape(title)
+    );
     for &(u, v) in edges {
-        let (a, b) = (px(pos[usize::from(u)]), px(pos[usize::from(v)]));
+        let (a, b) = (at(u), at(v));
         let _ = writeln!(
             s,
             r##"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#bbb" stroke-width="2"/>"##,
@@ -66,21 +143,8 @@ fn render(
         );
     }
     for (i, v) in spec.vertices.iter().enumerate() {
-        let (x, y) = px(pos[i]);
-        let shape = match v.kind {
-            Kind::Intersection => format!(
-                r##"<rect x="{:.1}" y="{:.1}" width="14" height="14" fill="#555"/>"##,
-                x - 7.0,
-                y - 7.0
-            ),
-            Kind::Lot => format!(
-                r##"<circle cx="{x:.1}" cy="{y:.1}" r="8" fill="#fff" stroke="#333" stroke-width="2"/>"##
-            ),
-            Kind::Lane | Kind::Region => {
-                format!(r##"<circle cx="{x:.1}" cy="{y:.1}" r="3" fill="#888"/>"##)
-            }
-        };
-        let _ = writeln!(s, "{shape}");
+        let (x, y) = at(i as u16);
+        let _ = writeln!(s, "{}", glyph(v.kind, x, y));
         let _ = writeln!(
             s,
             r##"<text x="{:.1}" y="{:.1}" fill="#333">{}</text>"##,
@@ -89,35 +153,191 @@ fn render(
             escape(&v.name)
         );
     }
+    // Cars side by side on shared roads: each a few pixels from the middle.
+    let spread = |k: usize| (k as f64 - (cars.len() as f64 - 1.0) / 2.0) * 4.0;
     for (k, (name, path)) in cars.iter().enumerate() {
         let color = COLORS[k % COLORS.len()];
-        let points: Vec<String> = path
+        let d = spread(k);
+        let points: Vec<(f64, f64)> = path
             .iter()
             .map(|&v| {
-                let (x, y) = px(pos[usize::from(v)]);
-                // Offset each car a little so that shared paths stay visible.
-                format!("{:.1},{:.1}", x + 3.0 * k as f64, y + 3.0 * k as f64)
+                let (x, y) = at(v);
+                (x + d, y + d)
             })
             .collect();
+        let text: Vec<String> = points.iter().map(|(x, y)| format!("{x:.1},{y:.1}")).collect();
+        let arrow = k % COLORS.len();
         let _ = writeln!(
             s,
-            r#"<polyline points="{}" fill="none" stroke="{color}" stroke-width="2" stroke-opacity="0.8"/>"#,
-            points.join(" ")
+            r#"<polyline class="trajectory" data-car="{}" points="{}" fill="none" stroke="{color}" stroke-width="2" stroke-opacity="0.8" marker-mid="url(#arrow{arrow})" marker-end="url(#arrow{arrow})"/>"#,
+            escape(name),
+            text.join(" ")
         );
-        if let Some(first) = points.first() {
+        if let Some(&(x, y)) = points.first() {
             let _ = writeln!(
                 s,
-                r#"<text x="{}" y="{}" fill="{color}" font-weight="bold">{}</text>"#,
-                first.split(',').next().unwrap_or("0"),
-                first.split(',').nth(1).unwrap_or("0"),
+                r#"<text x="{x:.1}" y="{y:.1}" fill="{color}" font-weight="bold">{}</text>"#,
                 escape(name)
             );
         }
     }
+    // The numbered markers, stacked where several are at one place.
+    let mut stacked: Vec<(u16, usize)> = Vec::new();
+    for (n, m) in marks.iter().enumerate() {
+        let depth = match stacked.iter_mut().find(|(v, _)| *v == m.vertex) {
+            Some((_, d)) => {
+                *d += 1;
+                *d
+            }
+            None => {
+                stacked.push((m.vertex, 0));
+                0
+            }
+        };
+        let (x, y) = at(m.vertex);
+        let (x, y) = (x - 18.0, y + 16.0 + 17.0 * depth as f64);
+        let names: Vec<&str> = m.cars.iter().filter_map(|&k| cars.get(k).map(|c| c.0)).collect();
+        let color = match (m.meeting, m.cars.first()) {
+            (false, Some(&k)) => COLORS[k % COLORS.len()],
+            _ => "#222",
+        };
+        let shape = if m.meeting {
+            format!(
+                r#"<path d="M{x:.1},{:.1} L{:.1},{y:.1} L{x:.1},{:.1} L{:.1},{y:.1} z" fill="{color}"/>"#,
+                y - 8.0,
+                x + 8.0,
+                y + 8.0,
+                x - 8.0
+            )
+        } else {
+            format!(r#"<circle cx="{x:.1}" cy="{y:.1}" r="7" fill="{color}"/>"#)
+        };
+        let _ = writeln!(
+            s,
+            r##"<g class="{}" data-n="{}" data-request="{}" data-vertex="{}" data-t="{:.1}" data-cars="{}">{shape}<text x="{x:.1}" y="{:.1}" fill="#fff" font-size="9" text-anchor="middle">{}</text><text x="{:.1}" y="{:.1}" fill="#222">{} {:.1} s</text></g>"##,
+            if m.meeting { "meeting" } else { "service" },
+            n + 1,
+            escape(&m.request),
+            escape(vertex_name(spec, m.vertex)),
+            m.t,
+            escape(&names.join(" ")),
+            y + 3.0,
+            n + 1,
+            x + 11.0,
+            y + 4.0,
+            escape(&m.request),
+            m.t
+        );
+    }
+    panel(&mut s, map_w, cars, marks, spec);
     s.push_str("</svg>\n");
     s
 }
 
+/// The legend and the list of services, right of the map.
+fn panel(s: &mut String, x: f64, cars: &[(&str, Vec<u16>)], marks: &[Marker], spec: &WorldSpec) {
+    let x = x + 10.0;
+    let mut y = TITLE + 16.0;
+    let _ = writeln!(s, r#"<g class="legend">"#);
+    let _ = writeln!(
+        s,
+        r##"<text x="{x:.1}" y="{y:.1}" font-weight="bold" fill="#222">Legend</text>"##
+    );
+    for (k, (name, _)) in cars.iter().enumerate() {
+        y += 18.0;
+        let color = COLORS[k % COLORS.len()];
+        let _ = writeln!(
+            s,
+            r##"<line x1="{x:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{color}" stroke-width="3" marker-end="url(#arrow{})"/><text x="{:.1}" y="{y:.1}" fill="#222">{} (direction of travel)</text>"##,
+            y - 4.0,
+            x + 26.0,
+            y - 4.0,
+            k % COLORS.len(),
+            x + 34.0,
+            escape(name)
+        );
+    }
+    for (kind, what) in [
+        (Kind::Intersection, "intersection (traffic light)"),
+        (Kind::Lot, "parking lot (where requests are served)"),
+        (Kind::Lane, "lane"),
+    ] {
+        y += 18.0;
+        let _ = writeln!(
+            s,
+            r##"{}<text x="{:.1}" y="{y:.1}" fill="#222">{what}</text>"##,
+            glyph(kind, x + 10.0, y - 4.0),
+            x + 34.0
+        );
+    }
+    y += 18.0;
+    let _ = writeln!(
+        s,
+        r##"<circle cx="{:.1}" cy="{:.1}" r="7" fill="#888"/><text x="{:.1}" y="{y:.1}" fill="#222">n: a service, numbered in order of time</text>"##,
+        x + 10.0,
+        y - 4.0,
+        x + 34.0
+    );
+    y += 18.0;
+    let _ = writeln!(
+        s,
+        r##"<path d="M{:.1},{:.1} l8,8 l-8,8 l-8,-8 z" fill="#222"/><text x="{:.1}" y="{y:.1}" fill="#222">n: a meeting (a shared request, served together)</text>"##,
+        x + 10.0,
+        y - 12.0,
+        x + 34.0
+    );
+    let _ = writeln!(s, "</g>");
+    if marks.is_empty() {
+        return;
+    }
+    y += 28.0;
+    let _ = writeln!(s, r#"<g class="services">"#);
+    let _ = writeln!(
+        s,
+        r##"<text x="{x:.1}" y="{y:.1}" font-weight="bold" fill="#222">Services and meetings</text>"##
+    );
+    for (n, m) in marks.iter().enumerate() {
+        y += 18.0;
+        let names: Vec<&str> = m.cars.iter().filter_map(|&k| cars.get(k).map(|c| c.0)).collect();
+        let what = if m.meeting {
+            format!("meeting of {}", names.join(", "))
+        } else {
+            format!("by {}", names.join(", "))
+        };
+        let _ = writeln!(
+            s,
+            r##"<text x="{x:.1}" y="{y:.1}" fill="#222">{}. {:.1} s  {} at {}, {}</text>"##,
+            n + 1,
+            m.t,
+            escape(&m.request),
+            escape(vertex_name(spec, m.vertex)),
+            escape(&what)
+        );
+    }
+    let _ = writeln!(s, "</g>");
+}
+
+fn vertex_name(spec: &WorldSpec, v: u16) -> &str {
+    spec.vertices.get(usize::from(v)).map_or("?", |v| v.name.as_str())
+}
+
+/// The mark of a vertex of `kind` centred at (`x`, `y`).
+fn glyph(kind: Kind, x: f64, y: f64) -> String {
+    match kind {
+        Kind::Intersection => format!(
+            r##"<rect x="{:.1}" y="{:.1}" width="14" height="14" fill="#555"/>"##,
+            x - 7.0,
+            y - 7.0
+        ),
+        Kind::Lot => format!(
+            r##"<circle cx="{x:.1}" cy="{y:.1}" r="8" fill="#fff" stroke="#333" stroke-width="2"/>"##
+        ),
+        Kind::Lane | Kind::Region => {
+            format!(r##"<circle cx="{x:.1}" cy="{y:.1}" r="3" fill="#888"/>"##)
+        }
+    }
+}
+
 fn escape(t: &str) -> String {
-    t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }

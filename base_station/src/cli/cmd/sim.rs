@@ -97,7 +97,16 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(io)?;
         }
-        std::fs::write(path, sim_hal::svg::draw(&spec, &edges(&mission), &report)).map_err(io)?;
+        let title = format!(
+            "{}: {}, {} cars, {}, makespan {:.1} s",
+            mission.name,
+            args.task.display(),
+            mission.robots.len(),
+            verdict.name(),
+            report.makespan
+        );
+        std::fs::write(path, sim_hal::svg::draw(&spec, &edges(&mission), &report, &title))
+            .map_err(io)?;
         crate::cli::note(format!("wrote {}", path.display()));
     }
     let name = |v: u16| {
@@ -166,7 +175,8 @@ fn draw_map_only(args: &SimArgs, path: &Path) {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         let _ = std::fs::create_dir_all(dir);
     }
-    if std::fs::write(path, sim_hal::svg::draw_map(&spec, &edges(&m))).is_ok() {
+    let title = format!("{}: the city and the cars' starts (no plan to run)", m.name);
+    if std::fs::write(path, sim_hal::svg::draw_map(&spec, &edges(&m), &title)).is_ok() {
         crate::cli::note(format!("wrote {} (the map: there is no plan to run)", path.display()));
     }
 }
