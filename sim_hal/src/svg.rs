@@ -78,10 +78,196 @@ pub fn draw(spec: &WorldSpec, edges: &[(u16, u16)], report: &SimReport, title: &
 /// The city alone, each car's name at its start: the map to look at when
 /// there is no plan to run.
 pub fn draw_map(spec: &WorldSpec, edges: &[(u16, u16)], title: &str) -> String {
+    draw_city(spec, edges, title, &CityNotes::default())
+}
+
+/// What a picture of a mission adds to its city: the requests where they
+/// occur, and the vertices each car must avoid.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CityNotes {
+    /// A label at a vertex: a request and who serves it (`L1: C1`,
+    /// `pick: 1 crane`).
+    pub requests: Vec<(u16, String)>,
+    /// Car `.0` may not enter vertex `.1`.
+    pub avoid: Vec<(usize, u16)>,
+}
+
+/// A mission before any plan: the city (vertices by kind, roads, the
+/// vertices where robots can talk ringed), each car at its start, the
+/// requests labelled where they occur and each car's `avoid` vertices
+/// crossed in its colour, with a legend: the map to check a mission on
+/// before writing its task.
+pub fn draw_city(spec: &WorldSpec, edges: &[(u16, u16)], title: &str, notes: &CityNotes) -> String {
     let pos: Vec<[f64; 2]> = crate::world::layout(spec).iter().map(|p| [p.x, p.y]).collect();
     let cars: Vec<(&str, Vec<u16>)> =
         spec.cars.iter().map(|c| (c.name.as_str(), vec![c.start])).collect();
-    render(spec, edges, &pos, &cars, &[], title)
+    let mut svg = render(spec, edges, &pos, &cars, &[], title);
+    let overlay = city_overlay(spec, &pos, &cars, notes);
+    let end = svg.rfind("</svg>").unwrap_or(svg.len());
+    svg.insert_str(end, &overlay);
+    svg
+}
+
+/// The mission's marks over the map: communication rings, requests,
+/// `avoid` crosses and the cars' starts (see [`draw_city`]).
+fn city_overlay(
+    spec: &WorldSpec,
+    pos: &[[f64; 2]],
+    cars: &[(&str, Vec<u16>)],
+    notes: &CityNotes,
+) -> String {
+    let frame = Frame::of(pos);
+    let at = |v: u16| pos.get(usize::from(v)).map_or((0.0, 0.0), |&p| frame.px(p));
+    let mut s = String::new();
+    for (i, v) in spec.vertices.iter().enumerate() {
+        if v.comm {
+            let (x, y) = at(i as u16);
+            let _ = writeln!(
+                s,
+                r##"<circle class="comm" data-vertex="{}" cx="{x:.1}" cy="{y:.1}" r="13" fill="none" stroke="#2a7" stroke-width="1.5" stroke-dasharray="3,2"/>"##,
+                escape(&v.name)
+            );
+        }
+    }
+    let mut stacked: Vec<(u16, usize)> = Vec::new();
+    for (v, label) in &notes.requests {
+        let depth = match stacked.iter_mut().find(|(u, _)| u == v) {
+            Some((_, d)) => {
+                *d += 1;
+                *d
+            }
+            None => {
+                stacked.push((*v, 0));
+                0
+            }
+        };
+        let (x, y) = at(*v);
+        let _ = writeln!(
+            s,
+            r##"<text class="request" data-vertex="{}" x="{:.1}" y="{:.1}" fill="#06c" font-weight="bold">{}</text>"##,
+            escape(vertex_name(spec, *v)),
+            x + 12.0,
+            y + 14.0 + 13.0 * depth as f64,
+            escape(label)
+        );
+    }
+    for &(k, v) in &notes.avoid {
+        let color = COLORS[k % COLORS.len()];
+        let (x, y) = at(v);
+        let d = 3.0 * (k % 4) as f64;
+        let _ = writeln!(
+            s,
+            r#"<path class="avoid" data-car="{}" data-vertex="{}" d="M{:.1},{:.1} l12,12 m0,-12 l-12,12" stroke="{color}" stroke-width="2.5"/>"#,
+            escape(cars.get(k).map_or("?", |c| c.0)),
+            escape(vertex_name(spec, v)),
+            x - 6.0 + d,
+            y - 6.0 + d
+        );
+    }
+    for (k, (name, path)) in cars.iter().enumerate() {
+        if let Some(&v) = path.first() {
+            let (x, y) = at(v);
+            let _ = writeln!(
+                s,
+                r#"<circle class="start" data-car="{}" data-vertex="{}" cx="{x:.1}" cy="{y:.1}" r="5" fill="{}"/>"#,
+                escape(name),
+                escape(vertex_name(spec, v)),
+                COLORS[k % COLORS.len()]
+            );
+        }
+    }
+    // The legend's entries for these marks, under the picture's own.
+    let x = frame.map_w + 10.0;
+    let mut y = TITLE + 16.0 + 18.0 * (cars.len() + 6) as f64 + 10.0;
+    let _ = writeln!(s, r#"<g class="legend">"#);
+    let rows: [(&dyn Fn(f64) -> String, &str); 4] = [
+        (
+            &|y| {
+                format!(
+                    r##"<circle cx="{:.1}" cy="{:.1}" r="8" fill="none" stroke="#2a7" stroke-width="1.5" stroke-dasharray="3,2"/>"##,
+                    x + 10.0,
+                    y - 4.0
+                )
+            },
+            "robots here can talk (wait-and-leave)",
+        ),
+        (
+            &|y| {
+                format!(
+                    r##"<text x="{:.1}" y="{y:.1}" fill="#06c" font-weight="bold">L1</text>"##,
+                    x + 2.0
+                )
+            },
+            "a request where it occurs, and who serves it",
+        ),
+        (
+            &|y| {
+                format!(
+                    r##"<path d="M{:.1},{:.1} l10,10 m0,-10 l-10,10" stroke="#555" stroke-width="2.5"/>"##,
+                    x + 5.0,
+                    y - 9.0
+                )
+            },
+            "a vertex the car of that colour must avoid",
+        ),
+        (
+            &|y| {
+                format!(r##"<circle cx="{:.1}" cy="{:.1}" r="5" fill="#555"/>"##, x + 10.0, y - 4.0)
+            },
+            "a car's start",
+        ),
+    ];
+    for (mark, what) in rows {
+        let _ = writeln!(
+            s,
+            r##"{}<text x="{:.1}" y="{y:.1}" fill="#222">{what}</text>"##,
+            mark(y),
+            x + 34.0
+        );
+        y += 18.0;
+    }
+    let _ = writeln!(s, "</g>");
+    s
+}
+
+/// Where the map's points go on the page.
+struct Frame {
+    x0: f64,
+    y1: f64,
+    map_w: f64,
+    map_h: f64,
+}
+
+impl Frame {
+    const MARGIN: f64 = 0.4;
+    const SCALE: f64 = 200.0;
+
+    fn of(pos: &[[f64; 2]]) -> Frame {
+        let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+        for p in pos {
+            x0 = x0.min(p[0]);
+            y0 = y0.min(p[1]);
+            x1 = x1.max(p[0]);
+            y1 = y1.max(p[1]);
+        }
+        if pos.is_empty() {
+            (x0, y0, x1, y1) = (0.0, 0.0, 1.0, 1.0);
+        }
+        Frame {
+            x0,
+            y1,
+            map_w: (x1 - x0 + 2.0 * Self::MARGIN) * Self::SCALE,
+            map_h: (y1 - y0 + 2.0 * Self::MARGIN) * Self::SCALE,
+        }
+    }
+
+    /// SVG's y axis points down; the city's up.
+    fn px(&self, p: [f64; 2]) -> (f64, f64) {
+        (
+            (p[0] - self.x0 + Self::MARGIN) * Self::SCALE,
+            (self.y1 - p[1] + Self::MARGIN) * Self::SCALE + TITLE,
+        )
+    }
 }
 
 fn render(
@@ -92,27 +278,13 @@ fn render(
     marks: &[Marker],
     title: &str,
 ) -> String {
-    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-    for p in pos {
-        x0 = x0.min(p[0]);
-        y0 = y0.min(p[1]);
-        x1 = x1.max(p[0]);
-        y1 = y1.max(p[1]);
-    }
-    if pos.is_empty() {
-        (x0, y0, x1, y1) = (0.0, 0.0, 1.0, 1.0);
-    }
-    let margin = 0.4;
-    let scale = 200.0;
-    let map_w = (x1 - x0 + 2.0 * margin) * scale;
-    let map_h = (y1 - y0 + 2.0 * margin) * scale;
-    // The panel lists every marker: make room for them.
-    let panel_h = 60.0 + 18.0 * (cars.len() + 5 + marks.len()) as f64;
+    let frame = Frame::of(pos);
+    let (map_w, map_h) = (frame.map_w, frame.map_h);
+    // The panel lists every marker (and a city's legend): make room.
+    let panel_h = 60.0 + 18.0 * (cars.len() + 10 + marks.len()) as f64;
     let w = map_w + PANEL;
     let h = TITLE + map_h.max(panel_h);
-    // SVG's y axis points down; the city's up.
-    let px = |p: [f64; 2]| ((p[0] - x0 + margin) * scale, (y1 - p[1] + margin) * scale + TITLE);
-    let at = |v: u16| pos.get(usize::from(v)).map_or((0.0, 0.0), |&p| px(p));
+    let at = |v: u16| pos.get(usize::from(v)).map_or((0.0, 0.0), |&p| frame.px(p));
     let mut s = String::new();
     let _ = writeln!(
         s,

@@ -30,6 +30,8 @@ pub struct Cli {
 pub enum Command {
     /// Measure the synthesis on generated missions, top-down and centralized.
     Bench(BenchArgs),
+    /// Draw a mission's city, requests, robots and avoid sets, to check it before writing a task.
+    City(CityArgs),
     /// Synthesize per-robot plans and strategy tables (the main job).
     Compile(CompileArgs),
     /// Print the minimal DFA of a task.
@@ -149,6 +151,16 @@ pub enum SynthesisMethod {
     TopDown,
     /// The bottom-up baseline.
     Centralized,
+}
+
+/// `rule-station city M.toml --svg FILE`.
+#[derive(Debug, Args)]
+pub struct CityArgs {
+    /// The mission file.
+    pub mission: PathBuf,
+    /// Where to write the picture (SVG).
+    #[arg(long, value_name = "FILE")]
+    pub svg: PathBuf,
 }
 
 /// `rule-station inspect FILE.strat [--mission M.toml]`.

@@ -48,6 +48,7 @@ pub fn run() -> Result<ExitCode, CliError> {
     init_network_logging(cli.verbose);
     match cli.command {
         args::Command::Bench(a) => cmd::bench::run(&a),
+        args::Command::City(a) => cmd::city::run(&a),
         args::Command::Compile(a) => cmd::compile::run(&a),
         args::Command::Deploy(a) => cmd::deploy::run(&a),
         args::Command::Dfa(a) => cmd::dfa::run(&a),

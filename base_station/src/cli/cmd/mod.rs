@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod certs;
+pub mod city;
 pub mod compile;
 pub mod deploy;
 pub mod dfa;

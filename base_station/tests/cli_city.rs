@@ -1,0 +1,105 @@
+//! `rule-station city M.toml --svg FILE`: the mission drawn before any
+//! plan, its marks read back against the mission file.
+
+mod common;
+
+use common::{rule_station, scratch_dir, stderr};
+
+fn example(p: &str) -> String {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../examples")
+        .join(p)
+        .display()
+        .to_string()
+}
+
+/// The SVG of `mission`, and what the command printed.
+fn draw(mission: &str, tag: &str) -> (String, String) {
+    let dir = scratch_dir("city", tag);
+    let svg = dir.join("map/city.svg");
+    let o = rule_station(&["city", mission, "--svg", svg.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let drawing = std::fs::read_to_string(&svg).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    (drawing, String::from_utf8(o.stdout).unwrap())
+}
+
+#[test]
+fn the_paper_s_city_shows_its_requests_robots_and_meeting_places() {
+    let (svg, out) = draw(&example("rule_city/mission.toml"), "paper");
+    assert_eq!(
+        out.trim(),
+        "rule-city: 23 vertices (4 intersections, 14 lanes, 5 lots, 0 regions), 38 edges, 7 requests, 2 robots"
+    );
+    assert!(svg.starts_with("<svg") && svg.contains("<title>rule-city: "));
+    // Every request of the mission file, where it occurs, with its owners.
+    let toml: toml::Table =
+        std::fs::read_to_string(example("rule_city/mission.toml")).unwrap().parse().unwrap();
+    let robots = toml["robot"].as_array().unwrap();
+    for (name, at) in toml["requests"].as_table().unwrap() {
+        let owners: Vec<&str> = robots
+            .iter()
+            .filter(|r| r["serves"].as_array().unwrap().iter().any(|s| s.as_str() == Some(name)))
+            .map(|r| r["name"].as_str().unwrap())
+            .collect();
+        let label = format!(r#"class="request" data-vertex="{}" "#, at.as_str().unwrap());
+        let text = format!(">{name}: {}</text>", owners.join(", "));
+        assert!(
+            svg.lines().any(|l| l.contains(&label) && l.contains(&text)),
+            "{name} at {at}: {text}\n{svg}"
+        );
+    }
+    // The meeting places of [comm], ringed; nothing else.
+    let comm: Vec<&str> =
+        toml["comm"]["at"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+    assert_eq!(svg.matches(r#"class="comm""#).count(), comm.len());
+    for v in comm {
+        assert!(svg.contains(&format!(r#"class="comm" data-vertex="{v}""#)), "{v}");
+    }
+    // Each robot at its start.
+    for r in robots {
+        let mark = format!(
+            r#"class="start" data-car="{}" data-vertex="{}""#,
+            r["name"].as_str().unwrap(),
+            r["start"].as_str().unwrap()
+        );
+        assert!(svg.contains(&mark), "{mark}");
+    }
+    assert!(svg.contains(r#"<g class="legend">"#) && svg.contains("robots here can talk"));
+}
+
+#[test]
+fn avoid_sets_and_capabilities_are_drawn() {
+    let dir = scratch_dir("city", "avoid");
+    let src = std::fs::read_to_string(example("cranes/mission.toml")).unwrap();
+    let src = src.replacen(
+        "\n[[robot]]\nname = \"K1\"",
+        "\n[[robot]]\nname = \"K1\"\navoid = [\"I3\", \"P4\"]",
+        1,
+    );
+    assert!(src.contains("avoid = [\"I3\", \"P4\"]"), "{src}");
+    let m = dir.join("mission.toml");
+    std::fs::write(&m, src).unwrap();
+    let (svg, _) = draw(m.to_str().unwrap(), "avoid-draw");
+    for v in ["I3", "P4"] {
+        assert!(svg.contains(&format!(r#"class="avoid" data-car="K1" data-vertex="{v}""#)), "{v}");
+    }
+    assert_eq!(svg.matches(r#"class="avoid""#).count(), 2);
+    // A request any crane serves says so.
+    assert!(svg.contains(">pick2: 1 crane</text>"), "{svg}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_bad_mission_is_located_and_nothing_is_drawn() {
+    let dir = scratch_dir("city", "bad");
+    let m = dir.join("mission.toml");
+    let src = std::fs::read_to_string(example("rule_city/mission.toml")).unwrap();
+    std::fs::write(&m, src.replacen("start = \"R2l\"", "start = \"R9x\"", 1)).unwrap();
+    let svg = dir.join("city.svg");
+    let o = rule_station(&["city", m.to_str().unwrap(), "--svg", svg.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("R9x") && stderr(&o).contains("mission.toml:"), "{}", stderr(&o));
+    assert!(!svg.exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
