@@ -65,6 +65,22 @@ pub fn uses(dfa: &Dfa, sym: Symbol) -> bool {
     dfa.live_transitions().any(|(_, s, _)| s == sym)
 }
 
+/// Why there is no plan when the team's product is empty: the task's own
+/// language is (`task_empty`, [`why_task_empty`]), or some robot can carry
+/// out none of its local words ([`why_product_empty`]).
+pub fn why_none(
+    mission: &Mission,
+    task: &crate::task::Task,
+    task_empty: bool,
+    automata: &super::Automata,
+) -> String {
+    if task_empty {
+        why_task_empty(task)
+    } else {
+        why_product_empty(mission, &automata.projected, &automata.implementable)
+    }
+}
+
 /// Why a task has no plan when its own language is empty: an
 /// unsatisfiable formula (the event semantics: one request a step, so
 /// `L1 && L2` never holds), or an expression of no word.

@@ -131,15 +131,7 @@ pub(super) fn synthesize_explicit(
     let mut out = Synthesis::unsolved(automata, hash, config.objective);
     if product.is_empty() {
         let empty_task = out.automata.global.as_ref().is_some_and(Dfa::is_empty);
-        out.reason = Some(if empty_task {
-            explain::why_task_empty(task)
-        } else {
-            explain::why_product_empty(
-                mission,
-                &out.automata.projected,
-                &out.automata.implementable,
-            )
-        });
+        out.reason = Some(explain::why_none(mission, task, empty_task, &out.automata));
         out.automata.product = Some(product);
         out.timings = clock.timings;
         return Ok(out);

@@ -46,15 +46,7 @@ pub(super) fn synthesize_on_demand(
         let (mut terms, root) = task_automaton::terms_of(&task.ast);
         let all: Vec<Symbol> = mission.alphabet.symbols().collect();
         let empty_task = terms.some_word(root, &all, EMPTINESS_CHECK) == Some(None);
-        out.reason = Some(if empty_task {
-            explain::why_task_empty(task)
-        } else {
-            explain::why_product_empty(
-                mission,
-                &out.automata.projected,
-                &out.automata.implementable,
-            )
-        });
+        out.reason = Some(explain::why_none(mission, task, empty_task, &out.automata));
         out.timings = clock.timings;
         return Ok(out);
     }
