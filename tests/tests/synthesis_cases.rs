@@ -471,3 +471,26 @@ fn an_order_between_independent_robots_is_refused_with_certainty() {
     let why = s.reason.unwrap();
     assert!(why.contains("the task rejects r1_0 r0_0"), "{why}");
 }
+
+/// A_G is sound but not complete: `a` alone is a plan of `a b a + a + c`
+/// (C0 serves a, the others nothing), but its local word `a` also combines
+/// with words outside the task (`a b`), so the paper's A_G leaves it out,
+/// and its only word, `c`, cannot be met (no roads). The exact search
+/// follows A_G when none of A_G's words works out, with either
+/// construction. (Found by the Theorem 1 proptest.)
+#[test]
+fn a_plan_outside_a_g_is_found_by_the_exact_search_that_follows() {
+    let mission = "[city.vertices]\nV0 = { kind = \"region\" }\nV1 = { kind = \"region\" }\n\
+        [city]\nedges = []\n[requests]\na = [\"V0\", \"V1\"]\nb = \"V0\"\nc = [\"V1\", \"V0\"]\n\
+        [[robot]]\nname = \"C0\"\nstart = \"V0\"\nserves = [\"a\", \"c\"]\n\
+        [[robot]]\nname = \"C1\"\nstart = \"V1\"\nserves = [\"c\"]\n\
+        [[robot]]\nname = \"C2\"\nstart = \"V0\"\nserves = [\"b\", \"c\"]\n";
+    let m = Mission::parse(Path::new("m.toml"), mission.to_owned()).unwrap();
+    let task = Task::parse(Path::new("t.re"), "((a (b a)) + (a + c))".into(), &m.alphabet).unwrap();
+    for construction in [Construction::Explicit, Construction::OnDemand, Construction::Auto] {
+        let s = synthesize(&m, &task, &Config { construction, ..Config::default() }).unwrap();
+        assert_eq!(s.status, Status::Ok, "{construction:?}: {:?}", s.reason);
+        assert_eq!(m.alphabet.format_word(s.word.as_ref().unwrap()), "a");
+        assert_eq!(services(&m, &s), ["a", "ε", "ε"]);
+    }
+}

@@ -156,11 +156,19 @@ pub(super) fn synthesize_explicit(
     clock.lap("ag");
     out.trace_witness = witness.clone();
     let trace_closed = witness.is_none();
-    let (candidates, method) = if !ag.is_empty() {
-        (ag.clone(), if trace_closed { Method::TraceClosed } else { Method::Ag })
-    } else if !trace_closed {
-        (minimize(&intersection(global, &product)?), Method::ExactSearch)
-    } else {
+    // A_G's words are plans, but A_G is not complete: a word outside it
+    // (whose robots' local words could combine with others outside the
+    // task) may still be a plan, so when none of A_G's works out, the
+    // exact search of L(A) ∩ L(||A_i^E) follows, keeping every word whose
+    // trace class stays in L(A).
+    let mut attempts: Vec<(Dfa, Method)> = Vec::new();
+    if !ag.is_empty() {
+        attempts.push((ag.clone(), if trace_closed { Method::TraceClosed } else { Method::Ag }));
+    }
+    if !trace_closed {
+        attempts.push((minimize(&intersection(global, &product)?), Method::ExactSearch));
+    }
+    if attempts.is_empty() {
         // Trace-closed: the method is complete, so no plan exists.
         let shortest = global.shortest_word().unwrap_or_default();
         let why = (0..mission.robots.len())
@@ -178,79 +186,86 @@ pub(super) fn synthesize_explicit(
         out.automata.ag = Some(ag);
         out.timings = clock.timings;
         return Ok(out);
-    };
-    // Words of A_G (or, for the exact search, of L(A) ∩ L(||A_i^E) whose
-    // trace class stays in L(A)) in order of length; the first whose shared
-    // requests' meetings can be arranged gives the plans. With one location
-    // per request that is always the first word.
+    }
+    // Words in order of length; the first whose shared requests' meetings
+    // can be arranged gives the plans. With one location per request that
+    // is always the first word.
     let not_a = global.complement();
     let mut meeting_failure = None;
     // With an objective, go on after the first word: compare up to
     // `candidates` distinct sets of service plans (interleavings of one
     // trace give the same plans and are skipped cheaply).
     let mut seen: std::collections::HashSet<Vec<Vec<Symbol>>> = std::collections::HashSet::new();
-    let mut best: Option<(Quality, Vec<Symbol>, Vec<PlanOut>)> = None;
+    let mut best: Option<(Quality, Vec<Symbol>, Vec<PlanOut>, Method)> = None;
     let mut first: Option<(Quality, Vec<Symbol>)> = None;
-    // A_G's words are all plans: look at least as deep as its shortest one.
-    let depth = match method {
-        Method::ExactSearch | Method::Centralized => config.search_depth,
-        Method::TraceClosed | Method::Ag => {
-            config.search_depth.max(candidates.shortest_word().map_or(0, |w| w.len()))
-        }
-    };
-    let search_config = Config { search_depth: depth, ..*config };
-    let (_, report) =
-        search_words(&candidates, dist, &search_config, |w| -> Result<_, SynthesisError> {
-            if !seen.insert(local_words(dist, w)) {
-                return Ok(None);
+    let mut bounded = false;
+    let mut checked = (0usize, 0usize);
+    for (candidates, method) in attempts {
+        // A_G's words are all plans: look at least as deep as its shortest one.
+        let depth = match method {
+            Method::ExactSearch | Method::Centralized => config.search_depth,
+            Method::TraceClosed | Method::Ag => {
+                config.search_depth.max(candidates.shortest_word().map_or(0, |w| w.len()))
             }
-            if method == Method::ExactSearch && !trace_class_inside(mission, &not_a, w)? {
-                return Ok(None);
-            }
-            match plans(mission, w) {
-                Ok(p) => {
-                    let q = estimate(mission, w, &p, config);
-                    first.get_or_insert_with(|| (q, w.to_vec()));
-                    let improves =
-                        best.as_ref().is_none_or(|(b, ..)| better(config.objective, &q, b));
-                    if improves {
-                        best = Some((q, w.to_vec(), p));
+        };
+        let search_config = Config { search_depth: depth, ..*config };
+        let (_, report) =
+            search_words(&candidates, dist, &search_config, |w| -> Result<_, SynthesisError> {
+                if !seen.insert(local_words(dist, w)) {
+                    return Ok(None);
+                }
+                if method == Method::ExactSearch && !trace_class_inside(mission, &not_a, w)? {
+                    return Ok(None);
+                }
+                match plans(mission, w) {
+                    Ok(p) => {
+                        let q = estimate(mission, w, &p, config);
+                        first.get_or_insert_with(|| (q, w.to_vec()));
+                        let improves =
+                            best.as_ref().is_none_or(|(b, ..)| better(config.objective, &q, b));
+                        if improves {
+                            best = Some((q, w.to_vec(), p, method));
+                        }
+                        let enough =
+                            config.objective == Objective::Any || seen.len() >= config.candidates;
+                        Ok(enough.then_some(()))
                     }
-                    let enough =
-                        config.objective == Objective::Any || seen.len() >= config.candidates;
-                    Ok(enough.then_some(()))
+                    Err(reason) => {
+                        meeting_failure = Some(reason);
+                        Ok(None)
+                    }
                 }
-                Err(reason) => {
-                    meeting_failure = Some(reason);
-                    Ok(None)
-                }
-            }
-        })?;
+            })?;
+        bounded |= report.bounded;
+        checked = (checked.0 + report.words_checked, checked.1.max(report.depth_reached));
+        // The field reports the exact search, and only when it ran.
+        if method == Method::ExactSearch {
+            out.search = Some(report);
+        }
+        if best.is_some() {
+            break;
+        }
+    }
     out.compared = seen.len();
-    let found = best.map(|(q, w, p)| {
+    let found = best.map(|(q, w, p, method)| {
         out.quality = Some(q);
         if let Some((fq, fw)) = first.take().filter(|(_, fw)| *fw != w) {
             out.baseline = Some((fq, fw));
         }
-        (w, p)
+        (w, p, method)
     });
-    // The field reports the exact search, and only when it ran.
-    if method == Method::ExactSearch {
-        out.search = Some(report);
-    }
     clock.lap("word");
     out.automata.product = Some(product);
     out.automata.ag = Some(ag);
-    let Some((word, ms)) = found else {
-        out.status =
-            if report.bounded { Status::NoSolutionFound } else { Status::NoSolutionExists };
-        let limit = if report.bounded {
+    let Some((word, ms, method)) = found else {
+        out.status = if bounded { Status::NoSolutionFound } else { Status::NoSolutionExists };
+        let limit = if bounded {
             format!(
                 "the search was bounded: {} words up to length {} checked (raise --search-depth)",
-                report.words_checked, report.depth_reached
+                checked.0, checked.1
             )
         } else {
-            format!("all {} words were checked", report.words_checked)
+            format!("all {} words were checked", checked.0)
         };
         out.reason = Some(match (&meeting_failure, &out.trace_witness) {
             (Some(m), _) => format!("{m}; no other word works either ({limit})"),
