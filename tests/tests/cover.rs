@@ -338,7 +338,12 @@ fn allocation_agrees(spec: &Spec) -> Result<(), TestCaseError> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(rule_tests::cases(300)))]
+    // Plans first (the assumption): about a third of the random missions
+    // have none, so many cases are rejected at large case counts.
+    #![proptest_config(ProptestConfig {
+        max_global_rejects: 4 * rule_tests::cases(300),
+        ..ProptestConfig::with_cases(rule_tests::cases(300))
+    })]
 
     #[test]
     fn replanned_plans_continue_the_served_prefix_inside_the_task(
