@@ -43,7 +43,7 @@ fn sym(i: usize) -> Symbol {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(300))]
+    #![proptest_config(ProptestConfig::with_cases(rule_tests::cases(300)))]
 
     #[test]
     fn the_translation_accepts_exactly_the_runs_that_satisfy_the_formula(f in formula(), shared in any::<bool>()) {
