@@ -72,7 +72,7 @@ pub fn draw(spec: &WorldSpec, edges: &[(u16, u16)], report: &SimReport, title: &
         .iter()
         .map(|c| (c.name.as_str(), c.vertices.iter().map(|&(v, _)| v).collect()))
         .collect();
-    render(spec, edges, &report.positions, &cars, &markers(spec, report), title)
+    render(spec, edges, &report.positions, &cars, &markers(spec, report), title, None)
 }
 
 /// The city alone, each car's name at its start: the map to look at when
@@ -101,49 +101,34 @@ pub fn draw_city(spec: &WorldSpec, edges: &[(u16, u16)], title: &str, notes: &Ci
     let pos: Vec<[f64; 2]> = crate::world::layout(spec).iter().map(|p| [p.x, p.y]).collect();
     let cars: Vec<(&str, Vec<u16>)> =
         spec.cars.iter().map(|c| (c.name.as_str(), vec![c.start])).collect();
-    let mut svg = render(spec, edges, &pos, &cars, &[], title);
-    let overlay = city_overlay(spec, &pos, &cars, notes);
-    let end = svg.rfind("</svg>").unwrap_or(svg.len());
-    svg.insert_str(end, &overlay);
-    svg
+    render(spec, edges, &pos, &cars, &[], title, Some(notes))
 }
 
 /// The mission's marks over the map: communication rings, requests,
 /// `avoid` crosses and the cars' starts (see [`draw_city`]).
-fn city_overlay(
+fn city_marks(
+    s: &mut String,
     spec: &WorldSpec,
-    pos: &[[f64; 2]],
+    at: &dyn Fn(u16) -> (f64, f64),
     cars: &[(&str, Vec<u16>)],
     notes: &CityNotes,
-) -> String {
-    let frame = Frame::of(pos);
-    let at = |v: u16| pos.get(usize::from(v)).map_or((0.0, 0.0), |&p| frame.px(p));
-    let mut s = String::new();
+) {
     for (i, v) in spec.vertices.iter().enumerate() {
         if v.comm {
             let (x, y) = at(i as u16);
             let _ = writeln!(
-                s,
+                *s,
                 r##"<circle class="comm" data-vertex="{}" cx="{x:.1}" cy="{y:.1}" r="13" fill="none" stroke="#2a7" stroke-width="1.5" stroke-dasharray="3,2"/>"##,
                 escape(&v.name)
             );
         }
     }
-    let mut stacked: Vec<(u16, usize)> = Vec::new();
+    let mut stacked = Stack::default();
     for (v, label) in &notes.requests {
-        let depth = match stacked.iter_mut().find(|(u, _)| u == v) {
-            Some((_, d)) => {
-                *d += 1;
-                *d
-            }
-            None => {
-                stacked.push((*v, 0));
-                0
-            }
-        };
+        let depth = stacked.depth(*v);
         let (x, y) = at(*v);
         let _ = writeln!(
-            s,
+            *s,
             r##"<text class="request" data-vertex="{}" x="{:.1}" y="{:.1}" fill="#06c" font-weight="bold">{}</text>"##,
             escape(vertex_name(spec, *v)),
             x + 12.0,
@@ -156,7 +141,7 @@ fn city_overlay(
         let (x, y) = at(v);
         let d = 3.0 * (k % 4) as f64;
         let _ = writeln!(
-            s,
+            *s,
             r#"<path class="avoid" data-car="{}" data-vertex="{}" d="M{:.1},{:.1} l12,12 m0,-12 l-12,12" stroke="{color}" stroke-width="2.5"/>"#,
             escape(cars.get(k).map_or("?", |c| c.0)),
             escape(vertex_name(spec, v)),
@@ -168,7 +153,7 @@ fn city_overlay(
         if let Some(&v) = path.first() {
             let (x, y) = at(v);
             let _ = writeln!(
-                s,
+                *s,
                 r#"<circle class="start" data-car="{}" data-vertex="{}" cx="{x:.1}" cy="{y:.1}" r="5" fill="{}"/>"#,
                 escape(name),
                 escape(vertex_name(spec, v)),
@@ -176,10 +161,11 @@ fn city_overlay(
             );
         }
     }
-    // The legend's entries for these marks, under the picture's own.
-    let x = frame.map_w + 10.0;
-    let mut y = TITLE + 16.0 + 18.0 * (cars.len() + 6) as f64 + 10.0;
-    let _ = writeln!(s, r#"<g class="legend">"#);
+}
+
+/// The legend's rows for a city's marks ([`city_marks`]), from `y` on
+/// at `x`; the `y` after them.
+fn city_legend(s: &mut String, x: f64, mut y: f64) -> f64 {
     let rows: [(&dyn Fn(f64) -> String, &str); 4] = [
         (
             &|y| {
@@ -219,15 +205,14 @@ fn city_overlay(
     ];
     for (mark, what) in rows {
         let _ = writeln!(
-            s,
+            *s,
             r##"{}<text x="{:.1}" y="{y:.1}" fill="#222">{what}</text>"##,
             mark(y),
             x + 34.0
         );
         y += 18.0;
     }
-    let _ = writeln!(s, "</g>");
-    s
+    y
 }
 
 /// Where the map's points go on the page.
@@ -277,6 +262,7 @@ fn render(
     cars: &[(&str, Vec<u16>)],
     marks: &[Marker],
     title: &str,
+    city: Option<&CityNotes>,
 ) -> String {
     let frame = Frame::of(pos);
     let (map_w, map_h) = (frame.map_w, frame.map_h);
@@ -354,18 +340,9 @@ fn render(
         }
     }
     // The numbered markers, stacked where several are at one place.
-    let mut stacked: Vec<(u16, usize)> = Vec::new();
+    let mut stacked = Stack::default();
     for (n, m) in marks.iter().enumerate() {
-        let depth = match stacked.iter_mut().find(|(v, _)| *v == m.vertex) {
-            Some((_, d)) => {
-                *d += 1;
-                *d
-            }
-            None => {
-                stacked.push((m.vertex, 0));
-                0
-            }
-        };
+        let depth = stacked.depth(m.vertex);
         let (x, y) = at(m.vertex);
         let (x, y) = (x - 18.0, y + 16.0 + 17.0 * depth as f64);
         let names: Vec<&str> = m.cars.iter().filter_map(|&k| cars.get(k).map(|c| c.0)).collect();
@@ -401,13 +378,23 @@ fn render(
             m.t
         );
     }
-    panel(&mut s, map_w, cars, marks, spec);
+    if let Some(notes) = city {
+        city_marks(&mut s, spec, &at, cars, notes);
+    }
+    panel(&mut s, map_w, cars, marks, spec, city.is_some());
     s.push_str("</svg>\n");
     s
 }
 
 /// The legend and the list of services, right of the map.
-fn panel(s: &mut String, x: f64, cars: &[(&str, Vec<u16>)], marks: &[Marker], spec: &WorldSpec) {
+fn panel(
+    s: &mut String,
+    x: f64,
+    cars: &[(&str, Vec<u16>)],
+    marks: &[Marker],
+    spec: &WorldSpec,
+    city: bool,
+) {
     let x = x + 10.0;
     let mut y = TITLE + 16.0;
     let _ = writeln!(s, r#"<g class="legend">"#);
@@ -458,6 +445,9 @@ fn panel(s: &mut String, x: f64, cars: &[(&str, Vec<u16>)], marks: &[Marker], sp
         y - 12.0,
         x + 34.0
     );
+    if city {
+        y = city_legend(s, x, y + 28.0) - 18.0;
+    }
     let _ = writeln!(s, "</g>");
     if marks.is_empty() {
         return;
@@ -487,6 +477,26 @@ fn panel(s: &mut String, x: f64, cars: &[(&str, Vec<u16>)], marks: &[Marker], sp
         );
     }
     let _ = writeln!(s, "</g>");
+}
+
+/// How many marks were already put at each vertex, to stack the next.
+#[derive(Default)]
+struct Stack(Vec<(u16, usize)>);
+
+impl Stack {
+    /// The place of the next mark at `v`: 0 for the first.
+    fn depth(&mut self, v: u16) -> usize {
+        match self.0.iter_mut().find(|(u, _)| *u == v) {
+            Some((_, d)) => {
+                *d += 1;
+                *d
+            }
+            None => {
+                self.0.push((v, 0));
+                0
+            }
+        }
+    }
 }
 
 fn vertex_name(spec: &WorldSpec, v: u16) -> &str {
