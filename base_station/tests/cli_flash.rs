@@ -169,3 +169,31 @@ fn the_task_beside_the_tables_is_the_one_they_were_compiled_from() {
     let o = flash();
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
+
+#[test]
+fn the_task_is_told_by_the_mission_given_with_mission() {
+    // The mission elsewhere (`--mission`): the plan hash that picks the task
+    // beside the tables is taken with that mission, not with a
+    // mission.toml that is not there.
+    let dir = common::scratch_example("flash", "rule_city", "elsewhere");
+    let elsewhere = dir.join("missions");
+    std::fs::create_dir_all(&elsewhere).unwrap();
+    let mission = elsewhere.join("city.toml");
+    std::fs::rename(dir.join("mission.toml"), &mission).unwrap();
+    let m = mission.to_str().unwrap();
+    let o = rule_station(&["compile", dir.join("task.ltl").to_str().unwrap(), "--mission", m]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let fw = dir.join("firmware.elf");
+    std::fs::write(&fw, b"\x7fELF stand-in").unwrap();
+    let o = rule_station(&[
+        "flash",
+        dir.join("out").to_str().unwrap(),
+        "--image",
+        dir.join("images").to_str().unwrap(),
+        "--firmware",
+        fw.to_str().unwrap(),
+        "--mission",
+        m,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}

@@ -93,9 +93,8 @@ pub fn run(args: &FlashArgs) -> Result<ExitCode, CliError> {
     let Some(image) = &args.image else {
         return flash_network(args);
     };
-    let parent = args.outdir.parent().unwrap_or(Path::new(".")).to_owned();
-    let mission_path = args.mission.clone().unwrap_or_else(|| parent.join("mission.toml"));
-    let (_, task_path) = super::net::beside(&args.outdir, None, args.task.as_deref());
+    let (mission_path, task_path) =
+        super::net::beside(&args.outdir, args.mission.as_deref(), args.task.as_deref());
     let mission = Mission::load(&mission_path)?;
     let task_src = read_text(&task_path)?;
     let hash = plan_hash(&mission.source, &task_src);
