@@ -40,17 +40,16 @@ pub(super) fn synthesize_on_demand(
     let mut out = Synthesis::unsolved(automata, hash, config.objective);
     out.lazy_task = Some(task.ast.clone());
     out.provenance = Provenance::OnDemand;
+    let (mut terms, root) = task_automaton::terms_of(&task.ast);
+    let all: Vec<Symbol> = mission.alphabet.symbols().collect();
     if out.automata.implementable.iter().any(Dfa::is_empty) {
         // Certain at once: a robot can carry out none of its local words,
         // or the task has none (an unsatisfiable formula).
-        let (mut terms, root) = task_automaton::terms_of(&task.ast);
-        let all: Vec<Symbol> = mission.alphabet.symbols().collect();
-        let empty_task = terms.some_word(root, &all, EMPTINESS_CHECK) == Some(None);
+        let empty_task = task_automaton::certainly_empty(&task.ast, &mut terms, root, &all);
         out.reason = Some(explain::why_none(mission, task, empty_task, &out.automata));
         out.timings = clock.timings;
         return Ok(out);
     }
-    let (mut terms, root) = task_automaton::terms_of(&task.ast);
     let closed = terms.trace_closed(root, dist);
     out.trace_closed = closed.then_some(true);
     clock.lap("trace_check");
@@ -155,8 +154,7 @@ pub(super) fn synthesize_on_demand(
     let Some((q, word, ms)) = best else {
         let certain = outcome.exhausted && undecided == 0;
         out.status = if certain { Status::NoSolutionExists } else { Status::NoSolutionFound };
-        let all: Vec<Symbol> = mission.alphabet.symbols().collect();
-        if task.ast.uses_logic() && terms.some_word(root, &all, EMPTINESS_CHECK) == Some(None) {
+        if task_automaton::certainly_empty(&task.ast, &mut terms, root, &all) {
             out.status = Status::NoSolutionExists;
             out.reason = Some(explain::why_task_empty(task));
             out.timings = clock.timings;
@@ -206,10 +204,6 @@ pub(super) fn synthesize_on_demand(
     out.timings = clock.timings;
     Ok(out)
 }
-
-/// The most derivatives built to tell an empty task from one that no
-/// robot can carry out.
-const EMPTINESS_CHECK: usize = 100_000;
 
 /// What the on-demand search's words gave.
 #[derive(Default)]

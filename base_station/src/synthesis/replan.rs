@@ -229,10 +229,6 @@ pub enum Left {
     Impossible(Vec<Symbol>),
 }
 
-/// The most derivatives built to decide whether a formula's residual has a
-/// word without the lost robots' requests.
-const RESIDUAL_SEARCH: usize = 100_000;
-
 /// What is left of `task` after `progress`: the derivative by the served
 /// word, without the lost robots' requests, for the team standing where it
 /// stands.
@@ -271,12 +267,8 @@ pub fn residual(
         // look for a word (within a bound; past it, the synthesis judges).
         let keep: Vec<Symbol> = mission.alphabet.symbols().filter(|&s| !drop(s)).collect();
         let left = ast.and(&crate::automata::regex::Ast::words_over(&keep));
-        let mut terms = Terms::new();
-        let (t, _) = terms.from_ast(&left);
-        match terms.some_word(t, &keep, RESIDUAL_SEARCH) {
-            Some(None) => None,
-            _ => Some(left),
-        }
+        let (mut terms, t) = super::task_automaton::terms_of(&left);
+        (!super::task_automaton::certainly_empty(&left, &mut terms, t, &keep)).then_some(left)
     };
     let Some(left) = erase(&rest, &gone) else {
         // Which of the lost robots' requests every remaining way needs.

@@ -96,6 +96,18 @@ pub fn terms_of(ast: &Ast) -> (Terms, TermId) {
     (terms, root)
 }
 
+/// The most derivatives built to decide that a formula has no word.
+pub const EMPTINESS_BUDGET: usize = 100_000;
+
+/// `true` when the term `root` of `ast` (in `terms`) certainly has no word
+/// over `symbols`. Only a formula's expression can be empty (a regular
+/// expression cannot write ∅, and a substitution that would make it drops
+/// it), so only a formula is walked: depth first through its
+/// progressions, within [`EMPTINESS_BUDGET`]; past it, `false`.
+pub fn certainly_empty(ast: &Ast, terms: &mut Terms, root: TermId, symbols: &[Symbol]) -> bool {
+    ast.uses_logic() && terms.some_word(root, symbols, EMPTINESS_BUDGET) == Some(None)
+}
+
 /// `true` when `word` is in the task's language (by derivatives).
 pub fn accepts(ast: &Ast, word: &[Symbol]) -> bool {
     let (mut terms, t) = terms_of(ast);
