@@ -61,7 +61,7 @@ enum Term {
     Not(TermId),
     And(Vec<TermId>),
     Next(TermId),
-    Until(TermId, TermId),
+    Until([TermId; 2]),
 }
 
 /// The most intersections a distribution over a union may make before the
@@ -216,9 +216,9 @@ impl Terms {
         if t == Terms::EMPTY {
             return Ok(None);
         }
-        let kids = |id: TermId| -> Vec<TermId> {
+        let kids = |id: TermId| -> &[TermId] {
             if id == Terms::ANY {
-                return Vec::new();
+                return &[];
             }
             self.children(id)
         };
@@ -230,7 +230,7 @@ impl Terms {
             match frame {
                 Frame::Enter(id) => {
                     stack.push(Frame::Exit(id));
-                    stack.extend(kids(id).into_iter().rev().map(Frame::Enter));
+                    stack.extend(kids(id).iter().rev().map(|&k| Frame::Enter(k)));
                 }
                 Frame::Exit(id) => {
                     made += 1;
@@ -271,7 +271,7 @@ impl Terms {
             Term::Alt(v) => v.iter().any(|&c| self.nullable(c)),
             Term::Not(c) => !self.nullable(*c),
             Term::Next(_) => false,
-            Term::Until(_, c) => self.nullable(*c),
+            Term::Until([_, c]) => self.nullable(*c),
         };
         let id = TermId(u32::try_from(self.terms.len()).unwrap_or(u32::MAX));
         self.cells += 1 + match &t {
@@ -312,12 +312,12 @@ impl Terms {
     }
 
     /// The operands of `t`, in order.
-    fn children(&self, t: TermId) -> Vec<TermId> {
+    fn children(&self, t: TermId) -> &[TermId] {
         match &self.terms[t.0 as usize] {
-            Term::Cat(v) | Term::Alt(v) | Term::Shuf(v) | Term::And(v) => v.clone(),
-            Term::Star(c) | Term::Not(c) | Term::Next(c) => vec![*c],
-            Term::Until(a, b) => vec![*a, *b],
-            Term::Empty | Term::Eps | Term::Sym(_) => Vec::new(),
+            Term::Cat(v) | Term::Alt(v) | Term::Shuf(v) | Term::And(v) => v,
+            Term::Star(c) | Term::Not(c) | Term::Next(c) => std::slice::from_ref(c),
+            Term::Until(c) => c,
+            Term::Empty | Term::Eps | Term::Sym(_) => &[],
         }
     }
 
@@ -402,24 +402,20 @@ impl Terms {
                 return Terms::NONEMPTY;
             }
         }
-        let unions: usize = v
+        let choices: Vec<&[TermId]> = v
             .iter()
-            .map(|&p| match &self.terms[p.0 as usize] {
-                Term::Alt(alts) => alts.len(),
-                _ => 1,
+            .map(|p| match &self.terms[p.0 as usize] {
+                Term::Alt(alts) => alts.as_slice(),
+                _ => std::slice::from_ref(p),
             })
-            .try_fold(1usize, |acc, n| acc.checked_mul(n).filter(|&m| m <= DISTRIBUTE))
+            .collect();
+        let unions = choices
+            .iter()
+            .try_fold(1usize, |acc, c| acc.checked_mul(c.len()).filter(|&m| m <= DISTRIBUTE))
             .unwrap_or(usize::MAX);
         if unions > 1 && unions <= DISTRIBUTE {
-            let choices: Vec<Vec<TermId>> = v
-                .iter()
-                .map(|&p| match &self.terms[p.0 as usize] {
-                    Term::Alt(alts) => alts.clone(),
-                    _ => vec![p],
-                })
-                .collect();
             let mut combos: Vec<Vec<TermId>> = vec![Vec::new()];
-            for c in &choices {
+            for c in choices {
                 combos = combos
                     .into_iter()
                     .flat_map(|pre| {
@@ -451,7 +447,7 @@ impl Terms {
         if b == Terms::EMPTY || a == Terms::EMPTY {
             return b;
         }
-        self.intern(Term::Until(a, b))
+        self.intern(Term::Until([a, b]))
     }
 
     fn shuf(&mut self, parts: Vec<TermId>) -> TermId {
@@ -537,7 +533,7 @@ impl Terms {
                 self.and(ds)
             }
             Term::Next(inner) => self.and(vec![inner, Terms::NONEMPTY]),
-            Term::Until(e, f) => {
+            Term::Until([e, f]) => {
                 let df = self.derive(f, a);
                 let de = self.derive(e, a);
                 let rest = self.and(vec![de, Terms::NONEMPTY, t]);
@@ -561,7 +557,7 @@ impl Terms {
             Term::Sym(a) => vec![*a],
             // A word of `X E` ends with one of `E`, a word of `E U F` with
             // one of `F`.
-            Term::Next(k) | Term::Until(_, k) => self.must(*k),
+            Term::Next(k) | Term::Until([_, k]) => self.must(*k),
             Term::Cat(v) | Term::Shuf(v) | Term::And(v) => {
                 let mut all: Vec<Symbol> = v.iter().flat_map(|&k| self.must(k)).collect();
                 all.sort_unstable();
@@ -637,7 +633,7 @@ impl Terms {
                 }
                 c
             }
-            Term::Next(k) | Term::Until(_, k) => {
+            Term::Next(k) | Term::Until([_, k]) => {
                 self.counts(*k, universe).into_iter().map(|(least, _)| (least, u32::MAX)).collect()
             }
             Term::Not(_) => vec![(0, u32::MAX); universe],
@@ -737,7 +733,7 @@ impl Terms {
                 continue;
             }
             let term = self.terms[u.0 as usize].clone();
-            let kids = self.children(u);
+            let kids = self.children(u).to_vec();
             if !expanded && kids.iter().any(|k| !self.facts.contains_key(k)) {
                 stack.push((u, true));
                 stack.extend(kids.iter().map(|&k| (k, false)));
@@ -798,7 +794,7 @@ impl Terms {
             Term::And(v) => logic(v.iter().all(|k| kid(k).closed), foreign(Foreign::False)),
             // `X a` at the request before an inserted one looks at it.
             Term::Next(_) => logic(false, None),
-            Term::Until(e, f) => {
+            Term::Until([e, f]) => {
                 let (a, b) = (kid(e).foreign, kid(f).foreign);
                 // At a request `x` neither names, `x w` is in `a U b` when
                 // `w` is, if `a` holds at `x` or is blind to it, and `b`
@@ -839,7 +835,7 @@ impl Terms {
                 });
                 Facts { mentions: mentions.clone(), ..f }
             }
-            Term::Cat(v) => {
+            Term::Cat(_) => {
                 let f = kids.iter().fold(none, |acc, k| {
                     let f = kid(k);
                     Facts {
@@ -854,7 +850,7 @@ impl Terms {
                     }
                 });
                 // `p Σ*` is false at a request it does not name.
-                let prop = v.len() == 2 && v[1] == Terms::ANY && self.is_letters(v[0]);
+                let prop = self.is_one_proposition(term);
                 Facts { mentions: mentions.clone(), foreign: prop.then_some(Foreign::False), ..f }
             }
             Term::Star(k) => {
@@ -879,15 +875,17 @@ impl Terms {
     }
 
     /// `true` when `t` is a proposition `p Σ*`, `p` a request or a union of
-    /// requests, or a union of propositions.
+    /// requests.
+    fn is_one_proposition(&self, term: &Term) -> bool {
+        matches!(term, Term::Cat(v) if v.len() == 2 && v[1] == Terms::ANY && self.is_letters(v[0]))
+    }
+
+    /// `true` when `t` is a proposition ([`Terms::is_one_proposition`]) or
+    /// a union of propositions.
     fn is_proposition(&self, t: TermId) -> bool {
-        let letters = |x: TermId| self.is_letters(x);
         match &self.terms[t.0 as usize] {
-            Term::Cat(v) => v.len() == 2 && letters(v[0]) && v[1] == Terms::ANY,
-            Term::Alt(v) => v.iter().all(|&k| {
-                matches!(&self.terms[k.0 as usize], Term::Cat(c) if c.len() == 2 && letters(c[0]) && c[1] == Terms::ANY)
-            }),
-            _ => false,
+            Term::Alt(v) => v.iter().all(|k| self.is_one_proposition(&self.terms[k.0 as usize])),
+            term => self.is_one_proposition(term),
         }
     }
 

@@ -72,9 +72,10 @@ fn projection(
     part: &crate::automata::SymbolSet,
     limit: usize,
 ) -> Result<Dfa, TooLarge> {
+    // Erasing projects an expression without logic operators.
+    let erased = |e: &Ast| project(&min_dfa_with_limit(&erase(e, part), alphabet, limit)?, part);
     if !ast.uses_logic() {
-        let d = min_dfa_with_limit(&erase(ast, part), alphabet, limit)?;
-        return project(&d, part);
+        return erased(ast);
     }
     let mut conjuncts = Vec::new();
     let mut stack = vec![ast.root()];
@@ -92,7 +93,7 @@ fn projection(
                 Err(_) => Dfa::empty(part.clone()).complement(),
             }
         } else {
-            project(&min_dfa_with_limit(&erase(&c, part), alphabet, limit)?, part)?
+            erased(&c)?
         };
         if d.is_empty() {
             return Ok(d);
