@@ -46,12 +46,12 @@ fn compiled_from(
     };
     let matching = || -> Option<std::path::PathBuf> {
         let want = hash()?;
-        let m = std::fs::read_to_string(mission).ok()?;
+        let read = |p: &std::path::Path| crate::diagnostic::read_text(p).ok();
+        let m = read(mission)?;
         candidates
             .iter()
             .find(|c| {
-                std::fs::read_to_string(c)
-                    .is_ok_and(|t| crate::synthesis::strategy::plan_hash(&m, &t) == want)
+                read(c).is_some_and(|t| crate::synthesis::strategy::plan_hash(&m, &t) == want)
             })
             .cloned()
     };
