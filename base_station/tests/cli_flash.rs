@@ -138,6 +138,24 @@ fn needs_a_target_and_a_firmware() {
     assert!(stderr(&o).contains("no firmware image here"), "{}", stderr(&o));
 }
 
+/// `rule-station flash DIR/out --image DIR/images` with a stand-in
+/// firmware in `dir`, and `more` flags.
+fn flash_images(dir: &std::path::Path, more: &[&str]) -> std::process::Output {
+    let fw = dir.join("firmware.elf");
+    std::fs::write(&fw, b"\x7fELF stand-in").unwrap();
+    let (out, images) = (dir.join("out"), dir.join("images"));
+    let mut args = vec![
+        "flash",
+        out.to_str().unwrap(),
+        "--image",
+        images.to_str().unwrap(),
+        "--firmware",
+        fw.to_str().unwrap(),
+    ];
+    args.extend_from_slice(more);
+    rule_station(&args)
+}
+
 #[test]
 fn the_task_beside_the_tables_is_the_one_they_were_compiled_from() {
     // examples/rule_city holds task.re and task.ltl: tables compiled from
@@ -146,27 +164,15 @@ fn the_task_beside_the_tables_is_the_one_they_were_compiled_from() {
     let dir = common::scratch_example("flash", "rule_city", "formula");
     let o = rule_station(&["compile", dir.join("task.ltl").to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let fw = dir.join("firmware.elf");
-    std::fs::write(&fw, b"\x7fELF stand-in").unwrap();
-    let flash = || {
-        rule_station(&[
-            "flash",
-            dir.join("out").to_str().unwrap(),
-            "--image",
-            dir.join("images").to_str().unwrap(),
-            "--firmware",
-            fw.to_str().unwrap(),
-        ])
-    };
-    let o = flash();
+    let o = flash_images(&dir, &[]);
     assert!(o.status.success(), "{}", stderr(&o));
     // Compiled from task.re instead: that one is found.
     let o = rule_station(&["compile", dir.join("task.re").to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(flash().status.success());
+    assert!(flash_images(&dir, &[]).status.success());
     // Only the other task beside them: refused, naming the compilation.
     std::fs::remove_file(dir.join("task.re")).unwrap();
-    let o = flash();
+    let o = flash_images(&dir, &[]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
 
@@ -183,17 +189,6 @@ fn the_task_is_told_by_the_mission_given_with_mission() {
     let m = mission.to_str().unwrap();
     let o = rule_station(&["compile", dir.join("task.ltl").to_str().unwrap(), "--mission", m]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let fw = dir.join("firmware.elf");
-    std::fs::write(&fw, b"\x7fELF stand-in").unwrap();
-    let o = rule_station(&[
-        "flash",
-        dir.join("out").to_str().unwrap(),
-        "--image",
-        dir.join("images").to_str().unwrap(),
-        "--firmware",
-        fw.to_str().unwrap(),
-        "--mission",
-        m,
-    ]);
+    let o = flash_images(&dir, &["--mission", m]);
     assert!(o.status.success(), "{}", stderr(&o));
 }
