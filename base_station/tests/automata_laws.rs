@@ -124,13 +124,21 @@ fn language(ast: &Ast, bound: usize) -> HashSet<Word> {
 
 /// Random task texts over the first `k` names.
 fn regex_text(k: usize) -> impl Strategy<Value = String> {
+    // A star of a union of requests, `(a + c)*`: the shapes the derivatives
+    // simplify (`S* x S*` as `S* & x`, stars merged, unions inside others
+    // dropped) and the certificate proves closed.
+    let letters = move || {
+        proptest::sample::subsequence(&NAMES[..k], 1..=k).prop_map(|v| format!("({})*", v.join(" + ")))
+    };
     let leaf = prop_oneof![
         8 => (0..k).prop_map(|i| NAMES[i].to_owned()),
         1 => Just("()".to_owned()),
         1 => Just("ε".to_owned()),
+        2 => letters(),
     ];
-    leaf.prop_recursive(4, 16, 2, |inner| {
+    leaf.prop_recursive(4, 16, 2, move |inner| {
         prop_oneof![
+            1 => (letters(), inner.clone()).prop_map(|(s, a)| format!("({s} {a} {s})")),
             3 => (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a} {b})")),
             2 => (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a} + {b})")),
             1 => (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a} | {b})")),

@@ -68,6 +68,10 @@ enum Term {
 /// intersection is kept undistributed.
 const DISTRIBUTE: usize = 256;
 
+/// The most alternatives of a union whose inclusions in each other are
+/// looked for (pairwise): a larger union is kept whole.
+const SUBSUME: usize = 128;
+
 /// A store of hash-consed terms with their nullability and memoized
 /// derivatives.
 #[derive(Clone, Debug, Default)]
@@ -83,6 +87,11 @@ pub struct Terms {
     counts: HashMap<TermId, Vec<(u32, u32)>>,
     /// Per term, the requests every word holds.
     must: HashMap<TermId, Vec<Symbol>>,
+    /// Per term, the requests its words may hold (`None` for a term with
+    /// logic operators, whose words may hold any).
+    symbols: HashMap<TermId, Option<Vec<Symbol>>>,
+    /// Memoized answers of [`Terms::included`].
+    included: HashMap<(TermId, TermId), bool>,
     /// Children held by the stored terms: with the term count, the
     /// store's memory.
     cells: usize,
@@ -93,6 +102,8 @@ pub struct Terms {
 #[derive(Clone, Debug)]
 struct Facts {
     alph: Vec<Symbol>,
+    /// The requests that may begin one of its words.
+    first: Vec<Symbol>,
     last: Vec<Symbol>,
     closed: bool,
     /// The requests the term names.
@@ -143,6 +154,11 @@ impl Foreign {
             (false, false, _) => Some(absorb.not()),
         }
     }
+}
+
+/// `true` when sorted `a` is inside sorted `b`.
+fn subset(a: &[Symbol], b: &[Symbol]) -> bool {
+    a.iter().all(|x| b.binary_search(x).is_ok())
 }
 
 fn union(a: &[Symbol], b: &[Symbol]) -> Vec<Symbol> {
@@ -325,14 +341,42 @@ impl Terms {
         self.intern(Term::Sym(s))
     }
 
+    /// A concatenation: flattened, without `ε`; two adjacent stars of
+    /// requests one of which holds the other's are the larger (`S* T*` is
+    /// `T*` when `S ⊆ T`), and `S* p S*`, `p` a request or a union of
+    /// requests, is the shuffle `S* & p` (both are the words `u p v` with
+    /// `u`, `v` in `S*`), whose derivatives stay one term where the
+    /// concatenation's grow a union per request.
     fn cat(&mut self, parts: Vec<TermId>) -> TermId {
-        let mut v = Vec::with_capacity(parts.len());
+        let mut v: Vec<TermId> = Vec::with_capacity(parts.len());
+        let mut flat = Vec::with_capacity(parts.len());
         for p in parts {
             match &self.terms[p.0 as usize] {
                 Term::Empty => return Terms::EMPTY,
                 Term::Eps => {}
-                Term::Cat(inner) => v.extend_from_slice(inner),
-                _ => v.push(p),
+                Term::Cat(inner) => flat.extend_from_slice(inner),
+                _ => flat.push(p),
+            }
+        }
+        for p in flat {
+            if let Some(&last) = v.last() {
+                if let (Some(s), Some(t)) = (self.star_set(last), self.star_set(p)) {
+                    if subset(&s, &t) {
+                        v.pop();
+                        v.push(p);
+                    }
+                    if subset(&s, &t) || subset(&t, &s) {
+                        continue;
+                    }
+                }
+            }
+            v.push(p);
+            if let [.., a, m, b] = v[..] {
+                if a == b && self.star_set(a).is_some() && self.is_letters(m) {
+                    v.truncate(v.len() - 3);
+                    let sh = self.shuf(vec![a, m]);
+                    v.push(sh);
+                }
             }
         }
         match v.len() {
@@ -357,10 +401,172 @@ impl Terms {
         if v.contains(&Terms::ANY) {
             return Terms::ANY;
         }
+        // An alternative inside another is dropped: the derivatives of
+        // `(Σ* a0 Σ*) & .. & (Σ* an Σ*)` stay one shuffle each, not a union
+        // of every subset of the requests served. Against the alternatives
+        // kept only, so of two equal languages one stays.
+        if (2..=SUBSUME).contains(&v.len()) {
+            let mut keep = vec![true; v.len()];
+            for i in 0..v.len() {
+                let inside = (0..v.len()).any(|j| j != i && keep[j] && self.included(v[i], v[j]));
+                keep[i] = !inside;
+            }
+            let mut k = keep.iter();
+            v.retain(|_| k.next().copied().unwrap_or(true));
+        }
         match v.len() {
             0 => Terms::EMPTY,
             1 => v[0],
             _ => self.intern(Term::Alt(v)),
+        }
+    }
+
+    /// `true` when `p`'s language is inside `q`'s, by the terms' shapes (a
+    /// sufficient condition: `false` may be a language inside): equal
+    /// terms, `∅`, `ε` in a nullable term, everything in `Σ*`, a term of
+    /// requests of `S` in `S*`, unions, stars, concatenations part by part,
+    /// complements reversed, and a shuffle in a shuffle whose operands
+    /// each hold a group of its operands (a star of requests holding any
+    /// number of them).
+    fn included(&mut self, p: TermId, q: TermId) -> bool {
+        if p == q || p == Terms::EMPTY || q == Terms::ANY {
+            return true;
+        }
+        if q == Terms::EMPTY {
+            return false;
+        }
+        if p == Terms::EPS {
+            return self.nullable(q);
+        }
+        if self.nullable(p) && !self.nullable(q) {
+            return false;
+        }
+        if let Some(&known) = self.included.get(&(p, q)) {
+            return known;
+        }
+        let (tp, tq) = (self.terms[p.0 as usize].clone(), self.terms[q.0 as usize].clone());
+        let star_of = self.star_set(q);
+        let within_star = match (&star_of, self.symbols(p)) {
+            (Some(s), Some(held)) => subset(&held, s),
+            _ => false,
+        };
+        let r = within_star
+            || match (&tp, &tq) {
+                (Term::Alt(v), _) => v.iter().all(|&x| self.included(x, q)),
+                (Term::And(v), _) if v.iter().any(|&x| self.included(x, q)) => true,
+                (_, Term::And(w)) => w.iter().all(|&y| self.included(p, y)),
+                (_, Term::Alt(w)) => w.iter().any(|&y| self.included(p, y)),
+                (Term::Star(x), Term::Star(_)) => self.included(*x, q),
+                (_, Term::Star(y)) => self.included(p, *y),
+                (Term::Cat(v), Term::Cat(w)) if v.len() == w.len() => {
+                    v.iter().zip(w).all(|(&x, &y)| self.included(x, y))
+                }
+                (Term::Not(x), Term::Not(y)) => self.included(*y, *x),
+                (Term::Shuf(v), Term::Shuf(w)) => self.shuffle_included(v, w),
+                (_, Term::Shuf(w)) => self.shuffle_included(&[p], w),
+                _ => false,
+            };
+        self.included.insert((p, q), r);
+        r
+    }
+
+    /// `v`'s shuffle inside `w`'s (both sorted): operands of both are set
+    /// aside; each other operand of `w` holds one of `v` (or is nullable
+    /// and holds none), and a star of requests of `w` holds the rest of
+    /// `v`'s, any number of them, when their requests are its.
+    fn shuffle_included(&mut self, v: &[TermId], w: &[TermId]) -> bool {
+        let (mut ps, mut qs) = (Vec::new(), Vec::new());
+        let (mut i, mut j) = (0, 0);
+        while i < v.len() || j < w.len() {
+            match (v.get(i), w.get(j)) {
+                (Some(a), Some(b)) if a == b => {
+                    i += 1;
+                    j += 1;
+                }
+                (Some(a), Some(b)) if a < b => {
+                    ps.push(*a);
+                    i += 1;
+                }
+                (Some(a), None) => {
+                    ps.push(*a);
+                    i += 1;
+                }
+                (_, Some(b)) => {
+                    qs.push(*b);
+                    j += 1;
+                }
+                (None, None) => break,
+            }
+        }
+        let stars: Vec<Vec<Symbol>> = w.iter().filter_map(|&y| self.star_set(y)).collect();
+        let mut used = vec![false; ps.len()];
+        for y in qs {
+            if self.star_set(y).is_some() {
+                continue;
+            }
+            match (0..ps.len()).find(|&k| !used[k] && self.included(ps[k], y)) {
+                Some(k) => used[k] = true,
+                None if self.nullable(y) => {}
+                None => return false,
+            }
+        }
+        ps.iter().zip(&used).filter(|(_, u)| !**u).all(|(&x, _)| match self.symbols(x) {
+            Some(held) => stars.iter().any(|s| subset(&held, s)),
+            None => false,
+        })
+    }
+
+    /// The requests the words of `t` may hold, sorted; `None` when it has
+    /// logic operators.
+    fn symbols(&mut self, t: TermId) -> Option<Vec<Symbol>> {
+        if let Some(s) = self.symbols.get(&t) {
+            return s.clone();
+        }
+        let term = self.terms[t.0 as usize].clone();
+        let s = match &term {
+            Term::Empty | Term::Eps => Some(Vec::new()),
+            Term::Sym(a) => Some(vec![*a]),
+            Term::Cat(v) | Term::Alt(v) | Term::Shuf(v) => {
+                let mut acc = Some(Vec::new());
+                for &k in v {
+                    acc = match (acc, self.symbols(k)) {
+                        (Some(a), Some(b)) => Some(union(&a, &b)),
+                        _ => None,
+                    };
+                }
+                acc
+            }
+            Term::Star(k) => self.symbols(*k),
+            Term::Not(_) | Term::And(_) | Term::Next(_) | Term::Until(_) => None,
+        };
+        self.symbols.insert(t, s.clone());
+        s
+    }
+
+    /// The requests `S` of a star of requests `S*`.
+    fn star_set(&self, t: TermId) -> Option<Vec<Symbol>> {
+        match &self.terms[t.0 as usize] {
+            Term::Star(k) => self.letters(*k),
+            _ => None,
+        }
+    }
+
+    /// The requests of a request or a union of requests, sorted.
+    fn letters(&self, x: TermId) -> Option<Vec<Symbol>> {
+        match &self.terms[x.0 as usize] {
+            Term::Sym(s) => Some(vec![*s]),
+            Term::Alt(v) => {
+                let mut s: Vec<Symbol> = v
+                    .iter()
+                    .map(|k| match self.terms[k.0 as usize] {
+                        Term::Sym(s) => Some(s),
+                        _ => None,
+                    })
+                    .collect::<Option<_>>()?;
+                s.sort_unstable();
+                Some(s)
+            }
+            _ => None,
         }
     }
 
@@ -460,6 +666,15 @@ impl Terms {
                 _ => v.push(p),
             }
         }
+        // Stars of requests are one: `S* & T*` is `(S + T)*`.
+        let stars: Vec<Vec<Symbol>> = v.iter().filter_map(|&p| self.star_set(p)).collect();
+        if stars.len() > 1 {
+            v.retain(|&p| self.star_set(p).is_none());
+            let all = stars.iter().fold(Vec::new(), |acc, s| union(&acc, s));
+            let syms = all.into_iter().map(|s| self.sym(s)).collect();
+            let letters = self.alt(syms);
+            v.push(self.star(letters));
+        }
         v.sort_unstable();
         match v.len() {
             0 => Terms::EPS,
@@ -468,10 +683,16 @@ impl Terms {
         }
     }
 
+    /// A star: `(ε + E)*` is `E*`.
     fn star(&mut self, t: TermId) -> TermId {
-        match &self.terms[t.0 as usize] {
+        match self.terms[t.0 as usize].clone() {
             Term::Empty | Term::Eps => Terms::EPS,
             Term::Star(_) => t,
+            Term::Alt(v) if v.contains(&Terms::EPS) => {
+                let rest = v.iter().copied().filter(|&k| k != Terms::EPS).collect();
+                let rest = self.alt(rest);
+                self.star(rest)
+            }
             _ => self.intern(Term::Star(t)),
         }
     }
@@ -710,12 +931,12 @@ impl Terms {
     /// independence (a sufficient condition, not a necessary one):
     ///
     /// - `∅`, `ε` and a request are closed; a union of closed terms is;
-    /// - a shuffle of closed terms over pairwise independent requests is;
-    /// - `E F` is, when both are and every request of `E` depends on every
-    ///   request of `F`, or every possible last request of `E` depends on
-    ///   every request of `E` and `F` (it is then the unique maximum of any
-    ///   word of `E`, and everything of `F` comes after it);
-    /// - `E*` is, when `E` is and `E E` is by the rule above;
+    /// - a shuffle of closed terms is, whatever their requests;
+    /// - `E F` is, when both are and every request that may end a word of
+    ///   `E` depends on every request that may begin one of `F` (no swap
+    ///   crosses from one to the other);
+    /// - `E*` is, when `E` is and `E E` is by the rule above; a star of
+    ///   requests is (its words are every word over them);
     /// - a complement or an intersection of closed terms is (the traces
     ///   partition the words);
     /// - `F p` (`Σ* U p Σ*`, for a proposition `p` or a union of them) is:
@@ -763,13 +984,15 @@ impl Terms {
         let dep = |a: Symbol, b: Symbol| a == b || !dist.independent(a, b);
         let all_dep =
             |xs: &[Symbol], ys: &[Symbol]| xs.iter().all(|&x| ys.iter().all(|&y| dep(x, y)));
-        let cat_ok = |e: &Facts, f: &Facts| {
-            all_dep(&e.alph, &f.alph) || all_dep(&e.last, &union(&e.alph, &f.alph))
-        };
+        // In a word `x y` of `E F`, a swap inside `x` or `y` keeps it in
+        // `E F` when both are closed, and one across them cannot happen
+        // when every last request of `E` depends on every first of `F`.
+        let cat_ok = |e: &Facts, f: &Facts| all_dep(&e.last, &f.first);
         let kid = |k: &TermId| &self.facts[k];
         let mentions = kids.iter().fold(Vec::new(), |acc, k| union(&acc, &kid(k).mentions));
         let none = Facts {
             alph: Vec::new(),
+            first: Vec::new(),
             last: Vec::new(),
             closed: true,
             mentions: Vec::new(),
@@ -779,6 +1002,7 @@ impl Terms {
         let every: Vec<Symbol> = (0..dist.universe()).filter_map(Symbol::new).collect();
         let logic = |closed: bool, foreign: Option<Foreign>| Facts {
             alph: every.clone(),
+            first: every.clone(),
             last: every.clone(),
             closed,
             mentions: mentions.clone(),
@@ -809,11 +1033,20 @@ impl Terms {
                 logic(contains, blind.then_some(Foreign::Same))
             }
             Term::Sym(s) => {
-                Facts { alph: vec![*s], last: vec![*s], closed: true, mentions: vec![*s], ..none }
+                let one = vec![*s];
+                Facts {
+                    alph: one.clone(),
+                    first: one.clone(),
+                    last: one.clone(),
+                    closed: true,
+                    mentions: one,
+                    ..none
+                }
             }
             Term::Alt(_) => {
                 let mut f = kids.iter().map(kid).fold(none, |acc, k| Facts {
                     alph: union(&acc.alph, &k.alph),
+                    first: union(&acc.first, &k.first),
                     last: union(&acc.last, &k.last),
                     closed: acc.closed && k.closed,
                     ..acc
@@ -830,17 +1063,24 @@ impl Terms {
                 let f = kids.iter().map(kid).fold(none, |acc, k| Facts {
                     closed: acc.closed && k.closed,
                     alph: union(&acc.alph, &k.alph),
+                    first: union(&acc.first, &k.first),
                     last: union(&acc.last, &k.last),
                     ..acc
                 });
                 Facts { mentions: mentions.clone(), ..f }
             }
             Term::Cat(_) => {
+                // Whether the parts so far are nullable.
+                let mut empty_so_far = true;
                 let f = kids.iter().fold(none, |acc, k| {
                     let f = kid(k);
+                    let first =
+                        if empty_so_far { union(&acc.first, &f.first) } else { acc.first.clone() };
+                    empty_so_far &= self.nullable(*k);
                     Facts {
                         closed: acc.closed && f.closed && cat_ok(&acc, f),
                         alph: union(&acc.alph, &f.alph),
+                        first,
                         last: if self.nullable(*k) {
                             union(&acc.last, &f.last)
                         } else {
@@ -853,10 +1093,12 @@ impl Terms {
                 let prop = self.is_one_proposition(term);
                 Facts { mentions: mentions.clone(), foreign: prop.then_some(Foreign::False), ..f }
             }
+            // `E*` is when `E E` is by the rule above, and the words of
+            // a star of requests are every word over them.
             Term::Star(k) => {
                 let f = kid(k);
                 Facts {
-                    closed: f.closed && cat_ok(f, f),
+                    closed: f.closed && (cat_ok(f, f) || self.letters(*k).is_some()),
                     mentions: mentions.clone(),
                     foreign: None,
                     ..f.clone()
@@ -1128,3 +1370,4 @@ mod test {
         assert!(terms.len() < 400, "{}", terms.len());
     }
 }
+

@@ -6,7 +6,7 @@
 //! the implementable automata A_i^E = collapse(T_i (x) Â_i) (Definition 6),
 //! one robot at a time, so never exponential in the team.
 
-use crate::automata::compile::min_dfa_with_limit;
+use crate::automata::compile::derivative_dfa;
 use crate::automata::determinize::determinize_with_limit;
 use crate::automata::regex::{Ast, NodeId, NodeKind};
 use crate::automata::{Dfa, Nfa, TooLarge, minimize, project};
@@ -72,8 +72,13 @@ fn projection(
     part: &crate::automata::SymbolSet,
     limit: usize,
 ) -> Result<Dfa, TooLarge> {
-    // Erasing projects an expression without logic operators.
-    let erased = |e: &Ast| project(&min_dfa_with_limit(&erase(e, part), alphabet, limit)?, part);
+    // Erasing projects an expression without logic operators. Its DFA by
+    // derivatives: Thompson's construction of a shuffle is the product of
+    // its operands' automata, exponential in a shuffle as wide as the team
+    // (`(Σ* a0 Σ*) & .. & (Σ* a31 Σ*)` erased to robot 0's `a0` is 31
+    // copies of `a0*` and one of `a0* a0 a0*`), where the derivatives
+    // merge the stars into one (`a0* & a0`, two states).
+    let erased = |e: &Ast| derivative_dfa(&erase(e, part), part, limit);
     if !ast.uses_logic() {
         return erased(ast);
     }
@@ -88,7 +93,7 @@ fn projection(
     let mut parts = Vec::new();
     for c in conjuncts {
         let d = if c.uses_logic() {
-            match crate::automata::compile::derivative_dfa(&c, &alphabet.full_set(), limit) {
+            match derivative_dfa(&c, &alphabet.full_set(), limit) {
                 Ok(d) => project(&d, part)?,
                 Err(_) => Dfa::empty(part.clone()).complement(),
             }
