@@ -137,14 +137,14 @@ pub enum Family {
     /// A formula (LTLf): every robot serves its request eventually,
     /// `F r0_0 && F r1_0 && ..` (trace-closed).
     Visits,
-    /// [`Family::Visits`] as a regular expression:
+    /// `visits` as a regular expression (trace-closed):
     /// `(Σ* r0_0 Σ*) & (Σ* r1_0 Σ*) & ..`, `Σ` the union of every request.
     VisitsRe,
     /// A formula (LTLf): every robot serves its request before the team
     /// first meets, and the team meets, `(!H0 U r0_0) && .. && F H0`; H0 at
     /// two places.
     Rendezvous,
-    /// [`Family::Rendezvous`] as a regular expression:
+    /// `rendezvous` as a regular expression (trace-closed):
     /// `((Σ'* r0_0 Σ'*) & ..) H0 Σ*`, `Σ'` every request but H0.
     RendezvousRe,
 }

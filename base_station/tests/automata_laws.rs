@@ -128,7 +128,8 @@ fn regex_text(k: usize) -> impl Strategy<Value = String> {
     // simplify (`S* x S*` as `S* & x`, stars merged, unions inside others
     // dropped) and the certificate proves closed.
     let letters = move || {
-        proptest::sample::subsequence(&NAMES[..k], 1..=k).prop_map(|v| format!("({})*", v.join(" + ")))
+        proptest::sample::subsequence(&NAMES[..k], 1..=k)
+            .prop_map(|v| format!("({})*", v.join(" + ")))
     };
     let leaf = prop_oneof![
         8 => (0..k).prop_map(|i| NAMES[i].to_owned()),

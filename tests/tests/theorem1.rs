@@ -222,6 +222,70 @@ proptest! {
     fn on_demand_synthesis_agrees_with_the_explicit_one(spec in spec()) {
         on_demand_agrees_with_explicit(&spec)?;
     }
+
+    #[test]
+    fn the_lazy_implementable_automata_are_the_explicit_ones(spec in spec()) {
+        lazy_implementable_agrees(&spec)?;
+    }
+}
+
+/// Every robot's A_i^E built on demand accepts, over its requests up to
+/// length 4, what the explicit one (P_i built whole, determinized,
+/// minimized) accepts, and what the brute force says: a word of A_i the
+/// robot can serve in order through the city.
+fn lazy_implementable_agrees(spec: &Spec) -> Result<(), TestCaseError> {
+    use rule_station::synthesis::local;
+    let toml = mission_toml(spec);
+    let mission = Mission::parse(std::path::Path::new("random.toml"), toml.clone())
+        .unwrap_or_else(|e| panic!("{e}\n{toml}"));
+    let task = spec.parse(&mission);
+    let Ok(projected) = local::projections(&mission, &task, 100_000) else {
+        return Ok(());
+    };
+    for (i, a_i) in projected.iter().enumerate() {
+        let explicit =
+            local::collapse(local::motion_product(&mission, i, a_i).as_ref(), a_i, 100_000)
+                .unwrap();
+        let mut lazy = local::Implementable::new(&mission, i, a_i);
+        let own: Vec<Symbol> = a_i.alphabet().symbols().to_vec();
+        let mut all: Vec<Vec<Symbol>> = vec![vec![]];
+        let mut layer: Vec<Vec<Symbol>> = vec![vec![]];
+        for _ in 0..4 {
+            layer = layer
+                .iter()
+                .flat_map(|w| own.iter().map(move |&a| [w.as_slice(), &[a]].concat()))
+                .collect();
+            all.extend(layer.iter().cloned());
+        }
+        for w in &all {
+            let mut q = lazy.start();
+            for &a in w {
+                q = lazy.next(q, a);
+            }
+            let got = lazy.is_accepting(q);
+            let oracle = a_i.accepts(w) && rule_tests::implementable(&mission, i, w);
+            prop_assert_eq!(
+                got,
+                explicit.accepts(w),
+                "robot {} on {:?}\n{}\n{}",
+                i,
+                w,
+                spec.task,
+                toml
+            );
+            prop_assert_eq!(
+                got,
+                oracle,
+                "robot {} on {:?} (brute force)\n{}\n{}",
+                i,
+                w,
+                spec.task,
+                toml
+            );
+        }
+        prop_assert_eq!(lazy.is_empty(100_000) == Some(true), explicit.is_empty());
+    }
+    Ok(())
 }
 
 fn theorem_1_and_completeness_of(spec: &Spec) -> Result<(), TestCaseError> {

@@ -1370,4 +1370,3 @@ mod test {
         assert!(terms.len() < 400, "{}", terms.len());
     }
 }
-

@@ -126,8 +126,14 @@ pub(super) fn synthesize_explicit(
     let product =
         minimize(&crate::automata::product::synchronous_product_with_limit(&refs, limit)?);
     clock.lap("synchronous_product");
-    let automata =
-        Automata { global: Some(global), projected, implementable, product: None, ag: None };
+    let automata = Automata {
+        global: Some(global),
+        implementable_built: vec![false; projected.len()],
+        projected,
+        implementable,
+        product: None,
+        ag: None,
+    };
     let mut out = Synthesis::unsolved(automata, hash, config.objective);
     if product.is_empty() {
         let empty_task = out.automata.global.as_ref().is_some_and(Dfa::is_empty);

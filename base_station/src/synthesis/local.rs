@@ -9,8 +9,10 @@
 use crate::automata::compile::derivative_dfa;
 use crate::automata::determinize::determinize_with_limit;
 use crate::automata::regex::{Ast, NodeId, NodeKind};
-use crate::automata::{Dfa, Nfa, TooLarge, minimize, project};
-use crate::mission::Mission;
+use crate::automata::{Dfa, Nfa, StateId, Symbol, TooLarge, minimize, project};
+use std::collections::HashMap;
+
+use crate::mission::{Mission, Vertex};
 use crate::task::Task;
 
 /// The task with every request outside `keep` erased (replaced by ε): its
@@ -155,4 +157,211 @@ pub fn implementable(
             collapse(motion_product(mission, i, a).as_ref(), a, limit).map_err(|e| (i, e))
         })
         .collect()
+}
+
+/// A_i^E built on demand (Definition 6 without building P_i): the subset
+/// construction of P_i = T_i (x) Â_i, one state when a search first asks
+/// for it, as a lazy DFA builds only the states a search visits.
+///
+/// A state of the subset construction is an epsilon-closed set of pairs
+/// (vertex, state of A_i). Driving is the only epsilon move, and it keeps
+/// the state of A_i, so such a set is a set of pairs (place, q): the robot
+/// is anywhere it can reach from `place` with A_i in `q`. A place is the
+/// set of vertices reachable from where the robot last served (its
+/// start before it serves), interned: two lots with the same reach are one
+/// place, so in a city where every vertex reaches every other the state is
+/// the set of A_i's states alone. Serving `a` from (place, q) leads to
+/// (reach of l, A_i's q after `a`) for each location l of `a` in the place.
+///
+/// Unlike the explicit A_i^E ([`implementable`]) it is not minimized: two
+/// states may have one language, which only makes a search merge less. A
+/// state whose A_i states are all dead is [`StateId::DEAD`]; one that can
+/// never accept for lack of reach is not detected, and a search simply
+/// finds no solution through it.
+#[derive(Debug)]
+pub struct Implementable<'a> {
+    mission: &'a Mission,
+    robot: usize,
+    a_i: &'a Dfa,
+    /// Per place, the vertices the robot reaches from it.
+    places: Vec<Vec<bool>>,
+    place_index: HashMap<Vec<bool>, u32>,
+    /// Per vertex where the robot served, its place.
+    place_of: HashMap<Vertex, u32>,
+    /// States by index (0 is the dead state): their pairs, sorted.
+    states: Vec<Box<[(u32, StateId)]>>,
+    index: HashMap<Box<[(u32, StateId)]>, StateId>,
+    accepting: Vec<bool>,
+    next: HashMap<(StateId, Symbol), StateId>,
+    /// Per state, the requests with a transition to a state not dead.
+    enabled: Vec<Option<Vec<Symbol>>>,
+}
+
+impl<'a> Implementable<'a> {
+    /// Robot `robot`'s A_i^E over its A_i, `a_i`, with only its start built.
+    pub fn new(mission: &'a Mission, robot: usize, a_i: &'a Dfa) -> Self {
+        let mut me = Implementable {
+            mission,
+            robot,
+            a_i,
+            places: Vec::new(),
+            place_index: HashMap::new(),
+            place_of: HashMap::new(),
+            states: vec![Box::new([])],
+            index: HashMap::new(),
+            accepting: vec![false],
+            next: HashMap::new(),
+            enabled: vec![Some(Vec::new())],
+        };
+        let r = &mission.robots[robot];
+        // The start is where the robot is, even in a vertex it may not
+        // enter again.
+        let onward: Vec<Vertex> =
+            mission.city.successors(r.start).iter().copied().filter(|&w| r.may_enter(w)).collect();
+        let mut reach = super::motion::reachable(mission, robot, &onward);
+        reach[r.start.index()] = true;
+        let start_place = me.intern_place(reach);
+        if !a_i.start().is_dead() {
+            me.intern(vec![(start_place, a_i.start())]);
+        }
+        me
+    }
+
+    fn intern_place(&mut self, reach: Vec<bool>) -> u32 {
+        if let Some(&p) = self.place_index.get(&reach) {
+            return p;
+        }
+        let p = u32::try_from(self.places.len()).unwrap_or(u32::MAX);
+        self.places.push(reach.clone());
+        self.place_index.insert(reach, p);
+        p
+    }
+
+    fn place_of(&mut self, v: Vertex) -> u32 {
+        if let Some(&p) = self.place_of.get(&v) {
+            return p;
+        }
+        let reach = super::motion::reachable(self.mission, self.robot, &[v]);
+        let p = self.intern_place(reach);
+        self.place_of.insert(v, p);
+        p
+    }
+
+    fn intern(&mut self, mut pairs: Vec<(u32, StateId)>) -> StateId {
+        pairs.sort_unstable();
+        pairs.dedup();
+        if pairs.is_empty() {
+            return StateId::DEAD;
+        }
+        let key: Box<[(u32, StateId)]> = pairs.into();
+        if let Some(&s) = self.index.get(&key) {
+            return s;
+        }
+        let s = StateId::new(self.states.len()).unwrap_or(StateId::DEAD);
+        self.accepting.push(key.iter().any(|&(_, q)| self.a_i.is_accepting(q)));
+        self.states.push(key.clone());
+        self.enabled.push(None);
+        self.index.insert(key, s);
+        s
+    }
+
+    /// The start state ([`StateId::DEAD`] when A_i has no word).
+    pub fn start(&self) -> StateId {
+        if self.states.len() > 1 { StateId::from_index(1) } else { StateId::DEAD }
+    }
+
+    /// `true` when the state accepts.
+    pub fn is_accepting(&self, s: StateId) -> bool {
+        self.accepting.get(s.index()).copied().unwrap_or(false)
+    }
+
+    /// The state after serving `a` ([`StateId::DEAD`] when it cannot).
+    pub fn next(&mut self, s: StateId, a: Symbol) -> StateId {
+        if s.is_dead() {
+            return s;
+        }
+        if let Some(&t) = self.next.get(&(s, a)) {
+            return t;
+        }
+        let mut pairs = Vec::new();
+        let from = self.states[s.index()].clone();
+        for &(place, q) in from.iter() {
+            let q2 = match self.a_i.next(q, a) {
+                Some(q2) if !q2.is_dead() => q2,
+                _ => continue,
+            };
+            for &l in self.mission.locations(a) {
+                if self.places[place as usize][l.index()] {
+                    let p = self.place_of(l);
+                    pairs.push((p, q2));
+                }
+            }
+        }
+        let t = self.intern(pairs);
+        self.next.insert((s, a), t);
+        t
+    }
+
+    /// The requests the robot can serve at the state.
+    pub fn enabled(&mut self, s: StateId) -> &[Symbol] {
+        if self.enabled.get(s.index()).is_some_and(Option::is_none) {
+            let syms: Vec<Symbol> = self.a_i.alphabet().symbols().to_vec();
+            let live = syms.into_iter().filter(|&a| !self.next(s, a).is_dead()).collect();
+            self.enabled[s.index()] = Some(live);
+        }
+        self.enabled.get(s.index()).and_then(Option::as_deref).unwrap_or(&[])
+    }
+
+    /// The states built so far (the dead state not counted).
+    pub fn built(&self) -> usize {
+        self.states.len() - 1
+    }
+
+    /// `Some(true)` when the robot can carry out no word of A_i, by a
+    /// depth-first walk to an accepting state within `limit` states;
+    /// `None` when the walk passed the limit first.
+    pub fn is_empty(&mut self, limit: usize) -> Option<bool> {
+        let start = self.start();
+        if start.is_dead() {
+            return Some(true);
+        }
+        let mut seen: std::collections::HashSet<StateId> = std::collections::HashSet::from([start]);
+        let mut stack = vec![start];
+        while let Some(s) = stack.pop() {
+            if self.is_accepting(s) {
+                return Some(false);
+            }
+            let next: Vec<StateId> =
+                self.enabled(s).to_vec().into_iter().map(|a| self.next(s, a)).collect();
+            for t in next {
+                if seen.insert(t) {
+                    if seen.len() > limit {
+                        return None;
+                    }
+                    stack.push(t);
+                }
+            }
+        }
+        Some(true)
+    }
+
+    /// The states built so far as a DFA (the transitions not yet asked
+    /// for lead to the dead state): what the summary counts.
+    pub fn built_dfa(&self) -> Dfa {
+        use crate::automata::dfa::DfaBuilder;
+        let alphabet = self.a_i.alphabet().clone();
+        let mut b = DfaBuilder::new(alphabet.clone());
+        // The builder's states 1.. are ours 1..; its dead state is ours.
+        let ids: Vec<StateId> =
+            (1..self.states.len()).map(|i| b.add_state(self.accepting[i])).collect();
+        for (&(s, a), &t) in &self.next {
+            if let (Some(col), false) = (alphabet.column(a), t.is_dead()) {
+                b.set(ids[s.index() - 1], col, ids[t.index() - 1]);
+            }
+        }
+        match ids.first() {
+            Some(&start) => b.build(start),
+            None => Dfa::empty(alphabet),
+        }
+    }
 }

@@ -228,8 +228,12 @@ pub struct Automata {
     pub global: Option<Dfa>,
     /// A_i per robot.
     pub projected: Vec<Dfa>,
-    /// A_i^E per robot.
+    /// A_i^E per robot: whole, or the states the search built of it
+    /// (`implementable_built`).
     pub implementable: Vec<Dfa>,
+    /// Per robot, `true` when its A_i^E was built on demand and
+    /// `implementable` holds the states the search built.
+    pub implementable_built: Vec<bool>,
     /// ||A_i^E (minimized).
     pub product: Option<Dfa>,
     /// A_G (minimized), when it was built.

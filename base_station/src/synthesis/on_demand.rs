@@ -33,29 +33,45 @@ pub(super) fn synthesize_on_demand(
         too_large("local automaton A_i (the task with the other robots' requests erased)", e)
     })?;
     clock.lap("projections");
-    let implementable = local::implementable(mission, &projected, config.max_states)
-        .map_err(|e| too_large("implementable automaton A_i^E", e))?;
-    clock.lap("implementable");
-    let automata = Automata { global: None, projected, implementable, product: None, ag: None };
-    let mut out = Synthesis::unsolved(automata, hash, config.objective);
-    out.lazy_task = Some(task.ast.clone());
-    out.provenance = Provenance::OnDemand;
     let (mut terms, root) = task_automaton::terms_of(&task.ast);
     let all: Vec<Symbol> = mission.alphabet.symbols().collect();
-    if out.automata.implementable.iter().any(Dfa::is_empty) {
+    // A_i^E on demand: only the states the search reaches are built.
+    let mut lazy: Vec<local::Implementable<'_>> = projected
+        .iter()
+        .enumerate()
+        .map(|(i, a)| local::Implementable::new(mission, i, a))
+        .collect();
+    if lazy.iter_mut().any(|l| l.is_empty(config.max_states) == Some(true)) {
         // Certain at once: a robot can carry out none of its local words,
-        // or the task has none (an unsatisfiable formula).
+        // or the task has none (an unsatisfiable formula). The explicit
+        // A_i^E say which and why.
+        drop(lazy);
+        let implementable = local::implementable(mission, &projected, config.max_states)
+            .map_err(|e| too_large("implementable automaton A_i^E", e))?;
+        clock.lap("implementable");
+        let implementable_built = vec![false; projected.len()];
+        let automata = Automata {
+            global: None,
+            projected,
+            implementable,
+            implementable_built,
+            product: None,
+            ag: None,
+        };
+        let mut out = Synthesis::unsolved(automata, hash, config.objective);
+        out.lazy_task = Some(task.ast.clone());
+        out.provenance = Provenance::OnDemand;
         let empty_task = task_automaton::certainly_empty(&task.ast, &mut terms, root, &all);
         out.reason = Some(explain::why_none(mission, task, empty_task, &out.automata));
         out.timings = clock.timings;
         return Ok(out);
     }
+    clock.lap("implementable");
     let closed = terms.trace_closed(root, dist);
-    out.trace_closed = closed.then_some(true);
     clock.lap("trace_check");
     // The trace check's own store (the search holds the other mutably).
     let (mut check_terms, check_root) = (terms.clone(), root);
-    let space = search::Space::new(dist, &out.automata.implementable);
+    let mut space = search::Space::of(dist, lazy.into_iter().map(search::Local::Lazy).collect());
     // A trace-closed task's search space is finite (states are merged);
     // otherwise traces are, and the depth bounds them as in the explicit
     // exact search (at least one request of every kind).
@@ -109,11 +125,11 @@ pub(super) fn synthesize_on_demand(
     // repeated merging only prefixes of one trace.
     f.first_only = true;
     let mut outcome =
-        search::search(&space, &mut terms, root, Mode::Closed, limits, |w| judge(&mut f, w));
+        search::search(&mut space, &mut terms, root, Mode::Closed, limits, |w| judge(&mut f, w));
     let (mut words, mut states) = (outcome.words, outcome.states);
     if !closed && f.best.is_none() {
         outcome =
-            search::search(&space, &mut terms, root, Mode::Exact, limits, |w| judge(&mut f, w));
+            search::search(&mut space, &mut terms, root, Mode::Exact, limits, |w| judge(&mut f, w));
         (words, states) = (words + outcome.words, states + outcome.states);
     }
     f.first_only = false;
@@ -129,7 +145,8 @@ pub(super) fn synthesize_on_demand(
         let first_len = f.first.as_ref().map_or(0, |(_, w)| w.len());
         let depth = config.search_depth.max(first_len).min(limits.max_depth);
         let limits = Limits { max_states: cap, max_depth: depth, ..limits };
-        let o = search::search(&space, &mut terms, root, Mode::Exact, limits, |w| judge(&mut f, w));
+        let o =
+            search::search(&mut space, &mut terms, root, Mode::Exact, limits, |w| judge(&mut f, w));
         (words, states) = (words + o.words, states + o.states);
     } else if closed && f.best.is_none() && f.meeting_failure.is_some() {
         // Merged states hide words whose meetings may work where the first
@@ -138,9 +155,32 @@ pub(super) fn synthesize_on_demand(
         let limits = Limits { max_depth: config.search_depth, ..limits };
         f.seen_locals.clear();
         outcome =
-            search::search(&space, &mut terms, root, Mode::Exact, limits, |w| judge(&mut f, w));
+            search::search(&mut space, &mut terms, root, Mode::Exact, limits, |w| judge(&mut f, w));
         (words, states) = (words + outcome.words, states + outcome.states);
     }
+    // What the search built of each A_i^E, for the summary.
+    let implementable = space
+        .locals()
+        .iter()
+        .map(|l| match l {
+            search::Local::Lazy(l) => l.built_dfa(),
+            search::Local::Explicit(d, _) => (*d).clone(),
+        })
+        .collect();
+    drop(space);
+    let implementable_built = vec![true; projected.len()];
+    let automata = Automata {
+        global: None,
+        projected,
+        implementable,
+        implementable_built,
+        product: None,
+        ag: None,
+    };
+    let mut out = Synthesis::unsolved(automata, hash, config.objective);
+    out.lazy_task = Some(task.ast.clone());
+    out.provenance = Provenance::OnDemand;
+    out.trace_closed = closed.then_some(true);
     out.compared = f.compared;
     out.search = Some(SearchReport {
         words_checked: words,

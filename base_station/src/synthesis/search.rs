@@ -100,49 +100,98 @@ pub enum Visit {
     Continue,
 }
 
+/// A robot's A_i^E in a [`Space`]: explicit, or built as the search asks.
+#[derive(Debug)]
+pub enum Local<'a> {
+    /// A DFA, with per state the requests that have a live transition.
+    Explicit(&'a Dfa, Vec<Vec<Symbol>>),
+    /// Built on demand ([`super::local::Implementable`]).
+    Lazy(super::local::Implementable<'a>),
+}
+
+impl<'a> Local<'a> {
+    /// An explicit A_i^E.
+    pub fn explicit(d: &'a Dfa) -> Self {
+        let next = d
+            .states()
+            .map(|q| {
+                d.alphabet()
+                    .symbols()
+                    .iter()
+                    .copied()
+                    .filter(|&a| d.next(q, a).is_some_and(|r| !r.is_dead()))
+                    .collect()
+            })
+            .collect();
+        Local::Explicit(d, next)
+    }
+
+    fn start(&self) -> StateId {
+        match self {
+            Local::Explicit(d, _) => d.start(),
+            Local::Lazy(l) => l.start(),
+        }
+    }
+
+    fn is_accepting(&self, q: StateId) -> bool {
+        match self {
+            Local::Explicit(d, _) => d.is_accepting(q),
+            Local::Lazy(l) => l.is_accepting(q),
+        }
+    }
+
+    /// The state after `a`, [`StateId::DEAD`] when there is none.
+    fn next(&mut self, q: StateId, a: Symbol) -> StateId {
+        match self {
+            Local::Explicit(d, _) => d.next(q, a).unwrap_or(StateId::DEAD),
+            Local::Lazy(l) => l.next(q, a),
+        }
+    }
+
+    /// The requests the robot may serve next at `q`.
+    fn enabled(&mut self, q: StateId) -> &[Symbol] {
+        match self {
+            Local::Explicit(_, next) => &next[q.index()],
+            Local::Lazy(l) => l.enabled(q),
+        }
+    }
+}
+
 /// The product of the task's derivatives with the robots' A_i^E.
 #[derive(Debug)]
 pub struct Space<'a> {
     dist: &'a Distribution,
-    local: &'a [Dfa],
-    /// Per robot and state of its A_i^E, the requests with a live
-    /// transition (those it may serve next).
-    next: Vec<Vec<Vec<Symbol>>>,
+    local: Vec<Local<'a>>,
 }
 
 impl<'a> Space<'a> {
-    /// The product space of the robots' A_i^E (`local`, one per robot of
-    /// `dist`).
+    /// The product space of the robots' explicit A_i^E (`local`, one per
+    /// robot of `dist`).
     pub fn new(dist: &'a Distribution, local: &'a [Dfa]) -> Self {
-        let next = local
-            .iter()
-            .map(|d| {
-                d.states()
-                    .map(|q| {
-                        d.alphabet()
-                            .symbols()
-                            .iter()
-                            .copied()
-                            .filter(|&a| d.next(q, a).is_some_and(|r| !r.is_dead()))
-                            .collect()
-                    })
-                    .collect()
-            })
-            .collect();
-        Space { dist, local, next }
+        Space { dist, local: local.iter().map(Local::explicit).collect() }
+    }
+
+    /// The product space of the robots' A_i^E of any kind.
+    pub fn of(dist: &'a Distribution, local: Vec<Local<'a>>) -> Self {
+        Space { dist, local }
+    }
+
+    /// The robots' A_i^E, to read what was built.
+    pub fn locals(&self) -> &[Local<'a>] {
+        &self.local
     }
 
     fn start(&self) -> Box<[StateId]> {
-        self.local.iter().map(Dfa::start).collect()
+        self.local.iter().map(Local::start).collect()
     }
 
     fn accepting(&self, terms: &Terms, t: TermId, q: &[StateId]) -> bool {
-        terms.nullable(t) && q.iter().zip(self.local).all(|(&s, d)| d.is_accepting(s))
+        terms.nullable(t) && q.iter().zip(&self.local).all(|(&s, d)| d.is_accepting(s))
     }
 
     /// The state after `a`, when `a` is enabled.
     fn step(
-        &self,
+        &mut self,
         terms: &mut Terms,
         t: TermId,
         q: &[StateId],
@@ -150,10 +199,11 @@ impl<'a> Space<'a> {
     ) -> Option<(TermId, Box<[StateId]>)> {
         let mut q2: Box<[StateId]> = q.into();
         for &i in self.dist.owners(a) {
-            match self.local[i].next(q2[i], a) {
-                Some(s) if !s.is_dead() => q2[i] = s,
-                _ => return None,
+            let s = self.local[i].next(q2[i], a);
+            if s.is_dead() {
+                return None;
             }
+            q2[i] = s;
         }
         let d = terms.derive(t, a);
         (!terms.is_empty_language(d)).then_some((d, q2))
@@ -164,7 +214,7 @@ impl<'a> Space<'a> {
     /// request when no robot must act. A robot must act when its A_i^E
     /// state is not accepting, or when it owns a request that every word of
     /// the task's derivative holds (`must`).
-    fn persistent(&self, q: &[StateId], must: &[Symbol]) -> Vec<Symbol> {
+    fn persistent(&mut self, q: &[StateId], must: &[Symbol]) -> Vec<Symbol> {
         let robots = q.len();
         let mut must_act = vec![false; robots];
         for &a in must {
@@ -174,13 +224,13 @@ impl<'a> Space<'a> {
         }
         let waiting: Vec<usize> =
             (0..robots).filter(|&j| must_act[j] || !self.local[j].is_accepting(q[j])).collect();
+        let next: Vec<Vec<Symbol>> =
+            (0..robots).map(|j| self.local[j].enabled(q[j]).to_vec()).collect();
         // A robot whose next requests are all its own is a closed set by
         // itself: the cheapest kind, found without any closure.
-        let own = |j: usize| self.next[j][q[j].index()].iter().all(|&b| self.dist.owners(b) == [j]);
-        if let Some(&j) =
-            waiting.iter().filter(|&&j| own(j)).min_by_key(|&&j| self.next[j][q[j].index()].len())
-        {
-            return self.next[j][q[j].index()].clone();
+        let own = |j: usize| next[j].iter().all(|&b| self.dist.owners(b) == [j]);
+        if let Some(&j) = waiting.iter().filter(|&&j| own(j)).min_by_key(|&&j| next[j].len()) {
+            return next[j].clone();
         }
         // Else the closure of each waiting robot, the smallest kept (a
         // robot inside an earlier closure has a closure inside it too, so
@@ -192,7 +242,7 @@ impl<'a> Space<'a> {
             in_r[j] = true;
             let mut t: Vec<Symbol> = Vec::new();
             while let Some(r) = todo.pop() {
-                for &b in &self.next[r][q[r].index()] {
+                for &b in &next[r] {
                     t.push(b);
                     for &o in self.dist.owners(b) {
                         if !in_r[o] {
@@ -227,7 +277,7 @@ struct Node {
 /// (at most one word per merged state, see the module's documentation)
 /// until it says [`Visit::Stop`] or the search space or `limits` end.
 pub fn search(
-    space: &Space<'_>,
+    space: &mut Space<'_>,
     terms: &mut Terms,
     root: TermId,
     mode: Mode,
@@ -375,10 +425,10 @@ mod test {
 
     fn first(n: usize, task: &str, mode: Mode) -> (Option<Vec<Symbol>>, Outcome) {
         let (_, dist, local, mut terms, root) = team(n, task);
-        let space = Space::new(&dist, &local);
+        let mut space = Space::new(&dist, &local);
         let mut found = None;
         let limits = Limits { max_states: 100_000, max_depth: 64, progress: false };
-        let o = search(&space, &mut terms, root, mode, limits, |w| {
+        let o = search(&mut space, &mut terms, root, mode, limits, |w| {
             found = Some(w.to_vec());
             Visit::Stop
         });
@@ -411,9 +461,9 @@ mod test {
         assert!(w.is_some());
         let (_, dist, _, mut terms, root) = team(2, "a0 h");
         let (_, _, local, ..) = team(2, "h a0");
-        let space = Space::new(&dist, &local);
+        let mut space = Space::new(&dist, &local);
         let limits = Limits { max_states: 1000, max_depth: 64, progress: false };
-        let o2 = search(&space, &mut terms, root, Mode::Exact, limits, |_| Visit::Stop);
+        let o2 = search(&mut space, &mut terms, root, Mode::Exact, limits, |_| Visit::Stop);
         assert_eq!(o2.words, 0);
         assert!(o2.exhausted && !o2.bounded, "{o2:?} {o:?}");
     }
@@ -421,9 +471,9 @@ mod test {
     #[test]
     fn the_state_limit_bounds_the_search() {
         let (_, dist, local, mut terms, root) = team(12, &format!("(({}) h)*", shuffle(12)));
-        let space = Space::new(&dist, &local);
+        let mut space = Space::new(&dist, &local);
         let limits = Limits { max_states: 5, max_depth: 64, progress: false };
-        let o = search(&space, &mut terms, root, Mode::Exact, limits, |_| Visit::Continue);
+        let o = search(&mut space, &mut terms, root, Mode::Exact, limits, |_| Visit::Continue);
         assert!(o.bounded && !o.exhausted && o.states <= 5, "{o:?}");
     }
 
@@ -496,11 +546,11 @@ mod test {
                     }))
                     .collect();
             }
-            let space = Space::new(&dist, &local);
+            let mut space = Space::new(&dist, &local);
             let limits = Limits { max_states: 100_000, max_depth: DEPTH, progress: false };
             let mut first_solution = |mode: Mode| {
                 let mut found: Option<Vec<Symbol>> = None;
-                search(&space, &mut terms, root, mode, limits, |w| {
+                search(&mut space, &mut terms, root, mode, limits, |w| {
                     if solution(w) {
                         found = Some(w.to_vec());
                         Visit::Stop

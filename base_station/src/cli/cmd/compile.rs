@@ -104,6 +104,7 @@ pub fn to_json_after(
                 "alphabet": names(alpha, r.serves.symbols()),
                 "projected_states": (!centralized).then(|| s.automata.projected[i].live_state_count()),
                 "implementable_states": (!centralized).then(|| s.automata.implementable[i].live_state_count()),
+                "implementable_built": (!centralized).then(|| s.automata.implementable_built[i]),
             });
             if let Some(p) = s.robots.get(i) {
                 o["service_plan"] = json!(names(alpha, &p.service_plan));
@@ -285,9 +286,10 @@ pub fn to_text_after(
         );
     } else {
         for (i, r) in mission.robots.iter().enumerate() {
+            let built = if s.automata.implementable_built[i] { " built" } else { "" };
             let _ = writeln!(
                 t,
-                "  A_{:<8} A^E_{:<8} {:>4} / {:<4}",
+                "  A_{:<8} A^E_{:<8} {:>4} / {:<4}{built}",
                 r.name,
                 r.name,
                 s.automata.projected[i].live_state_count(),
@@ -428,10 +430,34 @@ fn write_dots(dir: &Path, mission: &Mission, s: &Synthesis) -> Result<(), CliErr
             }
         }
     }
+    // An A_i^E built on demand is built whole here, since it is asked for.
+    let whole: Vec<Option<Dfa>> = (0..mission.robots.len())
+        .map(|i| {
+            let built = s.automata.implementable_built.get(i).copied().unwrap_or(false);
+            built
+                .then(|| {
+                    let a_i = &s.automata.projected[i];
+                    let p = crate::synthesis::local::motion_product(mission, i, a_i);
+                    crate::synthesis::local::collapse(
+                        p.as_ref(),
+                        a_i,
+                        crate::automata::determinize::DEFAULT_STATE_LIMIT,
+                    )
+                    .map_err(|e| {
+                        CliError::Failed(format!(
+                            "{}'s A_i^E for --dot: {e}",
+                            mission.robots[i].name
+                        ))
+                    })
+                })
+                .transpose()
+        })
+        .collect::<Result<_, _>>()?;
     // The centralized baseline builds no local automata.
     for (i, r) in mission.robots.iter().enumerate().filter(|_| s.centralized_states().is_none()) {
         files.push((format!("A_{}", r.name), &s.automata.projected[i]));
-        files.push((format!("AE_{}", r.name), &s.automata.implementable[i]));
+        let ae = whole[i].as_ref().unwrap_or(&s.automata.implementable[i]);
+        files.push((format!("AE_{}", r.name), ae));
     }
     if let Some(p) = &s.automata.product {
         files.push(("product".into(), p));
