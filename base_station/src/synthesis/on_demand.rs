@@ -71,7 +71,10 @@ pub(super) fn synthesize_on_demand(
     clock.lap("trace_check");
     // The trace check's own store (the search holds the other mutably).
     let (mut check_terms, check_root) = (terms.clone(), root);
-    let mut space = search::Space::of(dist, lazy.into_iter().map(search::Local::Lazy).collect());
+    let mut space = search::Space::of(
+        dist,
+        lazy.into_iter().map(|l| search::Local::Lazy(Box::new(l))).collect(),
+    );
     // A trace-closed task's search space is finite (states are merged);
     // otherwise traces are, and the depth bounds them as in the explicit
     // exact search (at least one request of every kind).

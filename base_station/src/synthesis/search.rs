@@ -106,7 +106,7 @@ pub enum Local<'a> {
     /// A DFA, with per state the requests that have a live transition.
     Explicit(&'a Dfa, Vec<Vec<Symbol>>),
     /// Built on demand ([`super::local::Implementable`]).
-    Lazy(super::local::Implementable<'a>),
+    Lazy(Box<super::local::Implementable<'a>>),
 }
 
 impl<'a> Local<'a> {
