@@ -95,14 +95,12 @@ fn bench_formulas(c: &mut Criterion) {
         group.bench_with_input(BenchmarkId::new("formula_one_run", n), &f, |b, a| {
             b.iter(|| along_one_run(black_box(a), n))
         });
-        // The expression's derivatives along one run grow as the subsets
-        // of the requests served (2^n): 32 requests exhaust the memory.
-        if n <= 8 {
-            eprintln!("visits {n}: along one run, expression {:?}", along_one_run(&e, n));
-            group.bench_with_input(BenchmarkId::new("expression_one_run", n), &e, |b, a| {
-                b.iter(|| along_one_run(black_box(a), n))
-            });
-        }
+        // The expression's derivatives along one run: `Σ* & r0 & .. & rN`
+        // less one request a step (unions inside others dropped).
+        eprintln!("visits {n}: along one run, expression {:?}", along_one_run(&e, n));
+        group.bench_with_input(BenchmarkId::new("expression_one_run", n), &e, |b, a| {
+            b.iter(|| along_one_run(black_box(a), n))
+        });
         if n <= 8 {
             eprintln!(
                 "visits {n}: minimal DFA {} states (formula), {} (expression)",

@@ -1350,6 +1350,33 @@ mod test {
     }
 
     #[test]
+    fn words_holding_each_request_have_one_derivative_per_request_served() {
+        // `(Σ* x0 Σ*) & .. & (Σ* x39 Σ*)` is `Σ* & x0 & .. & x39`: along a
+        // run, one request less a step, not the unions of every subset.
+        let names: Vec<String> = (0..40).map(|i| format!("x{i}")).collect();
+        let alpha = Alphabet::new(names.iter().map(String::as_str)).unwrap();
+        let sigma = format!("({})*", names.join(" + "));
+        let src = names.iter().map(|r| format!("({sigma} {r} {sigma})")).collect::<Vec<_>>();
+        let ast = parse(&src.join(" & "), &alpha).unwrap();
+        let mut terms = Terms::new();
+        let (t, _) = terms.from_ast(&ast);
+        let before = terms.len();
+        let mut w: Vec<Symbol> = (0..40).rev().map(|i| Symbol::new(i).unwrap()).collect();
+        assert!(terms.accepts(t, &w));
+        assert!(terms.len() - before <= 41, "{} terms", terms.len() - before);
+        w.pop();
+        assert!(!terms.accepts(t, &w), "x0 is never served");
+        let dist = Distribution::new(
+            40,
+            (0..40)
+                .map(|i| crate::automata::SymbolSet::new(40, [Symbol::new(i).unwrap()]))
+                .collect(),
+        )
+        .unwrap();
+        assert!(terms.trace_closed(t, &dist));
+    }
+
+    #[test]
     fn a_wide_shuffle_has_few_derivatives_along_one_word() {
         let names: Vec<String> = (0..40).map(|i| format!("x{i}")).chain(["h".into()]).collect();
         let alpha = Alphabet::new(names.iter().map(String::as_str)).unwrap();
