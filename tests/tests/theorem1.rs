@@ -229,24 +229,28 @@ proptest! {
     }
 }
 
-/// Every robot's A_i^E built on demand accepts, over its requests up to
-/// length 4, what the explicit one (P_i built whole, determinized,
-/// minimized) accepts, and what the brute force says: a word of A_i the
-/// robot can serve in order through the city.
+/// Every robot's A_i^E built on demand (over its A_i by derivatives on
+/// demand) accepts, over its requests up to length 4, what the explicit one
+/// (A_i projected, P_i built whole, determinized, minimized) accepts, and
+/// what the brute force says: a word of A_i the robot can serve in order
+/// through the city.
 fn lazy_implementable_agrees(spec: &Spec) -> Result<(), TestCaseError> {
     use rule_station::synthesis::local;
     let toml = mission_toml(spec);
     let mission = Mission::parse(std::path::Path::new("random.toml"), toml.clone())
         .unwrap_or_else(|e| panic!("{e}\n{toml}"));
     let task = spec.parse(&mission);
-    let Ok(projected) = local::projections(&mission, &task, 100_000) else {
+    let (Ok(projected), Ok(lazies)) = (
+        local::projections(&mission, &task, 100_000),
+        local::local_tasks(&mission, &task, 100_000),
+    ) else {
         return Ok(());
     };
-    for (i, a_i) in projected.iter().enumerate() {
+    for ((i, a_i), lazy_a) in projected.iter().enumerate().zip(lazies) {
         let explicit =
             local::collapse(local::motion_product(&mission, i, a_i).as_ref(), a_i, 100_000)
                 .unwrap();
-        let mut lazy = local::Implementable::new(&mission, i, a_i);
+        let mut lazy = local::Implementable::new(&mission, i, lazy_a);
         let own: Vec<Symbol> = a_i.alphabet().symbols().to_vec();
         let mut all: Vec<Vec<Symbol>> = vec![vec![]];
         let mut layer: Vec<Vec<Symbol>> = vec![vec![]];

@@ -158,7 +158,7 @@ pub fn synthesize_centralized(
     let automata = Automata {
         projected: vec![Dfa::empty(global.alphabet().clone()); mission.robots.len()],
         implementable: vec![Dfa::empty(global.alphabet().clone()); mission.robots.len()],
-        implementable_built: vec![false; mission.robots.len()],
+        built_on_demand: vec![false; mission.robots.len()],
         global: Some(global),
         product: None,
         ag: None,

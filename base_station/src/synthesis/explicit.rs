@@ -128,7 +128,7 @@ pub(super) fn synthesize_explicit(
     clock.lap("synchronous_product");
     let automata = Automata {
         global: Some(global),
-        implementable_built: vec![false; projected.len()],
+        built_on_demand: vec![false; projected.len()],
         projected,
         implementable,
         product: None,

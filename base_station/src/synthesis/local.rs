@@ -182,7 +182,7 @@ pub fn implementable(
 pub struct Implementable<'a> {
     mission: &'a Mission,
     robot: usize,
-    a_i: &'a Dfa,
+    a_i: LocalTask,
     /// Per place, the vertices the robot reaches from it.
     places: Vec<Vec<bool>>,
     place_index: HashMap<Vec<bool>, u32>,
@@ -199,7 +199,7 @@ pub struct Implementable<'a> {
 
 impl<'a> Implementable<'a> {
     /// Robot `robot`'s A_i^E over its A_i, `a_i`, with only its start built.
-    pub fn new(mission: &'a Mission, robot: usize, a_i: &'a Dfa) -> Self {
+    pub fn new(mission: &'a Mission, robot: usize, a_i: LocalTask) -> Self {
         let mut me = Implementable {
             mission,
             robot,
@@ -221,8 +221,9 @@ impl<'a> Implementable<'a> {
         let mut reach = super::motion::reachable(mission, robot, &onward);
         reach[r.start.index()] = true;
         let start_place = me.intern_place(reach);
-        if !a_i.start().is_dead() {
-            me.intern(vec![(start_place, a_i.start())]);
+        let q0 = me.a_i.start();
+        if !q0.is_dead() {
+            me.intern(vec![(start_place, q0)]);
         }
         me
     }
@@ -286,10 +287,10 @@ impl<'a> Implementable<'a> {
         let mut pairs = Vec::new();
         let from = self.states[s.index()].clone();
         for &(place, q) in from.iter() {
-            let q2 = match self.a_i.next(q, a) {
-                Some(q2) if !q2.is_dead() => q2,
-                _ => continue,
-            };
+            let q2 = self.a_i.next(q, a);
+            if q2.is_dead() {
+                continue;
+            }
             for &l in self.mission.locations(a) {
                 if self.places[place as usize][l.index()] {
                     let p = self.place_of(l);
@@ -348,20 +349,185 @@ impl<'a> Implementable<'a> {
     /// The states built so far as a DFA (the transitions not yet asked
     /// for lead to the dead state): what the summary counts.
     pub fn built_dfa(&self) -> Dfa {
-        use crate::automata::dfa::DfaBuilder;
-        let alphabet = self.a_i.alphabet().clone();
-        let mut b = DfaBuilder::new(alphabet.clone());
-        // The builder's states 1.. are ours 1..; its dead state is ours.
-        let ids: Vec<StateId> =
-            (1..self.states.len()).map(|i| b.add_state(self.accepting[i])).collect();
-        for (&(s, a), &t) in &self.next {
-            if let (Some(col), false) = (alphabet.column(a), t.is_dead()) {
-                b.set(ids[s.index() - 1], col, ids[t.index() - 1]);
-            }
-        }
-        match ids.first() {
-            Some(&start) => b.build(start),
-            None => Dfa::empty(alphabet),
+        built_dfa(self.a_i.alphabet(), &self.accepting, &self.next)
+    }
+
+    /// Its A_i: what was built of it.
+    pub fn local_task(&self) -> &LocalTask {
+        &self.a_i
+    }
+}
+
+/// The DFA of the states `accepting[1..]` (state 1 the start, 0 dead) and
+/// the transitions `next` that were built.
+fn built_dfa(
+    alphabet: &crate::automata::SymbolSet,
+    accepting: &[bool],
+    next: &HashMap<(StateId, Symbol), StateId>,
+) -> Dfa {
+    use crate::automata::dfa::DfaBuilder;
+    let mut b = DfaBuilder::new(alphabet.clone());
+    // The builder's states 1.. are ours 1..; its dead state is ours.
+    let ids: Vec<StateId> = accepting.iter().skip(1).map(|&acc| b.add_state(acc)).collect();
+    for (&(s, a), &t) in next {
+        if let (Some(col), false, false) = (alphabet.column(a), t.is_dead(), s.is_dead()) {
+            b.set(ids[s.index() - 1], col, ids[t.index() - 1]);
         }
     }
+    match ids.first() {
+        Some(&start) => b.build(start),
+        None => Dfa::empty(alphabet.clone()),
+    }
+}
+
+/// A robot's A_i for the on-demand search: explicit (a formula's, from its
+/// conjuncts' projections), or the derivatives of the task with the other
+/// robots' requests erased, each state built when the search asks for it.
+#[derive(Debug)]
+pub enum LocalTask {
+    /// A DFA.
+    Dfa(Dfa),
+    /// Derivatives of the erased expression.
+    Terms(Box<LazyTerms>),
+}
+
+/// A_i by derivatives on demand (state 1 is the root, 0 the dead state).
+#[derive(Debug)]
+pub struct LazyTerms {
+    terms: crate::automata::derive::Terms,
+    alphabet: crate::automata::SymbolSet,
+    of: Vec<crate::automata::derive::TermId>,
+    ids: HashMap<crate::automata::derive::TermId, StateId>,
+    accepting: Vec<bool>,
+    next: HashMap<(StateId, Symbol), StateId>,
+    /// The most states it may build; past it, what would be a new state is
+    /// dead and `overflow` says so.
+    limit: usize,
+    overflow: bool,
+}
+
+impl LocalTask {
+    /// A_i by derivatives of `ast` (an expression without logic operators)
+    /// over the requests `part`, within `limit` states.
+    pub fn lazy(ast: &Ast, part: &crate::automata::SymbolSet, limit: usize) -> LocalTask {
+        use crate::automata::derive::Terms;
+        let mut terms = Terms::new();
+        let (root, _) = terms.from_ast(&erase(ast, part));
+        let mut l = LazyTerms {
+            terms,
+            alphabet: part.clone(),
+            of: vec![Terms::EMPTY],
+            ids: HashMap::from([(Terms::EMPTY, StateId::DEAD)]),
+            accepting: vec![false],
+            next: HashMap::new(),
+            limit,
+            overflow: false,
+        };
+        l.intern(root);
+        LocalTask::Terms(Box::new(l))
+    }
+
+    /// Its requests.
+    pub fn alphabet(&self) -> &crate::automata::SymbolSet {
+        match self {
+            LocalTask::Dfa(d) => d.alphabet(),
+            LocalTask::Terms(l) => &l.alphabet,
+        }
+    }
+
+    /// The start state.
+    pub fn start(&self) -> StateId {
+        match self {
+            LocalTask::Dfa(d) => d.start(),
+            LocalTask::Terms(l) => {
+                if l.of.len() > 1 {
+                    StateId::from_index(1)
+                } else {
+                    StateId::DEAD
+                }
+            }
+        }
+    }
+
+    /// `true` when the state accepts.
+    pub fn is_accepting(&self, q: StateId) -> bool {
+        match self {
+            LocalTask::Dfa(d) => d.is_accepting(q),
+            LocalTask::Terms(l) => l.accepting.get(q.index()).copied().unwrap_or(false),
+        }
+    }
+
+    /// The state after `a` ([`StateId::DEAD`] when there is none).
+    pub fn next(&mut self, q: StateId, a: Symbol) -> StateId {
+        match self {
+            LocalTask::Dfa(d) => d.next(q, a).unwrap_or(StateId::DEAD),
+            LocalTask::Terms(l) => {
+                if q.is_dead() || !l.alphabet.contains(a) {
+                    return StateId::DEAD;
+                }
+                if let Some(&r) = l.next.get(&(q, a)) {
+                    return r;
+                }
+                let d = l.terms.derive(l.of[q.index()], a);
+                let r = l.intern(d);
+                l.next.insert((q, a), r);
+                r
+            }
+        }
+    }
+
+    /// The bound it passed, when it did: a search of it missed states and
+    /// its answer does not count.
+    pub fn overflow(&self) -> Option<TooLarge> {
+        match self {
+            LocalTask::Terms(l) if l.overflow => {
+                Some(TooLarge { stage: crate::automata::Stage::Derivatives, limit: l.limit })
+            }
+            _ => None,
+        }
+    }
+
+    /// What was built of it, as a DFA (all of it when explicit).
+    pub fn built_dfa(&self) -> Dfa {
+        match self {
+            LocalTask::Dfa(d) => d.clone(),
+            LocalTask::Terms(l) => built_dfa(&l.alphabet, &l.accepting, &l.next),
+        }
+    }
+}
+
+impl LazyTerms {
+    /// The state of term `t` (an expression's term other than `∅` has a
+    /// word, so `∅` is the only dead one).
+    fn intern(&mut self, t: crate::automata::derive::TermId) -> StateId {
+        if let Some(&q) = self.ids.get(&t) {
+            return q;
+        }
+        if self.of.len() > self.limit {
+            self.overflow = true;
+            return StateId::DEAD;
+        }
+        let q = StateId::new(self.of.len()).unwrap_or(StateId::DEAD);
+        self.of.push(t);
+        self.accepting.push(self.terms.nullable(t));
+        self.ids.insert(t, q);
+        q
+    }
+}
+
+/// Every robot's A_i for the on-demand search: by derivatives on demand
+/// for an expression, explicit for a formula ([`projections`]).
+///
+/// # Errors
+/// A formula's projection exceeds `limit` states: the robot's index and
+/// the stage.
+pub fn local_tasks(
+    mission: &Mission,
+    task: &Task,
+    limit: usize,
+) -> Result<Vec<LocalTask>, (usize, TooLarge)> {
+    if task.ast.uses_logic() {
+        return Ok(projections(mission, task, limit)?.into_iter().map(LocalTask::Dfa).collect());
+    }
+    Ok(mission.distribution.parts().iter().map(|p| LocalTask::lazy(&task.ast, p, limit)).collect())
 }

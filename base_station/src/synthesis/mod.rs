@@ -226,14 +226,14 @@ pub struct RobotPlan {
 pub struct Automata {
     /// A; `None` when the task was built on demand ([`task_automaton`]).
     pub global: Option<Dfa>,
-    /// A_i per robot.
+    /// A_i per robot: whole, or the states the search built of it.
     pub projected: Vec<Dfa>,
     /// A_i^E per robot: whole, or the states the search built of it
-    /// (`implementable_built`).
+    /// (`built_on_demand`).
     pub implementable: Vec<Dfa>,
-    /// Per robot, `true` when its A_i^E was built on demand and
-    /// `implementable` holds the states the search built.
-    pub implementable_built: Vec<bool>,
+    /// Per robot, `true` when its A_i and A_i^E were built on demand and
+    /// `projected` and `implementable` hold the states the search built.
+    pub built_on_demand: Vec<bool>,
     /// ||A_i^E (minimized).
     pub product: Option<Dfa>,
     /// A_G (minimized), when it was built.

@@ -29,32 +29,42 @@ pub(super) fn synthesize_on_demand(
             "robot {robot}'s {what}: {e} (raise --max-states; it grows with the task's length, not with the team)"
         ))
     };
-    let projected = local::projections(mission, task, config.max_states).map_err(|e| {
-        too_large("local automaton A_i (the task with the other robots' requests erased)", e)
-    })?;
+    let a_too_large =
+        |e| too_large("local automaton A_i (the task with the other robots' requests erased)", e);
+    // A_i and A_i^E on demand: only the states the search reaches are built.
+    let locals = local::local_tasks(mission, task, config.max_states).map_err(a_too_large)?;
     clock.lap("projections");
     let (mut terms, root) = task_automaton::terms_of(&task.ast);
     let all: Vec<Symbol> = mission.alphabet.symbols().collect();
-    // A_i^E on demand: only the states the search reaches are built.
-    let mut lazy: Vec<local::Implementable<'_>> = projected
-        .iter()
+    let mut lazy: Vec<local::Implementable<'_>> = locals
+        .into_iter()
         .enumerate()
         .map(|(i, a)| local::Implementable::new(mission, i, a))
         .collect();
-    if lazy.iter_mut().any(|l| l.is_empty(config.max_states) == Some(true)) {
+    let empty: Vec<bool> =
+        lazy.iter_mut().map(|l| l.is_empty(config.max_states) == Some(true)).collect();
+    let overflow = |lazy: &[&local::LocalTask]| {
+        lazy.iter().enumerate().find_map(|(i, l)| l.overflow().map(|e| a_too_large((i, e))))
+    };
+    if let Some(e) = overflow(&lazy.iter().map(|l| l.local_task()).collect::<Vec<_>>()) {
+        return Err(e);
+    }
+    if empty.contains(&true) {
         // Certain at once: a robot can carry out none of its local words,
         // or the task has none (an unsatisfiable formula). The explicit
-        // A_i^E say which and why.
+        // A_i and A_i^E say which and why.
         drop(lazy);
+        let projected =
+            local::projections(mission, task, config.max_states).map_err(a_too_large)?;
         let implementable = local::implementable(mission, &projected, config.max_states)
             .map_err(|e| too_large("implementable automaton A_i^E", e))?;
         clock.lap("implementable");
-        let implementable_built = vec![false; projected.len()];
+        let built_on_demand = vec![false; projected.len()];
         let automata = Automata {
             global: None,
             projected,
             implementable,
-            implementable_built,
+            built_on_demand,
             product: None,
             ag: None,
         };
@@ -161,22 +171,35 @@ pub(super) fn synthesize_on_demand(
             search::search(&mut space, &mut terms, root, Mode::Exact, limits, |w| judge(&mut f, w));
         (words, states) = (words + outcome.words, states + outcome.states);
     }
-    // What the search built of each A_i^E, for the summary.
-    let implementable = space
+    // A robot's A_i that passed the bound cut the search short.
+    let tasks: Vec<&local::LocalTask> = space
+        .locals()
+        .iter()
+        .filter_map(|l| match l {
+            search::Local::Lazy(l) => Some(l.local_task()),
+            search::Local::Explicit(..) => None,
+        })
+        .collect();
+    if let Some(e) = overflow(&tasks) {
+        return Err(e);
+    }
+    drop(tasks);
+    // What the search built of each A_i and A_i^E, for the summary.
+    let (projected, implementable): (Vec<Dfa>, Vec<Dfa>) = space
         .locals()
         .iter()
         .map(|l| match l {
-            search::Local::Lazy(l) => l.built_dfa(),
-            search::Local::Explicit(d, _) => (*d).clone(),
+            search::Local::Lazy(l) => (l.local_task().built_dfa(), l.built_dfa()),
+            search::Local::Explicit(d, _) => ((*d).clone(), (*d).clone()),
         })
-        .collect();
+        .unzip();
     drop(space);
-    let implementable_built = vec![true; projected.len()];
+    let built_on_demand = vec![true; projected.len()];
     let automata = Automata {
         global: None,
         projected,
         implementable,
-        implementable_built,
+        built_on_demand,
         product: None,
         ag: None,
     };

@@ -139,7 +139,7 @@ pub(super) fn synthesize_parts(
             *plan = r.robots[i].clone();
             out.automata.projected[i] = r.automata.projected[i].clone();
             out.automata.implementable[i] = r.automata.implementable[i].clone();
-            out.automata.implementable_built[i] = r.automata.implementable_built[i];
+            out.automata.built_on_demand[i] = r.automata.built_on_demand[i];
         }
     }
     let rank = |m: Option<Method>| match m {

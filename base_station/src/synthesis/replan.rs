@@ -415,7 +415,7 @@ fn empty_automata(mission: &Mission) -> Automata {
         global: None,
         projected: mission.robots.iter().map(|_| none()).collect(),
         implementable: mission.robots.iter().map(|_| none()).collect(),
-        implementable_built: vec![false; mission.robots.len()],
+        built_on_demand: vec![false; mission.robots.len()],
         product: None,
         ag: None,
     }

@@ -104,7 +104,7 @@ pub fn to_json_after(
                 "alphabet": names(alpha, r.serves.symbols()),
                 "projected_states": (!centralized).then(|| s.automata.projected[i].live_state_count()),
                 "implementable_states": (!centralized).then(|| s.automata.implementable[i].live_state_count()),
-                "implementable_built": (!centralized).then(|| s.automata.implementable_built[i]),
+                "built_on_demand": (!centralized).then(|| s.automata.built_on_demand[i]),
             });
             if let Some(p) = s.robots.get(i) {
                 o["service_plan"] = json!(names(alpha, &p.service_plan));
@@ -286,7 +286,7 @@ pub fn to_text_after(
         );
     } else {
         for (i, r) in mission.robots.iter().enumerate() {
-            let built = if s.automata.implementable_built[i] { " built" } else { "" };
+            let built = if s.automata.built_on_demand[i] { " built" } else { "" };
             let _ = writeln!(
                 t,
                 "  A_{:<8} A^E_{:<8} {:>4} / {:<4}{built}",
@@ -415,7 +415,12 @@ pub fn to_text_after(
     t
 }
 
-fn write_dots(dir: &Path, mission: &Mission, s: &Synthesis) -> Result<(), CliError> {
+fn write_dots(
+    dir: &Path,
+    mission: &Mission,
+    task: &crate::task::Task,
+    s: &Synthesis,
+) -> Result<(), CliError> {
     let io =
         |e: std::io::Error| CliError::Input(InputError::file(dir, format!("cannot write: {e}")));
     std::fs::create_dir_all(dir).map_err(io)?;
@@ -430,33 +435,35 @@ fn write_dots(dir: &Path, mission: &Mission, s: &Synthesis) -> Result<(), CliErr
             }
         }
     }
-    // An A_i^E built on demand is built whole here, since it is asked for.
-    let whole: Vec<Option<Dfa>> = (0..mission.robots.len())
-        .map(|i| {
-            let built = s.automata.implementable_built.get(i).copied().unwrap_or(false);
-            built
-                .then(|| {
-                    let a_i = &s.automata.projected[i];
-                    let p = crate::synthesis::local::motion_product(mission, i, a_i);
-                    crate::synthesis::local::collapse(
-                        p.as_ref(),
-                        a_i,
-                        crate::automata::determinize::DEFAULT_STATE_LIMIT,
-                    )
-                    .map_err(|e| {
-                        CliError::Failed(format!(
-                            "{}'s A_i^E for --dot: {e}",
-                            mission.robots[i].name
-                        ))
-                    })
-                })
-                .transpose()
+    // A_i and A_i^E built on demand are built whole here, since they are
+    // asked for.
+    let built = s.automata.built_on_demand.iter().any(|&b| b);
+    let limit = crate::automata::determinize::DEFAULT_STATE_LIMIT;
+    let whole_a: Vec<Dfa> = if built {
+        crate::synthesis::local::projections(mission, task, limit).map_err(|(i, e)| {
+            CliError::Failed(format!("{}'s A_i for --dot: {e}", mission.robots[i].name))
+        })?
+    } else {
+        Vec::new()
+    };
+    let whole_ae: Vec<Dfa> = whole_a
+        .iter()
+        .enumerate()
+        .map(|(i, a_i)| {
+            let p = crate::synthesis::local::motion_product(mission, i, a_i);
+            crate::synthesis::local::collapse(p.as_ref(), a_i, limit).map_err(|e| {
+                CliError::Failed(format!("{}'s A_i^E for --dot: {e}", mission.robots[i].name))
+            })
         })
         .collect::<Result<_, _>>()?;
     // The centralized baseline builds no local automata.
     for (i, r) in mission.robots.iter().enumerate().filter(|_| s.centralized_states().is_none()) {
-        files.push((format!("A_{}", r.name), &s.automata.projected[i]));
-        let ae = whole[i].as_ref().unwrap_or(&s.automata.implementable[i]);
+        let whole = s.automata.built_on_demand.get(i).copied().unwrap_or(false);
+        let (a, ae) = match (whole_a.get(i), whole_ae.get(i)) {
+            (Some(a), Some(ae)) if whole => (a, ae),
+            _ => (&s.automata.projected[i], &s.automata.implementable[i]),
+        };
+        files.push((format!("A_{}", r.name), a));
         files.push((format!("AE_{}", r.name), ae));
     }
     if let Some(p) = &s.automata.product {
@@ -574,7 +581,7 @@ pub fn run(args: &CompileArgs) -> Result<ExitCode, CliError> {
         write_tables(&out, &mission, &s)?;
     }
     if let Some(dir) = &args.dot {
-        write_dots(dir, &mission, &s)?;
+        write_dots(dir, &mission, &task, &s)?;
     }
     if args.json {
         println!("{}", to_json(&mission, &s, &out));
