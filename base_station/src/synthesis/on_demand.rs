@@ -59,18 +59,7 @@ pub(super) fn synthesize_on_demand(
         let implementable = local::implementable(mission, &projected, config.max_states)
             .map_err(|e| too_large("implementable automaton A_i^E", e))?;
         clock.lap("implementable");
-        let built_on_demand = vec![false; projected.len()];
-        let automata = Automata {
-            global: None,
-            projected,
-            implementable,
-            built_on_demand,
-            product: None,
-            ag: None,
-        };
-        let mut out = Synthesis::unsolved(automata, hash, config.objective);
-        out.lazy_task = Some(task.ast.clone());
-        out.provenance = Provenance::OnDemand;
+        let mut out = unsolved(task, projected, implementable, false, hash, config);
         let empty_task = task_automaton::certainly_empty(&task.ast, &mut terms, root, &all);
         out.reason = Some(explain::why_none(mission, task, empty_task, &out.automata));
         out.timings = clock.timings;
@@ -194,18 +183,7 @@ pub(super) fn synthesize_on_demand(
         })
         .unzip();
     drop(space);
-    let built_on_demand = vec![true; projected.len()];
-    let automata = Automata {
-        global: None,
-        projected,
-        implementable,
-        built_on_demand,
-        product: None,
-        ag: None,
-    };
-    let mut out = Synthesis::unsolved(automata, hash, config.objective);
-    out.lazy_task = Some(task.ast.clone());
-    out.provenance = Provenance::OnDemand;
+    let mut out = unsolved(task, projected, implementable, true, hash, config);
     out.trace_closed = closed.then_some(true);
     out.compared = f.compared;
     out.search = Some(SearchReport {
@@ -269,6 +247,31 @@ pub(super) fn synthesize_on_demand(
     clock.lap("plans_and_tables");
     out.timings = clock.timings;
     Ok(out)
+}
+
+/// The on-demand result before its plans, with the local automata (`built`
+/// when they hold the states the search built).
+fn unsolved(
+    task: &Task,
+    projected: Vec<Dfa>,
+    implementable: Vec<Dfa>,
+    built: bool,
+    hash: u64,
+    config: &Config,
+) -> Synthesis {
+    let built_on_demand = vec![built; projected.len()];
+    let automata = Automata {
+        global: None,
+        projected,
+        implementable,
+        built_on_demand,
+        product: None,
+        ag: None,
+    };
+    let mut out = Synthesis::unsolved(automata, hash, config.objective);
+    out.lazy_task = Some(task.ast.clone());
+    out.provenance = Provenance::OnDemand;
+    out
 }
 
 /// What the on-demand search's words gave.
