@@ -136,7 +136,7 @@ pub enum Mode {
 
 /// The most states the exact allocation (every team's copy in the search)
 /// may build before the synthesis fixes each choice to the nearest team.
-pub const EXACT_STATES: usize = 50_000;
+pub const EXACT_STATES: usize = 20_000;
 
 /// `true` when `ast` holds a choice among teams: a union with two copies
 /// of one request that capable robots may serve.
