@@ -468,3 +468,44 @@ fn progress_files_are_checked_and_replanned() {
         assert!(stderr(&o).contains(says), "{text}: {}", stderr(&o));
     }
 }
+
+#[test]
+fn local_automata_built_on_demand_are_reported_as_built_and_drawn_whole() {
+    // The paper's task on demand: each robot's A_i and A_i^E are the states
+    // the search built (marked so), and --dot draws the whole automata,
+    // as the explicit construction builds them.
+    let dir = scratch_example("rule_city", "built");
+    let task = dir.join("task.re");
+    let run = |construction: &str, dot: &str| {
+        let o = rule_station(&[
+            "compile",
+            s(&task),
+            "--construction",
+            construction,
+            "--json",
+            "--dot",
+            s(&dir.join(dot)),
+        ]);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        json(&o)
+    };
+    let lazy = run("on-demand", "dot-lazy");
+    let eager = run("explicit", "dot-eager");
+    for (l, e) in lazy["robots"].as_array().unwrap().iter().zip(eager["robots"].as_array().unwrap())
+    {
+        assert_eq!(l["built_on_demand"], true, "{l}");
+        assert_eq!(e["built_on_demand"], false, "{e}");
+        let name = l["name"].as_str().unwrap();
+        for file in [format!("A_{name}.dot"), format!("AE_{name}.dot")] {
+            let a = std::fs::read_to_string(dir.join("dot-lazy").join(&file)).unwrap();
+            let b = std::fs::read_to_string(dir.join("dot-eager").join(&file)).unwrap();
+            assert_eq!(a, b, "{file}: the whole minimal automaton either way");
+        }
+    }
+    let o = rule_station(&["compile", s(&task), "--construction", "on-demand"]);
+    let summary = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        summary.lines().any(|l| l.contains("A^E_C1") && l.trim_end().ends_with("built")),
+        "{summary}"
+    );
+}
