@@ -103,3 +103,49 @@ fn a_bad_mission_is_located_and_nothing_is_drawn() {
     assert!(!svg.exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_html_page_holds_the_picture_and_lists_what_it_marks() {
+    let dir = scratch_dir("city", "html");
+    let (svg_path, html_path) = (dir.join("city.svg"), dir.join("page/city.html"));
+    let mission = example("five_cars/mission.toml");
+    let o = rule_station(&[
+        "city",
+        &mission,
+        "--svg",
+        svg_path.to_str().unwrap(),
+        "--html",
+        html_path.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let svg = std::fs::read_to_string(&svg_path).unwrap();
+    let html = std::fs::read_to_string(&html_path).unwrap();
+    // Self-contained: the same picture inline, nothing fetched.
+    assert!(html.starts_with("<!DOCTYPE html>") && html.contains(svg.trim()), "the SVG is inline");
+    for fetch in ["<link", "src=", "@import", "url(http"] {
+        assert!(!html.contains(fetch), "{fetch} in the page");
+    }
+    // A row per request and per robot of the mission file, whose vertices
+    // are marks of the picture.
+    let toml: toml::Table = std::fs::read_to_string(&mission).unwrap().parse().unwrap();
+    let rows = |class: &str| html.matches(&format!(r#"<tr class="{class}""#)).count();
+    assert_eq!(rows("request"), toml["requests"].as_table().unwrap().len());
+    assert_eq!(rows("robot"), toml["robot"].as_array().unwrap().len());
+    for (name, _) in toml["requests"].as_table().unwrap() {
+        let key = format!(r#"data-request="{name}" data-vertices=""#);
+        let at = html.find(&key).unwrap_or_else(|| panic!("no row for {name}")) + key.len();
+        let vertices = &html[at..at + html[at..].find('"').unwrap()];
+        assert!(!vertices.is_empty(), "{name} occurs somewhere");
+        for v in vertices.split(' ') {
+            assert!(
+                svg.contains(&format!(r#"class="request" data-vertex="{v}""#)),
+                "{name} at {v}"
+            );
+        }
+    }
+    // Without a picture to write, nothing to do: exit 2 naming the flags.
+    let o = rule_station(&["city", &mission]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--svg") && stderr(&o).contains("--html"), "{}", stderr(&o));
+    let _ = std::fs::remove_dir_all(&dir);
+}

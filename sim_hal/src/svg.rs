@@ -520,6 +520,7 @@ fn glyph(kind: Kind, x: f64, y: f64) -> String {
     }
 }
 
-fn escape(t: &str) -> String {
+/// `t` with the characters XML and HTML give a meaning escaped.
+pub fn escape(t: &str) -> String {
     t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }

@@ -155,12 +155,18 @@ pub enum SynthesisMethod {
 
 /// `rule-station city M.toml --svg FILE`.
 #[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("picture").required(true).multiple(true).args(["svg", "html"])))]
 pub struct CityArgs {
     /// The mission file.
     pub mission: PathBuf,
     /// Where to write the picture (SVG).
     #[arg(long, value_name = "FILE")]
-    pub svg: PathBuf,
+    pub svg: Option<PathBuf>,
+    /// Where to write one self-contained HTML page: the picture, and beside
+    /// it the requests, robots and communication vertices, each lit on the
+    /// map when pointed at.
+    #[arg(long, value_name = "FILE")]
+    pub html: Option<PathBuf>,
 }
 
 /// `rule-station inspect FILE.strat [--mission M.toml]`.

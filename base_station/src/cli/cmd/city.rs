@@ -1,6 +1,7 @@
-//! `rule-station city M.toml --svg FILE`: the mission drawn before any
-//! plan (`sim_hal::svg::draw_city`), to check a city, its requests and its
-//! robots before writing a task for them.
+//! `rule-station city M.toml --svg FILE --html FILE`: the mission drawn
+//! before any plan (`sim_hal::svg::draw_city`), to check a city, its
+//! requests and its robots before writing a task for them; the HTML page
+//! lists them beside the picture.
 
 use std::process::ExitCode;
 
@@ -33,14 +34,145 @@ pub fn run(args: &CityArgs) -> Result<ExitCode, CliError> {
     );
     let title = format!("{summary}: the city before any plan");
     let svg = sim_hal::svg::draw_city(&spec, &crate::simulation::edges(&mission), &title, &notes);
-    let io = |e: std::io::Error| InputError::file(&args.svg, format!("cannot write: {e}"));
-    if let Some(dir) = args.svg.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(io)?;
+    if let Some(path) = &args.svg {
+        write(path, &svg)?;
     }
-    std::fs::write(&args.svg, svg).map_err(io)?;
-    crate::cli::note(format!("wrote {}", args.svg.display()));
+    if let Some(path) = &args.html {
+        write(path, &html(&mission, &title, &svg))?;
+    }
     println!("{summary}");
     Ok(ExitCode::SUCCESS)
+}
+
+/// Writes `text` to `path`, its directory made first.
+fn write(path: &std::path::Path, text: &str) -> Result<(), CliError> {
+    let io = |e: std::io::Error| InputError::file(path, format!("cannot write: {e}"));
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(io)?;
+    }
+    std::fs::write(path, text).map_err(io)?;
+    crate::cli::note(format!("wrote {}", path.display()));
+    Ok(())
+}
+
+/// One self-contained page (inline style and script, nothing fetched): the
+/// picture, and beside it a row per request (where it occurs, who serves
+/// it), per robot (start, requests, capabilities, `avoid`) and per
+/// communication vertex; pointing at a row lights its vertices on the map
+/// (the rows' `data-vertices` are the SVG marks' `data-vertex`).
+fn html(mission: &Mission, title: &str, svg: &str) -> String {
+    use sim_hal::svg::escape;
+    use std::fmt::Write as _;
+    let city = &mission.city;
+    let place = |v: crate::mission::Vertex| format!("{} ({})", city.name(v), city.kind(v).name());
+    // The marks' `data-vertex`: vertex names.
+    let ids = |vs: &[crate::mission::Vertex]| {
+        vs.iter().map(|&v| city.name(v)).collect::<Vec<_>>().join(" ")
+    };
+    let mut rows = String::new();
+    let reqs = &mission.requests;
+    for (d, name) in reqs.names.names().iter().enumerate() {
+        let Some(&first) = reqs.copies[d].first() else { continue };
+        let locs = mission.locations(first);
+        let who = match &reqs.by[d] {
+            Some(c) => format!("{} robot(s) that can {}", c.count, c.name),
+            None => {
+                let owners: Vec<&str> = mission
+                    .distribution
+                    .owners(first)
+                    .iter()
+                    .map(|&i| mission.robots[i].name.as_str())
+                    .collect();
+                owners.join(", ")
+            }
+        };
+        let wheres: Vec<String> = locs.iter().map(|&v| place(v)).collect();
+        let _ = writeln!(
+            rows,
+            r#"<tr class="request" data-request="{}" data-vertices="{}"><td>{}</td><td>{}</td><td>{}</td></tr>"#,
+            escape(name),
+            ids(locs),
+            escape(name),
+            escape(&wheres.join(", ")),
+            escape(&who)
+        );
+    }
+    let mut robots = String::new();
+    for r in &mission.robots {
+        let avoid: Vec<crate::mission::Vertex> =
+            city.vertices().filter(|v| r.avoid.get(v.index()).copied().unwrap_or(false)).collect();
+        let serves: Vec<&str> =
+            r.serves.symbols().iter().map(|&s| mission.alphabet.name(s)).collect();
+        let mut marked = vec![r.start];
+        marked.extend(&avoid);
+        let _ = writeln!(
+            robots,
+            r#"<tr class="robot" data-robot="{}" data-vertices="{}"><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>"#,
+            escape(&r.name),
+            ids(&marked),
+            escape(&r.name),
+            escape(&place(r.start)),
+            escape(&serves.join(", ")),
+            escape(&r.can.join(", ")),
+            escape(&avoid.iter().map(|&v| city.name(v)).collect::<Vec<_>>().join(", "))
+        );
+    }
+    let comm: Vec<crate::mission::Vertex> =
+        city.vertices().filter(|v| mission.comm.get(v.index()).copied().unwrap_or(false)).collect();
+    let comm_row = format!(
+        r#"<tr class="comm" data-vertices="{}"><td>{}</td></tr>"#,
+        ids(&comm),
+        escape(&comm.iter().map(|&v| city.name(v)).collect::<Vec<_>>().join(", "))
+    );
+    format!(
+        r#"<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<title>{title}</title>
+<style>
+body {{ font-family: sans-serif; margin: 1em; color: #222; }}
+main {{ display: flex; flex-wrap: wrap; gap: 1.5em; align-items: flex-start; }}
+.map svg {{ max-width: 100%; height: auto; border: 1px solid #ccc; }}
+table {{ border-collapse: collapse; margin-bottom: 1.2em; }}
+td, th {{ border: 1px solid #ccc; padding: 2px 6px; text-align: left; font-size: 90%; }}
+tr[data-vertices]:hover {{ background: #ffd; cursor: pointer; }}
+.lit {{ outline: 3px solid #f80; stroke: #f80 !important; stroke-width: 4 !important; }}
+</style>
+</head>
+<body>
+<h1>{title}</h1>
+<main>
+<div class="map">
+{svg}
+</div>
+<div class="lists">
+<h2>Requests</h2>
+<table id="requests"><tr><th>request</th><th>where</th><th>served by</th></tr>
+{rows}</table>
+<h2>Robots</h2>
+<table id="robots"><tr><th>robot</th><th>start</th><th>requests</th><th>can</th><th>avoid</th></tr>
+{robots}</table>
+<h2>Communication vertices</h2>
+<table id="comm"><tr><th>where robots can talk</th></tr>
+{comm_row}
+</table>
+</div>
+</main>
+<script>
+// Pointing at a row lights the map's marks of its vertices.
+for (const row of document.querySelectorAll('tr[data-vertices]')) {{
+  const marks = () => row.dataset.vertices.split(' ').filter(v => v !== '')
+    .flatMap(v => [...document.querySelectorAll('svg [data-vertex="' + CSS.escape(v) + '"]')]);
+  row.addEventListener('mouseenter', () => marks().forEach(m => m.classList.add('lit')));
+  row.addEventListener('mouseleave', () => marks().forEach(m => m.classList.remove('lit')));
+}}
+</script>
+</body>
+</html>
+"#,
+        title = escape(title),
+    )
 }
 
 /// The requests where they occur, with who serves them (the owners, or
