@@ -70,21 +70,11 @@ fn html(mission: &Mission, title: &str, svg: &str) -> String {
         vs.iter().map(|&v| city.name(v)).collect::<Vec<_>>().join(" ")
     };
     let mut rows = String::new();
-    let reqs = &mission.requests;
-    for (d, name) in reqs.names.names().iter().enumerate() {
-        let Some(&first) = reqs.copies[d].first() else { continue };
+    for (name, first, by) in requests(mission) {
         let locs = mission.locations(first);
-        let who = match &reqs.by[d] {
-            Some(c) => format!("{} robot(s) that can {}", c.count, c.name),
-            None => {
-                let owners: Vec<&str> = mission
-                    .distribution
-                    .owners(first)
-                    .iter()
-                    .map(|&i| mission.robots[i].name.as_str())
-                    .collect();
-                owners.join(", ")
-            }
+        let who = match by {
+            Some((count, can)) => format!("{count} robot(s) that can {can}"),
+            None => owners(mission, first),
         };
         let wheres: Vec<String> = locs.iter().map(|&v| place(v)).collect();
         let _ = writeln!(
@@ -179,20 +169,10 @@ for (const row of document.querySelectorAll('tr[data-vertices]')) {{
 /// the capability and how many), and every robot's `avoid` vertices.
 fn notes(mission: &Mission) -> sim_hal::svg::CityNotes {
     let mut notes = sim_hal::svg::CityNotes::default();
-    let reqs = &mission.requests;
-    for (d, name) in reqs.names.names().iter().enumerate() {
-        let Some(&first) = reqs.copies[d].first() else { continue };
-        let who = match &reqs.by[d] {
-            Some(c) => format!("{} {}", c.count, c.name),
-            None => {
-                let owners: Vec<&str> = mission
-                    .distribution
-                    .owners(first)
-                    .iter()
-                    .map(|&i| mission.robots[i].name.as_str())
-                    .collect();
-                owners.join(", ")
-            }
+    for (name, first, by) in requests(mission) {
+        let who = match by {
+            Some((count, can)) => format!("{count} {can}"),
+            None => owners(mission, first),
         };
         for &v in mission.locations(first) {
             notes.requests.push((v.index() as u16, format!("{name}: {who}")));
@@ -206,4 +186,31 @@ fn notes(mission: &Mission) -> sim_hal::svg::CityNotes {
         }
     }
     notes
+}
+
+/// A request of the mission file: its name, its first symbol (a capability
+/// request's first team copy), and for a capability request how many
+/// robots of which capability serve it.
+type Request<'a> = (&'a str, crate::automata::Symbol, Option<(usize, &'a str)>);
+
+/// The mission file's requests ([`Request`]).
+fn requests(mission: &Mission) -> Vec<Request<'_>> {
+    let reqs = &mission.requests;
+    reqs.names
+        .names()
+        .iter()
+        .enumerate()
+        .filter_map(|(d, name)| {
+            let first = *reqs.copies[d].first()?;
+            let by = reqs.by[d].as_ref().map(|c| (c.count, c.name.as_str()));
+            Some((name.as_str(), first, by))
+        })
+        .collect()
+}
+
+/// The robots that own request `sym`, by name.
+fn owners(mission: &Mission, sym: crate::automata::Symbol) -> String {
+    let names: Vec<&str> =
+        mission.distribution.owners(sym).iter().map(|&i| mission.robots[i].name.as_str()).collect();
+    names.join(", ")
 }
