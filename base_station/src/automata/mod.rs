@@ -89,7 +89,7 @@ impl std::fmt::Display for Stage {
             Stage::Shuffle => "the automaton of a shuffle",
             Stage::Determinization => "the automaton after determinization",
             Stage::Product => "the product",
-            Stage::Derivatives => "the task's automaton by derivatives (formula progression)",
+            Stage::Derivatives => "the automaton by derivatives",
         })
     }
 }

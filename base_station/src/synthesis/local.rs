@@ -400,8 +400,9 @@ pub struct LazyTerms {
     ids: HashMap<crate::automata::derive::TermId, StateId>,
     accepting: Vec<bool>,
     next: HashMap<(StateId, Symbol), StateId>,
-    /// The most states it may build; past it, what would be a new state is
-    /// dead and `overflow` says so.
+    /// The most states it may build (and `CELLS_PER_STATE` cells of terms
+    /// per state); past it, what would be a new state is dead and
+    /// `overflow` says so.
     limit: usize,
     overflow: bool,
 }
@@ -503,7 +504,10 @@ impl LazyTerms {
         if let Some(&q) = self.ids.get(&t) {
             return q;
         }
-        if self.of.len() > self.limit {
+        // The states, and the store's cells (a long concatenation's
+        // derivatives are as long), like every other automaton's bound.
+        let cells = self.limit.saturating_mul(crate::automata::CELLS_PER_STATE);
+        if self.of.len() > self.limit || self.terms.cells() > cells {
             self.overflow = true;
             return StateId::DEAD;
         }
