@@ -362,10 +362,11 @@ impl Terms {
             if let Some(&last) = v.last() {
                 if let (Some(s), Some(t)) = (self.star_set(last), self.star_set(p)) {
                     if subset(&s, &t) {
-                        v.pop();
-                        v.push(p);
+                        let n = v.len();
+                        v[n - 1] = p;
+                        continue;
                     }
-                    if subset(&s, &t) || subset(&t, &s) {
+                    if subset(&t, &s) {
                         continue;
                     }
                 }
@@ -445,10 +446,9 @@ impl Terms {
             return known;
         }
         let (tp, tq) = (self.terms[p.0 as usize].clone(), self.terms[q.0 as usize].clone());
-        let star_of = self.star_set(q);
-        let within_star = match (&star_of, self.symbols(p)) {
-            (Some(s), Some(held)) => subset(&held, s),
-            _ => false,
+        let within_star = match self.star_set(q) {
+            Some(s) => self.symbols(p).is_some_and(|held| subset(&held, &s)),
+            None => false,
         };
         let r = within_star
             || match (&tp, &tq) {
@@ -1098,7 +1098,7 @@ impl Terms {
             Term::Star(k) => {
                 let f = kid(k);
                 Facts {
-                    closed: f.closed && (cat_ok(f, f) || self.letters(*k).is_some()),
+                    closed: f.closed && (cat_ok(f, f) || self.is_letters(*k)),
                     mentions: mentions.clone(),
                     foreign: None,
                     ..f.clone()

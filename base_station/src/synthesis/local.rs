@@ -313,11 +313,6 @@ impl<'a> Implementable<'a> {
         self.enabled.get(s.index()).and_then(Option::as_deref).unwrap_or(&[])
     }
 
-    /// The states built so far (the dead state not counted).
-    pub fn built(&self) -> usize {
-        self.states.len() - 1
-    }
-
     /// `Some(true)` when the robot can carry out no word of A_i, by a
     /// depth-first walk to an accepting state within `limit` states;
     /// `None` when the walk passed the limit first.
@@ -355,6 +350,11 @@ impl<'a> Implementable<'a> {
     /// Its A_i: what was built of it.
     pub fn local_task(&self) -> &LocalTask {
         &self.a_i
+    }
+
+    /// The bound its A_i passed, when it did ([`LocalTask::overflow`]).
+    pub fn overflow(&self) -> Option<TooLarge> {
+        self.a_i.overflow()
     }
 }
 

@@ -43,10 +43,11 @@ pub(super) fn synthesize_on_demand(
         .collect();
     let empty: Vec<bool> =
         lazy.iter_mut().map(|l| l.is_empty(config.max_states) == Some(true)).collect();
-    let overflow = |lazy: &[&local::LocalTask]| {
+    // A robot's A_i that passed the bound cut its walk (or the search) short.
+    let overflow = |lazy: &[&local::Implementable<'_>]| {
         lazy.iter().enumerate().find_map(|(i, l)| l.overflow().map(|e| a_too_large((i, e))))
     };
-    if let Some(e) = overflow(&lazy.iter().map(|l| l.local_task()).collect::<Vec<_>>()) {
+    if let Some(e) = overflow(&lazy.iter().collect::<Vec<_>>()) {
         return Err(e);
     }
     if empty.contains(&true) {
@@ -160,28 +161,15 @@ pub(super) fn synthesize_on_demand(
             search::search(&mut space, &mut terms, root, Mode::Exact, limits, |w| judge(&mut f, w));
         (words, states) = (words + outcome.words, states + outcome.states);
     }
-    // A robot's A_i that passed the bound cut the search short.
-    let tasks: Vec<&local::LocalTask> = space
-        .locals()
-        .iter()
-        .filter_map(|l| match l {
-            search::Local::Lazy(l) => Some(l.local_task()),
-            search::Local::Explicit(..) => None,
-        })
-        .collect();
-    if let Some(e) = overflow(&tasks) {
+    // Every robot's A_i^E here is lazy.
+    let lazy: Vec<&local::Implementable<'_>> =
+        space.locals().iter().filter_map(search::Local::lazy).collect();
+    if let Some(e) = overflow(&lazy) {
         return Err(e);
     }
-    drop(tasks);
     // What the search built of each A_i and A_i^E, for the summary.
-    let (projected, implementable): (Vec<Dfa>, Vec<Dfa>) = space
-        .locals()
-        .iter()
-        .map(|l| match l {
-            search::Local::Lazy(l) => (l.local_task().built_dfa(), l.built_dfa()),
-            search::Local::Explicit(d, _) => ((*d).clone(), (*d).clone()),
-        })
-        .unzip();
+    let (projected, implementable): (Vec<Dfa>, Vec<Dfa>) =
+        lazy.iter().map(|l| (l.local_task().built_dfa(), l.built_dfa())).unzip();
     drop(space);
     let mut out = unsolved(task, projected, implementable, true, hash, config);
     out.trace_closed = closed.then_some(true);

@@ -148,6 +148,14 @@ impl<'a> Local<'a> {
         }
     }
 
+    /// The lazy A_i^E, when it is one.
+    pub fn lazy(&self) -> Option<&super::local::Implementable<'a>> {
+        match self {
+            Local::Lazy(l) => Some(l),
+            Local::Explicit(..) => None,
+        }
+    }
+
     /// The requests the robot may serve next at `q`.
     fn enabled(&mut self, q: StateId) -> &[Symbol] {
         match self {
@@ -224,13 +232,29 @@ impl<'a> Space<'a> {
         }
         let waiting: Vec<usize> =
             (0..robots).filter(|&j| must_act[j] || !self.local[j].is_accepting(q[j])).collect();
-        let next: Vec<Vec<Symbol>> =
-            (0..robots).map(|j| self.local[j].enabled(q[j]).to_vec()).collect();
+        // Each robot's next requests, asked of its A_i^E only when needed (a
+        // lazy one builds states to answer).
+        let mut next: Vec<Option<Vec<Symbol>>> = vec![None; robots];
+        let local = &mut self.local;
+        let mut fill = |j: usize, next: &mut [Option<Vec<Symbol>>]| {
+            if next[j].is_none() {
+                next[j] = Some(local[j].enabled(q[j]).to_vec());
+            }
+        };
         // A robot whose next requests are all its own is a closed set by
         // itself: the cheapest kind, found without any closure.
-        let own = |j: usize| next[j].iter().all(|&b| self.dist.owners(b) == [j]);
-        if let Some(&j) = waiting.iter().filter(|&&j| own(j)).min_by_key(|&&j| next[j].len()) {
-            return next[j].clone();
+        let mut own: Option<usize> = None;
+        for &j in &waiting {
+            fill(j, &mut next);
+            let n = next[j].as_deref().unwrap_or(&[]);
+            let mine = n.iter().all(|&b| self.dist.owners(b) == [j]);
+            let len = |k: usize| next[k].as_ref().map_or(0, Vec::len);
+            if mine && own.is_none_or(|o| n.len() < len(o)) {
+                own = Some(j);
+            }
+        }
+        if let Some(j) = own {
+            return next[j].take().unwrap_or_default();
         }
         // Else the closure of each waiting robot, the smallest kept (a
         // robot inside an earlier closure has a closure inside it too, so
@@ -242,7 +266,8 @@ impl<'a> Space<'a> {
             in_r[j] = true;
             let mut t: Vec<Symbol> = Vec::new();
             while let Some(r) = todo.pop() {
-                for &b in &next[r] {
+                fill(r, &mut next);
+                for &b in next[r].as_deref().unwrap_or(&[]) {
                     t.push(b);
                     for &o in self.dist.owners(b) {
                         if !in_r[o] {
