@@ -98,6 +98,31 @@ impl std::fmt::Display for Verdict {
     }
 }
 
+/// The replay page of `report`'s run (`sim --html`, [`sim_hal::replay`]):
+/// the run under `title` with its verdict, and the task's state along the
+/// team's word.
+pub fn replay_page(
+    mission: &Mission,
+    s: &Synthesis,
+    spec: &WorldSpec,
+    report: &SimReport,
+    title: &str,
+) -> String {
+    let (verdict, accepted) = judge(report, s);
+    let word: Vec<Symbol> =
+        report.word.iter().filter_map(|&r| Symbol::new(usize::from(r))).collect();
+    let states = s.task_states(&word, &mission.alphabet);
+    let notes = notes(mission);
+    let judgement = sim_hal::replay::Judgement {
+        title,
+        verdict: verdict.name(),
+        accepted,
+        states: &states,
+        notes: &notes,
+    };
+    sim_hal::replay::page(spec, &edges(mission), report, &judgement)
+}
+
 /// The verdict of a run and whether the task accepts its word.
 pub fn judge(report: &SimReport, s: &Synthesis) -> (Verdict, bool) {
     let word: Vec<Symbol> =
@@ -110,4 +135,54 @@ pub fn judge(report: &SimReport, s: &Synthesis) -> (Verdict, bool) {
         Outcome::Timeout => Verdict::Timeout,
     };
     (verdict, accepted)
+}
+
+/// The requests where they occur, with who serves them (the owners, or
+/// the capability and how many), and every robot's `avoid` vertices.
+pub fn notes(mission: &Mission) -> sim_hal::svg::CityNotes {
+    let mut notes = sim_hal::svg::CityNotes::default();
+    for (name, first, by) in requests(mission) {
+        let who = match by {
+            Some((count, can)) => format!("{count} {can}"),
+            None => owners(mission, first),
+        };
+        for &v in mission.locations(first) {
+            notes.requests.push((v.index() as u16, format!("{name}: {who}")));
+        }
+    }
+    for (i, r) in mission.robots.iter().enumerate() {
+        for (v, &avoid) in r.avoid.iter().enumerate() {
+            if avoid {
+                notes.avoid.push((i, v as u16));
+            }
+        }
+    }
+    notes
+}
+
+/// A request of the mission file: its name, its first symbol (a capability
+/// request's first team copy), and for a capability request how many
+/// robots of which capability serve it.
+pub type Request<'a> = (&'a str, crate::automata::Symbol, Option<(usize, &'a str)>);
+
+/// The mission file's requests ([`Request`]).
+pub fn requests(mission: &Mission) -> Vec<Request<'_>> {
+    let reqs = &mission.requests;
+    reqs.names
+        .names()
+        .iter()
+        .enumerate()
+        .filter_map(|(d, name)| {
+            let first = *reqs.copies[d].first()?;
+            let by = reqs.by[d].as_ref().map(|c| (c.count, c.name.as_str()));
+            Some((name.as_str(), first, by))
+        })
+        .collect()
+}
+
+/// The robots that own request `sym`, by name.
+pub fn owners(mission: &Mission, sym: crate::automata::Symbol) -> String {
+    let names: Vec<&str> =
+        mission.distribution.owners(sym).iter().map(|&i| mission.robots[i].name.as_str()).collect();
+    names.join(", ")
 }

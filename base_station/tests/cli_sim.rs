@@ -186,3 +186,78 @@ fn without_a_plan_the_svg_is_the_map() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The run a replay page carries (its `<script type="application/json"
+/// id="run">`).
+fn replay_run(page: &str) -> serde_json::Value {
+    let open = r#"<script type="application/json" id="run">"#;
+    let start = page.find(open).expect("the run's script element") + open.len();
+    let len = page[start..].find("</script>").expect("its end");
+    serde_json::from_str(&page[start..start + len]).expect("the run is JSON")
+}
+
+/// `sim --html`: one self-contained page under 300 KB for the paper's
+/// case, carrying the run the `--json` report of the same seed describes:
+/// the word, the verdict, each car's track ending where its path ends and
+/// driving only along its path, the meeting at P4 with who waited for whom,
+/// and the task's state accepting exactly at the end.
+#[test]
+fn the_replay_page_carries_the_run_and_fetches_nothing() {
+    let dir = std::env::temp_dir().join(format!("rule-sim-html-{}", std::process::id()));
+    let html = dir.join("replay.html");
+    let task = example("rule_city/task.re");
+    let o = rule_station(&["sim", &task, "--seed", "3", "--html", html.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = rule_station(&["sim", &task, "--seed", "3", "--json"]);
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let page = std::fs::read_to_string(&html).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(page.len() < 300_000, "{} bytes", page.len());
+    assert!(page.starts_with("<!DOCTYPE html>"));
+    for fetch in ["<link", " src=", "@import", "url(http", "fetch(", "XMLHttpRequest"] {
+        assert!(!page.contains(fetch), "the page fetches something: {fetch}");
+    }
+    let run = replay_run(&page);
+    assert_eq!(run["verdict"], j["verdict"]);
+    assert_eq!(run["accepted"], true);
+    let words: Vec<&serde_json::Value> =
+        run["word"].as_array().unwrap().iter().map(|w| &w["request"]).collect();
+    assert_eq!(words, j["word"].as_array().unwrap().iter().collect::<Vec<_>>());
+    // The task's state: accepting after the whole word, not before it.
+    let accepting: Vec<bool> =
+        run["word"].as_array().unwrap().iter().map(|w| w["accepting"] == true).collect();
+    assert_eq!(run["initial"]["accepting"], false);
+    assert_eq!(accepting.last(), Some(&true));
+    assert!(accepting[..accepting.len() - 1].iter().all(|a| !a), "{accepting:?}");
+    let names: Vec<&str> =
+        run["vertices"].as_array().unwrap().iter().map(|v| v["name"].as_str().unwrap()).collect();
+    for (car, report) in run["cars"].as_array().unwrap().iter().zip(j["cars"].as_array().unwrap()) {
+        assert_eq!(car["name"], report["name"]);
+        let path: Vec<&str> =
+            report["vertices"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+        let track = car["track"].as_array().unwrap();
+        let t = |m: &serde_json::Value| m[0].as_f64().unwrap();
+        assert!(track.windows(2).all(|w| t(&w[0]) <= t(&w[1])), "a track in order of time");
+        let last = track.last().unwrap();
+        assert_eq!(names[last[1].as_u64().unwrap() as usize], *path.last().unwrap());
+        assert_eq!(last[5], "done");
+        // Every segment driven joins two consecutive vertices of the path.
+        for m in track.iter().filter(|m| m[2].as_i64() != Some(-1)) {
+            let (a, b) =
+                (names[m[1].as_u64().unwrap() as usize], names[m[2].as_u64().unwrap() as usize]);
+            assert!(path.windows(2).any(|w| w == [a, b]), "{} drives {a} -> {b}", car["name"]);
+        }
+        assert!(!car["steps"].as_array().unwrap().is_empty());
+    }
+    let h1 = run["marks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|m| m["request"] == "H1")
+        .expect("the meeting for H1");
+    assert_eq!((&h1["vertex"], &h1["meeting"]), (&"P4".into(), &true.into()));
+    assert!(h1["waits"].as_str().unwrap().contains("arrived last"), "{h1}");
+    // The map's layer for the cars, and a marker the script shows at H1.
+    assert!(page.contains(r#"<g id="live"></g>"#));
+    assert!(page.contains(r#"class="meeting" data-n="1" data-request="H1" data-vertex="P4""#));
+}

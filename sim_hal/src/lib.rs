@@ -22,6 +22,7 @@ pub mod net;
 pub mod node;
 pub mod qemu;
 pub mod radio;
+pub mod replay;
 pub mod spec;
 pub mod svg;
 pub mod world;

@@ -8,7 +8,7 @@ use std::fmt::Write;
 use crate::spec::{Kind, WorldSpec};
 use crate::world::SimReport;
 
-const COLORS: [&str; 8] =
+pub(crate) const COLORS: [&str; 8] =
     ["#d62728", "#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf"];
 
 /// The width of the panel beside the map (legend and services), in pixels.
@@ -19,19 +19,47 @@ const TITLE: f64 = 34.0;
 /// A numbered marker: a service, or the meeting of a shared request's
 /// owners.
 #[derive(Clone, Debug, PartialEq)]
-struct Marker {
-    request: String,
-    vertex: u16,
+pub(crate) struct Marker {
+    pub(crate) request: String,
+    pub(crate) vertex: u16,
     /// When it started (the first owner's start for a meeting).
-    t: f64,
-    /// The cars that served it, by index.
-    cars: Vec<usize>,
-    meeting: bool,
+    pub(crate) t: f64,
+    /// When it ended (the last owner's end; `NaN` if it never did).
+    pub(crate) end: f64,
+    /// The cars that served it, by index, and for a meeting since when each
+    /// waited there for the others.
+    pub(crate) cars: Vec<(usize, Option<f64>)>,
+    pub(crate) meeting: bool,
+}
+
+impl Marker {
+    /// Who waited for whom at a meeting, and how long: every owner but the
+    /// last to arrive waited for the last one, from its arrival until the
+    /// service began (`C1 waited 4.2 s for H1`). Empty for a service.
+    pub(crate) fn waits(&self, names: &[&str]) -> String {
+        let arrived = |&(k, since): &(usize, Option<f64>)| (k, since.unwrap_or(self.t));
+        let Some(last) = self.cars.iter().map(arrived).max_by(|a, b| a.1.total_cmp(&b.1)) else {
+            return String::new();
+        };
+        if !self.meeting {
+            return String::new();
+        }
+        let name = |k: usize| names.get(k).copied().unwrap_or("?");
+        let mut parts: Vec<String> = self
+            .cars
+            .iter()
+            .map(arrived)
+            .filter(|&(k, _)| k != last.0)
+            .map(|(k, at)| format!("{} waited {:.1} s for {}", name(k), self.t - at, name(last.0)))
+            .collect();
+        parts.push(format!("{} arrived last", name(last.0)));
+        parts.join(", ")
+    }
 }
 
 /// The services and meetings of a run, in order of time: one marker per
 /// service of a request of one owner, one per occurrence of a shared one.
-fn markers(spec: &WorldSpec, report: &SimReport) -> Vec<Marker> {
+pub(crate) fn markers(spec: &WorldSpec, report: &SimReport) -> Vec<Marker> {
     let mut out: Vec<(Marker, Option<u16>)> = Vec::new();
     for (k, car) in report.cars.iter().enumerate() {
         for s in &car.services {
@@ -44,14 +72,20 @@ fn markers(spec: &WorldSpec, report: &SimReport) -> Vec<Marker> {
             match same {
                 Some((m, _)) => {
                     m.t = m.t.min(s.t_start);
-                    m.cars.push(k);
+                    m.end = if m.end.is_nan() || s.t_end.is_nan() {
+                        f64::NAN
+                    } else {
+                        m.end.max(s.t_end)
+                    };
+                    m.cars.push((k, s.waiting_since));
                 }
                 None => out.push((
                     Marker {
                         request,
                         vertex: s.vertex,
                         t: s.t_start,
-                        cars: vec![k],
+                        end: s.t_end,
+                        cars: vec![(k, s.waiting_since)],
                         meeting: shared,
                     },
                     s.occurrence,
@@ -72,7 +106,37 @@ pub fn draw(spec: &WorldSpec, edges: &[(u16, u16)], report: &SimReport, title: &
         .iter()
         .map(|c| (c.name.as_str(), c.vertices.iter().map(|&(v, _)| v).collect()))
         .collect();
-    render(spec, edges, &report.positions, &cars, &markers(spec, report), title, None)
+    render(spec, edges, &report.positions, &cars, &markers(spec, report), title, None, true)
+}
+
+/// The replay's map ([`crate::replay`]): the run's picture with the
+/// mission's marks and without its panel (the page has its own), and where
+/// each vertex is on it, in pixels.
+pub(crate) fn replay_map(
+    spec: &WorldSpec,
+    edges: &[(u16, u16)],
+    report: &SimReport,
+    notes: &CityNotes,
+    title: &str,
+) -> (String, Vec<(f64, f64)>) {
+    let cars: Vec<(&str, Vec<u16>)> = report
+        .cars
+        .iter()
+        .zip(&spec.cars)
+        .map(|(c, s)| {
+            let mut path = vec![s.start];
+            for &(v, _) in &c.vertices {
+                if path.last() != Some(&v) {
+                    path.push(v);
+                }
+            }
+            (c.name.as_str(), path)
+        })
+        .collect();
+    let marks = markers(spec, report);
+    let svg = render(spec, edges, &report.positions, &cars, &marks, title, Some(notes), false);
+    let frame = Frame::of(&report.positions);
+    (svg, report.positions.iter().map(|&p| frame.px(p)).collect())
 }
 
 /// The city alone, each car's name at its start: the map to look at when
@@ -101,7 +165,7 @@ pub fn draw_city(spec: &WorldSpec, edges: &[(u16, u16)], title: &str, notes: &Ci
     let pos: Vec<[f64; 2]> = crate::world::layout(spec).iter().map(|p| [p.x, p.y]).collect();
     let cars: Vec<(&str, Vec<u16>)> =
         spec.cars.iter().map(|c| (c.name.as_str(), vec![c.start])).collect();
-    render(spec, edges, &pos, &cars, &[], title, Some(notes))
+    render(spec, edges, &pos, &cars, &[], title, Some(notes), true)
 }
 
 /// The mission's marks over the map: communication rings, requests,
@@ -216,7 +280,7 @@ fn city_legend(s: &mut String, x: f64, mut y: f64) -> f64 {
 }
 
 /// Where the map's points go on the page.
-struct Frame {
+pub(crate) struct Frame {
     x0: f64,
     y1: f64,
     map_w: f64,
@@ -227,7 +291,7 @@ impl Frame {
     const MARGIN: f64 = 0.4;
     const SCALE: f64 = 200.0;
 
-    fn of(pos: &[[f64; 2]]) -> Frame {
+    pub(crate) fn of(pos: &[[f64; 2]]) -> Frame {
         let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
         for p in pos {
             x0 = x0.min(p[0]);
@@ -247,7 +311,7 @@ impl Frame {
     }
 
     /// SVG's y axis points down; the city's up.
-    fn px(&self, p: [f64; 2]) -> (f64, f64) {
+    pub(crate) fn px(&self, p: [f64; 2]) -> (f64, f64) {
         (
             (p[0] - self.x0 + Self::MARGIN) * Self::SCALE,
             (self.y1 - p[1] + Self::MARGIN) * Self::SCALE + TITLE,
@@ -255,6 +319,9 @@ impl Frame {
     }
 }
 
+/// The picture: the map, `cars`' paths, the markers, a city's marks when
+/// `city` is given, and the panel (legend and services) when `panel`.
+#[allow(clippy::too_many_arguments)]
 fn render(
     spec: &WorldSpec,
     edges: &[(u16, u16)],
@@ -263,12 +330,13 @@ fn render(
     marks: &[Marker],
     title: &str,
     city: Option<&CityNotes>,
+    panel: bool,
 ) -> String {
     let frame = Frame::of(pos);
     let (map_w, map_h) = (frame.map_w, frame.map_h);
     // The panel lists every marker (and a city's legend): make room.
-    let panel_h = 60.0 + 18.0 * (cars.len() + 10 + marks.len()) as f64;
-    let w = map_w + PANEL;
+    let panel_h = if panel { 60.0 + 18.0 * (cars.len() + 10 + marks.len()) as f64 } else { 0.0 };
+    let w = map_w + if panel { PANEL } else { 0.0 };
     let h = TITLE + map_h.max(panel_h);
     let at = |v: u16| pos.get(usize::from(v)).map_or((0.0, 0.0), |&p| frame.px(p));
     let mut s = String::new();
@@ -345,9 +413,10 @@ fn render(
         let depth = stacked.depth(m.vertex);
         let (x, y) = at(m.vertex);
         let (x, y) = (x - 18.0, y + 16.0 + 17.0 * depth as f64);
-        let names: Vec<&str> = m.cars.iter().filter_map(|&k| cars.get(k).map(|c| c.0)).collect();
+        let names: Vec<&str> =
+            m.cars.iter().filter_map(|&(k, _)| cars.get(k).map(|c| c.0)).collect();
         let color = match (m.meeting, m.cars.first()) {
-            (false, Some(&k)) => COLORS[k % COLORS.len()],
+            (false, Some(&(k, _))) => COLORS[k % COLORS.len()],
             _ => "#222",
         };
         let shape = if m.meeting {
@@ -381,13 +450,15 @@ fn render(
     if let Some(notes) = city {
         city_marks(&mut s, spec, &at, cars, notes);
     }
-    panel(&mut s, map_w, cars, marks, spec, city.is_some());
+    if panel {
+        draw_panel(&mut s, map_w, cars, marks, spec, city.is_some());
+    }
     s.push_str("</svg>\n");
     s
 }
 
 /// The legend and the list of services, right of the map.
-fn panel(
+fn draw_panel(
     s: &mut String,
     x: f64,
     cars: &[(&str, Vec<u16>)],
@@ -460,7 +531,8 @@ fn panel(
     );
     for (n, m) in marks.iter().enumerate() {
         y += 18.0;
-        let names: Vec<&str> = m.cars.iter().filter_map(|&k| cars.get(k).map(|c| c.0)).collect();
+        let names: Vec<&str> =
+            m.cars.iter().filter_map(|&(k, _)| cars.get(k).map(|c| c.0)).collect();
         let what = if m.meeting {
             format!("meeting of {}", names.join(", "))
         } else {

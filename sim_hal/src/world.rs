@@ -52,6 +52,76 @@ pub struct ServiceRecord {
     pub t_start: f64,
     /// End, in simulated seconds (`NaN` if it never ended).
     pub t_end: f64,
+    /// For a shared request, since when the car waited at the meeting
+    /// place for the other owners, in simulated seconds.
+    pub waiting_since: Option<f64>,
+}
+
+/// Where a car was and what its firmware was doing, from time `t` until its
+/// next moment: the replay's record (`CarReport::track`). A new moment is
+/// recorded whenever any of it changes; between two moments a driving car
+/// moves at its constant speed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Moment {
+    /// Simulated seconds.
+    pub t: f64,
+    /// The vertex the car is at, or leaving.
+    pub at: u16,
+    /// The vertex it drives to, if it is on a segment.
+    pub to: Option<u16>,
+    /// The part of the segment `at` -> `to` driven, from 0 to 1.
+    pub fraction: f64,
+    /// Driving (on a segment and not stopped).
+    pub driving: bool,
+    /// The firmware's state: `ready`, `moving`, `serving`, `waiting`,
+    /// `servicing-shared`, `leaving`, `done`, or `board` for a car whose
+    /// firmware runs on the emulated board (its state is not visible).
+    pub phase: &'static str,
+    /// The step of the strategy table it is in.
+    pub step: Option<u16>,
+    /// The interrupts raised since the step began (while moving), as bits of
+    /// [`shared_proto::table::Interrupts`].
+    pub seen: u8,
+}
+
+/// The traffic lights of a run: intersection `v` is green for east-west
+/// approaches while `(t_ms + phase_ms[v]) % cycle_ms < cycle_ms / 2`, for
+/// north-south ones the other half of the cycle.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Lights {
+    /// The cycle, in milliseconds.
+    pub cycle_ms: u64,
+    /// The phase of each vertex's light, in milliseconds.
+    pub phase_ms: Vec<u64>,
+}
+
+impl Lights {
+    /// Whether intersection `v`'s east-west approaches see green at `t_ms`.
+    pub fn east_west_green(&self, v: u16, t_ms: u64) -> bool {
+        let cycle = self.cycle_ms.max(2);
+        let phase = self.phase_ms.get(usize::from(v)).copied().unwrap_or(0);
+        (t_ms + phase) % cycle < cycle / 2
+    }
+}
+
+/// A service of a shared request that started before every owner was at
+/// the meeting place.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Violation {
+    /// Simulated seconds.
+    pub t: f64,
+    /// The car that started the service.
+    pub car: usize,
+    /// Where.
+    pub vertex: u16,
+    /// What happened, in words.
+    pub what: String,
+}
+
+impl std::fmt::Display for Violation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.what)
+    }
 }
 
 /// What one car did.
@@ -69,6 +139,8 @@ pub struct CarReport {
     pub faults: Vec<(f64, robot_fw::Fault)>,
     /// Its speed in m/s.
     pub speed: f64,
+    /// Where it was and what its firmware did, moment by moment.
+    pub track: Vec<Moment>,
 }
 
 /// The result of a run.
@@ -79,6 +151,9 @@ pub struct SimReport {
     /// The team's service word, by request index: services by start time, a
     /// shared request once per occurrence (when its first owner starts).
     pub word: Vec<u16>,
+    /// When each letter of `word` was served (its service started), in
+    /// simulated seconds.
+    pub word_at: Vec<f64>,
     /// When the last car was done (or the run ended), in simulated seconds.
     pub makespan: f64,
     /// Per car.
@@ -89,9 +164,14 @@ pub struct SimReport {
     pub bad_frames: u64,
     /// Services of a shared request that started before every owner was
     /// at the meeting place: must be empty.
-    pub safety_violations: Vec<String>,
+    pub safety_violations: Vec<Violation>,
     /// Vertex positions used, for drawing.
     pub positions: Vec<[f64; 2]>,
+    /// The radio's counts over time: a sample whenever they changed, at
+    /// most one per quarter of a simulated second, and the last counts.
+    pub radio: Vec<(f64, MessageStats)>,
+    /// The traffic lights' timing.
+    pub lights: Lights,
     /// The car that ran on the emulated microcontroller, if any.
     pub qemu: Option<QemuReport>,
 }
@@ -253,15 +333,21 @@ pub fn simulate_hil(
                 done_at: None,
                 faults: Vec::new(),
                 speed,
+                track: Vec::new(),
             },
         });
     }
     let cycle = config.light_cycle.total_millis().max(2);
-    let phase: Vec<u64> = (0..n).map(|_| (unit(&mut rng) * cycle as f64) as u64).collect();
-    let green_for = |v: u16, from: u16, t: u64| -> bool {
-        let east_west_green = (t + phase[usize::from(v)]) % cycle < cycle / 2;
-        green_for_axis(&pos, v, from, east_west_green)
+    let lights = Lights {
+        cycle_ms: cycle,
+        phase_ms: (0..n).map(|_| (unit(&mut rng) * cycle as f64) as u64).collect(),
     };
+    let green_for = |v: u16, from: u16, t: u64| -> bool {
+        green_for_axis(&pos, v, from, lights.east_west_green(v, t))
+    };
+    let mut radio: Vec<(f64, MessageStats)> = Vec::new();
+    // The emulated car's step, as its progress reports tell it.
+    let mut board_step: Vec<Option<u16>> = vec![None; cars.len()];
 
     let mut air = Air::default();
     let mut bad_frames = 0u64;
@@ -356,7 +442,10 @@ pub fn simulate_hil(
             for r in std::mem::take(&mut car.io.reports) {
                 let t = now as f64 / 1000.0;
                 match r {
-                    Report::Progress(_, v) => car.report.vertices.push((v, t)),
+                    Report::Progress(step, v) => {
+                        car.report.vertices.push((v, t));
+                        board_step[i] = Some(step);
+                    }
                     Report::Waiting(req, occ, _) => {
                         arrivals.entry((req, occ, i)).or_insert((car.body.at, now));
                     }
@@ -368,14 +457,21 @@ pub fn simulate_hil(
                             {
                                 match arrivals.get(&(req, k, q)) {
                                     Some(&(v, at)) if v == car.body.at && at <= now => {}
-                                    _ => violations.push(format!(
-                                        "{} serviced {} (occurrence {}) at {:.2}s before {} was there",
-                                        car.report.name,
-                                        spec.requests.get(usize::from(req)).map_or("?", String::as_str),
-                                        k + 1,
+                                    _ => violations.push(Violation {
                                         t,
-                                        spec.cars[q].name
-                                    )),
+                                        car: i,
+                                        vertex: car.body.at,
+                                        what: format!(
+                                            "{} serviced {} (occurrence {}) at {:.2}s before {} was there",
+                                            car.report.name,
+                                            spec.requests
+                                                .get(usize::from(req))
+                                                .map_or("?", String::as_str),
+                                            k + 1,
+                                            t,
+                                            spec.cars[q].name
+                                        ),
+                                    }),
                                 }
                             }
                             if seen_occurrence.insert((req, k), ()).is_none() {
@@ -386,12 +482,16 @@ pub fn simulate_hil(
                             seq += 1;
                             word.push((now, seq, req));
                         }
+                        let waiting_since = occ
+                            .and_then(|k| arrivals.get(&(req, k, i)))
+                            .map(|&(_, at)| at as f64 / 1000.0);
                         car.report.services.push(ServiceRecord {
                             request: req,
                             occurrence: occ,
                             vertex: car.body.at,
                             t_start: t,
                             t_end: f64::NAN,
+                            waiting_since,
                         });
                     }
                     Report::Fault(f) => car.report.faults.push((t, f)),
@@ -434,6 +534,19 @@ pub fn simulate_hil(
                 );
             }
         }
+        // 6. The replay's record: each car's moment, the radio's counts.
+        for (i, (car, exec)) in cars.iter_mut().zip(&execs).enumerate() {
+            let (phase, step, seen) = match exec {
+                Firmware::Host(e) => firmware_state(e.state()),
+                Firmware::Qemu(_) => ("board", board_step[i], 0),
+            };
+            record(&mut car.report.track, &car.body, now, phase, step, seen);
+        }
+        let quiet = radio.last().is_some_and(|&(t, _)| (now as f64) < t * 1000.0 + 250.0);
+        let last = radio.last().map_or(MessageStats::default(), |&(_, s)| s);
+        if !quiet && air.stats != last {
+            radio.push((now as f64 / 1000.0, air.stats));
+        }
         if cars.iter().all(|c| c.report.done_at.is_some()) {
             break Outcome::Completed;
         }
@@ -454,6 +567,9 @@ pub fn simulate_hil(
         }
     }
     bad_frames += qemu_bad;
+    if radio.last().map_or(MessageStats::default(), |&(_, s)| s) != air.stats {
+        radio.push((now as f64 / 1000.0, air.stats));
+    }
     word.sort_unstable();
     let makespan = match outcome {
         Outcome::Completed => cars.iter().filter_map(|c| c.report.done_at).fold(0.0, f64::max),
@@ -461,6 +577,7 @@ pub fn simulate_hil(
     };
     Ok(SimReport {
         outcome,
+        word_at: word.iter().map(|&(t, _, _)| t as f64 / 1000.0).collect(),
         word: word.into_iter().map(|(_, _, r)| r).collect(),
         makespan,
         cars: cars.into_iter().map(|c| c.report).collect(),
@@ -468,6 +585,56 @@ pub fn simulate_hil(
         bad_frames,
         safety_violations: violations,
         positions: pos.iter().map(|p| [p.x, p.y]).collect(),
+        radio,
+        lights,
         qemu,
     })
+}
+
+/// Adds the car's moment at `now_ms` to `track` if anything of it changed
+/// (see [`Moment`]).
+fn record(
+    track: &mut Vec<Moment>,
+    b: &Chassis,
+    now_ms: u64,
+    phase: &'static str,
+    step: Option<u16>,
+    seen: u8,
+) {
+    let m = Moment {
+        t: now_ms as f64 / 1000.0,
+        at: b.at,
+        to: b.target,
+        fraction: if b.length > 0.0 { (b.progress / b.length).min(1.0) } else { 0.0 },
+        driving: b.target.is_some() && !b.stopped,
+        phase,
+        step,
+        seen,
+    };
+    let key = |m: &Moment| (m.at, m.to, m.driving, m.phase, m.step, m.seen);
+    if track.last().is_none_or(|l| key(l) != key(&m)) {
+        track.push(m);
+    }
+}
+
+/// The phase, step and interrupts seen of a host car's firmware state (see
+/// [`Moment`]).
+fn firmware_state(state: robot_fw::State) -> (&'static str, Option<u16>, u8) {
+    use robot_fw::State;
+    use robot_fw::executor::Phase;
+    match state {
+        State::Ready => ("ready", None, 0),
+        State::Moving { step, seen, .. } => ("moving", Some(step), seen.bits()),
+        State::Serving { step, .. } => ("serving", Some(step), 0),
+        State::Meeting { step, meeting } => (
+            match meeting.phase {
+                Phase::Waiting => "waiting",
+                Phase::Servicing(_) => "servicing-shared",
+                Phase::Leaving => "leaving",
+            },
+            Some(step),
+            0,
+        ),
+        State::Done => ("done", None, 0),
+    }
 }

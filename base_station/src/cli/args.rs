@@ -235,7 +235,7 @@ fn probability(s: &str) -> Result<f64, String> {
     if (0.0..=1.0).contains(&p) { Ok(p) } else { Err(format!("{p} is not a probability (0 to 1)")) }
 }
 
-/// `rule-station sim TASK.re [--mission M.toml] [--seed N] [--loss P] [--dup P] [--max-delay MS] [--json] [--svg FILE]`.
+/// `rule-station sim TASK.re [--mission M.toml] [--seed N] [--loss P] [--dup P] [--max-delay MS] [--json] [--svg FILE] [--html FILE]`.
 #[derive(Debug, Args)]
 pub struct SimArgs {
     /// The task: a regular expression over the mission's requests.
@@ -266,6 +266,10 @@ pub struct SimArgs {
     /// Draw the city and each car's trajectory into FILE.
     #[arg(long, value_name = "FILE")]
     pub svg: Option<PathBuf>,
+    /// Write a replay of the run into FILE: one self-contained HTML page
+    /// (the cars moving on the map, play, pause, speed and a time slider).
+    #[arg(long, value_name = "FILE")]
+    pub html: Option<PathBuf>,
     /// Run this robot's firmware on the emulated Cortex-M4F (QEMU), the
     /// others on the host.
     #[arg(long, value_name = "ROBOT")]

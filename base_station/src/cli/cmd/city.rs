@@ -9,6 +9,7 @@ use crate::cli::CliError;
 use crate::cli::args::CityArgs;
 use crate::diagnostic::InputError;
 use crate::mission::{Mission, VertexKind};
+use crate::simulation::{notes, owners, requests};
 
 /// Runs the command.
 ///
@@ -45,7 +46,10 @@ pub fn run(args: &CityArgs) -> Result<ExitCode, CliError> {
 }
 
 /// Writes `text` to `path`, its directory made first.
-fn write(path: &std::path::Path, text: &str) -> Result<(), CliError> {
+///
+/// # Errors
+/// The file cannot be written (exit 2, naming it).
+pub(crate) fn write(path: &std::path::Path, text: &str) -> Result<(), CliError> {
     let io = |e: std::io::Error| InputError::file(path, format!("cannot write: {e}"));
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(io)?;
@@ -163,54 +167,4 @@ for (const row of document.querySelectorAll('tr[data-vertices]')) {{
 "#,
         title = escape(title),
     )
-}
-
-/// The requests where they occur, with who serves them (the owners, or
-/// the capability and how many), and every robot's `avoid` vertices.
-fn notes(mission: &Mission) -> sim_hal::svg::CityNotes {
-    let mut notes = sim_hal::svg::CityNotes::default();
-    for (name, first, by) in requests(mission) {
-        let who = match by {
-            Some((count, can)) => format!("{count} {can}"),
-            None => owners(mission, first),
-        };
-        for &v in mission.locations(first) {
-            notes.requests.push((v.index() as u16, format!("{name}: {who}")));
-        }
-    }
-    for (i, r) in mission.robots.iter().enumerate() {
-        for (v, &avoid) in r.avoid.iter().enumerate() {
-            if avoid {
-                notes.avoid.push((i, v as u16));
-            }
-        }
-    }
-    notes
-}
-
-/// A request of the mission file: its name, its first symbol (a capability
-/// request's first team copy), and for a capability request how many
-/// robots of which capability serve it.
-type Request<'a> = (&'a str, crate::automata::Symbol, Option<(usize, &'a str)>);
-
-/// The mission file's requests ([`Request`]).
-fn requests(mission: &Mission) -> Vec<Request<'_>> {
-    let reqs = &mission.requests;
-    reqs.names
-        .names()
-        .iter()
-        .enumerate()
-        .filter_map(|(d, name)| {
-            let first = *reqs.copies[d].first()?;
-            let by = reqs.by[d].as_ref().map(|c| (c.count, c.name.as_str()));
-            Some((name.as_str(), first, by))
-        })
-        .collect()
-}
-
-/// The robots that own request `sym`, by name.
-fn owners(mission: &Mission, sym: crate::automata::Symbol) -> String {
-    let names: Vec<&str> =
-        mission.distribution.owners(sym).iter().map(|&i| mission.robots[i].name.as_str()).collect();
-    names.join(", ")
 }

@@ -92,22 +92,23 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
     let report =
         simulate_hil(&spec, &config, hil.as_ref()).map_err(|e| CliError::Failed(e.to_string()))?;
     let (verdict, accepted) = judge(&report, &s);
+    let title = format!(
+        "{}: {}, {} cars, {}, makespan {:.1} s",
+        mission.name,
+        args.task.display(),
+        mission.robots.len(),
+        verdict.name(),
+        report.makespan
+    );
     if let Some(path) = &args.svg {
-        let io = |e: std::io::Error| InputError::file(path, format!("cannot write: {e}"));
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(io)?;
-        }
-        let title = format!(
-            "{}: {}, {} cars, {}, makespan {:.1} s",
-            mission.name,
-            args.task.display(),
-            mission.robots.len(),
-            verdict.name(),
-            report.makespan
-        );
-        std::fs::write(path, sim_hal::svg::draw(&spec, &edges(&mission), &report, &title))
-            .map_err(io)?;
-        crate::cli::note(format!("wrote {}", path.display()));
+        crate::cli::cmd::city::write(
+            path,
+            &sim_hal::svg::draw(&spec, &edges(&mission), &report, &title),
+        )?;
+    }
+    if let Some(path) = &args.html {
+        let page = crate::simulation::replay_page(&mission, &s, &spec, &report, &title);
+        crate::cli::cmd::city::write(path, &page)?;
     }
     let name = |v: u16| {
         mission.city.vertices().nth(usize::from(v)).map_or("?", |v| mission.city.name(v)).to_owned()
@@ -148,7 +149,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
                 "out_of_range": report.messages.out_of_range,
                 "refused": report.bad_frames,
             },
-            "safety_violations": report.safety_violations,
+            "safety_violations": report.safety_violations.iter().map(ToString::to_string).collect::<Vec<_>>(),
             "qemu": report.qemu.map(|q| json!({
                 "car": mission.robots[q.car].name,
                 "stack_peak_bytes": q.stack_peak,
