@@ -258,6 +258,6 @@ fn the_replay_page_carries_the_run_and_fetches_nothing() {
     assert_eq!((&h1["vertex"], &h1["meeting"]), (&"P4".into(), &true.into()));
     assert!(h1["waits"].as_str().unwrap().contains("arrived last"), "{h1}");
     // The map's layer for the cars, and a marker the script shows at H1.
-    assert!(page.contains(r#"<g id="live"></g>"#));
+    assert!(page.contains(r#"<svg id="live" class="overlay""#));
     assert!(page.contains(r#"class="meeting" data-n="1" data-request="H1" data-vertex="P4""#));
 }

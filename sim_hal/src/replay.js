@@ -8,7 +8,7 @@
   const V = run.vertices;
   const end = Math.max(run.makespan, 0.001);
   const map = document.querySelector('.map svg');
-  const live = map.querySelector('#live');
+  const live = document.getElementById('live');
   const mk = (tag, attrs, parent) => {
     const e = document.createElementNS(NS, tag);
     for (const k in attrs) e.setAttribute(k, attrs[k]);
@@ -72,7 +72,10 @@
     mk('title', {}, g).textContent = c.name;
     let label = null;
     if (!many) {
-      label = mk('text', { x: 9, y: -8, fill: c.color, 'font-weight': 'bold', 'font-size': 12 }, g);
+      // Names of cars at one place around it: above right, above left,
+      // below right, below left.
+      const [x, y, anchor] = [[9, -8, 'start'], [-9, -8, 'end'], [9, 17, 'start'], [-9, 17, 'end']][k % 4];
+      label = mk('text', { x, y, 'text-anchor': anchor, fill: c.color, 'font-weight': 'bold', 'font-size': 12, stroke: '#fff', 'stroke-width': 3, 'paint-order': 'stroke' }, g);
       label.textContent = c.name;
     }
     const dx = ((k % 3) - 1) * 5, dy = ((Math.floor(k / 3) % 3) - 1) * 5;
@@ -119,7 +122,8 @@
   });
   const seenNames = (bits) => run.interrupts.filter((_, i) => bits & (1 << i)).join(', ');
 
-  function drawCars(t) {
+  // The cars at `t`; their rows too when `panel`.
+  function drawCars(t, panel) {
     for (const car of cars) {
       const p = where(car.c, t);
       car.g.setAttribute('transform', `translate(${(p.x + car.dx).toFixed(1)},${(p.y + car.dy).toFixed(1)})`);
@@ -127,6 +131,7 @@
         car.last = p.vertex;
         car.g.setAttribute('data-vertex', p.vertex);
       }
+      if (!panel) continue;
       const m = p.m;
       const row = rows[car.k];
       const step = m && m[6] >= 0 ? car.c.steps[m[6]] : null;
@@ -149,7 +154,7 @@
   // the map (drawn by the picture, `data-n`) shown then too.
   const markList = document.getElementById('marks');
   const mapMarks = {};
-  for (const g of map.querySelectorAll('g.service, g.meeting')) mapMarks[g.dataset.n] = g;
+  for (const g of document.querySelectorAll('.map svg.marks g.service, .map svg.marks g.meeting')) mapMarks[g.dataset.n] = g;
   const marks = run.marks.map((m) => {
     const li = document.createElement('li');
     li.dataset.request = m.request;
@@ -173,6 +178,7 @@
     return { f, li };
   });
   const noFault = faultList.querySelector('.none');
+  let shownFaults = -1;
   function drawEvents(t) {
     for (const x of marks) {
       const shown = x.m.t <= t;
@@ -181,14 +187,13 @@
       x.li.classList.toggle('future', !shown);
       if (x.g) x.g.classList.toggle('future', !shown);
     }
-    let any = false;
-    for (const x of faultItems) {
-      const shown = x.f.t <= t;
-      any = any || shown;
-      x.li.classList.toggle('future', !shown);
+    const faults = lastAt(run.faults, t, (f) => f.t) + 1;
+    if (faults !== shownFaults) {
+      shownFaults = faults;
+      faultItems.forEach((x, i) => x.li.classList.toggle('future', i >= faults));
+      for (const x of faultMarks) x.g.classList.toggle('future', x.f.t > t);
+      noFault.style.display = faults > 0 ? 'none' : '';
     }
-    for (const x of faultMarks) x.g.classList.toggle('future', x.f.t > t);
-    noFault.style.display = any ? 'none' : '';
   }
 
   // The word, the task's state, the radio, the verdict.
@@ -209,10 +214,11 @@
       stateEl.textContent = s.state;
       stateEl.dataset.accepting = String(s.accepting);
     }
-    const r = lastAt(run.radio, t, (x) => x[0]);
+    const r = lastAt(run.radio, t, (x) => x[0]) + (ended ? 0.5 : 0);
     if (r !== lastRadio) {
       lastRadio = r;
-      const x = r >= 0 ? run.radio[r] : [0, 0, 0, 0, 0, 0];
+      const i = Math.floor(r);
+      const x = i >= 0 ? run.radio[i] : [0, 0, 0, 0, 0, 0];
       radioEl.dataset.sent = x[1];
       radioEl.dataset.lost = x[3];
       radioEl.textContent = `${x[1]} frames sent, ${x[2]} copies delivered, ${x[3]} lost, ${x[4]} duplicated, ${x[5]} sent out of range`
@@ -267,12 +273,16 @@
     const g = mk('path', { class: 'fault', d: `M${x - 4},${y} l8,${rh} m0,${-rh} l-8,${rh}`, stroke: '#d00', 'stroke-width': 2 }, tl);
     mk('title', {}, g).textContent = f.what;
   }
-  const cursor = mk('line', { y1: 12, y2: H, stroke: '#f80', 'stroke-width': 2 }, tl);
+  // The cursor: an element of its own over the timeline, moved without
+  // repainting it.
+  const cursor = document.getElementById('cursor');
+  const placeCursor = (t) => { cursor.style.left = (100 * tx(t) / W).toFixed(2) + '%'; };
 
   // The legend.
   const lg = document.getElementById('legend');
   const rowsLegend = [
-    [(y) => mk('circle', { cx: 10, cy: y - 4, r: 6, fill: '#1f77b4', stroke: '#fff', 'stroke-width': 2 }), 'a car, now (its path so far is the faint line)'],
+    [(y) => mk('circle', { cx: 10, cy: y - 4, r: 6, fill: '#1f77b4', stroke: '#fff', 'stroke-width': 2 }), 'a car, now (its whole path is the faint line)'],
+    [(y) => mk('circle', { cx: 10, cy: y - 4, r: 4, fill: '#1f77b4' }), "a car's start"],
     [(y) => mk('rect', { x: 2, y: y - 7, width: 16, height: 4, fill: '#2a7' }), 'light: east-west bar, north-south bar'],
     [(y) => mk('circle', { cx: 10, cy: y - 4, r: 7, fill: '#888' }), 'n: a service, numbered in order of time'],
     [(y) => mk('path', { d: `M10,${y - 12} l8,8 l-8,8 l-8,-8 z`, fill: '#222' }), 'n: a meeting (a shared request, served together)'],
@@ -297,18 +307,28 @@
   slider.max = end;
   slider.step = Math.max(0.01, end / 2000);
   let now = 0, playing = false, lastFrame = null;
-  const stats = { frames: 0, seconds: 0, fps: 0 };
+  // Frames drawn while playing, the real seconds they took, and the time
+  // the script spent drawing them (the rest is the browser's layout and
+  // painting).
+  const stats = { frames: 0, seconds: 0, fps: 0, script_ms: 0 };
   window.replay = { stats, seek: (t) => { pause(); draw(t); }, play: () => start() };
 
+  // Draws the replay at `t`: the map at every frame, the panel (its text
+  // costs the browser a layout) at most ten times a second while playing.
+  let panelAt = -Infinity;
   function draw(t) {
     now = Math.max(0, Math.min(end, t));
     const ended = now >= end;
+    const wall = performance.now();
+    const panel = !playing || ended || wall - panelAt >= 100;
+    if (panel) panelAt = wall;
     drawLights(now);
-    drawCars(now);
-    drawEvents(now);
-    drawWord(now, ended);
-    cursor.setAttribute('x1', tx(now));
-    cursor.setAttribute('x2', tx(now));
+    drawCars(now, panel);
+    if (panel) {
+      drawEvents(now);
+      drawWord(now, ended);
+    }
+    placeCursor(now);
     slider.value = now;
     clock.textContent = `${now.toFixed(1)} s of ${run.makespan.toFixed(1)} s`;
     clock.dataset.t = now.toFixed(3);
@@ -321,7 +341,9 @@
       stats.frames += 1;
       stats.seconds += dt;
       stats.fps = stats.seconds > 0 ? stats.frames / stats.seconds : 0;
+      const t0 = performance.now();
       draw(now + dt * Number(speed.value));
+      stats.script_ms += performance.now() - t0;
     }
     lastFrame = ts;
     if (now >= end) {

@@ -38,12 +38,12 @@ pub struct Judgement<'a> {
 /// The replay page of `report`'s run in `spec`'s city (directed edges
 /// `edges`).
 pub fn page(spec: &WorldSpec, edges: &[(u16, u16)], report: &SimReport, j: &Judgement) -> String {
-    let (svg, px) = crate::svg::replay_map(spec, edges, report, j.notes, j.title);
-    // The script draws into the map's `live` layer, above everything else.
-    let svg = match svg.rfind("</svg>") {
-        Some(end) => format!("{}<g id=\"live\"></g>\n</svg>\n", &svg[..end]),
-        None => svg,
-    };
+    let (svg, px, (w, h)) = crate::svg::replay_map(spec, edges, report, j.notes, j.title);
+    // The script draws the cars, lights and faults on a layer of their own
+    // over the map, so that a frame repaints them and not the map.
+    let svg = format!(
+        "{svg}<svg id=\"live\" class=\"overlay\" viewBox=\"0 0 {w:.0} {h:.0}\" font-family=\"sans-serif\" font-size=\"11\"></svg>\n"
+    );
     let data = run_json(spec, report, j, &px).to_string();
     // The JSON sits in a script element: no `<` may close it early.
     let data = data.replace('<', "\\u003c");

@@ -110,15 +110,15 @@ pub fn draw(spec: &WorldSpec, edges: &[(u16, u16)], report: &SimReport, title: &
 }
 
 /// The replay's map ([`crate::replay`]): the run's picture with the
-/// mission's marks and without its panel (the page has its own), and where
-/// each vertex is on it, in pixels.
+/// mission's marks and without its panel (the page has its own), where
+/// each vertex is on it, in pixels, and its size.
 pub(crate) fn replay_map(
     spec: &WorldSpec,
     edges: &[(u16, u16)],
     report: &SimReport,
     notes: &CityNotes,
     title: &str,
-) -> (String, Vec<(f64, f64)>) {
+) -> (String, Vec<(f64, f64)>, (f64, f64)) {
     let cars: Vec<(&str, Vec<u16>)> = report
         .cars
         .iter()
@@ -133,10 +133,19 @@ pub(crate) fn replay_map(
             (c.name.as_str(), path)
         })
         .collect();
-    let marks = markers(spec, report);
-    let svg = render(spec, edges, &report.positions, &cars, &marks, title, Some(notes), false);
+    let svg = render(spec, edges, &report.positions, &cars, &[], title, Some(notes), false);
     let frame = Frame::of(&report.positions);
-    (svg, report.positions.iter().map(|&p| frame.px(p)).collect())
+    let (w, h) = (frame.map_w, TITLE + frame.map_h);
+    // The markers on a layer of their own: the replay shows each when it
+    // happens without repainting the map.
+    let mut marks = format!(
+        r#"<svg class="overlay marks" viewBox="0 0 {w:.0} {h:.0}" font-family="sans-serif" font-size="11">"#
+    );
+    marks.push('\n');
+    let at = |v: u16| report.positions.get(usize::from(v)).map_or((0.0, 0.0), |&p| frame.px(p));
+    draw_marks(&mut marks, spec, &markers(spec, report), &at, &cars);
+    marks.push_str("</svg>\n");
+    (svg + &marks, report.positions.iter().map(|&p| frame.px(p)).collect(), (w, h))
 }
 
 /// The city alone, each car's name at its start: the map to look at when
@@ -380,7 +389,10 @@ fn render(
         );
     }
     // Cars side by side on shared roads: each a few pixels from the middle.
-    let spread = |k: usize| (k as f64 - (cars.len() as f64 - 1.0) / 2.0) * 4.0;
+    // Cars side by side on shared roads: 4 px apart, a band of 24 px at
+    // most for a large team.
+    let apart = (24.0 / cars.len() as f64).min(4.0);
+    let spread = |k: usize| (k as f64 - (cars.len() as f64 - 1.0) / 2.0) * apart;
     for (k, (name, path)) in cars.iter().enumerate() {
         let color = COLORS[k % COLORS.len()];
         let d = spread(k);
@@ -407,7 +419,26 @@ fn render(
             );
         }
     }
-    // The numbered markers, stacked where several are at one place.
+    draw_marks(&mut s, spec, marks, &at, cars);
+    if let Some(notes) = city {
+        city_marks(&mut s, spec, &at, cars, notes);
+    }
+    if panel {
+        draw_panel(&mut s, map_w, cars, marks, spec, city.is_some());
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+/// The numbered markers of services and meetings, stacked where several
+/// are at one place.
+fn draw_marks(
+    s: &mut String,
+    spec: &WorldSpec,
+    marks: &[Marker],
+    at: &dyn Fn(u16) -> (f64, f64),
+    cars: &[(&str, Vec<u16>)],
+) {
     let mut stacked = Stack::default();
     for (n, m) in marks.iter().enumerate() {
         let depth = stacked.depth(m.vertex);
@@ -447,14 +478,6 @@ fn render(
             m.t
         );
     }
-    if let Some(notes) = city {
-        city_marks(&mut s, spec, &at, cars, notes);
-    }
-    if panel {
-        draw_panel(&mut s, map_w, cars, marks, spec, city.is_some());
-    }
-    s.push_str("</svg>\n");
-    s
 }
 
 /// The legend and the list of services, right of the map.

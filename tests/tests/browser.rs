@@ -1,0 +1,366 @@
+//! The replay page (`sim --html`) in a real browser: headless Chromium,
+//! driven over WebDriver by chromedriver on loopback, loads the page from
+//! `file://` and the tests read its DOM against the simulator's own report:
+//! the cars drawn at their starts, the meeting of the paper's case at P4
+//! with both cars there while they serve H1, the word after the replay ends
+//! equal to the report's, a deadlocked run's faults shown on the map, and a
+//! 64-car run played through, its frames per second measured and printed.
+//! Screenshots are kept in `target/tmp/browser/`.
+//!
+//! Needs the `browser` feature and Debian's `chromium` and `chromedriver`
+//! (`.ci/run` installs both).
+#![cfg(feature = "browser")]
+
+use std::io::BufRead;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use fantoccini::{Client, ClientBuilder};
+use rule_station::mission::Mission;
+use rule_station::simulation::{replay_page, world_spec};
+use rule_station::synthesis::{Config, Status, Synthesis, synthesize};
+use rule_station::task::Task;
+use rule_tests::load_example;
+use serde_json::{Value, json};
+use sim_hal::{SimConfig, SimReport, simulate};
+
+/// Where the pages and screenshots go.
+fn out_dir() -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("browser");
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// chromedriver on a free loopback port and a WebDriver session of a
+/// headless Chromium with its own profile; both end when this is dropped.
+struct Browser {
+    driver: Child,
+    profile: PathBuf,
+    client: Option<Client>,
+}
+
+impl Browser {
+    async fn start(name: &str) -> Browser {
+        let mut driver = Command::new("/usr/bin/chromedriver")
+            .arg("--port=0")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("chromedriver (Debian's chromium-driver): run .ci/run");
+        // It says which port it took once it listens.
+        let stdout = driver.stdout.take().unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for line in std::io::BufReader::new(stdout).lines().map_while(Result::ok) {
+                if let Some(rest) = line.split("started successfully on port ").nth(1) {
+                    let _ = tx.send(rest.trim_end_matches('.').trim().to_owned());
+                }
+            }
+        });
+        let port = rx.recv_timeout(Duration::from_secs(30)).expect("chromedriver started");
+        let profile = out_dir().join(format!("profile-{name}-{}", std::process::id()));
+        let mut caps = serde_json::Map::new();
+        caps.insert(
+            "goog:chromeOptions".into(),
+            json!({
+                "binary": "/usr/bin/chromium",
+                "args": [
+                    "--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                    "--no-first-run", "--disable-background-networking",
+                    "--disable-component-update", "--disable-sync",
+                    "--window-size=1600,1000",
+                    format!("--user-data-dir={}", profile.display()),
+                ],
+            }),
+        );
+        let connector = hyper_util::client::legacy::connect::HttpConnector::new();
+        let client = ClientBuilder::new(connector)
+            .capabilities(caps)
+            .connect(&format!("http://127.0.0.1:{port}"))
+            .await
+            .expect("a WebDriver session of headless Chromium");
+        Browser { driver, profile, client: Some(client) }
+    }
+
+    fn client(&self) -> &Client {
+        self.client.as_ref().unwrap()
+    }
+
+    /// Opens `page` (written to `name`.html) from `file://`, `hash` after
+    /// it.
+    async fn open(&self, name: &str, page: &str, hash: &str) -> PathBuf {
+        let path = out_dir().join(format!("{name}.html"));
+        std::fs::write(&path, page).unwrap();
+        let url = format!("file://{}#{hash}", path.display());
+        self.client().goto(&url).await.unwrap();
+        path
+    }
+
+    async fn js(&self, script: &str, args: Vec<Value>) -> Value {
+        self.client().execute(script, args).await.unwrap()
+    }
+
+    /// Moves the replay to `t` seconds and reads what the page shows.
+    async fn at(&self, t: f64) -> Value {
+        self.js("window.replay.seek(arguments[0]);", vec![json!(t)]).await;
+        self.shown().await
+    }
+
+    /// What the page shows now.
+    async fn shown(&self) -> Value {
+        self.js(
+            r#"
+            const q = (s) => [...document.querySelectorAll(s)];
+            return {
+              t: Number(document.getElementById('clock').dataset.t),
+              cars: q('.map g.car').map((g) => ({
+                car: g.dataset.car, vertex: g.dataset.vertex, phase: g.dataset.phase })),
+              word: document.getElementById('word').dataset.word,
+              accepting: document.getElementById('state').dataset.accepting,
+              verdict: document.getElementById('verdict').dataset.verdict || null,
+              ended: document.body.dataset.ended,
+              meetings: q('.map g.meeting:not(.future)').map((g) => g.dataset.request + '@' + g.dataset.vertex),
+              services: q('.map g.service:not(.future)').length,
+              listed: q('#marks li:not(.future)').length,
+              faults: q('.map g.fault:not(.future)').map((g) => g.dataset.kind + ':' + g.dataset.car),
+              faultRows: q('#faults li[data-kind]:not(.future)').length,
+              rows: q('#cars tbody tr').length,
+            };"#,
+            vec![],
+        )
+        .await
+    }
+
+    /// Plays the replay at `speed` to its end (within `limit`) and returns
+    /// the frames drawn and the frames per second.
+    async fn play_through(&self, speed: f64, limit: Duration) -> (u64, f64, f64) {
+        self.js(
+            "window.replay.seek(0); document.getElementById('speed').value = arguments[0]; \
+             if (document.getElementById('speed').value !== arguments[0]) { \
+               const o = document.createElement('option'); o.value = arguments[0]; \
+               document.getElementById('speed').appendChild(o); \
+               document.getElementById('speed').value = arguments[0]; } \
+             window.replay.play();",
+            vec![json!(format!("{speed}"))],
+        )
+        .await;
+        self.client()
+            .wait()
+            .at_most(limit)
+            .for_element(fantoccini::Locator::Css("body[data-ended='true']"))
+            .await
+            .expect("the replay reached its end");
+        let s = self.js("return window.replay.stats;", vec![]).await;
+        let frames = s["frames"].as_u64().unwrap();
+        let script = s["script_ms"].as_f64().unwrap() / frames.max(1) as f64;
+        (frames, s["fps"].as_f64().unwrap(), script)
+    }
+
+    async fn screenshot(&self, name: &str) -> PathBuf {
+        let png = self.client().screenshot().await.unwrap();
+        assert!(png.starts_with(b"\x89PNG"), "a PNG");
+        let path = out_dir().join(format!("{name}.png"));
+        std::fs::write(&path, png).unwrap();
+        path
+    }
+
+    async fn close(mut self) {
+        if let Some(c) = self.client.take() {
+            let _ = c.close().await;
+        }
+    }
+}
+
+impl Drop for Browser {
+    fn drop(&mut self) {
+        // A test that failed before `close`: end its Chromium (found by its
+        // own profile directory) and the driver.
+        let _ = Command::new("pkill").arg("-f").arg(self.profile.as_os_str()).status();
+        let _ = self.driver.kill();
+        let _ = self.driver.wait();
+        let _ = std::fs::remove_dir_all(&self.profile);
+    }
+}
+
+/// Every browser test in one bounded runtime.
+fn run(test: impl std::future::Future<Output = ()>) {
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    rt.block_on(async {
+        tokio::time::timeout(Duration::from_secs(300), test).await.expect("within 5 minutes");
+    });
+}
+
+fn plan(mission: &Mission, task: &Task) -> Synthesis {
+    let s = synthesize(mission, task, &Config::default()).unwrap();
+    assert_eq!(s.status, Status::Ok, "{:?}", s.reason);
+    s
+}
+
+/// The requests of `report`'s word served by time `t`, by name.
+fn word_by(mission: &Mission, report: &SimReport, t: f64) -> String {
+    let names = mission.alphabet.names();
+    let served: Vec<&str> = report
+        .word
+        .iter()
+        .zip(&report.word_at)
+        .filter(|&(_, &at)| at <= t)
+        .map(|(&r, _)| names[usize::from(r)].as_str())
+        .collect();
+    served.join(" ")
+}
+
+#[test]
+fn the_paper_case_replays_in_a_browser_as_it_ran() {
+    run(async {
+        let (mission, task) = load_example("rule_city");
+        let s = plan(&mission, &task);
+        let spec = world_spec(&mission, &s);
+        let report = simulate(&spec, &SimConfig { seed: 1, ..SimConfig::default() }).unwrap();
+        let page = replay_page(&mission, &s, &spec, &report, "rule-city: the paper's case");
+        let b = Browser::start("paper").await;
+        b.open("rule_city", &page, "").await;
+        let name = |v: u16| mission.city.vertices().nth(usize::from(v)).unwrap();
+        let at0 = b.at(0.0).await;
+        let cars = at0["cars"].as_array().unwrap();
+        assert_eq!(cars.len(), mission.robots.len(), "{at0}");
+        for (car, robot) in cars.iter().zip(&mission.robots) {
+            assert_eq!(car["car"], robot.name.as_str());
+            assert_eq!(car["vertex"], mission.city.name(robot.start), "{at0}");
+        }
+        assert_eq!(at0["word"], "");
+        assert_eq!(at0["meetings"], json!([]), "no meeting has happened yet");
+        assert_eq!(at0["verdict"], Value::Null);
+        assert_eq!(at0["rows"], 2);
+        // While both serve H1 they are at P4, and its meeting marker shows.
+        let h1 = mission.alphabet.lookup("H1").unwrap();
+        let served: Vec<&sim_hal::world::ServiceRecord> = report
+            .cars
+            .iter()
+            .flat_map(|c| c.services.iter().filter(|x| usize::from(x.request) == h1.index()))
+            .collect();
+        assert_eq!(served.len(), 2, "both cars serve H1");
+        let begin = served.iter().map(|x| x.t_start).fold(0.0, f64::max);
+        let end = served.iter().map(|x| x.t_end).fold(f64::MAX, f64::min);
+        let mid = (begin + end) / 2.0;
+        let during = b.at(mid).await;
+        for car in during["cars"].as_array().unwrap() {
+            assert_eq!(car["vertex"], "P4", "{during}");
+            assert_eq!(car["phase"], "servicing-shared", "{during}");
+        }
+        assert_eq!(mission.city.name(name(served[0].vertex)), "P4", "the report's meeting place");
+        assert!(during["meetings"].as_array().unwrap().contains(&json!("H1@P4")), "{during}");
+        assert_eq!(during["word"], word_by(&mission, &report, mid), "{during}");
+        // The README's picture (docs/img/replay.png is a copy).
+        b.screenshot("replay-rule_city-meeting").await;
+        // Played through: the word is the report's, the task accepts it.
+        let (frames, fps, _) =
+            b.play_through(report.makespan / 4.0, Duration::from_secs(120)).await;
+        let done = b.shown().await;
+        assert_eq!(done["ended"], "true");
+        assert_eq!(done["word"], word_by(&mission, &report, f64::MAX), "{done}");
+        assert_eq!(done["verdict"], "satisfied");
+        assert_eq!(done["accepting"], "true");
+        assert_eq!(done["faults"], json!([]));
+        // A marker per service of one owner, one per occurrence of a shared
+        // request.
+        let mut shared = std::collections::BTreeSet::new();
+        let marks = report
+            .cars
+            .iter()
+            .flat_map(|c| &c.services)
+            .filter(|x| x.occurrence.is_none_or(|k| shared.insert((x.request, k))))
+            .count();
+        assert_eq!(done["listed"], marks, "every service and meeting listed: {done}");
+        for (car, c) in done["cars"].as_array().unwrap().iter().zip(&report.cars) {
+            let last = c.vertices.last().unwrap().0;
+            assert_eq!(car["vertex"], mission.city.name(name(last)), "{done}");
+            assert_eq!(car["phase"], "done");
+        }
+        assert!(frames > 10, "{frames} frames");
+        let shot = b.screenshot("replay-rule_city").await;
+        println!("the paper's case: {frames} frames at {fps:.1} fps; {}", shot.display());
+        b.close().await;
+    });
+}
+
+#[test]
+fn a_deadlocked_run_shows_its_faults_on_the_map() {
+    run(async {
+        let (mission, task) = load_example("rule_city");
+        let s = plan(&mission, &task);
+        let spec = world_spec(&mission, &s);
+        // A deaf radio: nobody ever hears the others at a meeting.
+        let config = SimConfig { seed: 1, loss: 1.0, ..SimConfig::default() };
+        let report = simulate(&spec, &config).unwrap();
+        assert_eq!(report.outcome, sim_hal::Outcome::Deadlock);
+        let page = replay_page(&mission, &s, &spec, &report, "rule-city with a deaf radio");
+        let b = Browser::start("deadlock").await;
+        b.open("rule_city-deadlock", &page, "").await;
+        let before = b.at(report.makespan - 1.0).await;
+        assert_eq!(before["faults"], json!([]), "{before}");
+        let end = b.at(report.makespan).await;
+        let mut faults: Vec<String> = end["faults"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f.as_str().unwrap().to_owned())
+            .collect();
+        faults.sort();
+        let mut stuck: Vec<String> = report
+            .cars
+            .iter()
+            .filter(|c| c.done_at.is_none())
+            .map(|c| format!("deadlock:{}", c.name))
+            .collect();
+        stuck.sort();
+        assert!(!stuck.is_empty());
+        assert_eq!(faults, stuck, "{end}");
+        assert_eq!(end["faultRows"], stuck.len());
+        assert_eq!(end["verdict"], "deadlock");
+        assert_eq!(end["accepting"], "false");
+        b.screenshot("replay-deadlock").await;
+        b.close().await;
+    });
+}
+
+/// A generated 64-car team (`joined`, two rounds of meetings of all) played
+/// through in the browser; the frames per second are printed (the docs
+/// report them: `docs/performance.md`), not asserted, since the machine is
+/// shared.
+#[test]
+fn a_64_car_run_plays_through() {
+    run(async {
+        let g = rule_station::generate::mission(
+            rule_station::generate::Family::Joined,
+            64,
+            2,
+            rule_station::generate::grid_for(301),
+            1,
+        );
+        let path = Path::new("generated/mission.toml");
+        let mission = Mission::parse(path, g.mission).unwrap();
+        let task = Task::for_mission(Path::new("generated/task.re"), g.task, &mission).unwrap();
+        let s = plan(&mission, &task);
+        let spec = world_spec(&mission, &s);
+        let report = simulate(&spec, &SimConfig { seed: 1, ..SimConfig::default() }).unwrap();
+        let page = replay_page(&mission, &s, &spec, &report, "64 cars");
+        let b = Browser::start("64").await;
+        b.open("joined-64", &page, "").await;
+        let seconds = 8.0;
+        let (frames, fps, script) =
+            b.play_through(report.makespan / seconds, Duration::from_secs(120)).await;
+        let done = b.shown().await;
+        assert_eq!(done["cars"].as_array().unwrap().len(), 64);
+        assert_eq!(done["word"], word_by(&mission, &report, f64::MAX));
+        assert_eq!(done["verdict"], "satisfied");
+        assert!(frames > 10, "{frames} frames");
+        let shot = b.screenshot("replay-joined-64").await;
+        println!(
+            "64 cars, {} KB page: {frames} frames in about {seconds} s, {fps:.1} frames per second, {script:.2} ms of script a frame; {}",
+            page.len() / 1024,
+            shot.display()
+        );
+        b.close().await;
+    });
+}
