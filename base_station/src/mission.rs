@@ -562,6 +562,7 @@ impl Mission {
             )?;
         }
         let mut road_names = HashMap::new();
+        let mut roads_between: Vec<(Vertex, Vertex)> = Vec::new();
         for road in raw_city.road.iter().flatten() {
             let rname = road.name.get_ref();
             if road_names.insert(rname.clone(), ()).is_some() {
@@ -593,13 +594,20 @@ impl Mission {
                 Ok(v)
             };
             let (from, to) = (end(&road.from)?, end(&road.to)?);
-            let mid = match (city.position(from), city.position(to)) {
-                (Some(a), Some(b)) if from != to => {
-                    Some([(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0])
-                }
+            // Lanes and lots the road creates go beside it, as the
+            // simulator lays out those of roads whose ends have no
+            // position (`sim_hal::layout`).
+            let ends = match (city.position(from), city.position(to)) {
+                (Some(a), Some(b)) if from != to => Some((a, b)),
                 _ => None,
             };
+            // The roads between these two intersections before this one.
+            let pair = (from.min(to), from.max(to));
+            let parallel = roads_between.iter().filter(|&&p| p == pair).count();
+            roads_between.push(pair);
             let mut lane = |suffix: &str| -> Result<Vertex, InputError> {
+                let dir = |(a, b)| if suffix == "l" { (a, b) } else { (b, a) };
+                let place = ends.map(dir).map(|(a, b)| sim_hal::layout::lane_at(a, b, parallel));
                 let lname = format!("{rname}{suffix}");
                 match city.lookup(&lname) {
                     Some(v) if city.kind(v) == VertexKind::Lane => Ok(v),
@@ -611,7 +619,7 @@ impl Mission {
                         ),
                         "this road",
                     )),
-                    None => city.add(lname, VertexKind::Lane, mid).ok_or_else(|| {
+                    None => city.add(lname, VertexKind::Lane, place).ok_or_else(|| {
                         at(
                             road.name.span(),
                             format!("too many vertices (the limit is {})", Vertex::LIMIT),
@@ -626,9 +634,11 @@ impl Mission {
             city.add_edge(to, r);
             city.add_edge(r, from);
             let lots = road.lots.as_ref();
-            for (lane_v, names) in
-                [(l, lots.and_then(|x| x.l.as_ref())), (r, lots.and_then(|x| x.r.as_ref()))]
-            {
+            for (lane_v, names, dir) in [
+                (l, lots.and_then(|x| x.l.as_ref()), ends),
+                (r, lots.and_then(|x| x.r.as_ref()), ends.map(|(a, b)| (b, a))),
+            ] {
+                let lot_at = dir.map(|(a, b)| sim_hal::layout::lot_at(a, b, parallel));
                 for lot in names.into_iter().flatten() {
                     let v = match city.lookup(lot.get_ref()) {
                         Some(v) if city.kind(v) == VertexKind::Lot => v,
@@ -644,7 +654,7 @@ impl Mission {
                             ));
                         }
                         None => city
-                            .add(lot.get_ref().clone(), VertexKind::Lot, city.position(lane_v))
+                            .add(lot.get_ref().clone(), VertexKind::Lot, lot_at)
                             .ok_or_else(|| at(lot.span(), "too many vertices".into(), "here"))?,
                     };
                     city.add_edge(lane_v, v);
@@ -1137,8 +1147,12 @@ serves = ["H1"]
         assert!(m.city.has_move(v("R1r"), v("I1")));
         assert!(m.city.has_move(v("R1l"), v("P1")) && m.city.has_move(v("P1"), v("R1l")));
         assert!(!m.city.has_move(v("R1r"), v("P1")));
-        assert_eq!(m.city.position(v("R1l")), Some([1.0, 0.0]));
-        assert!((m.city.edge_length(v("I1"), v("R1l")) - 1.0).abs() < 1e-9);
+        // Lanes beside the road's middle, left of their direction of
+        // travel.
+        assert_eq!(m.city.position(v("R1l")), Some([1.0, 0.1]));
+        assert_eq!(m.city.position(v("R1r")), Some([1.0, -0.1]));
+        assert_eq!(m.city.position(v("P1")), None, "declared without one: the layout's");
+        assert!((m.city.edge_length(v("I1"), v("R1l")) - 1.01f64.sqrt()).abs() < 1e-9);
         assert_eq!(m.city.edge_length(v("P1"), v("P1")), 0.0);
         assert!(m.distribution.is_shared(m.alphabet.lookup("H1").unwrap()));
         assert!(m.comm[v("P1").index()], "default comm: where shared requests occur");

@@ -37,6 +37,7 @@ pub fn city_spec(mission: &Mission) -> WorldSpec {
                 comm: mission.comm[v.index()],
             })
             .collect(),
+        edges: edges(mission),
         requests: mission.alphabet.names().to_vec(),
         owners: mission
             .alphabet

@@ -17,6 +17,7 @@
 
 pub mod car;
 pub mod chassis;
+pub mod layout;
 #[cfg(feature = "zenoh")]
 pub mod net;
 pub mod node;

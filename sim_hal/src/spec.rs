@@ -24,7 +24,8 @@ pub struct VertexSpec {
     pub name: String,
     /// Its kind.
     pub kind: Kind,
-    /// Its position in metres, if known (others are laid out on a circle).
+    /// Its position in metres, if known (the others are laid out,
+    /// [`crate::layout`]).
     pub at: Option<[f64; 2]>,
     /// Robots at this vertex can talk to each other.
     pub comm: bool,
@@ -46,6 +47,9 @@ pub struct CarSpec {
 pub struct WorldSpec {
     /// The vertices, by index.
     pub vertices: Vec<VertexSpec>,
+    /// The directed edges between them (for the layout of the vertices
+    /// without positions, and the pictures).
+    pub edges: Vec<(u16, u16)>,
     /// The request names, by index.
     pub requests: Vec<String>,
     /// For each request, the indices of the cars that own it.

@@ -14,7 +14,6 @@
 
 use std::collections::HashMap;
 
-use nalgebra::{Point2, Vector2};
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
 use robot_fw::run::run_once;
@@ -241,32 +240,7 @@ impl std::fmt::Display for SimError {
 
 impl std::error::Error for SimError {}
 
-/// The positions of the vertices: the mission's, and a circle around them
-/// for the vertices without one.
-pub fn layout(spec: &WorldSpec) -> Vec<Point2<f64>> {
-    let known: Vec<Point2<f64>> =
-        spec.vertices.iter().filter_map(|v| v.at.map(|a| Point2::new(a[0], a[1]))).collect();
-    let center = if known.is_empty() {
-        Point2::origin()
-    } else {
-        let sum = known.iter().fold(Vector2::zeros(), |acc, p| acc + p.coords);
-        Point2::from(sum / known.len() as f64)
-    };
-    let radius = known.iter().map(|p| (p - center).norm()).fold(1.0, f64::max) * 1.5;
-    let missing = spec.vertices.iter().filter(|v| v.at.is_none()).count().max(1);
-    let mut k = 0;
-    spec.vertices
-        .iter()
-        .map(|v| match v.at {
-            Some(a) => Point2::new(a[0], a[1]),
-            None => {
-                let angle = std::f64::consts::TAU * k as f64 / missing as f64;
-                k += 1;
-                center + Vector2::new(angle.cos(), angle.sin()) * radius
-            }
-        })
-        .collect()
-}
+pub use crate::layout::layout;
 
 struct Car {
     io: CarIo,
