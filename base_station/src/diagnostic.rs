@@ -29,6 +29,9 @@ struct Inner {
     label: String,
     #[help]
     help: Option<String>,
+    /// The vertices of the city the error is about, by name (a picture of
+    /// the city marks them).
+    places: Vec<String>,
 }
 
 /// The 1-based line and column (in characters) of byte `offset` of `src`.
@@ -64,6 +67,7 @@ impl InputError {
             span: Some((span.start, span.end.saturating_sub(span.start)).into()),
             label: label.into(),
             help,
+            places: Vec::new(),
         }))
     }
 
@@ -88,6 +92,7 @@ impl InputError {
             span: None,
             label: String::new(),
             help: None,
+            places: Vec::new(),
         }))
     }
 
@@ -95,6 +100,17 @@ impl InputError {
     pub fn with_help(mut self, help: impl Into<String>) -> Self {
         self.0.help = Some(help.into());
         self
+    }
+
+    /// Names the vertices of the city the error is about.
+    pub fn with_places(mut self, places: impl IntoIterator<Item = String>) -> Self {
+        self.0.places.extend(places);
+        self
+    }
+
+    /// The vertices of the city the error is about, by name.
+    pub fn places(&self) -> &[String] {
+        &self.0.places
     }
 
     /// The message without its location.

@@ -446,6 +446,185 @@ pub struct Mission {
     pub distribution: Distribution,
 }
 
+/// The city of the mission text `src`, read from `path`, alone: what a
+/// picture of a mission whose requests or robots are wrong shows, with the
+/// error's places ([`InputError::places`]) marked.
+///
+/// # Errors
+/// A TOML error or an inconsistent city (as for [`Mission::load`]).
+pub fn city_of(path: &Path, src: &str) -> Result<City, InputError> {
+    #[derive(Deserialize)]
+    struct CityOnly {
+        city: Option<RawCity>,
+    }
+    let raw = || -> Result<CityOnly, InputError> {
+        toml::from_str(src).map_err(|e| toml_error(path, src, &e))
+    };
+    match parse_city(path, src, raw()?.city) {
+        Ok(city) => Ok(city),
+        // A road or an edge is wrong: the declared vertices alone.
+        Err(e) => {
+            let bare = raw()?.city.map(|c| RawCity { road: None, edges: None, ..c });
+            parse_city(path, src, bare).map_err(|_| e)
+        }
+    }
+}
+
+/// The city of a mission file (`[city]`): declared vertices, then roads'
+/// lanes and lots, then edges.
+fn parse_city(path: &Path, src: &str, raw_city: Option<RawCity>) -> Result<City, InputError> {
+    let at = |span: Range<usize>, msg: String, label: &str| {
+        InputError::at(path, src, span, msg, label, None)
+    };
+    // The city: declared vertices, then roads' lanes and lots, then edges.
+    let mut city = City::default();
+    let raw_city = raw_city.ok_or_else(|| {
+        InputError::file(path, "the mission has no [city] (vertices and edges)").with_help(
+            "declare the vertices under [city.vertices] and the edges in [city] edges = [...]",
+        )
+    })?;
+    for (name, v) in raw_city.vertices.iter().flatten() {
+        if name.get_ref().is_empty() {
+            return Err(at(name.span(), "a vertex name cannot be empty".into(), "here"));
+        }
+        if let Some(xy) = v.get_ref().at {
+            if xy.iter().any(|c| !c.is_finite() || c.abs() > MAX_COORDINATE) {
+                return Err(at(
+                    v.span(),
+                    format!(
+                        "vertex `{}` is at [{}, {}]: coordinates are finite numbers of metres, at most {MAX_COORDINATE:e} from the origin",
+                        name.get_ref(),
+                        xy[0],
+                        xy[1]
+                    ),
+                    "here",
+                ));
+            }
+        }
+        city.add(name.get_ref().clone(), v.get_ref().kind, v.get_ref().at).ok_or_else(|| {
+            at(name.span(), format!("too many vertices (the limit is {})", Vertex::LIMIT), "here")
+        })?;
+    }
+    let mut road_names = HashMap::new();
+    let mut roads_between: Vec<(Vertex, Vertex)> = Vec::new();
+    for road in raw_city.road.iter().flatten() {
+        let rname = road.name.get_ref();
+        if road_names.insert(rname.clone(), ()).is_some() {
+            return Err(at(
+                road.name.span(),
+                format!("road `{rname}` is declared twice"),
+                "declared again here",
+            ));
+        }
+        let end = |s: &Spanned<String>| -> Result<Vertex, InputError> {
+            let v = city.lookup(s.get_ref()).ok_or_else(|| {
+                at(
+                    s.span(),
+                    format!("road `{rname}` ends at unknown vertex `{}`", s.get_ref()),
+                    "not a vertex of the city",
+                )
+            })?;
+            if city.kind(v) != VertexKind::Intersection {
+                return Err(at(
+                    s.span(),
+                    format!(
+                        "road `{rname}` ends at `{}`, a {}, not an intersection",
+                        s.get_ref(),
+                        city.kind(v).name()
+                    ),
+                    "roads join intersections",
+                )
+                .with_places([s.get_ref().clone()]));
+            }
+            Ok(v)
+        };
+        let (from, to) = (end(&road.from)?, end(&road.to)?);
+        // Lanes and lots the road creates go beside it, as the
+        // simulator lays out those of roads whose ends have no
+        // position (`sim_hal::layout`).
+        let ends = match (city.position(from), city.position(to)) {
+            (Some(a), Some(b)) if from != to => Some((a, b)),
+            _ => None,
+        };
+        // The roads between these two intersections before this one.
+        let pair = (from.min(to), from.max(to));
+        let parallel = roads_between.iter().filter(|&&p| p == pair).count();
+        roads_between.push(pair);
+        let mut lane = |suffix: &str| -> Result<Vertex, InputError> {
+            let dir = |(a, b)| if suffix == "l" { (a, b) } else { (b, a) };
+            let place = ends.map(dir).map(|(a, b)| sim_hal::layout::lane_at(a, b, parallel));
+            let lname = format!("{rname}{suffix}");
+            match city.lookup(&lname) {
+                Some(v) if city.kind(v) == VertexKind::Lane => Ok(v),
+                Some(v) => Err(at(
+                    road.name.span(),
+                    format!(
+                        "road `{rname}` needs lane `{lname}`, but `{lname}` is a {}",
+                        city.kind(v).name()
+                    ),
+                    "this road",
+                )
+                .with_places([lname.clone()])),
+                None => city.add(lname, VertexKind::Lane, place).ok_or_else(|| {
+                    at(
+                        road.name.span(),
+                        format!("too many vertices (the limit is {})", Vertex::LIMIT),
+                        "here",
+                    )
+                }),
+            }
+        };
+        let (l, r) = (lane("l")?, lane("r")?);
+        city.add_edge(from, l);
+        city.add_edge(l, to);
+        city.add_edge(to, r);
+        city.add_edge(r, from);
+        let lots = road.lots.as_ref();
+        for (lane_v, names, dir) in [
+            (l, lots.and_then(|x| x.l.as_ref()), ends),
+            (r, lots.and_then(|x| x.r.as_ref()), ends.map(|(a, b)| (b, a))),
+        ] {
+            let lot_at = dir.map(|(a, b)| sim_hal::layout::lot_at(a, b, parallel));
+            for lot in names.into_iter().flatten() {
+                let v = match city.lookup(lot.get_ref()) {
+                    Some(v) if city.kind(v) == VertexKind::Lot => v,
+                    Some(v) => {
+                        return Err(at(
+                            lot.span(),
+                            format!("`{}` is a {}, not a lot", lot.get_ref(), city.kind(v).name()),
+                            "lots hang off lanes",
+                        )
+                        .with_places([lot.get_ref().clone()]));
+                    }
+                    None => city
+                        .add(lot.get_ref().clone(), VertexKind::Lot, lot_at)
+                        .ok_or_else(|| at(lot.span(), "too many vertices".into(), "here"))?,
+                };
+                city.add_edge(lane_v, v);
+                city.add_edge(v, lane_v);
+            }
+        }
+    }
+    for (u, v) in raw_city.edges.iter().flatten() {
+        let get = |s: &Spanned<String>| {
+            city.lookup(s.get_ref()).ok_or_else(|| {
+                at(
+                    s.span(),
+                    format!("edge names unknown vertex `{}`", s.get_ref()),
+                    "not a vertex of the city",
+                )
+            })
+        };
+        let (a, b) = (get(u)?, get(v)?);
+        city.add_edge(a, b);
+    }
+    city.finish_edges();
+    if city.is_empty() {
+        return Err(InputError::file(path, "the city has no vertices"));
+    }
+    Ok(city)
+}
+
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawFull {
@@ -526,159 +705,7 @@ impl Mission {
             InputError::at(path, &src, span, msg, label, None)
         };
 
-        // The city: declared vertices, then roads' lanes and lots, then edges.
-        let mut city = City::default();
-        let raw_city = raw.city.ok_or_else(|| {
-            InputError::file(path, "the mission has no [city] (vertices and edges)").with_help(
-                "declare the vertices under [city.vertices] and the edges in [city] edges = [...]",
-            )
-        })?;
-        for (name, v) in raw_city.vertices.iter().flatten() {
-            if name.get_ref().is_empty() {
-                return Err(at(name.span(), "a vertex name cannot be empty".into(), "here"));
-            }
-            if let Some(xy) = v.get_ref().at {
-                if xy.iter().any(|c| !c.is_finite() || c.abs() > MAX_COORDINATE) {
-                    return Err(at(
-                        v.span(),
-                        format!(
-                            "vertex `{}` is at [{}, {}]: coordinates are finite numbers of metres, at most {MAX_COORDINATE:e} from the origin",
-                            name.get_ref(),
-                            xy[0],
-                            xy[1]
-                        ),
-                        "here",
-                    ));
-                }
-            }
-            city.add(name.get_ref().clone(), v.get_ref().kind, v.get_ref().at).ok_or_else(
-                || {
-                    at(
-                        name.span(),
-                        format!("too many vertices (the limit is {})", Vertex::LIMIT),
-                        "here",
-                    )
-                },
-            )?;
-        }
-        let mut road_names = HashMap::new();
-        let mut roads_between: Vec<(Vertex, Vertex)> = Vec::new();
-        for road in raw_city.road.iter().flatten() {
-            let rname = road.name.get_ref();
-            if road_names.insert(rname.clone(), ()).is_some() {
-                return Err(at(
-                    road.name.span(),
-                    format!("road `{rname}` is declared twice"),
-                    "declared again here",
-                ));
-            }
-            let end = |s: &Spanned<String>| -> Result<Vertex, InputError> {
-                let v = city.lookup(s.get_ref()).ok_or_else(|| {
-                    at(
-                        s.span(),
-                        format!("road `{rname}` ends at unknown vertex `{}`", s.get_ref()),
-                        "not a vertex of the city",
-                    )
-                })?;
-                if city.kind(v) != VertexKind::Intersection {
-                    return Err(at(
-                        s.span(),
-                        format!(
-                            "road `{rname}` ends at `{}`, a {}, not an intersection",
-                            s.get_ref(),
-                            city.kind(v).name()
-                        ),
-                        "roads join intersections",
-                    ));
-                }
-                Ok(v)
-            };
-            let (from, to) = (end(&road.from)?, end(&road.to)?);
-            // Lanes and lots the road creates go beside it, as the
-            // simulator lays out those of roads whose ends have no
-            // position (`sim_hal::layout`).
-            let ends = match (city.position(from), city.position(to)) {
-                (Some(a), Some(b)) if from != to => Some((a, b)),
-                _ => None,
-            };
-            // The roads between these two intersections before this one.
-            let pair = (from.min(to), from.max(to));
-            let parallel = roads_between.iter().filter(|&&p| p == pair).count();
-            roads_between.push(pair);
-            let mut lane = |suffix: &str| -> Result<Vertex, InputError> {
-                let dir = |(a, b)| if suffix == "l" { (a, b) } else { (b, a) };
-                let place = ends.map(dir).map(|(a, b)| sim_hal::layout::lane_at(a, b, parallel));
-                let lname = format!("{rname}{suffix}");
-                match city.lookup(&lname) {
-                    Some(v) if city.kind(v) == VertexKind::Lane => Ok(v),
-                    Some(v) => Err(at(
-                        road.name.span(),
-                        format!(
-                            "road `{rname}` needs lane `{lname}`, but `{lname}` is a {}",
-                            city.kind(v).name()
-                        ),
-                        "this road",
-                    )),
-                    None => city.add(lname, VertexKind::Lane, place).ok_or_else(|| {
-                        at(
-                            road.name.span(),
-                            format!("too many vertices (the limit is {})", Vertex::LIMIT),
-                            "here",
-                        )
-                    }),
-                }
-            };
-            let (l, r) = (lane("l")?, lane("r")?);
-            city.add_edge(from, l);
-            city.add_edge(l, to);
-            city.add_edge(to, r);
-            city.add_edge(r, from);
-            let lots = road.lots.as_ref();
-            for (lane_v, names, dir) in [
-                (l, lots.and_then(|x| x.l.as_ref()), ends),
-                (r, lots.and_then(|x| x.r.as_ref()), ends.map(|(a, b)| (b, a))),
-            ] {
-                let lot_at = dir.map(|(a, b)| sim_hal::layout::lot_at(a, b, parallel));
-                for lot in names.into_iter().flatten() {
-                    let v = match city.lookup(lot.get_ref()) {
-                        Some(v) if city.kind(v) == VertexKind::Lot => v,
-                        Some(v) => {
-                            return Err(at(
-                                lot.span(),
-                                format!(
-                                    "`{}` is a {}, not a lot",
-                                    lot.get_ref(),
-                                    city.kind(v).name()
-                                ),
-                                "lots hang off lanes",
-                            ));
-                        }
-                        None => city
-                            .add(lot.get_ref().clone(), VertexKind::Lot, lot_at)
-                            .ok_or_else(|| at(lot.span(), "too many vertices".into(), "here"))?,
-                    };
-                    city.add_edge(lane_v, v);
-                    city.add_edge(v, lane_v);
-                }
-            }
-        }
-        for (u, v) in raw_city.edges.iter().flatten() {
-            let get = |s: &Spanned<String>| {
-                city.lookup(s.get_ref()).ok_or_else(|| {
-                    at(
-                        s.span(),
-                        format!("edge names unknown vertex `{}`", s.get_ref()),
-                        "not a vertex of the city",
-                    )
-                })
-            };
-            let (a, b) = (get(u)?, get(v)?);
-            city.add_edge(a, b);
-        }
-        city.finish_edges();
-        if city.is_empty() {
-            return Err(InputError::file(path, "the city has no vertices"));
-        }
+        let city = parse_city(path, &src, raw.city)?;
         let vertex = |s: &Spanned<String>, what: &str| {
             city.lookup(s.get_ref()).ok_or_else(|| {
                 at(
@@ -827,7 +854,8 @@ impl Mission {
                             a.get_ref()
                         ),
                         "the start vertex",
-                    ));
+                    )
+                    .with_places([a.get_ref().clone()]));
                 }
                 avoid[v.index()] = true;
             }
@@ -943,7 +971,8 @@ impl Mission {
                     format!("request `{}` is served by no robot", alphabet.name(s)),
                     "declared here",
                 )
-                .with_help("add it to the `serves` list of a robot that can do it"));
+                .with_help("add it to the `serves` list of a robot that can do it")
+                .with_places(locations[s.index()].iter().map(|&v| city.name(v).to_owned())));
             }
             Err(e) => return Err(InputError::file(path, e.to_string())),
         };
@@ -975,7 +1004,8 @@ impl Mission {
                     ),
                     "shared request",
                 )
-                .with_help("add the vertex to [comm] at, or leave [comm] out"));
+                .with_help("add the vertex to [comm] at, or leave [comm] out")
+                .with_places([city.name(*v).to_owned()]));
             }
         }
 

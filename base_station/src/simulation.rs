@@ -21,23 +21,11 @@ pub fn world_spec(mission: &Mission, s: &Synthesis) -> WorldSpec {
 /// requests, their owners and where each car starts (no tables, mission
 /// hash 0). A car process builds its world from this.
 pub fn city_spec(mission: &Mission) -> WorldSpec {
-    let city = &mission.city;
+    let mut spec = city_alone_spec(&mission.city);
+    for (v, comm) in spec.vertices.iter_mut().zip(&mission.comm) {
+        v.comm = *comm;
+    }
     WorldSpec {
-        vertices: city
-            .vertices()
-            .map(|v| VertexSpec {
-                name: city.name(v).to_owned(),
-                kind: match city.kind(v) {
-                    VertexKind::Intersection => Kind::Intersection,
-                    VertexKind::Lane => Kind::Lane,
-                    VertexKind::Lot => Kind::Lot,
-                    VertexKind::Region => Kind::Region,
-                },
-                at: city.position(v),
-                comm: mission.comm[v.index()],
-            })
-            .collect(),
-        edges: edges(mission),
         requests: mission.alphabet.names().to_vec(),
         owners: mission
             .alphabet
@@ -50,12 +38,43 @@ pub fn city_spec(mission: &Mission) -> WorldSpec {
             .iter()
             .map(|r| CarSpec { name: r.name.clone(), start: r.start.to_u16(), table: Vec::new() })
             .collect(),
+        ..spec
+    }
+}
+
+/// The simulator's view of a city alone: its vertices and edges, nobody
+/// in it (what `city` draws of a mission whose other parts are wrong).
+pub fn city_alone_spec(city: &crate::mission::City) -> WorldSpec {
+    WorldSpec {
+        vertices: city
+            .vertices()
+            .map(|v| VertexSpec {
+                name: city.name(v).to_owned(),
+                kind: match city.kind(v) {
+                    VertexKind::Intersection => Kind::Intersection,
+                    VertexKind::Lane => Kind::Lane,
+                    VertexKind::Lot => Kind::Lot,
+                    VertexKind::Region => Kind::Region,
+                },
+                at: city.position(v),
+                comm: false,
+            })
+            .collect(),
+        edges: city_edges(city),
+        requests: Vec::new(),
+        owners: Vec::new(),
+        plan_hash: 0,
+        cars: Vec::new(),
     }
 }
 
 /// The directed edges of the city, for drawing.
 pub fn edges(mission: &Mission) -> Vec<(u16, u16)> {
-    let city = &mission.city;
+    city_edges(&mission.city)
+}
+
+/// The directed edges of `city`.
+fn city_edges(city: &crate::mission::City) -> Vec<(u16, u16)> {
     city.vertices()
         .flat_map(|u| city.successors(u).iter().map(move |v| (u.to_u16(), v.to_u16())))
         .collect()

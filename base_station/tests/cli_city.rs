@@ -104,6 +104,74 @@ fn a_bad_mission_is_located_and_nothing_is_drawn() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A mission error about places of the city: the error located in the
+/// file (exit 2) and, on the picture of the city alone, the places ringed
+/// in red with the error beside them; for a wrong road, the declared
+/// vertices alone.
+#[test]
+fn a_mission_error_points_at_its_place_on_the_map() {
+    let src = std::fs::read_to_string(example("rule_city/mission.toml")).unwrap();
+    let cases = [
+        (
+            src.replacen("start = \"R2l\"\n", "start = \"R2l\"\navoid = [\"R2l\"]\n", 1),
+            "R2l",
+            "robot `C1` starts at `R2l`, which its avoid list forbids",
+        ),
+        (
+            src.replacen(
+                "at = [\"P1\", \"P2\", \"P3\", \"P4\", \"P5\"]",
+                "at = [\"P1\", \"P2\", \"P3\", \"P5\"]",
+                1,
+            ),
+            "P4",
+            "request `H1` is shared, but it occurs at `P4`, where robots cannot communicate",
+        ),
+        (
+            src.replacen("from = \"I3\"\nto = \"I2\"", "from = \"P3\"\nto = \"I2\"", 1),
+            "P3",
+            "road `R4` ends at `P3`, a lot, not an intersection",
+        ),
+    ];
+    for (k, (text, place, message)) in cases.iter().enumerate() {
+        let dir = scratch_dir("city", &format!("place{k}"));
+        let m = dir.join("mission.toml");
+        std::fs::write(&m, text).unwrap();
+        let (svg, html) = (dir.join("city.svg"), dir.join("city.html"));
+        let o = rule_station(&[
+            "city",
+            m.to_str().unwrap(),
+            "--svg",
+            svg.to_str().unwrap(),
+            "--html",
+            html.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        let err = stderr(&o);
+        assert!(err.contains(message) && err.contains("mission.toml:"), "{err}");
+        let drawing = std::fs::read_to_string(&svg).expect("the map of the city");
+        let rings: Vec<&str> =
+            drawing.lines().filter(|l| l.starts_with(r#"<circle class="error""#)).collect();
+        assert_eq!(rings.len(), 1, "{drawing}");
+        assert!(rings[0].contains(&format!(r#"data-vertex="{place}""#)), "{}", rings[0]);
+        assert!(drawing.contains(message), "the error beside its place");
+        // The title is the located error, line and column as on stderr.
+        let path = m.to_str().unwrap();
+        let located = err.lines().find(|l| l.contains(message)).unwrap();
+        let at = located.split(path).nth(1).and_then(|r| r.split(": ").next()).unwrap();
+        assert!(at.starts_with(':') && at[1..].contains(':'), "line and column: {located}");
+        let title = format!("<title>{}{at}: {}", sim_hal_escape(path), sim_hal_escape(message));
+        assert!(drawing.contains(&title), "{title}\n{drawing}");
+        let page = std::fs::read_to_string(&html).unwrap();
+        assert!(page.contains(rings[0]));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+/// `t` as the pictures escape it.
+fn sim_hal_escape(t: &str) -> String {
+    t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+}
+
 #[test]
 fn the_html_page_holds_the_picture_and_lists_what_it_marks() {
     let dir = scratch_dir("city", "html");

@@ -163,6 +163,9 @@ pub struct CityNotes {
     pub requests: Vec<(u16, String)>,
     /// Car `.0` may not enter vertex `.1`.
     pub avoid: Vec<(usize, u16)>,
+    /// A vertex the mission's error is about, with the error: ringed in
+    /// red, the error beside the first.
+    pub errors: Vec<(u16, String)>,
 }
 
 /// A mission before any plan: the city (vertices by kind, roads, the
@@ -221,6 +224,23 @@ fn city_marks(
             x - 6.0 + d,
             y - 6.0 + d
         );
+    }
+    for (k, (v, error)) in notes.errors.iter().enumerate() {
+        let (x, y) = at(*v);
+        let _ = writeln!(
+            *s,
+            r##"<circle class="error" data-vertex="{}" cx="{x:.1}" cy="{y:.1}" r="17" fill="none" stroke="#d00" stroke-width="4"/>"##,
+            escape(vertex_name(spec, *v))
+        );
+        if k == 0 {
+            let _ = writeln!(
+                *s,
+                r##"<text class="error" x="{:.1}" y="{:.1}" fill="#d00" font-weight="bold" font-size="13">{}</text>"##,
+                x + 20.0,
+                y - 12.0,
+                escape(error)
+            );
+        }
     }
     for (k, (name, path)) in cars.iter().enumerate() {
         if let Some(&v) = path.first() {

@@ -16,7 +16,13 @@ use crate::simulation::{notes, owners, requests};
 /// # Errors
 /// A bad mission (exit 2, located) or a file that cannot be written.
 pub fn run(args: &CityArgs) -> Result<ExitCode, CliError> {
-    let mission = Mission::load(&args.mission)?;
+    let mission = match Mission::load(&args.mission) {
+        Ok(m) => m,
+        Err(e) => {
+            draw_error(args, &e);
+            return Err(e.into());
+        }
+    };
     let spec = crate::simulation::city_spec(&mission);
     let notes = notes(&mission);
     let city = &mission.city;
@@ -43,6 +49,41 @@ pub fn run(args: &CityArgs) -> Result<ExitCode, CliError> {
     }
     println!("{summary}");
     Ok(ExitCode::SUCCESS)
+}
+
+/// The city of a mission with an error about places of it
+/// ([`InputError::places`]): the city alone (its vertices and roads, or its
+/// declared vertices when a road is wrong), the places ringed in red and
+/// the error beside them, under the error as the title. Nothing is drawn
+/// for an error about no place, or when even the vertices do not parse.
+fn draw_error(args: &CityArgs, e: &InputError) {
+    if e.places().is_empty() {
+        return;
+    }
+    let Ok(src) = std::fs::read_to_string(&args.mission) else { return };
+    let Ok(city) = crate::mission::city_of(&args.mission, &src) else { return };
+    let spec = crate::simulation::city_alone_spec(&city);
+    let mut notes = sim_hal::svg::CityNotes::default();
+    for place in e.places() {
+        if let Some(v) = city.lookup(place) {
+            notes.errors.push((v.to_u16(), e.message().to_owned()));
+        }
+    }
+    if notes.errors.is_empty() {
+        return;
+    }
+    let title = format!("{e} (the place is ringed in red)");
+    let svg = sim_hal::svg::draw_city(&spec, &spec.edges, &title, &notes);
+    if let Some(path) = &args.svg {
+        let _ = write(path, &svg);
+    }
+    if let Some(path) = &args.html {
+        let page = format!(
+            "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>{t}</title>\n</head>\n<body>\n<h1>{t}</h1>\n{svg}</body>\n</html>\n",
+            t = sim_hal::svg::escape(&title)
+        );
+        let _ = write(path, &page);
+    }
 }
 
 /// Writes `text` to `path`, its directory made first.
