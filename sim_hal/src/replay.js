@@ -63,6 +63,29 @@
     return { f, g };
   }).filter(Boolean);
 
+  // Radio losses: at each vertex where frames were lost, how many so far.
+  const lossAt = {};
+  for (const [, v] of run.losses) {
+    if (lossAt[v] || !V[byName[v]]) continue;
+    const p = V[byName[v]];
+    const g = mk('g', { class: 'loss future', 'data-vertex': v }, live);
+    const text = mk('text', { x: p.x - 14, y: p.y + 4, 'text-anchor': 'end', fill: '#d00', 'font-size': 11, 'font-weight': 'bold', stroke: '#fff', 'stroke-width': 3, 'paint-order': 'stroke' }, g);
+    lossAt[v] = { g, text, shown: -1 };
+  }
+  function drawLosses(t) {
+    const sums = {};
+    const n = lastAt(run.losses, t, (x) => x[0]) + 1;
+    for (let i = 0; i < n; i++) sums[run.losses[i][1]] = (sums[run.losses[i][1]] || 0) + run.losses[i][2];
+    for (const v in lossAt) {
+      const x = lossAt[v], k = sums[v] || 0;
+      if (k === x.shown) continue;
+      x.shown = k;
+      x.g.classList.toggle('future', k === 0);
+      x.g.dataset.lost = k;
+      x.text.textContent = `${k} lost`;
+    }
+  }
+
   // The cars: a dot in the car's colour, offset a little by its index so
   // that cars at one place stay apart, its name beside it for small teams.
   const many = run.cars.length > 16;
@@ -237,7 +260,9 @@
   // (full), meetings as diamonds, faults as red crosses; a cursor at `now`.
   const tl = document.getElementById('timeline');
   const W = Math.max(600, tl.parentElement.clientWidth - 4), left = 60, rh = Math.max(4, Math.min(14, 420 / Math.max(1, run.cars.length)));
-  const H = 20 + rh * run.cars.length + 6;
+  // A row per car, and one for the radio's losses.
+  const lossRow = 18 + rh * run.cars.length;
+  const H = lossRow + (run.losses.length ? rh + 4 : 0) + 6;
   tl.setAttribute('viewBox', `0 0 ${W} ${H}`);
   tl.setAttribute('height', H);
   const tx = (t) => left + (W - left - 10) * Math.min(1, t / end);
@@ -275,6 +300,13 @@
   }
   // The cursor: an element of its own over the timeline, moved without
   // repainting it.
+  if (run.losses.length) {
+    if (rh >= 9) mk('text', { x: 4, y: lossRow + rh - 3, fill: '#d00' }, tl).textContent = 'lost';
+    for (const [t, v, k] of run.losses) {
+      const tick = mk('path', { class: 'loss', d: `M${tx(t)},${lossRow + 1} v${rh - 2}`, stroke: '#d00', 'stroke-width': 1.5 }, tl);
+      mk('title', {}, tick).textContent = `${k} radio cop${k === 1 ? 'y' : 'ies'} lost at ${v}, ${fmt(t)}`;
+    }
+  }
   const cursor = document.getElementById('cursor');
   const placeCursor = (t) => { cursor.style.left = (100 * tx(t) / W).toFixed(2) + '%'; };
 
@@ -289,14 +321,15 @@
     [(y) => mk('circle', { cx: 10, cy: y - 4, r: 9, fill: 'none', stroke: '#2a7', 'stroke-dasharray': '3,2' }), 'robots here can talk (wait-and-leave)'],
     [(y) => mk('text', { x: 2, y, fill: '#06c', 'font-weight': 'bold' }), 'a request where it occurs, and who serves it'],
     [(y) => mk('path', { d: `M2,${y - 10} l14,14 m0,-14 l-14,14`, stroke: '#d00', 'stroke-width': 3 }), 'a fault, a deadlock or a safety violation'],
+    [(y) => mk('text', { x: 0, y, fill: '#d00', 'font-weight': 'bold' }), 'radio copies lost at that place so far'],
     [(y) => mk('rect', { x: 2, y: y - 9, width: 16, height: 9, fill: '#1f77b4', opacity: 0.25 }), 'timeline: waiting at a meeting; full: serving'],
   ];
   rowsLegend.forEach(([draw, what], i) => {
     const y = 16 + i * 20;
     const e = draw(y);
-    if (e.tagName === 'text') e.textContent = 'L1';
+    if (e.tagName === 'text') e.textContent = e.getAttribute('fill') === '#d00' ? '3 lost' : 'L1';
     lg.appendChild(e);
-    mk('text', { x: 30, y, fill: '#222' }, lg).textContent = what;
+    mk('text', { x: 44, y, fill: '#222' }, lg).textContent = what;
   });
 
   // Time, controls, frames.
@@ -327,6 +360,7 @@
     if (panel) {
       drawEvents(now);
       drawWord(now, ended);
+      drawLosses(now);
     }
     placeCursor(now);
     slider.value = now;

@@ -183,6 +183,8 @@ fn run_json(spec: &WorldSpec, report: &SimReport, j: &Judgement, px: &[(f64, f64
             round(t), s.sent, s.delivered, s.lost, s.duplicated, s.out_of_range
         ])).collect::<Vec<_>>(),
         "refused": report.bad_frames,
+        "losses": losses(report).iter().map(|&(t, v, n)| json!([round(t), vname(v), n]))
+            .collect::<Vec<_>>(),
         "lights": {
             "cycle_ms": report.lights.cycle_ms,
             "phase_ms": report.lights.phase_ms,
@@ -270,6 +272,20 @@ fn faults(spec: &WorldSpec, report: &SimReport) -> Vec<Value> {
         }
     }
     out.sort_by(|a, b| a["t"].as_f64().unwrap_or(0.0).total_cmp(&b["t"].as_f64().unwrap_or(0.0)));
+    out
+}
+
+/// The radio's losses, a second at a time: `(t, vertex, copies lost)`,
+/// the copies lost at `vertex` from `t` on for up to a second (a meeting
+/// broadcasts every 200 ms; a page needs no more detail).
+fn losses(report: &SimReport) -> Vec<(f64, u16, u64)> {
+    let mut out: Vec<(f64, u16, u64)> = Vec::new();
+    for &(t, v, _, n) in &report.losses {
+        match out.iter_mut().rev().find(|x| x.1 == v) {
+            Some(x) if t < x.0 + 1.0 => x.2 += n,
+            _ => out.push((t, v, n)),
+        }
+    }
     out
 }
 

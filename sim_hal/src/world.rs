@@ -171,6 +171,9 @@ pub struct SimReport {
     pub radio: Vec<(f64, MessageStats)>,
     /// The traffic lights' timing.
     pub lights: Lights,
+    /// Radio frames lost: when, at which vertex, sent by which car, and how
+    /// many copies of the frame were lost.
+    pub losses: Vec<(f64, u16, usize, u64)>,
     /// The car that ran on the emulated microcontroller, if any.
     pub qemu: Option<QemuReport>,
 }
@@ -320,6 +323,7 @@ pub fn simulate_hil(
         green_for_axis(&pos, v, from, lights.east_west_green(v, t))
     };
     let mut radio: Vec<(f64, MessageStats)> = Vec::new();
+    let mut losses: Vec<(f64, u16, usize, u64)> = Vec::new();
     // The emulated car's step, as its progress reports tell it.
     let mut board_step: Vec<Option<u16>> = vec![None; cars.len()];
 
@@ -497,6 +501,7 @@ pub fn simulate_hil(
                     air.stats.out_of_range += 1;
                     continue;
                 }
+                let lost = air.stats.lost;
                 air.broadcast(
                     &mut rng,
                     now,
@@ -506,6 +511,9 @@ pub fn simulate_hil(
                     config.dup,
                     config.max_delay.total_millis(),
                 );
+                if air.stats.lost > lost {
+                    losses.push((now as f64 / 1000.0, at, i, air.stats.lost - lost));
+                }
             }
         }
         // 6. The replay's record: each car's moment, the radio's counts.
@@ -561,6 +569,7 @@ pub fn simulate_hil(
         positions: pos.iter().map(|p| [p.x, p.y]).collect(),
         radio,
         lights,
+        losses,
         qemu,
     })
 }

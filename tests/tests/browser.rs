@@ -125,6 +125,8 @@ impl Browser {
               listed: q('#marks li:not(.future)').length,
               faults: q('.map g.fault:not(.future)').map((g) => g.dataset.kind + ':' + g.dataset.car),
               faultRows: q('#faults li[data-kind]:not(.future)').length,
+              lost: q('.map g.loss:not(.future)').reduce((n, g) => n + Number(g.dataset.lost), 0),
+              lossTicks: q('#timeline path.loss').length,
               rows: q('#cars tbody tr').length,
             };"#,
             vec![],
@@ -297,6 +299,7 @@ fn a_deadlocked_run_shows_its_faults_on_the_map() {
         let page = replay_page(&mission, &s, &spec, &report, "rule-city with a deaf radio");
         let b = Browser::start("deadlock").await;
         b.open("rule_city-deadlock", &page, "").await;
+        assert_eq!(b.at(0.0).await["lost"], 0);
         let before = b.at(report.makespan - 1.0).await;
         assert_eq!(before["faults"], json!([]), "{before}");
         let end = b.at(report.makespan).await;
@@ -319,6 +322,10 @@ fn a_deadlocked_run_shows_its_faults_on_the_map() {
         assert_eq!(end["faultRows"], stuck.len());
         assert_eq!(end["verdict"], "deadlock");
         assert_eq!(end["accepting"], "false");
+        // Every copy the radio lost is counted where it was lost.
+        assert!(report.messages.lost > 0);
+        assert_eq!(end["lost"], report.messages.lost, "{end}");
+        assert!(end["lossTicks"].as_u64().unwrap() > 0);
         b.screenshot("replay-deadlock").await;
         b.close().await;
     });
