@@ -189,6 +189,7 @@ pub fn monitor(
     opts: &MonitorOptions,
     gone: &[bool],
     out: &mut dyn FnMut(&str),
+    mut web: Option<&mut crate::web::Live>,
 ) -> Result<Ended, NetError> {
     let zerr = |what: &'static str| move |e: zenoh::Error| NetError(format!("{what}: {e}"));
     let keys = &d.keys;
@@ -236,6 +237,9 @@ pub fn monitor(
             judge.handle(now_us(), Input::Replan { bytes: &s.payload().to_bytes() });
         }
         judge.tick(now_us());
+        if let Some(w) = web.as_deref_mut() {
+            w.observe(d, &judge, now_us(), false);
+        }
         while let Some(o) = judge.poll_output() {
             match o {
                 Output::Log(line) => out(&line),
@@ -258,12 +262,25 @@ pub fn monitor(
                     judge.handle(now_us(), Input::Hello { robot, boot });
                 }
                 Output::Reflash(robot, resume) => {
+                    if let Some(w) = web.as_deref() {
+                        w.reflash(d, robot, &resume, now_us());
+                    }
                     let outcome = flash_one(d, session, robot, Some(resume), opts.flash_timeout)?;
                     judge.handle(now_us(), Input::Flashed { robot, outcome });
                 }
                 Output::NotReady(why) => return Err(NetError(why)),
-                Output::End(report) => return Ok(Ended::Report(report)),
-                Output::Replan(r) => return Ok(Ended::Replan(r)),
+                Output::End(report) => {
+                    if let Some(w) = web.as_deref_mut() {
+                        w.observe(d, &judge, now_us(), true);
+                    }
+                    return Ok(Ended::Report(report));
+                }
+                Output::Replan(r) => {
+                    if let Some(w) = web.as_deref_mut() {
+                        w.observe(d, &judge, now_us(), true);
+                    }
+                    return Ok(Ended::Replan(r));
+                }
             }
         }
         std::thread::sleep(Duration::from_millis(2));

@@ -22,7 +22,8 @@ use crate::task::Task;
 pub use crate::simulation::Verdict;
 
 mod judge;
-pub use judge::{Input, Judge, MonitorReport, Output, Replanning};
+pub mod view;
+pub use judge::{Input, Judge, MonitorReport, Output, Replanning, Seen};
 
 /// A compiled mission, ready to be flashed: the tables and what the
 /// station needs to watch them run.

@@ -32,3 +32,5 @@ pub mod mission;
 pub mod simulation;
 pub mod synthesis;
 pub mod task;
+#[cfg(feature = "web")]
+pub mod web;

@@ -1259,3 +1259,67 @@ fn rule_station_replan_checks_its_flags() {
         "{o:?}"
     );
 }
+
+/// `GET path` from the live view at `addr` (HTTP/1.0: the body ends with
+/// the connection); the status line and the body.
+fn http_get(addr: &str, path: &str) -> (String, String) {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(addr).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(120))).unwrap();
+    write!(s, "GET {path} HTTP/1.0\r\nHost: {addr}\r\n\r\n").unwrap();
+    let mut text = String::new();
+    s.read_to_string(&mut text).unwrap();
+    let (head, body) = text.split_once("\r\n\r\n").unwrap_or((&text, ""));
+    (head.lines().next().unwrap_or_default().to_owned(), body.to_owned())
+}
+
+/// `deploy --web 127.0.0.1:0`: the station says where its live view is;
+/// it serves the live page at `/`, nothing at other paths, and at
+/// `/events` the run as it goes, as server-sent events that end with the
+/// run: every car's steps, C2 down when it is killed and up when it comes
+/// back, its re-flash, the word the verdict gives, and the verdict.
+#[test]
+fn the_live_view_serves_the_page_and_the_run_as_it_goes() {
+    let mut s = Scene::new("20", &["--web", "127.0.0.1:0"], &[]);
+    let line = s.until(|l| l.starts_with("live view: http://"));
+    let addr = line.trim_start_matches("live view: http://").trim_end_matches('/').to_owned();
+    assert!(addr.starts_with("127.0.0.1:"), "{addr}");
+    let (status, page) = http_get(&addr, "/");
+    assert!(status.contains("200"), "{status}");
+    assert!(page.contains(r#""live":true"#) && page.contains("new EventSource('events')"));
+    let (status, _) = http_get(&addr, "/tables");
+    assert!(status.contains("404"), "{status}");
+    let stream = {
+        let addr = addr.clone();
+        std::thread::spawn(move || http_get(&addr, "/events"))
+    };
+    s.until(|l| l.contains("C2 step 3/"));
+    s.kill("C2");
+    s.until(|l| l.contains("C2 LOST"));
+    s.restart("C2");
+    let (v, log, procs) = s.verdict();
+    finish(procs);
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{log}");
+    let (status, body) = stream.join().unwrap();
+    assert!(status.contains("200"), "{status}");
+    let events: Vec<serde_json::Value> = body
+        .lines()
+        .filter_map(|l| l.strip_prefix("data: "))
+        .flat_map(|d| serde_json::from_str::<Vec<serde_json::Value>>(d).unwrap())
+        .collect();
+    let of = |kind: &str, car: &str| {
+        events.iter().filter(|e| e["kind"] == kind && e["car"] == car).count()
+    };
+    for car in ["C1", "C2"] {
+        assert!(of("reached", car) > 3, "{car}: {body}");
+        assert_eq!(of("done", car), 1, "{car}");
+    }
+    assert_eq!((of("down", "C2"), of("up", "C2"), of("reflash", "C2")), (1, 1, 1), "{body}");
+    assert_eq!(of("down", "C1"), 0);
+    let word: Vec<&serde_json::Value> =
+        events.iter().filter(|e| e["kind"] == "word").map(|e| &e["request"]).collect();
+    assert_eq!(word, v["word"].as_array().unwrap().iter().collect::<Vec<_>>(), "{body}");
+    let end = events.last().unwrap();
+    assert_eq!((&end["kind"], &end["verdict"]), (&"end".into(), &"satisfied".into()), "{end}");
+    assert!(events.iter().any(|e| e["kind"] == "light"));
+}

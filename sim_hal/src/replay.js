@@ -6,7 +6,8 @@
   const run = JSON.parse(document.getElementById('run').textContent);
   const NS = 'http://www.w3.org/2000/svg';
   const V = run.vertices;
-  const end = Math.max(run.makespan, 0.001);
+  // The run's end: its makespan, or for a live run the latest time heard.
+  let end = Math.max(run.makespan, 0.001);
   const map = document.querySelector('.map svg');
   const live = document.getElementById('live');
   const mk = (tag, attrs, parent) => {
@@ -44,7 +45,8 @@
     const ms = Math.floor(t * 1000);
     for (const l of lights) {
       const phase = run.lights.phase_ms[l.i] || 0;
-      const green = (ms + phase) % cycle < cycle / 2;
+      // A live run's lights are what the station last published.
+      const green = run.live ? liveLights[l.i] === true : (ms + phase) % cycle < cycle / 2;
       if (green === l.last) continue;
       l.last = green;
       l.ew.setAttribute('fill', green ? '#2a7' : '#d33');
@@ -53,15 +55,19 @@
     }
   }
 
+  const liveLights = {};
+
   // Faults on the map: a red cross where and when each happened.
-  const faultMarks = run.faults.map((f) => {
+  const faultMarks = [];
+  function addFaultMark(f) {
     const v = V[byName[f.vertex]];
-    if (!v) return null;
+    if (!v) return;
     const g = mk('g', { class: 'fault future', 'data-kind': f.kind, 'data-car': f.car, 'data-vertex': f.vertex }, live);
     mk('path', { d: `M${v.x - 9},${v.y - 9} l18,18 m0,-18 l-18,18`, stroke: '#d00', 'stroke-width': 4 }, g);
     mk('title', {}, g).textContent = `${fmt(f.t)}: ${f.what}`;
-    return { f, g };
-  }).filter(Boolean);
+    faultMarks.push({ f, g });
+  }
+  run.faults.forEach(addFaultMark);
 
   // Radio losses: at each vertex where frames were lost, how many so far.
   const lossAt = {};
@@ -154,6 +160,13 @@
         car.last = p.vertex;
         car.g.setAttribute('data-vertex', p.vertex);
       }
+      // A live run's car whose liveliness token is gone: shown down.
+      const down = (car.c.downs || []).some(([a, b]) => a <= t && (b === null || t < b));
+      if (down !== car.down) {
+        car.down = down;
+        car.g.classList.toggle('down', down);
+        car.g.dataset.down = String(down);
+      }
       if (!panel) continue;
       const m = p.m;
       const row = rows[car.k];
@@ -178,28 +191,50 @@
   const markList = document.getElementById('marks');
   const mapMarks = {};
   for (const g of document.querySelectorAll('.map svg.marks g.service, .map svg.marks g.meeting')) mapMarks[g.dataset.n] = g;
-  const marks = run.marks.map((m) => {
+  const marksLayer = document.querySelector('.map svg.marks');
+  const marks = [];
+  function markText(m) {
+    const who = m.meeting ? `meeting of ${m.cars.join(', ')}` : `by ${m.cars.join(', ')}`;
+    const until = m.end === null ? (run.live ? '' : ', never ended') : `-${m.end.toFixed(1)} s`;
+    return `${m.t.toFixed(1)}${until}: ${m.request} at ${m.vertex}, ${who}` + (m.waits ? ` (${m.waits})` : '');
+  }
+  function addMark(m) {
     const li = document.createElement('li');
     li.dataset.request = m.request;
     li.dataset.vertex = m.vertex;
     li.dataset.t = m.t;
     li.className = (m.meeting ? 'meeting' : 'service') + ' future';
-    const who = m.meeting ? `meeting of ${m.cars.join(', ')}` : `by ${m.cars.join(', ')}`;
-    const until = m.end === null ? ', never ended' : `-${m.end.toFixed(1)} s`;
-    li.textContent = `${m.t.toFixed(1)}${until}: ${m.request} at ${m.vertex}, ${who}` + (m.waits ? ` (${m.waits})` : '');
+    li.textContent = markText(m);
     markList.appendChild(li);
-    return { m, li, g: mapMarks[String(m.n)], shown: null };
-  });
+    let g = mapMarks[String(m.n)];
+    const v = V[byName[m.vertex]];
+    if (!g && v && marksLayer) {
+      // A live run's marker, drawn as the picture draws them.
+      const x = v.x - 18, y = v.y + 16 + 17 * marks.filter((o) => o.m.vertex === m.vertex).length;
+      g = mk('g', { class: (m.meeting ? 'meeting' : 'service') + ' future', 'data-n': m.n, 'data-request': m.request, 'data-vertex': m.vertex, 'data-t': m.t }, marksLayer);
+      const car = run.cars.find((c) => c.name === m.cars[0]);
+      if (m.meeting) mk('path', { d: `M${x},${y - 8} L${x + 8},${y} L${x},${y + 8} L${x - 8},${y} z`, fill: '#222' }, g);
+      else mk('circle', { cx: x, cy: y, r: 7, fill: car ? car.color : '#222' }, g);
+      mk('text', { x, y: y + 3, fill: '#fff', 'font-size': 9, 'text-anchor': 'middle' }, g).textContent = m.n;
+      mk('text', { x: x + 11, y: y + 4, fill: '#222' }, g).textContent = `${m.request} ${m.t.toFixed(1)} s`;
+    }
+    const x = { m, li, g, shown: null };
+    marks.push(x);
+    return x;
+  }
+  run.marks.forEach(addMark);
   const faultList = document.getElementById('faults');
-  const faultItems = run.faults.map((f) => {
+  const faultItems = [];
+  function addFaultItem(f) {
     const li = document.createElement('li');
     li.className = 'future';
     li.dataset.kind = f.kind;
     li.dataset.car = f.car;
     li.textContent = `${f.t.toFixed(1)} s: ${f.what}`;
     faultList.appendChild(li);
-    return { f, li };
-  });
+    faultItems.push({ f, li });
+  }
+  run.faults.forEach(addFaultItem);
   const noFault = faultList.querySelector('.none');
   let shownFaults = -1;
   function drawEvents(t) {
@@ -238,7 +273,7 @@
       stateEl.dataset.accepting = String(s.accepting);
     }
     const r = lastAt(run.radio, t, (x) => x[0]) + (ended ? 0.5 : 0);
-    if (r !== lastRadio) {
+    if (r !== lastRadio && !run.live) {
       lastRadio = r;
       const i = Math.floor(r);
       const x = i >= 0 ? run.radio[i] : [0, 0, 0, 0, 0, 0];
@@ -252,7 +287,9 @@
       verdictEl.textContent = `${run.verdict}: the task ${run.accepted ? 'accepts' : 'rejects'} the team's word; the run ${run.outcome === 'completed' ? 'completed' : 'ended in a ' + run.outcome} at ${fmt(run.makespan)}`;
     } else {
       delete verdictEl.dataset.verdict;
-      verdictEl.textContent = `running (the run ends at ${fmt(run.makespan)})`;
+      verdictEl.textContent = run.live
+        ? `live: ${fmt(end)} so far${run.ended ? ' (ended)' : ''}`
+        : `running (the run ends at ${fmt(run.makespan)})`;
     }
   }
 
@@ -266,6 +303,9 @@
   tl.setAttribute('viewBox', `0 0 ${W} ${H}`);
   tl.setAttribute('height', H);
   const tx = (t) => left + (W - left - 10) * Math.min(1, t / end);
+  // Draws the timeline (again, for a live run whose end moved).
+  function buildTimeline() {
+  tl.replaceChildren();
   for (let s = 0; s <= 10; s++) {
     const t = end * s / 10;
     mk('line', { x1: tx(t), x2: tx(t), y1: 14, y2: H, stroke: '#ddd' }, tl);
@@ -298,8 +338,6 @@
     const g = mk('path', { class: 'fault', d: `M${x - 4},${y} l8,${rh} m0,${-rh} l-8,${rh}`, stroke: '#d00', 'stroke-width': 2 }, tl);
     mk('title', {}, g).textContent = f.what;
   }
-  // The cursor: an element of its own over the timeline, moved without
-  // repainting it.
   if (run.losses.length) {
     if (rh >= 9) mk('text', { x: 4, y: lossRow + rh - 3, fill: '#d00' }, tl).textContent = 'lost';
     for (const [t, v, k] of run.losses) {
@@ -307,6 +345,10 @@
       mk('title', {}, tick).textContent = `${k} radio cop${k === 1 ? 'y' : 'ies'} lost at ${v}, ${fmt(t)}`;
     }
   }
+  }
+  buildTimeline();
+  // The cursor: an element of its own over the timeline, moved without
+  // repainting it.
   const cursor = document.getElementById('cursor');
   const placeCursor = (t) => { cursor.style.left = (100 * tx(t) / W).toFixed(2) + '%'; };
 
@@ -351,7 +393,7 @@
   let panelAt = -Infinity;
   function draw(t) {
     now = Math.max(0, Math.min(end, t));
-    const ended = now >= end;
+    const ended = now >= end && (!run.live || run.ended === true);
     const wall = performance.now();
     const panel = !playing || ended || wall - panelAt >= 100;
     if (panel) panelAt = wall;
@@ -398,8 +440,19 @@
     playing = false;
     play.textContent = 'play';
   }
-  play.addEventListener('click', () => (playing ? pause() : start()));
-  slider.addEventListener('input', () => { pause(); draw(Number(slider.value)); });
+  play.addEventListener('click', () => {
+    if (run.live) {
+      following = !following;
+      play.textContent = following ? 'pause' : 'follow';
+      draw(following ? end : now);
+    } else if (playing) pause(); else start();
+  });
+  slider.addEventListener('input', () => {
+    pause();
+    following = false;
+    if (run.live) play.textContent = 'follow';
+    draw(Number(slider.value));
+  });
   tl.addEventListener('click', (e) => {
     const r = tl.getBoundingClientRect();
     const x = (e.clientX - r.left) * W / r.width;
@@ -416,6 +469,102 @@
     speed.appendChild(o);
     speed.value = o.value;
   }
+  // A live run: the events as the station sees them (server-sent, a JSON
+  // array of events a message), the page following the latest moment
+  // until the slider moves it back ("follow" comes back to it).
+  let following = run.live;
+  if (run.live) {
+    play.textContent = 'pause';
+    // The station sees neither the cars' radio nor their speed-up.
+    speed.parentElement.style.display = 'none';
+    radioEl.textContent = "the station does not hear the cars' radio";
+    const carOf = (name) => run.cars.find((c) => c.name === name);
+    const vertexOf = (c) => (c.track.length ? c.track[c.track.length - 1][1] : c.start);
+    const meetings = {};
+    const addFault = (f) => {
+      run.faults.push(f);
+      addFaultMark(f);
+      addFaultItem(f);
+    };
+    const apply = (e) => {
+      end = Math.max(end, e.t);
+      run.makespan = end;
+      const c = e.car === undefined ? null : carOf(e.car);
+      if (e.car !== undefined && !c) return;
+      const last = c && c.track.length ? c.track[c.track.length - 1] : null;
+      const step = last ? last[6] : -1;
+      const moment = (phase, vertex, k) => c.track.push([e.t, vertex, -1, 0, 0, phase, k, 0]);
+      switch (e.kind) {
+        case 'started': moment('moving', vertexOf(c), e.step); break;
+        case 'reached': moment('reached', byName[e.vertex], e.step); break;
+        case 'service_start': {
+          moment(e.occurrence === null ? 'serving' : 'servicing-shared', byName[e.vertex], step);
+          c.services.push({ request: e.request, vertex: e.vertex, t: e.t, end: null, waiting_since: null });
+          const key = e.occurrence === null ? null : `${e.request}#${e.occurrence}`;
+          if (key !== null && meetings[key]) {
+            meetings[key].m.cars.push(c.name);
+            meetings[key].li.textContent = markText(meetings[key].m);
+          } else {
+            const m = { n: marks.length + 1, t: e.t, end: null, request: e.request, vertex: e.vertex, meeting: key !== null, cars: [c.name], waits: '' };
+            run.marks.push(m);
+            const x = addMark(m);
+            if (key !== null) meetings[key] = x;
+          }
+          break;
+        }
+        case 'service_end': {
+          const s = [...c.services].reverse().find((x) => x.request === e.request && x.end === null);
+          if (s) s.end = e.t;
+          moment('moving', vertexOf(c), step);
+          break;
+        }
+        case 'done': moment('done', vertexOf(c), -1); c.done_at = e.t; break;
+        case 'timeout': case 'gave_up': case 'aborted': case 'reflash': {
+          const what = {
+            timeout: `${e.car}: step ${e.step} to ${e.vertex} timed out`,
+            gave_up: `${e.car} gave its plan up at step ${e.step}`,
+            aborted: `${e.car} stopped its plan (aborted)`,
+            reflash: `${e.car} re-flashed: resumes at step ${e.step} (${e.vertex})`,
+          }[e.kind];
+          addFault({ t: e.t, kind: e.kind, car: e.car, vertex: e.vertex || V[vertexOf(c)].name, what });
+          break;
+        }
+        case 'down':
+          (c.downs = c.downs || []).push([e.t, null]);
+          addFault({ t: e.t, kind: 'down', car: e.car, vertex: e.vertex, what: `${e.car} is down (its liveliness token is gone)` });
+          break;
+        case 'up': {
+          const d = (c.downs || []).find((x) => x[1] === null);
+          if (d) d[1] = e.t;
+          break;
+        }
+        case 'light': liveLights[byName[e.vertex]] = e.east_west; break;
+        case 'word': run.word.push({ t: e.t, request: e.request, state: e.state, accepting: e.accepting }); break;
+        case 'end':
+          run.ended = true;
+          run.verdict = e.verdict;
+          run.accepted = e.accepted;
+          run.outcome = e.verdict === 'satisfied' ? 'completed' : e.verdict;
+          break;
+        default: break;
+      }
+    };
+    let builtAt = 0;
+    const source = new EventSource('events');
+    source.onmessage = (message) => {
+      for (const e of JSON.parse(message.data)) apply(e);
+      slider.max = end;
+      slider.step = Math.max(0.01, end / 2000);
+      if (performance.now() - builtAt > 1000 || run.ended) {
+        builtAt = performance.now();
+        buildTimeline();
+      }
+      panelAt = -Infinity;
+      draw(following ? end : now);
+      document.body.dataset.live = run.ended ? 'ended' : 'live';
+      if (run.ended) source.close();
+    };
+  }
   draw(params.has('t') ? Number(params.get('t')) : 0);
-  if (params.has('play')) start();
+  if (params.has('play') && !run.live) start();
 })();

@@ -38,13 +38,61 @@ pub struct Judgement<'a> {
 /// The replay page of `report`'s run in `spec`'s city (directed edges
 /// `edges`).
 pub fn page(spec: &WorldSpec, edges: &[(u16, u16)], report: &SimReport, j: &Judgement) -> String {
+    page_of(spec, edges, report, j, false)
+}
+
+/// The live page of a deployed run in `spec`'s city: the same page with no
+/// run yet, whose script reads the run's events as they happen from
+/// `events`, beside the page (server-sent events, see `docs/cli.md`, "The
+/// live view"). `j.states` holds the task's initial state.
+pub fn live_page(spec: &WorldSpec, edges: &[(u16, u16)], j: &Judgement) -> String {
+    use crate::world::{CarReport, Lights, Outcome};
+    let report = SimReport {
+        outcome: Outcome::Completed,
+        word: Vec::new(),
+        word_at: Vec::new(),
+        makespan: 0.0,
+        cars: spec
+            .cars
+            .iter()
+            .map(|c| CarReport {
+                name: c.name.clone(),
+                vertices: Vec::new(),
+                services: Vec::new(),
+                done_at: None,
+                faults: Vec::new(),
+                speed: 0.0,
+                track: Vec::new(),
+            })
+            .collect(),
+        messages: crate::radio::MessageStats::default(),
+        bad_frames: 0,
+        safety_violations: Vec::new(),
+        positions: crate::layout::layout(spec).iter().map(|p| [p.x, p.y]).collect(),
+        radio: Vec::new(),
+        lights: Lights::default(),
+        losses: Vec::new(),
+        qemu: None,
+    };
+    page_of(spec, edges, &report, j, true)
+}
+
+fn page_of(
+    spec: &WorldSpec,
+    edges: &[(u16, u16)],
+    report: &SimReport,
+    j: &Judgement,
+    live: bool,
+) -> String {
     let (svg, px, (w, h)) = crate::svg::replay_map(spec, edges, report, j.notes, j.title);
     // The script draws the cars, lights and faults on a layer of their own
     // over the map, so that a frame repaints them and not the map.
     let svg = format!(
         "{svg}<svg id=\"live\" class=\"overlay\" viewBox=\"0 0 {w:.0} {h:.0}\" font-family=\"sans-serif\" font-size=\"11\"></svg>\n"
     );
-    let data = run_json(spec, report, j, &px).to_string();
+    let mut data = run_json(spec, report, j, &px);
+    data["live"] = live.into();
+    let data = data.to_string();
     // The JSON sits in a script element: no `<` may close it early.
     let data = data.replace('<', "\\u003c");
     TEMPLATE

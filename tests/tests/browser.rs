@@ -212,13 +212,19 @@ fn word_by(mission: &Mission, report: &SimReport, t: f64) -> String {
     served.join(" ")
 }
 
+/// The paper's case, planned and simulated with `config`.
+fn paper_run(config: &SimConfig) -> (Mission, Synthesis, sim_hal::WorldSpec, SimReport) {
+    let (mission, task) = load_example("rule_city");
+    let s = plan(&mission, &task);
+    let spec = world_spec(&mission, &s);
+    let report = simulate(&spec, config).unwrap();
+    (mission, s, spec, report)
+}
+
 #[test]
 fn the_paper_case_replays_in_a_browser_as_it_ran() {
     run(async {
-        let (mission, task) = load_example("rule_city");
-        let s = plan(&mission, &task);
-        let spec = world_spec(&mission, &s);
-        let report = simulate(&spec, &SimConfig { seed: 1, ..SimConfig::default() }).unwrap();
+        let (mission, s, spec, report) = paper_run(&SimConfig { seed: 1, ..SimConfig::default() });
         let page = replay_page(&mission, &s, &spec, &report, "rule-city: the paper's case");
         let b = Browser::start("paper").await;
         b.open("rule_city", &page, "").await;
@@ -289,12 +295,9 @@ fn the_paper_case_replays_in_a_browser_as_it_ran() {
 #[test]
 fn a_deadlocked_run_shows_its_faults_on_the_map() {
     run(async {
-        let (mission, task) = load_example("rule_city");
-        let s = plan(&mission, &task);
-        let spec = world_spec(&mission, &s);
         // A deaf radio: nobody ever hears the others at a meeting.
-        let config = SimConfig { seed: 1, loss: 1.0, ..SimConfig::default() };
-        let report = simulate(&spec, &config).unwrap();
+        let (mission, s, spec, report) =
+            paper_run(&SimConfig { seed: 1, loss: 1.0, ..SimConfig::default() });
         assert_eq!(report.outcome, sim_hal::Outcome::Deadlock);
         let page = replay_page(&mission, &s, &spec, &report, "rule-city with a deaf radio");
         let b = Browser::start("deadlock").await;
@@ -368,6 +371,151 @@ fn a_64_car_run_plays_through() {
             page.len() / 1024,
             shot.display()
         );
+        b.close().await;
+    });
+}
+
+/// The events a station's live view tells ([`rule_station::deployment::view`]'s
+/// schema) of `report`'s run, `down` a car's down time: every car's start,
+/// steps reached, services and end, the word with the task's state after
+/// each letter, the car down and back, its re-flash, and the verdict; in
+/// order of time.
+fn told(
+    mission: &Mission,
+    s: &Synthesis,
+    report: &SimReport,
+    down: (&str, f64, f64),
+) -> Vec<Value> {
+    let names = mission.alphabet.names();
+    let vname = |v: u16| mission.city.name(mission.city.vertices().nth(usize::from(v)).unwrap());
+    let mut out: Vec<Value> = Vec::new();
+    for c in &report.cars {
+        out.push(json!({"kind": "started", "car": c.name, "t": 0.0, "step": 0}));
+        for (k, &(v, t)) in c.vertices.iter().enumerate() {
+            out.push(
+                json!({"kind": "reached", "car": c.name, "t": t, "step": k, "vertex": vname(v)}),
+            );
+        }
+        for x in &c.services {
+            let request = names[usize::from(x.request)].as_str();
+            out.push(json!({"kind": "service_start", "car": c.name, "t": x.t_start,
+                "request": request, "occurrence": x.occurrence, "vertex": vname(x.vertex)}));
+            out.push(
+                json!({"kind": "service_end", "car": c.name, "t": x.t_end, "request": request}),
+            );
+        }
+        out.push(json!({"kind": "done", "car": c.name, "t": c.done_at.unwrap()}));
+    }
+    let word: Vec<rule_station::automata::Symbol> = report
+        .word
+        .iter()
+        .map(|&r| rule_station::automata::Symbol::new(usize::from(r)).unwrap())
+        .collect();
+    let states = s.task_states(&word, &mission.alphabet);
+    for (k, (&r, &t)) in report.word.iter().zip(&report.word_at).enumerate() {
+        out.push(json!({"kind": "word", "t": t, "request": names[usize::from(r)],
+            "state": states[k + 1].0, "accepting": states[k + 1].1}));
+    }
+    let (car, from, to) = down;
+    out.push(json!({"kind": "down", "car": car, "t": from, "vertex": "P4"}));
+    out.push(json!({"kind": "up", "car": car, "t": to, "vertex": "P4"}));
+    out.push(
+        json!({"kind": "reflash", "car": car, "t": to, "step": 3, "vertex": "P4", "arrived": true}),
+    );
+    out.sort_by(|a, b| a["t"].as_f64().unwrap().total_cmp(&b["t"].as_f64().unwrap()));
+    out.push(json!({"kind": "end", "t": report.makespan, "verdict": "satisfied", "accepted": true,
+        "reason": "", "word": []}));
+    out
+}
+
+/// The live view over loopback: the server `monitor --web` runs
+/// (`rule_station::web::WebView`) serves the live page of the paper's
+/// team, and is told, batch by batch, the events of a simulated run in
+/// which C2 is down from 50 to 70 s. Chromium, on `http://127.0.0.1:PORT/`,
+/// follows it: the cars at their starts before anything is told, C2 shown
+/// down (and the fault listed) while it is, the word so far, then the
+/// whole word, the verdict, C2 up again, each car where its path ends and
+/// the meeting for H1 at P4 marked.
+#[test]
+fn the_live_view_follows_a_run_over_loopback() {
+    run(async {
+        let (mission, s, spec, report) = paper_run(&SimConfig { seed: 1, ..SimConfig::default() });
+        let states = s.task_states(&[], &mission.alphabet);
+        let notes = rule_station::simulation::notes(&mission);
+        let j = sim_hal::replay::Judgement {
+            title: "rule-city, live",
+            verdict: "",
+            accepted: false,
+            states: &states,
+            notes: &notes,
+        };
+        let page = sim_hal::replay::live_page(&spec, &spec.edges, &j);
+        let server =
+            rule_station::web::WebView::serve("127.0.0.1:0".parse().unwrap(), page).unwrap();
+        let b = Browser::start("live").await;
+        b.client().goto(&format!("http://{}/", server.addr())).await.unwrap();
+        b.client()
+            .wait()
+            .at_most(Duration::from_secs(30))
+            .for_element(fantoccini::Locator::Css("body[data-ended]"))
+            .await
+            .unwrap();
+        let at0 = b.shown().await;
+        for (car, robot) in at0["cars"].as_array().unwrap().iter().zip(&mission.robots) {
+            assert_eq!(car["vertex"], mission.city.name(robot.start), "{at0}");
+        }
+        let events = told(&mission, &s, &report, ("C2", 50.0, 70.0));
+        let batch = |from: f64, to: f64| -> Vec<Value> {
+            events
+                .iter()
+                .filter(|e| {
+                    let t = e["t"].as_f64().unwrap();
+                    t >= from && t < to && e["kind"] != "end"
+                })
+                .cloned()
+                .collect()
+        };
+        // Told up to 60 s, 5 s a batch.
+        for k in 0..12 {
+            server.send(&batch(f64::from(k) * 5.0, f64::from(k + 1) * 5.0));
+        }
+        let down = "g.car[data-car='C2'][data-down='true']";
+        b.client()
+            .wait()
+            .at_most(Duration::from_secs(30))
+            .for_element(fantoccini::Locator::Css(down))
+            .await
+            .expect("C2 shown down");
+        let during = b.shown().await;
+        assert!(during["faultRows"].as_u64().unwrap() >= 1, "{during}");
+        assert_eq!(during["word"], word_by(&mission, &report, 60.0), "{during}");
+        assert_eq!(during["verdict"], Value::Null);
+        b.screenshot("live-rule_city-down").await;
+        // The rest, and the end.
+        server.send(&batch(60.0, f64::MAX));
+        server.send(&events[events.len() - 1..]);
+        b.client()
+            .wait()
+            .at_most(Duration::from_secs(30))
+            .for_element(fantoccini::Locator::Css("body[data-live='ended']"))
+            .await
+            .expect("the run's end");
+        let done = b.shown().await;
+        assert_eq!(done["word"], word_by(&mission, &report, f64::MAX), "{done}");
+        assert_eq!(done["verdict"], "satisfied");
+        assert_eq!(done["accepting"], "true");
+        assert!(done["meetings"].as_array().unwrap().contains(&json!("H1@P4")), "{done}");
+        let up = b
+            .js("return document.querySelector(\"g.car[data-car='C2']\").dataset.down;", vec![])
+            .await;
+        assert_eq!(up, "false");
+        for (car, c) in done["cars"].as_array().unwrap().iter().zip(&report.cars) {
+            let last = c.vertices.last().unwrap().0;
+            let name = mission.city.name(mission.city.vertices().nth(usize::from(last)).unwrap());
+            assert_eq!(car["vertex"], name, "{done}");
+        }
+        b.screenshot("live-rule_city").await;
+        server.close(Duration::from_secs(5));
         b.close().await;
     });
 }

@@ -413,6 +413,11 @@ pub struct RunArgs {
     /// Print one JSON object at the end instead of the verdict line.
     #[arg(long)]
     pub json: bool,
+    /// Serve the live view of the run on ADDR (default 127.0.0.1:8080, on
+    /// loopback; port 0 takes a free one): the page at `/`, the run's
+    /// events at `/events`.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8080")]
+    pub web: Option<std::net::SocketAddr>,
 }
 
 /// `rule-station monitor OUTDIR [--mission M.toml] [--task T.re] [--connect E] [--time-scale X]`.

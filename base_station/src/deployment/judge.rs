@@ -156,6 +156,24 @@ pub struct MonitorReport {
     pub seconds: f64,
 }
 
+/// What a judge has seen of its run ([`Judge::seen`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Seen<'a> {
+    /// When the judge started (the run's time 0), Unix µs.
+    pub t0_us: u64,
+    /// Every event believed, in the order believed: robot, the car's time
+    /// of it (Unix µs), what.
+    pub events: &'a [(usize, u64, EventKind)],
+    /// The lights as last published: intersection, east-west green.
+    pub lights: Vec<(u16, bool)>,
+    /// Each robot: when its liveliness token was gone, from and to (Unix
+    /// µs, `u64::MAX` while it is still gone), in order.
+    pub down: Vec<Vec<(u64, u64)>>,
+    /// The team's word judged so far: when, by which robot (the first
+    /// owner to start a shared one), which request.
+    pub word: Vec<(u64, usize, u16)>,
+}
+
 /// One service in the team's word.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 struct Service {
@@ -367,6 +385,18 @@ impl<'d> Judge<'d> {
     /// Frames dropped so far as unauthenticated.
     pub fn dropped(&self) -> u64 {
         self.dropped
+    }
+
+    /// What the judge has seen so far, for a live view of the run
+    /// ([`crate::deployment::view`]).
+    pub fn seen(&self) -> Seen<'_> {
+        Seen {
+            t0_us: self.t0_us,
+            events: &self.events,
+            lights: self.light_state.iter().map(|(&v, &ew)| (v, ew)).collect(),
+            down: self.cars.iter().map(|w| w.down.clone()).collect(),
+            word: self.word.iter().map(|s| (s.at_us, s.robot, s.request)).collect(),
+        }
     }
 
     /// Takes what the network delivered at `now_us`.
@@ -1518,6 +1548,62 @@ mod tests {
         let r = report(&outs).expect("a verdict");
         assert_eq!(r.verdict, Verdict::Satisfied, "{r:?}");
         assert!(r.reflashed.is_empty());
+    }
+
+    /// The live view of a run read off the judge as it goes: every car's
+    /// events as the schedule has them, the frozen car down and back up,
+    /// the lights, the word equal to the verdict's, the task accepting only
+    /// after its last letter.
+    #[test]
+    fn the_live_view_tells_the_run_as_the_judge_sees_it() {
+        use super::super::view::LiveView;
+        let d = deployment();
+        let mut cars = team(&d);
+        let mut j = started(&d, &cars);
+        let mut view = LiveView::new(&d, T0 - 1_000_000);
+        let page = view.page(&d, "live");
+        assert!(page.contains(r#""live":true"#) && page.contains("new EventSource('events')"));
+        let events = schedule(&d, T0);
+        let mut told: Vec<serde_json::Value> = Vec::new();
+        let (arrive, frozen, at) = frozen_at_a_meeting_and_back(&d, &mut j, &mut cars, &events);
+        // Told once the token went and came back: both, at their times.
+        told.extend(view.update(&d, &j.seen(), at + 3));
+        let down = told.iter().find(|e| e["kind"] == "down").expect("down");
+        let up = told.iter().find(|e| e["kind"] == "up").expect("up");
+        assert!(down["t"].as_f64() <= up["t"].as_f64(), "{down} {up}");
+        let outs = feed(&d, &mut j, &mut cars, &events[arrive + 1..]);
+        let r = report(&outs).expect("a verdict").clone();
+        told.extend(view.update(&d, &j.seen(), T0 + 100_000_000));
+        told.push(view.end(&r, T0 + 100_000_000));
+        let kinds = |k: &str| told.iter().filter(|e| e["kind"] == k).collect::<Vec<_>>();
+        let reached = events.iter().filter(|e| matches!(e.2, EventKind::Reached { .. })).count();
+        assert_eq!(kinds("reached").len(), reached);
+        assert_eq!(kinds("done").len(), d.steps.len());
+        let name = d.name(frozen);
+        assert_eq!(
+            told.iter()
+                .filter(|e| e["car"] == name && (e["kind"] == "down" || e["kind"] == "up"))
+                .map(|e| e["kind"].as_str().unwrap())
+                .collect::<Vec<_>>(),
+            ["down", "up"]
+        );
+        assert!(!kinds("light").is_empty());
+        let word: Vec<&str> =
+            kinds("word").iter().map(|e| e["request"].as_str().unwrap()).collect();
+        assert_eq!(word, r.word.iter().map(String::as_str).collect::<Vec<_>>());
+        let accepting: Vec<bool> = kinds("word").iter().map(|e| e["accepting"] == true).collect();
+        assert_eq!(accepting.last(), Some(&true));
+        assert!(accepting[..accepting.len() - 1].iter().all(|a| !a));
+        assert_eq!(kinds("end")[0]["verdict"], "satisfied");
+        // Times never run backwards within a car.
+        for i in 0..d.steps.len() {
+            let ts: Vec<f64> = told
+                .iter()
+                .filter(|e| e["car"] == d.name(i) && e["kind"] != "down" && e["kind"] != "up")
+                .map(|e| e["t"].as_f64().unwrap())
+                .collect();
+            assert!(ts.windows(2).all(|w| w[0] <= w[1]), "{ts:?}");
+        }
     }
 
     #[test]

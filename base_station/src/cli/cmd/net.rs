@@ -269,13 +269,23 @@ mod imp {
         let mut progress = Progress::start(&d.mission);
         let mut before: Vec<MonitorReport> = Vec::new();
         let mut owned: Option<Deployment> = None;
+        let mut web = match run.web {
+            Some(addr) => {
+                let live = crate::web::Live::start(d, addr, sim_hal::net::now_us())
+                    .map_err(|e| failed(&e))?;
+                out(&format!("live view: http://{}/", live.addr()));
+                Some(live)
+            }
+            None => None,
+        };
         let report = loop {
             let cur = owned.as_ref().unwrap_or(d);
-            let r =
-                match monitor(cur, s, &opts, &progress.lost, &mut out).map_err(|e| failed(&e))? {
-                    Ended::Report(report) => break report,
-                    Ended::Replan(r) => r,
-                };
+            let r = match monitor(cur, s, &opts, &progress.lost, &mut out, web.as_mut())
+                .map_err(|e| failed(&e))?
+            {
+                Ended::Report(report) => break report,
+                Ended::Replan(r) => r,
+            };
             before.push(r.report.clone());
             let config = crate::synthesis::Config::default();
             let next = match d
@@ -289,12 +299,16 @@ mod imp {
                 NextRun::Park { deployment: park, why } => {
                     out(&format!("cannot finish the task: {why}; parking the others"));
                     flash_without(&park, s, net, &progress.lost)?;
-                    let parked = match monitor(&park, s, &opts, &progress.lost, &mut out)
-                        .map_err(|e| failed(&e))?
-                    {
-                        Ended::Report(p) => p,
-                        Ended::Replan(p) => p.report,
-                    };
+                    if let Some(w) = web.as_mut() {
+                        w.next_run(&park);
+                    }
+                    let parked =
+                        match monitor(&park, s, &opts, &progress.lost, &mut out, web.as_mut())
+                            .map_err(|e| failed(&e))?
+                        {
+                            Ended::Report(p) => p,
+                            Ended::Replan(p) => p.report,
+                        };
                     let parked_ok = parked.verdict == Verdict::Satisfied;
                     before.push(parked);
                     let mut report = combine(&before);
@@ -310,10 +324,16 @@ mod imp {
                         .iter()
                         .map(|&x| d.mission.alphabet.name(x).to_owned())
                         .collect();
+                    if let Some(w) = &web {
+                        w.close(&report);
+                    }
                     return finish(&report, json);
                 }
             };
             flash_without(&next, s, net, &progress.lost)?;
+            if let Some(w) = web.as_mut() {
+                w.next_run(&next);
+            }
             owned = Some(next);
         };
         before.push(report);
@@ -332,6 +352,9 @@ mod imp {
                     .filter_map(|w| d.mission.alphabet.lookup(w))
                     .collect::<Vec<_>>(),
             );
+        }
+        if let Some(w) = &web {
+            w.close(&report);
         }
         finish(&report, json)
     }

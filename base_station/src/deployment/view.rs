@@ -1,0 +1,197 @@
+//! The live view of a deployed run, sans-IO: the replay page of the
+//! mission (`sim_hal::replay`) in its live mode, and the events that feed
+//! it, read off the judge ([`Judge::seen`](super::Judge::seen)) and the
+//! station's own acts (a re-flash, the end). `crate::web` serves both over
+//! HTTP (the page, and the events as server-sent events); the tests drive
+//! this with no network.
+//!
+//! Each event is one JSON object with a `kind` and `t`, the station's
+//! seconds since the judge started (see `docs/cli.md`, "The live view"):
+//! `reached`, `started`, `service_start`, `service_end`, `timeout`,
+//! `done`, `gave_up`, `aborted` (a car's events, with `car`), `light`,
+//! `down` and `up` (a car's liveliness token gone and back), `reflash`
+//! (with the resume point), `word` (a letter of the team's word with the
+//! task's state after it), `clock` (time passes) and `end` (the verdict).
+
+use std::collections::HashMap;
+
+use serde_json::{Value, json};
+use shared_proto::deploy::{EventKind, Resume};
+
+use super::{Deployment, MonitorReport, Seen};
+use crate::automata::Symbol;
+use crate::automata::derive::{TermId, Terms};
+
+/// What the page was last told.
+#[derive(Debug)]
+pub struct LiveView {
+    /// The view's time 0, Unix µs (the first run's start: a replan's runs
+    /// go on from it).
+    t0_us: u64,
+    events: usize,
+    lights: HashMap<u16, bool>,
+    /// Each car: its down times told, and whether the last one's end was.
+    down: Vec<(usize, bool)>,
+    word: usize,
+    terms: Terms,
+    state: TermId,
+    /// Each car's last vertex.
+    at: Vec<u16>,
+}
+
+/// The most nodes of a residual task spelled out (as the replay's).
+const SHOWN: usize = 60;
+
+impl LiveView {
+    /// A view of deployment `d`'s run from `t0_us` (Unix µs), nothing told
+    /// yet.
+    pub fn new(d: &Deployment, t0_us: u64) -> LiveView {
+        let (terms, state) = crate::synthesis::task_automaton::terms_of(&d.task);
+        LiveView {
+            t0_us,
+            events: 0,
+            lights: HashMap::new(),
+            down: vec![(0, true); d.mission.robots.len()],
+            word: 0,
+            terms,
+            state,
+            at: d.mission.robots.iter().map(|r| r.start.to_u16()).collect(),
+        }
+    }
+
+    /// The next run of a replan, deployment `d` (its residual task, its
+    /// judge's events from the first): the view goes on from where it is.
+    pub fn next_run(&mut self, d: &Deployment) {
+        let (terms, state) = crate::synthesis::task_automaton::terms_of(&d.task);
+        (self.terms, self.state, self.events, self.word) = (terms, state, 0, 0);
+    }
+
+    /// The page: the mission's city and team, no run yet, in live mode
+    /// (its script reads the events from `events` beside it).
+    pub fn page(&self, d: &Deployment, title: &str) -> String {
+        let mut spec = crate::simulation::city_spec(&d.mission);
+        for (car, table) in spec.cars.iter_mut().zip(&d.tables) {
+            car.table = table.clone();
+        }
+        let notes = crate::simulation::notes(&d.mission);
+        let initial = self.state_name(d, self.state);
+        let states = [(initial, self.terms.nullable(self.state))];
+        let j = sim_hal::replay::Judgement {
+            title,
+            verdict: "",
+            accepted: false,
+            states: &states,
+            notes: &notes,
+        };
+        sim_hal::replay::live_page(&spec, &spec.edges, &j)
+    }
+
+    fn state_name(&self, d: &Deployment, q: TermId) -> String {
+        match self.terms.to_ast(q, SHOWN) {
+            Ok(Some(a)) => a.to_text(&d.mission.alphabet),
+            Ok(None) => "∅".to_owned(),
+            Err(_) => format!("a residual of more than {SHOWN} nodes"),
+        }
+    }
+
+    fn secs(&self, at_us: u64) -> f64 {
+        let t = at_us.saturating_sub(self.t0_us) as f64 / 1e6;
+        (t * 1000.0).round() / 1000.0
+    }
+
+    /// What the judge saw since the last call, at `now_us`, as the page's
+    /// events (a `clock` event last).
+    pub fn update(&mut self, d: &Deployment, seen: &Seen<'_>, now_us: u64) -> Vec<Value> {
+        let car = |i: usize| d.name(i).to_owned();
+        let mut out = Vec::new();
+        for &(i, at_us, kind) in seen.events.iter().skip(self.events) {
+            let t = self.secs(at_us);
+            let name = car(i);
+            let e = match kind {
+                EventKind::Started { step } => {
+                    json!({"kind": "started", "car": name, "t": t, "step": step})
+                }
+                EventKind::Reached { step, vertex } => {
+                    if let Some(a) = self.at.get_mut(i) {
+                        *a = vertex;
+                    }
+                    json!({"kind": "reached", "car": name, "t": t, "step": step,
+                           "vertex": d.vertex_name(vertex)})
+                }
+                EventKind::ServiceStart { request, occurrence } => {
+                    let at = self.at.get(i).copied().unwrap_or(0);
+                    json!({"kind": "service_start", "car": name, "t": t,
+                           "request": d.request_name(request), "occurrence": occurrence,
+                           "vertex": d.vertex_name(at)})
+                }
+                EventKind::ServiceEnd { request } => {
+                    json!({"kind": "service_end", "car": name, "t": t,
+                           "request": d.request_name(request)})
+                }
+                EventKind::StepTimeout { step, vertex } => {
+                    json!({"kind": "timeout", "car": name, "t": t, "step": step,
+                           "vertex": d.vertex_name(vertex)})
+                }
+                EventKind::Done => json!({"kind": "done", "car": name, "t": t}),
+                EventKind::Aborted => json!({"kind": "aborted", "car": name, "t": t}),
+                EventKind::GaveUp { step } => {
+                    json!({"kind": "gave_up", "car": name, "t": t, "step": step})
+                }
+            };
+            out.push(e);
+        }
+        self.events = seen.events.len();
+        let now = self.secs(now_us);
+        for &(v, ew) in &seen.lights {
+            if self.lights.insert(v, ew) != Some(ew) {
+                out.push(json!({"kind": "light", "t": now, "vertex": d.vertex_name(v),
+                                "east_west": ew}));
+            }
+        }
+        let t0 = self.t0_us;
+        let secs = |at_us: u64| ((at_us.saturating_sub(t0) as f64 / 1e6) * 1000.0).round() / 1000.0;
+        for (i, periods) in seen.down.iter().enumerate() {
+            let vertex = d.vertex_name(self.at.get(i).copied().unwrap_or(0));
+            let Some(told) = self.down.get_mut(i) else { continue };
+            // The end of the last period told, then the periods since.
+            for (k, &(from, to)) in periods.iter().enumerate().skip(told.0.saturating_sub(1)) {
+                if k >= told.0 {
+                    out.push(json!({"kind": "down", "car": car(i), "t": secs(from),
+                                    "vertex": vertex}));
+                    *told = (k + 1, false);
+                }
+                if k + 1 == told.0 && !told.1 && to != u64::MAX {
+                    out.push(json!({"kind": "up", "car": car(i), "t": secs(to),
+                                    "vertex": vertex}));
+                    told.1 = true;
+                }
+            }
+        }
+        for &(at_us, _, request) in seen.word.iter().skip(self.word) {
+            if let Some(a) = Symbol::new(usize::from(request)) {
+                self.state = self.terms.derive(self.state, a);
+            }
+            out.push(json!({"kind": "word", "t": self.secs(at_us),
+                            "request": d.request_name(request),
+                            "state": self.state_name(d, self.state),
+                            "accepting": self.terms.nullable(self.state)}));
+        }
+        self.word = seen.word.len();
+        out.push(json!({"kind": "clock", "t": now}));
+        out
+    }
+
+    /// The station re-flashes robot `robot` at `now_us` to resume at
+    /// `resume`.
+    pub fn reflash(&self, d: &Deployment, robot: usize, resume: &Resume, now_us: u64) -> Value {
+        json!({"kind": "reflash", "car": d.name(robot), "t": self.secs(now_us),
+               "step": resume.step, "vertex": d.vertex_name(resume.vertex),
+               "arrived": resume.arrived})
+    }
+
+    /// The run ended at `now_us` with `report`.
+    pub fn end(&self, report: &MonitorReport, now_us: u64) -> Value {
+        json!({"kind": "end", "t": self.secs(now_us), "verdict": report.verdict.name(),
+               "accepted": report.accepted, "reason": report.reason, "word": report.word})
+    }
+}

@@ -1,0 +1,247 @@
+//! The live view of a deployment over HTTP (`monitor --web ADDR`,
+//! `deploy --web ADDR`): axum on a tokio runtime of its own thread serves
+//! `GET /`, the live page ([`crate::deployment::view`]), and
+//! `GET /events`, the run's events as server-sent events (one JSON array
+//! a message: first everything so far, then each batch as the station
+//! sees it). Nothing else is served (404). It listens only where it is
+//! told; the docs and tests give it `127.0.0.1:PORT`.
+
+use std::net::SocketAddr;
+use std::sync::{Arc, Mutex};
+
+use axum::Router;
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::response::{Html, IntoResponse};
+use axum::routing::get;
+use serde_json::Value;
+use tokio::sync::broadcast;
+use tokio_stream::StreamExt as _;
+use tokio_stream::wrappers::BroadcastStream;
+
+/// Why the live view cannot be served.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct WebError(String);
+
+/// Unix time in microseconds.
+fn now_us() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_micros()).unwrap_or(u64::MAX))
+}
+
+/// The most messages kept for pages that connect late; past it, the
+/// oldest go (a late page then starts from there).
+const HISTORY: usize = 100_000;
+
+/// The page, the history of messages and the stream of new ones; the
+/// streams open now. An empty message ends the streams (the run ended).
+#[derive(Clone)]
+struct Shared {
+    page: Arc<str>,
+    history: Arc<Mutex<std::collections::VecDeque<Arc<str>>>>,
+    tx: broadcast::Sender<Arc<str>>,
+    open: Arc<std::sync::atomic::AtomicUsize>,
+}
+
+/// Counts an event stream open while it lives.
+struct Open(Arc<std::sync::atomic::AtomicUsize>);
+
+impl Open {
+    fn new(open: &Arc<std::sync::atomic::AtomicUsize>) -> Open {
+        open.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        Open(open.clone())
+    }
+}
+
+impl Drop for Open {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, std::sync::atomic::Ordering::SeqCst);
+    }
+}
+
+/// A running live view: where it listens, and how to tell it events.
+pub struct WebView {
+    addr: SocketAddr,
+    shared: Shared,
+}
+
+impl std::fmt::Debug for WebView {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("WebView").field("addr", &self.addr).finish()
+    }
+}
+
+impl WebView {
+    /// Listens on `addr` and serves `page` and the events told to
+    /// [`WebView::send`], until the process ends.
+    ///
+    /// # Errors
+    /// The address cannot be bound.
+    pub fn serve(addr: SocketAddr, page: String) -> Result<WebView, WebError> {
+        let listener = std::net::TcpListener::bind(addr)
+            .map_err(|e| WebError(format!("--web {addr}: cannot listen: {e}")))?;
+        let addr = listener.local_addr().map_err(|e| WebError(format!("--web {addr}: {e}")))?;
+        listener.set_nonblocking(true).map_err(|e| WebError(format!("--web {addr}: {e}")))?;
+        let (tx, _) = broadcast::channel(1024);
+        let shared = Shared {
+            page: page.into(),
+            history: Arc::new(Mutex::new(std::collections::VecDeque::new())),
+            tx,
+            open: Arc::new(std::sync::atomic::AtomicUsize::new(0)),
+        };
+        let state = shared.clone();
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(|e| WebError(format!("--web: {e}")))?;
+        std::thread::Builder::new()
+            .name("rule-station-web".into())
+            .spawn(move || {
+                runtime.block_on(async move {
+                    let Ok(listener) = tokio::net::TcpListener::from_std(listener) else { return };
+                    let app = Router::new()
+                        .route("/", get(page_of))
+                        .route("/events", get(events_of))
+                        .fallback(|| async { (axum::http::StatusCode::NOT_FOUND, "not found") })
+                        .with_state(state);
+                    let _ = axum::serve(listener, app).await;
+                });
+            })
+            .map_err(|e| WebError(format!("--web: {e}")))?;
+        Ok(WebView { addr, shared })
+    }
+
+    /// Where it listens.
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// Tells every page `events` (one message), and keeps them for pages
+    /// that connect later. Nothing is sent for no event.
+    pub fn send(&self, events: &[Value]) {
+        if events.is_empty() {
+            return;
+        }
+        self.put(Value::Array(events.to_vec()).to_string().into());
+    }
+
+    /// Ends every event stream once it has sent what it has (the run
+    /// ended; a page that connects later gets the whole run and its end),
+    /// and waits up to `wait` for the open ones to finish.
+    pub fn close(&self, wait: std::time::Duration) {
+        self.put("".into());
+        let until = std::time::Instant::now() + wait;
+        while self.shared.open.load(std::sync::atomic::Ordering::SeqCst) > 0
+            && std::time::Instant::now() < until
+        {
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+    }
+
+    fn put(&self, text: Arc<str>) {
+        if let Ok(mut h) = self.shared.history.lock() {
+            if h.len() >= HISTORY {
+                h.pop_front();
+            }
+            h.push_back(text.clone());
+            // Sent under the lock: a page subscribing now gets it once.
+            let _ = self.shared.tx.send(text);
+        }
+    }
+}
+
+async fn page_of(axum::extract::State(s): axum::extract::State<Shared>) -> impl IntoResponse {
+    Html(s.page.to_string())
+}
+
+async fn events_of(axum::extract::State(s): axum::extract::State<Shared>) -> impl IntoResponse {
+    // The history and the subscription at one moment, under the lock.
+    let (past, rx) = match s.history.lock() {
+        Ok(h) => (h.iter().cloned().collect::<Vec<_>>(), s.tx.subscribe()),
+        Err(_) => (Vec::new(), s.tx.subscribe()),
+    };
+    let open = Open::new(&s.open);
+    let past = tokio_stream::iter(past);
+    // A page too slow for the stream misses messages (`Lagged`): skip them.
+    let new = BroadcastStream::new(rx).filter_map(Result::ok);
+    let stream = past.chain(new).take_while(|text| !text.is_empty()).map(move |text| {
+        let _counted = &open;
+        Ok::<Event, std::convert::Infallible>(Event::default().data(&*text))
+    });
+    Sse::new(stream).keep_alive(KeepAlive::default())
+}
+
+/// A deployment's live view: the server and what it was told
+/// ([`crate::deployment::view::LiveView`]); the monitor tells it what its
+/// judge sees, at most five times a second.
+#[derive(Debug)]
+pub struct Live {
+    server: WebView,
+    view: crate::deployment::view::LiveView,
+    last_us: Option<u64>,
+}
+
+impl Live {
+    /// Serves deployment `d`'s live page on `addr`, the view's time 0 at
+    /// `t0_us` (Unix µs).
+    ///
+    /// # Errors
+    /// The address cannot be bound.
+    pub fn start(
+        d: &crate::deployment::Deployment,
+        addr: SocketAddr,
+        t0_us: u64,
+    ) -> Result<Live, WebError> {
+        let view = crate::deployment::view::LiveView::new(d, t0_us);
+        let title = format!("{}: the live view of its deployment", d.mission.name);
+        let server = WebView::serve(addr, view.page(d, &title))?;
+        Ok(Live { server, view, last_us: None })
+    }
+
+    /// Where it listens.
+    pub fn addr(&self) -> SocketAddr {
+        self.server.addr()
+    }
+
+    /// Tells the pages what `judge` saw since the last time, if a fifth of a
+    /// second passed (or `now` says so).
+    pub fn observe(
+        &mut self,
+        d: &crate::deployment::Deployment,
+        judge: &crate::deployment::Judge<'_>,
+        now_us: u64,
+        now: bool,
+    ) {
+        if !now && self.last_us.is_some_and(|l| now_us.saturating_sub(l) < 200_000) {
+            return;
+        }
+        self.last_us = Some(now_us);
+        let events = self.view.update(d, &judge.seen(), now_us);
+        self.server.send(&events);
+    }
+
+    /// Tells the pages the station re-flashes `robot` to resume at `resume`.
+    pub fn reflash(
+        &self,
+        d: &crate::deployment::Deployment,
+        robot: usize,
+        resume: &shared_proto::deploy::Resume,
+        now_us: u64,
+    ) {
+        self.server.send(&[self.view.reflash(d, robot, resume, now_us)]);
+    }
+
+    /// The next run of a replan, deployment `d`.
+    pub fn next_run(&mut self, d: &crate::deployment::Deployment) {
+        self.view.next_run(d);
+    }
+
+    /// The deployment ended with `report` (its runs together): the pages
+    /// are told, and every page's stream ends once it has sent it all
+    /// (waited for up to 5 s).
+    pub fn close(&self, report: &crate::deployment::MonitorReport) {
+        self.server.send(&[self.view.end(report, now_us())]);
+        self.server.close(std::time::Duration::from_secs(5));
+    }
+}
