@@ -53,9 +53,30 @@ pub fn scratch_example(file: &str, name: &str, tag: &str) -> PathBuf {
     dir
 }
 
-/// A loopback port nobody listens on now.
+/// A loopback port nobody listens on now, for a process the test starts
+/// to listen on. It is taken below the kernel's ephemeral range
+/// (`ip_local_port_range`): a port the kernel hands out for a port-0 bind
+/// or an outgoing connection (every car's connection to its station) could
+/// otherwise be taken by one between now and the process's own bind. Ports
+/// go in turn from a start that depends on the process, each checked free.
 pub fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    use std::sync::atomic::{AtomicU32, Ordering};
+    static NEXT: AtomicU32 = AtomicU32::new(0);
+    let ephemeral = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<u32>().ok())
+        .unwrap_or(32_768);
+    let (low, high) = (10_000u32, ephemeral.clamp(10_001, 65_535));
+    let span = high - low;
+    let start = std::process::id().wrapping_mul(7919) % span;
+    for _ in 0..span {
+        let port = low + (start + NEXT.fetch_add(1, Ordering::SeqCst)) % span;
+        let port = u16::try_from(port).expect("a port");
+        if TcpListener::bind(("127.0.0.1", port)).is_ok() {
+            return port;
+        }
+    }
+    panic!("no free loopback port below {high}")
 }
 
 /// A directory removed when dropped.
