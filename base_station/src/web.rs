@@ -118,12 +118,19 @@ impl WebView {
     }
 
     /// Tells every page `events` (one message), and keeps them for pages
-    /// that connect later. Nothing is sent for no event.
+    /// that connect later, unless they are only the time passing (`clock`:
+    /// a late page learns the time from what follows). Nothing is sent for
+    /// no event.
     pub fn send(&self, events: &[Value]) {
         if events.is_empty() {
             return;
         }
-        self.put(Value::Array(events.to_vec()).to_string().into());
+        let text: Arc<str> = serde_json::to_string(events).unwrap_or_default().into();
+        if events.iter().all(|e| e["kind"] == "clock") {
+            let _ = self.shared.tx.send(text);
+        } else {
+            self.put(text);
+        }
     }
 
     /// Ends every event stream once it has sent what it has (the run

@@ -272,18 +272,39 @@ pub enum State {
     Done,
 }
 
+impl State {
+    /// The state's name: `ready`, `moving`, `serving`, `waiting`,
+    /// `servicing-shared`, `leaving` or `done`.
+    pub const fn name(&self) -> &'static str {
+        match self {
+            State::Ready => "ready",
+            State::Moving { .. } => "moving",
+            State::Serving { .. } => "serving",
+            State::Meeting { meeting, .. } => match meeting.phase {
+                Phase::Waiting => "waiting",
+                Phase::Servicing(_) => "servicing-shared",
+                Phase::Leaving => "leaving",
+            },
+            State::Done => "done",
+        }
+    }
+
+    /// The step the state is in, if any.
+    pub const fn step(&self) -> Option<u16> {
+        match self {
+            State::Moving { step, .. }
+            | State::Serving { step, .. }
+            | State::Meeting { step, .. } => Some(*step),
+            State::Ready | State::Done => None,
+        }
+    }
+}
+
 impl fmt::Display for State {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            State::Ready => f.write_str("ready"),
-            State::Moving { step, .. } => write!(f, "moving[{step}]"),
-            State::Serving { step, .. } => write!(f, "serving[{step}]"),
-            State::Meeting { step, meeting } => match meeting.phase {
-                Phase::Waiting => write!(f, "waiting[{step}]"),
-                Phase::Servicing(_) => write!(f, "servicing-shared[{step}]"),
-                Phase::Leaving => write!(f, "leaving[{step}]"),
-            },
-            State::Done => f.write_str("done"),
+        match self.step() {
+            Some(step) => write!(f, "{}[{step}]", self.name()),
+            None => f.write_str(self.name()),
         }
     }
 }

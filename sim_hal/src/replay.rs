@@ -84,13 +84,14 @@ fn page_of(
     j: &Judgement,
     live: bool,
 ) -> String {
-    let (svg, px, (w, h)) = crate::svg::replay_map(spec, edges, report, j.notes, j.title);
+    let marks = crate::svg::markers(spec, report);
+    let (svg, px, (w, h)) = crate::svg::replay_map(spec, edges, report, &marks, j.notes, j.title);
     // The script draws the cars, lights and faults on a layer of their own
     // over the map, so that a frame repaints them and not the map.
     let svg = format!(
         "{svg}<svg id=\"live\" class=\"overlay\" viewBox=\"0 0 {w:.0} {h:.0}\" font-family=\"sans-serif\" font-size=\"11\"></svg>\n"
     );
-    let mut data = run_json(spec, report, j, &px);
+    let mut data = run_json(spec, report, j, &marks, &px);
     data["live"] = live.into();
     let data = data.to_string();
     // The JSON sits in a script element: no `<` may close it early.
@@ -112,7 +113,13 @@ const STYLE: &str = include_str!("replay.css");
 const SCRIPT: &str = include_str!("replay.js");
 
 /// The run as the page's script reads it.
-fn run_json(spec: &WorldSpec, report: &SimReport, j: &Judgement, px: &[(f64, f64)]) -> Value {
+fn run_json(
+    spec: &WorldSpec,
+    report: &SimReport,
+    j: &Judgement,
+    marks: &[crate::svg::Marker],
+    px: &[(f64, f64)],
+) -> Value {
     let vname = |v: u16| spec.vertices.get(usize::from(v)).map_or("?", |v| v.name.as_str());
     let rname = |r: u16| spec.requests.get(usize::from(r)).map_or("?", String::as_str);
     let names: Vec<&str> = report.cars.iter().map(|c| c.name.as_str()).collect();
@@ -195,7 +202,7 @@ fn run_json(spec: &WorldSpec, report: &SimReport, j: &Judgement, px: &[(f64, f64
         })
         .collect();
     let (state0, accepting0) = states(0);
-    let marks: Vec<Value> = crate::svg::markers(spec, report)
+    let marks: Vec<Value> = marks
         .iter()
         .enumerate()
         .map(|(n, m)| {
@@ -328,7 +335,7 @@ fn faults(spec: &WorldSpec, report: &SimReport) -> Vec<Value> {
 /// broadcasts every 200 ms; a page needs no more detail).
 fn losses(report: &SimReport) -> Vec<(f64, u16, u64)> {
     let mut out: Vec<(f64, u16, u64)> = Vec::new();
-    for &(t, v, _, n) in &report.losses {
+    for &(t, v, n) in &report.losses {
         match out.iter_mut().rev().find(|x| x.1 == v) {
             Some(x) if t < x.0 + 1.0 => x.2 += n,
             _ => out.push((t, v, n)),

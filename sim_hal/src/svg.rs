@@ -35,15 +35,15 @@ pub(crate) struct Marker {
 impl Marker {
     /// Who waited for whom at a meeting, and how long: every owner but the
     /// last to arrive waited for the last one, from its arrival until the
-    /// service began (`C1 waited 4.2 s for H1`). Empty for a service.
+    /// service began (`C1 waited 4.2 s for C2`). Empty for a service.
     pub(crate) fn waits(&self, names: &[&str]) -> String {
         let arrived = |&(k, since): &(usize, Option<f64>)| (k, since.unwrap_or(self.t));
-        let Some(last) = self.cars.iter().map(arrived).max_by(|a, b| a.1.total_cmp(&b.1)) else {
-            return String::new();
-        };
         if !self.meeting {
             return String::new();
         }
+        let Some(last) = self.cars.iter().map(arrived).max_by(|a, b| a.1.total_cmp(&b.1)) else {
+            return String::new();
+        };
         let name = |k: usize| names.get(k).copied().unwrap_or("?");
         let mut parts: Vec<String> = self
             .cars
@@ -116,6 +116,7 @@ pub(crate) fn replay_map(
     spec: &WorldSpec,
     edges: &[(u16, u16)],
     report: &SimReport,
+    marks: &[Marker],
     notes: &CityNotes,
     title: &str,
 ) -> (String, Vec<(f64, f64)>, (f64, f64)) {
@@ -138,14 +139,14 @@ pub(crate) fn replay_map(
     let (w, h) = (frame.map_w, TITLE + frame.map_h);
     // The markers on a layer of their own: the replay shows each when it
     // happens without repainting the map.
-    let mut marks = format!(
+    let mut layer = format!(
         r#"<svg class="overlay marks" viewBox="0 0 {w:.0} {h:.0}" font-family="sans-serif" font-size="11">"#
     );
-    marks.push('\n');
+    layer.push('\n');
     let at = |v: u16| report.positions.get(usize::from(v)).map_or((0.0, 0.0), |&p| frame.px(p));
-    draw_marks(&mut marks, spec, &markers(spec, report), &at, &cars);
-    marks.push_str("</svg>\n");
-    (svg + &marks, report.positions.iter().map(|&p| frame.px(p)).collect(), (w, h))
+    draw_marks(&mut layer, spec, marks, &at, &cars);
+    layer.push_str("</svg>\n");
+    (svg + &layer, report.positions.iter().map(|&p| frame.px(p)).collect(), (w, h))
 }
 
 /// The city alone, each car's name at its start: the map to look at when

@@ -171,9 +171,9 @@ pub struct SimReport {
     pub radio: Vec<(f64, MessageStats)>,
     /// The traffic lights' timing.
     pub lights: Lights,
-    /// Radio frames lost: when, at which vertex, sent by which car, and how
-    /// many copies of the frame were lost.
-    pub losses: Vec<(f64, u16, usize, u64)>,
+    /// Radio frames lost: when, at which vertex, and how many copies of the
+    /// frame were lost.
+    pub losses: Vec<(f64, u16, u64)>,
     /// The car that ran on the emulated microcontroller, if any.
     pub qemu: Option<QemuReport>,
 }
@@ -323,7 +323,7 @@ pub fn simulate_hil(
         green_for_axis(&pos, v, from, lights.east_west_green(v, t))
     };
     let mut radio: Vec<(f64, MessageStats)> = Vec::new();
-    let mut losses: Vec<(f64, u16, usize, u64)> = Vec::new();
+    let mut losses: Vec<(f64, u16, u64)> = Vec::new();
     // The emulated car's step, as its progress reports tell it.
     let mut board_step: Vec<Option<u16>> = vec![None; cars.len()];
 
@@ -512,7 +512,7 @@ pub fn simulate_hil(
                     config.max_delay.total_millis(),
                 );
                 if air.stats.lost > lost {
-                    losses.push((now as f64 / 1000.0, at, i, air.stats.lost - lost));
+                    losses.push((now as f64 / 1000.0, at, air.stats.lost - lost));
                 }
             }
         }
@@ -603,21 +603,9 @@ fn record(
 /// The phase, step and interrupts seen of a host car's firmware state (see
 /// [`Moment`]).
 fn firmware_state(state: robot_fw::State) -> (&'static str, Option<u16>, u8) {
-    use robot_fw::State;
-    use robot_fw::executor::Phase;
-    match state {
-        State::Ready => ("ready", None, 0),
-        State::Moving { step, seen, .. } => ("moving", Some(step), seen.bits()),
-        State::Serving { step, .. } => ("serving", Some(step), 0),
-        State::Meeting { step, meeting } => (
-            match meeting.phase {
-                Phase::Waiting => "waiting",
-                Phase::Servicing(_) => "servicing-shared",
-                Phase::Leaving => "leaving",
-            },
-            Some(step),
-            0,
-        ),
-        State::Done => ("done", None, 0),
-    }
+    let seen = match state {
+        robot_fw::State::Moving { seen, .. } => seen.bits(),
+        _ => 0,
+    };
+    (state.name(), state.step(), seen)
 }

@@ -159,8 +159,6 @@ pub struct MonitorReport {
 /// What a judge has seen of its run ([`Judge::seen`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Seen<'a> {
-    /// When the judge started (the run's time 0), Unix µs.
-    pub t0_us: u64,
     /// Every event believed, in the order believed: robot, the car's time
     /// of it (Unix µs), what.
     pub events: &'a [(usize, u64, EventKind)],
@@ -391,7 +389,6 @@ impl<'d> Judge<'d> {
     /// ([`crate::deployment::view`]).
     pub fn seen(&self) -> Seen<'_> {
         Seen {
-            t0_us: self.t0_us,
             events: &self.events,
             lights: self.light_state.iter().map(|(&v, &ew)| (v, ew)).collect(),
             down: self.cars.iter().map(|w| w.down.clone()).collect(),

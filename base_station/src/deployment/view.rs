@@ -30,17 +30,14 @@ pub struct LiveView {
     t0_us: u64,
     events: usize,
     lights: HashMap<u16, bool>,
-    /// Each car: its down times told, and whether the last one's end was.
-    down: Vec<(usize, bool)>,
+    /// Each car: how many of its down periods' starts and ends were told.
+    down: Vec<(usize, usize)>,
     word: usize,
     terms: Terms,
     state: TermId,
     /// Each car's last vertex.
     at: Vec<u16>,
 }
-
-/// The most nodes of a residual task spelled out (as the replay's).
-const SHOWN: usize = 60;
 
 impl LiveView {
     /// A view of deployment `d`'s run from `t0_us` (Unix µs), nothing told
@@ -51,7 +48,7 @@ impl LiveView {
             t0_us,
             events: 0,
             lights: HashMap::new(),
-            down: vec![(0, true); d.mission.robots.len()],
+            down: vec![(0, 0); d.mission.robots.len()],
             word: 0,
             terms,
             state,
@@ -87,16 +84,11 @@ impl LiveView {
     }
 
     fn state_name(&self, d: &Deployment, q: TermId) -> String {
-        match self.terms.to_ast(q, SHOWN) {
-            Ok(Some(a)) => a.to_text(&d.mission.alphabet),
-            Ok(None) => "∅".to_owned(),
-            Err(_) => format!("a residual of more than {SHOWN} nodes"),
-        }
+        crate::synthesis::task_automaton::residual_text(&self.terms, q, &d.mission.alphabet)
     }
 
     fn secs(&self, at_us: u64) -> f64 {
-        let t = at_us.saturating_sub(self.t0_us) as f64 / 1e6;
-        (t * 1000.0).round() / 1000.0
+        secs(self.t0_us, at_us)
     }
 
     /// What the judge saw since the last call, at `now_us`, as the page's
@@ -149,21 +141,20 @@ impl LiveView {
             }
         }
         let t0 = self.t0_us;
-        let secs = |at_us: u64| ((at_us.saturating_sub(t0) as f64 / 1e6) * 1000.0).round() / 1000.0;
         for (i, periods) in seen.down.iter().enumerate() {
             let vertex = d.vertex_name(self.at.get(i).copied().unwrap_or(0));
-            let Some(told) = self.down.get_mut(i) else { continue };
-            // The end of the last period told, then the periods since.
-            for (k, &(from, to)) in periods.iter().enumerate().skip(told.0.saturating_sub(1)) {
-                if k >= told.0 {
-                    out.push(json!({"kind": "down", "car": car(i), "t": secs(from),
+            let Some((downs, ups)) = self.down.get_mut(i) else { continue };
+            // Every period's start and end once, the end once it came.
+            for (k, &(from, to)) in periods.iter().enumerate().skip(*ups) {
+                if k >= *downs {
+                    out.push(json!({"kind": "down", "car": car(i), "t": secs(t0, from),
                                     "vertex": vertex}));
-                    *told = (k + 1, false);
+                    *downs = k + 1;
                 }
-                if k + 1 == told.0 && !told.1 && to != u64::MAX {
-                    out.push(json!({"kind": "up", "car": car(i), "t": secs(to),
+                if to != u64::MAX {
+                    out.push(json!({"kind": "up", "car": car(i), "t": secs(t0, to),
                                     "vertex": vertex}));
-                    told.1 = true;
+                    *ups = k + 1;
                 }
             }
         }
@@ -194,4 +185,10 @@ impl LiveView {
         json!({"kind": "end", "t": self.secs(now_us), "verdict": report.verdict.name(),
                "accepted": report.accepted, "reason": report.reason, "word": report.word})
     }
+}
+
+/// Seconds from `t0_us` to `at_us` (Unix µs), to the millisecond.
+fn secs(t0_us: u64, at_us: u64) -> f64 {
+    let t = at_us.saturating_sub(t0_us) as f64 / 1e6;
+    (t * 1000.0).round() / 1000.0
 }

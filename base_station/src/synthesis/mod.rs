@@ -393,8 +393,6 @@ impl Synthesis {
         word: &[Symbol],
         alphabet: &crate::automata::Alphabet,
     ) -> Vec<(String, bool)> {
-        /// The most nodes of a residual task spelled out.
-        const SHOWN: usize = 60;
         if let Some(ast) = &self.lazy_task {
             let (mut terms, mut q) = task_automaton::terms_of(ast);
             let mut out = Vec::with_capacity(word.len() + 1);
@@ -402,12 +400,7 @@ impl Synthesis {
                 if k > 0 {
                     q = terms.derive(q, word[k - 1]);
                 }
-                let name = match terms.to_ast(q, SHOWN) {
-                    Ok(Some(a)) => a.to_text(alphabet),
-                    Ok(None) => "∅".to_owned(),
-                    Err(_) => format!("a residual of more than {SHOWN} nodes"),
-                };
-                out.push((name, terms.nullable(q)));
+                out.push((task_automaton::residual_text(&terms, q, alphabet), terms.nullable(q)));
             }
             return out;
         }

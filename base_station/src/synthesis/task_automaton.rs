@@ -108,6 +108,20 @@ pub fn certainly_empty(ast: &Ast, terms: &mut Terms, root: TermId, symbols: &[Sy
     ast.uses_logic() && terms.some_word(root, symbols, EMPTINESS_BUDGET) == Some(None)
 }
 
+/// The most nodes of a residual task spelled out by [`residual_text`].
+pub const SHOWN: usize = 60;
+
+/// The residual task `q` (what is left of a task, in `terms`) as the
+/// replay and the live view show it: its expression, `∅` once it cannot
+/// be done, or a note when it has more than [`SHOWN`] nodes.
+pub fn residual_text(terms: &Terms, q: TermId, alphabet: &crate::automata::Alphabet) -> String {
+    match terms.to_ast(q, SHOWN) {
+        Ok(Some(a)) => a.to_text(alphabet),
+        Ok(None) => "∅".to_owned(),
+        Err(_) => format!("a residual of more than {SHOWN} nodes"),
+    }
+}
+
 /// `true` when `word` is in the task's language (by derivatives).
 pub fn accepts(ast: &Ast, word: &[Symbol]) -> bool {
     let (mut terms, t) = terms_of(ast);
