@@ -123,9 +123,9 @@ pub fn layout(spec: &WorldSpec) -> Vec<Point2<f64>> {
             }
         })
         .collect();
-    // A lot off a lane that is itself a node (a lane of another shape,
-    // placed or not) is placed beside that lane later; a lot off a lot's
-    // lane that is a lot is a node.
+    // The skeleton: every node, joined by the roads its lanes make and by
+    // its own edges. (A lot off a lane that is a node, placed or of
+    // another shape, goes beside that lane once the nodes are placed.)
     let nodes: Vec<usize> = (0..n).filter(|&v| roles[v] == Role::Node).collect();
     let mut links: Vec<(usize, usize)> = Vec::new();
     for (v, role) in roles.iter().enumerate() {
