@@ -167,9 +167,9 @@ pub struct Seen<'a> {
     /// Each robot: when its liveliness token was gone, from and to (Unix
     /// µs, `u64::MAX` while it is still gone), in order.
     pub down: Vec<Vec<(u64, u64)>>,
-    /// The team's word judged so far: when, by which robot (the first
-    /// owner to start a shared one), which request.
-    pub word: Vec<(u64, usize, u16)>,
+    /// The team's word judged so far: when each request was served (the
+    /// first owner's start, for a shared one), and which.
+    pub word: Vec<(u64, u16)>,
 }
 
 /// One service in the team's word.
@@ -392,7 +392,7 @@ impl<'d> Judge<'d> {
             events: &self.events,
             lights: self.light_state.iter().map(|(&v, &ew)| (v, ew)).collect(),
             down: self.cars.iter().map(|w| w.down.clone()).collect(),
-            word: self.word.iter().map(|s| (s.at_us, s.robot, s.request)).collect(),
+            word: self.word.iter().map(|s| (s.at_us, s.request)).collect(),
         }
     }
 

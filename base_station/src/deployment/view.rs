@@ -158,7 +158,7 @@ impl LiveView {
                 }
             }
         }
-        for &(at_us, _, request) in seen.word.iter().skip(self.word) {
+        for &(at_us, request) in seen.word.iter().skip(self.word) {
             if let Some(a) = Symbol::new(usize::from(request)) {
                 self.state = self.terms.derive(self.state, a);
             }
