@@ -18,7 +18,7 @@ use zenoh::Wait;
 
 mod common;
 
-use common::{Dir, Procs, free_port, scratch_dir, scratch_example};
+use common::{Dir, Proc, Procs, free_port, scratch_dir, scratch_example};
 
 const STATION: &str = env!("CARGO_BIN_EXE_rule-station");
 const CAR: &str = env!("CARGO_BIN_EXE_rule-car");
@@ -38,18 +38,18 @@ fn keygen(dir: &Path) {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
-fn car(dir: &Path, name: &str, port: u16) -> Child {
+fn car(dir: &Path, name: &str, port: u16) -> Proc {
     car_with(dir, name, port, &[])
 }
 
 /// [`car`] with more flags; a time limit in `more` replaces the default.
-fn car_with(dir: &Path, name: &str, port: u16, more: &[String]) -> Child {
+fn car_with(dir: &Path, name: &str, port: u16, more: &[String]) -> Proc {
     car_cmd(dir, name, port, true, more)
 }
 
 /// A car process that ends after one plan (`once`) or waits for the next
 /// flash until its idle limit (a team that may be replanned).
-fn car_cmd(dir: &Path, name: &str, port: u16, once: bool, more: &[String]) -> Child {
+fn car_cmd(dir: &Path, name: &str, port: u16, once: bool, more: &[String]) -> Proc {
     let mut c = Command::new(CAR);
     c.current_dir(dir)
         .args(["--name", name, "--mission", "mission.toml", "--tick-ms", "2"])
@@ -60,7 +60,7 @@ fn car_cmd(dir: &Path, name: &str, port: u16, once: bool, more: &[String]) -> Ch
             c.args([flag, value]);
         }
     }
-    c.args(more).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap()
+    Proc::spawn(c.args(more).stdout(Stdio::null()))
 }
 
 fn deploy(dir: &Path, port: u16) -> Command {
@@ -110,12 +110,8 @@ fn finish(mut procs: Procs) -> Vec<String> {
     procs
         .0
         .drain(..)
-        .map(|mut c| {
-            let status = c.wait().unwrap();
-            let mut err = String::new();
-            if let Some(mut e) = c.stderr.take() {
-                let _ = std::io::Read::read_to_string(&mut e, &mut err);
-            }
+        .map(|c| {
+            let (status, err) = c.output();
             assert!(status.success(), "a car failed ({status}):\n{err}");
             err
         })
@@ -463,7 +459,7 @@ impl Scene {
 
     /// A car of the scene: `--stay` in `car_args` (the scene's own marker)
     /// leaves `--once` out.
-    fn car(dir: &Path, name: &str, port: u16, car_args: &[String]) -> Child {
+    fn car(dir: &Path, name: &str, port: u16, car_args: &[String]) -> Proc {
         let stay = car_args.iter().any(|a| a == "--stay");
         let more: Vec<String> = car_args.iter().filter(|a| *a != "--stay").cloned().collect();
         car_cmd(dir, name, port, !stay, &more)
@@ -475,8 +471,7 @@ impl Scene {
 
     fn kill(&mut self, name: &str) {
         let k = self.index(name);
-        self.procs.0[k].kill().unwrap();
-        self.procs.0[k].wait().unwrap();
+        self.procs.0[k].kill();
     }
 
     fn restart(&mut self, name: &str) {
@@ -505,19 +500,7 @@ impl Scene {
     /// stopped here).
     fn car_logs(procs: Procs) -> Vec<String> {
         let mut procs = procs;
-        procs
-            .0
-            .drain(..)
-            .map(|mut c| {
-                let _ = c.kill();
-                let _ = c.wait();
-                let mut err = String::new();
-                if let Some(mut e) = c.stderr.take() {
-                    let _ = std::io::Read::read_to_string(&mut e, &mut err);
-                }
-                err
-            })
-            .collect()
+        procs.0.drain(..).map(Proc::kill_for_log).collect()
     }
 
     /// Kills the station itself.
@@ -556,10 +539,9 @@ fn without_reflash_a_restarted_car_aborts_the_run_cleanly() {
     assert_eq!(v["verdict"], "aborted", "{v}\n{log}");
     assert!(v["reason"].as_str().unwrap().contains("C2 restarted"), "{v}");
     // C1 hears the abort, stops and ends by itself, saying so.
-    let c1 = procs.0.remove(0);
-    let out = c1.wait_with_output().unwrap();
-    assert_eq!(out.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("plan aborted"));
+    let (status, err) = procs.0.remove(0).output();
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(err.contains("plan aborted"), "{err}");
 }
 
 #[test]
@@ -620,11 +602,7 @@ fn a_car_frozen_at_a_meeting_is_lost_then_back_and_the_run_is_satisfied() {
     assert!(resumed.contains("already there"), "{resumed}");
     let (v, log, mut procs) = s.verdict();
     if v["verdict"] != "satisfied" {
-        let cars: Vec<String> = procs
-            .0
-            .drain(..)
-            .map(|c| String::from_utf8_lossy(&c.wait_with_output().unwrap().stderr).into_owned())
-            .collect();
+        let cars: Vec<String> = procs.0.drain(..).map(|c| c.output().1).collect();
         panic!("{v}\n{log}\n{}", cars.join("\n----\n"));
     }
     assert!(v["safety_violations"].as_array().unwrap().is_empty(), "{v}");
@@ -666,11 +644,18 @@ fn cars_that_give_up_end_the_run_aborted_naming_the_car() {
     assert!(reason.contains("gave the plan up at step"), "{v}");
     assert!(reason.starts_with("C1") || reason.starts_with("C2"), "{v}");
     assert!(v["seconds"].as_f64().unwrap() < 60.0, "{v}");
-    for c in procs.0.drain(..) {
-        let out = c.wait_with_output().unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(1), "{err}");
-        assert!(err.contains("gave the plan up"), "{err}");
+    // The car the reason names gave up; the other gave up too, or heard
+    // the station's abort first (its own limit may be a few milliseconds
+    // later: the cars started apart). Both end with code 1.
+    let first = if reason.starts_with("C1") { 0 } else { 1 };
+    for (k, c) in procs.0.drain(..).enumerate() {
+        let (status, err) = c.output();
+        assert_eq!(status.code(), Some(1), "{err}");
+        if k == first {
+            assert!(err.contains("gave the plan up"), "{err}");
+        } else {
+            assert!(err.contains("gave the plan up") || err.contains("plan aborted"), "{err}");
+        }
     }
 }
 
@@ -841,10 +826,7 @@ fn a_car_refuses_unsigned_replayed_malformed_foreign_and_corrupt_flashes() {
         Envelope::decode(inner, mission).unwrap().body,
         Body::FlashReply(FlashReply::Accepted { .. })
     ));
-    let mut c = procs.0.remove(0);
-    c.kill().unwrap();
-    let out = c.wait_with_output().unwrap();
-    let log = String::from_utf8_lossy(&out.stderr);
+    let log = procs.0.remove(0).kill_for_log();
     assert_eq!(log.matches("refused a flash").count(), 8, "{log}");
     assert_eq!(log.matches("flashed: plan").count(), 1, "{log}");
     assert!(log.contains("dropped") && log.contains("unauthenticated frame"), "{log}");
@@ -1111,16 +1093,15 @@ fn the_team_deploys_across_two_hosts() {
     let station_at = format!("tcp/{}:7447", hosts.station_ip);
     let mut procs = Procs::default();
     for name in robot_names(dir.path()) {
-        let c = TwoHosts::command(&hosts.cars, CAR)
-            .current_dir(dir.path())
-            .args(["--name", &name, "--mission", "mission.toml", "--once", "--tick-ms", "2"])
-            .args(["--connect", &station_at])
-            .args(["--listen", &format!("tcp/{}:0", hosts.car_ip)])
-            .args(["--idle-timeout", "60", "--run-timeout", "90"])
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
+        let c = Proc::spawn(
+            TwoHosts::command(&hosts.cars, CAR)
+                .current_dir(dir.path())
+                .args(["--name", &name, "--mission", "mission.toml", "--once", "--tick-ms", "2"])
+                .args(["--connect", &station_at])
+                .args(["--listen", &format!("tcp/{}:0", hosts.car_ip)])
+                .args(["--idle-timeout", "60", "--run-timeout", "90"])
+                .stdout(Stdio::null()),
+        );
         procs.0.push(c);
     }
     let out = TwoHosts::command(&hosts.station, STATION)

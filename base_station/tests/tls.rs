@@ -7,7 +7,7 @@
 //! and killed when its test ends.
 
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use sim_hal::net::{AccessRules, Endpoints, Security, Tls};
@@ -15,7 +15,7 @@ use zenoh::Wait;
 
 mod common;
 
-use common::{Dir, Procs, free_port, scratch_example};
+use common::{Dir, Proc, Procs, free_port, scratch_example};
 
 const STATION: &str = env!("CARGO_BIN_EXE_rule-station");
 const CAR: &str = env!("CARGO_BIN_EXE_rule-car");
@@ -42,17 +42,16 @@ fn tls_flags(ca: &str, cert: &str) -> Vec<String> {
 
 /// `rule-car --name NAME` over TLS with certificate `cert` (a path
 /// without its extension) of authority `ca`.
-fn car(dir: &Path, name: &str, port: u16, ca: &str, cert: &str) -> Child {
-    Command::new(CAR)
-        .current_dir(dir)
-        .args(["--name", name, "--mission", "mission.toml", "--once", "--tick-ms", "2"])
-        .args(["--connect", &format!("tls/127.0.0.1:{port}")])
-        .args(["--idle-timeout", "60", "--run-timeout", "90"])
-        .args(tls_flags(ca, cert))
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
+fn car(dir: &Path, name: &str, port: u16, ca: &str, cert: &str) -> Proc {
+    Proc::spawn(
+        Command::new(CAR)
+            .current_dir(dir)
+            .args(["--name", name, "--mission", "mission.toml", "--once", "--tick-ms", "2"])
+            .args(["--connect", &format!("tls/127.0.0.1:{port}")])
+            .args(["--idle-timeout", "60", "--run-timeout", "90"])
+            .args(tls_flags(ca, cert))
+            .stdout(Stdio::null()),
+    )
 }
 
 fn deploy(dir: &Path, port: u16, wait: &str) -> std::process::Output {
@@ -79,8 +78,8 @@ fn the_team_deploys_over_mutual_tls_with_the_access_rules() {
         .unwrap_or_else(|e| panic!("{e}: {stdout}\n{}", String::from_utf8_lossy(&out.stderr)));
     assert_eq!(v["verdict"], "satisfied", "{v}");
     for c in procs.0.drain(..) {
-        let o = c.wait_with_output().unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let (status, err) = c.output();
+        assert!(status.success(), "{err}");
     }
 }
 
@@ -101,7 +100,7 @@ fn a_car_of_another_authority_or_with_another_car_s_certificate_is_not_on_the_ne
     // A car of the team's authority that shows C1's certificate while
     // running as C2: the access rules keep it from declaring C2's
     // liveliness and table, so for the station there is no C2.
-    procs.0.remove(1).kill().unwrap();
+    procs.0.remove(1).kill();
     procs.0.push(car(&dir.0, "C2", port, "tls/ca.pem", "tls/C1"));
     let port2 = port; // the same station endpoint, a new station run
     let out = deploy(&dir.0, port2, "4");

@@ -17,6 +17,7 @@
 #![deny(unsafe_code)]
 
 pub mod executor;
+pub mod flash;
 pub mod hal;
 pub mod run;
 pub mod time;

@@ -1151,11 +1151,14 @@ impl<'p> PlanRun<'p> {
         for cmd in std::mem::take(&mut self.io.commands) {
             self.body.command(cmd, &node.pos);
         }
+        // The events first: a peer that hears this pass's wait-and-leave
+        // frame and serves may report it before this car's arrival would
+        // reach the station, were the frames sent first.
+        let at = Progress::of(self.exec.state());
+        let changed = node.firmware_said(now_us, std::mem::take(&mut self.io.reports), at);
         for frame in std::mem::take(&mut self.io.outbox) {
             node.send_sync(&frame, &self.plan.keys.team);
         }
-        let at = Progress::of(self.exec.state());
-        let changed = node.firmware_said(now_us, std::mem::take(&mut self.io.reports), at);
         if self.exec.is_done() {
             return Some(node.finish(now_us, CarExit::Done));
         }

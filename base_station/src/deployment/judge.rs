@@ -985,12 +985,21 @@ impl<'d> Judge<'d> {
     fn judge_word(&mut self, now_us: u64) {
         let d = self.d;
         let hold = u64::try_from(self.opts.hold_back.as_micros()).unwrap_or(u64::MAX);
+        // A shared service waits, past the hold, until every owner's own
+        // events have caught up with it (its reports of that meeting travel
+        // on its own key and may come later than a peer's); never longer
+        // than the patience, after which what is missing is missing.
+        let patience = hold.saturating_mul(25);
         let everyone_done = self.cars.iter().all(|w| w.done);
         self.pending.sort();
         let ripe = self
             .pending
             .iter()
-            .take_while(|s| everyone_done || s.at_us.saturating_add(hold) <= now_us)
+            .take_while(|s| {
+                everyone_done
+                    || (s.at_us.saturating_add(hold) <= now_us && self.owners_caught_up(s))
+                    || s.at_us.saturating_add(patience) <= now_us
+            })
             .count();
         for s in self.pending.drain(..ripe).collect::<Vec<_>>() {
             let dup = s.occurrence.is_some()
@@ -1163,6 +1172,26 @@ impl<'d> Judge<'d> {
                 }
             }
         }
+    }
+
+    /// Whether every other owner of shared service `s` has said what it
+    /// did up to `s`: its own start of that occurrence, or any event
+    /// stamped later (a car's events arrive in order), or it is done or
+    /// lost. A private service has nobody to wait for.
+    fn owners_caught_up(&self, s: &Service) -> bool {
+        let Some(occ) = s.occurrence else { return true };
+        let Some(sym) = Symbol::new(usize::from(s.request)) else { return true };
+        self.d.mission.distribution.owners(sym).iter().all(|&o| {
+            o == s.robot
+                || self.cars[o].done
+                || self.cars[o].lost
+                || self.events.iter().any(|&(r, at, e)| {
+                    r == o
+                        && (at > s.at_us
+                            || matches!(e, EventKind::ServiceStart { request, occurrence }
+                                if request == s.request && occurrence == Some(occ)))
+                })
+        })
     }
 
     /// Why one shared service was unsafe: an owner had not reached its
@@ -1703,10 +1732,66 @@ mod tests {
             .iter()
             .find(|e| matches!(e.2, EventKind::ServiceStart { occurrence: Some(_), .. }))
             .expect("a shared service");
-        let outs = feed(&d, &mut j, &mut cars, &[(server, T0 + 10, kind)]);
+        let mut outs = feed(&d, &mut j, &mut cars, &[(server, T0 + 10, kind)]);
+        assert!(report(&outs).is_none(), "the other owners' events may be on their way");
+        // Past the patience (25 hold-backs), what is missing is missing.
+        j.tick(T0 + 10 + 25 * opts().hold_back.as_micros() as u64);
+        outs.extend(drain(&mut j));
         let r = report(&outs).expect("a verdict");
         assert_eq!(r.verdict, Verdict::Violated);
         assert!(r.reason.contains("before") && r.reason.contains("was there"), "{}", r.reason);
+    }
+
+    #[test]
+    fn an_owner_s_arrival_that_reaches_the_station_late_is_no_violation() {
+        // One owner's reports of the first meeting (its arrival and its
+        // start of the service) travel slowly: they reach the station a
+        // second after the other owners' starts, five hold-backs late.
+        let d = deployment();
+        let mut cars = team(&d);
+        let mut j = started(&d, &cars);
+        let events = schedule(&d, T0);
+        let first = events
+            .iter()
+            .position(|e| matches!(e.2, EventKind::ServiceStart { occurrence: Some(_), .. }))
+            .expect("a shared service");
+        let (request, occurrence) = match events[first].2 {
+            EventKind::ServiceStart { request, occurrence } => (request, occurrence),
+            _ => unreachable!(),
+        };
+        // The owner whose start comes last in the schedule, and its reports
+        // from its arrival at that meeting to its start.
+        let late = events
+            .iter()
+            .rev()
+            .find(|e| e.2 == EventKind::ServiceStart { request, occurrence })
+            .unwrap()
+            .0;
+        let start = events
+            .iter()
+            .position(|e| e.0 == late && e.2 == EventKind::ServiceStart { request, occurrence })
+            .unwrap();
+        let arrival = events[events[..start].iter().rposition(|e| e.0 == late).unwrap()].1;
+        // From its arrival on, each of its reports reaches the station a
+        // second late (in order); everyone else's on time.
+        let delay = 1_000_000;
+        let mut delivery: Vec<(u64, (usize, u64, EventKind))> = events
+            .iter()
+            .map(|&e| (if e.0 == late && e.1 >= arrival { e.1 + delay } else { e.1 }, e))
+            .collect();
+        delivery.sort_by_key(|&(at, e)| (at, e.1));
+        let mut outs = Vec::new();
+        for (at, (i, stamp, kind)) in delivery {
+            let bytes = event(&d, &mut cars[i], stamp, kind);
+            j.handle(at, Input::Event { robot: i, bytes: &bytes });
+            j.tick(at);
+            outs.extend(drain(&mut j));
+        }
+        j.tick(T0 + 600_000_000);
+        outs.extend(drain(&mut j));
+        let r = report(&outs).expect("a verdict");
+        assert_eq!(r.verdict, Verdict::Satisfied, "{}", r.reason);
+        assert!(r.safety_violations.is_empty(), "{:?}", r.safety_violations);
     }
 
     #[test]

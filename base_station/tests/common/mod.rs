@@ -95,18 +95,66 @@ impl Drop for Dir {
     }
 }
 
-/// Child processes killed when the test ends, however it ends.
-#[derive(Default)]
-pub struct Procs(pub Vec<Child>);
+/// A child process whose standard error is read as it is written, by a
+/// thread of its own. A pipe that nobody reads holds 64 KiB; a child that
+/// logs more blocks in its next write (a car at `-v` does within seconds)
+/// and would stand still until the test read its pipe at the end. Killed
+/// when dropped.
+pub struct Proc {
+    child: Child,
+    err: Option<std::thread::JoinHandle<String>>,
+}
 
-impl Drop for Procs {
+impl Proc {
+    /// Spawns `cmd` with its standard error piped to the reading thread.
+    pub fn spawn(cmd: &mut Command) -> Proc {
+        let mut child = cmd.stderr(std::process::Stdio::piped()).spawn().unwrap();
+        let mut pipe = child.stderr.take().unwrap();
+        let err = std::thread::spawn(move || {
+            let mut text = Vec::new();
+            let _ = std::io::Read::read_to_end(&mut pipe, &mut text);
+            String::from_utf8_lossy(&text).into_owned()
+        });
+        Proc { child, err: Some(err) }
+    }
+
+    /// The process id.
+    pub fn id(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Kills the process and waits for it.
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    /// Waits for the process to end by itself: its exit status and all
+    /// it wrote to standard error.
+    pub fn output(mut self) -> (std::process::ExitStatus, String) {
+        let status = self.child.wait().unwrap();
+        let err = self.err.take().map(|t| t.join().unwrap()).unwrap_or_default();
+        (status, err)
+    }
+
+    /// Kills the process: all it wrote to standard error.
+    pub fn kill_for_log(mut self) -> String {
+        self.kill();
+        self.err.take().map(|t| t.join().unwrap()).unwrap_or_default()
+    }
+}
+
+impl Drop for Proc {
     fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
+        if self.err.is_some() {
+            self.kill();
         }
     }
 }
+
+/// Child processes killed when the test ends, however it ends.
+#[derive(Default)]
+pub struct Procs(pub Vec<Proc>);
 
 /// A car process's setup for robot `robot` of `d`, as `rule-car` makes it
 /// (with the paper's timings and no limits): the sans-IO tests' cars.
