@@ -298,6 +298,22 @@ impl State {
             State::Ready | State::Done => None,
         }
     }
+
+    /// Where the state is, as a car reports it: its step (0 before the
+    /// start, `u16::MAX` once done), its phase, and whether it waits at a
+    /// meeting for peers.
+    pub const fn progress(&self) -> (u16, shared_proto::deploy::Phase, bool) {
+        use shared_proto::deploy::Phase as P;
+        match self {
+            State::Ready => (0, P::Moving, false),
+            State::Moving { step, .. } => (*step, P::Moving, false),
+            State::Serving { step, .. } => (*step, P::Serving, false),
+            State::Meeting { step, meeting } => {
+                (*step, P::Meeting, matches!(meeting.phase, Phase::Waiting))
+            }
+            State::Done => (u16::MAX, P::Done, false),
+        }
+    }
 }
 
 impl fmt::Display for State {

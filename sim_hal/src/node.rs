@@ -24,7 +24,7 @@ use std::time::Duration as WallDuration;
 
 use nalgebra::Point2;
 use robot_fw::Executor;
-use robot_fw::executor::{Phase as ExecPhase, State};
+use robot_fw::executor::State;
 use robot_fw::run::{perform, run_once};
 use robot_fw::time::Instant;
 use shared_proto::auth::{self, StationPublic, TeamKey};
@@ -1090,7 +1090,7 @@ impl<'p> PlanRun<'p> {
 
     /// The step the executor is at.
     pub fn step(&self) -> u16 {
-        step_of(self.exec.state())
+        Progress::of(self.exec.state()).step
     }
 
     /// The plan and step, as a flash refused as busy names them.
@@ -1182,24 +1182,7 @@ pub struct Progress {
 impl Progress {
     /// Where an executor in `state` is.
     pub fn of(state: State) -> Progress {
-        let (phase, waiting) = match state {
-            State::Ready | State::Moving { .. } => (Phase::Moving, false),
-            State::Serving { .. } => (Phase::Serving, false),
-            State::Meeting { meeting, .. } => {
-                (Phase::Meeting, matches!(meeting.phase, ExecPhase::Waiting))
-            }
-            State::Done => (Phase::Done, false),
-        };
-        Progress { step: step_of(state), phase, waiting }
-    }
-}
-
-fn step_of(state: State) -> u16 {
-    match state {
-        State::Ready => 0,
-        State::Moving { step, .. } | State::Serving { step, .. } | State::Meeting { step, .. } => {
-            step
-        }
-        State::Done => u16::MAX,
+        let (step, phase, waiting) = state.progress();
+        Progress { step, phase, waiting }
     }
 }

@@ -3,21 +3,33 @@
 //!
 //! QEMU's UART0 is a TCP chardev client of the bridge's listener on
 //! 127.0.0.1 (the bridge binds the port and keeps it); once connected, the
-//! bridge reads the firmware's `Hello` (or its refusal), and then drives it
-//! in lockstep with the world: each tick it forwards the car's sensor
-//! interrupts and received radio frames and collects the firmware's
-//! commands, broadcasts and reports until `Idle` (`shared_proto::link`).
-//! Ticks in which nothing happens to the car and no timer of the firmware
-//! is due are not sent at all.
+//! bridge reads the firmware's boot report (`Hello`, `NoTable` or
+//! `Refused`). It can then ask the board who it is and flash it over the
+//! link ([`QemuCar::flash`]), and it drives it in lockstep with the world:
+//! each tick it forwards the car's sensor interrupts and received radio
+//! frames and collects the firmware's commands, broadcasts and reports
+//! until `Idle` (`shared_proto::link`). Ticks in which nothing happens to
+//! the car and no timer of the firmware is due are not sent at all.
+//!
+//! QEMU's loader puts either a whole slot in the board's flash at boot
+//! ([`Boot::Slot`], a board flashed in the factory) or only its identity
+//! ([`Boot::Identity`], a board that takes its tables over the link). A
+//! reset of the board (`Down::Reset`) keeps what was flashed over the link.
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration as StdDuration, Instant as StdInstant};
 
 use robot_fw::Sensor;
-use shared_proto::link::{self, Down, MAX_FRAME, Up};
+use robot_fw::flash::Owner;
+use shared_proto::deploy::Phase;
+use shared_proto::link::{
+    self, CHUNK_ALIGN, Down, FlashError, FlashHeader, Identity, MAX_CHUNK, MAX_FRAME, Timings, Up,
+};
+use shared_proto::table::CRC;
 
 use crate::car::{CarIo, DriveCommand, Report};
 
@@ -32,12 +44,29 @@ pub struct QemuOptions {
     pub extra: Vec<String>,
 }
 
-/// The address of the car's flash slot in the image's memory map.
+/// The address of the car's first flash slot in the image's memory map
+/// (the second follows at `SLOT_ADDRESS + SLOT_SIZE`).
 pub const SLOT_ADDRESS: u32 = 0x0010_0000;
 
-/// The QEMU arguments that run `firmware` with `slot` loaded at
-/// [`SLOT_ADDRESS`], UART0 on `uart` (a chardev spec, or `None` for no UART).
-pub fn qemu_args(firmware: &Path, slot: &Path, uart: Option<&str>) -> Vec<String> {
+/// The size of one slot.
+pub const SLOT_SIZE: u32 = 32 * 1024;
+
+/// The address of the board's identity block.
+pub const IDENTITY_ADDRESS: u32 = 0x0011_0000;
+
+/// What QEMU's loader puts in the board's flash at boot.
+#[derive(Clone, Copy, Debug)]
+pub enum Boot<'a> {
+    /// A whole slot (identity by its robot, and table), at [`SLOT_ADDRESS`].
+    Slot(&'a [u8]),
+    /// An identity block only: the board takes its tables over the link.
+    Identity(Owner),
+}
+
+/// The QEMU arguments that run `firmware` with `image` loaded at `address`
+/// ([`SLOT_ADDRESS`] for a slot, [`IDENTITY_ADDRESS`] for an identity), UART0
+/// on `uart` (a chardev spec, or `None` for no UART).
+pub fn qemu_args(firmware: &Path, image: &Path, address: u32, uart: Option<&str>) -> Vec<String> {
     let mut a: Vec<String> = [
         "-cpu",
         "cortex-m4",
@@ -60,11 +89,22 @@ pub fn qemu_args(firmware: &Path, slot: &Path, uart: Option<&str>) -> Vec<String
     }
     a.extend([
         "-device".into(),
-        format!("loader,file={},addr={SLOT_ADDRESS:#010x}", slot.display()),
+        format!("loader,file={},addr={address:#010x}", image.display()),
         "-kernel".into(),
         firmware.display().to_string(),
     ]);
     a
+}
+
+/// The link's form of an executor's timings.
+pub fn timings(c: &robot_fw::Config) -> Timings {
+    let ms = |d: robot_fw::time::Duration| u32::try_from(d.total_millis()).unwrap_or(u32::MAX);
+    Timings {
+        service_ms: ms(c.service),
+        rebroadcast_ms: ms(c.rebroadcast),
+        linger_ms: ms(c.linger),
+        step_timeout_ms: ms(c.step_timeout),
+    }
 }
 
 /// A failure of the emulated car.
@@ -81,6 +121,8 @@ pub enum QemuError {
     },
     /// The link broke or the firmware stopped answering.
     Link(String),
+    /// The board refused a flash; the table in force is unchanged.
+    Flash(FlashError),
 }
 
 impl std::fmt::Display for QemuError {
@@ -95,11 +137,54 @@ impl std::fmt::Display for QemuError {
                 )
             }
             QemuError::Link(m) => write!(f, "link to the emulated car: {m}"),
+            QemuError::Flash(e) => write!(f, "the board refused the flash: {e}"),
         }
     }
 }
 
 impl std::error::Error for QemuError {}
+
+/// What the board said when it booted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Booted {
+    /// A valid table is in force: robot, plan hash, steps.
+    Table(u8, u64, u16),
+    /// No table.
+    NoTable,
+    /// The table in its flash was refused.
+    Refused(shared_proto::table::TableError),
+}
+
+/// Where the board's strategy is, as it said after its last pass.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BoardAt {
+    /// The step (`u16::MAX` once done).
+    pub step: u16,
+    /// The phase.
+    pub phase: Phase,
+    /// Waiting at a meeting.
+    pub waiting: bool,
+}
+
+/// What one flash over the link cost.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FlashStats {
+    /// Frames sent and received.
+    pub frames: u32,
+    /// Bytes on the wire, both ways (frames with their terminators).
+    pub bytes: u64,
+    /// Wall time, in microseconds (QEMU's UART is not paced).
+    pub wall_us: u64,
+}
+
+impl FlashStats {
+    /// The time the bytes take on a UART at `baud` (8N1: 10 bits a byte),
+    /// in seconds. With one frame answered before the next is sent, the
+    /// link's latency adds per frame; at these speeds the bits dominate.
+    pub fn seconds_at(&self, baud: u32) -> f64 {
+        self.bytes as f64 * 10.0 / f64::from(baud)
+    }
+}
 
 /// A car whose firmware runs in QEMU.
 #[derive(Debug)]
@@ -109,12 +194,21 @@ pub struct QemuCar {
     writer: TcpStream,
     next_ms: Option<u64>,
     done: bool,
-    /// Robot index, plan hash and step count from the firmware's hello.
+    /// Robot index, plan hash and step count from the firmware's hello
+    /// (or its last flash).
     pub hello: (u8, u64, u16),
+    /// What the board said at its last boot.
+    pub booted: Booted,
+    /// Where its strategy is, after the last tick.
+    pub at: Option<BoardAt>,
+    /// The console (semihosting) output so far.
+    console: Arc<Mutex<String>>,
     /// Stack peak and size and run-loop passes, reported at shutdown.
     pub memory: Option<(u32, u32, u32)>,
     /// Frames exchanged, both ways.
     pub frames: u64,
+    /// What the last flash cost, when it was flashed over the link.
+    pub flash_stats: Option<FlashStats>,
     _slot: tempfile_path::TempPath,
 }
 
@@ -139,20 +233,42 @@ impl Drop for QemuCar {
     }
 }
 
+/// Reads `pipe` to its end into `into`, on a thread of its own: a pipe
+/// nobody reads holds 64 KiB, after which QEMU would block on its console.
+fn drain(mut pipe: impl Read + Send + 'static, into: Arc<Mutex<String>>) {
+    std::thread::spawn(move || {
+        let mut buf = [0u8; 4096];
+        while let Ok(n) = pipe.read(&mut buf) {
+            if n == 0 {
+                break;
+            }
+            if let Ok(mut c) = into.lock() {
+                c.push_str(&String::from_utf8_lossy(&buf[..n]));
+            }
+        }
+    });
+}
+
 impl QemuCar {
-    /// Boots the firmware with `slot` (identity and table) in its flash.
+    /// Boots the firmware with `boot` in its flash and reads its boot
+    /// report. With [`Boot::Slot`] the slot's table must be valid.
     ///
     /// # Errors
-    /// QEMU cannot be started or reached, or the firmware refuses its table.
-    pub fn launch(options: &QemuOptions, slot: &[u8], tag: &str) -> Result<QemuCar, QemuError> {
+    /// QEMU cannot be started or reached, or (with a slot) the firmware
+    /// refuses its table.
+    pub fn launch(options: &QemuOptions, boot: Boot<'_>, tag: &str) -> Result<QemuCar, QemuError> {
         if !options.firmware.exists() {
             return Err(QemuError::Launch(format!(
                 "no firmware image at {} (build it: see firmware/README.md)",
                 options.firmware.display()
             )));
         }
+        let (bytes, address) = match boot {
+            Boot::Slot(b) => (b.to_vec(), SLOT_ADDRESS),
+            Boot::Identity(o) => (o.to_bytes().to_vec(), IDENTITY_ADDRESS),
+        };
         let path = std::env::temp_dir().join(format!("rule-slot-{}-{tag}.bin", std::process::id()));
-        std::fs::write(&path, slot).map_err(|e| QemuError::Launch(e.to_string()))?;
+        std::fs::write(&path, bytes).map_err(|e| QemuError::Launch(e.to_string()))?;
         let slot_file = tempfile_path::TempPath(path.clone());
         // The bridge listens and QEMU connects to it (a client chardev):
         // the port stays ours from the bind to the connection, so two
@@ -163,23 +279,28 @@ impl QemuCar {
         listener.set_nonblocking(true).map_err(launch)?;
         let chardev = format!("socket,id=u0,host=127.0.0.1,port={port},server=off,nodelay=on");
         let mut child = Command::new(&options.qemu)
-            .args(qemu_args(&options.firmware, &path, Some(&chardev)))
+            .args(qemu_args(&options.firmware, &path, address, Some(&chardev)))
             .args(&options.extra)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
             .map_err(|e| QemuError::Launch(format!("{}: {e}", options.qemu.display())))?;
+        let console = Arc::new(Mutex::new(String::new()));
+        if let Some(out) = child.stdout.take() {
+            drain(out, console.clone());
+        }
+        if let Some(err) = child.stderr.take() {
+            drain(err, console.clone());
+        }
         let deadline = StdInstant::now() + StdDuration::from_secs(20);
         let stream = loop {
             match listener.accept() {
                 Ok((s, _)) => break s,
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
                     if let Ok(Some(status)) = child.try_wait() {
-                        let mut err = String::new();
-                        if let Some(mut s) = child.stderr.take() {
-                            let _ = s.read_to_string(&mut err);
-                        }
+                        std::thread::sleep(StdDuration::from_millis(50));
+                        let err = console.lock().map(|c| c.clone()).unwrap_or_default();
                         return Err(QemuError::Launch(format!(
                             "QEMU exited ({status}): {}",
                             err.trim()
@@ -211,59 +332,58 @@ impl QemuCar {
             next_ms: Some(0),
             done: false,
             hello: (0, 0, 0),
+            booted: Booted::NoTable,
+            at: None,
+            console,
             memory: None,
             frames: 0,
+            flash_stats: None,
             _slot: slot_file,
         };
-        let mut buf = Vec::new();
-        if let Err(e) = car.read_frame(&mut buf) {
-            // A firmware that refuses its table exits at once; QEMU may go
-            // before it hands the last UART bytes to the socket (the link
-            // then ends or is reset). Its console says why.
-            return Err(car.refused_on_console().unwrap_or(e));
-        }
-        match link::decode::<Up<'_>>(&mut buf) {
-            Ok(Up::Hello { robot, mission, steps }) => car.hello = (robot, mission, steps),
-            Ok(Up::NoTable) => {
-                return Err(car.refused("no strategy table in the flash slot".into()));
+        car.read_boot()?;
+        if matches!(boot, Boot::Slot(_)) {
+            match car.booted {
+                Booted::Table(..) => {}
+                Booted::NoTable => {
+                    return Err(car.refused("no strategy table in the flash slot".into()));
+                }
+                Booted::Refused(e) => return Err(car.refused(e.to_string())),
             }
-            Ok(Up::Refused(e)) => return Err(car.refused(e.to_string())),
-            other => return Err(QemuError::Link(format!("expected hello, got {other:?}"))),
         }
         Ok(car)
     }
 
-    /// The refusal the firmware printed on its console, once QEMU has
-    /// exited (killed after 10 s if it has not).
-    fn refused_on_console(&mut self) -> Option<QemuError> {
-        let deadline = StdInstant::now() + StdDuration::from_secs(10);
-        while self.child.try_wait().ok().flatten().is_none() {
-            if StdInstant::now() > deadline {
-                let _ = self.child.kill();
-                break;
+    /// Reads the board's boot report.
+    fn read_boot(&mut self) -> Result<(), QemuError> {
+        let mut buf = Vec::new();
+        self.read_frame(&mut buf)?;
+        self.booted = match link::decode::<Up<'_>>(&mut buf) {
+            Ok(Up::Hello { robot, mission, steps }) => {
+                self.hello = (robot, mission, steps);
+                Booted::Table(robot, mission, steps)
             }
-            std::thread::sleep(StdDuration::from_millis(10));
-        }
-        let _ = self.child.wait();
-        let mut console = String::new();
-        if let Some(mut out) = self.child.stdout.take() {
-            let _ = out.read_to_string(&mut console);
-        }
-        let reason = console
-            .lines()
-            .find_map(|l| l.strip_prefix("rule-board: refused: "))?
-            .trim()
-            .to_owned();
-        Some(QemuError::Refused { reason, console })
+            Ok(Up::NoTable) => Booted::NoTable,
+            Ok(Up::Refused(e)) => Booted::Refused(e),
+            other => return Err(QemuError::Link(format!("expected a boot report, got {other:?}"))),
+        };
+        self.next_ms = Some(0);
+        self.done = false;
+        self.at = None;
+        Ok(())
     }
 
+    /// What the board printed on its console so far.
+    pub fn console(&self) -> String {
+        self.console.lock().map(|c| c.clone()).unwrap_or_default()
+    }
+
+    /// A refusal at boot, with the console: QEMU is stopped.
     fn refused(&mut self, reason: String) -> QemuError {
+        let _ = self.child.kill();
         let _ = self.child.wait();
-        let mut console = String::new();
-        if let Some(mut out) = self.child.stdout.take() {
-            let _ = out.read_to_string(&mut console);
-        }
-        QemuError::Refused { reason, console }
+        // The console's reader ends with the pipe.
+        std::thread::sleep(StdDuration::from_millis(50));
+        QemuError::Refused { reason, console: self.console() }
     }
 
     fn read_frame(&mut self, buf: &mut Vec<u8>) -> Result<(), QemuError> {
@@ -276,11 +396,100 @@ impl QemuCar {
         Ok(())
     }
 
-    fn send(&mut self, msg: &Down<'_>) -> Result<(), QemuError> {
+    fn send(&mut self, msg: &Down<'_>) -> Result<u64, QemuError> {
         let mut buf = [0u8; MAX_FRAME];
         let frame = link::encode(msg, &mut buf).map_err(|e| QemuError::Link(e.to_string()))?;
         self.frames += 1;
-        self.writer.write_all(frame).map_err(|e| QemuError::Link(e.to_string()))
+        self.writer.write_all(frame).map_err(|e| QemuError::Link(e.to_string()))?;
+        Ok(frame.len() as u64)
+    }
+
+    /// Writes raw bytes on the board's UART (to test what it does with
+    /// frames that are not a host's).
+    ///
+    /// # Errors
+    /// The link broke.
+    pub fn send_raw(&mut self, bytes: &[u8]) -> Result<(), QemuError> {
+        self.writer.write_all(bytes).map_err(|e| QemuError::Link(e.to_string()))
+    }
+
+    /// Sends one message and reads the one frame that answers it: its
+    /// message, and the bytes both ways.
+    fn ask(&mut self, msg: &Down<'_>, buf: &mut Vec<u8>) -> Result<u64, QemuError> {
+        let sent = self.send(msg)?;
+        self.read_frame(buf)?;
+        Ok(sent + buf.len() as u64)
+    }
+
+    /// Asks the board who it is.
+    ///
+    /// # Errors
+    /// The link broke, or the answer is not an identity.
+    pub fn who(&mut self) -> Result<Identity, QemuError> {
+        let mut buf = Vec::new();
+        self.ask(&Down::Who, &mut buf)?;
+        match link::decode::<Up<'_>>(&mut buf) {
+            Ok(Up::Identity(id)) => Ok(id),
+            other => Err(QemuError::Link(format!("expected an identity, got {other:?}"))),
+        }
+    }
+
+    /// Flashes `table` over the link in chunks of `chunk` bytes (at most
+    /// [`MAX_CHUNK`], rounded down to [`CHUNK_ALIGN`]), for robot `robot`
+    /// of the mission file `mission`: the board checks it whole and commits
+    /// it, or refuses it and keeps its table.
+    ///
+    /// # Errors
+    /// [`QemuError::Flash`] with the board's reason, or a broken link.
+    pub fn flash(
+        &mut self,
+        robot: u8,
+        mission: u64,
+        table: &[u8],
+        chunk: usize,
+    ) -> Result<FlashStats, QemuError> {
+        let started = StdInstant::now();
+        let chunk = (chunk.min(MAX_CHUNK) / CHUNK_ALIGN).max(1) * CHUNK_ALIGN;
+        let plan = shared_proto::table::StrategyTable::from_bytes(table)
+            .map_or(0, |t| t.header().plan_hash);
+        let len = u32::try_from(table.len()).map_err(|_| {
+            QemuError::Flash(FlashError::TooLarge { len: u32::MAX, capacity: SLOT_SIZE })
+        })?;
+        let header = FlashHeader { robot, mission, plan, len, crc: CRC.checksum(table) };
+        let mut stats = FlashStats { frames: 0, bytes: 0, wall_us: 0 };
+        let mut buf = Vec::new();
+        let mut step = |car: &mut QemuCar, msg: &Down<'_>, buf: &mut Vec<u8>| {
+            stats.bytes += car.ask(msg, buf)?;
+            stats.frames += 2;
+            match link::decode::<Up<'_>>(buf) {
+                Ok(Up::FlashAck { .. }) => Ok(None),
+                Ok(Up::Flashed { plan, steps, .. }) => Ok(Some((plan, steps))),
+                Ok(Up::FlashRefused(e)) => Err(QemuError::Flash(e)),
+                other => Err(QemuError::Link(format!("expected a flash answer, got {other:?}"))),
+            }
+        };
+        step(self, &Down::FlashBegin(header), &mut buf)?;
+        for (k, data) in table.chunks(chunk).enumerate() {
+            let offset = (k * chunk) as u32;
+            step(self, &Down::FlashChunk { offset, data }, &mut buf)?;
+        }
+        match step(self, &Down::FlashEnd, &mut buf)? {
+            Some((plan, steps)) => {
+                self.hello = (robot, plan, steps);
+                self.booted = Booted::Table(robot, plan, steps);
+            }
+            None => return Err(QemuError::Link("no answer to the end of the flash".into())),
+        }
+        stats.wall_us = started.elapsed().as_micros() as u64;
+        Ok(stats)
+    }
+
+    /// Sets the executor's timings for the next start.
+    ///
+    /// # Errors
+    /// The link broke.
+    pub fn configure(&mut self, t: Timings) -> Result<(), QemuError> {
+        self.send(&Down::Configure(t)).map(drop)
     }
 
     /// Starts the strategy.
@@ -288,7 +497,60 @@ impl QemuCar {
     /// # Errors
     /// The link broke.
     pub fn start(&mut self) -> Result<(), QemuError> {
-        self.send(&Down::Start)
+        self.done = false;
+        self.next_ms = Some(0);
+        self.send(&Down::Start).map(drop)
+    }
+
+    /// Resumes the strategy at `step` (`arrived`: the car already at its
+    /// vertex).
+    ///
+    /// # Errors
+    /// The link broke.
+    pub fn resume(&mut self, step: u16, arrived: bool) -> Result<(), QemuError> {
+        self.done = false;
+        self.next_ms = Some(0);
+        self.send(&Down::Resume { step, arrived }).map(drop)
+    }
+
+    /// Tells the board which robots are lost for good.
+    ///
+    /// # Errors
+    /// The link broke.
+    pub fn set_absent(&mut self, mask: u64) -> Result<(), QemuError> {
+        self.send(&Down::Absent(mask)).map(drop)
+    }
+
+    /// Halts the strategy (outputs of a start not yet read are dropped).
+    ///
+    /// # Errors
+    /// The link broke.
+    pub fn halt(&mut self) -> Result<(), QemuError> {
+        self.send(&Down::Halt)?;
+        let mut buf = Vec::new();
+        loop {
+            self.read_frame(&mut buf)?;
+            if let Ok(Up::Halted) = link::decode::<Up<'_>>(&mut buf) {
+                self.at = None;
+                return Ok(());
+            }
+        }
+    }
+
+    /// Resets the board, as its reset pin would, and reads its boot report.
+    ///
+    /// # Errors
+    /// The link broke.
+    pub fn reset(&mut self) -> Result<Booted, QemuError> {
+        self.send(&Down::Reset)?;
+        self.read_boot()?;
+        Ok(self.booted)
+    }
+
+    /// Ends QEMU at once, as a board that loses power (the link breaks).
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
     }
 
     /// `true` once the firmware reported its strategy done.
@@ -339,11 +601,13 @@ impl QemuCar {
                 Up::StepTimeout { step, vertex } => {
                     io.reports.push(Report::Fault(robot_fw::Fault::StepTimeout { step, vertex }));
                 }
+                Up::At { step, phase, waiting } => self.at = Some(BoardAt { step, phase, waiting }),
                 Up::Idle { done, bad_frames, next_ms } => {
                     self.done = done;
                     self.next_ms = next_ms;
                     return Ok(bad_frames);
                 }
+                Up::Halted => return Err(QemuError::Link("the board has no table to run".into())),
                 other => return Err(QemuError::Link(format!("unexpected frame {other:?}"))),
             }
         }
@@ -356,10 +620,14 @@ impl QemuCar {
     pub fn shutdown(&mut self) -> Result<(), QemuError> {
         self.send(&Down::Shutdown)?;
         let mut buf = Vec::new();
-        self.read_frame(&mut buf)?;
-        if let Ok(Up::Memory { stack_peak, stack_size, passes }) = link::decode::<Up<'_>>(&mut buf)
-        {
-            self.memory = Some((stack_peak, stack_size, passes));
+        loop {
+            self.read_frame(&mut buf)?;
+            if let Ok(Up::Memory { stack_peak, stack_size, passes }) =
+                link::decode::<Up<'_>>(&mut buf)
+            {
+                self.memory = Some((stack_peak, stack_size, passes));
+                break;
+            }
         }
         let deadline = StdInstant::now() + StdDuration::from_secs(10);
         while StdInstant::now() < deadline {

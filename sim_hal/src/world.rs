@@ -23,7 +23,7 @@ use shared_proto::table::TableError;
 
 use crate::car::{CarIo, Report};
 use crate::chassis::{Chassis, green_for_axis};
-use crate::qemu::{QemuCar, QemuError, QemuOptions};
+use crate::qemu::{Boot, QemuCar, QemuError, QemuOptions, timings};
 use crate::radio::{Air, MessageStats, unit};
 use crate::spec::{SimConfig, WorldSpec};
 
@@ -277,15 +277,20 @@ pub fn simulate_hil(
     let mut execs: Vec<Firmware<'_>> = Vec::new();
     for (i, c) in spec.cars.iter().enumerate() {
         if let Some(h) = hil.filter(|h| h.car == i) {
-            let slot = shared_proto::link::Slot {
+            // A board that knows only whose it is; its table goes over
+            // the link, as a car's would (the simulator has no mission
+            // file: its hash is 0 on both sides).
+            let owner = robot_fw::flash::Owner {
                 robot: i as u8,
-                mission: spec.plan_hash,
-                table: &c.table,
+                team: spec.cars.len() as u8,
+                requests: spec.requests.len() as u16,
+                vertices: spec.vertices.len() as u16,
+                mission: 0,
             };
-            let mut buf = vec![0u8; shared_proto::link::SLOT_HEADER + c.table.len()];
-            let bytes =
-                slot.write(&mut buf).ok_or_else(|| SimError::Qemu("table too large".into()))?;
-            let car = QemuCar::launch(&h.options, bytes, &c.name)?;
+            let mut car = QemuCar::launch(&h.options, Boot::Identity(owner), &c.name)?;
+            let flashed = car.flash(i as u8, 0, &c.table, shared_proto::link::MAX_CHUNK)?;
+            car.flash_stats = Some(flashed);
+            car.configure(timings(&config.executor))?;
             execs.push(Firmware::Qemu(Box::new(car)));
             continue;
         }

@@ -11,7 +11,7 @@ use rule_station::simulation::{Verdict, judge, world_spec};
 use rule_station::synthesis::{Config, synthesize};
 use rule_tests::load_example;
 use shared_proto::link::{SLOT_HEADER, Slot};
-use sim_hal::qemu::{QemuCar, QemuError, QemuOptions};
+use sim_hal::qemu::{Boot, QemuCar, QemuError, QemuOptions};
 use sim_hal::{Hil, Outcome, SimConfig, simulate_hil};
 
 fn options() -> QemuOptions {
@@ -50,11 +50,11 @@ fn paper_case_study_with_c1_on_the_emulated_board() {
 
 fn slot(robot: u8, mission: u64, table: &[u8]) -> Vec<u8> {
     let mut buf = vec![0u8; SLOT_HEADER + table.len()];
-    Slot { robot, mission, table }.write(&mut buf).unwrap().to_vec()
+    Slot { robot, mission, seq: 0, table }.write(&mut buf).unwrap().to_vec()
 }
 
 fn refusal(slot_bytes: &[u8], tag: &str) -> (String, String) {
-    match QemuCar::launch(&options(), slot_bytes, tag) {
+    match QemuCar::launch(&options(), Boot::Slot(slot_bytes), tag) {
         Err(QemuError::Refused { reason, console }) => (reason, console),
         Err(e) => panic!("{tag}: expected a refusal, got {e}"),
         Ok(_) => panic!("{tag}: the firmware accepted a bad slot"),
@@ -84,6 +84,6 @@ fn the_firmware_refuses_bad_tables() {
     assert!(console.contains("no strategy table"), "{console}");
 
     // And a good slot boots.
-    let car = QemuCar::launch(&options(), &slot(0, s.plan_hash, c1), "good").unwrap();
+    let car = QemuCar::launch(&options(), Boot::Slot(&slot(0, s.plan_hash, c1)), "good").unwrap();
     assert_eq!(car.hello, (0, s.plan_hash, s.robots[0].steps.len() as u16));
 }

@@ -70,6 +70,7 @@ fn run_script(robot: &str) -> String {
     let args = qemu_args(
         Path::new("rule-board.elf"),
         Path::new("slot.bin"),
+        SLOT_ADDRESS,
         Some("socket,id=u0,host=127.0.0.1,port=${PORT:-4500},server=on,wait=on,nodelay=on"),
     );
     let safe: String = robot
@@ -121,7 +122,7 @@ pub fn run(args: &FlashArgs) -> Result<ExitCode, CliError> {
             |e| InputError::file(&table_path, format!("refused for robot {}: {e}", r.name)),
         )?;
         let mut buf = vec![0u8; shared_proto::link::SLOT_HEADER + bytes.len()];
-        let slot = Slot { robot: i as u8, mission: hash, table: &bytes }
+        let slot = Slot { robot: i as u8, mission: hash, seq: 0, table: &bytes }
             .write(&mut buf)
             .ok_or_else(|| CliError::Failed("table too large for the slot".into()))?
             .to_vec();
