@@ -166,6 +166,24 @@ pub struct BoardAt {
     pub waiting: bool,
 }
 
+/// The board's answer to one frame of the flash protocol.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FlashAnswer {
+    /// Taken: the next offset expected.
+    Ack(u32),
+    /// Checked and committed.
+    Flashed {
+        /// The plan hash.
+        plan: u64,
+        /// Its steps.
+        steps: u16,
+        /// The slot's sequence number.
+        seq: u16,
+    },
+    /// Refused; the transfer is over.
+    Refused(FlashError),
+}
+
 /// What one flash over the link cost.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct FlashStats {
@@ -457,31 +475,53 @@ impl QemuCar {
         })?;
         let header = FlashHeader { robot, mission, plan, len, crc: CRC.checksum(table) };
         let mut stats = FlashStats { frames: 0, bytes: 0, wall_us: 0 };
-        let mut buf = Vec::new();
-        let mut step = |car: &mut QemuCar, msg: &Down<'_>, buf: &mut Vec<u8>| {
-            stats.bytes += car.ask(msg, buf)?;
+        let mut step = |car: &mut QemuCar, msg: &Down<'_>| {
+            let (answer, bytes) = car.flash_frame(msg)?;
+            stats.bytes += bytes;
             stats.frames += 2;
-            match link::decode::<Up<'_>>(buf) {
-                Ok(Up::FlashAck { .. }) => Ok(None),
-                Ok(Up::Flashed { plan, steps, .. }) => Ok(Some((plan, steps))),
-                Ok(Up::FlashRefused(e)) => Err(QemuError::Flash(e)),
-                other => Err(QemuError::Link(format!("expected a flash answer, got {other:?}"))),
+            match answer {
+                FlashAnswer::Ack(_) => Ok(None),
+                FlashAnswer::Flashed { plan, steps, .. } => Ok(Some((plan, steps))),
+                FlashAnswer::Refused(e) => Err(QemuError::Flash(e)),
             }
         };
-        step(self, &Down::FlashBegin(header), &mut buf)?;
+        step(self, &Down::FlashBegin(header))?;
         for (k, data) in table.chunks(chunk).enumerate() {
             let offset = (k * chunk) as u32;
-            step(self, &Down::FlashChunk { offset, data }, &mut buf)?;
+            step(self, &Down::FlashChunk { offset, data })?;
         }
-        match step(self, &Down::FlashEnd, &mut buf)? {
-            Some((plan, steps)) => {
-                self.hello = (robot, plan, steps);
-                self.booted = Booted::Table(robot, plan, steps);
-            }
-            None => return Err(QemuError::Link("no answer to the end of the flash".into())),
+        if step(self, &Down::FlashEnd)?.is_none() {
+            return Err(QemuError::Link("no answer to the end of the flash".into()));
         }
+        let (_, plan, steps) = self.hello;
+        self.hello = (robot, plan, steps);
+        self.booted = Booted::Table(robot, plan, steps);
         stats.wall_us = started.elapsed().as_micros() as u64;
         Ok(stats)
+    }
+
+    /// Sends one frame of the flash protocol and reads the board's answer
+    /// (and the bytes both ways): the pieces of [`QemuCar::flash`], for
+    /// tests that send them out of order.
+    ///
+    /// # Errors
+    /// The link broke, or the answer is not the flash protocol's.
+    pub fn flash_frame(&mut self, msg: &Down<'_>) -> Result<(FlashAnswer, u64), QemuError> {
+        let mut buf = Vec::new();
+        let bytes = self.ask(msg, &mut buf)?;
+        let answer = match link::decode::<Up<'_>>(&mut buf) {
+            Ok(Up::FlashAck { next }) => FlashAnswer::Ack(next),
+            Ok(Up::Flashed { plan, steps, seq }) => {
+                self.hello = (self.hello.0, plan, steps);
+                self.booted = Booted::Table(self.hello.0, plan, steps);
+                FlashAnswer::Flashed { plan, steps, seq }
+            }
+            Ok(Up::FlashRefused(e)) => FlashAnswer::Refused(e),
+            other => {
+                return Err(QemuError::Link(format!("expected a flash answer, got {other:?}")));
+            }
+        };
+        Ok((answer, bytes))
     }
 
     /// Sets the executor's timings for the next start.

@@ -7,11 +7,16 @@
 
 use std::path::PathBuf;
 
+use robot_fw::flash::Owner;
 use rule_station::simulation::{Verdict, judge, world_spec};
 use rule_station::synthesis::{Config, synthesize};
 use rule_tests::load_example;
-use shared_proto::link::{SLOT_HEADER, Slot};
-use sim_hal::qemu::{Boot, QemuCar, QemuError, QemuOptions};
+use shared_proto::link::{
+    self, Down, FlashError, FlashHeader, LINK_VERSION, MAX_CHUNK, MAX_FRAME, SLOT_HEADER, Slot,
+    SlotState,
+};
+use shared_proto::table::{CRC, TableError};
+use sim_hal::qemu::{Boot, Booted, FlashAnswer, QemuCar, QemuError, QemuOptions};
 use sim_hal::{Hil, Outcome, SimConfig, simulate_hil};
 
 fn options() -> QemuOptions {
@@ -86,4 +91,118 @@ fn the_firmware_refuses_bad_tables() {
     // And a good slot boots.
     let car = QemuCar::launch(&options(), Boot::Slot(&slot(0, s.plan_hash, c1)), "good").unwrap();
     assert_eq!(car.hello, (0, s.plan_hash, s.robots[0].steps.len() as u16));
+}
+
+/// The paper's mission's board for C1: provisioned with its identity only.
+fn provisioned() -> (QemuCar, rule_station::synthesis::Synthesis, u64) {
+    let (mission, task) = load_example("rule_city");
+    let s = synthesize(&mission, &task, &Config::default()).unwrap();
+    let spec = world_spec(&mission, &s);
+    let mission_hash = rule_station::synthesis::strategy::mission_file_hash(&mission.source);
+    let owner = Owner {
+        robot: 0,
+        team: spec.cars.len() as u8,
+        requests: spec.requests.len() as u16,
+        vertices: spec.vertices.len() as u16,
+        mission: mission_hash,
+    };
+    let car = QemuCar::launch(&options(), Boot::Identity(owner), "link").unwrap();
+    (car, s, mission_hash)
+}
+
+/// One flash frame as it goes on the wire.
+fn wire(msg: &Down<'_>) -> Vec<u8> {
+    let mut buf = [0u8; MAX_FRAME];
+    link::encode(msg, &mut buf).unwrap().to_vec()
+}
+
+#[test]
+fn the_board_takes_its_table_over_the_link_and_nothing_else() {
+    let (mut car, s, mission) = provisioned();
+    let (c1, c2) = (&s.robots[0].table, &s.robots[1].table);
+    assert_eq!(car.booted, Booted::NoTable);
+    let id = car.who().unwrap();
+    assert_eq!((id.link, id.robot, id.mission), (LINK_VERSION, Some(0), mission));
+    assert_eq!(id.slot, SlotState::Empty);
+    let refused = |r: Result<_, QemuError>| match r {
+        Err(QemuError::Flash(e)) => e,
+        other => panic!("expected a refused flash, got {other:?}"),
+    };
+    // Foreign: another robot's table, as ours and as its; another mission.
+    assert_eq!(
+        refused(car.flash(0, mission, c2, MAX_CHUNK)),
+        FlashError::Table(TableError::ForeignRobot { expected: 0, found: 1 })
+    );
+    assert_eq!(
+        refused(car.flash(1, mission, c2, MAX_CHUNK)),
+        FlashError::ForeignRobot { mine: 0, sent: 1 }
+    );
+    assert!(matches!(
+        refused(car.flash(0, mission ^ 1, c1, MAX_CHUNK)),
+        FlashError::ForeignMission { .. }
+    ));
+    // Corrupt frames on the wire (a flipped byte, a cut frame, noise) are
+    // dropped unanswered: the next answer is the next good frame's.
+    let header = FlashHeader {
+        robot: 0,
+        mission,
+        plan: s.plan_hash,
+        len: c1.len() as u32,
+        crc: CRC.checksum(c1),
+    };
+    let mut bad = wire(&Down::FlashBegin(header));
+    bad[3] ^= 0x40;
+    car.send_raw(&bad).unwrap();
+    let cut = wire(&Down::FlashBegin(header));
+    car.send_raw(&cut[..cut.len() / 2]).unwrap();
+    car.send_raw(&[0]).unwrap();
+    car.send_raw(&[0x13, 0x37, 0x00]).unwrap();
+    assert_eq!(car.who().unwrap().slot, SlotState::Empty);
+    // Truncated: the end before the last chunk.
+    let chunk = |k: usize| Down::FlashChunk {
+        offset: (k * 64) as u32,
+        data: &c1[k * 64..(k * 64 + 64).min(c1.len())],
+    };
+    let ask = |car: &mut QemuCar, m: &Down<'_>| car.flash_frame(m).unwrap().0;
+    assert_eq!(ask(&mut car, &Down::FlashBegin(header)), FlashAnswer::Ack(0));
+    assert_eq!(ask(&mut car, &chunk(0)), FlashAnswer::Ack(64));
+    assert!(matches!(
+        ask(&mut car, &Down::FlashEnd),
+        FlashAnswer::Refused(FlashError::Incomplete { received: 64, .. })
+    ));
+    // Reordered: chunk 2 before chunk 1 ends the transfer.
+    assert_eq!(ask(&mut car, &Down::FlashBegin(header)), FlashAnswer::Ack(0));
+    ask(&mut car, &chunk(0));
+    assert_eq!(
+        ask(&mut car, &chunk(2)),
+        FlashAnswer::Refused(FlashError::OutOfOrder { expected: 64, got: 128 })
+    );
+    assert_eq!(ask(&mut car, &chunk(1)), FlashAnswer::Refused(FlashError::NotBegun));
+    assert_eq!(car.who().unwrap().slot, SlotState::Empty, "nothing partial is in force");
+    // Duplicated: every chunk twice, and the table is taken once.
+    assert_eq!(ask(&mut car, &Down::FlashBegin(header)), FlashAnswer::Ack(0));
+    for k in 0..c1.len().div_ceil(64) {
+        let next = ((k + 1) * 64).min(c1.len()) as u32;
+        assert_eq!(ask(&mut car, &chunk(k)), FlashAnswer::Ack(next));
+        assert_eq!(ask(&mut car, &chunk(k)), FlashAnswer::Ack(next), "a duplicate");
+    }
+    let steps = s.robots[0].steps.len() as u16;
+    assert_eq!(
+        ask(&mut car, &Down::FlashEnd),
+        FlashAnswer::Flashed { plan: s.plan_hash, steps, seq: 0 }
+    );
+    assert_eq!(car.who().unwrap().slot, SlotState::Valid { plan: s.plan_hash, steps, seq: 0 });
+    // A reset halfway through the next flash: the table flashed before is
+    // in force after the board boots again; the slot survived the reset.
+    assert_eq!(ask(&mut car, &Down::FlashBegin(header)), FlashAnswer::Ack(0));
+    ask(&mut car, &chunk(0));
+    assert_eq!(car.reset().unwrap(), Booted::Table(0, s.plan_hash, steps));
+    assert_eq!(car.who().unwrap().slot, SlotState::Valid { plan: s.plan_hash, steps, seq: 0 });
+    // And a whole flash again goes to the other slot, newer.
+    car.flash(0, mission, c1, 32).unwrap();
+    assert_eq!(car.who().unwrap().slot, SlotState::Valid { plan: s.plan_hash, steps, seq: 1 });
+    assert_eq!(car.reset().unwrap(), Booted::Table(0, s.plan_hash, steps));
+    // Power gone: the link breaks.
+    car.kill();
+    assert!(car.who().is_err());
 }
