@@ -118,6 +118,79 @@ fn finish(mut procs: Procs) -> Vec<String> {
         .collect()
 }
 
+/// The flags of a car whose brain is the firmware image on an emulated
+/// board (built by `.ci/run` before the tests).
+fn board_args() -> Vec<String> {
+    let elf = common::repo().join("firmware/target/thumbv7em-none-eabihf/release/rule-board");
+    assert!(elf.exists(), "no firmware image at {}: run .ci/run", elf.display());
+    vec!["--board".into(), "qemu".into(), "--firmware".into(), elf.display().to_string()]
+}
+
+/// A team of `examples/<example_name>` in which the cars named in
+/// `boards` run on emulated boards: the station flashes, starts and judges
+/// them as any car; each board car flashed its table to its board over
+/// the board's link.
+fn run_mixed_team(example_name: &str, boards: &[&str]) {
+    let dir = example(example_name);
+    let port = free_port();
+    let names = robot_names(dir.path());
+    let mut procs = Procs::default();
+    for n in &names {
+        let more = if boards.contains(&n.as_str()) { board_args() } else { Vec::new() };
+        procs.0.push(car_with(dir.path(), n, port, &more));
+    }
+    let out = deploy(dir.path(), port).output().unwrap();
+    let v = json_of(&out);
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(v["safety_violations"].as_array().unwrap().is_empty(), "{v}");
+    let logs = finish(procs);
+    for (n, log) in names.iter().zip(&logs) {
+        let on_board = boards.contains(&n.as_str());
+        assert_eq!(log.contains("the board took the table over its link"), on_board, "{n}: {log}");
+        assert!(log.contains("plan done"), "{n}: {log}");
+        if on_board {
+            assert!(log.contains("board: rule-board"), "{n}: {log}");
+        }
+    }
+}
+
+#[test]
+fn a_team_of_board_cars_and_host_cars_deploys_the_paper_task() {
+    run_mixed_team("rule_city", &["C1"]);
+}
+
+#[test]
+fn a_team_of_board_cars_and_host_cars_deploys_five_cars() {
+    let dir = example("five_cars");
+    let names = robot_names(dir.path());
+    drop(dir);
+    run_mixed_team("five_cars", &[&names[0], &names[2]]);
+}
+
+#[test]
+fn a_board_car_whose_qemu_ends_is_flashed_again_and_resumes() {
+    // C1's brain is its board; QEMU is killed while C1 drives (the board
+    // loses power). The car process sees its link break, stops the plan,
+    // launches a fresh board and waits; the station flashes it again with
+    // its resume point, over the network and then over the new board's
+    // link, and the run is satisfied.
+    let mut s = Scene::with_boards("20", &["C1"]);
+    s.until(|l| l.contains("C1 step 3/"));
+    let pid = s.procs.0[s.index("C1")].id().to_string();
+    let st = Command::new("pkill").args(["-KILL", "-P", &pid, "qemu-system"]).status().unwrap();
+    assert!(st.success(), "no QEMU under C1's process {pid}");
+    s.until(|l| l.contains("C1 stopped its plan"));
+    let resumed = s.until(|l| l.contains("C1 re-flashed: resuming at step"));
+    assert!(resumed_step(&resumed) >= 2, "{resumed}");
+    let (v, log, procs) = s.verdict();
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{log}");
+    assert_eq!(v["reflashed"], serde_json::json!(["C1"]), "{v}");
+    assert!(v["safety_violations"].as_array().unwrap().is_empty(), "{v}");
+    let logs = finish(procs);
+    assert!(logs[0].contains("the board is gone"), "{}", logs[0]);
+    assert_eq!(logs[0].matches("the board took the table over its link").count(), 2, "{}", logs[0]);
+}
+
 fn run_team(example_name: &str) {
     run_team_in(&example(example_name));
 }
@@ -372,6 +445,8 @@ struct Scene {
     names: Vec<String>,
     procs: Procs,
     car_args: Vec<String>,
+    /// The cars whose brain is the firmware on an emulated board.
+    boards: Vec<String>,
     station: Option<Child>,
     lines: mpsc::Receiver<String>,
     seen: Vec<String>,
@@ -399,6 +474,12 @@ impl Scene {
         Scene::start("rule_city", scale, extra, car_args, true)
     }
 
+    /// As [`Scene::new`], the cars named in `boards` running their
+    /// firmware on an emulated board (`rule-car --board qemu`).
+    fn with_boards(scale: &str, boards: &[&str]) -> Scene {
+        Scene::start_with("rule_city", scale, &[], &[], false, boards)
+    }
+
     fn start(
         example_name: &str,
         scale: &str,
@@ -406,6 +487,18 @@ impl Scene {
         car_args: &[&str],
         routed: bool,
     ) -> Scene {
+        Scene::start_with(example_name, scale, extra, car_args, routed, &[])
+    }
+
+    fn start_with(
+        example_name: &str,
+        scale: &str,
+        extra: &[&str],
+        car_args: &[&str],
+        routed: bool,
+        boards: &[&str],
+    ) -> Scene {
+        let boards: Vec<String> = boards.iter().map(|b| (*b).to_owned()).collect();
         let dir = example(example_name);
         let port = free_port();
         let router = routed.then(|| router(port).0);
@@ -413,7 +506,7 @@ impl Scene {
         let car_args: Vec<String> = car_args.iter().map(|a| (*a).to_owned()).collect();
         let mut procs = Procs::default();
         for n in &names {
-            procs.0.push(Scene::car(dir.path(), n, port, &car_args));
+            procs.0.push(Scene::car(dir.path(), n, port, &car_args, boards.contains(n)));
         }
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let at = if routed { "--connect" } else { "--listen" };
@@ -436,6 +529,7 @@ impl Scene {
             names,
             procs,
             car_args,
+            boards,
             station: Some(station),
             lines,
             seen: Vec::new(),
@@ -459,9 +553,12 @@ impl Scene {
 
     /// A car of the scene: `--stay` in `car_args` (the scene's own marker)
     /// leaves `--once` out.
-    fn car(dir: &Path, name: &str, port: u16, car_args: &[String]) -> Proc {
+    fn car(dir: &Path, name: &str, port: u16, car_args: &[String], board: bool) -> Proc {
         let stay = car_args.iter().any(|a| a == "--stay");
-        let more: Vec<String> = car_args.iter().filter(|a| *a != "--stay").cloned().collect();
+        let mut more: Vec<String> = car_args.iter().filter(|a| *a != "--stay").cloned().collect();
+        if board {
+            more.extend(board_args());
+        }
         car_cmd(dir, name, port, !stay, &more)
     }
 
@@ -476,7 +573,8 @@ impl Scene {
 
     fn restart(&mut self, name: &str) {
         let k = self.index(name);
-        self.procs.0[k] = Scene::car(self.dir.path(), name, self.port, &self.car_args);
+        let board = self.boards.iter().any(|b| b == name);
+        self.procs.0[k] = Scene::car(self.dir.path(), name, self.port, &self.car_args, board);
     }
 
     /// Sends `signal` to car `name` (`STOP` freezes it, `CONT` thaws it),

@@ -183,6 +183,9 @@ pub enum Refusal {
     /// The flash is for another process of this car (an earlier one, or a
     /// recording): the station must ask this one first.
     NotThisProcess,
+    /// The car's board (its firmware on a microcontroller) refused the
+    /// table over its link, or did not answer (`Storage`).
+    Board(crate::link::FlashError),
 }
 
 impl fmt::Display for Refusal {
@@ -210,6 +213,7 @@ impl fmt::Display for Refusal {
             Refusal::NotThisProcess => {
                 f.write_str("the flash is for another process of this car (a replay?)")
             }
+            Refusal::Board(e) => write!(f, "the car's board refused the table: {e}"),
         }
     }
 }

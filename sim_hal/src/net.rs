@@ -199,12 +199,13 @@ impl Wires<'_> {
         &mut self,
         node: &mut CarNode<'_>,
         running: Option<(u64, u16)>,
+        mut board: Option<&mut crate::qemu::QemuCar>,
         log: &mut dyn FnMut(Level, &str),
     ) {
         while let Ok(Some(query)) = self.flashes.try_recv() {
             let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
             let twin = self.twins.matching_status().wait().is_ok_and(|m| m.matching());
-            let reply = node.on_query(now_us(), &bytes, twin, running);
+            let reply = node.on_query_with(now_us(), &bytes, twin, running, board.as_deref_mut());
             if let Err(e) = query.reply(query.key_expr().clone(), reply).wait() {
                 log(Level::Warn, &format!("cannot answer on the table key: {e}"));
             }
@@ -267,15 +268,39 @@ impl Wires<'_> {
 /// runs its plan when the station says start (or at once when resumed),
 /// publishes its status and events, and speaks wait-and-leave over the
 /// session. The conversation is [`CarNode`] and [`PlanRun`] (sans-IO);
-/// this is their driver.
+/// this is their driver. With a `board`, the plan runs on the firmware of
+/// the car's board (flashed over its link as the station flashes the car);
+/// a board that stops answering is launched again, and the car waits to
+/// be flashed again from its progress.
 ///
 /// # Errors
-/// A zenoh declaration failed.
+/// A zenoh declaration failed, or the board cannot be launched.
 pub fn run_car(
     cfg: &CarConfig,
     session: &zenoh::Session,
+    mut board: Option<&mut crate::qemu::Board>,
     log: &mut dyn FnMut(Level, &str),
 ) -> Result<CarExit, NetError> {
+    let launch = |b: &mut crate::qemu::Board| {
+        b.car().map(|_| ()).map_err(|e| NetError(format!("cannot start the car's board: {e}")))
+    };
+    if let Some(b) = board.as_deref_mut() {
+        launch(b)?;
+        if let Some(car) = b.running() {
+            let id = car.who().map_err(|e| NetError(e.to_string()))?;
+            let (a, bb, c) = id.firmware;
+            log(
+                Level::Info,
+                &format!(
+                    "board: rule-board {a}.{bb}.{c} (link {}), robot {}, slot {:?}, {} bytes a table",
+                    id.link,
+                    id.robot.map_or("?".to_owned(), |r| r.to_string()),
+                    id.slot,
+                    id.capacity
+                ),
+            );
+        }
+    }
     let keys = &cfg.keys;
     let _token = session
         .liveliness()
@@ -334,7 +359,10 @@ pub fn run_car(
         // Between plans: answer hellos and flashes, follow the lights,
         // the controls and the team, until a plan is to run.
         let plan = loop {
-            w.pump(&mut node, None, log);
+            if let Some(b) = board.as_deref_mut() {
+                launch(b)?;
+            }
+            w.pump(&mut node, None, board.as_deref_mut().and_then(|b| b.running()), log);
             w.drain_sync();
             match node.poll_idle(now_us()) {
                 Idle::Run(plan) => break plan,
@@ -348,14 +376,15 @@ pub fn run_car(
             w.flush(&mut node, log);
             std::thread::sleep(cfg.tick);
         };
-        let mut run = PlanRun::start(&mut node, &plan, now_us())?;
+        let brain = board.as_deref_mut().and_then(|b| b.running());
+        let mut run = PlanRun::start_on(&mut node, &plan, now_us(), brain)?;
         let exit = loop {
             while let Ok(Some(s)) = w.sync.try_recv() {
                 if let Some(frame) = node.on_sync(now_us(), &s.payload().to_bytes(), &plan) {
                     run.deliver(frame);
                 }
             }
-            w.pump(&mut node, Some(run.busy()), log);
+            w.pump(&mut node, Some(run.busy()), None, log);
             // The time of the pass, taken after the radio is read and
             // before the firmware runs: an event is never stamped later
             // than a message it caused, nor earlier than one that caused it.
@@ -366,7 +395,13 @@ pub fn run_car(
             }
             std::thread::sleep(cfg.tick);
         };
-        if matches!(exit, CarExit::Fenced | CarExit::Halted) {
+        drop(run);
+        if exit == CarExit::BoardLost {
+            if let Some(b) = board.as_deref_mut() {
+                b.lost();
+            }
+        }
+        if matches!(exit, CarExit::Fenced | CarExit::Halted | CarExit::BoardLost) {
             // It waits for a flash at once, `once` or not: the station
             // flashes it again from its progress (a flash taken while it
             // lingered would be forgotten after).
@@ -377,7 +412,7 @@ pub fn run_car(
         // Linger: the final status stays on the network a moment.
         let until = now_us().saturating_add(u64::try_from(cfg.linger.as_micros()).unwrap_or(0));
         while now_us() < until {
-            w.pump(&mut node, None, log);
+            w.pump(&mut node, None, board.as_deref_mut().and_then(|b| b.running()), log);
             w.drain_sync();
             node.publish_status(now_us(), false);
             w.flush(&mut node, log);

@@ -37,8 +37,10 @@ use shared_proto::table::{PeerSet, StrategyTable, TableError};
 
 use crate::car::{CarIo, Report};
 use crate::chassis::{Chassis, green_for_axis};
+use crate::qemu::{QemuCar, QemuError, timings};
 use crate::spec::{Kind, WorldSpec};
 use crate::world::layout;
+use shared_proto::link::{FlashError, MAX_CHUNK};
 
 /// A network failure, or a name that cannot be a key.
 #[derive(Debug)]
@@ -224,6 +226,10 @@ pub enum CarExit {
     /// The station stopped the plan for a replan: it waits for its new
     /// table.
     Halted,
+    /// The car's board stopped answering on its link (QEMU ended, power
+    /// lost): the plan is stopped as when fenced, and the car waits, with a
+    /// fresh board, to be flashed again from its progress.
+    BoardLost,
 }
 
 /// How much a car log line matters: `rule-car` shows warnings always,
@@ -537,6 +543,20 @@ impl<'c> CarNode<'c> {
         twin: bool,
         running: Option<(u64, u16)>,
     ) -> Vec<u8> {
+        self.on_query_with(now_us, bytes, twin, running, None)
+    }
+
+    /// [`CarNode::on_query`] for a car whose brain is a board: a flash
+    /// the car accepts is flashed over the board's link, and the board's
+    /// refusal (or silence) is the car's.
+    pub fn on_query_with(
+        &mut self,
+        now_us: u64,
+        bytes: &[u8],
+        twin: bool,
+        running: Option<(u64, u16)>,
+        board: Option<&mut QemuCar>,
+    ) -> Vec<u8> {
         // One verification of the signature. Whatever does not decode as
         // this mission's is dropped and counted; a signed flash of another
         // mission file is refused by name.
@@ -559,6 +579,30 @@ impl<'c> CarNode<'c> {
                 return self.envelope(Body::HelloReply(hello)).to_vec();
             }
             Ok(env) => self.judge_flash(env, twin, running),
+        };
+        let (reply, plan) = match (reply, plan, board) {
+            (FlashReply::Accepted { .. }, Some(p), Some(board)) => {
+                match board.flash(self.cfg.robot, self.cfg.mission, &p.table, MAX_CHUNK) {
+                    Ok(stats) => {
+                        self.log(
+                            Level::Info,
+                            format!(
+                                "the board took the table over its link: {} frames, {} bytes, {:.1} ms",
+                                stats.frames,
+                                stats.bytes,
+                                stats.wall_us as f64 / 1000.0
+                            ),
+                        );
+                        (reply, Some(p))
+                    }
+                    Err(QemuError::Flash(e)) => (FlashReply::Refused(Refusal::Board(e)), None),
+                    Err(e) => {
+                        self.log(Level::Warn, format!("the board does not answer: {e}"));
+                        (FlashReply::Refused(Refusal::Board(FlashError::Storage)), None)
+                    }
+                }
+            }
+            (reply, plan, _) => (reply, plan),
         };
         let plain = self.envelope(Body::FlashReply(reply)).to_vec();
         match (reply, plan) {
@@ -957,7 +1001,7 @@ impl<'c> CarNode<'c> {
                 self.status.phase = Phase::Aborted;
                 self.event(now_us, EventKind::Aborted);
             }
-            CarExit::Fenced => {
+            CarExit::Fenced | CarExit::BoardLost => {
                 self.status.phase = Phase::Fenced;
                 self.event(now_us, EventKind::Aborted);
             }
@@ -1052,11 +1096,46 @@ impl<'c> CarNode<'c> {
 #[derive(Debug)]
 pub struct PlanRun<'p> {
     plan: &'p Plan,
-    exec: Executor<'p>,
+    brain: Brain<'p>,
     body: Chassis,
     io: CarIo,
     t0_us: u64,
     last_ms: u64,
+}
+
+/// What runs the plan: the executor in this process, or the firmware on
+/// the car's board, behind its link (the process is then the board's body
+/// and radio).
+#[derive(Debug)]
+enum Brain<'p> {
+    Host(Executor<'p>),
+    Board {
+        board: &'p mut QemuCar,
+        /// The absent robots last told to the board.
+        absent: u64,
+        /// The radio frames it refused, as it last counted them.
+        refused: u32,
+    },
+}
+
+impl Brain<'_> {
+    fn progress(&self) -> Progress {
+        match self {
+            Brain::Host(e) => Progress::of(e.state()),
+            Brain::Board { board, .. } => {
+                board.at.map_or(Progress { step: 0, phase: Phase::Moving, waiting: false }, |a| {
+                    Progress { step: a.step, phase: a.phase, waiting: a.waiting }
+                })
+            }
+        }
+    }
+
+    fn is_done(&self) -> bool {
+        match self {
+            Brain::Host(e) => e.is_done(),
+            Brain::Board { board, .. } => board.is_done(),
+        }
+    }
 }
 
 impl<'p> PlanRun<'p> {
@@ -1065,22 +1144,55 @@ impl<'p> PlanRun<'p> {
     /// # Errors
     /// A table accepted at the flash that does not load (a bug).
     pub fn start(node: &mut CarNode<'_>, plan: &'p Plan, now_us: u64) -> Result<Self, NetError> {
+        Self::start_on(node, plan, now_us, None)
+    }
+
+    /// [`PlanRun::start`], on the car's `board` when it has one (flashed
+    /// with the plan's table by [`CarNode::on_query_with`]).
+    ///
+    /// # Errors
+    /// A table accepted at the flash that does not load (a bug), or a
+    /// board that does not answer.
+    pub fn start_on(
+        node: &mut CarNode<'_>,
+        plan: &'p Plan,
+        now_us: u64,
+        board: Option<&'p mut QemuCar>,
+    ) -> Result<Self, NetError> {
         let cfg = node.cfg;
-        let mut exec = Executor::new(&plan.table, plan.plan, cfg.robot, cfg.executor)
-            .map_err(|e| NetError(format!("a table accepted at the flash does not load: {e}")))?;
         let start = plan.resume.map_or(node.status.vertex, |r| r.vertex);
         let mut io = CarIo::default();
-        node.begin(now_us, plan);
-        let outputs = match plan.resume {
-            Some(r) => exec.resume(r.step, r.arrived, Instant::ZERO),
-            None => exec.handle(robot_fw::Input::Start, Instant::ZERO),
+        let brain = match board {
+            Some(board) => {
+                let lost = |e: QemuError| NetError(format!("the board does not answer: {e}"));
+                board.configure(timings(&cfg.executor)).map_err(lost)?;
+                match plan.resume {
+                    Some(r) => board.resume(r.step, r.arrived),
+                    None => board.start(),
+                }
+                .map_err(lost)?;
+                node.begin(now_us, plan);
+                Brain::Board { board, absent: 0, refused: 0 }
+            }
+            None => {
+                let mut exec = Executor::new(&plan.table, plan.plan, cfg.robot, cfg.executor)
+                    .map_err(|e| {
+                        NetError(format!("a table accepted at the flash does not load: {e}"))
+                    })?;
+                node.begin(now_us, plan);
+                let outputs = match plan.resume {
+                    Some(r) => exec.resume(r.step, r.arrived, Instant::ZERO),
+                    None => exec.handle(robot_fw::Input::Start, Instant::ZERO),
+                };
+                for o in &outputs {
+                    let _ = perform(&mut io, o);
+                }
+                Brain::Host(exec)
+            }
         };
-        for o in &outputs {
-            let _ = perform(&mut io, o);
-        }
         Ok(PlanRun {
             plan,
-            exec,
+            brain,
             body: Chassis::new(start, cfg.speed),
             io,
             t0_us: now_us,
@@ -1090,7 +1202,7 @@ impl<'p> PlanRun<'p> {
 
     /// The step the executor is at.
     pub fn step(&self) -> u16 {
-        Progress::of(self.exec.state()).step
+        self.brain.progress().step
     }
 
     /// The plan and step, as a flash refused as busy names them.
@@ -1110,18 +1222,15 @@ impl<'p> PlanRun<'p> {
     pub fn tick(&mut self, node: &mut CarNode<'_>, now_us: u64) -> Option<CarExit> {
         let cfg = node.cfg;
         if node.fenced(now_us) {
-            let _ = perform(&mut self.io, &robot_fw::Output::Stop);
-            return Some(node.finish(now_us, CarExit::Fenced));
+            return Some(self.end(node, now_us, CarExit::Fenced));
         }
-        self.exec.set_absent(node.absent);
         // The run limit first: a car starved past it gave the plan up
         // then, even when the station's stop reaches it in the same pass.
         let elapsed = now_us.saturating_sub(self.t0_us);
         let limit = cfg.run_limit.map(|l| u64::try_from(l.as_micros()).unwrap_or(u64::MAX));
         if limit.is_some_and(|l| elapsed >= l) {
             node.log(Level::Warn, "run limit reached: giving the plan up");
-            let _ = perform(&mut self.io, &robot_fw::Output::Stop);
-            return Some(node.finish(now_us, CarExit::GaveUp));
+            return Some(self.end(node, now_us, CarExit::GaveUp));
         }
         if let Some(exit) = node.stop_asked(self.plan) {
             if exit == CarExit::Halted {
@@ -1130,8 +1239,7 @@ impl<'p> PlanRun<'p> {
                     "halted by the station for a replan; waiting for a new table",
                 );
             }
-            let _ = perform(&mut self.io, &robot_fw::Output::Stop);
-            return Some(node.finish(now_us, exit));
+            return Some(self.end(node, now_us, exit));
         }
         let now = (u128::from(elapsed) * u128::from(self.plan.scale) / 1_000_000) as u64;
         let kinds =
@@ -1144,9 +1252,39 @@ impl<'p> PlanRun<'p> {
         }
         self.last_ms = now;
         self.io.now = Instant::from_millis(now);
-        let pass = run_once(&mut self.exec, &mut self.io).unwrap_or_default();
-        if pass.bad_frames > 0 {
-            node.log(Level::Warn, format!("refused {} malformed sync frame(s)", pass.bad_frames));
+        let bad_frames = match &mut self.brain {
+            Brain::Host(exec) => {
+                exec.set_absent(node.absent);
+                u32::from(run_once(exec, &mut self.io).unwrap_or_default().bad_frames)
+            }
+            Brain::Board { board, absent, refused } => {
+                let pass = (if *absent == node.absent.0 {
+                    Ok(())
+                } else {
+                    board.set_absent(node.absent.0)
+                })
+                .and_then(|()| board.tick(&mut self.io));
+                match pass {
+                    Ok(total) => {
+                        *absent = node.absent.0;
+                        let new = total.saturating_sub(*refused);
+                        *refused = total;
+                        new
+                    }
+                    Err(e) => {
+                        node.log(
+                            Level::Warn,
+                            format!(
+                                "the board is gone ({e}): stopping the plan; a fresh board waits for a flash"
+                            ),
+                        );
+                        return Some(self.end(node, now_us, CarExit::BoardLost));
+                    }
+                }
+            }
+        };
+        if bad_frames > 0 {
+            node.log(Level::Warn, format!("refused {bad_frames} malformed sync frame(s)"));
         }
         for cmd in std::mem::take(&mut self.io.commands) {
             self.body.command(cmd, &node.pos);
@@ -1154,16 +1292,30 @@ impl<'p> PlanRun<'p> {
         // The events first: a peer that hears this pass's wait-and-leave
         // frame and serves may report it before this car's arrival would
         // reach the station, were the frames sent first.
-        let at = Progress::of(self.exec.state());
+        let at = self.brain.progress();
         let changed = node.firmware_said(now_us, std::mem::take(&mut self.io.reports), at);
         for frame in std::mem::take(&mut self.io.outbox) {
             node.send_sync(&frame, &self.plan.keys.team);
         }
-        if self.exec.is_done() {
-            return Some(node.finish(now_us, CarExit::Done));
+        if self.brain.is_done() {
+            return Some(self.end(node, now_us, CarExit::Done));
         }
         node.publish_status(now_us, changed);
         None
+    }
+}
+
+impl PlanRun<'_> {
+    /// The plan ends as `exit`: the car stops, a board halts its strategy
+    /// (so that it takes the next flash), and the node says so.
+    fn end(&mut self, node: &mut CarNode<'_>, now_us: u64, exit: CarExit) -> CarExit {
+        let _ = perform(&mut self.io, &robot_fw::Output::Stop);
+        if let Brain::Board { board, .. } = &mut self.brain {
+            if exit != CarExit::BoardLost && board.halt().is_err() {
+                node.log(Level::Warn, "the board does not answer its halt");
+            }
+        }
+        node.finish(now_us, exit)
     }
 }
 

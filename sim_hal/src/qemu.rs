@@ -539,6 +539,8 @@ impl QemuCar {
     pub fn start(&mut self) -> Result<(), QemuError> {
         self.done = false;
         self.next_ms = Some(0);
+        // The strategy's time starts at 0, whatever the last run's was.
+        self.send(&Down::Tick { now_ms: 0 })?;
         self.send(&Down::Start).map(drop)
     }
 
@@ -550,6 +552,7 @@ impl QemuCar {
     pub fn resume(&mut self, step: u16, arrived: bool) -> Result<(), QemuError> {
         self.done = false;
         self.next_ms = Some(0);
+        self.send(&Down::Tick { now_ms: 0 })?;
         self.send(&Down::Resume { step, arrived }).map(drop)
     }
 
@@ -677,5 +680,59 @@ impl QemuCar {
             std::thread::sleep(StdDuration::from_millis(10));
         }
         Ok(())
+    }
+}
+
+/// A car's board as its car process keeps it: launched with the car's
+/// identity, and launched again, fresh, when it is lost.
+#[derive(Debug)]
+pub struct Board {
+    options: QemuOptions,
+    owner: Owner,
+    tag: String,
+    car: Option<QemuCar>,
+    /// How many times the board was launched.
+    pub launches: u32,
+}
+
+impl Board {
+    /// A board for `owner`, not launched yet.
+    pub fn new(options: QemuOptions, owner: Owner, tag: &str) -> Board {
+        Board { options, owner, tag: tag.to_owned(), car: None, launches: 0 }
+    }
+
+    /// The running board, launched (and asked who it is) if there is none.
+    ///
+    /// # Errors
+    /// QEMU cannot be started, or the board does not say who it is.
+    pub fn car(&mut self) -> Result<&mut QemuCar, QemuError> {
+        if self.car.is_none() {
+            let tag = format!("{}-{}", self.tag, self.launches);
+            let mut car = QemuCar::launch(&self.options, Boot::Identity(self.owner), &tag)?;
+            let id = car.who()?;
+            if id.link != shared_proto::link::LINK_VERSION {
+                return Err(QemuError::Link(format!(
+                    "the board speaks link version {}, this car {}",
+                    id.link,
+                    shared_proto::link::LINK_VERSION
+                )));
+            }
+            self.launches += 1;
+            self.car = Some(car);
+        }
+        self.car.as_mut().ok_or_else(|| QemuError::Link("no board".into()))
+    }
+
+    /// The running board, if it is launched.
+    pub fn running(&mut self) -> Option<&mut QemuCar> {
+        self.car.as_mut()
+    }
+
+    /// The board was lost: QEMU is ended, and the next [`Board::car`]
+    /// launches a fresh one.
+    pub fn lost(&mut self) {
+        if let Some(mut c) = self.car.take() {
+            c.kill();
+        }
     }
 }

@@ -2,7 +2,10 @@
 //! file (the city, and which robot it is), runs the robot firmware's
 //! executor on a simulated body, takes its strategy table over zenoh from
 //! `rule-station flash`, runs it when the station says start, and speaks
-//! wait-and-leave with the other cars over the network.
+//! wait-and-leave with the other cars over the network. With `--board
+//! qemu` the executor is the firmware image on an emulated Cortex-M4F
+//! instead: the process is its body and its radio, and flashes each table
+//! it accepts to the board over the board's UART link.
 //!
 //! Exit codes: 0 the plan was done, 1 a failure (network, aborted plan),
 //! 2 bad input, 3 no plan started within `--idle-timeout`.
@@ -70,6 +73,24 @@ struct Args {
     /// Log only warnings (refusals, faults, lost connection).
     #[arg(short, long)]
     quiet: bool,
+    /// Where the car's brain runs: `host` (the executor in this process)
+    /// or `qemu` (the firmware image on an emulated Cortex-M4F, flashed
+    /// over its UART link).
+    #[arg(long, value_enum, default_value_t = BoardKind::Host)]
+    board: BoardKind,
+    /// The firmware ELF for --board qemu (default: $RULE_FIRMWARE, or the
+    /// one built in firmware/).
+    #[arg(long, value_name = "ELF", requires = "board")]
+    firmware: Option<PathBuf>,
+}
+
+/// Where a car's brain runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum BoardKind {
+    /// The executor, compiled for this machine, in this process.
+    Host,
+    /// The firmware image on QEMU's mps2-an386.
+    Qemu,
 }
 
 /// Logs go to standard error through `tracing`: warnings always;
@@ -131,6 +152,35 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
         // Half of zenoh's default liveliness lease (10 s).
         fence: Duration::from_secs(5),
     };
+    let mut board = match args.board {
+        BoardKind::Host => None,
+        BoardKind::Qemu => {
+            let firmware = rule_station::cli::cmd::flash::firmware_path(args.firmware.as_deref());
+            if !firmware.exists() {
+                return Err(InputError::flag(
+                    "--firmware",
+                    format!(
+                        "no firmware image at {} (build it: see firmware/README.md)",
+                        firmware.display()
+                    ),
+                )
+                .into());
+            }
+            let owner = robot_fw::flash::Owner {
+                robot: cfg.robot,
+                team: cfg.world.cars.len() as u8,
+                requests: cfg.world.requests.len() as u16,
+                vertices: cfg.world.vertices.len() as u16,
+                mission: cfg.mission,
+            };
+            let options = sim_hal::qemu::QemuOptions {
+                firmware,
+                qemu: "qemu-system-arm".into(),
+                extra: Vec::new(),
+            };
+            Some(sim_hal::qemu::Board::new(options, owner, &args.name))
+        }
+    };
     let security = security(&args.tls, &cfg.keys, &mission);
     let endpoints = Endpoints::car(args.connect.clone(), args.listen.clone(), security);
     let session = open_checked(&endpoints)?;
@@ -147,7 +197,8 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
             mission.name, endpoints.listen, endpoints.connect
         ),
     );
-    let exit = run_car(&cfg, &session, &mut log).map_err(|e| CliError::Failed(e.to_string()))?;
+    let exit = run_car(&cfg, &session, board.as_mut(), &mut log)
+        .map_err(|e| CliError::Failed(e.to_string()))?;
     let _ = session.close().wait();
     if let Some(kib) = peak_memory_kib() {
         log(Level::Info, &format!("peak memory {:.1} MiB", kib as f64 / 1024.0));
@@ -157,7 +208,7 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
             log(Level::Info, "plan done");
             ExitCode::SUCCESS
         }
-        CarExit::Aborted | CarExit::Fenced | CarExit::Halted => {
+        CarExit::Aborted | CarExit::Fenced | CarExit::Halted | CarExit::BoardLost => {
             log(Level::Warn, "plan aborted");
             ExitCode::from(1)
         }

@@ -622,7 +622,7 @@ impl<'d> Judge<'d> {
         self.log(
             now_us,
             format_args!(
-                "{} stopped its plan (frozen or starved past its fence); flashing it again",
+                "{} stopped its plan (frozen or starved past its fence, or its board restarted); flashing it again",
                 self.name(i)
             ),
         );
@@ -1243,7 +1243,9 @@ pub(super) fn progress_line(d: &Deployment, i: usize, st: &CarStatus) -> String 
         Phase::Meeting => "meeting".to_owned(),
         Phase::Done => "done".to_owned(),
         Phase::Aborted => "aborted".to_owned(),
-        Phase::Fenced => "stopped (frozen or starved), waiting for a flash".to_owned(),
+        Phase::Fenced => {
+            "stopped (frozen, starved or board restarted), waiting for a flash".to_owned()
+        }
         Phase::Halted => "halted for a replan".to_owned(),
     };
     let step = if st.step == u16::MAX { st.steps } else { st.step };
