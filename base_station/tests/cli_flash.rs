@@ -36,6 +36,9 @@ fn writes_one_image_per_robot() {
     assert!(o.status.success(), "{}", stderr(&o));
     let text = String::from_utf8(o.stdout).unwrap();
     assert!(text.contains("C1: ") && text.contains("at 0x00100000"), "{text}");
+    // What a flash over the link would take, and where it leads.
+    assert!(text.contains("over the link") && text.contains("at 115,200 baud"), "{text}");
+    assert!(text.contains("rule-car --name C1 --mission") && text.contains("--board qemu"), "{text}");
     for (i, robot) in ["C1", "C2"].iter().enumerate() {
         let d = images.join(robot);
         assert_eq!(std::fs::read(d.join("rule-board.elf")).unwrap(), b"\x7fELF stand-in");
@@ -53,6 +56,7 @@ fn writes_one_image_per_robot() {
             "{run}"
         );
         assert!(run.contains("host=127.0.0.1"), "loopback only: {run}");
+        assert!(run.contains(&format!("rule-car --name '{robot}'")), "{run}");
     }
 }
 

@@ -204,6 +204,53 @@ impl FlashStats {
     }
 }
 
+/// The chunk size a flash uses unless told otherwise.
+pub const DEFAULT_CHUNK: usize = MAX_CHUNK;
+
+/// What a first flash of `table` over the link takes in chunks of `chunk`
+/// bytes: the frames and bytes both ways, the board's answers included,
+/// computed from the frames' encodings (what [`QemuCar::flash`] measures;
+/// `wall_us` 0).
+pub fn flash_cost(robot: u8, mission: u64, table: &[u8], chunk: usize) -> FlashStats {
+    let chunk = (chunk.min(MAX_CHUNK) / CHUNK_ALIGN).max(1) * CHUNK_ALIGN;
+    let header = shared_proto::table::StrategyTable::from_bytes(table).map(|t| *t.header());
+    let (plan, steps) = header.map_or((0, 0), |h| (h.plan_hash, h.steps));
+    let mut buf = [0u8; MAX_FRAME];
+    let mut len = |m: &dyn erased::Frame| m.frame_len(&mut buf);
+    let h = FlashHeader { robot, mission, plan, len: table.len() as u32, crc: CRC.checksum(table) };
+    let mut bytes = len(&Down::FlashBegin(h)) + len(&Up::FlashAck { next: 0 });
+    let mut frames = 2;
+    for (k, data) in table.chunks(chunk).enumerate() {
+        let offset = (k * chunk) as u32;
+        let next = offset + data.len() as u32;
+        bytes += len(&Down::FlashChunk { offset, data }) + len(&Up::FlashAck { next });
+        frames += 2;
+    }
+    bytes += len(&Down::FlashEnd) + len(&Up::Flashed { plan, steps, seq: 0 });
+    FlashStats { frames: frames + 2, bytes, wall_us: 0 }
+}
+
+mod erased {
+    //! One frame's length, whichever way it goes.
+    use shared_proto::link::{Down, Up, encode};
+
+    pub trait Frame {
+        fn frame_len(&self, buf: &mut [u8]) -> u64;
+    }
+
+    impl Frame for Down<'_> {
+        fn frame_len(&self, buf: &mut [u8]) -> u64 {
+            encode(self, buf).map_or(0, |f| f.len() as u64)
+        }
+    }
+
+    impl Frame for Up<'_> {
+        fn frame_len(&self, buf: &mut [u8]) -> u64 {
+            encode(self, buf).map_or(0, |f| f.len() as u64)
+        }
+    }
+}
+
 /// A car whose firmware runs in QEMU.
 #[derive(Debug)]
 pub struct QemuCar {

@@ -16,7 +16,7 @@ use shared_proto::link::{
     SlotState,
 };
 use shared_proto::table::{CRC, TableError};
-use sim_hal::qemu::{Boot, Booted, FlashAnswer, QemuCar, QemuError, QemuOptions};
+use sim_hal::qemu::{Boot, Booted, FlashAnswer, QemuCar, QemuError, QemuOptions, flash_cost};
 use sim_hal::{Hil, Outcome, SimConfig, simulate_hil};
 
 fn options() -> QemuOptions {
@@ -205,4 +205,34 @@ fn the_board_takes_its_table_over_the_link_and_nothing_else() {
     // Power gone: the link breaks.
     car.kill();
     assert!(car.who().is_err());
+}
+
+#[test]
+fn a_flash_costs_what_its_frames_say_and_little_stack() {
+    let (mut car, s, mission) = provisioned();
+    let c1 = &s.robots[0].table;
+    for chunk in [16, 32, 64, MAX_CHUNK] {
+        let measured = car.flash(0, mission, c1, chunk).unwrap();
+        // The board's answers after the first flash name a later slot
+        // sequence number, one byte either way.
+        let computed = flash_cost(0, mission, c1, chunk);
+        assert_eq!(
+            (measured.frames, measured.bytes),
+            (computed.frames, computed.bytes),
+            "chunk {chunk}"
+        );
+        eprintln!(
+            "chunk {chunk:3}: C1's {} bytes in {} frames, {} bytes on the wire, {:.1} ms at 115,200 baud, {:.2} ms wall",
+            c1.len(),
+            measured.frames,
+            measured.bytes,
+            measured.seconds_at(115_200) * 1000.0,
+            measured.wall_us as f64 / 1000.0
+        );
+    }
+    // The deepest the stack went, flashing four times (and never running).
+    car.shutdown().unwrap();
+    let (peak, size, _) = car.memory.expect("the board reports its memory");
+    eprintln!("stack peak while flashing: {peak} of {size} bytes");
+    assert!(peak > 0 && peak < 8 * 1024, "stack peak {peak} bytes");
 }

@@ -78,7 +78,7 @@ fn run_script(robot: &str) -> String {
         .map(|c| if c.is_ascii_alphanumeric() || "_-.".contains(c) { c } else { '?' })
         .collect();
     format!(
-        "#!/bin/sh\n# Runs car '{safe}' on the emulated Cortex-M4F; its UART0 waits for the host on\n# 127.0.0.1:${{PORT:-4500}}. The flash slot (identity and table) loads at {SLOT_ADDRESS:#010x}.\ncd \"$(dirname \"$0\")\" || exit 1\nexec qemu-system-arm {}\n",
+        "#!/bin/sh\n# Runs car '{safe}' on the emulated Cortex-M4F; its UART0 waits for the host on\n# 127.0.0.1:${{PORT:-4500}}. The flash slot (identity and table) loads at {SLOT_ADDRESS:#010x}.\n# The host speaks shared_proto::link (docs/wire-format.md). To run this board as a\n# car of a deployment, flashed by the station over its link, use instead:\n#   rule-car --name '{safe}' --mission M.toml --board qemu --firmware rule-board.elf\ncd \"$(dirname \"$0\")\" || exit 1\nexec qemu-system-arm {}\n",
         args.iter()
             .map(|a| if a.contains('$') { format!("\"{a}\"") } else { a.clone() })
             .collect::<Vec<_>>()
@@ -147,11 +147,16 @@ pub fn run(args: &FlashArgs) -> Result<ExitCode, CliError> {
                 use std::os::unix::fs::PermissionsExt;
                 let _ = std::fs::set_permissions(&run, std::fs::Permissions::from_mode(0o755));
             }
+            let table = &slot[shared_proto::link::SLOT_HEADER..];
+            let link = sim_hal::qemu::flash_cost(0, 0, table, sim_hal::qemu::DEFAULT_CHUNK);
             let _ = writeln!(
                 report,
-                "{robot}: {} (slot {} bytes at {SLOT_ADDRESS:#010x}, table {table_len} bytes)",
+                "{robot}: {} (slot {} bytes at {SLOT_ADDRESS:#010x}, table {table_len} bytes; over the link {} frames, {} bytes, {:.1} ms at 115,200 baud)",
                 image.join(robot).display(),
                 slot.len(),
+                link.frames,
+                link.bytes,
+                link.seconds_at(115_200) * 1000.0,
             );
         }
         Ok(())
@@ -172,5 +177,11 @@ pub fn run(args: &FlashArgs) -> Result<ExitCode, CliError> {
     }
     let _ = std::fs::remove_dir_all(&old);
     print!("{report}");
+    let first = mission.robots.first().map_or("C1", |r| r.name.as_str());
+    println!(
+        "each run.sh boots its board with its table; to deploy the board as a car over the network, flashed by the station over its link:\n  rule-car --name {first} --mission {} --board qemu --firmware {}",
+        mission_path.display(),
+        image.join(first).join("rule-board.elf").display()
+    );
     Ok(ExitCode::SUCCESS)
 }
