@@ -38,7 +38,10 @@ fn writes_one_image_per_robot() {
     assert!(text.contains("C1: ") && text.contains("at 0x00100000"), "{text}");
     // What a flash over the link would take, and where it leads.
     assert!(text.contains("over the link") && text.contains("at 115,200 baud"), "{text}");
-    assert!(text.contains("rule-car --name C1 --mission") && text.contains("--board qemu"), "{text}");
+    assert!(
+        text.contains("rule-car --name C1 --mission") && text.contains("--board qemu"),
+        "{text}"
+    );
     for (i, robot) in ["C1", "C2"].iter().enumerate() {
         let d = images.join(robot);
         assert_eq!(std::fs::read(d.join("rule-board.elf")).unwrap(), b"\x7fELF stand-in");

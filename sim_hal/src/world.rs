@@ -191,6 +191,8 @@ pub struct QemuReport {
     pub frames: u64,
     /// Run-loop passes of the firmware (ticks with something to do).
     pub passes: u32,
+    /// What flashing its table over the link took.
+    pub flash: Option<crate::qemu::FlashStats>,
 }
 
 /// Hardware in the loop: which car runs its firmware in QEMU.
@@ -550,7 +552,14 @@ pub fn simulate_hil(
         if let Firmware::Qemu(q) = e {
             q.shutdown()?;
             let (stack_peak, stack_size, passes) = q.memory.unwrap_or((0, 0, 0));
-            qemu = Some(QemuReport { car: i, stack_peak, stack_size, frames: q.frames, passes });
+            qemu = Some(QemuReport {
+                car: i,
+                stack_peak,
+                stack_size,
+                frames: q.frames,
+                passes,
+                flash: q.flash_stats,
+            });
         }
     }
     bad_frames += qemu_bad;

@@ -156,6 +156,8 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
                 "stack_size_bytes": q.stack_size,
                 "uart_frames": q.frames,
                 "run_loop_passes": q.passes,
+                "flash_frames": q.flash.map(|f| f.frames),
+                "flash_bytes": q.flash.map(|f| f.bytes),
             })),
         });
         println!("{j}");
@@ -224,6 +226,15 @@ fn summary(
             "{} ran on the emulated Cortex-M4F: {} UART frames, {} run-loop passes, stack peak {} of {} bytes",
             mission.robots[q.car].name, q.frames, q.passes, q.stack_peak, q.stack_size
         );
+        if let Some(f) = q.flash {
+            let _ = writeln!(
+                t,
+                "  its table went over the link: {} frames, {} bytes ({:.1} ms at 115,200 baud)",
+                f.frames,
+                f.bytes,
+                f.seconds_at(115_200) * 1000.0
+            );
+        }
     }
     for v in &report.safety_violations {
         let _ = writeln!(t, "SAFETY VIOLATION: {v}");
