@@ -181,6 +181,7 @@ impl Board {
     }
 
     fn flush(&mut self) {
+        mark_uart();
         self.uart.write_all(&self.out);
         self.out.clear();
         self.uart.flush();
@@ -193,6 +194,7 @@ impl ErrorType for Board {
 
 impl Drive for Board {
     fn run(&mut self, primitive: Primitive, vertex: u16) -> Result<(), LinkError> {
+        mark_drive();
         self.send(&Up::Drive { primitive, vertex })
     }
 
@@ -405,6 +407,9 @@ fn main() -> ! {
             Down::EndOfTick => {
                 let (done, next_ms) = match exec.as_mut() {
                     Some(e) => {
+                        if !board.sensors.is_empty() {
+                            mark_sensed();
+                        }
                         let pass = run_once(e, &mut board).unwrap_or_default();
                         passes = passes.saturating_add(1);
                         bad_frames = bad_frames.saturating_add(u32::from(pass.bad_frames));
@@ -444,6 +449,29 @@ fn main() -> ! {
         }
         board.flush();
     }
+}
+
+/// Markers for measuring the firmware from an instruction trace (QEMU's
+/// `-d exec` with `-singlestep`, `docs/firmware.md`): a pass begins with a
+/// sensor interrupt queued; the executor commands the drive; the pass's
+/// frames start down the UART. Each is a few `nop`s, distinct so that
+/// the linker does not fold them into one, kept out of line.
+#[inline(never)]
+fn mark_sensed() {
+    cortex_m::asm::nop();
+}
+
+#[inline(never)]
+fn mark_drive() {
+    cortex_m::asm::nop();
+    cortex_m::asm::nop();
+}
+
+#[inline(never)]
+fn mark_uart() {
+    cortex_m::asm::nop();
+    cortex_m::asm::nop();
+    cortex_m::asm::nop();
 }
 
 fn flash_len() -> usize {
