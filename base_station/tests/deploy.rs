@@ -176,9 +176,11 @@ fn a_board_car_whose_qemu_ends_is_flashed_again_and_resumes() {
     // link, and the run is satisfied.
     let mut s = Scene::with_boards("20", &["C1"]);
     s.until(|l| l.contains("C1 step 3/"));
-    let pid = s.procs.0[s.index("C1")].id().to_string();
-    let st = Command::new("pkill").args(["-KILL", "-P", &pid, "qemu-system"]).status().unwrap();
-    assert!(st.success(), "no QEMU under C1's process {pid}");
+    // C1's board: the QEMU whose flash image is named after C1's process.
+    let pid = s.procs.0[s.index("C1")].id();
+    let image = format!("rule-slot-{pid}-C1-");
+    let st = Command::new("pkill").args(["-KILL", "-f", &image]).status().unwrap();
+    assert!(st.success(), "no QEMU of C1's process {pid}");
     s.until(|l| l.contains("C1 stopped its plan"));
     let resumed = s.until(|l| l.contains("C1 re-flashed: resuming at step"));
     assert!(resumed_step(&resumed) >= 2, "{resumed}");
@@ -189,6 +191,49 @@ fn a_board_car_whose_qemu_ends_is_flashed_again_and_resumes() {
     let logs = finish(procs);
     assert!(logs[0].contains("the board is gone"), "{}", logs[0]);
     assert_eq!(logs[0].matches("the board took the table over its link").count(), 2, "{}", logs[0]);
+}
+
+/// Whether a process whose command line holds `pattern` runs, within
+/// `deadline` (polled: `pgrep`).
+fn runs_within(pattern: &str, want: bool, deadline: Duration) -> bool {
+    let until = std::time::Instant::now() + deadline;
+    loop {
+        let found = Command::new("pgrep").args(["-f", pattern]).output().unwrap().status.success();
+        if found == want {
+            return true;
+        }
+        if std::time::Instant::now() > until {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn a_board_car_killed_takes_its_board_with_it() {
+    // SIGKILL leaves the car no time to stop its QEMU: the board's
+    // watcher sees the car's end of its pipe close and ends it.
+    let dir = example("rule_city");
+    let mut c = car_with(dir.path(), "C1", free_port(), &board_args());
+    let image = format!("rule-slot-{}-C1-", c.id());
+    assert!(runs_within(&image, true, Duration::from_secs(30)), "the board never started");
+    c.kill();
+    assert!(runs_within(&image, false, Duration::from_secs(10)), "the board outlived its car");
+}
+
+#[test]
+fn rule_car_names_a_missing_firmware_image() {
+    let dir = example("rule_city");
+    let (status, err) = Proc::spawn(
+        Command::new(CAR)
+            .current_dir(dir.path())
+            .args(["--name", "C1", "--mission", "mission.toml", "--board", "qemu"])
+            .args(["--firmware", "no-such.elf"])
+            .stdout(Stdio::null()),
+    )
+    .output();
+    assert_eq!(status.code(), Some(2), "{err}");
+    assert!(err.contains("--firmware") && err.contains("no-such.elf"), "{err}");
 }
 
 fn run_team(example_name: &str) {

@@ -293,9 +293,31 @@ mod tempfile_path {
 
 impl Drop for QemuCar {
     fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
+        self.kill();
     }
+}
+
+/// QEMU, under a watcher shell that kills it when its standard input
+/// closes: when this process drops the pipe, or dies however it dies (even
+/// SIGKILL), the board goes with it instead of running on, orphaned. The
+/// child is the shell; QEMU is its only child.
+fn spawn_watched(qemu: &Path, args: &[String]) -> std::io::Result<Child> {
+    Command::new("sh")
+        .arg("-c")
+        .arg(r#""$0" "$@" & q=$!; read -r _; kill -KILL "$q" 2>/dev/null; wait "$q""#)
+        .arg(qemu)
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+}
+
+/// Ends a watched QEMU ([`spawn_watched`]): its watcher's pipe closes, the
+/// watcher kills QEMU and exits.
+fn end_watched(child: &mut Child) {
+    drop(child.stdin.take());
+    let _ = child.wait();
 }
 
 /// Reads `pipe` to its end into `into`, on a thread of its own: a pipe
@@ -343,13 +365,9 @@ impl QemuCar {
         let port = listener.local_addr().map_err(launch)?.port();
         listener.set_nonblocking(true).map_err(launch)?;
         let chardev = format!("socket,id=u0,host=127.0.0.1,port={port},server=off,nodelay=on");
-        let mut child = Command::new(&options.qemu)
-            .args(qemu_args(&options.firmware, &path, address, Some(&chardev)))
-            .args(&options.extra)
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
+        let mut args = qemu_args(&options.firmware, &path, address, Some(&chardev));
+        args.extend(options.extra.iter().cloned());
+        let mut child = spawn_watched(&options.qemu, &args)
             .map_err(|e| QemuError::Launch(format!("{}: {e}", options.qemu.display())))?;
         let console = Arc::new(Mutex::new(String::new()));
         if let Some(out) = child.stdout.take() {
@@ -372,7 +390,7 @@ impl QemuCar {
                         )));
                     }
                     if StdInstant::now() > deadline {
-                        let _ = child.kill();
+                        end_watched(&mut child);
                         return Err(QemuError::Launch(format!(
                             "QEMU did not connect its UART to 127.0.0.1:{port} within 20 s"
                         )));
@@ -380,7 +398,7 @@ impl QemuCar {
                     std::thread::sleep(StdDuration::from_millis(20));
                 }
                 Err(e) => {
-                    let _ = child.kill();
+                    end_watched(&mut child);
                     return Err(launch(e));
                 }
             }
@@ -444,8 +462,7 @@ impl QemuCar {
 
     /// A refusal at boot, with the console: QEMU is stopped.
     fn refused(&mut self, reason: String) -> QemuError {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
+        end_watched(&mut self.child);
         // The console's reader ends with the pipe.
         std::thread::sleep(StdDuration::from_millis(50));
         QemuError::Refused { reason, console: self.console() }
@@ -639,8 +656,7 @@ impl QemuCar {
 
     /// Ends QEMU at once, as a board that loses power (the link breaks).
     pub fn kill(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
+        end_watched(&mut self.child);
     }
 
     /// `true` once the firmware reported its strategy done.
@@ -719,13 +735,9 @@ impl QemuCar {
                 break;
             }
         }
-        let deadline = StdInstant::now() + StdDuration::from_secs(10);
-        while StdInstant::now() < deadline {
-            if let Ok(Some(_)) = self.child.try_wait() {
-                return Ok(());
-            }
-            std::thread::sleep(StdDuration::from_millis(10));
-        }
+        // The firmware exits: its UART closes (or the read times out).
+        while self.read_frame(&mut buf).is_ok() {}
+        end_watched(&mut self.child);
         Ok(())
     }
 }
