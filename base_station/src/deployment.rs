@@ -251,6 +251,37 @@ impl Deployment {
         self.signed(Body::Replan(stamp, shared_proto::deploy::ReplanRequest { plan, drop }))
     }
 
+    /// A car process's setup for robot `robot` of this deployment, with
+    /// `rule-car`'s timings (a service of 2 s, broadcasts every 200 ms, an
+    /// 8 s linger, a 5 s fence), a 2 ms loop, one plan and no limits: the
+    /// car that the sans-IO tests run.
+    pub fn car_config(&self, robot: usize) -> sim_hal::node::CarConfig {
+        use std::time::Duration as Wall;
+        sim_hal::node::CarConfig {
+            name: self.mission.robots[robot].name.clone(),
+            robot: robot as u8,
+            mission: self.mission_file,
+            station: self.station.public(),
+            keys: self.keys.clone(),
+            world: crate::simulation::city_spec(&self.mission),
+            speed: 0.25,
+            park: robot_fw::time::Duration::from_millis(800),
+            executor: robot_fw::Config::new(
+                robot_fw::time::Duration::from_millis(2000),
+                robot_fw::time::Duration::from_millis(200),
+                robot_fw::time::Duration::from_secs(8),
+            ),
+            tick: Wall::from_millis(2),
+            status_every: Wall::from_millis(500),
+            once: true,
+            idle_limit: None,
+            run_limit: None,
+            linger: Wall::from_millis(500),
+            lights_silence: Wall::from_secs(3),
+            fence: Wall::from_secs(5),
+        }
+    }
+
     /// The signed hello that asks a car process for its boot key.
     pub fn hello_request(&self) -> Vec<u8> {
         self.signed(Body::Hello)

@@ -236,3 +236,54 @@ fn a_flash_costs_what_its_frames_say_and_little_stack() {
     eprintln!("stack peak while flashing: {peak} of {size} bytes");
     assert!(peak > 0 && peak < 8 * 1024, "stack peak {peak} bytes");
 }
+
+#[test]
+fn a_car_whose_board_refuses_a_flash_refuses_it_with_the_board_s_reason() {
+    use rule_station::deployment::Deployment;
+    use shared_proto::deploy::{Body, Envelope, FlashReply, Phase, Refusal};
+    use sim_hal::node::CarNode;
+    let (mission, task) = load_example("rule_city");
+    let s = synthesize(&mission, &task, &Config::default()).unwrap();
+    let tables = s.robots.iter().map(|p| p.table.clone()).collect();
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../examples/rule_city");
+    let key = shared_proto::auth::StationKey::from_secret([3; 32]);
+    let d = Deployment::new(mission, &task, tables, &dir, key).unwrap();
+    let cfg = d.car_config(0);
+    let spec = &cfg.world;
+    let owner = |mission| Owner {
+        robot: 0,
+        team: spec.cars.len() as u8,
+        requests: spec.requests.len() as u16,
+        vertices: spec.vertices.len() as u16,
+        mission,
+    };
+    let flash = |node: &mut CarNode<'_>, board: &mut QemuCar| {
+        let hello = node.on_query(0, &d.hello_request(), false, None);
+        let boot = d.hello_answer(0, &[hello]).unwrap();
+        let request = d.flash_request(0, &boot, None, &[6; 32]).unwrap();
+        let reply = node.on_query_with(0, &request, false, None, Some(board));
+        match Envelope::decode(&reply, d.mission_file).map(|e| e.body) {
+            Ok(Body::FlashReply(r)) => r,
+            // An accepted flash is tagged with the car's key: not plain.
+            _ => FlashReply::Accepted { plan: s.plan_hash, steps: 0 },
+        }
+    };
+    // A board provisioned for another mission file: the car takes the
+    // flash, its board does not, and the car says why.
+    let mut node = CarNode::new(&cfg, [5; 32], 0);
+    let mut other =
+        QemuCar::launch(&options(), Boot::Identity(owner(d.mission_file ^ 1)), "other").unwrap();
+    match flash(&mut node, &mut other) {
+        FlashReply::Refused(Refusal::Board(FlashError::ForeignMission { .. })) => {}
+        r => panic!("expected the board's refusal, got {r:?}"),
+    }
+    assert_eq!(node.status().phase, Phase::Unflashed);
+    assert_eq!(other.who().unwrap().slot, SlotState::Empty);
+    // Its own board takes it: the car is armed, the table in force there.
+    let mut board =
+        QemuCar::launch(&options(), Boot::Identity(owner(d.mission_file)), "own").unwrap();
+    assert!(matches!(flash(&mut node, &mut board), FlashReply::Accepted { .. }));
+    let steps = s.robots[0].steps.len() as u16;
+    assert_eq!(board.who().unwrap().slot, SlotState::Valid { plan: s.plan_hash, steps, seq: 0 });
+    assert_eq!(node.status().phase, Phase::Armed);
+}

@@ -162,28 +162,5 @@ pub fn car_config(
     d: &rule_station::deployment::Deployment,
     robot: usize,
 ) -> sim_hal::node::CarConfig {
-    let name = d.mission.robots[robot].name.clone();
-    sim_hal::node::CarConfig {
-        name,
-        robot: robot as u8,
-        mission: d.mission_file,
-        station: d.station.public(),
-        keys: sim_hal::node::Keys::new(&d.mission.name).unwrap(),
-        world: rule_station::simulation::city_spec(&d.mission),
-        speed: 0.25,
-        park: robot_fw::time::Duration::from_millis(800),
-        executor: robot_fw::Config::new(
-            robot_fw::time::Duration::from_millis(2000),
-            robot_fw::time::Duration::from_millis(200),
-            robot_fw::time::Duration::from_secs(8),
-        ),
-        tick: std::time::Duration::from_millis(2),
-        status_every: std::time::Duration::from_millis(500),
-        once: true,
-        idle_limit: None,
-        run_limit: None,
-        linger: std::time::Duration::from_millis(500),
-        lights_silence: std::time::Duration::from_secs(3),
-        fence: std::time::Duration::from_secs(5),
-    }
+    d.car_config(robot)
 }
