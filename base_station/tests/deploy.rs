@@ -150,6 +150,14 @@ fn run_mixed_team(example_name: &str, boards: &[&str]) {
         assert!(log.contains("plan done"), "{n}: {log}");
         if on_board {
             assert!(log.contains("board: rule-board"), "{n}: {log}");
+            // At its end the board says how deep its stack went.
+            let peak: u32 = log
+                .split("board: stack peak ")
+                .nth(1)
+                .and_then(|r| r.split_whitespace().next())
+                .and_then(|p| p.parse().ok())
+                .unwrap_or_else(|| panic!("{n} never said its stack peak: {log}"));
+            assert!(peak > 0 && peak < 8 * 1024, "{n}: stack peak {peak}");
         }
     }
 }

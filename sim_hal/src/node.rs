@@ -3,7 +3,9 @@
 //! in them. [`CarNode`] holds what lasts across plans (the boot key, the
 //! plan's keys and stamps, the lights, the team's liveliness, the status
 //! and events it says); [`PlanRun`] runs one accepted plan on the
-//! simulated body with the `robot-fw` executor. They are fed bytes that
+//! simulated body with the `robot-fw` executor, or with the firmware on
+//! the car's board behind its link (`sim_hal::qemu`), which
+//! [`CarNode::on_query_with`] flashes with every table the car accepts. They are fed bytes that
 //! arrived (table queries, controls, lights, wait-and-leave frames,
 //! liveliness changes) and the wall clock in Unix microseconds, and queue
 //! what to say ([`NodeOutput`]). `sim_hal::net::run_car` (feature `zenoh`)

@@ -200,6 +200,16 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
     let exit = run_car(&cfg, &session, board.as_mut(), &mut log)
         .map_err(|e| CliError::Failed(e.to_string()))?;
     let _ = session.close().wait();
+    if let Some(car) = board.as_mut().and_then(sim_hal::qemu::Board::running) {
+        if car.shutdown().is_ok() {
+            if let Some((peak, size, passes)) = car.memory {
+                log(
+                    Level::Info,
+                    &format!("board: stack peak {peak} of {size} bytes, {passes} run-loop passes"),
+                );
+            }
+        }
+    }
     if let Some(kib) = peak_memory_kib() {
         log(Level::Info, &format!("peak memory {:.1} MiB", kib as f64 / 1024.0));
     }
