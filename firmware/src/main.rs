@@ -358,7 +358,9 @@ fn main() -> ! {
                         Up::Flashed { plan: h.plan_hash, steps: h.steps, seq }
                     }
                     Err(e) => {
-                        hprintln!("rule-board: flash refused: {}", e);
+                        // The reason goes to the host on the link (it costs 1.2 KB of
+                        // flash to format it here as well).
+                        hprintln!("rule-board: flash refused; the reason went to the host");
                         Up::FlashRefused(e)
                     }
                 };
