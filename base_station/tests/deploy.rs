@@ -224,9 +224,37 @@ fn a_board_car_killed_takes_its_board_with_it() {
     let dir = example("rule_city");
     let mut c = car_with(dir.path(), "C1", free_port(), &board_args());
     let image = format!("rule-slot-{}-C1-", c.id());
-    assert!(runs_within(&image, true, Duration::from_secs(30)), "the board never started");
+    let booted = c.says_within("board: rule-board", Duration::from_secs(30));
+    assert!(booted && runs_within(&image, true, Duration::ZERO), "the board never started");
     c.kill();
     assert!(runs_within(&image, false, Duration::from_secs(10)), "the board outlived its car");
+}
+
+#[test]
+fn an_idle_board_car_whose_qemu_ends_starts_a_fresh_board_and_deploys() {
+    // Before any flash, C1's board dies; the car finds out within a second
+    // (it asks the board who it is), launches another, and the team then
+    // deploys as ever.
+    let dir = example("rule_city");
+    let port = free_port();
+    let mut procs = Procs::default();
+    procs.0.push(car_with(dir.path(), "C1", port, &board_args()));
+    procs.0.push(car(dir.path(), "C2", port));
+    let first = format!("rule-slot-{}-C1-0", procs.0[0].id());
+    // Once the board has said who it is.
+    let booted = procs.0[0].says_within("board: rule-board", Duration::from_secs(30));
+    assert!(booted, "the board never started: {}", procs.0[0].log());
+    let st = Command::new("pkill").args(["-KILL", "-f", &first]).status().unwrap();
+    assert!(st.success());
+    let second = format!("rule-slot-{}-C1-1", procs.0[0].id());
+    if !runs_within(&second, true, Duration::from_secs(30)) {
+        panic!("no fresh board: {}", procs.0.remove(0).kill_for_log());
+    }
+    let out = deploy(dir.path(), port).output().unwrap();
+    let v = json_of(&out);
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{}", String::from_utf8_lossy(&out.stderr));
+    let logs = finish(procs);
+    assert!(logs[0].contains("the board is gone"), "{}", logs[0]);
 }
 
 #[test]

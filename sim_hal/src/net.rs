@@ -355,11 +355,21 @@ pub fn run_car(
     };
     let mut node = CarNode::new(cfg, random_key()?, now_us());
     w.flush(&mut node, log);
+    let mut board_checked = std::time::Instant::now();
     loop {
         // Between plans: answer hellos and flashes, follow the lights,
         // the controls and the team, until a plan is to run.
         let plan = loop {
             if let Some(b) = board.as_deref_mut() {
+                // An idle board is asked who it is once a second: one that
+                // does not answer (QEMU ended) is launched again.
+                if board_checked.elapsed() >= std::time::Duration::from_secs(1) {
+                    board_checked = std::time::Instant::now();
+                    if let Some(Err(e)) = b.running().map(|c| c.who()) {
+                        log(Level::Warn, &format!("the board is gone ({e}): starting it again"));
+                        b.lost();
+                    }
+                }
                 launch(b)?;
             }
             w.pump(&mut node, None, board.as_deref_mut().and_then(|b| b.running()), log);

@@ -102,25 +102,49 @@ impl Drop for Dir {
 /// when dropped.
 pub struct Proc {
     child: Child,
-    err: Option<std::thread::JoinHandle<String>>,
+    log: std::sync::Arc<std::sync::Mutex<String>>,
+    err: Option<std::thread::JoinHandle<()>>,
 }
 
 impl Proc {
     /// Spawns `cmd` with its standard error piped to the reading thread.
     pub fn spawn(cmd: &mut Command) -> Proc {
         let mut child = cmd.stderr(std::process::Stdio::piped()).spawn().unwrap();
-        let mut pipe = child.stderr.take().unwrap();
+        let pipe = child.stderr.take().unwrap();
+        let log = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
+        let into = log.clone();
         let err = std::thread::spawn(move || {
-            let mut text = Vec::new();
-            let _ = std::io::Read::read_to_end(&mut pipe, &mut text);
-            String::from_utf8_lossy(&text).into_owned()
+            use std::io::BufRead;
+            for line in std::io::BufReader::new(pipe).lines().map_while(Result::ok) {
+                let mut l = into.lock().unwrap();
+                l.push_str(&line);
+                l.push('\n');
+            }
         });
-        Proc { child, err: Some(err) }
+        Proc { child, log, err: Some(err) }
     }
 
     /// The process id.
     pub fn id(&self) -> u32 {
         self.child.id()
+    }
+
+    /// What it wrote to standard error so far.
+    pub fn log(&self) -> String {
+        self.log.lock().unwrap().clone()
+    }
+
+    /// Whether it writes `needle` to standard error within `deadline`
+    /// (polled).
+    pub fn says_within(&self, needle: &str, deadline: std::time::Duration) -> bool {
+        let until = std::time::Instant::now() + deadline;
+        while !self.log().contains(needle) {
+            if std::time::Instant::now() > until {
+                return false;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        true
     }
 
     /// Kills the process and waits for it.
@@ -133,14 +157,19 @@ impl Proc {
     /// it wrote to standard error.
     pub fn output(mut self) -> (std::process::ExitStatus, String) {
         let status = self.child.wait().unwrap();
-        let err = self.err.take().map(|t| t.join().unwrap()).unwrap_or_default();
-        (status, err)
+        if let Some(t) = self.err.take() {
+            let _ = t.join();
+        }
+        (status, self.log())
     }
 
     /// Kills the process: all it wrote to standard error.
     pub fn kill_for_log(mut self) -> String {
         self.kill();
-        self.err.take().map(|t| t.join().unwrap()).unwrap_or_default()
+        if let Some(t) = self.err.take() {
+            let _ = t.join();
+        }
+        self.log()
     }
 }
 
