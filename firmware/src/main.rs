@@ -37,8 +37,24 @@ unsafe extern "C" {
     static __sheap: u32;
 }
 
-/// This firmware's version, as `Identity` tells it.
-const VERSION: (u8, u8, u8) = (0, 2, 0);
+/// This firmware's version (its crate's), as `Identity` tells it.
+const VERSION: (u8, u8, u8) = (
+    digits(env!("CARGO_PKG_VERSION_MAJOR")),
+    digits(env!("CARGO_PKG_VERSION_MINOR")),
+    digits(env!("CARGO_PKG_VERSION_PATCH")),
+);
+
+/// A decimal number of at most 255, at compile time.
+const fn digits(s: &str) -> u8 {
+    let b = s.as_bytes();
+    let mut n = 0u8;
+    let mut i = 0;
+    while i < b.len() {
+        n = n * 10 + (b[i] - b'0');
+        i += 1;
+    }
+    n
+}
 
 /// The two table slots: on this board, code SRAM that the firmware erases
 /// and writes as NOR flash (a bit is only ever cleared after an erase), so
