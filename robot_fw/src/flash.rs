@@ -660,6 +660,71 @@ mod test {
         assert!(matches!(s.state(), SlotState::Refused(TableError::ForeignRobot { .. })));
     }
 
+    /// One frame of a host that may be wrong in every way.
+    #[derive(Clone, Debug)]
+    enum Op {
+        Begin,
+        /// Chunk `k` of 32 bytes, one bit flipped if `flip`.
+        Chunk {
+            k: usize,
+            flip: bool,
+        },
+        /// Any bytes anywhere.
+        Raw {
+            offset: u32,
+            len: usize,
+        },
+        End,
+        /// The board resets: the transfer under way is forgotten.
+        Reset,
+    }
+
+    fn op() -> impl proptest::strategy::Strategy<Value = Op> {
+        use proptest::prelude::*;
+        prop_oneof![
+            Just(Op::Begin),
+            (0usize..8, any::<bool>()).prop_map(|(k, flip)| Op::Chunk { k, flip }),
+            (0u32..400, 0usize..120).prop_map(|(offset, len)| Op::Raw { offset, len }),
+            Just(Op::End),
+            Just(Op::Reset),
+        ]
+    }
+
+    proptest::proptest! {
+        /// Whatever a host sends, in whatever order, the table in force is
+        /// always the old one or the new one whole, and nothing panics.
+        #[test]
+        fn any_frames_leave_the_old_table_or_the_whole_new_one(ops in proptest::collection::vec(op(), 0..60)) {
+            let mut s = board();
+            let old = table(1, 1, 30);
+            flash(&mut s, &old, 1, 32).unwrap();
+            let new = table(2, 1, 30);
+            let mut f = Flasher::default();
+            for op in ops {
+                let _ = match op {
+                    Op::Begin => f.begin(&mut s, declare(&new, 2)),
+                    Op::Chunk { k, flip } => {
+                        let mut c = new.get(k * 32..(k * 32 + 32).min(new.len())).unwrap_or(&[]).to_vec();
+                        if flip && !c.is_empty() {
+                            c[0] ^= 1;
+                        }
+                        f.chunk(&mut s, (k * 32) as u32, &c)
+                    }
+                    Op::Raw { offset, len } => f.chunk(&mut s, offset, &vec![0x5a; len]),
+                    Op::End => f.end(&mut s).map(|_| 0),
+                    Op::Reset => {
+                        f = Flasher::default();
+                        Ok(0)
+                    }
+                };
+                let a = s.active().expect("a table in force");
+                let whole = (a.header.plan_hash == 1 && a.slot.table == &old[..])
+                    || (a.header.plan_hash == 2 && a.slot.table == &new[..]);
+                proptest::prop_assert!(whole, "{:?}", a.header);
+            }
+        }
+    }
+
     #[test]
     fn identity_blocks_round_trip() {
         assert_eq!(Owner::parse(&OWNER.to_bytes()), Some(OWNER));
