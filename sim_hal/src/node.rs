@@ -5,8 +5,8 @@
 //! and events it says); [`PlanRun`] runs one accepted plan on the
 //! simulated body with the `robot-fw` executor, or with the firmware on
 //! the car's board behind its link (`sim_hal::qemu`), which
-//! [`CarNode::on_query_with`] flashes with every table the car accepts. They are fed bytes that
-//! arrived (table queries, controls, lights, wait-and-leave frames,
+//! [`CarNode::on_query_with`] flashes with every table the car accepts.
+//! They are fed bytes that arrived (table queries, controls, lights, wait-and-leave frames,
 //! liveliness changes) and the wall clock in Unix microseconds, and queue
 //! what to say ([`NodeOutput`]). `sim_hal::net::run_car` (feature `zenoh`)
 //! is their driver: it moves bytes between zenoh and these machines, and
@@ -1117,6 +1117,8 @@ enum Brain<'p> {
         absent: u64,
         /// The radio frames it refused, as it last counted them.
         refused: u32,
+        /// The step it started at, until it says where it is.
+        from: u16,
     },
 }
 
@@ -1124,11 +1126,11 @@ impl Brain<'_> {
     fn progress(&self) -> Progress {
         match self {
             Brain::Host(e) => Progress::of(e.state()),
-            Brain::Board { board, .. } => {
-                board.at.map_or(Progress { step: 0, phase: Phase::Moving, waiting: false }, |a| {
+            Brain::Board { board, from, .. } => board
+                .at
+                .map_or(Progress { step: *from, phase: Phase::Moving, waiting: false }, |a| {
                     Progress { step: a.step, phase: a.phase, waiting: a.waiting }
-                })
-            }
+                }),
         }
     }
 
@@ -1174,7 +1176,8 @@ impl<'p> PlanRun<'p> {
                 }
                 .map_err(lost)?;
                 node.begin(now_us, plan);
-                Brain::Board { board, absent: 0, refused: 0 }
+                let from = plan.resume.map_or(0, |r| r.step);
+                Brain::Board { board, absent: 0, refused: 0, from }
             }
             None => {
                 let mut exec = Executor::new(&plan.table, plan.plan, cfg.robot, cfg.executor)
@@ -1259,7 +1262,7 @@ impl<'p> PlanRun<'p> {
                 exec.set_absent(node.absent);
                 u32::from(run_once(exec, &mut self.io).unwrap_or_default().bad_frames)
             }
-            Brain::Board { board, absent, refused } => {
+            Brain::Board { board, absent, refused, .. } => {
                 let pass = (if *absent == node.absent.0 {
                     Ok(())
                 } else {

@@ -603,6 +603,7 @@ impl QemuCar {
     pub fn start(&mut self) -> Result<(), QemuError> {
         self.done = false;
         self.next_ms = Some(0);
+        self.at = None;
         // The strategy's time starts at 0, whatever the last run's was.
         self.send(&Down::Tick { now_ms: 0 })?;
         self.send(&Down::Start).map(drop)
@@ -616,6 +617,7 @@ impl QemuCar {
     pub fn resume(&mut self, step: u16, arrived: bool) -> Result<(), QemuError> {
         self.done = false;
         self.next_ms = Some(0);
+        self.at = None;
         self.send(&Down::Tick { now_ms: 0 })?;
         self.send(&Down::Resume { step, arrived }).map(drop)
     }
