@@ -270,6 +270,16 @@ fn rule_car_names_a_missing_firmware_image() {
     .output();
     assert_eq!(status.code(), Some(2), "{err}");
     assert!(err.contains("--firmware") && err.contains("no-such.elf"), "{err}");
+    // An image for a car whose brain is the host's is a mistake, named.
+    let (status, err) = Proc::spawn(
+        Command::new(CAR)
+            .current_dir(dir.path())
+            .args(["--name", "C1", "--mission", "mission.toml", "--firmware", "x.elf"])
+            .stdout(Stdio::null()),
+    )
+    .output();
+    assert_eq!(status.code(), Some(2), "{err}");
+    assert!(err.contains("--firmware") && err.contains("--board qemu"), "{err}");
 }
 
 fn run_team(example_name: &str) {

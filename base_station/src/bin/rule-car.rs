@@ -80,7 +80,7 @@ struct Args {
     board: BoardKind,
     /// The firmware ELF for --board qemu (default: $RULE_FIRMWARE, or the
     /// one built in firmware/).
-    #[arg(long, value_name = "ELF", requires = "board")]
+    #[arg(long, value_name = "ELF")]
     firmware: Option<PathBuf>,
 }
 
@@ -153,6 +153,13 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
         fence: Duration::from_secs(5),
     };
     let mut board = match args.board {
+        BoardKind::Host if args.firmware.is_some() => {
+            return Err(InputError::flag(
+                "--firmware",
+                "a firmware image is for --board qemu; this car's brain is the host's",
+            )
+            .into());
+        }
         BoardKind::Host => None,
         BoardKind::Qemu => {
             let firmware = rule_station::cli::cmd::flash::firmware_path(args.firmware.as_deref());
