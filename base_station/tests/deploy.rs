@@ -258,6 +258,27 @@ fn an_idle_board_car_whose_qemu_ends_starts_a_fresh_board_and_deploys() {
 }
 
 #[test]
+fn rule_car_via_router_needs_the_router_and_listens_nowhere() {
+    let dir = example("rule_city");
+    let run = |more: &[&str]| {
+        Proc::spawn(
+            Command::new(CAR)
+                .current_dir(dir.path())
+                .args(["--name", "C1", "--mission", "mission.toml", "--via-router"])
+                .args(more)
+                .stdout(Stdio::null()),
+        )
+        .output()
+    };
+    let (status, err) = run(&[]);
+    assert_eq!(status.code(), Some(2), "{err}");
+    assert!(err.contains("--via-router") && err.contains("--connect"), "{err}");
+    let (status, err) = run(&["--connect", "tcp/127.0.0.1:1", "--listen", "tcp/127.0.0.1:0"]);
+    assert_eq!(status.code(), Some(2), "{err}");
+    assert!(err.contains("--listen"), "{err}");
+}
+
+#[test]
 fn rule_car_names_a_missing_firmware_image() {
     let dir = example("rule_city");
     let (status, err) = Proc::spawn(
@@ -778,10 +799,11 @@ fn a_car_frozen_at_a_meeting_is_lost_then_back_and_the_run_is_satisfied() {
     // have given its plan to another process), stops the plan, and is
     // flashed again where it was: no "serviced while down", and the two
     // serve H1 together.
-    // Through a site's router: in a mesh of peers, a car thawed after its
+    // Through a site's router, the cars its clients (`--via-router`): in a
+    // mesh of peers (even with a router among them), a car thawed after its
     // lease does not always find its peers' links again under load (zenoh
     // gossip), and would then wait at the meeting for good.
-    let mut s = Scene::via_router("5", &[], &["-v"]);
+    let mut s = Scene::via_router("5", &[], &["-v", "--via-router"]);
     s.until(|l| l.contains("C1 step") && l.contains("meeting, waiting for C2"));
     s.signal("C1", "STOP");
     s.until(|l| l.contains("C1 LOST"));

@@ -87,6 +87,23 @@ impl Endpoints {
     }
 }
 
+/// A car's session through a site's router only: a zenoh client of the
+/// routers it connects to, listening nowhere, so that every message goes
+/// through a router (no direct links between cars, whose state after a car
+/// was frozen or cut off past its lease zenoh's gossip does not always
+/// mend). The router must be up when the session opens.
+///
+/// # Errors
+/// As [`config`].
+pub fn client_config(endpoints: &Endpoints) -> Result<zenoh::Config, NetError> {
+    let mut c = config(endpoints)?;
+    c.insert_json5("mode", "\"client\"")
+        .map_err(|e| NetError(format!("zenoh configuration mode: {e}")))?;
+    c.insert_json5("listen/endpoints", "[]")
+        .map_err(|e| NetError(format!("zenoh configuration listen: {e}")))?;
+    Ok(c)
+}
+
 /// The zenoh configuration of a session: peer mode, multicast scouting
 /// off, the given endpoints, quick reconnection, and the transport
 /// security asked for.
@@ -228,7 +245,9 @@ impl Wires<'_> {
     fn flush(&mut self, node: &mut CarNode<'_>, log: &mut dyn FnMut(Level, &str)) {
         if self.checked.is_none_or(|t| t.elapsed() >= self.check_every) {
             self.checked = Some(std::time::Instant::now());
-            let n = self.session.info().peers_zid().wait().count();
+            let info = self.session.info();
+            // A car in client mode (`rule-car --via-router`) has routers only.
+            let n = info.peers_zid().wait().count() + info.routers_zid().wait().count();
             if self.peers != Some(n) {
                 if n == 0 {
                     log(Level::Warn, "not connected to any peer (is the station running?)");

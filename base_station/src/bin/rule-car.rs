@@ -73,6 +73,12 @@ struct Args {
     /// Log only warnings (refusals, faults, lost connection).
     #[arg(short, long)]
     quiet: bool,
+    /// Talk through the site's router given with --connect only (as a
+    /// zenoh client: no listening, no direct links to other cars), so that
+    /// a car frozen or cut off past its lease finds the team again through
+    /// the router.
+    #[arg(long, conflicts_with = "listen")]
+    via_router: bool,
     /// Where the car's brain runs: `host` (the executor in this process)
     /// or `qemu` (the firmware image on an emulated Cortex-M4F, flashed
     /// over its UART link).
@@ -189,8 +195,20 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
         }
     };
     let security = security(&args.tls, &cfg.keys, &mission);
-    let endpoints = Endpoints::car(args.connect.clone(), args.listen.clone(), security);
-    let session = open_checked(&endpoints)?;
+    let mut endpoints = Endpoints::car(args.connect.clone(), args.listen.clone(), security);
+    if args.via_router {
+        endpoints.listen.clear();
+    }
+    let session = if args.via_router {
+        if args.connect.is_empty() {
+            return Err(InputError::flag("--via-router", "give the router with --connect").into());
+        }
+        let c = sim_hal::net::client_config(&endpoints)
+            .map_err(|e| CliError::Input(InputError::flag("--connect", e.0)))?;
+        sim_hal::net::open_with(c, &endpoints).map_err(|e| CliError::Failed(e.to_string()))?
+    } else {
+        open_checked(&endpoints)?
+    };
     let name = args.name.clone();
     let mut log = |level: Level, line: &str| match level {
         Level::Warn => tracing::warn!(target: "rule_car", "rule-car {name}: {line}"),
