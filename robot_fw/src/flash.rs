@@ -97,17 +97,6 @@ pub fn check<'t>(
     owner: Option<&Owner>,
 ) -> Result<StrategyTable<'t>, TableError> {
     let t = StrategyTable::from_bytes(table)?;
-    fits(&t, plan, robot, owner)?;
-    Ok(t)
-}
-
-/// The checks of [`check`] past the table's own: its plan and its owner.
-fn fits(
-    t: &StrategyTable<'_>,
-    plan: u64,
-    robot: u8,
-    owner: Option<&Owner>,
-) -> Result<(), TableError> {
     t.check_owner(plan, robot)?;
     if let Some(o) = owner {
         let h = t.header();
@@ -115,7 +104,7 @@ fn fits(
             return Err(TableError::BadHeader);
         }
     }
-    Ok(())
+    Ok(t)
 }
 
 /// A board's two slots over one flash region (slot A at 0, slot B at
@@ -356,17 +345,17 @@ impl Flasher {
         if found != t.header.crc {
             return Err(FlashError::TransferCrc { declared: t.header.crc, found });
         }
-        // As at boot ([`check`]), with the plan told apart: the host declared it.
+        let owner = slots.owner;
         let st = StrategyTable::from_bytes(table).map_err(FlashError::Table)?;
-        let header = *st.header();
-        if header.plan_hash != t.header.plan {
+        if st.header().plan_hash != t.header.plan {
             return Err(FlashError::ForeignPlan {
                 declared: t.header.plan,
-                found: header.plan_hash,
+                found: st.header().plan_hash,
             });
         }
-        fits(&st, t.header.plan, t.header.robot, slots.owner.as_ref())
-            .map_err(FlashError::Table)?;
+        let header = *check(table, t.header.plan, t.header.robot, owner.as_ref())
+            .map_err(FlashError::Table)?
+            .header();
         let slot = Slot { robot: t.header.robot, mission: t.header.plan, seq: t.seq, table };
         let bytes = slot.header().ok_or(FlashError::Storage)?;
         // The magic last: until it is written, the slot does not parse.
