@@ -259,7 +259,7 @@
   const stateEl = document.getElementById('state');
   const radioEl = document.getElementById('radio');
   const verdictEl = document.getElementById('verdict');
-  let lastWord = -2, lastRadio = -2;
+  let lastWord = -2, lastRadio = '';
   function drawWord(t, ended) {
     const n = lastAt(run.word, t, (w) => w.t) + 1;
     if (n !== lastWord) {
@@ -272,10 +272,12 @@
       stateEl.textContent = s.state;
       stateEl.dataset.accepting = String(s.accepting);
     }
-    const r = lastAt(run.radio, t, (x) => x[0]) + (ended ? 0.5 : 0);
-    if (r !== lastRadio && !run.live) {
-      lastRadio = r;
-      const i = Math.floor(r);
+    // Redrawn when the count in force changes, or the run ends (the
+    // firmware's refusals are told then).
+    const i = lastAt(run.radio, t, (x) => x[0]);
+    const key = `${i} ${ended}`;
+    if (key !== lastRadio && !run.live) {
+      lastRadio = key;
       const x = i >= 0 ? run.radio[i] : [0, 0, 0, 0, 0, 0];
       radioEl.dataset.sent = x[1];
       radioEl.dataset.lost = x[3];

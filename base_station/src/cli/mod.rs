@@ -102,6 +102,21 @@ fn init_network_logging(verbose: u8) {
     init_tracing(Targets::new().with_default(level), true);
 }
 
+/// Writes `text` to `path`, its directory made first, and says so on
+/// standard error.
+///
+/// # Errors
+/// The file cannot be written (exit 2, naming it).
+pub fn write_file(path: &std::path::Path, text: &str) -> Result<(), CliError> {
+    let io = |e: std::io::Error| InputError::file(path, format!("cannot write: {e}"));
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(io)?;
+    }
+    std::fs::write(path, text).map_err(io)?;
+    note(format!("wrote {}", path.display()));
+    Ok(())
+}
+
 /// Logs through `tracing` to standard error, in colour on a terminal, as
 /// `filter` lets them through (the station's and the car processes').
 #[cfg(feature = "zenoh")]

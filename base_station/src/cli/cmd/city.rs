@@ -42,10 +42,10 @@ pub fn run(args: &CityArgs) -> Result<ExitCode, CliError> {
     let title = format!("{summary}: the city before any plan");
     let svg = sim_hal::svg::draw_city(&spec, &crate::simulation::edges(&mission), &title, &notes);
     if let Some(path) = &args.svg {
-        write(path, &svg)?;
+        crate::cli::write_file(path, &svg)?;
     }
     if let Some(path) = &args.html {
-        write(path, &html(&mission, &title, &svg))?;
+        crate::cli::write_file(path, &html(&mission, &title, &svg))?;
     }
     println!("{summary}");
     Ok(ExitCode::SUCCESS)
@@ -75,29 +75,15 @@ fn draw_error(args: &CityArgs, e: &InputError) {
     let title = format!("{e} (the place is ringed in red)");
     let svg = sim_hal::svg::draw_city(&spec, &spec.edges, &title, &notes);
     if let Some(path) = &args.svg {
-        let _ = write(path, &svg);
+        let _ = crate::cli::write_file(path, &svg);
     }
     if let Some(path) = &args.html {
         let page = format!(
             "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>{t}</title>\n</head>\n<body>\n<h1>{t}</h1>\n{svg}</body>\n</html>\n",
             t = sim_hal::svg::escape(&title)
         );
-        let _ = write(path, &page);
+        let _ = crate::cli::write_file(path, &page);
     }
-}
-
-/// Writes `text` to `path`, its directory made first.
-///
-/// # Errors
-/// The file cannot be written (exit 2, naming it).
-pub(crate) fn write(path: &std::path::Path, text: &str) -> Result<(), CliError> {
-    let io = |e: std::io::Error| InputError::file(path, format!("cannot write: {e}"));
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(io)?;
-    }
-    std::fs::write(path, text).map_err(io)?;
-    crate::cli::note(format!("wrote {}", path.display()));
-    Ok(())
 }
 
 /// One self-contained page (inline style and script, nothing fetched): the

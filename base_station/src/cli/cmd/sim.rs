@@ -101,14 +101,14 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
         report.makespan
     );
     if let Some(path) = &args.svg {
-        crate::cli::cmd::city::write(
+        crate::cli::write_file(
             path,
             &sim_hal::svg::draw(&spec, &edges(&mission), &report, &title),
         )?;
     }
     if let Some(path) = &args.html {
         let page = crate::simulation::replay_page(&mission, &s, &spec, &report, &title);
-        crate::cli::cmd::city::write(path, &page)?;
+        crate::cli::write_file(path, &page)?;
     }
     let name = |v: u16| {
         mission.city.vertices().nth(usize::from(v)).map_or("?", |v| mission.city.name(v)).to_owned()
@@ -175,12 +175,9 @@ fn draw_map_only(args: &SimArgs, path: &Path) {
         return;
     };
     let spec = crate::simulation::city_spec(&m);
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        let _ = std::fs::create_dir_all(dir);
-    }
     let title = format!("{}: the city and the cars' starts (no plan to run)", m.name);
-    if std::fs::write(path, sim_hal::svg::draw_map(&spec, &edges(&m), &title)).is_ok() {
-        crate::cli::note(format!("wrote {} (the map: there is no plan to run)", path.display()));
+    if crate::cli::write_file(path, &sim_hal::svg::draw_map(&spec, &edges(&m), &title)).is_ok() {
+        crate::cli::note("the map shows the city alone: there is no plan to run");
     }
 }
 
