@@ -97,6 +97,17 @@ pub fn check<'t>(
     owner: Option<&Owner>,
 ) -> Result<StrategyTable<'t>, TableError> {
     let t = StrategyTable::from_bytes(table)?;
+    fits(&t, plan, robot, owner)?;
+    Ok(t)
+}
+
+/// The checks of [`check`] past the table's own: its plan and its owner.
+fn fits(
+    t: &StrategyTable<'_>,
+    plan: u64,
+    robot: u8,
+    owner: Option<&Owner>,
+) -> Result<(), TableError> {
     t.check_owner(plan, robot)?;
     if let Some(o) = owner {
         let h = t.header();
@@ -104,7 +115,7 @@ pub fn check<'t>(
             return Err(TableError::BadHeader);
         }
     }
-    Ok(t)
+    Ok(())
 }
 
 /// A board's two slots over one flash region (slot A at 0, slot B at
@@ -345,17 +356,17 @@ impl Flasher {
         if found != t.header.crc {
             return Err(FlashError::TransferCrc { declared: t.header.crc, found });
         }
-        let owner = slots.owner;
+        // As at boot ([`check`]), with the plan told apart: the host declared it.
         let st = StrategyTable::from_bytes(table).map_err(FlashError::Table)?;
-        if st.header().plan_hash != t.header.plan {
+        let header = *st.header();
+        if header.plan_hash != t.header.plan {
             return Err(FlashError::ForeignPlan {
                 declared: t.header.plan,
-                found: st.header().plan_hash,
+                found: header.plan_hash,
             });
         }
-        let header = *check(table, t.header.plan, t.header.robot, owner.as_ref())
-            .map_err(FlashError::Table)?
-            .header();
+        fits(&st, t.header.plan, t.header.robot, slots.owner.as_ref())
+            .map_err(FlashError::Table)?;
         let slot = Slot { robot: t.header.robot, mission: t.header.plan, seq: t.seq, table };
         let bytes = slot.header().ok_or(FlashError::Storage)?;
         // The magic last: until it is written, the slot does not parse.

@@ -79,6 +79,12 @@ impl Endpoints {
         Endpoints { connect, listen, security }
     }
 
+    /// A car's through a site's router only ([`client_config`]): connect
+    /// to `connect`, listen nowhere.
+    pub fn client(connect: Vec<String>, security: Option<Security>) -> Self {
+        Endpoints { connect, listen: Vec::new(), security }
+    }
+
     fn defaults(security: Option<&Security>) -> (&'static str, &'static str) {
         match security {
             None => (DEFAULT_ENDPOINT, "tcp/127.0.0.1:0"),
@@ -94,13 +100,14 @@ impl Endpoints {
 /// mend). The router must be up when the session opens.
 ///
 /// # Errors
-/// As [`config`].
+/// As [`config`], or listen endpoints ([`Endpoints::client`] has none).
 pub fn client_config(endpoints: &Endpoints) -> Result<zenoh::Config, NetError> {
+    if !endpoints.listen.is_empty() {
+        return Err(NetError("a car that talks through a router listens nowhere".into()));
+    }
     let mut c = config(endpoints)?;
     c.insert_json5("mode", "\"client\"")
         .map_err(|e| NetError(format!("zenoh configuration mode: {e}")))?;
-    c.insert_json5("listen/endpoints", "[]")
-        .map_err(|e| NetError(format!("zenoh configuration listen: {e}")))?;
     Ok(c)
 }
 
@@ -305,8 +312,7 @@ pub fn run_car(
     };
     if let Some(b) = board.as_deref_mut() {
         launch(b)?;
-        if let Some(car) = b.running() {
-            let id = car.who().map_err(|e| NetError(e.to_string()))?;
+        if let Some(id) = b.identity {
             let (a, bb, c) = id.firmware;
             log(
                 Level::Info,

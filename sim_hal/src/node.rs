@@ -39,10 +39,10 @@ use shared_proto::table::{PeerSet, StrategyTable, TableError};
 
 use crate::car::{CarIo, Report};
 use crate::chassis::{Chassis, green_for_axis};
-use crate::qemu::{QemuCar, QemuError, timings};
+use crate::qemu::{DEFAULT_CHUNK, QemuCar, QemuError, timings};
 use crate::spec::{Kind, WorldSpec};
 use crate::world::layout;
-use shared_proto::link::{FlashError, MAX_CHUNK};
+use shared_proto::link::FlashError;
 
 /// A network failure, or a name that cannot be a key.
 #[derive(Debug)]
@@ -584,7 +584,7 @@ impl<'c> CarNode<'c> {
         };
         let (reply, plan) = match (reply, plan, board) {
             (FlashReply::Accepted { .. }, Some(p), Some(board)) => {
-                match board.flash(self.cfg.robot, self.cfg.mission, &p.table, MAX_CHUNK) {
+                match board.flash(self.cfg.robot, self.cfg.mission, &p.table, DEFAULT_CHUNK) {
                     Ok(stats) => {
                         self.log(
                             Level::Info,

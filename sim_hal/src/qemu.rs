@@ -54,6 +54,18 @@ pub const SLOT_SIZE: u32 = 32 * 1024;
 /// The address of the board's identity block.
 pub const IDENTITY_ADDRESS: u32 = 0x0011_0000;
 
+/// The identity of robot `robot`'s board in the world `spec`, for the
+/// mission file of hash `mission`.
+pub fn owner(spec: &crate::spec::WorldSpec, robot: u8, mission: u64) -> Owner {
+    Owner {
+        robot,
+        team: u8::try_from(spec.cars.len()).unwrap_or(u8::MAX),
+        requests: u16::try_from(spec.requests.len()).unwrap_or(u16::MAX),
+        vertices: u16::try_from(spec.vertices.len()).unwrap_or(u16::MAX),
+        mission,
+    }
+}
+
 /// What QEMU's loader puts in the board's flash at boot.
 #[derive(Clone, Copy, Debug)]
 pub enum Boot<'a> {
@@ -212,42 +224,60 @@ pub const DEFAULT_CHUNK: usize = MAX_CHUNK;
 /// computed from the frames' encodings (what [`QemuCar::flash`] measures;
 /// `wall_us` 0).
 pub fn flash_cost(robot: u8, mission: u64, table: &[u8], chunk: usize) -> FlashStats {
-    let chunk = (chunk.min(MAX_CHUNK) / CHUNK_ALIGN).max(1) * CHUNK_ALIGN;
-    let header = shared_proto::table::StrategyTable::from_bytes(table).map(|t| *t.header());
-    let (plan, steps) = header.map_or((0, 0), |h| (h.plan_hash, h.steps));
-    let mut buf = [0u8; MAX_FRAME];
-    let mut len = |m: &dyn erased::Frame| m.frame_len(&mut buf);
-    let h = FlashHeader { robot, mission, plan, len: table.len() as u32, crc: CRC.checksum(table) };
-    let mut bytes = len(&Down::FlashBegin(h)) + len(&Up::FlashAck { next: 0 });
-    let mut frames = 2;
-    for (k, data) in table.chunks(chunk).enumerate() {
-        let offset = (k * chunk) as u32;
-        let next = offset + data.len() as u32;
-        bytes += len(&Down::FlashChunk { offset, data }) + len(&Up::FlashAck { next });
-        frames += 2;
+    let t = Transfer::new(robot, mission, table, chunk);
+    let steps =
+        shared_proto::table::StrategyTable::from_bytes(table).map_or(0, |t| t.header().steps);
+    let answer = |m: &Down<'_>| match *m {
+        Down::FlashBegin(_) => frame_len(&Up::FlashAck { next: 0 }),
+        Down::FlashChunk { offset, data } => {
+            frame_len(&Up::FlashAck { next: offset + data.len() as u32 })
+        }
+        _ => frame_len(&Up::Flashed { plan: t.header.plan, steps, seq: 0 }),
+    };
+    let mut stats = FlashStats { frames: 0, bytes: 0, wall_us: 0 };
+    for m in t.frames() {
+        stats.frames += 2;
+        stats.bytes += frame_len(&m) + answer(&m);
     }
-    bytes += len(&Down::FlashEnd) + len(&Up::Flashed { plan, steps, seq: 0 });
-    FlashStats { frames: frames + 2, bytes, wall_us: 0 }
+    stats
 }
 
-mod erased {
-    //! One frame's length, whichever way it goes.
-    use shared_proto::link::{Down, Up, encode};
+/// The length of `msg`'s frame, terminator included.
+fn frame_len<T: serde::Serialize>(msg: &T) -> u64 {
+    let mut buf = [0u8; MAX_FRAME];
+    link::encode(msg, &mut buf).map_or(0, |f| f.len() as u64)
+}
 
-    pub trait Frame {
-        fn frame_len(&self, buf: &mut [u8]) -> u64;
-    }
+/// One flash of a table: what the host declares, and the frames it sends
+/// (`FlashBegin`, the chunks in order, `FlashEnd`), for
+/// [`QemuCar::flash`] to send and [`flash_cost`] to count.
+struct Transfer<'t> {
+    header: FlashHeader,
+    table: &'t [u8],
+    /// At most [`MAX_CHUNK`], a multiple of [`CHUNK_ALIGN`].
+    chunk: usize,
+}
 
-    impl Frame for Down<'_> {
-        fn frame_len(&self, buf: &mut [u8]) -> u64 {
-            encode(self, buf).map_or(0, |f| f.len() as u64)
+impl<'t> Transfer<'t> {
+    fn new(robot: u8, mission: u64, table: &'t [u8], chunk: usize) -> Transfer<'t> {
+        let plan = shared_proto::table::StrategyTable::from_bytes(table)
+            .map_or(0, |t| t.header().plan_hash);
+        // A length past u32 is past any slot: the board refuses it at once.
+        let len = u32::try_from(table.len()).unwrap_or(u32::MAX);
+        Transfer {
+            header: FlashHeader { robot, mission, plan, len, crc: CRC.checksum(table) },
+            table,
+            chunk: (chunk.min(MAX_CHUNK) / CHUNK_ALIGN).max(1) * CHUNK_ALIGN,
         }
     }
 
-    impl Frame for Up<'_> {
-        fn frame_len(&self, buf: &mut [u8]) -> u64 {
-            encode(self, buf).map_or(0, |f| f.len() as u64)
-        }
+    fn frames(&self) -> impl Iterator<Item = Down<'t>> + '_ {
+        let chunks = self
+            .table
+            .chunks(self.chunk)
+            .enumerate()
+            .map(|(k, data)| Down::FlashChunk { offset: (k * self.chunk) as u32, data });
+        std::iter::once(Down::FlashBegin(self.header)).chain(chunks).chain([Down::FlashEnd])
     }
 }
 
@@ -259,20 +289,20 @@ pub struct QemuCar {
     writer: TcpStream,
     next_ms: Option<u64>,
     done: bool,
-    /// Robot index, plan hash and step count from the firmware's hello
-    /// (or its last flash).
-    pub hello: (u8, u64, u16),
-    /// What the board said at its last boot.
+    /// What the board said at its last boot, or the table its last flash
+    /// (by [`QemuCar::flash`]) put in force.
     pub booted: Booted,
     /// Where its strategy is, after the last tick.
     pub at: Option<BoardAt>,
     /// The console (semihosting) output so far.
     console: Arc<Mutex<String>>,
+    /// The threads that read it.
+    drains: Vec<std::thread::JoinHandle<()>>,
     /// Stack peak and size and run-loop passes, reported at shutdown.
     pub memory: Option<(u32, u32, u32)>,
     /// Frames exchanged, both ways.
     pub frames: u64,
-    /// What the last flash cost, when it was flashed over the link.
+    /// What its last flash by [`QemuCar::flash`] cost.
     pub flash_stats: Option<FlashStats>,
     _slot: tempfile_path::TempPath,
 }
@@ -300,11 +330,17 @@ impl Drop for QemuCar {
 /// QEMU, under a watcher shell that kills it when its standard input
 /// closes: when this process drops the pipe, or dies however it dies (even
 /// SIGKILL), the board goes with it instead of running on, orphaned. The
-/// child is the shell; QEMU is its only child.
+/// shell ends with QEMU, with its status, so a QEMU that exits by itself is
+/// seen at once. The child is the shell; QEMU and the pipe's reader are
+/// its children.
 fn spawn_watched(qemu: &Path, args: &[String]) -> std::io::Result<Child> {
+    const WATCH: &str = r#"exec 3<&0
+"$0" "$@" 3<&- </dev/null & q=$!
+{ read -r _ <&3; kill -KILL "$q" 2>/dev/null; } & w=$!
+wait "$q"; s=$?; kill "$w" 2>/dev/null; exit "$s""#;
     Command::new("sh")
         .arg("-c")
-        .arg(r#""$0" "$@" & q=$!; read -r _; kill -KILL "$q" 2>/dev/null; wait "$q""#)
+        .arg(WATCH)
         .arg(qemu)
         .args(args)
         .stdin(Stdio::piped())
@@ -322,7 +358,11 @@ fn end_watched(child: &mut Child) {
 
 /// Reads `pipe` to its end into `into`, on a thread of its own: a pipe
 /// nobody reads holds 64 KiB, after which QEMU would block on its console.
-fn drain(mut pipe: impl Read + Send + 'static, into: Arc<Mutex<String>>) {
+/// The thread ends when QEMU and its watcher have both ended.
+fn drain(
+    mut pipe: impl Read + Send + 'static,
+    into: Arc<Mutex<String>>,
+) -> std::thread::JoinHandle<()> {
     std::thread::spawn(move || {
         let mut buf = [0u8; 4096];
         while let Ok(n) = pipe.read(&mut buf) {
@@ -333,7 +373,7 @@ fn drain(mut pipe: impl Read + Send + 'static, into: Arc<Mutex<String>>) {
                 c.push_str(&String::from_utf8_lossy(&buf[..n]));
             }
         }
-    });
+    })
 }
 
 impl QemuCar {
@@ -370,19 +410,21 @@ impl QemuCar {
         let mut child = spawn_watched(&options.qemu, &args)
             .map_err(|e| QemuError::Launch(format!("{}: {e}", options.qemu.display())))?;
         let console = Arc::new(Mutex::new(String::new()));
-        if let Some(out) = child.stdout.take() {
-            drain(out, console.clone());
-        }
-        if let Some(err) = child.stderr.take() {
-            drain(err, console.clone());
-        }
+        let drains: Vec<_> = [
+            child.stdout.take().map(|p| drain(p, console.clone())),
+            child.stderr.take().map(|p| drain(p, console.clone())),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
         let deadline = StdInstant::now() + StdDuration::from_secs(20);
         let stream = loop {
             match listener.accept() {
                 Ok((s, _)) => break s,
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
                     if let Ok(Some(status)) = child.try_wait() {
-                        std::thread::sleep(StdDuration::from_millis(50));
+                        // QEMU has ended with its watcher: all it said is read.
+                        drains.into_iter().for_each(|d| drop(d.join()));
                         let err = console.lock().map(|c| c.clone()).unwrap_or_default();
                         return Err(QemuError::Launch(format!(
                             "QEMU exited ({status}): {}",
@@ -414,10 +456,10 @@ impl QemuCar {
             writer,
             next_ms: Some(0),
             done: false,
-            hello: (0, 0, 0),
             booted: Booted::NoTable,
             at: None,
             console,
+            drains,
             memory: None,
             frames: 0,
             flash_stats: None,
@@ -441,10 +483,7 @@ impl QemuCar {
         let mut buf = Vec::new();
         self.read_frame(&mut buf)?;
         self.booted = match link::decode::<Up<'_>>(&mut buf) {
-            Ok(Up::Hello { robot, mission, steps }) => {
-                self.hello = (robot, mission, steps);
-                Booted::Table(robot, mission, steps)
-            }
+            Ok(Up::Hello { robot, mission, steps }) => Booted::Table(robot, mission, steps),
             Ok(Up::NoTable) => Booted::NoTable,
             Ok(Up::Refused(e)) => Booted::Refused(e),
             other => return Err(QemuError::Link(format!("expected a boot report, got {other:?}"))),
@@ -462,9 +501,7 @@ impl QemuCar {
 
     /// A refusal at boot, with the console: QEMU is stopped.
     fn refused(&mut self, reason: String) -> QemuError {
-        end_watched(&mut self.child);
-        // The console's reader ends with the pipe.
-        std::thread::sleep(StdDuration::from_millis(50));
+        self.kill();
         QemuError::Refused { reason, console: self.console() }
     }
 
@@ -531,36 +568,23 @@ impl QemuCar {
         chunk: usize,
     ) -> Result<FlashStats, QemuError> {
         let started = StdInstant::now();
-        let chunk = (chunk.min(MAX_CHUNK) / CHUNK_ALIGN).max(1) * CHUNK_ALIGN;
-        let plan = shared_proto::table::StrategyTable::from_bytes(table)
-            .map_or(0, |t| t.header().plan_hash);
-        let len = u32::try_from(table.len()).map_err(|_| {
-            QemuError::Flash(FlashError::TooLarge { len: u32::MAX, capacity: SLOT_SIZE })
-        })?;
-        let header = FlashHeader { robot, mission, plan, len, crc: CRC.checksum(table) };
         let mut stats = FlashStats { frames: 0, bytes: 0, wall_us: 0 };
-        let mut step = |car: &mut QemuCar, msg: &Down<'_>| {
-            let (answer, bytes) = car.flash_frame(msg)?;
+        let mut flashed = None;
+        for msg in Transfer::new(robot, mission, table, chunk).frames() {
+            let (answer, bytes) = self.flash_frame(&msg)?;
             stats.bytes += bytes;
             stats.frames += 2;
             match answer {
-                FlashAnswer::Ack(_) => Ok(None),
-                FlashAnswer::Flashed { plan, steps, .. } => Ok(Some((plan, steps))),
-                FlashAnswer::Refused(e) => Err(QemuError::Flash(e)),
+                FlashAnswer::Ack(_) => {}
+                FlashAnswer::Flashed { plan, steps, .. } => flashed = Some((plan, steps)),
+                FlashAnswer::Refused(e) => return Err(QemuError::Flash(e)),
             }
-        };
-        step(self, &Down::FlashBegin(header))?;
-        for (k, data) in table.chunks(chunk).enumerate() {
-            let offset = (k * chunk) as u32;
-            step(self, &Down::FlashChunk { offset, data })?;
         }
-        if step(self, &Down::FlashEnd)?.is_none() {
-            return Err(QemuError::Link("no answer to the end of the flash".into()));
-        }
-        let (_, plan, steps) = self.hello;
-        self.hello = (robot, plan, steps);
+        let (plan, steps) =
+            flashed.ok_or_else(|| QemuError::Link("no answer to the end of the flash".into()))?;
         self.booted = Booted::Table(robot, plan, steps);
         stats.wall_us = started.elapsed().as_micros() as u64;
+        self.flash_stats = Some(stats);
         Ok(stats)
     }
 
@@ -575,11 +599,7 @@ impl QemuCar {
         let bytes = self.ask(msg, &mut buf)?;
         let answer = match link::decode::<Up<'_>>(&mut buf) {
             Ok(Up::FlashAck { next }) => FlashAnswer::Ack(next),
-            Ok(Up::Flashed { plan, steps, seq }) => {
-                self.hello = (self.hello.0, plan, steps);
-                self.booted = Booted::Table(self.hello.0, plan, steps);
-                FlashAnswer::Flashed { plan, steps, seq }
-            }
+            Ok(Up::Flashed { plan, steps, seq }) => FlashAnswer::Flashed { plan, steps, seq },
             Ok(Up::FlashRefused(e)) => FlashAnswer::Refused(e),
             other => {
                 return Err(QemuError::Link(format!("expected a flash answer, got {other:?}")));
@@ -656,9 +676,11 @@ impl QemuCar {
         Ok(self.booted)
     }
 
-    /// Ends QEMU at once, as a board that loses power (the link breaks).
+    /// Ends QEMU at once, as a board that loses power (the link breaks),
+    /// and reads the rest of its console.
     pub fn kill(&mut self) {
         end_watched(&mut self.child);
+        self.drains.drain(..).for_each(|d| drop(d.join()));
     }
 
     /// `true` once the firmware reported its strategy done.
@@ -739,7 +761,7 @@ impl QemuCar {
         }
         // The firmware exits: its UART closes (or the read times out).
         while self.read_frame(&mut buf).is_ok() {}
-        end_watched(&mut self.child);
+        self.kill();
         Ok(())
     }
 }
@@ -754,12 +776,14 @@ pub struct Board {
     car: Option<QemuCar>,
     /// How many times the board was launched.
     pub launches: u32,
+    /// Who the board said it was, at its last launch.
+    pub identity: Option<Identity>,
 }
 
 impl Board {
     /// A board for `owner`, not launched yet.
     pub fn new(options: QemuOptions, owner: Owner, tag: &str) -> Board {
-        Board { options, owner, tag: tag.to_owned(), car: None, launches: 0 }
+        Board { options, owner, tag: tag.to_owned(), car: None, launches: 0, identity: None }
     }
 
     /// The running board, launched (and asked who it is) if there is none.
@@ -779,6 +803,7 @@ impl Board {
                 )));
             }
             self.launches += 1;
+            self.identity = Some(id);
             self.car = Some(car);
         }
         self.car.as_mut().ok_or_else(|| QemuError::Link("no board".into()))

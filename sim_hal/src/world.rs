@@ -23,7 +23,7 @@ use shared_proto::table::TableError;
 
 use crate::car::{CarIo, Report};
 use crate::chassis::{Chassis, green_for_axis};
-use crate::qemu::{Boot, QemuCar, QemuError, QemuOptions, timings};
+use crate::qemu::{Boot, DEFAULT_CHUNK, QemuCar, QemuError, QemuOptions, timings};
 use crate::radio::{Air, MessageStats, unit};
 use crate::spec::{SimConfig, WorldSpec};
 
@@ -282,16 +282,9 @@ pub fn simulate_hil(
             // A board that knows only whose it is; its table goes over
             // the link, as a car's would (the simulator has no mission
             // file: its hash is 0 on both sides).
-            let owner = robot_fw::flash::Owner {
-                robot: i as u8,
-                team: spec.cars.len() as u8,
-                requests: spec.requests.len() as u16,
-                vertices: spec.vertices.len() as u16,
-                mission: 0,
-            };
+            let owner = crate::qemu::owner(spec, i as u8, 0);
             let mut car = QemuCar::launch(&h.options, Boot::Identity(owner), &c.name)?;
-            let flashed = car.flash(i as u8, 0, &c.table, shared_proto::link::MAX_CHUNK)?;
-            car.flash_stats = Some(flashed);
+            car.flash(i as u8, 0, &c.table, DEFAULT_CHUNK)?;
             car.configure(timings(&config.executor))?;
             execs.push(Firmware::Qemu(Box::new(car)));
             continue;

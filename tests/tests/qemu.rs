@@ -7,7 +7,6 @@
 
 use std::path::PathBuf;
 
-use robot_fw::flash::Owner;
 use rule_station::simulation::{Verdict, judge, world_spec};
 use rule_station::synthesis::{Config, synthesize};
 use rule_tests::load_example;
@@ -67,6 +66,19 @@ fn refusal(slot_bytes: &[u8], tag: &str) -> (String, String) {
 }
 
 #[test]
+fn a_qemu_that_cannot_start_is_named_at_once_with_its_reason() {
+    let mut o = options();
+    o.extra.push("-no-such-option".into());
+    let owner = robot_fw::flash::Owner { robot: 0, team: 1, requests: 0, vertices: 0, mission: 0 };
+    match QemuCar::launch(&o, Boot::Identity(owner), "bad-arg") {
+        Err(QemuError::Launch(m)) => {
+            assert!(m.contains("QEMU exited") && m.contains("-no-such-option"), "{m}");
+        }
+        other => panic!("expected a launch error, got {other:?}"),
+    }
+}
+
+#[test]
 fn the_firmware_refuses_bad_tables() {
     let (mission, task) = load_example("rule_city");
     let s = synthesize(&mission, &task, &Config::default()).unwrap();
@@ -90,7 +102,7 @@ fn the_firmware_refuses_bad_tables() {
 
     // And a good slot boots.
     let car = QemuCar::launch(&options(), Boot::Slot(&slot(0, s.plan_hash, c1)), "good").unwrap();
-    assert_eq!(car.hello, (0, s.plan_hash, s.robots[0].steps.len() as u16));
+    assert_eq!(car.booted, Booted::Table(0, s.plan_hash, s.robots[0].steps.len() as u16));
 }
 
 /// The paper's mission's board for C1: provisioned with its identity only.
@@ -99,13 +111,7 @@ fn provisioned() -> (QemuCar, rule_station::synthesis::Synthesis, u64) {
     let s = synthesize(&mission, &task, &Config::default()).unwrap();
     let spec = world_spec(&mission, &s);
     let mission_hash = rule_station::synthesis::strategy::mission_file_hash(&mission.source);
-    let owner = Owner {
-        robot: 0,
-        team: spec.cars.len() as u8,
-        requests: spec.requests.len() as u16,
-        vertices: spec.vertices.len() as u16,
-        mission: mission_hash,
-    };
+    let owner = sim_hal::qemu::owner(&spec, 0, mission_hash);
     let car = QemuCar::launch(&options(), Boot::Identity(owner), "link").unwrap();
     (car, s, mission_hash)
 }
@@ -249,14 +255,7 @@ fn a_car_whose_board_refuses_a_flash_refuses_it_with_the_board_s_reason() {
     let key = shared_proto::auth::StationKey::from_secret([3; 32]);
     let d = Deployment::new(mission, &task, tables, &dir, key).unwrap();
     let cfg = d.car_config(0);
-    let spec = &cfg.world;
-    let owner = |mission| Owner {
-        robot: 0,
-        team: spec.cars.len() as u8,
-        requests: spec.requests.len() as u16,
-        vertices: spec.vertices.len() as u16,
-        mission,
-    };
+    let owner = |mission| sim_hal::qemu::owner(&cfg.world, 0, mission);
     let flash = |node: &mut CarNode<'_>, board: &mut QemuCar| {
         let hello = node.on_query(0, &d.hello_request(), false, None);
         let boot = d.hello_answer(0, &[hello]).unwrap();

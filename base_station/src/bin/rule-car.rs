@@ -179,13 +179,7 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
                 )
                 .into());
             }
-            let owner = robot_fw::flash::Owner {
-                robot: cfg.robot,
-                team: cfg.world.cars.len() as u8,
-                requests: cfg.world.requests.len() as u16,
-                vertices: cfg.world.vertices.len() as u16,
-                mission: cfg.mission,
-            };
+            let owner = sim_hal::qemu::owner(&cfg.world, cfg.robot, cfg.mission);
             let options = sim_hal::qemu::QemuOptions {
                 firmware,
                 qemu: "qemu-system-arm".into(),
@@ -195,19 +189,20 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
         }
     };
     let security = security(&args.tls, &cfg.keys, &mission);
-    let mut endpoints = Endpoints::car(args.connect.clone(), args.listen.clone(), security);
-    if args.via_router {
-        endpoints.listen.clear();
-    }
-    let session = if args.via_router {
+    let (endpoints, session) = if args.via_router {
         if args.connect.is_empty() {
             return Err(InputError::flag("--via-router", "give the router with --connect").into());
         }
+        let endpoints = Endpoints::client(args.connect.clone(), security);
         let c = sim_hal::net::client_config(&endpoints)
             .map_err(|e| CliError::Input(InputError::flag("--connect", e.0)))?;
-        sim_hal::net::open_with(c, &endpoints).map_err(|e| CliError::Failed(e.to_string()))?
+        let session =
+            sim_hal::net::open_with(c, &endpoints).map_err(|e| CliError::Failed(e.to_string()))?;
+        (endpoints, session)
     } else {
-        open_checked(&endpoints)?
+        let endpoints = Endpoints::car(args.connect.clone(), args.listen.clone(), security);
+        let session = open_checked(&endpoints)?;
+        (endpoints, session)
     };
     let name = args.name.clone();
     let mut log = |level: Level, line: &str| match level {
