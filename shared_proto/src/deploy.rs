@@ -347,10 +347,15 @@ pub struct CarStatus {
     pub vertex: u16,
     /// At a meeting: the robots it has not heard from yet.
     pub waiting_on: PeerSet,
+    /// The `seq` its process's next [`Event`] will carry: a status says
+    /// what the car was after its events numbered below this, so a watcher
+    /// that has seen an event numbered this or later holds a status older
+    /// than what it knows (statuses and events travel apart).
+    pub next_event: u32,
 }
 
-/// Something a car did. Cars number their events from 0 in each run, so a
-/// watcher sees gaps; the time lets a watcher order the events of several
+/// Something a car did. A car process numbers its events from 0, across
+/// its runs and flashes, so a watcher sees gaps; the time lets a watcher order the events of several
 /// cars of one machine (or of machines with synchronised clocks).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Event {
@@ -603,6 +608,7 @@ mod test {
                 step: 4,
                 steps: 9,
                 vertex: 11,
+                next_event: 6,
                 waiting_on: PeerSet(0b10),
             }),
             Body::Event(Event {

@@ -506,11 +506,15 @@ impl<'d> Judge<'d> {
         w.asking = Asking::Nothing;
         match outcome {
             FlashOutcome::Accepted { boot, .. } => {
+                // A new process numbers its events from 0; the same one
+                // goes on from where it was (its earlier events stay old).
+                if w.boot != Some(boot) {
+                    w.last_seq = None;
+                }
                 w.boot = Some(boot);
                 if w.fence == Fence::Stopped {
                     w.fence = Fence::Reflashed;
                 }
-                w.last_seq = None;
                 self.reflashed.push(self.name(i).to_owned());
                 self.log(
                     now_us,
@@ -568,6 +572,10 @@ impl<'d> Judge<'d> {
             return;
         }
         let st = match tagged {
+            // Said before an event already seen: what the car was then
+            // (a `fenced` status of before a re-flash, behind the resumed
+            // run's start) is no news, and no reason to act.
+            Some(st) if self.cars[i].last_seq.is_some_and(|l| st.next_event <= l) => return,
             Some(st) if self.cars[i].boot == Some(st.boot) => st,
             // An earlier process's (it goes quiet).
             Some(_) => return,
@@ -1317,6 +1325,7 @@ mod tests {
             steps: d.steps[usize::from(car.robot)].len() as u16,
             vertex: 0,
             waiting_on: Default::default(),
+            next_event: car.seq,
         };
         tagged(d, car, Body::Status(st))
     }
@@ -1659,6 +1668,7 @@ mod tests {
                 steps: 0,
                 vertex: 0,
                 waiting_on: Default::default(),
+                next_event: cars[frozen].seq,
             }),
         }
         .to_vec();
@@ -1689,6 +1699,14 @@ mod tests {
         // is stale: no second hello (a second flash of the running car
         // would be refused as busy and abort the run).
         j.handle(at + 8, Input::Status { robot: frozen, bytes: &fenced });
+        let outs = drain(&mut j);
+        assert!(!outs.iter().any(|o| matches!(o, Output::Hello(_))), "{outs:?}");
+        // Nor when it arrives after the resumed run's start, which the
+        // station took first (statuses and events travel apart): the
+        // status is older than that event.
+        let started = event(&d, &mut cars[frozen], at + 9, EventKind::Started { step });
+        j.handle(at + 9, Input::Event { robot: frozen, bytes: &started });
+        j.handle(at + 10, Input::Status { robot: frozen, bytes: &fenced });
         let outs = drain(&mut j);
         assert!(!outs.iter().any(|o| matches!(o, Output::Hello(_))), "{outs:?}");
         let outs = feed(&d, &mut j, &mut cars, &events[arrive + 1..]);
