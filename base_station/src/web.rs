@@ -23,16 +23,14 @@ use tokio_stream::wrappers::BroadcastStream;
 #[error("{0}")]
 pub struct WebError(String);
 
-/// Unix time in microseconds.
-fn now_us() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| u64::try_from(d.as_micros()).unwrap_or(u64::MAX))
-}
-
 /// The most messages kept for pages that connect late; past it, the
 /// oldest go (a late page then starts from there).
 const HISTORY: usize = 100_000;
+
+/// The most event streams open at once: each holds a copy of the history
+/// it has still to send, so a page past it is answered 503 (memory stays
+/// bounded whoever connects).
+pub const MAX_STREAMS: usize = 64;
 
 /// The page, the history of messages and the stream of new ones; the
 /// streams open now. An empty message ends the streams (the run ended).
@@ -48,9 +46,11 @@ struct Shared {
 struct Open(Arc<std::sync::atomic::AtomicUsize>);
 
 impl Open {
-    fn new(open: &Arc<std::sync::atomic::AtomicUsize>) -> Open {
-        open.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-        Open(open.clone())
+    /// One more stream, if fewer than [`MAX_STREAMS`] are open.
+    fn new(open: &Arc<std::sync::atomic::AtomicUsize>) -> Option<Open> {
+        use std::sync::atomic::Ordering::SeqCst;
+        open.fetch_update(SeqCst, SeqCst, |n| (n < MAX_STREAMS).then_some(n + 1)).ok()?;
+        Some(Open(open.clone()))
     }
 }
 
@@ -162,13 +162,18 @@ async fn page_of(axum::extract::State(s): axum::extract::State<Shared>) -> impl 
     Html(s.page.to_string())
 }
 
-async fn events_of(axum::extract::State(s): axum::extract::State<Shared>) -> impl IntoResponse {
+async fn events_of(
+    axum::extract::State(s): axum::extract::State<Shared>,
+) -> axum::response::Response {
+    let Some(open) = Open::new(&s.open) else {
+        let why = format!("more than {MAX_STREAMS} event streams are open");
+        return (axum::http::StatusCode::SERVICE_UNAVAILABLE, why).into_response();
+    };
     // The history and the subscription at one moment, under the lock.
     let (past, rx) = match s.history.lock() {
         Ok(h) => (h.iter().cloned().collect::<Vec<_>>(), s.tx.subscribe()),
         Err(_) => (Vec::new(), s.tx.subscribe()),
     };
-    let open = Open::new(&s.open);
     let past = tokio_stream::iter(past);
     // A page too slow for the stream misses messages (`Lagged`): skip them.
     let new = BroadcastStream::new(rx).filter_map(Result::ok);
@@ -176,7 +181,7 @@ async fn events_of(axum::extract::State(s): axum::extract::State<Shared>) -> imp
         let _counted = &open;
         Ok::<Event, std::convert::Infallible>(Event::default().data(&*text))
     });
-    Sse::new(stream).keep_alive(KeepAlive::default())
+    Sse::new(stream).keep_alive(KeepAlive::default()).into_response()
 }
 
 /// A deployment's live view: the server and what it was told
@@ -248,7 +253,60 @@ impl Live {
     /// are told, and every page's stream ends once it has sent it all
     /// (waited for up to 5 s).
     pub fn close(&self, report: &crate::deployment::MonitorReport) {
-        self.server.send(&[self.view.end(report, now_us())]);
+        self.server.send(&[self.view.end(report, sim_hal::now_us())]);
         self.server.close(std::time::Duration::from_secs(5));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::{BufRead, BufReader, Write};
+
+    /// Opens `GET path` on `addr` and reads its status line (the body, an
+    /// event stream, stays open with the connection).
+    fn open(addr: SocketAddr, path: &str) -> (String, BufReader<std::net::TcpStream>) {
+        let mut s = std::net::TcpStream::connect(addr).unwrap();
+        s.set_read_timeout(Some(std::time::Duration::from_secs(30))).unwrap();
+        write!(s, "GET {path} HTTP/1.1\r\nHost: {addr}\r\n\r\n").unwrap();
+        let mut r = BufReader::new(s);
+        let mut line = String::new();
+        r.read_line(&mut line).unwrap();
+        (line, r)
+    }
+
+    #[test]
+    fn it_serves_the_page_the_events_and_nothing_else_to_a_bounded_number_of_pages() {
+        let web = WebView::serve("127.0.0.1:0".parse().unwrap(), "<p>page</p>".into()).unwrap();
+        let addr = web.addr();
+        assert!(addr.ip().is_loopback());
+        assert!(open(addr, "/").0.contains("200"));
+        assert!(open(addr, "/tables").0.contains("404"));
+        assert!(open(addr, "/../etc/passwd").0.contains("404"));
+        web.send(&[serde_json::json!({"kind": "step", "t": 1.0})]);
+        let mut streams: Vec<_> = (0..MAX_STREAMS).map(|_| open(addr, "/events")).collect();
+        for (status, _) in &streams {
+            assert!(status.contains("200"), "{status}");
+        }
+        let (status, _) = open(addr, "/events");
+        assert!(status.contains("503"), "{status}");
+        // A page that goes frees its place (the server sees it when it
+        // next writes to it: the end of the run here).
+        let (_, mut first) = streams.remove(0);
+        let mut line = String::new();
+        while !line.starts_with("data: ") {
+            line.clear();
+            first.read_line(&mut line).unwrap();
+        }
+        assert!(line.contains(r#""kind":"step""#), "{line}");
+        drop(first);
+        web.close(std::time::Duration::from_secs(10));
+        drop(streams);
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(10);
+        while web.shared.open.load(std::sync::atomic::Ordering::SeqCst) > 0 {
+            assert!(std::time::Instant::now() < until, "the streams never ended");
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        assert!(open(addr, "/events").0.contains("200"));
     }
 }

@@ -30,3 +30,11 @@ pub mod world;
 
 pub use spec::{CarSpec, Kind, SimConfig, VertexSpec, WorldSpec};
 pub use world::{Hil, Outcome, QemuReport, SimError, SimReport, simulate, simulate_hil};
+
+/// Microseconds since the Unix epoch (the deployment's clock: stamps,
+/// events, the live view).
+pub fn now_us() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_micros()).unwrap_or(u64::MAX))
+}

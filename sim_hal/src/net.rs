@@ -18,8 +18,6 @@
 //! it directly) and connects to the station's endpoint; nothing listens on
 //! a non-loopback address unless the user gives one.
 
-use std::time::{SystemTime, UNIX_EPOCH};
-
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::Locality;
@@ -172,10 +170,7 @@ pub fn open_with(c: zenoh::Config, endpoints: &Endpoints) -> Result<zenoh::Sessi
     })
 }
 
-/// Microseconds since the Unix epoch.
-pub fn now_us() -> u64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_micros() as u64)
-}
+pub use crate::now_us;
 
 /// The process's peak resident memory (VmHWM), in KiB, where Linux tells it.
 pub fn peak_memory_kib() -> Option<u64> {
