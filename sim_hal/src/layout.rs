@@ -21,9 +21,14 @@
 //!    without a position beyond its lane ([`lot_at`]); a road from an
 //!    intersection back to it (a loop) points away from the city's middle.
 //!
-//! A skeleton of more than [`MAX_FORCE_NODES`] nodes without positions is
-//! put on a square grid 2 m apart instead (the force layout costs the
-//! square of the nodes at each step).
+//! When the mission places none of the skeleton, the force layout starts
+//! from the graph's own shape, by pivot MDS ([`pivot_mds`]: road
+//! distances to a few spread pivots, projected on their two main axes), so
+//! a grid city starts as a grid and is not folded; otherwise the unplaced
+//! nodes start on a circle around the placed ones. A skeleton of more than
+//! [`MAX_FORCE_NODES`] nodes without positions takes that shape as it is
+//! (a road 2 m long), or, beside placed nodes, a square grid 2 m apart
+//! (the force layout costs the square of the nodes at each step).
 
 use fdg_sim::glam::Vec3;
 use fdg_sim::{ForceGraph, ForceGraphHelper, Simulation, SimulationParameters};
@@ -192,6 +197,16 @@ fn place_skeleton(pos: &mut [Option<[f64; 2]>], nodes: &[usize], links: &[(usize
     }
     let fixed: Vec<[f64; 2]> = nodes.iter().filter_map(|&v| pos[v]).collect();
     let center = centroid(fixed.iter().copied());
+    // With nothing placed, the start is the graph's own shape (pivot MDS):
+    // a grid starts as a grid, a chain as a line.
+    let shape = if fixed.is_empty() { pivot_mds(pos.len(), nodes, links) } else { Vec::new() };
+    if free.len() > MAX_FORCE_NODES && !shape.is_empty() {
+        // Too many for the force layout: the shape, a road 2 m long.
+        for (&v, p) in nodes.iter().zip(&shape) {
+            pos[v] = Some([center[0] + 2.0 * p[0], center[1] + 2.0 * p[1]]);
+        }
+        return;
+    }
     if free.len() > MAX_FORCE_NODES {
         // A grid, 2 m apart, right of the positioned nodes.
         let side = (free.len() as f64).sqrt().ceil() as usize;
@@ -216,16 +231,18 @@ fn place_skeleton(pos: &mut [Option<[f64; 2]>], nodes: &[usize], links: &[(usize
             }
         }
     }
-    // The start: the nodes with a position there, the others on a circle
-    // around them in the city's order (no randomness).
+    // The start: the graph's shape when nothing is placed; else the nodes
+    // with a position there, the others on a circle around them in the
+    // city's order (no randomness).
     let radius = (free.len() as f64).sqrt() * 45.0 + 45.0;
     let mut start: Vec<(fdg_sim::petgraph::graph::NodeIndex, Vec3, bool)> = Vec::new();
     let mut k = 0;
-    for &v in nodes {
+    for (n, &v) in nodes.iter().enumerate() {
         let Some(i) = index[v] else { continue };
-        let (p, pinned) = match pos[v] {
-            Some(p) => (units(p, center), true),
-            None => {
+        let (p, pinned) = match (pos[v], shape.get(n)) {
+            (Some(p), _) => (units(p, center), true),
+            (None, Some(p)) => (Vec3::new((p[0] * 45.0) as f32, (p[1] * 45.0) as f32, 0.0), false),
+            (None, None) => {
                 let angle = std::f64::consts::TAU * k as f64 / free.len() as f64;
                 k += 1;
                 (
@@ -270,6 +287,155 @@ fn place_skeleton(pos: &mut [Option<[f64; 2]>], nodes: &[usize], links: &[(usize
     for (v, p) in laid {
         pos[v] = Some(p);
     }
+}
+
+/// How many pivots [`pivot_mds`] measures from, at most.
+const PIVOTS: usize = 40;
+
+/// The skeleton's shape by pivot MDS (Brandes and Pich, *Eigensolver
+/// methods for progressive multidimensional scaling of large data*, 2006):
+/// each node's road distances to a few pivots spread over the graph (each
+/// the farthest from those before), double-centred, projected on the two
+/// main axes. The positions of `nodes`, in its order, a road 1 long on
+/// average; components side by side. Empty when it cannot tell (no
+/// nodes, or the axes are not finite).
+fn pivot_mds(n: usize, nodes: &[usize], links: &[(usize, usize)]) -> Vec<[f64; 2]> {
+    let m = nodes.len();
+    let mut at = vec![usize::MAX; n];
+    for (k, &v) in nodes.iter().enumerate() {
+        at[v] = k;
+    }
+    let mut adj: Vec<Vec<usize>> = vec![Vec::new(); m];
+    for &(u, v) in links {
+        let (a, b) = (at.get(u).copied(), at.get(v).copied());
+        if let (Some(a), Some(b)) = (a, b) {
+            if a != usize::MAX && b != usize::MAX && a != b {
+                adj[a].push(b);
+                adj[b].push(a);
+            }
+        }
+    }
+    let bfs = |from: usize| {
+        let mut d = vec![usize::MAX; m];
+        let mut queue = std::collections::VecDeque::from([from]);
+        d[from] = 0;
+        while let Some(u) = queue.pop_front() {
+            for &w in &adj[u] {
+                if d[w] == usize::MAX {
+                    d[w] = d[u] + 1;
+                    queue.push_back(w);
+                }
+            }
+        }
+        d
+    };
+    let mut out = vec![[0.0; 2]; m];
+    let mut done = vec![false; m];
+    let mut x_next = 0.0;
+    for first in 0..m {
+        if done[first] {
+            continue;
+        }
+        let reach = bfs(first);
+        let part: Vec<usize> = (0..m).filter(|&k| reach[k] != usize::MAX).collect();
+        for &k in &part {
+            done[k] = true;
+        }
+        let coords = component_mds(&part, &reach, &bfs);
+        let Some(coords) = coords else { return Vec::new() };
+        let min_x = coords.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min);
+        let max_x = coords.iter().map(|p| p[0]).fold(f64::NEG_INFINITY, f64::max);
+        for (&k, p) in part.iter().zip(&coords) {
+            out[k] = [p[0] - min_x + x_next, p[1]];
+        }
+        x_next += max_x - min_x + 2.0;
+    }
+    // Centred, a road 1 long on average.
+    let mean: f64 = {
+        let lengths: Vec<f64> = (0..m)
+            .flat_map(|a| adj[a].iter().map(move |&b| (a, b)))
+            .map(|(a, b)| (out[a][0] - out[b][0]).hypot(out[a][1] - out[b][1]))
+            .collect();
+        if lengths.is_empty() { 1.0 } else { lengths.iter().sum::<f64>() / lengths.len() as f64 }
+    };
+    // Turned so that the roads run along the axes as far as they can (the
+    // mean of their directions modulo a right angle), as maps draw a city.
+    let (mut sin, mut cos) = (0.0, 0.0);
+    for a in 0..m {
+        for &b in &adj[a] {
+            let phi = (out[b][1] - out[a][1]).atan2(out[b][0] - out[a][0]);
+            sin += (4.0 * phi).sin();
+            cos += (4.0 * phi).cos();
+        }
+    }
+    let turn = if sin.hypot(cos) > 1e-9 { -sin.atan2(cos) / 4.0 } else { 0.0 };
+    let (st, ct) = turn.sin_cos();
+    let c = centroid(out.iter().copied());
+    let scale = if mean > 1e-9 { 1.0 / mean } else { 1.0 };
+    out.iter()
+        .map(|p| {
+            let (x, y) = ((p[0] - c[0]) * scale, (p[1] - c[1]) * scale);
+            [x * ct - y * st, x * st + y * ct]
+        })
+        .collect()
+}
+
+/// Pivot MDS of one component `part` (`reach` its distances from its
+/// first node), in road steps; `None` when the axes are not finite.
+fn component_mds(
+    part: &[usize],
+    reach: &[usize],
+    bfs: &dyn Fn(usize) -> Vec<usize>,
+) -> Option<Vec<[f64; 2]>> {
+    use nalgebra::DMatrix;
+    let size = part.len();
+    if size <= 2 {
+        return Some((0..size).map(|k| [k as f64, 0.0]).collect());
+    }
+    // Pivots: each the farthest from those before (the first, from the
+    // component's first node).
+    let far = |d: &[usize]| part.iter().copied().max_by_key(|&k| (d[k], std::cmp::Reverse(k)));
+    let mut nearest: Vec<usize> = reach.to_vec();
+    let mut dists: Vec<Vec<usize>> = Vec::new();
+    let mut pivot = far(reach)?;
+    for _ in 0..PIVOTS.min(size) {
+        let d = bfs(pivot);
+        for &k in part {
+            nearest[k] = nearest[k].min(d[k]);
+        }
+        dists.push(d);
+        let next = far(&nearest)?;
+        if nearest[next] == 0 {
+            break;
+        }
+        pivot = next;
+    }
+    let piv = dists.len();
+    // Squared distances, double-centred.
+    let mut c = DMatrix::from_fn(size, piv, |i, j| {
+        let d = dists[j][part[i]] as f64;
+        d * d
+    });
+    let rows: Vec<f64> = (0..size).map(|i| c.row(i).mean()).collect();
+    let cols: Vec<f64> = (0..piv).map(|j| c.column(j).mean()).collect();
+    let all = c.mean();
+    for i in 0..size {
+        for j in 0..piv {
+            c[(i, j)] = -0.5 * (c[(i, j)] - rows[i] - cols[j] + all);
+        }
+    }
+    let eig = (c.transpose() * &c).symmetric_eigen();
+    let mut order: Vec<usize> = (0..piv).collect();
+    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let axis = |k: usize| {
+        order
+            .get(k)
+            .map(|&o| &c * eig.eigenvectors.column(o))
+            .filter(|v| v.iter().all(|x| x.is_finite()))
+    };
+    let x = axis(0)?;
+    let y = axis(1).unwrap_or_else(|| nalgebra::DVector::zeros(size));
+    Some((0..size).map(|i| [x[i], y[i]]).collect())
 }
 
 /// A position in the force layout's units, about `center`.
@@ -434,6 +600,55 @@ mod test {
             let lot = l + 2;
             assert!(side(pos[lot]) > side(pos[*l]), "the lot beyond its lane");
         }
+    }
+
+    /// How many pairs of roads (between distinct intersections) cross.
+    fn crossings(pos: &[Point2<f64>], roads: &[(usize, usize, usize, usize)]) -> usize {
+        let real: Vec<(usize, usize)> =
+            roads.iter().filter(|r| r.0 != r.1).map(|r| (r.0, r.1)).collect();
+        let orient = |a: Point2<f64>, b: Point2<f64>, c: Point2<f64>| {
+            let (d, e) = (b - a, c - a);
+            d.x * e.y - d.y * e.x
+        };
+        let mut n = 0;
+        for (i, &(a, b)) in real.iter().enumerate() {
+            for &(c, d) in &real[i + 1..] {
+                if [a, b].iter().any(|v| [c, d].contains(v)) {
+                    continue;
+                }
+                let (pa, pb, pc, pd) = (pos[a], pos[b], pos[c], pos[d]);
+                if orient(pa, pb, pc) * orient(pa, pb, pd) < 0.0
+                    && orient(pc, pd, pa) * orient(pc, pd, pb) < 0.0
+                {
+                    n += 1;
+                }
+            }
+        }
+        n
+    }
+
+    #[test]
+    fn a_grid_city_without_positions_is_drawn_without_crossings() {
+        // A planar city is drawn planar: the layout starts from the graph's
+        // shape, so the force layout does not fold it.
+        for n in [3, 5, 8] {
+            let (spec, roads) = grid(n, false);
+            let pos = layout(&spec);
+            assert_eq!(crossings(&pos, &roads), 0, "{n} x {n}");
+            // Along the axes, as maps draw a grid.
+            for r in roads.iter().filter(|r| r.0 != r.1) {
+                let d = pos[r.1] - pos[r.0];
+                assert!(d.x.abs().min(d.y.abs()) < 0.2 * d.norm(), "{n} x {n}: a road along {d}");
+            }
+        }
+        // Past the force layout's bound, the shape alone.
+        let (spec, roads) = grid(21, false);
+        let pos = layout(&spec);
+        assert_eq!(crossings(&pos, &roads), 0, "21 x 21");
+        let mean =
+            roads.iter().filter(|r| r.0 != r.1).map(|r| dist(pos[r.0], pos[r.1])).sum::<f64>()
+                / roads.iter().filter(|r| r.0 != r.1).count() as f64;
+        assert!((mean - 2.0).abs() < 0.5, "a road {mean} m");
     }
 
     #[test]
