@@ -155,7 +155,12 @@
   function drawCars(t, panel) {
     for (const car of cars) {
       const p = where(car.c, t);
-      car.g.setAttribute('transform', `translate(${(p.x + car.dx).toFixed(1)},${(p.y + car.dy).toFixed(1)})`);
+      // Set only when it moved: a car that waits costs the frame nothing.
+      const tf = `translate(${(p.x + car.dx).toFixed(1)},${(p.y + car.dy).toFixed(1)})`;
+      if (tf !== car.tf) {
+        car.tf = tf;
+        car.g.setAttribute('transform', tf);
+      }
       if (car.last !== p.vertex) {
         car.last = p.vertex;
         car.g.setAttribute('data-vertex', p.vertex);
@@ -405,12 +410,15 @@
       drawEvents(now);
       drawWord(now, ended);
       drawLosses(now);
+      // The clock's text is redrawn with the panel (a rewrite costs a
+      // layout), the slider and the timeline's cursor every frame.
+      clock.textContent = `${now.toFixed(1)} s of ${run.makespan.toFixed(1)} s`;
+      clock.dataset.t = now.toFixed(3);
     }
     placeCursor(now);
     slider.value = now;
-    clock.textContent = `${now.toFixed(1)} s of ${run.makespan.toFixed(1)} s`;
-    clock.dataset.t = now.toFixed(3);
-    document.body.dataset.ended = String(ended);
+    // Changed only when it changes: an attribute of the body restyles the page.
+    if (document.body.dataset.ended !== String(ended)) document.body.dataset.ended = String(ended);
   }
   function frame(ts) {
     if (!playing) return;
