@@ -36,6 +36,8 @@ pub const MAX_STREAMS: usize = 64;
 /// streams open now. An empty message ends the streams (the run ended).
 #[derive(Clone)]
 struct Shared {
+    /// Bound to loopback: the port the `Host` of a request must name.
+    loopback: Option<u16>,
     page: Arc<str>,
     history: Arc<Mutex<std::collections::VecDeque<Arc<str>>>>,
     tx: broadcast::Sender<Arc<str>>,
@@ -85,6 +87,7 @@ impl WebView {
         listener.set_nonblocking(true).map_err(|e| WebError(format!("--web {addr}: {e}")))?;
         let (tx, _) = broadcast::channel(1024);
         let shared = Shared {
+            loopback: addr.ip().is_loopback().then_some(addr.port()),
             page: page.into(),
             history: Arc::new(Mutex::new(std::collections::VecDeque::new())),
             tx,
@@ -104,6 +107,7 @@ impl WebView {
                         .route("/", get(page_of))
                         .route("/events", get(events_of))
                         .fallback(|| async { (axum::http::StatusCode::NOT_FOUND, "not found") })
+                        .layer(axum::middleware::from_fn_with_state(state.clone(), named_here))
                         .with_state(state);
                     let _ = axum::serve(listener, app).await;
                 });
@@ -156,6 +160,29 @@ impl WebView {
             let _ = self.shared.tx.send(text);
         }
     }
+}
+
+/// On loopback, a request must name this machine in its `Host`
+/// (`127.0.0.1`, `localhost` or `[::1]`, with the port): a page of another
+/// site that renamed itself to 127.0.0.1 (DNS rebinding) names its own
+/// host, and is refused (403). A request without `Host` (HTTP/1.0 tools)
+/// is served; on another address the user chose, every host is.
+async fn named_here(
+    axum::extract::State(s): axum::extract::State<Shared>,
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> axum::response::Response {
+    if let (Some(port), Some(host)) = (s.loopback, req.headers().get(axum::http::header::HOST)) {
+        let here = host.to_str().ok().and_then(|h| h.rsplit_once(':')).is_some_and(|(name, p)| {
+            p.parse::<u16>().ok() == Some(port)
+                && ["127.0.0.1", "localhost", "[::1]"].contains(&name.to_ascii_lowercase().as_str())
+        });
+        if !here {
+            let why = "the live view answers only requests for this machine (Host 127.0.0.1:PORT)";
+            return (axum::http::StatusCode::FORBIDDEN, why).into_response();
+        }
+    }
+    next.run(req).await
 }
 
 async fn page_of(axum::extract::State(s): axum::extract::State<Shared>) -> impl IntoResponse {
@@ -266,9 +293,18 @@ mod tests {
     /// Opens `GET path` on `addr` and reads its status line (the body, an
     /// event stream, stays open with the connection).
     fn open(addr: SocketAddr, path: &str) -> (String, BufReader<std::net::TcpStream>) {
+        open_as(addr, path, &addr.to_string())
+    }
+
+    /// [`open`], the request naming `host`.
+    fn open_as(
+        addr: SocketAddr,
+        path: &str,
+        host: &str,
+    ) -> (String, BufReader<std::net::TcpStream>) {
         let mut s = std::net::TcpStream::connect(addr).unwrap();
         s.set_read_timeout(Some(std::time::Duration::from_secs(30))).unwrap();
-        write!(s, "GET {path} HTTP/1.1\r\nHost: {addr}\r\n\r\n").unwrap();
+        write!(s, "GET {path} HTTP/1.1\r\nHost: {host}\r\n\r\n").unwrap();
         let mut r = BufReader::new(s);
         let mut line = String::new();
         r.read_line(&mut line).unwrap();
@@ -276,13 +312,19 @@ mod tests {
     }
 
     #[test]
-    fn it_serves_the_page_the_events_and_nothing_else_to_a_bounded_number_of_pages() {
+    fn it_serves_the_page_and_the_events_to_this_machine_only_and_to_a_bounded_number_of_pages() {
         let web = WebView::serve("127.0.0.1:0".parse().unwrap(), "<p>page</p>".into()).unwrap();
         let addr = web.addr();
         assert!(addr.ip().is_loopback());
         assert!(open(addr, "/").0.contains("200"));
         assert!(open(addr, "/tables").0.contains("404"));
         assert!(open(addr, "/../etc/passwd").0.contains("404"));
+        // Another site's page that had its name point here (DNS rebinding).
+        for host in ["evil.example:80", &format!("evil.example:{}", addr.port()), "127.0.0.1:1"] {
+            assert!(open_as(addr, "/", host).0.contains("403"), "{host}");
+            assert!(open_as(addr, "/events", host).0.contains("403"), "{host}");
+        }
+        assert!(open_as(addr, "/", &format!("localhost:{}", addr.port())).0.contains("200"));
         web.send(&[serde_json::json!({"kind": "step", "t": 1.0})]);
         let mut streams: Vec<_> = (0..MAX_STREAMS).map(|_| open(addr, "/events")).collect();
         for (status, _) in &streams {
