@@ -161,7 +161,7 @@ fn sim_with_a_deaf_radio_is_a_deadlock() {
 }
 
 #[test]
-fn without_a_plan_the_svg_is_the_map() {
+fn without_a_plan_the_svg_and_the_page_are_the_map() {
     // The paper's mission with a task no team can serve (L2 is C2's, L1
     // C1's: ordering them cannot be distributed).
     let dir = std::env::temp_dir().join(format!("rule-sim-noplan-{}", std::process::id()));
@@ -169,11 +169,14 @@ fn without_a_plan_the_svg_is_the_map() {
     std::fs::copy(example("rule_city/mission.toml"), dir.join("mission.toml")).unwrap();
     std::fs::write(dir.join("task.re"), "L1 L2").unwrap();
     let svg = dir.join("map/run.svg");
+    let html = dir.join("map/run.html");
     let o = rule_station(&[
         "sim",
         dir.join("task.re").to_str().unwrap(),
         "--svg",
         svg.to_str().unwrap(),
+        "--html",
+        html.to_str().unwrap(),
     ]);
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
@@ -184,6 +187,12 @@ fn without_a_plan_the_svg_is_the_map() {
         drawing.contains(">C1</text>") && drawing.contains(">C2</text>"),
         "cars at their starts"
     );
+    // The page is the one `city --html` writes: the city with a row per
+    // request.
+    let page = std::fs::read_to_string(&html).unwrap();
+    assert!(page.contains("<svg") && page.contains("no plan to run"), "the city's page");
+    let rows = page.matches(r#"<tr class="request" data-request="#).count();
+    assert_eq!(rows, 7, "a row per request of the paper's mission");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -23,8 +23,6 @@ pub fn run(args: &CityArgs) -> Result<ExitCode, CliError> {
             return Err(e.into());
         }
     };
-    let spec = crate::simulation::city_spec(&mission);
-    let notes = notes(&mission);
     let city = &mission.city;
     let count = |k: VertexKind| city.vertices().filter(|&v| city.kind(v) == k).count();
     let summary = format!(
@@ -40,7 +38,7 @@ pub fn run(args: &CityArgs) -> Result<ExitCode, CliError> {
         mission.robots.len()
     );
     let title = format!("{summary}: the city before any plan");
-    let svg = sim_hal::svg::draw_city(&spec, &crate::simulation::edges(&mission), &title, &notes);
+    let svg = picture(&mission, &title);
     if let Some(path) = &args.svg {
         crate::cli::write_file(path, &svg)?;
     }
@@ -84,6 +82,17 @@ fn draw_error(args: &CityArgs, e: &InputError) {
         );
         let _ = crate::cli::write_file(path, &page);
     }
+}
+
+/// The city alone, titled `title`.
+fn picture(mission: &Mission, title: &str) -> String {
+    let spec = crate::simulation::city_spec(mission);
+    sim_hal::svg::draw_city(&spec, &crate::simulation::edges(mission), title, &notes(mission))
+}
+
+/// The page of `city --html`, titled `title`.
+pub(crate) fn page(mission: &Mission, title: &str) -> String {
+    html(mission, title, &picture(mission, title))
 }
 
 /// One self-contained page (inline style and script, nothing fetched): the

@@ -57,9 +57,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
             Ok(x) => x,
             Err(e) => {
                 // No plan to run: the map is what helps now.
-                if let Some(path) = &args.svg {
-                    draw_map_only(args, path);
-                }
+                draw_map_only(args);
                 return Err(e);
             }
         };
@@ -167,8 +165,13 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
     Ok(if verdict == Verdict::Satisfied { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }
 
-/// Writes the city's map (no runs) to `path`, when the mission loads.
-fn draw_map_only(args: &SimArgs, path: &Path) {
+/// Writes the city alone (no runs) to `--svg` and `--html`, when the
+/// mission loads: `--svg` the map with the cars' starts, `--html` the
+/// page `city --html` writes.
+fn draw_map_only(args: &SimArgs) {
+    if args.svg.is_none() && args.html.is_none() {
+        return;
+    }
     let Ok(m) = crate::mission::mission_path_for(&args.task, args.mission.as_deref())
         .and_then(|p| Mission::load(&p))
     else {
@@ -176,7 +179,16 @@ fn draw_map_only(args: &SimArgs, path: &Path) {
     };
     let spec = crate::simulation::city_spec(&m);
     let title = format!("{}: the city and the cars' starts (no plan to run)", m.name);
-    if crate::cli::write_file(path, &sim_hal::svg::draw_map(&spec, &edges(&m), &title)).is_ok() {
+    let mut wrote = false;
+    if let Some(path) = &args.svg {
+        let map = sim_hal::svg::draw_map(&spec, &edges(&m), &title);
+        wrote |= crate::cli::write_file(path, &map).is_ok();
+    }
+    if let Some(path) = &args.html {
+        let page = crate::cli::cmd::city::page(&m, &title);
+        wrote |= crate::cli::write_file(path, &page).is_ok();
+    }
+    if wrote {
         crate::cli::note("the map shows the city alone: there is no plan to run");
     }
 }
