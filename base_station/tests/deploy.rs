@@ -1465,17 +1465,52 @@ fn http_get(addr: &str, path: &str) -> (String, String) {
     (head.lines().next().unwrap_or_default().to_owned(), body.to_owned())
 }
 
+/// Headless Chromium (Debian's `chromium`, which `.ci/run` installs) on
+/// `url`, in a profile of its own under `dir`: the page's DOM once its
+/// script has run and its network is done (`--virtual-time-budget`: the
+/// budget's clock stands still while a load, such as an event stream, is
+/// open), written to `dir/dom.html`. The browser ends by itself (its
+/// budget), within `timeout` 180 s.
+fn chromium_dom(dir: &Path, url: &str) -> Child {
+    let profile = dir.join("chromium-profile");
+    let out = std::fs::File::create(dir.join("dom.html")).unwrap();
+    Command::new("timeout")
+        .args(["180", "chromium", "--headless", "--no-sandbox", "--disable-gpu"])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .args(["--no-first-run", "--virtual-time-budget=60000", "--dump-dom", url])
+        .stdout(out)
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("chromium (apt install chromium; .ci/run does)")
+}
+
+/// The opening tags of `dom`'s `tag` elements that carry every attribute
+/// of `attrs` (`name="value"` each).
+fn tags_with<'d>(dom: &'d str, tag: &str, attrs: &[&str]) -> Vec<&'d str> {
+    dom.split(&format!("<{tag} "))
+        .skip(1)
+        .filter_map(|rest| rest.split_once('>').map(|(open, _)| open))
+        .filter(|open| attrs.iter().all(|a| open.contains(a)))
+        .collect()
+}
+
 /// `deploy --web 127.0.0.1:0`: the station says where its live view is;
 /// it serves the live page at `/`, nothing at other paths, and at
 /// `/events` the run as it goes, as server-sent events that end with the
 /// run: every car's steps, C2 down when it is killed and up when it comes
-/// back, its re-flash, the word the verdict gives, and the verdict.
+/// back, its re-flash, the word the verdict gives, and the verdict. A
+/// real browser follows the same run on the page from its start: at the
+/// end its DOM shows the run ended, the verdict, the word, the meeting for
+/// H1 at P4, C2's down time and re-flash among the faults (and none of
+/// C1's), and both cars up.
 #[test]
 fn the_live_view_serves_the_page_and_the_run_as_it_goes() {
     let mut s = Scene::new("20", &["--web", "127.0.0.1:0"], &[]);
     let line = s.until(|l| l.starts_with("live view: http://"));
     let addr = line.trim_start_matches("live view: http://").trim_end_matches('/').to_owned();
     assert!(addr.starts_with("127.0.0.1:"), "{addr}");
+    let shots = Dir(scratch_dir("deploy", "live-browser"));
+    let mut browser = chromium_dom(shots.path(), &format!("http://{addr}/"));
     let (status, page) = http_get(&addr, "/");
     assert!(status.contains("200"), "{status}");
     assert!(page.contains(r#""live":true"#) && page.contains("new EventSource('events')"));
@@ -1514,4 +1549,28 @@ fn the_live_view_serves_the_page_and_the_run_as_it_goes() {
     let end = events.last().unwrap();
     assert_eq!((&end["kind"], &end["verdict"]), (&"end".into(), &"satisfied".into()), "{end}");
     assert!(events.iter().any(|e| e["kind"] == "light"));
+    // What the browser showed.
+    let status = browser.wait().unwrap();
+    assert!(status.success(), "chromium: {status}");
+    let dom = std::fs::read_to_string(shots.path().join("dom.html")).unwrap();
+    assert!(!tags_with(&dom, "body", &[r#"data-live="ended""#]).is_empty(), "not ended: {dom}");
+    assert!(!tags_with(&dom, "p", &[r#"data-verdict="satisfied""#]).is_empty(), "{dom}");
+    let word: Vec<&str> =
+        v["word"].as_array().unwrap().iter().map(|w| w.as_str().unwrap()).collect();
+    let shown = format!(r#"data-word="{}""#, word.join(" "));
+    assert!(dom.contains(&shown), "the word {shown}: {dom}");
+    let meeting = [r#"class="meeting""#, r#"data-request="H1""#, r#"data-vertex="P4""#];
+    assert!(!tags_with(&dom, "g", &meeting).is_empty(), "no meeting marker for H1 at P4");
+    for (kind, car, n) in [("down", "C2", 1), ("reflash", "C2", 1), ("down", "C1", 0)] {
+        let faults = tags_with(
+            &dom,
+            "li",
+            &[&format!(r#"data-kind="{kind}""#), &format!(r#"data-car="{car}""#)],
+        );
+        assert_eq!(faults.len(), n, "{kind} of {car}: {faults:?}");
+    }
+    for car in ["C1", "C2"] {
+        let drawn = tags_with(&dom, "g", &[r#"class="car""#, &format!(r#"data-car="{car}""#)]);
+        assert!(drawn.len() == 1 && drawn[0].contains(r#"data-down="false""#), "{car}: {drawn:?}");
+    }
 }
