@@ -492,7 +492,7 @@ fn parse_city(path: &Path, src: &str, raw_city: Option<RawCity>) -> Result<City,
                 return Err(at(
                     v.span(),
                     format!(
-                        "vertex `{}` is at [{}, {}]: coordinates are finite numbers of metres, at most {MAX_COORDINATE:e} from the origin",
+                        "vertex `{}` is at [{:?}, {:?}]: coordinates are finite numbers of metres, at most {MAX_COORDINATE:e} from the origin",
                         name.get_ref(),
                         xy[0],
                         xy[1]
@@ -1164,6 +1164,20 @@ serves = ["H1"]
 
     fn at(e: &InputError) -> (usize, usize) {
         (e.line().unwrap_or(0), e.column().unwrap_or(0))
+    }
+
+    #[test]
+    fn a_position_out_of_the_city_is_refused_and_said_short() {
+        for (at, said) in [
+            ("[nan, 0.0]", "[NaN, 0.0]"),
+            ("[inf, 1.0]", "[inf, 1.0]"),
+            ("[1e300, -1e300]", "[1e300, -1e300]"),
+        ] {
+            let text = format!("{CITY}{OK_REST}").replacen("[2.0, 0.0]", at, 1);
+            let e = Mission::parse(Path::new("m.toml"), text).unwrap_err();
+            assert_eq!(e.line(), Some(3), "{e}");
+            assert!(e.message().contains(&format!("`I2` is at {said}:")), "{e}");
+        }
     }
 
     #[test]
