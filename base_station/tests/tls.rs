@@ -149,17 +149,25 @@ fn first_heard(with_rules: bool) -> String {
         assert!(t0.elapsed() < Duration::from_secs(20), "the two nodes never met");
         std::thread::yield_now();
     }
-    for key in [
+    // The forgeries, then its own; again, until something arrives (a
+    // frame put while zenoh was still settling the link was seen lost).
+    let forged = [
         "rule/rule-city/control",
         "rule/rule-city/light/I1",
         "rule/rule-city/car/C1/status",
         "rule/rule-city/car/C1/events",
-    ] {
-        c2.put(key, b"forged".to_vec()).wait().unwrap();
+    ];
+    let t0 = std::time::Instant::now();
+    loop {
+        for key in forged {
+            c2.put(key, b"forged".to_vec()).wait().unwrap();
+        }
+        own.put(b"mine".to_vec()).wait().unwrap();
+        if let Ok(Some(first)) = heard.recv_timeout(Duration::from_millis(500)) {
+            return first.key_expr().as_str().to_owned();
+        }
+        assert!(t0.elapsed() < Duration::from_secs(20), "nothing arrived in 20 s");
     }
-    own.put(b"mine".to_vec()).wait().unwrap();
-    let first = heard.recv_timeout(Duration::from_secs(20)).unwrap().expect("nothing arrived");
-    first.key_expr().as_str().to_owned()
 }
 
 #[test]
@@ -242,14 +250,19 @@ fn a_router_from_the_generated_zenohd_configuration_carries_the_team() {
     let out = Command::new(STATION)
         .current_dir(&dir.0)
         .args(["deploy", "task.re", "--json", "--timeout", "90", "--time-scale", "20"])
-        .args(["--wait", "20", "--connect", &format!("tls/127.0.0.1:{port}")])
+        // Up to 60 s for the cars (it goes on as soon as they are there):
+        // five TLS tests at once on two cores are slow to connect.
+        .args(["--wait", "60", "--connect", &format!("tls/127.0.0.1:{port}")])
         .args(tls_flags("tls/ca.pem", "tls/station"))
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        stdout.contains("\"verdict\":\"satisfied\""),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    if !stdout.contains("\"verdict\":\"satisfied\"") {
+        let cars: Vec<String> = procs.0.drain(..).map(|p| p.kill_for_log()).collect();
+        panic!(
+            "{stdout}\n{}\nthe cars said:\n{}",
+            String::from_utf8_lossy(&out.stderr),
+            cars.join("\n---\n")
+        );
+    }
 }
