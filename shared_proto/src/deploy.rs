@@ -355,8 +355,9 @@ pub struct CarStatus {
 }
 
 /// Something a car did. A car process numbers its events from 0, across
-/// its runs and flashes, so a watcher sees gaps; the time lets a watcher order the events of several
-/// cars of one machine (or of machines with synchronised clocks).
+/// its runs and flashes, so a watcher of one run sees gaps; the time lets
+/// a watcher order the events of several cars of one machine (or of
+/// machines with synchronised clocks).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Event {
     /// Its robot index.

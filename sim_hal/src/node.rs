@@ -430,6 +430,7 @@ impl<'c> CarNode<'c> {
                 steps: 0,
                 vertex: cfg.world.cars.get(usize::from(cfg.robot)).map_or(0, |c| c.start),
                 waiting_on: PeerSet::default(),
+                // Filled in by `status()`, from the event count.
                 next_event: 0,
             },
             last_status_us: None,
@@ -454,9 +455,10 @@ impl<'c> CarNode<'c> {
         self.out.pop_front()
     }
 
-    /// The car's status as it last said it (or will say it).
+    /// The car's status as it last said it (or will say it), naming the
+    /// events it follows.
     pub fn status(&self) -> CarStatus {
-        self.status
+        CarStatus { next_event: self.seq, ..self.status }
     }
 
     /// Frames dropped as unauthenticated since the start.
@@ -482,8 +484,7 @@ impl<'c> CarNode<'c> {
         let every = u64::try_from(self.cfg.status_every.as_micros()).unwrap_or(u64::MAX);
         let due = self.last_status_us.is_none_or(|t| now_us.saturating_sub(t) >= every);
         if force || due {
-            self.status.next_event = self.seq;
-            let plain = self.envelope(Body::Status(self.status)).to_vec();
+            let plain = self.envelope(Body::Status(self.status())).to_vec();
             // Tagged with the car key once there is one: before a flash a
             // status is only a hint (the station decides nothing on it).
             let bytes = match &self.keys {

@@ -225,8 +225,7 @@ pub const DEFAULT_CHUNK: usize = MAX_CHUNK;
 /// `wall_us` 0).
 pub fn flash_cost(robot: u8, mission: u64, table: &[u8], chunk: usize) -> FlashStats {
     let t = Transfer::new(robot, mission, table, chunk);
-    let steps =
-        shared_proto::table::StrategyTable::from_bytes(table).map_or(0, |t| t.header().steps);
+    let steps = t.steps;
     let answer = |m: &Down<'_>| match *m {
         Down::FlashBegin(_) => frame_len(&Up::FlashAck { next: 0 }),
         Down::FlashChunk { offset, data } => {
@@ -253,6 +252,8 @@ fn frame_len<T: serde::Serialize>(msg: &T) -> u64 {
 /// [`QemuCar::flash`] to send and [`flash_cost`] to count.
 struct Transfer<'t> {
     header: FlashHeader,
+    /// The table's steps, as its header says (0 for no table).
+    steps: u16,
     table: &'t [u8],
     /// At most [`MAX_CHUNK`], a multiple of [`CHUNK_ALIGN`].
     chunk: usize,
@@ -260,12 +261,13 @@ struct Transfer<'t> {
 
 impl<'t> Transfer<'t> {
     fn new(robot: u8, mission: u64, table: &'t [u8], chunk: usize) -> Transfer<'t> {
-        let plan = shared_proto::table::StrategyTable::from_bytes(table)
-            .map_or(0, |t| t.header().plan_hash);
+        let (plan, steps) = shared_proto::table::StrategyTable::from_bytes(table)
+            .map_or((0, 0), |t| (t.header().plan_hash, t.header().steps));
         // A length past u32 is past any slot: the board refuses it at once.
         let len = u32::try_from(table.len()).unwrap_or(u32::MAX);
         Transfer {
             header: FlashHeader { robot, mission, plan, len, crc: CRC.checksum(table) },
+            steps,
             table,
             chunk: (chunk.min(MAX_CHUNK) / CHUNK_ALIGN).max(1) * CHUNK_ALIGN,
         }
