@@ -61,6 +61,9 @@ struct Faults {
     /// delivered twice with this one.
     loss: f64,
     dup: f64,
+    /// Each status and event a car says is lost on its way to the station
+    /// with this probability (a link that dropped while it was on it).
+    report_loss: f64,
     /// The station is gone from this time on (nothing it says arrives, it
     /// hears nothing).
     station_dies_at: Option<u64>,
@@ -123,6 +126,11 @@ impl<'c> World<'c> {
             w.flash(i, None);
         }
         w
+    }
+
+    /// True with probability `p`.
+    fn chance(&mut self, p: f64) -> bool {
+        (self.rng.next_u64() as f64 / u64::MAX as f64) < p
     }
 
     fn station_alive(&self) -> bool {
@@ -223,6 +231,10 @@ impl<'c> World<'c> {
             }
         }
         for (i, o) in said {
+            let report = matches!(o, NodeOutput::Status(_) | NodeOutput::Event(_));
+            if report && self.faults.report_loss > 0.0 && self.chance(self.faults.report_loss) {
+                continue;
+            }
             match o {
                 NodeOutput::Log(_, line) => self.log.push(format!("{} {line}", self.cfgs[i].name)),
                 NodeOutput::Status(bytes) if self.station_alive() => {
@@ -388,6 +400,36 @@ fn five_cars_satisfy_their_task_over_a_lossy_duplicating_bus() {
         let r = w.report.as_ref().unwrap();
         assert_eq!(r.verdict, rule_station::deployment::Verdict::Satisfied, "seed {seed}: {r:?}");
         assert!(r.safety_violations.is_empty());
+    }
+}
+
+#[test]
+fn statuses_and_events_lost_on_the_way_are_said_again_and_the_word_is_the_run_s() {
+    // The lossless runs' words, and then with a fifth of the cars' reports
+    // lost: the station asks for the missing events again (each car keeps
+    // its run's), so its word is the same and the verdict is right.
+    for example in ["rule_city", "five_cars"] {
+        let d = deployment(example);
+        let cfgs = configs(&d);
+        let mut w = World::new(&d, &cfgs, Faults::default(), 7);
+        w.run(300);
+        let clean = w.report.clone().unwrap();
+        assert_eq!(clean.verdict, rule_station::deployment::Verdict::Satisfied, "{clean:?}");
+        for seed in 0..3 {
+            let faults = Faults { report_loss: 0.2, ..Faults::default() };
+            let mut w = World::new(&d, &cfgs, faults, seed);
+            w.run(300);
+            let r = w.report.as_ref().unwrap();
+            let log = w.log.join("\n");
+            assert_eq!(
+                r.verdict,
+                rule_station::deployment::Verdict::Satisfied,
+                "{example} seed {seed}: {r:?}\n{log}"
+            );
+            assert!(r.accepted && r.safety_violations.is_empty(), "{r:?}");
+            assert_eq!(r.word, clean.word, "{example} seed {seed}\n{log}");
+            assert!(!log.contains("never came"), "{log}");
+        }
     }
 }
 

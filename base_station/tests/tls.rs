@@ -76,7 +76,7 @@ fn the_team_deploys_over_mutual_tls_with_the_access_rules() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     let v: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap_or_default())
         .unwrap_or_else(|e| panic!("{e}: {stdout}\n{}", String::from_utf8_lossy(&out.stderr)));
-    assert_eq!(v["verdict"], "satisfied", "{v}");
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{}", String::from_utf8_lossy(&out.stderr));
     for c in procs.0.drain(..) {
         let (status, err) = c.output();
         assert!(status.success(), "{err}");

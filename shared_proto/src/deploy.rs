@@ -249,6 +249,17 @@ pub enum Control {
         /// The plan to stop.
         plan: u64,
     },
+    /// Say your events of this run again from number `from`: the station
+    /// heard later ones, or a status naming later ones, but not these (a
+    /// link dropped while they were on it). Other cars ignore it.
+    Resend {
+        /// The plan the car runs.
+        plan: u64,
+        /// The car, by robot index.
+        robot: u8,
+        /// The first event number missing.
+        from: u32,
+    },
 }
 
 /// The time scales a car accepts, in thousandths: 0.001 to 1000 times the
@@ -354,10 +365,11 @@ pub struct CarStatus {
     pub next_event: u32,
 }
 
-/// Something a car did. A car process numbers its events from 0, across
-/// its runs and flashes, so a watcher of one run sees gaps; the time lets
-/// a watcher order the events of several cars of one machine (or of
-/// machines with synchronised clocks).
+/// Something a car did. A car process numbers the events of each run from
+/// 0 (a re-flash in the same run goes on with the numbers), so a watcher
+/// of the run sees a gap when an event is lost, and asks for it again
+/// ([`Control::Resend`]); the time lets a watcher order the events of
+/// several cars of one machine (or of machines with synchronised clocks).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Event {
     /// Its robot index.
@@ -599,6 +611,7 @@ mod test {
                 },
             ),
             Body::Control(Stamp { run: 1, seq: 3 }, Control::Abort { plan: 5 }),
+            Body::Control(Stamp { run: 1, seq: 5 }, Control::Resend { plan: 5, robot: 1, from: 7 }),
             Body::Light(Stamp { run: 1, seq: 4 }, Light { vertex: 3, east_west: true }),
             Body::Status(CarStatus {
                 robot: 2,

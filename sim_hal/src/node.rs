@@ -44,6 +44,14 @@ use crate::spec::{Kind, WorldSpec};
 use crate::world::layout;
 use shared_proto::link::FlashError;
 
+/// How many of its run's latest event frames a car keeps to say again
+/// ([`Control::Resend`]): a plan says a few per step, so this is every
+/// event of any plan a table holds, for a few re-flashes.
+pub const EVENT_LOG: usize = 4096;
+
+/// How many event frames a car says again for one [`Control::Resend`].
+pub const RESEND_MAX: usize = 64;
+
 /// A network failure, or a name that cannot be a key.
 #[derive(Debug)]
 pub struct NetError(pub String);
@@ -366,7 +374,14 @@ pub struct CarNode<'c> {
     /// wall-clock start (µs) and the time scale (thousandths).
     light_rule: Option<(u64, u64, u64)>,
     pos: Vec<Point2<f64>>,
+    /// The number of the next event, counted from 0 in each run.
     seq: u32,
+    /// The run `seq` counts in.
+    seq_run: u64,
+    /// The frames of this run's events, the first numbered `sent_from`
+    /// (the last [`EVENT_LOG`]), to say again when the station asks.
+    sent: VecDeque<Vec<u8>>,
+    sent_from: u32,
     status: CarStatus,
     last_status_us: Option<u64>,
     /// The keys of the plan it holds (armed or running).
@@ -394,6 +409,7 @@ impl Hash for CarNode<'_> {
         let lights: BTreeMap<u16, bool> = self.lights.iter().map(|(&k, &v)| (k, v)).collect();
         (self.boot, self.absent, lights, sorted(&self.light_heard), self.light_rule).hash(h);
         (self.seq, self.status, self.last_status_us, self.keys.as_ref().map(|k| k.run)).hash(h);
+        (self.seq_run, &self.sent, self.sent_from).hash(h);
         (self.last_control, sorted(&self.last_light), &self.holding, self.asked).hash(h);
         (self.idle_since_us, self.last_pass_us, self.unreported, self.dropped_total).hash(h);
         self.dropped_said_us.hash(h);
@@ -420,6 +436,9 @@ impl<'c> CarNode<'c> {
             light_rule: None,
             pos: layout(&cfg.world).into_iter().collect(),
             seq: 0,
+            seq_run: 0,
+            sent: VecDeque::new(),
+            sent_from: 0,
             status: CarStatus {
                 robot: cfg.robot,
                 run: 0,
@@ -508,7 +527,20 @@ impl<'c> CarNode<'c> {
         };
         let bytes = auth::tagged(&self.envelope(Body::Event(ev)).to_vec(), &keys.car);
         self.seq = self.seq.wrapping_add(1);
+        if self.sent.len() == EVENT_LOG {
+            self.sent.pop_front();
+            self.sent_from = self.sent_from.wrapping_add(1);
+        }
+        self.sent.push_back(bytes.clone());
         self.out.push_back(NodeOutput::Event(bytes));
+    }
+
+    /// Says this run's events again from number `from`, at most
+    /// [`RESEND_MAX`] of them (the station asks again for more).
+    fn resend(&mut self, from: u32) {
+        let skip = from.saturating_sub(self.sent_from) as usize;
+        let again: Vec<Vec<u8>> = self.sent.iter().skip(skip).take(RESEND_MAX).cloned().collect();
+        self.out.extend(again.into_iter().map(NodeOutput::Event));
     }
 
     /// Counts a frame dropped as unauthenticated, and says how many at most
@@ -628,6 +660,12 @@ impl<'c> CarNode<'c> {
 
     /// Takes an accepted plan: its keys, fresh stamps, the status.
     fn hold(&mut self, now_us: u64, p: Plan) {
+        if p.keys.run != self.seq_run {
+            // A new run numbers its events from 0; a re-flash in the same
+            // run goes on (the station has seen the numbers before).
+            (self.seq, self.seq_run, self.sent_from) = (0, p.keys.run, 0);
+            self.sent.clear();
+        }
         self.keys = Some(p.keys.clone());
         self.last_control = 0;
         self.last_light.clear();
@@ -859,6 +897,11 @@ impl<'c> CarNode<'c> {
             }
             Control::Abort { plan } => self.asked = Some(Asked::Abort { plan }),
             Control::Halt { plan } => self.asked = Some(Asked::Halt { plan }),
+            Control::Resend { plan, robot, from } => {
+                if robot == self.cfg.robot && self.keys.is_some() && plan == self.status.plan {
+                    self.resend(from);
+                }
+            }
         }
     }
 

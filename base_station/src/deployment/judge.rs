@@ -172,6 +172,9 @@ pub struct Seen<'a> {
     pub word: Vec<(u64, u16)>,
 }
 
+/// How many events past a gap the judge holds for one car.
+const EARLY_MAX: usize = 1024;
+
 /// One service in the team's word.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 struct Service {
@@ -218,6 +221,14 @@ struct Watch {
     /// numbers taken from it.
     boot: Option<u64>,
     last_seq: Option<u32>,
+    /// Events numbered past a gap, held until the gap is filled (at most
+    /// [`EARLY_MAX`]).
+    early: BTreeMap<u32, Event>,
+    /// The highest `next_event` a current status of the process named:
+    /// events below it that have not come are missing.
+    named: u32,
+    /// Since when events are missing, and when they were last asked for.
+    gap: Option<(u64, u64)>,
     /// The last step reached, and its vertex (kept across restarts: the
     /// resume point of any number of crashes).
     reached: Option<(u16, u16)>,
@@ -509,7 +520,8 @@ impl<'d> Judge<'d> {
                 // A new process numbers its events from 0; the same one
                 // goes on from where it was (its earlier events stay old).
                 if w.boot != Some(boot) {
-                    w.last_seq = None;
+                    (w.last_seq, w.named, w.gap) = (None, 0, None);
+                    w.early.clear();
                 }
                 w.boot = Some(boot);
                 if w.fence == Fence::Stopped {
@@ -591,6 +603,14 @@ impl<'d> Judge<'d> {
         if st.phase != Phase::Unflashed {
             self.cars[i].status = Some(st);
         }
+        let taking = self.taking_events();
+        let w = &mut self.cars[i];
+        if w.boot == Some(st.boot) && st.phase != Phase::Unflashed && taking {
+            w.named = w.named.max(st.next_event);
+            if w.last_seq.map_or(0, |l| l.wrapping_add(1)) < w.named {
+                self.note_gap(now_us, i);
+            }
+        }
         if matches!(self.stage, Stage::Stopping { .. })
             && matches!(st.phase, Phase::Halted | Phase::Aborted | Phase::Done | Phase::Fenced)
         {
@@ -639,9 +659,14 @@ impl<'d> Judge<'d> {
         }
     }
 
+    /// Whether events are taken now: while the plan runs, and while the
+    /// team stops for a replan.
+    fn taking_events(&self) -> bool {
+        matches!(self.stage, Stage::Running | Stage::Stopping { .. })
+    }
+
     fn on_event(&mut self, now_us: u64, i: usize, bytes: &[u8]) {
-        let stopping = matches!(self.stage, Stage::Stopping { .. });
-        if i >= self.cars.len() || (self.stage != Stage::Running && !stopping) {
+        if i >= self.cars.len() || !self.taking_events() {
             return;
         }
         let ev: Event = match self.d.car_message(i, bytes) {
@@ -652,11 +677,98 @@ impl<'d> Judge<'d> {
             }
         };
         let w = &mut self.cars[i];
-        if w.boot != Some(ev.boot) || w.last_seq.is_some_and(|l| ev.seq <= l) {
-            // An earlier process's, or a replay.
+        let next = w.last_seq.map_or(0, |l| l.wrapping_add(1));
+        if w.boot != Some(ev.boot) || ev.seq < next || w.early.contains_key(&ev.seq) {
+            // An earlier process's, or a replay (or a copy of one said
+            // again).
             self.dropped += 1;
             return;
         }
+        if ev.seq > next {
+            // Events are missing before it: it waits for them.
+            if w.early.len() < EARLY_MAX {
+                w.early.insert(ev.seq, ev);
+            }
+            self.note_gap(now_us, i);
+            return;
+        }
+        self.take_event(now_us, i, ev);
+        // The events it held that now follow.
+        while self.taking_events() {
+            let w = &mut self.cars[i];
+            let next = w.last_seq.map_or(0, |l| l.wrapping_add(1));
+            let Some(ev) = w.early.remove(&next) else { break };
+            self.take_event(now_us, i, ev);
+        }
+        let w = &mut self.cars[i];
+        if w.early.is_empty() && w.last_seq.map_or(0, |l| l.wrapping_add(1)) >= w.named {
+            w.gap = None;
+        }
+    }
+
+    /// Car `i`'s events are missing (some later one, or a status naming
+    /// later ones, came): it is asked for them at once, and again each
+    /// hold-back while they do not come ([`Judge::chase_gaps`]).
+    fn note_gap(&mut self, now_us: u64, i: usize) {
+        if self.cars[i].gap.is_none() {
+            self.cars[i].gap = Some((now_us, 0));
+            self.ask_again(now_us, i);
+        }
+    }
+
+    fn ask_again(&mut self, now_us: u64, i: usize) {
+        let d = self.d;
+        let w = &mut self.cars[i];
+        let from = w.last_seq.map_or(0, |l| l.wrapping_add(1));
+        if let Some((_, asked)) = &mut w.gap {
+            *asked = now_us;
+        }
+        let Ok(robot) = u8::try_from(i) else { return };
+        let resend = Control::Resend { plan: d.plan, robot, from };
+        let stamp = self.stamp(now_us);
+        self.out.push_back(Output::Control(d.signed(Body::Control(stamp, resend))));
+    }
+
+    /// Asks again for missing events each hold-back; past the patience,
+    /// what is missing is missing: the events held after the gap are
+    /// taken (and the gap said).
+    fn chase_gaps(&mut self, now_us: u64) {
+        let hold = u64::try_from(self.opts.hold_back.as_micros()).unwrap_or(u64::MAX);
+        let patience = hold.saturating_mul(25);
+        for i in 0..self.cars.len() {
+            let Some((since, asked)) = self.cars[i].gap else { continue };
+            if now_us.saturating_sub(since) >= patience {
+                let w = &mut self.cars[i];
+                let from = w.last_seq.map_or(0, |l| l.wrapping_add(1));
+                let to = w.early.keys().next().copied().unwrap_or(w.named).max(from);
+                w.gap = None;
+                w.last_seq = to.checked_sub(1).or(w.last_seq);
+                if to > from {
+                    self.log(
+                        now_us,
+                        format_args!(
+                            "events #{from} to #{} of {} never came; going on without them",
+                            to - 1,
+                            self.name(i)
+                        ),
+                    );
+                }
+                while self.taking_events() {
+                    let w = &mut self.cars[i];
+                    let next = w.last_seq.map_or(0, |l| l.wrapping_add(1));
+                    let Some(ev) = w.early.remove(&next) else { break };
+                    self.take_event(now_us, i, ev);
+                }
+            } else if now_us.saturating_sub(asked) >= hold {
+                self.ask_again(now_us, i);
+            }
+        }
+    }
+
+    /// Takes car `i`'s next event, in its order.
+    fn take_event(&mut self, now_us: u64, i: usize, ev: Event) {
+        let stopping = matches!(self.stage, Stage::Stopping { .. });
+        let w = &mut self.cars[i];
         w.last_seq = Some(ev.seq);
         self.events.push((i, ev.at_us, ev.kind));
         match ev.kind {
@@ -753,6 +865,7 @@ impl<'d> Judge<'d> {
 
     fn tick_running(&mut self, now_us: u64) {
         let d = self.d;
+        self.chase_gaps(now_us);
         // Start, repeated until every car has started (a put can precede a
         // subscriber's arrival); lights on change and every second.
         if self.cars.iter().any(|w| !w.started)
@@ -885,6 +998,7 @@ impl<'d> Judge<'d> {
     /// final status), or the wait ends; a car still down then is lost
     /// too, one still running ends the run.
     fn tick_stopping(&mut self, now_us: u64, until_us: u64) {
+        self.chase_gaps(now_us);
         let running: Vec<usize> = (0..self.cars.len())
             .filter(|&i| {
                 let w = &self.cars[i];
@@ -999,14 +1113,19 @@ impl<'d> Judge<'d> {
         // than the patience, after which what is missing is missing.
         let patience = hold.saturating_mul(25);
         let everyone_done = self.cars.iter().all(|w| w.done);
+        // While a car's events are missing, one of them may be a service
+        // earlier than any pending, or an owner's arrival: nothing ripens
+        // until they come or the judge gives them up
+        // ([`Judge::chase_gaps`]).
+        let gaps = self.cars.iter().any(|w| w.gap.is_some());
         self.pending.sort();
         let ripe = self
             .pending
             .iter()
             .take_while(|s| {
-                everyone_done
-                    || (s.at_us.saturating_add(hold) <= now_us && self.owners_caught_up(s))
-                    || s.at_us.saturating_add(patience) <= now_us
+                (everyone_done && !gaps)
+                    || (s.at_us.saturating_add(hold) <= now_us && !gaps && self.owners_caught_up(s))
+                    || (s.at_us.saturating_add(patience) <= now_us && !gaps)
             })
             .count();
         for s in self.pending.drain(..ripe).collect::<Vec<_>>() {
@@ -1514,6 +1633,144 @@ mod tests {
         assert_eq!(r.verdict, Verdict::Satisfied, "{r:?}");
         assert!(r.accepted && !r.word.is_empty() && r.safety_violations.is_empty());
         assert_eq!(r.dropped, 0);
+    }
+
+    /// The resends the judge asked for: (robot, first number).
+    fn resends(d: &Deployment, outs: &[Output]) -> Vec<(u8, u32)> {
+        let public = d.station.public();
+        outs.iter()
+            .filter_map(|o| match o {
+                Output::Control(b) => {
+                    let inner = auth::open_signed(b, &public).expect("signed by the station");
+                    match Envelope::decode(inner, d.mission_file).expect("decodes").body {
+                        Body::Control(_, Control::Resend { plan, robot, from }) => {
+                            assert_eq!(plan, d.plan);
+                            Some((robot, from))
+                        }
+                        _ => None,
+                    }
+                }
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// The team's scheduled events as its cars say them: robot, time,
+    /// number and bytes.
+    fn said(d: &Deployment) -> Vec<(usize, u64, u32, Vec<u8>)> {
+        let mut cars = team(d);
+        schedule(d, T0)
+            .into_iter()
+            .map(|(i, at, kind)| {
+                let seq = cars[i].seq;
+                (i, at, seq, event(d, &mut cars[i], at, kind))
+            })
+            .collect()
+    }
+
+    /// Feeds `said` but the events `lost` marks; a car asked to say its
+    /// events again says those it said so far from the number asked (as
+    /// [`sim_hal::node::CarNode`] does) when `answer`. The outputs and
+    /// the resends asked.
+    fn lossy_run(
+        d: &Deployment,
+        said: &[(usize, u64, u32, Vec<u8>)],
+        lost: impl Fn(usize, u32) -> bool,
+        answer: bool,
+    ) -> (Vec<Output>, Vec<(u8, u32)>) {
+        let mut j = started(d, &team(d));
+        let (mut outs, mut asked) = (Vec::new(), Vec::new());
+        let mut last = T0;
+        for (k, (i, at, seq, bytes)) in said.iter().enumerate() {
+            last = *at;
+            if !lost(*i, *seq) {
+                j.handle(*at, Input::Event { robot: *i, bytes });
+            }
+            j.tick(*at);
+            let mut now = drain(&mut j);
+            while let Some((robot, from)) = resends(d, &now).first().copied() {
+                asked.push((robot, from));
+                outs.append(&mut now);
+                if !answer {
+                    break;
+                }
+                for (r, _, s, b) in &said[..=k] {
+                    if *r == usize::from(robot) && *s >= from {
+                        j.handle(*at, Input::Event { robot: *r, bytes: b });
+                    }
+                }
+                j.tick(*at);
+                now = drain(&mut j);
+            }
+            outs.append(&mut now);
+            if j.is_done() {
+                return (outs, asked);
+            }
+        }
+        // Time passes: the patience with what is missing runs out.
+        for s in 1..=20 {
+            j.tick(last + s * 1_000_000);
+            let now = drain(&mut j);
+            asked.extend(resends(d, &now));
+            outs.extend(now);
+        }
+        (outs, asked)
+    }
+
+    #[test]
+    fn events_lost_on_the_way_are_asked_for_again_and_the_word_is_the_run_s() {
+        let d = deployment();
+        let said = said(&d);
+        let (outs, asked) = lossy_run(&d, &said, |_, _| false, true);
+        let clean = report(&outs).expect("a verdict").clone();
+        assert_eq!(clean.verdict, Verdict::Satisfied, "{clean:?}");
+        assert!(asked.is_empty(), "{asked:?}");
+        // A link of the first car to serve dropped while it said its first
+        // service and the events around it: they did not arrive.
+        let (lossy, serve) = said
+            .iter()
+            .zip(schedule(&d, T0))
+            .find(|(_, e)| matches!(e.2, EventKind::ServiceStart { .. }))
+            .map(|((i, _, seq, _), _)| (*i, *seq))
+            .expect("a service");
+        let gap = serve.saturating_sub(1)..serve + 3;
+        let lost = |i: usize, seq: u32| i == lossy && gap.contains(&seq);
+        let (outs, asked) = lossy_run(&d, &said, lost, true);
+        // The first event past the gap makes the judge ask for it, once.
+        assert_eq!(asked, vec![(lossy as u8, gap.start)]);
+        let r = report(&outs).expect("a verdict");
+        assert_eq!((r.verdict, &r.word), (Verdict::Satisfied, &clean.word), "{r:?}");
+        // Unanswered, it asks each hold-back; past its patience it goes on
+        // without them and says so, and the run still ends.
+        let (outs, asked) = lossy_run(&d, &said, lost, false);
+        assert!(asked.len() > 3 && asked.iter().all(|&a| a == (lossy as u8, gap.start)));
+        let never =
+            format!("events #{} to #{} of {} never came", gap.start, gap.end - 1, d.name(lossy));
+        let logs: Vec<&String> = outs
+            .iter()
+            .filter_map(|o| if let Output::Log(l) = o { Some(l) } else { None })
+            .collect();
+        assert!(logs.iter().any(|l| l.contains(&never)), "{logs:?}");
+        assert!(report(&outs).is_some(), "{logs:?}");
+    }
+
+    #[test]
+    fn a_status_naming_events_that_did_not_come_has_them_asked_for() {
+        let d = deployment();
+        let cars = team(&d);
+        let mut j = started(&d, &cars);
+        j.tick(T0);
+        drain(&mut j);
+        // Its first three events were lost; its status says it said them.
+        let ahead = Car { seq: 3, ..cars[1] };
+        j.handle(T0 + 1, Input::Status { robot: 1, bytes: &status(&d, ahead, Phase::Moving) });
+        assert_eq!(resends(&d, &drain(&mut j)), vec![(1, 0)]);
+        // One comes: the rest are asked for, from the next.
+        let mut c = cars[1];
+        let first = event(&d, &mut c, T0 + 2, EventKind::Started { step: 0 });
+        j.handle(T0 + 2, Input::Event { robot: 1, bytes: &first });
+        j.tick(T0 + 300_000);
+        assert_eq!(resends(&d, &drain(&mut j)), vec![(1, 1)]);
     }
 
     #[test]
