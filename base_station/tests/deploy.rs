@@ -697,6 +697,46 @@ impl Scene {
         assert!(st.success(), "kill -s {signal} {pid}");
     }
 
+    /// Cuts the TCP connections between car `name`'s process and the
+    /// station's, as a network that drops them would: iproute2's `ss -K`
+    /// destroys the sockets (this needs root, as the network namespaces of
+    /// other tests do). The car connects again by itself. Asserts it cut
+    /// some, and that they are gone.
+    fn cut_station_links(&mut self, name: &str) {
+        let pid = format!("pid={},", self.procs.0[self.index(name)].id());
+        let ss = |args: &[&str]| {
+            let o = Command::new("ss").args(args).output().expect("iproute2's ss");
+            assert!(o.status.success(), "ss {args:?}: {}", String::from_utf8_lossy(&o.stderr));
+            String::from_utf8_lossy(&o.stdout).into_owned()
+        };
+        let port = |addr: &str| addr.rsplit(':').next().unwrap_or_default().to_owned();
+        let station = self.port.to_string();
+        let mine: Vec<(String, String)> = ss(&["-tnpH", "state", "established"])
+            .lines()
+            .filter(|l| l.contains(&pid))
+            .filter_map(|l| {
+                let f: Vec<&str> = l.split_whitespace().collect();
+                Some((port(f.get(2)?), port(f.get(3)?)))
+            })
+            .filter(|(_, peer)| *peer == station)
+            .collect();
+        assert!(!mine.is_empty(), "{name} has no link to the station to cut");
+        for (local, peer) in &mine {
+            let filter = format!("( sport = :{local} and dport = :{peer} )");
+            ss(&["-K", "-tnH", "state", "established", &filter]);
+        }
+        let left = ss(&["-tnH", "state", "established"]);
+        for (local, peer) in &mine {
+            let pair = format!("127.0.0.1:{local} 127.0.0.1:{peer}");
+            let squeezed: Vec<String> =
+                left.lines().map(|l| l.split_whitespace().collect::<Vec<_>>().join(" ")).collect();
+            assert!(
+                !squeezed.iter().any(|l| l.contains(&pair)),
+                "ss -K did not cut {pair} (a kernel without socket destroy?):\n{left}"
+            );
+        }
+    }
+
     /// Waits until car `name` has been at `at` and left it (a line of its
     /// progress at another vertex), then kills it for good.
     fn kill_after_leaving(&mut self, name: &str, at: &str) {
@@ -735,6 +775,23 @@ impl Scene {
         });
         (v, log, std::mem::take(&mut self.procs))
     }
+}
+
+#[test]
+fn a_car_s_link_to_the_station_that_drops_mid_run_loses_no_event() {
+    // C1's link to the station drops while it drives to its first meeting,
+    // and again after it: C1 connects again, the station asks for the
+    // events said while the link was down, and the word is the run's.
+    let mut s = Scene::new("20", &[], &[]);
+    s.until(|l| l.contains("C1 step 2/"));
+    s.cut_station_links("C1");
+    s.until(|l| l.contains("C1 step 8/"));
+    s.cut_station_links("C1");
+    let (v, log, procs) = s.verdict();
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{log}");
+    assert_eq!(v["word"], serde_json::json!(["H1", "L1", "L2", "H2", "L3", "L1"]), "{v}\n{log}");
+    assert!(!log.contains("never came"), "{log}");
+    finish(procs);
 }
 
 #[test]
