@@ -45,8 +45,8 @@ use crate::world::layout;
 use shared_proto::link::FlashError;
 
 /// How many of its run's latest event frames a car keeps to say again
-/// ([`Control::Resend`]): a plan says a few per step, so this is every
-/// event of any plan a table holds, for a few re-flashes.
+/// ([`Control::Resend`]): a plan says two to four events a step, so this
+/// is every event of a plan of a thousand steps.
 pub const EVENT_LOG: usize = 4096;
 
 /// How many event frames a car says again for one [`Control::Resend`].
