@@ -4,6 +4,7 @@
 //! the verdict. The key expressions and payloads are in `sim_hal::net` and
 //! `shared_proto::deploy`; the conversation is in `docs/deployment.md`.
 
+use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
 use shared_proto::auth;
@@ -17,6 +18,10 @@ pub use crate::deployment::{
     Deployment, FlashOutcome, Input, Judge, MonitorOptions, MonitorReport, Output, Replanning,
     Verdict,
 };
+
+/// At most one wait-and-leave frame of a stuck meeting is passed on in
+/// this long ([`Judge::stuck_meetings`]).
+pub const RELAY_EVERY: Duration = Duration::from_millis(50);
 
 /// How a monitored run ended.
 #[derive(Debug)]
@@ -209,10 +214,39 @@ pub fn monitor(
         .map_err(zerr("liveliness subscriber"))?;
     let requests =
         session.declare_subscriber(keys.station()).wait().map_err(zerr("station subscriber"))?;
+    // The cars' wait-and-leave frames, passed on unchanged (they are
+    // tagged with the team key): a car whose link to a peer dropped still
+    // hears it through the station.
+    let sync = session
+        .declare_subscriber(keys.every_sync())
+        .allowed_origin(zenoh::sample::Locality::Remote)
+        .wait()
+        .map_err(zerr("sync subscriber"))?;
     let control = session.declare_publisher(keys.control()).wait().map_err(zerr("control"))?;
     let robot_of = |key: &str| keys.car_of(key).and_then(|c| d.mission.robot(c));
     let mut judge = Judge::new(d, opts.clone(), now_us()).without(gone);
+    let mut relayed_at: HashMap<String, Instant> = HashMap::new();
     loop {
+        // Only the frames of a meeting where an owner waits on another
+        // that is there, and at most one a `RELAY_EVERY` for each: a frame
+        // carries what its sender heard, so a few are enough, and passing
+        // every frame on to every car is a frame per car pair per
+        // broadcast, which a team of 24 at one meeting on two cores did
+        // not keep up with.
+        let stuck = judge.stuck_meetings();
+        relayed_at.retain(|k, _| stuck.contains(k));
+        while let Ok(Some(s)) = sync.try_recv() {
+            let key = s.key_expr().as_str();
+            if !stuck.iter().any(|k| k == key)
+                || relayed_at.get(key).is_some_and(|t| t.elapsed() < RELAY_EVERY)
+            {
+                continue;
+            }
+            if let Some(relayed) = keys.relayed(key) {
+                relayed_at.insert(key.to_owned(), Instant::now());
+                let _ = session.put(relayed, s.payload().clone()).wait();
+            }
+        }
         // What the network delivered, in the order the judge reads it:
         // liveliness first (a car down), then events, then status.
         while let Ok(Some(s)) = alive.try_recv() {

@@ -697,12 +697,13 @@ impl Scene {
         assert!(st.success(), "kill -s {signal} {pid}");
     }
 
-    /// Cuts the TCP connections between car `name`'s process and the
-    /// station's, as a network that drops them would: iproute2's `ss -K`
-    /// destroys the sockets (this needs root, as the network namespaces of
-    /// other tests do). The car connects again by itself. Asserts it cut
-    /// some, and that they are gone.
-    fn cut_station_links(&mut self, name: &str) {
+    /// Cuts every TCP connection of car `name`'s process (to the station
+    /// and to the other cars), as a network that drops them would:
+    /// iproute2's `ss -K` destroys the sockets (this needs root, as the
+    /// network namespaces of other tests do). Asserts it cut its link to
+    /// the station and, with `peers`, one to another car, and that they
+    /// are gone.
+    fn cut_links(&mut self, name: &str, peers: bool) {
         let pid = format!("pid={},", self.procs.0[self.index(name)].id());
         let ss = |args: &[&str]| {
             let o = Command::new("ss").args(args).output().expect("iproute2's ss");
@@ -718,9 +719,9 @@ impl Scene {
                 let f: Vec<&str> = l.split_whitespace().collect();
                 Some((port(f.get(2)?), port(f.get(3)?)))
             })
-            .filter(|(_, peer)| *peer == station)
             .collect();
-        assert!(!mine.is_empty(), "{name} has no link to the station to cut");
+        assert!(mine.iter().any(|(_, p)| *p == station), "{name} has no link to the station");
+        assert!(!peers || mine.len() >= 2, "{name} has no link to another car: {mine:?}");
         for (local, peer) in &mine {
             let filter = format!("( sport = :{local} and dport = :{peer} )");
             ss(&["-K", "-tnH", "state", "established", &filter]);
@@ -778,15 +779,18 @@ impl Scene {
 }
 
 #[test]
-fn a_car_s_link_to_the_station_that_drops_mid_run_loses_no_event() {
-    // C1's link to the station drops while it drives to its first meeting,
-    // and again after it: C1 connects again, the station asks for the
-    // events said while the link was down, and the word is the run's.
+fn links_that_drop_mid_run_are_mended_and_no_event_is_lost() {
+    // Every link of C1 (to the station, and to C2) drops while it drives
+    // to its first meeting, and again after it. C1 connects to the station
+    // again; the cars' own link is not mended (zenoh's gossip), but the
+    // station passes their wait-and-leave frames on and says both are on
+    // the network, so they meet; events lost on the way are asked for
+    // again; the word is the run's.
     let mut s = Scene::new("20", &[], &[]);
     s.until(|l| l.contains("C1 step 2/"));
-    s.cut_station_links("C1");
+    s.cut_links("C1", true);
     s.until(|l| l.contains("C1 step 8/"));
-    s.cut_station_links("C1");
+    s.cut_links("C1", false);
     let (v, log, procs) = s.verdict();
     assert_eq!(v["verdict"], "satisfied", "{v}\n{log}");
     assert_eq!(v["word"], serde_json::json!(["H1", "L1", "L2", "H2", "L3", "L1"]), "{v}\n{log}");

@@ -573,7 +573,7 @@ impl<'m> DeployModel<'m> {
             .ready
             .iter()
             .any(|(q, o, procs)| (*q, *o) == (request, occurrence) && procs.contains(&(i as u8)));
-        knows && w.procs[i].node.absent().0 & peers.0 == 0
+        knows && w.procs[i].node.absent(now(w.tick)).0 & peers.0 == 0
     }
 
     /// Process `i`'s car makes one step of progress; `None` if it cannot

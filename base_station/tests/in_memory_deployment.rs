@@ -72,6 +72,10 @@ struct Faults {
     crash: Option<(usize, When, u64)>,
     /// Robots lost for good after this long down (`--grace`).
     grace: Option<Duration>,
+    /// The link between cars `.0` and `.1` drops for good at `.2` (µs
+    /// after `T0`): each sees the other's token go, and their frames reach
+    /// each other only as the station passes them on.
+    cut: Option<(usize, usize, u64)>,
 }
 
 struct World<'c> {
@@ -209,6 +213,29 @@ impl<'c> World<'c> {
                 self.faults.crash = None;
             }
         }
+        // The link between two cars drops.
+        if let Some((a, b, at)) = self.faults.cut {
+            if now >= T0 + at && !self.log.iter().any(|l| l.starts_with("cut ")) {
+                self.log.push(format!("cut {a}-{b}"));
+                let (na, nb) = (self.cfgs[a].name.clone(), self.cfgs[b].name.clone());
+                if let Some(c) = self.cars[a].as_mut() {
+                    c.node.on_alive(&nb, false);
+                }
+                if let Some(c) = self.cars[b].as_mut() {
+                    c.node.on_alive(&na, false);
+                }
+            }
+        }
+        let cut = |i: usize, k: usize| {
+            self.faults
+                .cut
+                .is_some_and(|(a, b, at)| now >= T0 + at && ((i, k) == (a, b) || (i, k) == (b, a)))
+        };
+        let cuts: Vec<Vec<bool>> = (0..self.cars.len())
+            .map(|i| (0..self.cars.len()).map(|k| cut(i, k)).collect())
+            .collect();
+        // The meetings whose frames the station passes on.
+        let stuck = if self.station_alive() { self.judge.stuck_meetings() } else { Vec::new() };
         let mut said: Vec<(usize, NodeOutput)> = Vec::new();
         for (i, slot) in self.cars.iter_mut().enumerate() {
             let Some(car) = slot else { continue };
@@ -243,7 +270,9 @@ impl<'c> World<'c> {
                 NodeOutput::Event(bytes) if self.station_alive() => {
                     self.judge.handle(now, Input::Event { robot: i, bytes: &bytes });
                 }
-                NodeOutput::Sync { bytes, .. } => {
+                NodeOutput::Sync { request, occurrence, bytes } => {
+                    let key = self.d.keys.sync(&request, occurrence);
+                    let relay = stuck.contains(&key);
                     for (k, slot) in self.cars.iter_mut().enumerate() {
                         let Some(car) = slot else { continue };
                         if k == i
@@ -251,12 +280,12 @@ impl<'c> World<'c> {
                         {
                             continue;
                         }
+                        let dup = (self.rng.next_u64() as f64 / u64::MAX as f64) < self.faults.dup;
+                        // Directly, unless their link dropped, and as the
+                        // station passes it on when their meeting is stuck
+                        // (`deploy::monitor`).
                         let copies =
-                            if (self.rng.next_u64() as f64 / u64::MAX as f64) < self.faults.dup {
-                                2
-                            } else {
-                                1
-                            };
+                            usize::from(!cuts[i][k]) + usize::from(relay) + usize::from(dup);
                         for _ in 0..copies {
                             if let (Some(plan), Some(run)) = (car.plan, car.run.as_mut()) {
                                 if let Some(frame) = car.node.on_sync(now, &bytes, plan) {
@@ -434,6 +463,28 @@ fn statuses_and_events_lost_on_the_way_are_said_again_and_the_word_is_the_run_s(
 }
 
 #[test]
+fn two_cars_whose_own_link_dropped_still_meet_through_the_station() {
+    // The paper's cars lose their own link before their first meeting:
+    // each sees the other's token go. The station still sees both and
+    // says so (`Control::Present`), and passes their frames on: they
+    // meet, and the run is satisfied with the paper's word.
+    let d = deployment("rule_city");
+    let cfgs = configs(&d);
+    let faults = Faults { cut: Some((0, 1, 300_000)), ..Faults::default() };
+    let mut w = World::new(&d, &cfgs, faults, 3);
+    w.run(120);
+    let r = w.report.as_ref().unwrap();
+    let log = w.log.join("\n");
+    assert_eq!(r.verdict, rule_station::deployment::Verdict::Satisfied, "{r:?}\n{log}");
+    assert_eq!(r.word.join(" "), "H1 L1 L2 H2 L3 L1");
+    for (me, peer) in [("C1", "C2"), ("C2", "C1")] {
+        assert!(log.contains(&format!("{me} peer {peer} is gone")), "{log}");
+        let vouched = format!("{me} peer {peer}: the station still reaches it");
+        assert!(log.contains(&vouched), "{log}");
+    }
+}
+
+#[test]
 fn a_car_that_crashes_at_a_meeting_is_reflashed_there_and_the_run_is_satisfied() {
     let d = deployment("rule_city");
     let cfgs = configs(&d);
@@ -607,10 +658,22 @@ fn a_start_heard_longer_ago_than_the_fence_is_dropped_and_a_fresh_one_is_taken()
             }
         }
     }
+    // The starts among the controls (the station also says who is on the
+    // network).
+    let public = d.station.public();
+    let is_start = |b: &[u8]| {
+        let inner = shared_proto::auth::open_signed(b, &public).unwrap();
+        let env = shared_proto::deploy::Envelope::decode(inner, d.mission_file).unwrap();
+        matches!(
+            env.body,
+            shared_proto::deploy::Body::Control(_, shared_proto::deploy::Control::Start { .. })
+        )
+    };
     let starts = |j: &mut Judge<'_>, at: u64| -> Vec<Vec<u8>> {
         j.tick(at);
         std::iter::from_fn(|| j.poll_output())
             .filter_map(|o| if let Output::Control(b) = o { Some(b) } else { None })
+            .filter(|b| is_start(b))
             .collect()
     };
     let first = starts(&mut j, T0 + 1);

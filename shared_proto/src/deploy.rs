@@ -260,6 +260,18 @@ pub enum Control {
         /// The first event number missing.
         from: u32,
     },
+    /// The car processes whose liveliness the station sees (bit `i`:
+    /// robot `i`), said on each change and every second while the plan
+    /// runs. A car whose own link to a peer dropped takes the peer as
+    /// still there when a later `Present` says so (the station reaches
+    /// it), and hears the peer's wait-and-leave frames as the station
+    /// passes them on.
+    Present {
+        /// The plan the team runs.
+        plan: u64,
+        /// The robots whose car process is on the network.
+        alive: crate::table::PeerSet,
+    },
 }
 
 /// The time scales a car accepts, in thousandths: 0.001 to 1000 times the
@@ -612,6 +624,10 @@ mod test {
             ),
             Body::Control(Stamp { run: 1, seq: 3 }, Control::Abort { plan: 5 }),
             Body::Control(Stamp { run: 1, seq: 5 }, Control::Resend { plan: 5, robot: 1, from: 7 }),
+            Body::Control(
+                Stamp { run: 1, seq: 6 },
+                Control::Present { plan: 5, alive: crate::table::PeerSet(0b101) },
+            ),
             Body::Light(Stamp { run: 1, seq: 4 }, Light { vertex: 3, east_west: true }),
             Body::Status(CarStatus {
                 robot: 2,

@@ -52,6 +52,17 @@ pub const EVENT_LOG: usize = 4096;
 /// How many event frames a car says again for one [`Control::Resend`].
 pub const RESEND_MAX: usize = 64;
 
+/// The last key chunk of a wait-and-leave frame the station passed on.
+const RELAYED: &str = "/via-station";
+
+/// How often the station says [`Control::Present`] while a plan runs, in
+/// its µs: a car takes a peer it lost as still there from the second
+/// `Present` naming it, at least this much later than the first.
+pub const PRESENT_EVERY_US: u64 = 1_000_000;
+
+/// How long a car trusts the station's last [`Control::Present`].
+pub const PRESENT_FOR_US: u64 = 2_500_000;
+
 /// A network failure, or a name that cannot be a key.
 #[derive(Debug)]
 pub struct NetError(pub String);
@@ -147,9 +158,21 @@ impl Keys {
         format!("{}/sync/{request}/{occurrence}", self.root)
     }
 
-    /// Every wait-and-leave message.
+    /// Every wait-and-leave message (the cars' own, and those the
+    /// station passes on).
     pub fn every_sync(&self) -> String {
         format!("{}/sync/**", self.root)
+    }
+
+    /// Where the station passes on a wait-and-leave frame a car put on
+    /// `key`: the same key and `/via-station` (under the cars' sync
+    /// subscription, so a car whose own link to a peer dropped still
+    /// hears it); `None` for a key that is not a car's sync key (one
+    /// already passed on is not passed on again).
+    pub fn relayed(&self, key: &str) -> Option<String> {
+        let rest = key.strip_prefix(&self.root)?.strip_prefix("/sync/")?;
+        let plain = rest.split('/').count() == 2 && !rest.ends_with(RELAYED);
+        plain.then(|| format!("{key}{RELAYED}"))
     }
 
     /// The station's own key: an operator's signed requests to the running
@@ -365,8 +388,17 @@ pub struct CarNode<'c> {
     cfg: &'c CarConfig,
     boot_secret: [u8; 32],
     boot: [u8; 32],
-    /// Team members whose liveliness token is not on the network.
+    /// Team members whose liveliness token is not on the network, as this
+    /// car's own links see it.
     absent: PeerSet,
+    /// The station's last `Present`: its stamp (station µs), the set, and
+    /// when it was heard (Unix µs).
+    present: Option<(u64, PeerSet, u64)>,
+    /// Per robot: the stamp of the first `Present` naming it after its
+    /// token went from this car's view (a vouch counts from a second one,
+    /// a refresh later: the first may have been said before the station
+    /// saw it go too).
+    vouch_from: Vec<Option<u64>>,
     lights: HashMap<u16, bool>,
     /// When each intersection's light last came from the station, Unix µs.
     light_heard: HashMap<u16, u64>,
@@ -408,6 +440,7 @@ impl Hash for CarNode<'_> {
             |m: &HashMap<u16, u64>| m.iter().map(|(&k, &v)| (k, v)).collect::<BTreeMap<_, _>>();
         let lights: BTreeMap<u16, bool> = self.lights.iter().map(|(&k, &v)| (k, v)).collect();
         (self.boot, self.absent, lights, sorted(&self.light_heard), self.light_rule).hash(h);
+        (self.present, &self.vouch_from).hash(h);
         (self.seq, self.status, self.last_status_us, self.keys.as_ref().map(|k| k.run)).hash(h);
         (self.seq_run, &self.sent, self.sent_from).hash(h);
         (self.last_control, sorted(&self.last_light), &self.holding, self.asked).hash(h);
@@ -431,6 +464,8 @@ impl<'c> CarNode<'c> {
                     .filter(|&i| i != usize::from(cfg.robot))
                     .fold(0, |m, i| m | 1 << i),
             ),
+            present: None,
+            vouch_from: vec![None; cfg.world.cars.len().min(64)],
             lights: HashMap::new(),
             light_heard: HashMap::new(),
             light_rule: None,
@@ -485,9 +520,20 @@ impl<'c> CarNode<'c> {
         self.dropped_total
     }
 
-    /// The team members whose car process is gone.
-    pub fn absent(&self) -> PeerSet {
-        self.absent
+    /// The team members whose car process is gone at `now_us`: those
+    /// whose token this car's links no longer see, but for those the
+    /// station still reaches (its [`Control::Present`], heard within
+    /// [`PRESENT_FOR_US`], a refresh after the loss).
+    pub fn absent(&self, now_us: u64) -> PeerSet {
+        let Some((stamp, alive, heard)) = self.present else { return self.absent };
+        if now_us.saturating_sub(heard) > PRESENT_FOR_US {
+            return self.absent;
+        }
+        let vouched = (0..self.vouch_from.len()).filter(|&i| {
+            alive.contains(i)
+                && self.vouch_from[i].is_some_and(|f| stamp >= f.saturating_add(PRESENT_EVERY_US))
+        });
+        PeerSet(vouched.fold(self.absent.0, |a, i| a & !(1u64 << i)))
     }
 
     fn log(&mut self, level: Level, line: impl Into<String>) {
@@ -827,6 +873,33 @@ impl<'c> CarNode<'c> {
         } else {
             self.log(Level::Info, format!("peer {name} is gone"));
             self.absent.0 |= bit;
+            if let Some(v) = self.vouch_from.get_mut(i) {
+                *v = None;
+            }
+        }
+    }
+
+    /// The station's [`Control::Present`], stamped `stamp`.
+    fn on_present(&mut self, now_us: u64, stamp: u64, alive: PeerSet) {
+        for i in 0..self.vouch_from.len() {
+            let gone = self.absent.contains(i);
+            match (&mut self.vouch_from[i], gone && alive.contains(i)) {
+                (v @ None, true) => *v = Some(stamp),
+                (v, false) => *v = None,
+                (Some(_), true) => {}
+            }
+        }
+        let newly = self.absent(now_us);
+        self.present = Some((stamp, alive, now_us));
+        let after = self.absent(now_us);
+        for i in 0..self.vouch_from.len() {
+            if newly.contains(i) && !after.contains(i) {
+                let name = self.cfg.world.cars[i].name.clone();
+                self.log(
+                    Level::Info,
+                    format!("peer {name}: the station still reaches it (our link to it dropped)"),
+                );
+            }
         }
     }
 
@@ -900,6 +973,11 @@ impl<'c> CarNode<'c> {
             Control::Resend { plan, robot, from } => {
                 if robot == self.cfg.robot && self.keys.is_some() && plan == self.status.plan {
                     self.resend(from);
+                }
+            }
+            Control::Present { plan, alive } => {
+                if plan == self.status.plan {
+                    self.on_present(now_us, stamp.seq, alive);
                 }
             }
         }
@@ -1305,19 +1383,16 @@ impl<'p> PlanRun<'p> {
         self.io.now = Instant::from_millis(now);
         let bad_frames = match &mut self.brain {
             Brain::Host(exec) => {
-                exec.set_absent(node.absent);
+                exec.set_absent(node.absent(now_us));
                 u32::from(run_once(exec, &mut self.io).unwrap_or_default().bad_frames)
             }
             Brain::Board { board, absent, refused, .. } => {
-                let pass = (if *absent == node.absent.0 {
-                    Ok(())
-                } else {
-                    board.set_absent(node.absent.0)
-                })
-                .and_then(|()| board.tick(&mut self.io));
+                let gone = node.absent(now_us).0;
+                let pass = (if *absent == gone { Ok(()) } else { board.set_absent(gone) })
+                    .and_then(|()| board.tick(&mut self.io));
                 match pass {
                     Ok(total) => {
-                        *absent = node.absent.0;
+                        *absent = gone;
                         let new = total.saturating_sub(*refused);
                         *refused = total;
                         new

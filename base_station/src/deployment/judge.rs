@@ -27,7 +27,7 @@ use std::hash::{Hash, Hasher};
 use shared_proto::deploy::{
     Body, CarStatus, Control, Envelope, Event, EventKind, Light, Phase, Resume, Stamp,
 };
-use shared_proto::table::Action;
+use shared_proto::table::{Action, PeerSet};
 
 use super::{Deployment, FlashOutcome, MonitorOptions};
 use crate::automata::Symbol;
@@ -286,6 +286,9 @@ pub struct Judge<'d> {
     seq: u64,
     last_start_us: Option<u64>,
     last_lights_us: Option<u64>,
+    /// The car processes last said to be on the network
+    /// (`Control::Present`).
+    last_present: Option<PeerSet>,
     pending: Vec<Service>,
     word: Vec<Service>,
     reflashed: Vec<String>,
@@ -314,7 +317,7 @@ impl Hash for Judge<'_> {
             .hash(h);
         (lights, self.seq, self.last_start_us, self.last_lights_us, &self.pending).hash(h);
         (&self.word, &self.reflashed, &self.unsafe_seen, &self.events).hash(h);
-        (&self.gone, &self.losing, self.last_request).hash(h);
+        (&self.gone, &self.losing, self.last_request, self.last_present).hash(h);
         // The derivative follows from the word judged so far.
         self.judged.hash(h);
     }
@@ -352,6 +355,7 @@ impl<'d> Judge<'d> {
             seq: 0,
             last_start_us: None,
             last_lights_us: None,
+            last_present: None,
             pending: Vec::new(),
             word: Vec::new(),
             reflashed: Vec::new(),
@@ -420,6 +424,42 @@ impl<'d> Judge<'d> {
             Input::Flashed { robot, outcome } => self.on_flashed(now_us, robot, outcome),
             Input::Replan { bytes } => self.on_replan_request(now_us, bytes),
         }
+    }
+
+    /// The wait-and-leave keys of the meetings where an owner says it
+    /// waits on another that says it is at the same meeting (their
+    /// statuses: `Meeting` at that occurrence, the first waiting on the
+    /// second): their own link may have dropped, so the station passes
+    /// their frames on (`deploy::monitor`). Empty while no meeting waits
+    /// on an owner that is there.
+    pub fn stuck_meetings(&self) -> Vec<String> {
+        let d = self.d;
+        let at_meeting = |i: usize| -> Option<(u16, u16, PeerSet)> {
+            let st = self.cars.get(i)?.status?;
+            if st.phase != Phase::Meeting || st.plan != d.plan {
+                return None;
+            }
+            match d.steps.get(i)?.get(usize::from(st.step))?.action {
+                Action::WaitAndLeave { request, occurrence, .. } => {
+                    Some((request, occurrence, st.waiting_on))
+                }
+                _ => None,
+            }
+        };
+        let mut out = Vec::new();
+        for i in 0..self.cars.len() {
+            let Some((request, occurrence, waiting)) = at_meeting(i) else { continue };
+            let stuck = (0..self.cars.len().min(64)).any(|j| {
+                waiting.contains(j)
+                    && at_meeting(j).is_some_and(|(r, o, _)| (r, o) == (request, occurrence))
+            });
+            let name = d.request_name(request);
+            let key = d.keys.sync(&Keys::chunk(name, request), occurrence);
+            if stuck && !out.contains(&key) {
+                out.push(key);
+            }
+        }
+        out
     }
 
     /// Lets time pass to `now_us`: the start, the lights, the word as it
@@ -694,12 +734,7 @@ impl<'d> Judge<'d> {
         }
         self.take_event(now_us, i, ev);
         // The events it held that now follow.
-        while self.taking_events() {
-            let w = &mut self.cars[i];
-            let next = w.last_seq.map_or(0, |l| l.wrapping_add(1));
-            let Some(ev) = w.early.remove(&next) else { break };
-            self.take_event(now_us, i, ev);
-        }
+        self.take_held(now_us, i);
         let w = &mut self.cars[i];
         if w.early.is_empty() && w.last_seq.map_or(0, |l| l.wrapping_add(1)) >= w.named {
             w.gap = None;
@@ -753,15 +788,20 @@ impl<'d> Judge<'d> {
                         ),
                     );
                 }
-                while self.taking_events() {
-                    let w = &mut self.cars[i];
-                    let next = w.last_seq.map_or(0, |l| l.wrapping_add(1));
-                    let Some(ev) = w.early.remove(&next) else { break };
-                    self.take_event(now_us, i, ev);
-                }
+                self.take_held(now_us, i);
             } else if now_us.saturating_sub(asked) >= hold {
                 self.ask_again(now_us, i);
             }
+        }
+    }
+
+    /// Takes the events car `i` held that now follow in its order.
+    fn take_held(&mut self, now_us: u64, i: usize) {
+        while self.taking_events() {
+            let w = &mut self.cars[i];
+            let next = w.last_seq.map_or(0, |l| l.wrapping_add(1));
+            let Some(ev) = w.early.remove(&next) else { break };
+            self.take_event(now_us, i, ev);
         }
     }
 
@@ -894,6 +934,20 @@ impl<'d> Judge<'d> {
                 let chunk = self.intersections[k].1.clone();
                 self.out.push_back(Output::Light { chunk, bytes });
             }
+        }
+        // Who is on the network, as the station sees it, on each change and
+        // with the lights: a car whose own link to a peer dropped goes on
+        // taking it as there (the station passes their frames on).
+        let alive = PeerSet(
+            (0..self.cars.len().min(64))
+                .filter(|&i| self.cars[i].alive && !self.gone[i])
+                .fold(0, |m, i| m | 1 << i),
+        );
+        if refresh || self.last_present != Some(alive) {
+            self.last_present = Some(alive);
+            let stamp = self.stamp(now_us);
+            let present = Control::Present { plan: d.plan, alive };
+            self.out.push_back(Output::Control(d.signed(Body::Control(stamp, present))));
         }
         if refresh {
             self.last_lights_us = Some(now_us);
@@ -1599,7 +1653,7 @@ mod tests {
         let outs = drain(&mut j);
         let public = d.station.public();
         let mut last = 0;
-        let mut starts = 0;
+        let (mut starts, mut presents) = (0, 0);
         for o in &outs {
             let bytes = match o {
                 Output::Control(b) | Output::Light { bytes: b, .. } => b,
@@ -1613,6 +1667,11 @@ mod tests {
                     s
                 }
                 Body::Light(s, _) => s,
+                Body::Control(s, Control::Present { plan, alive }) => {
+                    assert_eq!((plan, alive.0), (d.plan, 0b11), "both cars are on the network");
+                    presents += 1;
+                    s
+                }
                 other => panic!("unexpected {other:?}"),
             };
             assert_eq!(stamp.run, RUN);
@@ -1620,6 +1679,7 @@ mod tests {
             last = stamp.seq;
         }
         assert!(starts >= 1, "the start is repeated until the cars start");
+        assert!(presents >= 1, "who is on the network, said again each second");
         assert!(outs.iter().any(|o| matches!(o, Output::Light { .. })));
     }
 
@@ -1752,6 +1812,48 @@ mod tests {
             .collect();
         assert!(logs.iter().any(|l| l.contains(&never)), "{logs:?}");
         assert!(report(&outs).is_some(), "{logs:?}");
+    }
+
+    #[test]
+    fn a_meeting_whose_owners_are_there_but_wait_on_each_other_is_passed_on() {
+        let d = deployment();
+        let cars = team(&d);
+        let mut j = started(&d, &cars);
+        let (request, occurrence) = d.steps[0]
+            .iter()
+            .find_map(|s| match s.action {
+                Action::WaitAndLeave { request, occurrence, .. } => Some((request, occurrence)),
+                _ => None,
+            })
+            .expect("a meeting");
+        let at = |i: usize, phase: Phase, waiting: u64| {
+            let step = d.meeting_step(i, request, occurrence).expect("both own it") as u16;
+            let st = CarStatus {
+                robot: i as u8,
+                run: d.run.get(),
+                boot: cars[i].boot,
+                plan: d.plan,
+                phase,
+                step,
+                steps: d.steps[i].len() as u16,
+                vertex: 0,
+                waiting_on: shared_proto::table::PeerSet(waiting),
+                next_event: 0,
+            };
+            tagged(&d, cars[i], Body::Status(st))
+        };
+        let key =
+            d.keys.sync(&sim_hal::node::Keys::chunk(d.request_name(request), request), occurrence);
+        // C1 waits for C2, which is still driving: nothing to pass on.
+        j.handle(T0 + 1, Input::Status { robot: 0, bytes: &at(0, Phase::Meeting, 0b10) });
+        j.handle(T0 + 1, Input::Status { robot: 1, bytes: &at(1, Phase::Moving, 0) });
+        assert!(j.stuck_meetings().is_empty());
+        // C2 is there too and C1 still waits for it: their frames are
+        // passed on, for as long as that lasts.
+        j.handle(T0 + 2, Input::Status { robot: 1, bytes: &at(1, Phase::Meeting, 0) });
+        assert_eq!(j.stuck_meetings(), vec![key]);
+        j.handle(T0 + 3, Input::Status { robot: 0, bytes: &at(0, Phase::Meeting, 0) });
+        assert!(j.stuck_meetings().is_empty());
     }
 
     #[test]
