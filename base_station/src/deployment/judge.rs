@@ -1399,7 +1399,24 @@ impl<'d> Judge<'d> {
             if !there {
                 out.push(format!("{what} before {} was there", d.name(o)));
             }
-            if self.cars[o].down.iter().any(|&(from, to)| from <= s.at_us && s.at_us < to) {
+            // Down as the station saw it (its token gone), unless it began
+            // its part of this service in that time: then it was only cut
+            // off from the station (a crashed or frozen process says
+            // nothing while it is down).
+            let serving_then = |from: u64, to: u64| {
+                self.events.iter().any(|&(r, at, e)| {
+                    r == o
+                        && from <= at
+                        && at < to
+                        && matches!(e, EventKind::ServiceStart { request, occurrence }
+                            if request == s.request && occurrence == Some(occ))
+                })
+            };
+            if self.cars[o]
+                .down
+                .iter()
+                .any(|&(from, to)| from <= s.at_us && s.at_us < to && !serving_then(from, to))
+            {
                 out.push(format!("{what} while {} was down", d.name(o)));
             }
         }
@@ -2097,6 +2114,39 @@ mod tests {
         assert!(why.contains(&format!("while {} was down", d.name(peer))), "{why}");
         assert!(why.contains(d.name(server)) && why.contains("event #"), "{why}");
         assert!(outs.iter().any(|o| matches!(o, Output::Abort(f) if f.len() == 5)));
+    }
+
+    #[test]
+    fn an_owner_cut_off_from_the_station_that_serves_meanwhile_was_not_down() {
+        // The peer's link to the station drops just before the shared
+        // service (its token goes) and comes back after: its own events,
+        // stamped in that time, say it served. The same process: no
+        // violation, and the run is satisfied.
+        let d = deployment();
+        let mut cars = team(&d);
+        let mut j = started(&d, &cars);
+        let events = schedule(&d, T0);
+        let start = events
+            .iter()
+            .position(|e| matches!(e.2, EventKind::ServiceStart { occurrence: Some(_), .. }))
+            .expect("a shared service");
+        let (server, at, _) = events[start];
+        let peer = 1 - server;
+        let mut outs = feed(&d, &mut j, &mut cars, &events[..start]);
+        j.handle(at - 1, Input::Alive { robot: peer, present: false });
+        let end = events
+            .iter()
+            .position(|e| e.0 == peer && matches!(e.2, EventKind::ServiceEnd { .. }) && e.1 > at)
+            .expect("the peer's end of it");
+        outs.extend(feed(&d, &mut j, &mut cars, &events[start..=end]));
+        let back = events[end].1 + 1;
+        j.handle(back, Input::Alive { robot: peer, present: true });
+        assert_eq!(drain(&mut j), vec![Output::Hello(peer)]);
+        j.handle(back, Input::Hello { robot: peer, boot: Some(cars[peer].boot) });
+        outs.extend(feed(&d, &mut j, &mut cars, &events[end + 1..]));
+        let r = report(&outs).expect("a verdict");
+        assert_eq!(r.verdict, Verdict::Satisfied, "{r:?}");
+        assert!(r.safety_violations.is_empty(), "{r:?}");
     }
 
     #[test]
