@@ -2091,20 +2091,42 @@ mod tests {
         assert_eq!(r.reflashed, vec![d.name(frozen).to_owned()]);
     }
 
-    #[test]
-    fn a_shared_service_while_an_owner_is_down_is_a_violation_naming_both() {
-        let d = deployment();
-        let mut cars = team(&d);
-        let mut j = started(&d, &cars);
-        let events = schedule(&d, T0);
+    /// The scheduled events up to the first shared service, fed; then its
+    /// other owner's token goes. The events, the service's index, its
+    /// first owner (`server`), its time, the other owner and the outputs.
+    struct PeerGone {
+        events: Vec<(usize, u64, EventKind)>,
+        start: usize,
+        server: usize,
+        at: u64,
+        peer: usize,
+        outs: Vec<Output>,
+    }
+
+    fn peer_gone_at_first_shared_service(
+        d: &Deployment,
+        j: &mut Judge<'_>,
+        cars: &mut [Car],
+    ) -> PeerGone {
+        let events = schedule(d, T0);
         let start = events
             .iter()
             .position(|e| matches!(e.2, EventKind::ServiceStart { occurrence: Some(_), .. }))
             .expect("a shared service");
         let (server, at, _) = events[start];
         let peer = 1 - server;
-        let mut outs = feed(&d, &mut j, &mut cars, &events[..start]);
+        let outs = feed(d, j, cars, &events[..start]);
         j.handle(at - 1, Input::Alive { robot: peer, present: false });
+        PeerGone { events, start, server, at, peer, outs }
+    }
+
+    #[test]
+    fn a_shared_service_while_an_owner_is_down_is_a_violation_naming_both() {
+        let d = deployment();
+        let mut cars = team(&d);
+        let mut j = started(&d, &cars);
+        let PeerGone { events, start, server, at, peer, mut outs } =
+            peer_gone_at_first_shared_service(&d, &mut j, &mut cars);
         outs.extend(feed(&d, &mut j, &mut cars, &events[start..=start]));
         j.tick(at + 1_000_000);
         outs.extend(drain(&mut j));
@@ -2125,15 +2147,8 @@ mod tests {
         let d = deployment();
         let mut cars = team(&d);
         let mut j = started(&d, &cars);
-        let events = schedule(&d, T0);
-        let start = events
-            .iter()
-            .position(|e| matches!(e.2, EventKind::ServiceStart { occurrence: Some(_), .. }))
-            .expect("a shared service");
-        let (server, at, _) = events[start];
-        let peer = 1 - server;
-        let mut outs = feed(&d, &mut j, &mut cars, &events[..start]);
-        j.handle(at - 1, Input::Alive { robot: peer, present: false });
+        let PeerGone { events, start, at, peer, mut outs, .. } =
+            peer_gone_at_first_shared_service(&d, &mut j, &mut cars);
         let end = events
             .iter()
             .position(|e| e.0 == peer && matches!(e.2, EventKind::ServiceEnd { .. }) && e.1 > at)
