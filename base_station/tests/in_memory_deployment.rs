@@ -44,6 +44,11 @@ fn deployment_of(example: &str, task: &str) -> Deployment {
     d
 }
 
+/// True with probability `p`.
+fn chance(rng: &mut ChaCha8Rng, p: f64) -> bool {
+    (rng.next_u64() as f64 / u64::MAX as f64) < p
+}
+
 /// One car process: its node and, once started, its run.
 struct Car<'c> {
     node: CarNode<'c>,
@@ -98,6 +103,8 @@ struct World<'c> {
     now: u64,
     report: Option<MonitorReport>,
     log: Vec<String>,
+    /// Whether the cut of `Faults::cut` has been told to its two cars.
+    cut_done: bool,
 }
 
 impl<'c> World<'c> {
@@ -123,6 +130,7 @@ impl<'c> World<'c> {
             now: T0,
             report: None,
             log: Vec::new(),
+            cut_done: false,
         };
         for i in 0..cfgs.len() {
             let car = w.boot(i);
@@ -130,11 +138,6 @@ impl<'c> World<'c> {
             w.flash(i, None);
         }
         w
-    }
-
-    /// True with probability `p`.
-    fn chance(&mut self, p: f64) -> bool {
-        (self.rng.next_u64() as f64 / u64::MAX as f64) < p
     }
 
     fn station_alive(&self) -> bool {
@@ -214,8 +217,10 @@ impl<'c> World<'c> {
             }
         }
         // The link between two cars drops.
-        if let Some((a, b, at)) = self.faults.cut {
-            if now >= T0 + at && !self.log.iter().any(|l| l.starts_with("cut ")) {
+        let cut = self.faults.cut.filter(|&(_, _, at)| now >= T0 + at);
+        if let Some((a, b, _)) = cut {
+            if !self.cut_done {
+                self.cut_done = true;
                 self.log.push(format!("cut {a}-{b}"));
                 let (na, nb) = (self.cfgs[a].name.clone(), self.cfgs[b].name.clone());
                 if let Some(c) = self.cars[a].as_mut() {
@@ -226,14 +231,6 @@ impl<'c> World<'c> {
                 }
             }
         }
-        let cut = |i: usize, k: usize| {
-            self.faults
-                .cut
-                .is_some_and(|(a, b, at)| now >= T0 + at && ((i, k) == (a, b) || (i, k) == (b, a)))
-        };
-        let cuts: Vec<Vec<bool>> = (0..self.cars.len())
-            .map(|i| (0..self.cars.len()).map(|k| cut(i, k)).collect())
-            .collect();
         // The meetings whose frames the station passes on.
         let stuck = if self.station_alive() { self.judge.stuck_meetings() } else { Vec::new() };
         let mut said: Vec<(usize, NodeOutput)> = Vec::new();
@@ -259,7 +256,10 @@ impl<'c> World<'c> {
         }
         for (i, o) in said {
             let report = matches!(o, NodeOutput::Status(_) | NodeOutput::Event(_));
-            if report && self.faults.report_loss > 0.0 && self.chance(self.faults.report_loss) {
+            if report
+                && self.faults.report_loss > 0.0
+                && chance(&mut self.rng, self.faults.report_loss)
+            {
                 continue;
             }
             match o {
@@ -275,17 +275,16 @@ impl<'c> World<'c> {
                     let relay = stuck.contains(&key);
                     for (k, slot) in self.cars.iter_mut().enumerate() {
                         let Some(car) = slot else { continue };
-                        if k == i
-                            || self.rng.next_u64() as f64 / (u64::MAX as f64) < self.faults.loss
-                        {
+                        if k == i || chance(&mut self.rng, self.faults.loss) {
                             continue;
                         }
-                        let dup = (self.rng.next_u64() as f64 / u64::MAX as f64) < self.faults.dup;
+                        let dup = chance(&mut self.rng, self.faults.dup);
                         // Directly, unless their link dropped, and as the
                         // station passes it on when their meeting is stuck
                         // (`deploy::monitor`).
-                        let copies =
-                            usize::from(!cuts[i][k]) + usize::from(relay) + usize::from(dup);
+                        let direct =
+                            !cut.is_some_and(|(a, b, _)| (i, k) == (a, b) || (i, k) == (b, a));
+                        let copies = usize::from(direct) + usize::from(relay) + usize::from(dup);
                         for _ in 0..copies {
                             if let (Some(plan), Some(run)) = (car.plan, car.run.as_mut()) {
                                 if let Some(frame) = car.node.on_sync(now, &bytes, plan) {

@@ -171,8 +171,8 @@ impl Keys {
     /// already passed on is not passed on again).
     pub fn relayed(&self, key: &str) -> Option<String> {
         let rest = key.strip_prefix(&self.root)?.strip_prefix("/sync/")?;
-        let plain = rest.split('/').count() == 2 && !rest.ends_with(RELAYED);
-        plain.then(|| format!("{key}{RELAYED}"))
+        // `<request>/<occurrence>`: one passed on has a chunk more.
+        (rest.split('/').count() == 2).then(|| format!("{key}{RELAYED}"))
     }
 
     /// The station's own key: an operator's signed requests to the running
@@ -882,18 +882,15 @@ impl<'c> CarNode<'c> {
     /// The station's [`Control::Present`], stamped `stamp`.
     fn on_present(&mut self, now_us: u64, stamp: u64, alive: PeerSet) {
         for i in 0..self.vouch_from.len() {
-            let gone = self.absent.contains(i);
-            match (&mut self.vouch_from[i], gone && alive.contains(i)) {
-                (v @ None, true) => *v = Some(stamp),
-                (v, false) => *v = None,
-                (Some(_), true) => {}
-            }
+            // Named while this car has lost it: from the first such stamp.
+            let named = self.absent.contains(i) && alive.contains(i);
+            self.vouch_from[i] = named.then(|| self.vouch_from[i].unwrap_or(stamp));
         }
-        let newly = self.absent(now_us);
+        let before = self.absent(now_us);
         self.present = Some((stamp, alive, now_us));
         let after = self.absent(now_us);
         for i in 0..self.vouch_from.len() {
-            if newly.contains(i) && !after.contains(i) {
+            if before.contains(i) && !after.contains(i) {
                 let name = self.cfg.world.cars[i].name.clone();
                 self.log(
                     Level::Info,

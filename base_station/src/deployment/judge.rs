@@ -250,6 +250,13 @@ struct Watch {
     shown: Option<String>,
 }
 
+impl Watch {
+    /// The number of the next event to take from its process.
+    fn next_seq(&self) -> u32 {
+        self.last_seq.map_or(0, |l| l.wrapping_add(1))
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 enum Stage {
     /// Waiting for every car to be armed with the plan, until this time.
@@ -647,7 +654,7 @@ impl<'d> Judge<'d> {
         let w = &mut self.cars[i];
         if w.boot == Some(st.boot) && st.phase != Phase::Unflashed && taking {
             w.named = w.named.max(st.next_event);
-            if w.last_seq.map_or(0, |l| l.wrapping_add(1)) < w.named {
+            if w.next_seq() < w.named {
                 self.note_gap(now_us, i);
             }
         }
@@ -717,7 +724,7 @@ impl<'d> Judge<'d> {
             }
         };
         let w = &mut self.cars[i];
-        let next = w.last_seq.map_or(0, |l| l.wrapping_add(1));
+        let next = w.next_seq();
         if w.boot != Some(ev.boot) || ev.seq < next || w.early.contains_key(&ev.seq) {
             // An earlier process's, or a replay (or a copy of one said
             // again).
@@ -736,7 +743,7 @@ impl<'d> Judge<'d> {
         // The events it held that now follow.
         self.take_held(now_us, i);
         let w = &mut self.cars[i];
-        if w.early.is_empty() && w.last_seq.map_or(0, |l| l.wrapping_add(1)) >= w.named {
+        if w.early.is_empty() && w.next_seq() >= w.named {
             w.gap = None;
         }
     }
@@ -754,7 +761,7 @@ impl<'d> Judge<'d> {
     fn ask_again(&mut self, now_us: u64, i: usize) {
         let d = self.d;
         let w = &mut self.cars[i];
-        let from = w.last_seq.map_or(0, |l| l.wrapping_add(1));
+        let from = w.next_seq();
         if let Some((_, asked)) = &mut w.gap {
             *asked = now_us;
         }
@@ -774,7 +781,7 @@ impl<'d> Judge<'d> {
             let Some((since, asked)) = self.cars[i].gap else { continue };
             if now_us.saturating_sub(since) >= patience {
                 let w = &mut self.cars[i];
-                let from = w.last_seq.map_or(0, |l| l.wrapping_add(1));
+                let from = w.next_seq();
                 let to = w.early.keys().next().copied().unwrap_or(w.named).max(from);
                 w.gap = None;
                 w.last_seq = to.checked_sub(1).or(w.last_seq);
@@ -799,7 +806,7 @@ impl<'d> Judge<'d> {
     fn take_held(&mut self, now_us: u64, i: usize) {
         while self.taking_events() {
             let w = &mut self.cars[i];
-            let next = w.last_seq.map_or(0, |l| l.wrapping_add(1));
+            let next = w.next_seq();
             let Some(ev) = w.early.remove(&next) else { break };
             self.take_event(now_us, i, ev);
         }
@@ -1177,9 +1184,10 @@ impl<'d> Judge<'d> {
             .pending
             .iter()
             .take_while(|s| {
-                (everyone_done && !gaps)
-                    || (s.at_us.saturating_add(hold) <= now_us && !gaps && self.owners_caught_up(s))
-                    || (s.at_us.saturating_add(patience) <= now_us && !gaps)
+                !gaps
+                    && (everyone_done
+                        || (s.at_us.saturating_add(hold) <= now_us && self.owners_caught_up(s))
+                        || s.at_us.saturating_add(patience) <= now_us)
             })
             .count();
         for s in self.pending.drain(..ripe).collect::<Vec<_>>() {
