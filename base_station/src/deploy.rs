@@ -232,14 +232,23 @@ pub fn monitor(
         // carries what its sender heard, so a few are enough, and passing
         // every frame on to every car is a frame per car pair per
         // broadcast, which a team of 24 at one meeting on two cores did
-        // not keep up with.
-        let stuck = judge.stuck_meetings();
-        relayed_at.retain(|k, _| stuck.contains(k));
+        // not keep up with. Only frames tagged with this run's team key
+        // are passed on: a stranger's would take a genuine frame's turn.
+        let mut stuck: Option<Vec<String>> = None;
         while let Ok(Some(s)) = sync.try_recv() {
+            let stuck = stuck.get_or_insert_with(|| {
+                let now = judge.stuck_meetings();
+                relayed_at.retain(|k, _| now.contains(k));
+                now
+            });
             let key = s.key_expr().as_str();
             if !stuck.iter().any(|k| k == key)
                 || relayed_at.get(key).is_some_and(|t| t.elapsed() < RELAY_EVERY)
             {
+                continue;
+            }
+            let bytes = s.payload().to_bytes();
+            if auth::open_tagged(&bytes, &d.team_key()).is_err() {
                 continue;
             }
             if let Some(relayed) = keys.relayed(key) {

@@ -465,6 +465,12 @@ mod test {
         let k = Keys::new("rule-city").unwrap();
         assert_eq!(k.table("C1"), "rule/rule-city/car/C1/table");
         assert_eq!(k.sync("H1", 0), "rule/rule-city/sync/H1/0");
+        let passed_on = k.relayed(&k.sync("H1", 0)).unwrap();
+        assert_eq!(passed_on, "rule/rule-city/sync/H1/0/via-station");
+        assert!(passed_on.starts_with(k.every_sync().trim_end_matches("**")));
+        assert_eq!(k.relayed(&passed_on), None, "not passed on twice");
+        assert_eq!(k.relayed("rule/rule-city/control"), None);
+        assert_eq!(k.relayed("rule/other/sync/H1/0"), None);
         assert_eq!(k.every_car("status"), "rule/rule-city/car/*/status");
         assert_eq!(k.car_of("rule/rule-city/car/C2/alive"), Some("C2"));
         assert_eq!(k.car_of("rule/other/car/C2/alive"), None);
