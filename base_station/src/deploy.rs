@@ -123,9 +123,9 @@ fn hello(
 
 /// Flashes robot `robot`'s table, with a resume point for a car that
 /// restarted mid-run: asks the car process for its boot key (a signed
-/// hello), then sends the signed flash with the run's team key sealed for
-/// that process. Only an acceptance tagged with the car key (which proves
-/// the car opened the team key) counts.
+/// hello, answered under the robot's identity key), then sends that
+/// process the signed flash. Only an acceptance the robot signed for this
+/// flash counts.
 ///
 /// # Errors
 /// A zenoh failure.
@@ -141,14 +141,11 @@ pub fn flash_one(
         Ok(boot) => boot,
         Err(outcome) => return Ok(outcome),
     };
-    let payload = match d.flash_request(robot, &boot, resume, &sim_hal::net::random_key()?) {
-        Ok(p) => p,
-        Err(outcome) => return Ok(outcome),
-    };
-    let Some(replies) = ask(d, session, robot, payload, timeout, t0)? else {
+    let payload = d.flash_request(robot, &boot, resume);
+    let Some(replies) = ask(d, session, robot, payload.clone(), timeout, t0)? else {
         return Ok(FlashOutcome::Timeout);
     };
-    Ok(d.flash_answer(robot, &boot, &replies, t0.elapsed()))
+    Ok(d.flash_answer(robot, &boot, &payload, &replies, t0.elapsed()))
 }
 
 /// Flashes every car but those `gone` marks (lost for good, in a replan):
@@ -183,7 +180,8 @@ pub fn flash_team(
 /// change to `out`, checks the word and the safety of every shared service
 /// as they arrive, tells a frozen car from a restarted one, re-flashes a
 /// restarted car, and ends with a verdict naming the car and event it
-/// rests on. Only frames tagged with the run's car keys are believed.
+/// rests on. Only frames a car signed with its identity key are believed,
+/// as that car's.
 ///
 /// # Errors
 /// A zenoh failure, or a team that is not on the network or not flashed
@@ -215,7 +213,7 @@ pub fn monitor(
     let requests =
         session.declare_subscriber(keys.station()).wait().map_err(zerr("station subscriber"))?;
     // The cars' wait-and-leave frames, passed on unchanged (they are
-    // tagged with the team key): a car whose link to a peer dropped still
+    // signed by their senders): a car whose link to a peer dropped still
     // hears it through the station.
     let sync = session
         .declare_subscriber(keys.every_sync())
@@ -232,7 +230,7 @@ pub fn monitor(
         // carries what its sender heard, so a few are enough, and passing
         // every frame on to every car is a frame per car pair per
         // broadcast, which a team of 24 at one meeting on two cores did
-        // not keep up with. Only frames tagged with this run's team key
+        // not keep up with. Only frames their sender signed for this run
         // are passed on: a stranger's would take a genuine frame's turn.
         let mut stuck: Option<Vec<String>> = None;
         while let Ok(Some(s)) = sync.try_recv() {
@@ -247,8 +245,7 @@ pub fn monitor(
             {
                 continue;
             }
-            let bytes = s.payload().to_bytes();
-            if auth::open_tagged(&bytes, &d.team_key()).is_err() {
+            if !d.sync_is_signed(&s.payload().to_bytes()) {
                 continue;
             }
             if let Some(relayed) = keys.relayed(key) {
@@ -331,8 +328,8 @@ pub fn monitor(
 }
 
 /// Asks the running station to give the robots `drop` up and replan: learns
-/// the run and the plan from a car's status that the run's car key tagged
-/// (only the station's key derives it), then puts the signed request on
+/// the run and the plan from a running car's status that its robot signed,
+/// then puts the signed request on
 /// the station's key a few times (a put can precede the station's
 /// subscriber). The run and plan asked about.
 ///
@@ -371,7 +368,7 @@ pub fn ask_replan(
         {
             continue;
         }
-        if let Some((_, _, run, _)) = d.tagged(&bytes, st.plan) {
+        if let Some((_, _, run, _)) = d.signed_by_car(&bytes) {
             break (run, st.plan);
         }
     };

@@ -1,6 +1,6 @@
 //! A deployment, without the network: the compiled mission and tables,
 //! the station's keys and the messages it signs and checks (hellos,
-//! flashes and their answers, the cars' tagged frames), and the station's
+//! flashes and their answers, the cars' signed frames), and the station's
 //! judge of a run (`judge`, sans-IO). `crate::deploy` (feature `zenoh`)
 //! carries all of it over zenoh; tests and model checks drive it directly.
 
@@ -8,13 +8,14 @@ use std::cell::Cell;
 use std::path::Path;
 use std::time::Duration;
 
-use shared_proto::auth::{self, StationKey, TeamKey};
+use shared_proto::auth::{self, CarPublic, Context, StationKey};
 use shared_proto::deploy::{Body, Envelope, FlashReply, Refusal, Resume};
 use shared_proto::table::{Step, StrategyTable};
 use sim_hal::node::Keys;
 
 use crate::automata::regex::Ast;
 use crate::diagnostic::{InputError, read_text};
+use crate::keys::{Credentials, Enrolled};
 use crate::mission::Mission;
 use crate::synthesis::strategy::{mission_file_hash, plan_hash};
 use crate::task::Task;
@@ -49,6 +50,12 @@ pub struct Deployment {
     pub keys: Keys,
     /// The station's signing key.
     pub station: StationKey,
+    /// The robots enrolled with the station (kept for the deployments of
+    /// replans).
+    pub enrolled: Enrolled,
+    /// Each robot's public identity key, in robot order: a car's frames
+    /// are believed under its own key only.
+    pub identities: Vec<CarPublic>,
     /// The run: fresh for each flash of the team (`flash_team` draws it); a
     /// separate `monitor` learns it from the cars' authenticated status.
     pub run: Cell<u64>,
@@ -66,7 +73,7 @@ impl Deployment {
         mission_path: &Path,
         task_path: &Path,
         logic: crate::task::Logic,
-        station: StationKey,
+        creds: Credentials,
     ) -> Result<Self, InputError> {
         let mission = Mission::load(mission_path)?;
         let task_src = read_text(task_path)?;
@@ -77,7 +84,7 @@ impl Deployment {
             let bytes = crate::diagnostic::read_capped(&path)?;
             tables.push(bytes);
         }
-        Self::new(mission, &task, tables, outdir, station)
+        Self::new(mission, &task, tables, outdir, creds)
     }
 
     /// A deployment of tables already in memory (`deploy` after `compile`).
@@ -89,8 +96,9 @@ impl Deployment {
         task: &Task,
         tables: Vec<Vec<u8>>,
         origin: &Path,
-        station: StationKey,
+        creds: Credentials,
     ) -> Result<Self, InputError> {
+        let identities = creds.enrolled.of(&mission)?;
         let plan = plan_hash(&mission.source, &task.source);
         let mut steps = Vec::new();
         for (i, (r, bytes)) in mission.robots.iter().zip(&tables).enumerate() {
@@ -117,7 +125,9 @@ impl Deployment {
             steps,
             plan,
             keys,
-            station,
+            station: creds.station,
+            enrolled: creds.enrolled,
+            identities,
             run: Cell::new(0),
         })
     }
@@ -131,20 +141,17 @@ impl Deployment {
         auth::signed(&self.envelope(body), &self.station)
     }
 
-    /// The team key of the run.
-    pub fn team_key(&self) -> TeamKey {
-        self.station.team_key(self.run.get(), self.plan)
+    /// The credentials the deployment was made with (for the deployment
+    /// of a replan).
+    fn credentials(&self) -> Credentials {
+        Credentials { station: self.station.clone(), enrolled: self.enrolled.clone() }
     }
 
-    /// The key of robot `robot`'s car process of boot `boot` in the run.
-    pub(crate) fn car_key(&self, robot: usize, boot: u64) -> TeamKey {
-        self.team_key().car_key(robot as u8, boot)
-    }
-
-    /// What a car's tagged frame (status, event) says, before its tag is
-    /// checked: the message, and the robot, run and boot id it claims.
+    /// What a car's signed frame (status, event) says, before its
+    /// signature is checked: the message, and the robot, run and boot id
+    /// it claims.
     pub(crate) fn claimed<'b>(&self, bytes: &'b [u8]) -> Option<(Envelope<'b>, u8, u64, u64)> {
-        let inner = bytes.get(..bytes.len().checked_sub(auth::TAG_LEN)?)?;
+        let (inner, _) = auth::split(bytes).ok()?;
         let env = Envelope::decode(inner, self.mission_file).ok()?;
         let (who, run, boot) = match env.body {
             Body::Status(st) => (st.robot, st.run, st.boot),
@@ -154,30 +161,44 @@ impl Deployment {
         Some((env, who, run, boot))
     }
 
-    /// A car's frame (status, event) of robot `robot`, if it is tagged with
-    /// that car's key in run `run`: the message, else `None`.
+    /// A car's frame (status, event) of robot `robot`, if that robot
+    /// signed it, of run `run`: the message, else `None`.
     pub(crate) fn car_message_of<'b>(
         &self,
         run: u64,
         robot: usize,
         bytes: &'b [u8],
     ) -> Option<Envelope<'b>> {
-        let (env, who, claimed_run, _) = self.tagged(bytes, self.plan)?;
+        let (env, who, claimed_run, _) = self.signed_by_car(bytes)?;
         (usize::from(who) == robot && claimed_run == run).then_some(env)
     }
 
-    /// A car's frame (status, event), if it is tagged with the car key of
-    /// the robot, run and boot id it claims, in a run of `plan`: the
-    /// message and those claims.
-    pub(crate) fn tagged<'b>(
+    /// A car's frame (status, event), if the robot it claims to be from
+    /// signed it: the message and its claims (robot, run, boot id).
+    pub(crate) fn signed_by_car<'b>(
         &self,
         bytes: &'b [u8],
-        plan: u64,
     ) -> Option<(Envelope<'b>, u8, u64, u64)> {
         let (env, who, run, boot) = self.claimed(bytes)?;
-        let key = self.station.team_key(run, plan).car_key(who, boot);
-        auth::open_tagged(bytes, &key).ok()?;
+        let key = self.identities.get(usize::from(who))?;
+        auth::open_car_signed(bytes, key, Context::Report).ok()?;
         Some((env, who, run, boot))
+    }
+
+    /// A wait-and-leave frame of this run, if the owner it names as its
+    /// sender signed it (the station passes on such frames only).
+    pub fn sync_is_signed(&self, bytes: &[u8]) -> bool {
+        let Some(sender) = auth::split(bytes)
+            .ok()
+            .and_then(|(frame, _)| shared_proto::sync::SyncMessage::decode(frame).ok())
+            .filter(|m| m.mission == self.plan)
+            .map(|m| usize::from(m.sender))
+        else {
+            return false;
+        };
+        self.identities.get(sender).is_some_and(|key| {
+            auth::open_car_signed(bytes, key, Context::Sync { run: self.run.get() }).is_ok()
+        })
     }
 
     /// [`Deployment::car_message_of`] in the deployment's run.
@@ -230,6 +251,9 @@ pub enum FlashOutcome {
     Missing,
     /// It did not answer in time.
     Timeout,
+    /// This many answers came, none signed by the robot's identity key
+    /// (an impostor, or a car started with another robot's key).
+    Unproven(usize),
     /// At least this many car processes run as this robot: they answered,
     /// or the car refused because it sees another of its name. The team is
     /// not started.
@@ -251,17 +275,19 @@ impl Deployment {
         self.signed(Body::Replan(stamp, shared_proto::deploy::ReplanRequest { plan, drop }))
     }
 
-    /// A car process's setup for robot `robot` of this deployment, with
+    /// A car process's setup for robot `robot` of this deployment, signing
+    /// with `identity` (the robot's enrolled key), with
     /// `rule-car`'s timings (a service of 2 s, broadcasts every 200 ms, an
     /// 8 s linger, a 5 s fence), a 2 ms loop, one plan and no limits: the
     /// car that the sans-IO tests run.
-    pub fn car_config(&self, robot: usize) -> sim_hal::node::CarConfig {
+    pub fn car_config(&self, robot: usize, identity: auth::CarKey) -> sim_hal::node::CarConfig {
         use std::time::Duration as Wall;
         sim_hal::node::CarConfig {
             name: self.mission.robots[robot].name.clone(),
             robot: robot as u8,
             mission: self.mission_file,
             station: self.station.public(),
+            identity,
             keys: self.keys.clone(),
             world: crate::simulation::city_spec(&self.mission),
             speed: 0.25,
@@ -288,8 +314,10 @@ impl Deployment {
     }
 
     /// What the answers to a hello on robot `robot`'s table key say: the
-    /// boot key of the one car process that answered, or why there is none
-    /// (no answer, several, a refusal, another robot).
+    /// boot key of the one car process that answered with the robot's
+    /// signature, or why there is none (no answer, several, a refusal,
+    /// another robot). An answer the robot did not sign is no answer: an
+    /// impostor on the network neither gets a flash nor hides the car.
     ///
     /// # Errors
     /// As said, as the flash's outcome.
@@ -298,10 +326,21 @@ impl Deployment {
         robot: usize,
         answers: &[Vec<u8>],
     ) -> Result<[u8; 32], FlashOutcome> {
-        if answers.len() > 1 {
-            return Err(FlashOutcome::Duplicate(answers.len()));
+        let key = self.identities.get(robot);
+        let signed: Vec<&[u8]> = answers
+            .iter()
+            .filter_map(|a| key.and_then(|k| auth::open_car_signed(a, k, Context::Hello).ok()))
+            .collect();
+        if signed.len() > 1 {
+            return Err(FlashOutcome::Duplicate(signed.len()));
         }
-        let Some(answer) = answers.first() else { return Err(FlashOutcome::Timeout) };
+        let Some(answer) = signed.first() else {
+            return Err(if answers.is_empty() {
+                FlashOutcome::Timeout
+            } else {
+                FlashOutcome::Unproven(answers.len())
+            });
+        };
         match Envelope::decode(answer, self.mission_file) {
             Ok(Envelope { body: Body::HelloReply(h), .. }) if usize::from(h.robot) == robot => {
                 Ok(h.boot)
@@ -319,77 +358,66 @@ impl Deployment {
 
     /// The signed flash of robot `robot`'s table (with a resume point for
     /// a car that restarted mid-run) for the car process of boot key
-    /// `boot`, the run's team key sealed to it with `ephemeral` (a fresh
-    /// X25519 secret).
-    ///
-    /// # Errors
-    /// A boot key that is not a usable key (as the flash's outcome).
-    pub fn flash_request(
-        &self,
-        robot: usize,
-        boot: &[u8; 32],
-        resume: Option<Resume>,
-        ephemeral: &[u8; 32],
-    ) -> Result<Vec<u8>, FlashOutcome> {
-        let run = self.run.get();
-        let Some(sealed) = auth::seal(ephemeral, boot, run, robot as u8, &self.team_key()) else {
-            return Err(FlashOutcome::Refused("its boot key is not a usable key".into()));
-        };
-        Ok(self.signed(Body::Flash {
+    /// `boot`, with the team's identity keys.
+    pub fn flash_request(&self, robot: usize, boot: &[u8; 32], resume: Option<Resume>) -> Vec<u8> {
+        let identities: Vec<u8> = self.identities.iter().flat_map(|k| k.to_bytes()).collect();
+        self.signed(Body::Flash {
             robot: robot as u8,
-            run,
+            run: self.run.get(),
             boot: *boot,
-            station_key: auth::public_of(ephemeral),
-            sealed,
             resume,
             table: &self.tables[robot],
-        }))
+            identities: &identities,
+        })
     }
 
-    /// What the answers to a flash of robot `robot`'s process of boot key
-    /// `boot` say. Only an acceptance tagged with that process's car key
-    /// (which proves it opened the team key) counts.
+    /// What the answers to the flash `request` of robot `robot`'s process
+    /// of boot key `boot` say. Only an answer the robot signed for this
+    /// very flash counts; several such answers are several processes of
+    /// one name.
     pub fn flash_answer(
         &self,
         robot: usize,
         boot: &[u8; 32],
+        request: &[u8],
         answers: &[Vec<u8>],
         elapsed: Duration,
     ) -> FlashOutcome {
-        if answers.len() > 1 {
-            return FlashOutcome::Duplicate(answers.len());
+        let Ok((_, flash_sig)) = auth::split(request) else {
+            return FlashOutcome::Refused("the flash is not signed".into());
+        };
+        let key = self.identities.get(robot);
+        let signed: Vec<&[u8]> = answers
+            .iter()
+            .filter_map(|a| {
+                key.and_then(|k| auth::open_car_signed(a, k, Context::Flash(flash_sig)).ok())
+            })
+            .collect();
+        if signed.len() > 1 {
+            return FlashOutcome::Duplicate(signed.len());
         }
-        let Some(bytes) = answers.first() else { return FlashOutcome::Timeout };
-        let car = self.car_key(robot, auth::boot_id(boot));
-        // Refusals come plain (the car may have no key); an acceptance tagged.
-        if let Ok(inner) = auth::open_tagged(bytes, &car) {
-            return match Envelope::decode(inner, self.mission_file) {
-                Ok(Envelope {
-                    body: Body::FlashReply(FlashReply::Accepted { plan, steps }),
-                    ..
-                }) if plan == self.plan => {
-                    FlashOutcome::Accepted { steps, elapsed, boot: auth::boot_id(boot) }
-                }
-                Ok(Envelope {
-                    body: Body::FlashReply(FlashReply::Accepted { plan, .. }), ..
-                }) => FlashOutcome::Refused(format!("it loaded another plan ({plan:016x})")),
-                _ => FlashOutcome::Refused(
-                    "it answered with something else than a flash reply".into(),
-                ),
+        let Some(inner) = signed.first() else {
+            return if answers.is_empty() {
+                FlashOutcome::Timeout
+            } else {
+                FlashOutcome::Unproven(answers.len())
             };
-        }
-        match Envelope::decode(bytes, self.mission_file) {
+        };
+        match Envelope::decode(inner, self.mission_file) {
+            Ok(Envelope { body: Body::FlashReply(FlashReply::Accepted { plan, steps }), .. })
+                if plan == self.plan =>
+            {
+                FlashOutcome::Accepted { steps, elapsed, boot: auth::boot_id(boot) }
+            }
+            Ok(Envelope { body: Body::FlashReply(FlashReply::Accepted { plan, .. }), .. }) => {
+                FlashOutcome::Refused(format!("it loaded another plan ({plan:016x})"))
+            }
             Ok(Envelope {
                 body: Body::FlashReply(FlashReply::Refused(Refusal::DuplicateName)),
                 ..
             }) => FlashOutcome::Duplicate(2),
             Ok(Envelope { body: Body::FlashReply(FlashReply::Refused(r)), .. }) => {
                 FlashOutcome::Refused(r.to_string())
-            }
-            Ok(Envelope { body: Body::FlashReply(FlashReply::Accepted { .. }), .. }) => {
-                FlashOutcome::Refused(
-                    "its acceptance is not tagged with its key (an impostor?)".into(),
-                )
             }
             Ok(_) => {
                 FlashOutcome::Refused("it answered with something else than a flash reply".into())
@@ -470,7 +498,7 @@ impl Deployment {
                     &res.task,
                     tables,
                     &origin,
-                    self.station.clone(),
+                    self.credentials(),
                 )
                 .map_err(|e| e.to_string())?;
                 Ok(NextRun::Plans { deployment, line })
@@ -478,7 +506,7 @@ impl Deployment {
             _ => {
                 let why = rp.synthesis.reason.clone().unwrap_or_else(|| "no plan".into());
                 let (m, t, tables) = park(&self.mission, progress).map_err(|e| e.to_string())?;
-                let deployment = Deployment::new(m, &t, tables, &origin, self.station.clone())
+                let deployment = Deployment::new(m, &t, tables, &origin, self.credentials())
                     .map_err(|e| e.to_string())?;
                 Ok(NextRun::Park { deployment, why })
             }

@@ -113,12 +113,17 @@ fn needs_a_target_and_a_firmware() {
         // Over the network, with no car running: the cars are named.
         let k = rule_station(&["keygen", "--out", dir.to_str().unwrap()]);
         assert!(k.status.success(), "{}", stderr(&k));
-        let key = dir.join("station.key");
+        let mission = dir.join("mission.toml");
+        let e = rule_station(&["enroll", mission.to_str().unwrap(), "--out", dir.to_str().unwrap()]);
+        assert!(e.status.success(), "{}", stderr(&e));
+        let (key, robots) = (dir.join("station.key"), dir.join("robots.pub"));
         let o = rule_station(&[
             "flash",
             out.to_str().unwrap(),
             "--key",
             key.to_str().unwrap(),
+            "--robots",
+            robots.to_str().unwrap(),
             "--wait",
             "0.3",
             "--listen",

@@ -24,18 +24,21 @@ const STATION: &str = env!("CARGO_BIN_EXE_rule-station");
 const CAR: &str = env!("CARGO_BIN_EXE_rule-car");
 
 /// A copy of `examples/<name>` in a fresh directory (each test writes its
-/// own out/), with a station key pair (station.key and station.pub, where
-/// the station and the cars look by default).
+/// own out/), with a station key pair (station.key and station.pub) and
+/// the robots enrolled (robots.pub and robots/NAME.key), where the station
+/// and the cars look by default.
 fn example(name: &str) -> Dir {
     let dir = Dir(scratch_example("deploy", name, name));
     keygen(dir.path());
     dir
 }
 
-/// `rule-station keygen` in `dir`.
+/// `rule-station keygen` and `rule-station enroll mission.toml` in `dir`.
 fn keygen(dir: &Path) {
-    let o = Command::new(STATION).current_dir(dir).arg("keygen").output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for args in [&["keygen"][..], &["enroll", "mission.toml"]] {
+        let o = Command::new(STATION).current_dir(dir).args(args).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
 }
 
 fn car(dir: &Path, name: &str, port: u16) -> Proc {
@@ -965,8 +968,13 @@ fn ask_raw(session: &zenoh::Session, key: &str, payload: Vec<u8>) -> Vec<u8> {
     reply.result().expect("an error reply").payload().to_bytes().into_owned()
 }
 
+/// The message of a car's answer (every answer is signed by its robot).
+fn answer(bytes: &[u8]) -> &[u8] {
+    auth::split(bytes).expect("a signed answer").0
+}
+
 fn ask(session: &zenoh::Session, key: &str, payload: Vec<u8>, mission: u64) -> FlashReply {
-    match Envelope::decode(&ask_raw(session, key, payload), mission).unwrap().body {
+    match Envelope::decode(answer(&ask_raw(session, key, payload)), mission).unwrap().body {
         Body::FlashReply(r) => r,
         other => panic!("not a flash reply: {other:?}"),
     }
@@ -996,33 +1004,25 @@ fn a_car_refuses_unsigned_replayed_malformed_foreign_and_corrupt_flashes() {
     compile(dir.path());
     let table = std::fs::read(dir.path().join("out/C1.strat")).unwrap();
     let hello = ask_raw(&session, key, sign(Envelope { mission, body: Body::Hello }));
-    let Body::HelloReply(h) = Envelope::decode(&hello, mission).unwrap().body else {
+    let enrolled = rule_station::keys::Enrolled::load(&dir.path().join("robots.pub")).unwrap();
+    let m = rule_station::mission::Mission::load(&dir.path().join("mission.toml")).unwrap();
+    let keys = enrolled.of(&m).unwrap();
+    let c1 = keys[0];
+    let Body::HelloReply(h) = Envelope::decode(
+        auth::open_car_signed(&hello, &c1, auth::Context::Hello).expect("signed by C1"),
+        mission,
+    )
+    .unwrap()
+    .body
+    else {
         panic!("no hello reply")
     };
     assert_eq!(h.robot, 0);
-    let team = station.team_key(7, 0);
-    let eph = [9u8; 32];
-    fn flash_of<'t>(
-        mission: u64,
-        eph: &[u8; 32],
-        team: &auth::TeamKey,
-        boot: [u8; 32],
-        table: &'t [u8],
-    ) -> Envelope<'t> {
-        Envelope {
-            mission,
-            body: Body::Flash {
-                robot: 0,
-                run: 7,
-                boot,
-                station_key: auth::public_of(eph),
-                sealed: auth::seal(eph, &boot, 7, 0, team).unwrap(),
-                resume: None,
-                table,
-            },
-        }
-    }
-    let flash = |boot: [u8; 32], table: &'static [u8]| flash_of(mission, &eph, &team, boot, table);
+    let identities: &'static [u8] = keys.iter().flat_map(|k| k.to_bytes()).collect::<Vec<u8>>().leak();
+    let flash = |boot: [u8; 32], table: &'static [u8]| Envelope {
+        mission,
+        body: Body::Flash { robot: 0, run: 7, boot, resume: None, table, identities },
+    };
     let table: &'static [u8] = table.leak();
     let good = flash(h.boot, table);
     assert_eq!(
@@ -1037,7 +1037,7 @@ fn a_car_refuses_unsigned_replayed_malformed_foreign_and_corrupt_flashes() {
         "signed by another station"
     );
     // Signed, but for another process of C1 (a recording of an earlier flash).
-    let other_boot = auth::public_of(&[5; 32]);
+    let other_boot = [5; 32];
     assert_eq!(
         ask(&session, key, sign(flash(other_boot, table)), mission),
         FlashReply::Refused(Refusal::NotThisProcess)
@@ -1067,12 +1067,11 @@ fn a_car_refuses_unsigned_replayed_malformed_foreign_and_corrupt_flashes() {
     let bad_resume = Envelope {
         mission,
         body: match flash(h.boot, table).body {
-            Body::Flash { robot, run, boot, station_key, sealed, table, .. } => Body::Flash {
+            Body::Flash { robot, run, boot, table, identities, .. } => Body::Flash {
                 robot,
                 run,
                 boot,
-                station_key,
-                sealed,
+                identities,
                 resume: Some(shared_proto::deploy::Resume {
                     step: 3,
                     vertex: 0,
@@ -1090,16 +1089,25 @@ fn a_car_refuses_unsigned_replayed_malformed_foreign_and_corrupt_flashes() {
         ask(&session, key, sign(bad_resume), mission),
         FlashReply::Refused(Refusal::BadResume)
     );
-    // The good one, signed: accepted, tagged with the car key.
-    let bytes = ask_raw(&session, key, sign(flash(h.boot, table)));
-    let car_key = team.car_key(0, auth::boot_id(&h.boot));
-    let inner = auth::open_tagged(&bytes, &car_key).expect("a tagged acceptance");
+    // Identity keys that do not name C1's own at its index.
+    let mut swapped = flash(h.boot, table);
+    let other_ids: &'static [u8] = keys.iter().rev().flat_map(|k| k.to_bytes()).collect::<Vec<u8>>().leak();
+    if let Body::Flash { identities, .. } = &mut swapped.body {
+        *identities = other_ids;
+    }
+    assert_eq!(ask(&session, key, sign(swapped), mission), FlashReply::Refused(Refusal::Identities));
+    // The good one, signed: accepted, signed by C1 for this very flash.
+    let request = sign(flash(h.boot, table));
+    let bytes = ask_raw(&session, key, request.clone());
+    let (_, flash_sig) = auth::split(&request).unwrap();
+    let inner = auth::open_car_signed(&bytes, &c1, auth::Context::Flash(flash_sig))
+        .expect("an acceptance signed by C1 for this flash");
     assert!(matches!(
         Envelope::decode(inner, mission).unwrap().body,
         Body::FlashReply(FlashReply::Accepted { .. })
     ));
     let log = procs.0.remove(0).kill_for_log();
-    assert_eq!(log.matches("refused a flash").count(), 8, "{log}");
+    assert_eq!(log.matches("refused a flash").count(), 9, "{log}");
     assert_eq!(log.matches("flashed: plan").count(), 1, "{log}");
     assert!(log.contains("dropped") && log.contains("unauthenticated frame"), "{log}");
 }

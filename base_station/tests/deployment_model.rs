@@ -49,7 +49,7 @@ use explore::{Model, Report, explore};
 use rule_station::deployment::{Deployment, Input, Judge, MonitorOptions, Output, Verdict};
 use rule_station::mission::Mission;
 use rule_station::task::Task;
-use shared_proto::auth::{self, StationKey};
+use shared_proto::auth;
 use shared_proto::deploy::{Body, Control, Envelope, Phase, Stamp};
 use shared_proto::table::{Action, PeerSet, Step};
 use sim_hal::car::Report as Said;
@@ -77,8 +77,8 @@ fn deployment(task: &str, station: [u8; 32]) -> Deployment {
     let task = Task::parse(&path, task.to_owned(), &mission.alphabet).unwrap();
     let s = rule_station::synthesis::synthesize(&mission, &task, &Default::default()).unwrap();
     let tables = s.robots.iter().map(|p| p.table.clone()).collect();
-    let d =
-        Deployment::new(mission, &task, tables, &dir, StationKey::from_secret(station)).unwrap();
+    let creds = common::credentials(&mission, station);
+    let d = Deployment::new(mission, &task, tables, &dir, creds).unwrap();
     d.run.set(RUN);
     d
 }
@@ -373,10 +373,7 @@ impl<'m> DeployModel<'m> {
             Ok(b) => b,
             Err(o) => return o,
         };
-        let req = match self.d.flash_request(r, &boot, resume, &[0x42; 32]) {
-            Ok(f) => f,
-            Err(o) => return o,
-        };
+        let req = self.d.flash_request(r, &boot, resume);
         if self.s.faults.attack > 0 {
             w.heard.push(req.clone());
         }
@@ -387,7 +384,7 @@ impl<'m> DeployModel<'m> {
             replies.push(p.node.on_query(t, &req, ups > 1, running));
         }
         Self::collect(w);
-        self.d.flash_answer(r, &boot, &replies, Duration::ZERO)
+        self.d.flash_answer(r, &boot, &req, &replies, Duration::ZERO)
     }
 
     /// Carries out what the judge says, until it says nothing more.
@@ -668,9 +665,7 @@ impl<'m> DeployModel<'m> {
                     None,
                 );
                 let boot = self.rogue.hello_answer(w.procs[p].robot, &[answer]).ok()?;
-                let f =
-                    self.rogue.flash_request(w.procs[p].robot, &boot, None, &[0x66; 32]).ok()?;
-                Some((true, f))
+                Some((true, self.rogue.flash_request(w.procs[p].robot, &boot, None)))
             }
             1 => {
                 let start = Control::Start {

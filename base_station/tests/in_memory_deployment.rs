@@ -17,7 +17,6 @@ use rand_chacha::rand_core::{RngCore, SeedableRng};
 use rule_station::deployment::{Deployment, Input, Judge, MonitorOptions, MonitorReport, Output};
 use rule_station::mission::Mission;
 use rule_station::task::Task;
-use shared_proto::auth::StationKey;
 use shared_proto::deploy::Phase;
 use sim_hal::node::{CarConfig, CarNode, Idle, NodeOutput, Plan, PlanRun};
 
@@ -38,8 +37,8 @@ fn deployment_of(example: &str, task: &str) -> Deployment {
     let task = Task::for_mission(&path, Task::read(&path).unwrap(), &mission).unwrap();
     let s = rule_station::synthesis::synthesize(&mission, &task, &Default::default()).unwrap();
     let tables = s.robots.iter().map(|p| p.table.clone()).collect();
-    let d =
-        Deployment::new(mission, &task, tables, &dir, StationKey::from_secret([3; 32])).unwrap();
+    let creds = common::credentials(&mission, [3; 32]);
+    let d = Deployment::new(mission, &task, tables, &dir, creds).unwrap();
     d.run.set(0x0b5e_55ed);
     d
 }
@@ -181,14 +180,9 @@ impl<'c> World<'c> {
             Ok(b) => b,
             Err(o) => return o,
         };
-        let mut eph = [0u8; 32];
-        self.rng.fill_bytes(&mut eph);
-        let flash = match self.d.flash_request(i, &boot, resume, &eph) {
-            Ok(f) => f,
-            Err(o) => return o,
-        };
+        let flash = self.d.flash_request(i, &boot, resume);
         let reply = car.node.on_query(now, &flash, false, None);
-        self.d.flash_answer(i, &boot, &[reply], Duration::ZERO)
+        self.d.flash_answer(i, &boot, &flash, &[reply], Duration::ZERO)
     }
 
     /// One pass: every car runs, the bus carries what they said, the
@@ -514,21 +508,49 @@ fn when_the_station_dies_the_cars_finish_on_the_lights_rule() {
 }
 
 #[test]
-fn a_forged_wait_and_leave_frame_is_dropped_and_counted() {
+fn a_wait_and_leave_frame_is_believed_under_its_sender_s_own_key_only() {
+    use shared_proto::auth::{CarKey, Context, car_signed};
+    use shared_proto::sync::SyncMessage;
     let d = deployment("rule_city");
     let cfgs = configs(&d);
     let mut w = World::new(&d, &cfgs, Faults::default(), 5);
-    // Run until car 0 runs its plan, then hand it a frame tagged with a
-    // key of another run.
+    // Run until car 0 runs its plan, then hand it frames of its peer C2
+    // (robot 1) for H1: signed by C1 itself (a stolen car speaking for
+    // another), by a stranger, by C2 for another run, by C2 for another
+    // plan, and not a frame at all; then C2's own.
     while w.cars[0].as_ref().is_none_or(|c| c.run.is_none()) {
         w.pass();
     }
-    let other = StationKey::from_secret([8; 32]).team_key(1, d.plan);
-    let frame = shared_proto::auth::tagged(b"not a sync message", &other);
+    let h1 = d.mission.alphabet.names().iter().position(|n| n == "H1").unwrap() as u16;
+    let msg = |mission| SyncMessage {
+        mission,
+        request: h1,
+        occurrence: 0,
+        sender: 1,
+        present: shared_proto::table::PeerSet(0b11),
+        ready: shared_proto::table::PeerSet(0),
+    };
+    let bytes = |m: SyncMessage| m.encode(&mut [0u8; SyncMessage::MAX_LEN]).unwrap().to_vec();
+    let run = d.run.get();
+    let (c1, c2) = (common::identity(&d.mission, 0), common::identity(&d.mission, 1));
+    let sync = |run| Context::Sync { run };
+    let forged = [
+        car_signed(&bytes(msg(d.plan)), &c1, sync(run)),
+        car_signed(&bytes(msg(d.plan)), &CarKey::from_secret([8; 32]), sync(run)),
+        car_signed(&bytes(msg(d.plan)), &c2, sync(run + 1)),
+        car_signed(&bytes(msg(d.plan)), &c2, Context::Report),
+        car_signed(&bytes(msg(d.plan ^ 1)), &c2, sync(run)),
+        car_signed(b"not a sync message", &c2, sync(run)),
+        bytes(msg(d.plan)),
+    ];
     let car = w.cars[0].as_mut().unwrap();
     let before = car.node.dropped();
-    assert!(car.node.on_sync(w.now, &frame, car.plan.unwrap()).is_none());
-    assert_eq!(car.node.dropped(), before + 1);
+    for f in &forged {
+        assert!(car.node.on_sync(w.now, f, car.plan.unwrap()).is_none(), "{f:?}");
+    }
+    assert_eq!(car.node.dropped(), before + forged.len() as u64);
+    let genuine = car_signed(&bytes(msg(d.plan)), &c2, sync(run));
+    assert_eq!(car.node.on_sync(w.now, &genuine, car.plan.unwrap()), Some(bytes(msg(d.plan))));
     w.run(120);
     assert_eq!(w.report.as_ref().unwrap().verdict, rule_station::deployment::Verdict::Satisfied);
 }
@@ -539,20 +561,36 @@ fn a_car_node_refuses_what_it_must_one_query_at_a_time() {
     let d = deployment("rule_city");
     let cfg = common::car_config(&d, 0);
     let mut node = CarNode::new(&cfg, [5; 32], T0);
-    let refusal = |bytes: &[u8]| match Envelope::decode(bytes, d.mission_file).unwrap().body {
+    // Every answer is signed by the robot; a refusal too.
+    let refusal = |bytes: &[u8]| match Envelope::decode(
+        shared_proto::auth::split(bytes).unwrap().0,
+        d.mission_file,
+    )
+    .unwrap()
+    .body
+    {
         Body::FlashReply(FlashReply::Refused(r)) => r,
         other => panic!("not a refusal: {other:?}"),
     };
-    // A hello answers with the boot key; a flash sealed for another boot
-    // key, or while another process of the name is up, or of another
-    // robot's table, is refused; nothing unsigned is taken.
+    // A hello answers with the boot key, signed by the robot; a flash for
+    // another boot key, or while another process of the name is up, or of
+    // another robot's table, is refused; nothing unsigned is taken.
     let hello = node.on_query(T0, &d.hello_request(), false, None);
-    let boot = d.hello_answer(0, &[hello]).unwrap();
-    let eph = [6; 32];
-    let other_boot = shared_proto::auth::public_of(&[7; 32]);
-    let foreign = d.flash_request(0, &other_boot, None, &eph).unwrap();
+    let boot = d.hello_answer(0, &[hello.clone()]).unwrap();
+    assert_eq!(boot, [5; 32]);
+    // The same answer is no answer for robot 1, nor unsigned.
+    assert!(matches!(
+        d.hello_answer(1, &[hello.clone()]),
+        Err(rule_station::deployment::FlashOutcome::Unproven(1))
+    ));
+    let unsigned_hello = hello[..hello.len() - shared_proto::auth::SIG_LEN].to_vec();
+    assert!(matches!(
+        d.hello_answer(0, &[unsigned_hello, hello.clone()]),
+        Ok(b) if b == [5; 32]
+    ));
+    let foreign = d.flash_request(0, &[7; 32], None);
     assert_eq!(refusal(&node.on_query(T0, &foreign, false, None)), Refusal::NotThisProcess);
-    let good = d.flash_request(0, &boot, None, &eph).unwrap();
+    let good = d.flash_request(0, &boot, None);
     assert_eq!(refusal(&node.on_query(T0, &good, true, None)), Refusal::DuplicateName);
     assert_eq!(
         refusal(&node.on_query(T0, &good, false, Some((9, 3)))),
@@ -562,14 +600,19 @@ fn a_car_node_refuses_what_it_must_one_query_at_a_time() {
     unsigned[10] ^= 1;
     assert_eq!(refusal(&node.on_query(T0, &unsigned, false, None)), Refusal::Unauthenticated);
     assert_eq!(node.dropped(), 1);
-    let wrong = d.flash_request(1, &boot, None, &eph).unwrap();
+    let wrong = d.flash_request(1, &boot, None);
     assert!(matches!(refusal(&node.on_query(T0, &wrong, false, None)), Refusal::WrongRobot { .. }));
     assert_eq!(node.status().phase, Phase::Unflashed);
     // The good flash arms it; a start of another plan, or an unsigned
     // one, does not run it; an abort of its plan disarms it.
     let reply = node.on_query(T0, &good, false, None);
+    // Signed for this flash: as an answer to another flash it is unproven.
     assert!(matches!(
-        d.flash_answer(0, &boot, &[reply], Duration::ZERO),
+        d.flash_answer(0, &boot, &wrong, &[reply.clone()], Duration::ZERO),
+        rule_station::deployment::FlashOutcome::Unproven(1)
+    ));
+    assert!(matches!(
+        d.flash_answer(0, &boot, &good, &[reply], Duration::ZERO),
         rule_station::deployment::FlashOutcome::Accepted { .. }
     ));
     assert_eq!(node.status().phase, Phase::Armed);
@@ -579,7 +622,7 @@ fn a_car_node_refuses_what_it_must_one_query_at_a_time() {
     let mut peer = CarNode::new(&cfg1, [9; 32], T0);
     let hello = peer.on_query(T0, &d.hello_request(), false, None);
     let peer_boot = d.hello_answer(1, &[hello]).unwrap();
-    peer.on_query(T0, &d.flash_request(1, &peer_boot, None, &eph).unwrap(), false, None);
+    peer.on_query(T0, &d.flash_request(1, &peer_boot, None), false, None);
     for (i, n) in [&mut node, &mut peer].into_iter().enumerate() {
         while let Some(o) = n.poll_output() {
             if let NodeOutput::Status(b) = o {
@@ -650,7 +693,7 @@ fn a_start_heard_longer_ago_than_the_fence_is_dropped_and_a_fresh_one_is_taken()
     for (i, n) in nodes.iter_mut().enumerate() {
         let hello = n.on_query(T0, &d.hello_request(), false, None);
         let boot = d.hello_answer(i, &[hello]).unwrap();
-        n.on_query(T0, &d.flash_request(i, &boot, None, &[6; 32]).unwrap(), false, None);
+        n.on_query(T0, &d.flash_request(i, &boot, None), false, None);
         while let Some(o) = n.poll_output() {
             if let NodeOutput::Status(b) = o {
                 j.handle(T0, Input::Status { robot: i, bytes: &b });
@@ -820,7 +863,7 @@ fn only_a_replan_request_the_station_signed_for_this_run_is_taken() {
             &Task { source: d.task_source.clone(), ast: d.task.clone() },
             d.tables.clone(),
             Path::new("."),
-            StationKey::from_secret([9; 32]),
+            common::credentials(&d.mission, [9; 32]),
         )
         .unwrap();
         other.replan_request(d.run.get(), T0 + 1, d.plan, c5)

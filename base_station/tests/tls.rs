@@ -20,13 +20,16 @@ use common::{Dir, Proc, Procs, free_port, scratch_example};
 const STATION: &str = env!("CARGO_BIN_EXE_rule-station");
 const CAR: &str = env!("CARGO_BIN_EXE_rule-car");
 
-/// The paper's example with a station key pair and the team's
-/// certificates in tls/ (and, in other/, those of another authority).
+/// The paper's example with a station key pair, the robots enrolled, and
+/// the team's certificates in tls/ (and, in other/, those of another authority).
 fn example(tag: &str) -> Dir {
     let p = scratch_example("tls", "rule_city", tag);
-    for args in
-        [&["keygen"][..], &["certs", "mission.toml"], &["certs", "mission.toml", "--out", "other"]]
-    {
+    for args in [
+        &["keygen"][..],
+        &["enroll", "mission.toml"],
+        &["certs", "mission.toml"],
+        &["certs", "mission.toml", "--out", "other"],
+    ] {
         let o = Command::new(STATION).current_dir(&p).args(args).output().unwrap();
         assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
     }

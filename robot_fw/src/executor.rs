@@ -642,7 +642,11 @@ impl<'t> Executor<'t> {
             return;
         }
         let before = m.present;
-        m.present = PeerSet((m.present.0 | msg.present.0 | (1 << sender)) & m.owners.0);
+        // Presence is first-hand: a sender vouches for itself alone, so
+        // one owner that lies (a stolen car) cannot make another serve
+        // while a third owner is elsewhere. Readiness is relayed: it only
+        // lets a robot leave.
+        m.present = PeerSet((m.present.0 | (1 << sender)) & m.owners.0);
         m.ready = PeerSet((m.ready.0 | msg.ready.0) & m.owners.0);
         if !msg.ready.contains(sender) {
             m.last_news = now;
@@ -845,7 +849,8 @@ mod test {
         let (buf, n) = table(0);
         let mut e = at_meeting(&buf[..n]);
         e.set_absent(PeerSet(0b010));
-        // Robot 2 relays that everyone is present, robot 1 included.
+        // Robots 1 and 2 are heard, but robot 1 is down (its process gone).
+        send(&mut e, Input::Radio(msg(1, 0b011, 0)), 10_005);
         let out = send(&mut e, Input::Radio(msg(2, 0b111, 0)), 10_010);
         assert!(!out.iter().any(|o| matches!(o, Output::ServiceStart { .. })), "{out:?}");
         let out = send(&mut e, Input::Tick, 10_200);
@@ -1077,11 +1082,16 @@ mod test {
     }
 
     #[test]
-    fn test_meeting_learns_presence_by_relay() {
+    fn test_meeting_takes_presence_first_hand_only() {
         let (buf, n) = table(0);
         let mut e = at_meeting(&buf[..n]);
-        // Robot 1 has heard robot 2: robot 0 need not hear 2 itself.
-        let out = send(&mut e, Input::Radio(msg(1, 0b110, 0)), 10_001);
+        // Robot 1 says it has heard robot 2 (and that 2 is ready): robot 0
+        // believes robot 1 for itself alone, and waits to hear 2.
+        let out = send(&mut e, Input::Radio(msg(1, 0b110, 0b110)), 10_001);
+        assert_eq!(out, [Output::Waiting { request: 1, occurrence: 0, missing: PeerSet(0b100) }]);
+        let out = send(&mut e, Input::Tick, 10_300);
+        assert!(!out.iter().any(|o| matches!(o, Output::ServiceStart { .. })), "{out:?}");
+        let out = send(&mut e, Input::Radio(msg(2, 0b100, 0)), 10_400);
         assert!(out.contains(&Output::ServiceStart { request: 1, occurrence: Some(0) }), "{out:?}");
     }
 
@@ -1127,6 +1137,7 @@ mod test {
     fn serviced(bytes: &[u8]) -> Executor<'_> {
         let mut e = at_meeting(bytes);
         send(&mut e, Input::Radio(msg(1, 0b111, 0b010)), 10_001);
+        send(&mut e, Input::Radio(msg(2, 0b111, 0)), 10_001);
         let out = send(&mut e, Input::Tick, 11_001);
         assert!(out.contains(&Output::ServiceEnd { request: 1 }), "{out:?}");
         assert!(matches!(

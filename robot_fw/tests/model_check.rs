@@ -15,7 +15,7 @@ use model::wait_and_leave::{Act, Faults, Planted, Scenario, WalModel};
 /// explored completely within it; 4 robots are explored up to it
 /// (`RULE_MODEL_STATES` raises it for a longer run).
 fn bound() -> usize {
-    std::env::var("RULE_MODEL_STATES").ok().and_then(|s| s.parse().ok()).unwrap_or(400_000)
+    std::env::var("RULE_MODEL_STATES").ok().and_then(|s| s.parse().ok()).unwrap_or(600_000)
 }
 
 fn check(s: Scenario) -> Report<Act> {

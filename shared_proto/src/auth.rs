@@ -1,45 +1,34 @@
 //! Authentication of deployment messages (`docs/deployment.md`, "Threat
 //! model"): what lets a car act only on its station's word, and lets the
-//! station and the cars believe only the team's reports.
+//! station and the cars believe a car's words only from that car.
 //!
 //! - The **station key** (Ed25519) signs everything the station says:
-//!   flashes, controls and lights. Cars are started with its public half
-//!   and drop every unsigned or badly signed message.
-//! - The **team key** (32 bytes, one per run) tags, with HMAC-SHA256
-//!   truncated to 16 bytes, every wait-and-leave frame of the team. It is
-//!   derived by the station from its secret and the run, and reaches each
-//!   car sealed inside its signed flash: X25519 between a fresh key of the
-//!   station and the car's boot key (made anew by each car process, so an
-//!   old flash never fits a new process), hashed with the run and robot.
-//! - A **car key**, derived from the team key, the robot and the car's boot
-//!   key, tags the car's status, events and flash acceptance: the station
-//!   tells one car's reports from another's and from an earlier process's.
+//!   hellos, flashes, controls and lights. Cars are started with its
+//!   public half and drop every unsigned or badly signed message.
+//! - Each robot has an **identity key** of its own (Ed25519, [`CarKey`]),
+//!   made by `rule-station enroll` and kept on that car alone; the station
+//!   holds every robot's public half ([`CarPublic`]) and hands each car its
+//!   team's in the signed flash. Everything a car says is signed with it:
+//!   its hello answer (which names the car process's boot key), its flash
+//!   answers, status and events, and its wait-and-leave frames. So a frame
+//!   is attributable to one car: no other car, and no outsider, can speak
+//!   for it, whatever keys of the run they hold.
+//!
+//! A car's signature covers a [`Context`] as well as the message: the kind
+//! of frame, and the run (a wait-and-leave frame) or the flash it answers,
+//! so that a frame of one kind or run is never taken for another.
 //!
 //! A frame is the message's bytes (with their CRC) followed by its
-//! signature ([`SIG_LEN`] bytes) or tag ([`TAG_LEN`] bytes). Everything here
-//! is `no_std`, allocation-free and constant-time where it compares secrets.
+//! signature ([`SIG_LEN`] bytes). Everything here is `no_std` and
+//! allocation-free except the helpers that build a frame.
 
 use ed25519_dalek::{Signature, Signer, SigningKey, VerifyingKey};
-use hmac::{Hmac, Mac};
-use sha2::Sha256;
+use sha2::{Digest, Sha256};
 
-/// Bytes of a station signature.
+/// Bytes of a signature.
 pub const SIG_LEN: usize = 64;
-/// Bytes of a team or car tag.
-pub const TAG_LEN: usize = 16;
 /// Bytes of every key.
 pub const KEY_LEN: usize = 32;
-
-type HmacSha256 = Hmac<Sha256>;
-
-fn hmac(key: &[u8], parts: &[&[u8]]) -> [u8; 32] {
-    // HMAC takes keys of any length.
-    let mut m = <HmacSha256 as Mac>::new_from_slice(key).unwrap_or_else(|_| unreachable!());
-    for p in parts {
-        m.update(p);
-    }
-    m.finalize().into_bytes().into()
-}
 
 /// The station's signing key.
 #[derive(Clone)]
@@ -71,16 +60,10 @@ impl StationKey {
     pub fn sign(&self, msg: &[u8]) -> [u8; SIG_LEN] {
         self.0.sign(msg).to_bytes()
     }
+}
 
-    /// The team key of a run of a plan: derived from the secret, so that
-    /// every station process holding the key (`flash`, then `monitor`)
-    /// finds the same one, and nobody else can.
-    pub fn team_key(&self, run: u64, plan: u64) -> TeamKey {
-        TeamKey(hmac(
-            &self.0.to_bytes(),
-            &[b"rule-station team key", &run.to_le_bytes(), &plan.to_le_bytes()],
-        ))
-    }
+fn short(f: &mut core::fmt::Formatter<'_>, what: &str, b: &[u8; KEY_LEN]) -> core::fmt::Result {
+    write!(f, "{what}({:02x}{:02x}{:02x}{:02x}..)", b[0], b[1], b[2], b[3])
 }
 
 /// The station's public key.
@@ -89,8 +72,7 @@ pub struct StationPublic(VerifyingKey);
 
 impl core::fmt::Debug for StationPublic {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        let b = self.0.to_bytes();
-        write!(f, "StationPublic({:02x}{:02x}{:02x}{:02x}..)", b[0], b[1], b[2], b[3])
+        short(f, "StationPublic", &self.0.to_bytes())
     }
 }
 
@@ -113,99 +95,133 @@ impl StationPublic {
     }
 }
 
-/// A symmetric key of the team or of one car.
-#[derive(Clone, PartialEq, Eq)]
-pub struct TeamKey([u8; KEY_LEN]);
+/// What a car's signature is about, besides the message's bytes: a
+/// signature made for one context never verifies in another.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Context<'a> {
+    /// The answer to the station's hello (it names the car process's boot
+    /// key).
+    Hello,
+    /// An answer to one flash: the station's signature of that flash, so
+    /// an acceptance names the flash (run, boot key, table, resume point)
+    /// it accepts.
+    Flash(&'a [u8; SIG_LEN]),
+    /// A status or an event (they name the run, the process and the
+    /// event's number themselves).
+    Report,
+    /// A wait-and-leave frame of a run (the frame names the plan, the
+    /// meeting and the sender, not the run).
+    Sync {
+        /// The run.
+        run: u64,
+    },
+}
 
-impl core::fmt::Debug for TeamKey {
+impl Context<'_> {
+    /// The digest a car signs: SHA-256 of a label, the context and the
+    /// message.
+    fn digest(&self, msg: &[u8]) -> [u8; 32] {
+        let mut h = Sha256::new();
+        h.update(b"rule-car signature v1");
+        match self {
+            Context::Hello => h.update([0]),
+            Context::Flash(sig) => {
+                h.update([1]);
+                h.update(sig);
+            }
+            Context::Report => h.update([2]),
+            Context::Sync { run } => {
+                h.update([3]);
+                h.update(run.to_le_bytes());
+            }
+        }
+        h.update(msg);
+        h.finalize().into()
+    }
+}
+
+/// A robot's identity key: the secret that only that robot's car holds
+/// (`rule-station enroll` makes one per robot).
+#[derive(Clone)]
+pub struct CarKey(SigningKey);
+
+impl core::fmt::Debug for CarKey {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.write_str("TeamKey(..)")
+        write!(f, "CarKey({:?})", self.public())
     }
 }
 
-impl TeamKey {
-    /// The key of its bytes.
-    pub fn from_bytes(bytes: [u8; KEY_LEN]) -> TeamKey {
-        TeamKey(bytes)
+impl CarKey {
+    /// The key of 32 secret bytes.
+    pub fn from_secret(secret: [u8; KEY_LEN]) -> CarKey {
+        CarKey(SigningKey::from_bytes(&secret))
     }
 
-    /// The tag of `msg`.
-    pub fn tag(&self, msg: &[u8]) -> [u8; TAG_LEN] {
-        let full = hmac(&self.0, &[msg]);
-        let mut t = [0u8; TAG_LEN];
-        t.copy_from_slice(&full[..TAG_LEN]);
-        t
+    /// The secret bytes, to store.
+    pub fn secret(&self) -> [u8; KEY_LEN] {
+        self.0.to_bytes()
     }
 
-    /// `true` when `tag` is the tag of `msg` (in constant time).
-    pub fn check(&self, msg: &[u8], tag: &[u8]) -> bool {
-        let mut m = <HmacSha256 as Mac>::new_from_slice(&self.0).unwrap_or_else(|_| unreachable!());
-        m.update(msg);
-        tag.len() == TAG_LEN && m.verify_truncated_left(tag).is_ok()
+    /// The public half, which the station enrolls.
+    pub fn public(&self) -> CarPublic {
+        CarPublic(self.0.verifying_key())
     }
 
-    /// The key of one car process of the team: robot `robot` whose boot key
-    /// starts with `boot`.
-    pub fn car_key(&self, robot: u8, boot: u64) -> TeamKey {
-        TeamKey(hmac(&self.0, &[b"rule-station car key", &[robot], &boot.to_le_bytes()]))
+    /// Signs `msg` in `context`.
+    pub fn sign(&self, context: Context<'_>, msg: &[u8]) -> [u8; SIG_LEN] {
+        self.0.sign(&context.digest(msg)).to_bytes()
     }
 }
 
-/// The X25519 public key of a secret (a car's boot key, the station's key
-/// of one flash).
-pub fn public_of(secret: &[u8; KEY_LEN]) -> [u8; KEY_LEN] {
-    x25519_dalek::x25519(*secret, x25519_dalek::X25519_BASEPOINT_BYTES)
+/// A robot's public identity key.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub struct CarPublic(VerifyingKey);
+
+impl core::fmt::Debug for CarPublic {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        short(f, "CarPublic", &self.0.to_bytes())
+    }
+}
+
+impl core::hash::Hash for CarPublic {
+    fn hash<H: core::hash::Hasher>(&self, h: &mut H) {
+        self.0.to_bytes().hash(h);
+    }
+}
+
+impl CarPublic {
+    /// The key of its 32 bytes; `None` for bytes that are not a point of
+    /// the curve, or a point of small order (a key anyone could sign for).
+    pub fn from_bytes(bytes: &[u8; KEY_LEN]) -> Option<CarPublic> {
+        VerifyingKey::from_bytes(bytes).ok().filter(|k| !k.is_weak()).map(CarPublic)
+    }
+
+    /// Its bytes.
+    pub fn to_bytes(&self) -> [u8; KEY_LEN] {
+        self.0.to_bytes()
+    }
+
+    /// `true` when `sig` is this car's signature of `msg` in `context`.
+    pub fn verify(&self, context: Context<'_>, msg: &[u8], sig: &[u8; SIG_LEN]) -> bool {
+        self.0.verify_strict(&context.digest(msg), &Signature::from_bytes(sig)).is_ok()
+    }
 }
 
 /// A boot key's short name, carried in status and events: its first eight
-/// bytes.
-pub fn boot_id(boot_public: &[u8; KEY_LEN]) -> u64 {
+/// bytes. (A boot key is 32 random bytes that each car process draws anew
+/// at its start: it tells one process of a car from the next.)
+pub fn boot_id(boot: &[u8; KEY_LEN]) -> u64 {
     let mut b = [0u8; 8];
-    b.copy_from_slice(&boot_public[..8]);
+    b.copy_from_slice(&boot[..8]);
     u64::from_le_bytes(b)
-}
-
-fn wrap(shared: [u8; KEY_LEN], run: u64, robot: u8) -> Option<[u8; KEY_LEN]> {
-    // A small-order public key makes the shared secret all zeros: refuse.
-    if shared.iter().all(|&b| b == 0) {
-        return None;
-    }
-    Some(hmac(&shared, &[b"rule-station sealed team key", &run.to_le_bytes(), &[robot]]))
-}
-
-/// The station's side: the team key sealed for one car, with the station's
-/// key of this flash (`ephemeral`, fresh random bytes) and the car's boot
-/// public key. `None` for a boot key of small order.
-pub fn seal(
-    ephemeral: &[u8; KEY_LEN],
-    car_boot: &[u8; KEY_LEN],
-    run: u64,
-    robot: u8,
-    team: &TeamKey,
-) -> Option<[u8; KEY_LEN]> {
-    let w = wrap(x25519_dalek::x25519(*ephemeral, *car_boot), run, robot)?;
-    Some(core::array::from_fn(|i| team.0[i] ^ w[i]))
-}
-
-/// The car's side of [`seal`]: the team key from the sealed bytes, the car's
-/// boot secret and the station's public key of the flash.
-pub fn open(
-    boot_secret: &[u8; KEY_LEN],
-    station_ephemeral: &[u8; KEY_LEN],
-    run: u64,
-    robot: u8,
-    sealed: &[u8; KEY_LEN],
-) -> Option<TeamKey> {
-    let w = wrap(x25519_dalek::x25519(*boot_secret, *station_ephemeral), run, robot)?;
-    Some(TeamKey(core::array::from_fn(|i| sealed[i] ^ w[i])))
 }
 
 /// Why a frame was dropped.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum AuthError {
-    /// Too short to hold its signature or tag.
+    /// Too short to hold its signature.
     Truncated,
-    /// The signature or tag does not match.
+    /// The signature does not match.
     Forged,
 }
 
@@ -213,32 +229,43 @@ impl core::fmt::Display for AuthError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.write_str(match self {
             AuthError::Truncated => "too short to be authenticated",
-            AuthError::Forged => "its signature or tag does not match",
+            AuthError::Forged => "its signature does not match",
         })
     }
 }
 
 impl core::error::Error for AuthError {}
 
+/// A frame cut into its message and its signature.
+///
+/// # Errors
+/// Too short to hold a signature.
+pub fn split(frame: &[u8]) -> Result<(&[u8], &[u8; SIG_LEN]), AuthError> {
+    let cut = frame.len().checked_sub(SIG_LEN).ok_or(AuthError::Truncated)?;
+    let (msg, sig) = frame.split_at(cut);
+    Ok((msg, sig.try_into().map_err(|_| AuthError::Truncated)?))
+}
+
 /// The message of a frame signed by the station.
 ///
 /// # Errors
 /// Too short, or not signed by `station`.
 pub fn open_signed<'a>(frame: &'a [u8], station: &StationPublic) -> Result<&'a [u8], AuthError> {
-    let cut = frame.len().checked_sub(SIG_LEN).ok_or(AuthError::Truncated)?;
-    let (msg, sig) = frame.split_at(cut);
-    let sig: &[u8; SIG_LEN] = sig.try_into().map_err(|_| AuthError::Truncated)?;
+    let (msg, sig) = split(frame)?;
     if station.verify(msg, sig) { Ok(msg) } else { Err(AuthError::Forged) }
 }
 
-/// The message of a frame tagged with `key`.
+/// The message of a frame signed by the car of `key` in `context`.
 ///
 /// # Errors
-/// Too short, or not tagged with `key`.
-pub fn open_tagged<'a>(frame: &'a [u8], key: &TeamKey) -> Result<&'a [u8], AuthError> {
-    let cut = frame.len().checked_sub(TAG_LEN).ok_or(AuthError::Truncated)?;
-    let (msg, tag) = frame.split_at(cut);
-    if key.check(msg, tag) { Ok(msg) } else { Err(AuthError::Forged) }
+/// Too short, or not signed by that car in that context.
+pub fn open_car_signed<'a>(
+    frame: &'a [u8],
+    key: &CarPublic,
+    context: Context<'_>,
+) -> Result<&'a [u8], AuthError> {
+    let (msg, sig) = split(frame)?;
+    if key.verify(context, msg, sig) { Ok(msg) } else { Err(AuthError::Forged) }
 }
 
 /// `msg` followed by the station's signature.
@@ -249,11 +276,11 @@ pub fn signed(msg: &[u8], station: &StationKey) -> alloc::vec::Vec<u8> {
     v
 }
 
-/// `msg` followed by its tag under `key`.
+/// `msg` followed by the car's signature in `context`.
 #[cfg(feature = "alloc")]
-pub fn tagged(msg: &[u8], key: &TeamKey) -> alloc::vec::Vec<u8> {
+pub fn car_signed(msg: &[u8], key: &CarKey, context: Context<'_>) -> alloc::vec::Vec<u8> {
     let mut v = msg.to_vec();
-    v.extend_from_slice(&key.tag(msg));
+    v.extend_from_slice(&key.sign(context, msg));
     v
 }
 
@@ -280,40 +307,46 @@ mod test {
     }
 
     #[test]
-    fn tags_check_and_keys_separate() {
-        let k = StationKey::from_secret([1; 32]);
-        let team = k.team_key(5, 9);
-        assert_eq!(team, k.team_key(5, 9));
-        assert_ne!(team, k.team_key(6, 9), "another run, another key");
-        assert_ne!(team, k.team_key(5, 10), "another plan, another key");
-        let frame = tagged(b"sync", &team);
-        assert_eq!(open_tagged(&frame, &team), Ok(&b"sync"[..]));
-        let c1 = team.car_key(0, 11);
-        assert_ne!(c1, team.car_key(1, 11));
-        assert_ne!(c1, team.car_key(0, 12));
-        assert_eq!(open_tagged(&frame, &c1), Err(AuthError::Forged));
-        let mut f = frame.clone();
-        *f.last_mut().unwrap() ^= 0x80;
-        assert_eq!(open_tagged(&f, &team), Err(AuthError::Forged));
-        assert_eq!(open_tagged(&frame[..3], &team), Err(AuthError::Truncated));
+    fn a_car_signature_holds_for_its_car_and_context_alone() {
+        let (c1, c2) = (CarKey::from_secret([1; 32]), CarKey::from_secret([2; 32]));
+        let msg = b"sync H1 #0 from C1";
+        let frame = car_signed(msg, &c1, Context::Sync { run: 5 });
+        assert_eq!(open_car_signed(&frame, &c1.public(), Context::Sync { run: 5 }), Ok(&msg[..]));
+        // Another car, another run, another kind of frame: refused.
+        assert_eq!(
+            open_car_signed(&frame, &c2.public(), Context::Sync { run: 5 }),
+            Err(AuthError::Forged)
+        );
+        for other in [Context::Sync { run: 6 }, Context::Report, Context::Hello] {
+            assert_eq!(open_car_signed(&frame, &c1.public(), other), Err(AuthError::Forged));
+        }
+        let (f1, f2) = ([1u8; SIG_LEN], [2u8; SIG_LEN]);
+        let answer = car_signed(msg, &c1, Context::Flash(&f1));
+        assert!(open_car_signed(&answer, &c1.public(), Context::Flash(&f1)).is_ok());
+        assert_eq!(
+            open_car_signed(&answer, &c1.public(), Context::Flash(&f2)),
+            Err(AuthError::Forged),
+            "an answer to one flash is no answer to another"
+        );
+        for i in 0..frame.len() {
+            let mut f = frame.clone();
+            f[i] ^= 1;
+            assert!(open_car_signed(&f, &c1.public(), Context::Sync { run: 5 }).is_err());
+        }
+        // A station signature of the same bytes is no car signature.
+        let s = StationKey::from_secret([1; 32]);
+        assert!(open_car_signed(&signed(msg, &s), &c1.public(), Context::Report).is_err());
+        assert_eq!(CarPublic::from_bytes(&c1.public().to_bytes()), Some(c1.public()));
+        // The identity point (small order) is no key.
+        let mut weak = [0u8; 32];
+        weak[0] = 1;
+        assert_eq!(CarPublic::from_bytes(&weak), None);
+        assert_eq!(open_car_signed(&frame[..3], &c1.public(), Context::Report), Err(AuthError::Truncated));
     }
 
     #[test]
-    fn a_sealed_team_key_opens_only_for_its_car_run_and_robot() {
-        let team = StationKey::from_secret([3; 32]).team_key(1, 2);
-        let (car_secret, eph) = ([0x42; 32], [0x24; 32]);
-        let car = public_of(&car_secret);
-        let sealed = seal(&eph, &car, 77, 1, &team).unwrap();
-        assert_ne!(sealed, team.0, "not in the clear");
-        let eph_pub = public_of(&eph);
-        assert_eq!(open(&car_secret, &eph_pub, 77, 1, &sealed), Some(team.clone()));
-        assert_ne!(open(&[0x43; 32], &eph_pub, 77, 1, &sealed), Some(team.clone()));
-        assert_ne!(open(&car_secret, &eph_pub, 78, 1, &sealed), Some(team.clone()));
-        assert_ne!(open(&car_secret, &eph_pub, 77, 0, &sealed), Some(team.clone()));
-        // A small-order point (here the identity's encoding) is refused.
-        let mut zero = [0u8; 32];
-        zero[0] = 1;
-        assert_eq!(seal(&eph, &zero, 77, 1, &team), None);
-        assert_eq!(boot_id(&car), u64::from_le_bytes(car[..8].try_into().unwrap()));
+    fn a_boot_id_is_the_boot_key_s_first_bytes() {
+        let boot = [0x42; 32];
+        assert_eq!(boot_id(&boot), u64::from_le_bytes(boot[..8].try_into().unwrap()));
     }
 }

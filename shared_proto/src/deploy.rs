@@ -9,12 +9,11 @@
 //! postcard encoding of the envelope followed by the CRC-32 (ISO-HDLC) of
 //! those bytes, little-endian, like a wait-and-leave message, and then its
 //! authentication (`crate::auth`): the station's signature on what the
-//! station says, the car's tag on the car's status, events and flash
-//! acceptance. Decoding is allocation-free and borrows the strategy table
+//! station says, the car's identity signature on everything a car says. Decoding is allocation-free and borrows the strategy table
 //! of a [`Body::Flash`] from the received bytes. Wait-and-leave messages
 //! themselves are not wrapped: they travel as [`crate::sync::SyncMessage`]
-//! bytes, which carry the plan's plan hash already, tagged with the team
-//! key.
+//! bytes, which carry the plan's plan hash already, signed by their
+//! sender's identity key for the run.
 
 use core::fmt;
 
@@ -52,16 +51,16 @@ pub enum Body<'a> {
         /// The boot key of the car process this flash is for (from its
         /// [`HelloReply`]): another process, or a later one, refuses it.
         boot: [u8; 32],
-        /// The station's X25519 public key of this flash.
-        station_key: [u8; 32],
-        /// The run's team key, sealed for this car (`crate::auth::seal`).
-        sealed: [u8; 32],
         /// Where to pick the plan up, for a car that restarted mid-run;
         /// `None` for a fresh start (the car then waits for
         /// [`Control::Start`]).
         resume: Option<Resume>,
         /// The strategy table, as `compile` wrote it.
         table: &'a [u8],
+        /// The team's public identity keys (`crate::auth::CarPublic`), 32
+        /// bytes each, in robot order (length-prefixed): the car believes
+        /// a peer's wait-and-leave frames only under that peer's key.
+        identities: &'a [u8],
     },
     /// Car to station: the answer to a [`Body::Flash`].
     FlashReply(FlashReply),
@@ -95,7 +94,7 @@ pub struct ReplanRequest {
 pub struct HelloReply {
     /// Its robot index in its mission file.
     pub robot: u8,
-    /// Its boot key: an X25519 public key made anew by each car process.
+    /// Its boot key: 32 random bytes drawn anew by each car process.
     pub boot: [u8; 32],
 }
 
@@ -177,8 +176,7 @@ pub enum Refusal {
     /// Another car process of the same name is on the network (each would
     /// take the table): neither takes it.
     DuplicateName,
-    /// The message is not signed by the car's station, or its sealed team
-    /// key does not open.
+    /// The message is not signed by the car's station.
     Unauthenticated,
     /// The flash is for another process of this car (an earlier one, or a
     /// recording): the station must ask this one first.
@@ -186,6 +184,10 @@ pub enum Refusal {
     /// The car's board (its firmware on a microcontroller) refused the
     /// table over its link, or did not answer (`Storage`).
     Board(crate::link::FlashError),
+    /// The flash's identity keys are not one key per robot of the team,
+    /// or the one at this car's index is not this car's own (the station
+    /// enrolled another key for it).
+    Identities,
 }
 
 impl fmt::Display for Refusal {
@@ -214,6 +216,9 @@ impl fmt::Display for Refusal {
                 f.write_str("the flash is for another process of this car (a replay?)")
             }
             Refusal::Board(e) => write!(f, "the car's board refused the table: {e}"),
+            Refusal::Identities => f.write_str(
+                "the flash's identity keys do not name this car's own key (enroll it again: rule-station enroll)",
+            ),
         }
     }
 }
@@ -540,8 +545,6 @@ mod test {
                 robot: 1,
                 run: 2,
                 boot: [3; 32],
-                station_key: [4; 32],
-                sealed: [5; 32],
                 resume: Some(Resume {
                     step: 3,
                     vertex: 7,
@@ -551,6 +554,7 @@ mod test {
                     lights_since_us: 5,
                 }),
                 table,
+                identities: &[4; 32],
             },
         }
     }
@@ -568,13 +572,12 @@ mod test {
                 2,    // run
                 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, // boot key
                 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, //
-                4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, // station key
-                4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, //
-                5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, // sealed team key
-                5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, //
                 1, 3, 7, 1, 0xe8, 0x07, // Some(Resume { 3, 7, true, 1000,
                 0xc0, 0x3e, 5, //                       8000, 5 })
                 4, 0x52, 0x53, 0x54, 0x42, // table, length-prefixed
+                32, // the team's identity keys, length-prefixed
+                4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, //
+                4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, //
             ]
         );
         assert_eq!(Envelope::decode(&bytes, 0xfeed_f00d), Ok(flash(&table)));

@@ -29,7 +29,7 @@ use robot_fw::Executor;
 use robot_fw::executor::State;
 use robot_fw::run::{perform, run_once};
 use robot_fw::time::Instant;
-use shared_proto::auth::{self, StationPublic, TeamKey};
+use shared_proto::auth::{self, CarKey, CarPublic, Context, StationPublic};
 use shared_proto::deploy::{
     Body, CarStatus, Control, DecodeError, Envelope, Event, EventKind, FlashReply, HelloReply,
     LIGHT_CYCLE_MS, Light, Phase, Refusal, Resume, Stamp, TIME_SCALE_MILLI, light_east_west,
@@ -43,6 +43,15 @@ use crate::qemu::{DEFAULT_CHUNK, QemuCar, QemuError, timings};
 use crate::spec::{Kind, WorldSpec};
 use crate::world::layout;
 use shared_proto::link::FlashError;
+
+/// The sender of a signed wait-and-leave frame of `plan`, read without
+/// checking its signature: `None` for a frame that does not decode, or is
+/// of another plan.
+fn sync_sender(bytes: &[u8], plan: &Plan) -> Option<usize> {
+    let (frame, _) = auth::split(bytes).ok()?;
+    let m = SyncMessage::decode(frame).ok()?;
+    (m.mission == plan.plan).then_some(usize::from(m.sender))
+}
 
 /// How many of its run's latest event frames a car keeps to say again
 /// ([`Control::Resend`]): a plan says two to four events a step, so this
@@ -205,6 +214,9 @@ pub struct CarConfig {
     pub mission: u64,
     /// The station's public key: the car acts only on what it signed.
     pub station: StationPublic,
+    /// The robot's identity key (`rule-station enroll`): it signs
+    /// everything the car says.
+    pub identity: CarKey,
     /// The mission's keys.
     pub keys: Keys,
     /// The city, the requests and the team (tables unused).
@@ -302,10 +314,9 @@ pub enum NodeOutput {
 #[derive(Clone, Debug)]
 struct PlanKeys {
     run: u64,
-    /// Tags the team's wait-and-leave frames.
-    team: TeamKey,
-    /// Tags this car's status, events and flash acceptance.
-    car: TeamKey,
+    /// The team's identity keys, in robot order, from the flash: a peer's
+    /// wait-and-leave frames are believed under its own key only.
+    identities: Vec<CarPublic>,
 }
 
 /// A plan accepted by a flash.
@@ -386,7 +397,6 @@ pub enum Idle {
 #[derive(Clone, Debug)]
 pub struct CarNode<'c> {
     cfg: &'c CarConfig,
-    boot_secret: [u8; 32],
     boot: [u8; 32],
     /// Team members whose liveliness token is not on the network, as this
     /// car's own links see it.
@@ -451,13 +461,11 @@ impl Hash for CarNode<'_> {
 }
 
 impl<'c> CarNode<'c> {
-    /// A car process of `cfg` with boot key `boot_secret` (X25519, fresh
+    /// A car process of `cfg` with boot key `boot` (random bytes, fresh
     /// for each process), started at `now_us`; it says its status at once.
-    pub fn new(cfg: &'c CarConfig, boot_secret: [u8; 32], now_us: u64) -> CarNode<'c> {
-        let boot = auth::public_of(&boot_secret);
+    pub fn new(cfg: &'c CarConfig, boot: [u8; 32], now_us: u64) -> CarNode<'c> {
         let mut node = CarNode {
             cfg,
-            boot_secret,
             boot,
             absent: PeerSet(
                 (0..cfg.world.cars.len().min(64))
@@ -550,12 +558,7 @@ impl<'c> CarNode<'c> {
         let due = self.last_status_us.is_none_or(|t| now_us.saturating_sub(t) >= every);
         if force || due {
             let plain = self.envelope(Body::Status(self.status())).to_vec();
-            // Tagged with the car key once there is one: before a flash a
-            // status is only a hint (the station decides nothing on it).
-            let bytes = match &self.keys {
-                Some(k) => auth::tagged(&plain, &k.car),
-                None => plain,
-            };
+            let bytes = auth::car_signed(&plain, &self.cfg.identity, Context::Report);
             self.out.push_back(NodeOutput::Status(bytes));
             self.last_status_us = Some(now_us);
         }
@@ -571,7 +574,8 @@ impl<'c> CarNode<'c> {
             at_us,
             kind,
         };
-        let bytes = auth::tagged(&self.envelope(Body::Event(ev)).to_vec(), &keys.car);
+        let plain = self.envelope(Body::Event(ev)).to_vec();
+        let bytes = auth::car_signed(&plain, &self.cfg.identity, Context::Report);
         self.seq = self.seq.wrapping_add(1);
         if self.sent.len() == EVENT_LOG {
             self.sent.pop_front();
@@ -645,6 +649,9 @@ impl<'c> CarNode<'c> {
         // mission file is refused by name.
         let env = auth::open_signed(bytes, &self.cfg.station)
             .map(|m| Envelope::decode(m, self.cfg.mission));
+        // What the car's answer is about: the hello, or this flash (its
+        // station signature, which names the run, the process and the table).
+        let flash_sig = auth::split(bytes).map_or([0; auth::SIG_LEN], |(_, s)| *s);
         if !matches!(env, Ok(Ok(_))) {
             self.drop_frame(now_us, "on the table key");
         }
@@ -658,8 +665,10 @@ impl<'c> CarNode<'c> {
         let (reply, plan) = match env {
             Err(r) => (FlashReply::Refused(r), None),
             Ok(Envelope { body: Body::Hello, .. }) => {
+                // Signed: the robot's identity names this process's boot key.
                 let hello = HelloReply { robot: self.cfg.robot, boot: self.boot };
-                return self.envelope(Body::HelloReply(hello)).to_vec();
+                let plain = self.envelope(Body::HelloReply(hello)).to_vec();
+                return auth::car_signed(&plain, &self.cfg.identity, Context::Hello);
             }
             Ok(env) => self.judge_flash(env, twin, running),
         };
@@ -688,20 +697,17 @@ impl<'c> CarNode<'c> {
             (reply, plan, _) => (reply, plan),
         };
         let plain = self.envelope(Body::FlashReply(reply)).to_vec();
+        // Signed for this very flash: an acceptance names what it accepts.
+        let out = auth::car_signed(&plain, &self.cfg.identity, Context::Flash(&flash_sig));
         match (reply, plan) {
             (FlashReply::Accepted { plan: hash, steps }, Some(p)) => {
                 self.log(Level::Info, format!("flashed: plan {hash:016x}, {steps} steps"));
-                // The tag proves that this car opened the team key.
-                let out = auth::tagged(&plain, &p.keys.car);
                 self.hold(now_us, p);
-                out
             }
-            (FlashReply::Refused(r), _) => {
-                self.log(Level::Warn, format!("refused a flash: {r}"));
-                plain
-            }
-            _ => plain,
+            (FlashReply::Refused(r), _) => self.log(Level::Warn, format!("refused a flash: {r}")),
+            _ => {}
         }
+        out
     }
 
     /// Takes an accepted plan: its keys, fresh stamps, the status.
@@ -742,7 +748,7 @@ impl<'c> CarNode<'c> {
         running: Option<(u64, u16)>,
     ) -> (FlashReply, Option<Plan>) {
         let refuse = |r| (FlashReply::Refused(r), None);
-        let Body::Flash { robot, run, boot, station_key, sealed, resume, table } = env.body else {
+        let Body::Flash { robot, run, boot, resume, table, identities } = env.body else {
             return refuse(Refusal::Malformed);
         };
         if let Some((plan, step)) = running {
@@ -758,8 +764,8 @@ impl<'c> CarNode<'c> {
         if twin {
             return refuse(Refusal::DuplicateName);
         }
-        let Some(team) = auth::open(&self.boot_secret, &station_key, run, robot, &sealed) else {
-            return refuse(Refusal::Unauthenticated);
+        let Some(identities) = self.identities(identities) else {
+            return refuse(Refusal::Identities);
         };
         let t = match StrategyTable::from_bytes(table) {
             Ok(t) => t,
@@ -783,7 +789,7 @@ impl<'c> CarNode<'c> {
                 return refuse(Refusal::BadResume);
             }
         }
-        let keys = PlanKeys { run, car: team.car_key(robot, auth::boot_id(&self.boot)), team };
+        let keys = PlanKeys { run, identities };
         let plan = Plan {
             table: table.to_vec(),
             plan: header.plan_hash,
@@ -793,6 +799,20 @@ impl<'c> CarNode<'c> {
             keys,
         };
         (FlashReply::Accepted { plan: header.plan_hash, steps: header.steps }, Some(plan))
+    }
+
+    /// The team's identity keys of a flash: one key per robot of the
+    /// team, this car's own at its index; else `None`.
+    fn identities(&self, bytes: &[u8]) -> Option<Vec<CarPublic>> {
+        let chunks = bytes.chunks_exact(auth::KEY_LEN);
+        if !chunks.remainder().is_empty() || chunks.len() != self.cfg.world.cars.len() {
+            return None;
+        }
+        let keys: Option<Vec<CarPublic>> =
+            chunks.map(|c| CarPublic::from_bytes(c.try_into().ok()?)).collect();
+        let keys = keys?;
+        (keys.get(usize::from(self.cfg.robot)) == Some(&self.cfg.identity.public()))
+            .then_some(keys)
     }
 
     /// A resume point is one the plan can reach: a step of the table, the
@@ -980,16 +1000,22 @@ impl<'c> CarNode<'c> {
         }
     }
 
-    /// A frame on a sync key: its wait-and-leave frame if tagged with the
-    /// team key of `plan`, else `None` (counted).
+    /// A frame on a sync key: its wait-and-leave frame if its sender, a
+    /// peer of the team, signed it for `plan`'s run, else `None`
+    /// (counted). The sender is read from the frame before its signature
+    /// is checked, so a frame that names no peer, this car itself, or
+    /// another plan costs no verification.
     pub fn on_sync(&mut self, now_us: u64, bytes: &[u8], plan: &Plan) -> Option<Vec<u8>> {
-        match auth::open_tagged(bytes, &plan.keys.team) {
-            Ok(frame) => Some(frame.to_vec()),
-            Err(_) => {
-                self.drop_frame(now_us, "a wait-and-leave frame");
-                None
-            }
+        let frame = sync_sender(bytes, plan)
+            .filter(|&i| i != usize::from(self.cfg.robot))
+            .and_then(|i| plan.keys.identities.get(i))
+            .and_then(|key| {
+                auth::open_car_signed(bytes, key, Context::Sync { run: plan.keys.run }).ok()
+            });
+        if frame.is_none() {
+            self.drop_frame(now_us, "a wait-and-leave frame");
         }
+        frame.map(<[u8]>::to_vec)
     }
 
     /// Between plans: the plan to run (armed and started, or resumed),
@@ -1045,7 +1071,7 @@ impl<'c> CarNode<'c> {
         east_west.is_some_and(|ew| green_for_axis(&self.pos, v, from, ew))
     }
 
-    fn send_sync(&mut self, frame: &[u8], team: &TeamKey) {
+    fn send_sync(&mut self, frame: &[u8], run: u64) {
         let Ok(m) = SyncMessage::decode(frame) else { return };
         let name = self.cfg.world.requests.get(usize::from(m.request)).map_or("", String::as_str);
         let request = Keys::chunk(name, m.request);
@@ -1053,7 +1079,7 @@ impl<'c> CarNode<'c> {
             Level::Debug,
             format!("wait-and-leave message for {name} (occurrence {})", m.occurrence + 1),
         );
-        let bytes = auth::tagged(frame, team);
+        let bytes = auth::car_signed(frame, &self.cfg.identity, Context::Sync { run });
         self.out.push_back(NodeOutput::Sync { request, occurrence: m.occurrence, bytes });
     }
 
@@ -1418,7 +1444,7 @@ impl<'p> PlanRun<'p> {
         let at = self.brain.progress();
         let changed = node.firmware_said(now_us, std::mem::take(&mut self.io.reports), at);
         for frame in std::mem::take(&mut self.io.outbox) {
-            node.send_sync(&frame, &self.plan.keys.team);
+            node.send_sync(&frame, self.plan.keys.run);
         }
         if self.brain.is_done() {
             return Some(self.end(node, now_us, CarExit::Done));

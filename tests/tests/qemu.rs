@@ -252,19 +252,19 @@ fn a_car_whose_board_refuses_a_flash_refuses_it_with_the_board_s_reason() {
     let s = synthesize(&mission, &task, &Config::default()).unwrap();
     let tables = s.robots.iter().map(|p| p.table.clone()).collect();
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../examples/rule_city");
-    let key = shared_proto::auth::StationKey::from_secret([3; 32]);
-    let d = Deployment::new(mission, &task, tables, &dir, key).unwrap();
-    let cfg = d.car_config(0);
+    let (creds, ids) = rule_station::keys::Credentials::from_seed(&mission, 3);
+    let d = Deployment::new(mission, &task, tables, &dir, creds).unwrap();
+    let cfg = d.car_config(0, ids[0].clone());
     let owner = |mission| sim_hal::qemu::owner(&cfg.world, 0, mission);
     let flash = |node: &mut CarNode<'_>, board: &mut QemuCar| {
         let hello = node.on_query(0, &d.hello_request(), false, None);
         let boot = d.hello_answer(0, &[hello]).unwrap();
-        let request = d.flash_request(0, &boot, None, &[6; 32]).unwrap();
+        let request = d.flash_request(0, &boot, None);
         let reply = node.on_query_with(0, &request, false, None, Some(board));
-        match Envelope::decode(&reply, d.mission_file).map(|e| e.body) {
+        let (plain, _) = shared_proto::auth::split(&reply).expect("a signed answer");
+        match Envelope::decode(plain, d.mission_file).map(|e| e.body) {
             Ok(Body::FlashReply(r)) => r,
-            // An accepted flash is tagged with the car's key: not plain.
-            _ => FlashReply::Accepted { plan: s.plan_hash, steps: 0 },
+            other => panic!("not a flash reply: {other:?}"),
         }
     };
     // A board provisioned for another mission file: the car takes the

@@ -37,6 +37,10 @@ struct Args {
     /// signed (`rule-station keygen` makes station.pub).
     #[arg(long, value_name = "FILE", default_value = rule_station::keys::PUBLIC_FILE)]
     station_key: PathBuf,
+    /// The robot's identity key, which signs everything the car says
+    /// (`rule-station enroll` makes robots/NAME.key; default that file).
+    #[arg(long, value_name = "FILE")]
+    identity: Option<PathBuf>,
     /// A zenoh endpoint to connect to (repeatable; default tcp/127.0.0.1:7447,
     /// also with --listen).
     #[arg(long, value_name = "ENDPOINT")]
@@ -129,6 +133,9 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
         )
     })?;
     let station = rule_station::keys::load_public(&args.station_key)?;
+    let identity_path =
+        args.identity.clone().unwrap_or_else(|| rule_station::keys::identity_file(&args.name));
+    let identity = rule_station::keys::load_identity(&identity_path, &args.name)?;
     let keys =
         Keys::new(&mission.name).map_err(|e| InputError::file(&args.mission, e.to_string()))?;
     sim_hal::net::check_chunk("robot name", &args.name)
@@ -143,6 +150,7 @@ fn run(args: &Args) -> Result<ExitCode, CliError> {
         robot: robot as u8,
         mission: mission_file_hash(&mission.source),
         station,
+        identity,
         keys,
         world: city_spec(&mission),
         speed: args.speed,

@@ -46,6 +46,8 @@ pub enum Command {
     Inspect(InspectArgs),
     /// Make the station's key pair: station.key signs, station.pub goes to every car.
     Keygen(KeygenArgs),
+    /// Give each robot an identity key: robots/NAME.key goes to its car, robots.pub to the station.
+    Enroll(EnrollArgs),
     /// Make the team's TLS certificates for zenoh's mutual TLS (--tls-ca ...).
     Certs(CertsArgs),
     /// Start the flashed team, watch it over zenoh and give the verdict.
@@ -325,6 +327,10 @@ pub struct NetArgs {
     /// (make it with `rule-station keygen`).
     #[arg(long, value_name = "FILE", default_value = crate::keys::SECRET_FILE)]
     pub key: PathBuf,
+    /// The enrolled robots' public identity keys: the station believes a
+    /// car only under its robot's key (make them with `rule-station enroll`).
+    #[arg(long, value_name = "FILE", default_value = crate::keys::ROBOTS_FILE)]
+    pub robots: PathBuf,
     /// zenoh's transport security.
     #[command(flatten)]
     pub tls: TlsArgs,
@@ -371,6 +377,25 @@ pub struct CertsArgs {
           value_parser = clap::value_parser!(u32).range(1..=3650))]
     pub days: u32,
     /// Replace certificates already there.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `rule-station enroll M.toml [--out DIR] [--robot NAME]... [--force]`.
+#[derive(Debug, Args)]
+pub struct EnrollArgs {
+    /// The mission whose robots are enrolled.
+    pub mission: PathBuf,
+    /// Where to write robots.pub (the station's) and robots/NAME.key (each
+    /// car's own secret, mode 0600).
+    #[arg(long, value_name = "DIR", default_value = ".")]
+    pub out: PathBuf,
+    /// Enroll only this robot (repeatable): a new car, or a new key for a
+    /// car whose key was lost or stolen (with --force); the others' keys
+    /// are kept.
+    #[arg(long, value_name = "NAME")]
+    pub robot: Vec<String>,
+    /// Replace identity keys already there (their cars then need the new ones).
     #[arg(long)]
     pub force: bool,
 }

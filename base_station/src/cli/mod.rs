@@ -58,6 +58,7 @@ pub fn run() -> Result<ExitCode, CliError> {
         args::Command::Flash(a) => cmd::flash::run(&a),
         args::Command::Inspect(a) => cmd::inspect::run(&a),
         args::Command::Keygen(a) => cmd::keygen::run(&a),
+        args::Command::Enroll(a) => cmd::keygen::enroll(&a),
         args::Command::Certs(a) => cmd::certs::run(&a),
         args::Command::Monitor(a) => cmd::monitor::run(&a),
         args::Command::Sim(a) => cmd::sim::run(&a),

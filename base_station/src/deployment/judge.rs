@@ -12,8 +12,9 @@
 //!                                                                └─ Reflash(car) ─► Input::Flashed
 //! ```
 //!
-//! What it believes: only car frames tagged with the run's car key of the
-//! car's current process (boot), each event once and in increasing number.
+//! What it believes: only car frames signed by the car's own identity key,
+//! of the run and of the car's current process (boot), each event once and
+//! in increasing number.
 //! What it judges: the team's word by derivatives of the task as services
 //! ripen, each shared service's safety as it ripens, a car down exactly
 //! while its liveliness token is gone (a frozen car that comes back is the
@@ -599,10 +600,12 @@ impl<'d> Judge<'d> {
         }
         let d = self.d;
         if d.run.get() == 0 {
-            // A separate monitor learns the run from the cars' status,
-            // which only the run's keys can tag.
-            if let Some((_, _, run, _)) = d.claimed(bytes) {
-                if d.car_message_of(run, i, bytes).is_some() {
+            // A separate monitor learns the run from a car's signed status
+            // of this plan.
+            if let Some((Envelope { body: Body::Status(st), .. }, who, run, _)) =
+                d.signed_by_car(bytes)
+            {
+                if usize::from(who) == i && run != 0 && st.plan == d.plan {
                     d.run.set(run);
                 }
             }
@@ -617,9 +620,11 @@ impl<'d> Judge<'d> {
                     self.cars[i].status = Some(st);
                     self.cars[i].boot = Some(st.boot);
                 }
-                // Before a flash a car's status is plain: a hint.
-                None => match Envelope::decode(bytes, d.mission_file) {
-                    Ok(Envelope { body: Body::Status(st), .. }) if st.phase == Phase::Unflashed => {
+                // Before a flash a car's status is a hint.
+                None => match d.signed_by_car(bytes) {
+                    Some((Envelope { body: Body::Status(st), .. }, who, ..))
+                        if usize::from(who) == i && st.phase == Phase::Unflashed =>
+                    {
                         let w = &mut self.cars[i];
                         if w.status.is_none_or(|s| s.phase == Phase::Unflashed) {
                             w.status = Some(st);
@@ -1462,19 +1467,20 @@ pub(super) fn progress_line(d: &Deployment, i: usize, st: &CarStatus) -> String 
 mod tests {
     //! The judge, one state at a time: a team's events made from its
     //! tables by a small scheduler of their own (meetings start when every
-    //! owner is there), tagged as the cars tag them, fed at the times they
+    //! owner is there), signed as the cars sign them, fed at the times they
     //! happen; faults inserted where a scenario puts them.
 
     use std::collections::HashMap;
     use std::path::Path;
     use std::time::Duration;
 
-    use shared_proto::auth::{self, StationKey};
+    use shared_proto::auth::{self, CarKey, Context};
     use shared_proto::deploy::{Body, CarStatus, Control, Envelope, Event, EventKind, Phase};
     use shared_proto::table::Action;
 
     use super::{Input, Judge, MonitorReport, Output};
     use crate::deployment::{Deployment, FlashOutcome, MonitorOptions, Verdict};
+    use crate::keys::Credentials;
     use crate::mission::Mission;
     use crate::task::Task;
 
@@ -1489,8 +1495,8 @@ mod tests {
         let task = Task::for_mission(&task_path, src, &mission).expect("task parses");
         let s = crate::synthesis::synthesize(&mission, &task, &Default::default()).expect("plans");
         let tables = s.robots.iter().map(|p| p.table.clone()).collect();
-        let d = Deployment::new(mission, &task, tables, &dir, StationKey::from_secret([7; 32]))
-            .expect("deployment");
+        let (creds, _) = Credentials::from_seed(&mission, 7);
+        let d = Deployment::new(mission, &task, tables, &dir, creds).expect("deployment");
         d.run.set(RUN);
         d
     }
@@ -1507,9 +1513,15 @@ mod tests {
         seq: u32,
     }
 
+    /// The robots' identity keys of [`deployment`].
+    fn identity(d: &Deployment, robot: u8) -> CarKey {
+        let keys = Credentials::from_seed(&d.mission, 7).1;
+        keys.get(usize::from(robot)).cloned().unwrap_or_else(|| CarKey::from_secret([robot; 32]))
+    }
+
     fn tagged(d: &Deployment, car: Car, body: Body<'_>) -> Vec<u8> {
         let plain = Envelope { mission: d.mission_file, body }.to_vec();
-        auth::tagged(&plain, &d.team_key().car_key(car.robot, car.boot))
+        auth::car_signed(&plain, &identity(d, car.robot), Context::Report)
     }
 
     fn status(d: &Deployment, car: Car, phase: Phase) -> Vec<u8> {
@@ -1929,11 +1941,12 @@ mod tests {
             .copied()
             .expect("a service");
         let (i, at, kind) = serve;
-        // Tagged with another station's team key.
-        let other = StationKey::from_secret([9; 32]).team_key(RUN, d.plan);
+        // Signed by another robot (a stolen car speaking for this one),
+        // and by a key of no robot.
         let ev = Event { robot: i as u8, run: RUN, boot: cars[i].boot, seq: 0, at_us: at, kind };
         let plain = Envelope { mission: d.mission_file, body: Body::Event(ev) }.to_vec();
-        let forged = auth::tagged(&plain, &other.car_key(i as u8, cars[i].boot));
+        let forged = auth::car_signed(&plain, &identity(&d, 1 - i as u8), Context::Report);
+        let stranger = auth::car_signed(&plain, &CarKey::from_secret([9; 32]), Context::Report);
         // On the other car's key; of an earlier process; naming robot 9.
         let mut elsewhere = cars[i];
         let wrong_key = event(&d, &mut elsewhere, at, kind);
@@ -1942,16 +1955,16 @@ mod tests {
         let mut ghost = Car { robot: 9, ..cars[i] };
         let nine = event(&d, &mut ghost, at, kind);
         for (robot, bytes) in
-            [(i, &forged), (1 - i, &wrong_key), (i, &earlier), (i, &nine), (i, &plain)]
+            [(i, &forged), (i, &stranger), (1 - i, &wrong_key), (i, &earlier), (i, &nine), (i, &plain)]
         {
             j.handle(at, Input::Event { robot, bytes });
         }
-        assert_eq!(j.dropped(), 5);
+        assert_eq!(j.dropped(), 6);
         // A replay of a believed event counts once.
         let first = event(&d, &mut cars[i], at, EventKind::Started { step: 0 });
         j.handle(at, Input::Event { robot: i, bytes: &first });
         j.handle(at, Input::Event { robot: i, bytes: &first });
-        assert_eq!(j.dropped(), 6);
+        assert_eq!(j.dropped(), 7);
         j.tick(at + 10_000_000);
         let outs = drain(&mut j);
         assert!(report(&outs).is_none(), "nothing forged was believed: {outs:?}");

@@ -185,11 +185,37 @@ impl Drop for Proc {
 #[derive(Default)]
 pub struct Procs(pub Vec<Proc>);
 
+/// The seed of the robots' identity keys in the sans-IO tests.
+pub const IDENTITY_SEED: u8 = 0x1d;
+
+/// The credentials of a sans-IO test's station: its key of `station`, and
+/// the robots of `mission` enrolled with keys of [`IDENTITY_SEED`].
+#[allow(dead_code)]
+pub fn credentials(
+    mission: &rule_station::mission::Mission,
+    station: [u8; 32],
+) -> rule_station::keys::Credentials {
+    let (mut c, _) = rule_station::keys::Credentials::from_seed(mission, IDENTITY_SEED);
+    c.station = shared_proto::auth::StationKey::from_secret(station);
+    c
+}
+
+/// Robot `robot`'s identity key in the sans-IO tests.
+#[allow(dead_code)]
+pub fn identity(
+    mission: &rule_station::mission::Mission,
+    robot: usize,
+) -> shared_proto::auth::CarKey {
+    rule_station::keys::Credentials::from_seed(mission, IDENTITY_SEED).1[robot].clone()
+}
+
 /// A car process's setup for robot `robot` of `d`, as `rule-car` makes it
-/// (with the paper's timings and no limits): the sans-IO tests' cars.
+/// (with the paper's timings and no limits, and its identity key of
+/// [`identity`]): the sans-IO tests' cars.
+#[allow(dead_code)]
 pub fn car_config(
     d: &rule_station::deployment::Deployment,
     robot: usize,
 ) -> sim_hal::node::CarConfig {
-    d.car_config(robot)
+    d.car_config(robot, identity(&d.mission, robot))
 }

@@ -64,8 +64,9 @@ pub struct Faults {
 /// checker finds what it is meant to find.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Planted {
-    /// Each frame tells the receiver one more owner is there than the
-    /// sender knows: a robot may serve when all but one owner are there.
+    /// Each frame reaches the receiver as if from an owner it has not
+    /// heard yet (a sender taken for another): a robot may serve when all
+    /// but one owner are there.
     ServeOneShort,
     /// The receiver never learns who is ready (`ready` is not merged).
     ForgetReady,
@@ -488,10 +489,24 @@ impl WalModel {
             None => m,
             Some(Planted::ServeOneShort) => {
                 let owners = self.owners(m.request, m.occurrence).map_or(0, |o| o.0);
-                let missing = owners & !m.present & !(1 << to);
-                // The lowest missing owner is said to be there.
-                let extra = if missing == 0 { 0 } else { missing & missing.wrapping_neg() };
-                Msg { present: m.present | extra, ..m }
+                let known = match s.robots[to].exec.state() {
+                    State::Meeting { meeting, .. }
+                        if meeting.request == m.request && meeting.occurrence == m.occurrence =>
+                    {
+                        meeting.present.0
+                    }
+                    _ => 0,
+                };
+                let missing = owners & !known & !(1 << to);
+                // The frame comes as if from the lowest owner the receiver
+                // has not heard (a sender taken for another): presence is
+                // first-hand, so this is how a robot could believe an owner
+                // there that is not.
+                if missing == 0 {
+                    m
+                } else {
+                    Msg { sender: missing.trailing_zeros() as u8, ..m }
+                }
             }
             Some(Planted::ForgetReady) => Msg { ready: 0, ..m },
             Some(Planted::LeaveOnFirst) if s.heard & (1 << to) == 0 => {

@@ -16,7 +16,7 @@ pub fn run(args: &DeployArgs) -> Result<ExitCode, CliError> {
     {
         use super::{compile, net, sim};
 
-        let station = crate::keys::load_secret(&args.net.key)?;
+        let creds = crate::keys::Credentials::load(&args.net.key, &args.net.robots)?;
         let (mission, task, s, _) =
             sim::compile_plans(&args.task, args.mission.as_deref(), "deploy")?;
         let out = compile::out_dir(&args.task, args.out.as_deref());
@@ -36,7 +36,7 @@ pub fn run(args: &DeployArgs) -> Result<ExitCode, CliError> {
             s.method.map_or("?".to_owned(), |m| m.to_string()),
             out.display()
         ));
-        let d = crate::deploy::Deployment::new(mission, &task, tables, &out, station)?;
+        let d = crate::deploy::Deployment::new(mission, &task, tables, &out, creds)?;
         let session = net::session(&d, &args.net)?;
         net::flash(&d, &session, &args.net)?;
         net::run(&d, &session, &args.net, &args.run)

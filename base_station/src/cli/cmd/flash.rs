@@ -47,7 +47,7 @@ fn flash_network(args: &FlashArgs) -> Result<ExitCode, CliError> {
             &args.outdir,
             args.mission.as_deref(),
             args.task.as_deref(),
-            &args.net.key,
+            &args.net,
         )?;
         let s = net::session(&d, &args.net)?;
         net::flash(&d, &s, &args.net)?;

@@ -17,7 +17,7 @@ pub fn run(args: &MonitorArgs) -> Result<ExitCode, CliError> {
             &args.outdir,
             args.mission.as_deref(),
             args.task.as_deref(),
-            &args.net.key,
+            &args.net,
         )?;
         let s = net::session(&d, &args.net)?;
         net::run(&d, &s, &args.net, &args.run)

@@ -86,7 +86,8 @@ mod imp {
     use super::beside;
 
     /// The deployment of the tables in `outdir` (see [`beside`] for the
-    /// mission and task), with the station's secret key from `key`.
+    /// mission and task), with the station's secret key and the enrolled
+    /// robots the network flags name.
     ///
     /// # Errors
     /// An unreadable key, bad input or refused tables.
@@ -94,11 +95,11 @@ mod imp {
         outdir: &Path,
         mission: Option<&Path>,
         task: Option<&Path>,
-        key: &Path,
+        net: &crate::cli::args::NetArgs,
     ) -> Result<Deployment, CliError> {
         let (mission, task) = beside(outdir, mission, task);
-        let station = crate::keys::load_secret(key)?;
-        Ok(Deployment::load(outdir, &mission, &task, crate::cli::logic(&task), station)?)
+        let creds = crate::keys::Credentials::load(&net.key, &net.robots)?;
+        Ok(Deployment::load(outdir, &mission, &task, crate::cli::logic(&task), creds)?)
     }
 
     /// `s` seconds of flag `--what`, as a duration.
@@ -215,6 +216,10 @@ mod imp {
                 FlashOutcome::Timeout => failures.push(format!(
                     "car {name} did not answer its flash within {:.1} s",
                     timeout.as_secs_f64()
+                )),
+                FlashOutcome::Unproven(n) => failures.push(format!(
+                    "car {name} did not prove who it is: {n} answer(s), none signed by its enrolled identity key ({}); start it with its own key (rule-car --identity robots/{name}.key), or enroll it again (rule-station enroll --robot {name})",
+                    d.enrolled.path().display()
                 )),
                 FlashOutcome::Duplicate(n) => failures.push(format!(
                     "{n} car processes run as {name} on this network: give every car its own name (`rule-car --name`); the team is not started"

@@ -22,7 +22,7 @@ pub fn run(args: &ReplanArgs) -> Result<ExitCode, CliError> {
             &args.outdir,
             args.mission.as_deref(),
             args.task.as_deref(),
-            &args.net.key,
+            &args.net,
         )?;
         let mut drop = PeerSet::default();
         for name in &args.drop {
