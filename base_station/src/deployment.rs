@@ -404,9 +404,9 @@ impl Deployment {
             };
         };
         match Envelope::decode(inner, self.mission_file) {
-            Ok(Envelope { body: Body::FlashReply(FlashReply::Accepted { plan, steps }), .. })
-                if plan == self.plan =>
-            {
+            Ok(Envelope {
+                body: Body::FlashReply(FlashReply::Accepted { plan, steps }), ..
+            }) if plan == self.plan => {
                 FlashOutcome::Accepted { steps, elapsed, boot: auth::boot_id(boot) }
             }
             Ok(Envelope { body: Body::FlashReply(FlashReply::Accepted { plan, .. }), .. }) => {

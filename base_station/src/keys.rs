@@ -133,12 +133,7 @@ pub fn load_secret(path: &Path) -> Result<StationKey, InputError> {
     }
     let text = read_kind(path, SECRET_HEADER, "--key")?;
     check_private(path, "--key")?;
-    Ok(StationKey::from_secret(one_key(
-        path,
-        &text,
-        "station secret key",
-        "rule-station keygen",
-    )?))
+    Ok(StationKey::from_secret(one_key(path, &text, "station secret key", "rule-station keygen")?))
 }
 
 /// Reads the station's public key.
@@ -235,7 +230,9 @@ impl Enrolled {
                     return Err(at(
                         key_col,
                         body.len().saturating_sub(key_col).max(1),
-                        format!("robot `{name}`: expected its public key, 64 hexadecimal digits of a curve point, and nothing after it"),
+                        format!(
+                            "robot `{name}`: expected its public key, 64 hexadecimal digits of a curve point, and nothing after it"
+                        ),
                     ));
                 }
             };
@@ -265,9 +262,16 @@ impl Enrolled {
         if !missing.is_empty() {
             return Err(InputError::file(
                 &self.path,
-                format!("robot(s) {} of mission {} are not enrolled", missing.join(", "), mission.name),
+                format!(
+                    "robot(s) {} of mission {} are not enrolled",
+                    missing.join(", "),
+                    mission.name
+                ),
             )
-            .with_help(format!("enroll them: rule-station enroll {} --robot NAME", mission.path.display())));
+            .with_help(format!(
+                "enroll them: rule-station enroll {} --robot NAME",
+                mission.path.display()
+            )));
         }
         Ok(mission.robots.iter().map(|r| self.keys[&r.name]).collect())
     }
@@ -393,7 +397,11 @@ pub fn enroll(
             let names: Vec<&str> = mission.robots.iter().map(|r| r.name.as_str()).collect();
             return Err(InputError::flag(
                 "--robot",
-                format!("no robot `{n}` in mission {} (robots: {})", mission.name, names.join(", ")),
+                format!(
+                    "no robot `{n}` in mission {} (robots: {})",
+                    mission.name,
+                    names.join(", ")
+                ),
             ));
         }
     }
@@ -503,7 +511,10 @@ mod test {
         let dir = scratch("kind");
         let (s, p, _) = generate(&dir, false).unwrap();
         let e = load_secret(&p).unwrap_err().to_string();
-        assert!(e.contains("--key expects the station's secret key") && e.contains("station.pub"), "{e}");
+        assert!(
+            e.contains("--key expects the station's secret key") && e.contains("station.pub"),
+            "{e}"
+        );
         let e = load_public(&s).unwrap_err().to_string();
         assert!(e.contains("--station-key expects") && e.contains("secret key"), "{e}");
         #[cfg(unix)]
@@ -512,7 +523,10 @@ mod test {
             for mode in [0o644, 0o666, 0o640] {
                 std::fs::set_permissions(&s, std::fs::Permissions::from_mode(mode)).unwrap();
                 let e = load_secret(&s).unwrap_err().to_string();
-                assert!(e.contains("may be read by others") && e.contains("--key"), "{mode:o}: {e}");
+                assert!(
+                    e.contains("may be read by others") && e.contains("--key"),
+                    "{mode:o}: {e}"
+                );
             }
         }
         std::fs::write(dir.join("x"), "hello\n").unwrap();
@@ -539,7 +553,12 @@ mod test {
         // Another robot's file, and the station's key, are refused by name.
         let e2 = load_identity(&e.made[0].1, "C2").unwrap_err().to_string();
         assert!(e2.contains("robot `C1`, not of `C2`"), "{e2}");
-        assert!(load_identity(&e.robots, "C1").unwrap_err().to_string().contains("this is the enrolled robots' keys"));
+        assert!(
+            load_identity(&e.robots, "C1")
+                .unwrap_err()
+                .to_string()
+                .contains("this is the enrolled robots' keys")
+        );
         // Kept unless forced; re-keying one robot keeps the other.
         assert!(enroll(&mission, &dir, &[], false).is_err());
         let again = enroll(&mission, &dir, &["C2".into()], true).unwrap();

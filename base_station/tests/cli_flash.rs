@@ -114,7 +114,8 @@ fn needs_a_target_and_a_firmware() {
         let k = rule_station(&["keygen", "--out", dir.to_str().unwrap()]);
         assert!(k.status.success(), "{}", stderr(&k));
         let mission = dir.join("mission.toml");
-        let e = rule_station(&["enroll", mission.to_str().unwrap(), "--out", dir.to_str().unwrap()]);
+        let e =
+            rule_station(&["enroll", mission.to_str().unwrap(), "--out", dir.to_str().unwrap()]);
         assert!(e.status.success(), "{}", stderr(&e));
         let (key, robots) = (dir.join("station.key"), dir.join("robots.pub"));
         let o = rule_station(&[

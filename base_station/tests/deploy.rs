@@ -1018,7 +1018,8 @@ fn a_car_refuses_unsigned_replayed_malformed_foreign_and_corrupt_flashes() {
         panic!("no hello reply")
     };
     assert_eq!(h.robot, 0);
-    let identities: &'static [u8] = keys.iter().flat_map(|k| k.to_bytes()).collect::<Vec<u8>>().leak();
+    let identities: &'static [u8] =
+        keys.iter().flat_map(|k| k.to_bytes()).collect::<Vec<u8>>().leak();
     let flash = |boot: [u8; 32], table: &'static [u8]| Envelope {
         mission,
         body: Body::Flash { robot: 0, run: 7, boot, resume: None, table, identities },
@@ -1091,11 +1092,15 @@ fn a_car_refuses_unsigned_replayed_malformed_foreign_and_corrupt_flashes() {
     );
     // Identity keys that do not name C1's own at its index.
     let mut swapped = flash(h.boot, table);
-    let other_ids: &'static [u8] = keys.iter().rev().flat_map(|k| k.to_bytes()).collect::<Vec<u8>>().leak();
+    let other_ids: &'static [u8] =
+        keys.iter().rev().flat_map(|k| k.to_bytes()).collect::<Vec<u8>>().leak();
     if let Body::Flash { identities, .. } = &mut swapped.body {
         *identities = other_ids;
     }
-    assert_eq!(ask(&session, key, sign(swapped), mission), FlashReply::Refused(Refusal::Identities));
+    assert_eq!(
+        ask(&session, key, sign(swapped), mission),
+        FlashReply::Refused(Refusal::Identities)
+    );
     // The good one, signed: accepted, signed by C1 for this very flash.
     let request = sign(flash(h.boot, table));
     let bytes = ask_raw(&session, key, request.clone());
@@ -1641,5 +1646,268 @@ fn the_live_view_serves_the_page_and_the_run_as_it_goes() {
     for car in ["C1", "C2"] {
         let drawn = tags_with(&dom, "g", &[r#"class="car""#, &format!(r#"data-car="{car}""#)]);
         assert!(drawn.len() == 1 && drawn[0].contains(r#"data-down="false""#), "{car}: {drawn:?}");
+    }
+}
+
+/// An attacker's zenoh peer, connected to the station's port (retrying
+/// until the station listens).
+fn attacker_session(port: u16) -> zenoh::Session {
+    let t0 = std::time::Instant::now();
+    loop {
+        match sim_hal::net::open(&sim_hal::net::Endpoints {
+            connect: vec![format!("tcp/127.0.0.1:{port}")],
+            listen: vec!["tcp/127.0.0.1:0".into()],
+            security: None,
+        }) {
+            Ok(s) => return s,
+            Err(e) if t0.elapsed() < Duration::from_secs(20) => {
+                let _ = e;
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            Err(e) => panic!("{e}"),
+        }
+    }
+}
+
+/// The hash of `dir`'s mission file, and the plan hash of its task.
+fn hashes(dir: &Path) -> (u64, u64) {
+    let src = std::fs::read_to_string(dir.join("mission.toml")).unwrap();
+    let task = std::fs::read_to_string(dir.join("task.re")).unwrap();
+    (
+        rule_station::synthesis::strategy::mission_file_hash(&src),
+        rule_station::synthesis::strategy::plan_hash(&src, &task),
+    )
+}
+
+#[test]
+fn an_impostor_in_a_crashed_car_s_place_gets_nothing_and_the_car_itself_resumes() {
+    // C1 dies after H1. An outsider (no identity key of C1's, plain TCP)
+    // takes its place on the network: C1's liveliness token and a table
+    // queryable that answers the station's hello with a boot key of its
+    // own, signed with a key of its own, and would accept any flash. The
+    // station sends it no flash, C2 serves nothing with it, and when the
+    // impostor is gone and C1 itself comes back, C1 is re-flashed and the
+    // run is satisfied.
+    use shared_proto::auth::{CarKey, Context, car_signed};
+    use shared_proto::deploy::HelloReply;
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let mut s = Scene::new("20", &[], &[]);
+    let (mission, plan) = hashes(s.dir.path());
+    s.kill_after_leaving("C1", "P4");
+    s.until(|l| l.contains("C1 LOST"));
+    let stop = Arc::new(AtomicBool::new(false));
+    let port = s.port;
+    let impostor = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let session = attacker_session(port);
+            let _token =
+                session.liveliness().declare_token("rule/rule-city/car/C1/alive").wait().unwrap();
+            let table = session.declare_queryable("rule/rule-city/car/C1/table").wait().unwrap();
+            let key = CarKey::from_secret([0x66; 32]);
+            let (mut hellos, mut flashes) = (0u32, 0u32);
+            while !stop.load(Ordering::Relaxed) {
+                let Ok(Some(q)) = table.recv_timeout(Duration::from_millis(50)) else { continue };
+                let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+                let Some((msg, flash_sig)) = auth::split(&bytes).ok() else { continue };
+                let reply = match Envelope::decode(msg, mission).map(|e| e.body) {
+                    Ok(Body::Hello) => {
+                        hellos += 1;
+                        let hello = HelloReply { robot: 0, boot: [0x77; 32] };
+                        let env = Envelope { mission, body: Body::HelloReply(hello) };
+                        car_signed(&env.to_vec(), &key, Context::Hello)
+                    }
+                    Ok(Body::Flash { .. }) => {
+                        flashes += 1;
+                        let ok = FlashReply::Accepted { plan, steps: 24 };
+                        let env = Envelope { mission, body: Body::FlashReply(ok) };
+                        car_signed(&env.to_vec(), &key, Context::Flash(flash_sig))
+                    }
+                    _ => continue,
+                };
+                let _ = q.reply(q.key_expr().clone(), reply).wait();
+            }
+            (hellos, flashes)
+        })
+    };
+    s.until(|l| l.contains("C1:") && l.contains("none signed by its identity key"));
+    // C2 goes on to H2 and waits there for C1: it serves nothing alone.
+    s.until(|l| l.contains("C2 step") && l.contains("meeting, waiting for C1"));
+    stop.store(true, Ordering::Relaxed);
+    let (hellos, flashes) = impostor.join().unwrap();
+    assert!(hellos >= 1, "the station never asked the impostor who it is");
+    assert_eq!(flashes, 0, "the station flashed the impostor");
+    s.restart("C1");
+    let (v, log, procs) = s.verdict();
+    assert!(!log.contains("re-flash failed"), "{log}");
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{log}");
+    assert_eq!(v["reflashed"], serde_json::json!(["C1"]), "{v}\n{log}");
+    assert_eq!(v["word"], serde_json::json!(["H1", "L1", "L2", "H2", "L3", "L1"]), "{v}\n{log}");
+    assert!(v["safety_violations"].as_array().unwrap().is_empty(), "{v}");
+    finish(procs);
+}
+
+#[test]
+fn a_stolen_car_cannot_speak_for_the_others() {
+    // five_cars: C1, C4 and C5 meet at P2 for H3. An insider holds C2's
+    // identity key (a stolen car: C2 owns no part of H3). All through the
+    // run it says wait-and-leave frames for H3 that would make C4 and C5
+    // serve while C1 is elsewhere: as C4 and as C5 (signed with C2's key,
+    // the only one it has), as C2 (not an owner), and events and a
+    // give-up as C1. No car takes any of them, the station believes none,
+    // and the team satisfies the task.
+    use shared_proto::auth::{Context, car_signed};
+    use shared_proto::deploy::{Event, EventKind};
+    use shared_proto::sync::SyncMessage;
+    use shared_proto::table::PeerSet;
+    let dir = example("five_cars");
+    let port = free_port();
+    let (mission, plan) = hashes(dir.path());
+    let stolen =
+        rule_station::keys::load_identity(&dir.path().join("robots/C2.key"), "C2").unwrap();
+    let m = rule_station::mission::Mission::load(&dir.path().join("mission.toml")).unwrap();
+    let h3 = m.alphabet.names().iter().position(|n| n == "H3").unwrap() as u16;
+    let owners = PeerSet(0b11001); // C1, C4, C5
+    let mut procs = Procs::default();
+    for name in robot_names(dir.path()) {
+        procs.0.push(car(dir.path(), &name, port));
+    }
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let stopped = stop.clone();
+    let insider = std::thread::spawn(move || {
+        let session = attacker_session(port);
+        // The run is in every car's status.
+        let statuses = session.declare_subscriber("rule/five-cars/car/*/status").wait().unwrap();
+        let until = std::time::Instant::now() + Duration::from_secs(120);
+        let mut run = 0u64;
+        let mut rounds = 0u32;
+        while std::time::Instant::now() < until
+            && !stopped.load(std::sync::atomic::Ordering::Relaxed)
+        {
+            while let Ok(Some(s)) = statuses.try_recv() {
+                let b = s.payload().to_bytes();
+                let body =
+                    auth::split(&b).ok().and_then(|(m, _)| Envelope::decode(m, mission).ok());
+                if let Some(Envelope { body: Body::Status(st), .. }) = body {
+                    if st.run != 0 && st.plan == plan {
+                        run = st.run;
+                    }
+                }
+            }
+            if run != 0 {
+                for sender in [3u8, 4, 1] {
+                    let msg = SyncMessage {
+                        mission: plan,
+                        request: h3,
+                        occurrence: 0,
+                        sender,
+                        present: owners,
+                        ready: owners,
+                    };
+                    let frame = msg.encode(&mut [0u8; SyncMessage::MAX_LEN]).unwrap().to_vec();
+                    let signed = car_signed(&frame, &stolen, Context::Sync { run });
+                    let _ = session.put("rule/five-cars/sync/H3/0", signed).wait();
+                }
+                let give_up = Envelope {
+                    mission,
+                    body: Body::Event(Event {
+                        robot: 0,
+                        run,
+                        boot: 1,
+                        seq: 0,
+                        at_us: sim_hal::net::now_us(),
+                        kind: EventKind::GaveUp { step: 1 },
+                    }),
+                };
+                let forged = car_signed(&give_up.to_vec(), &stolen, Context::Report);
+                let _ = session.put("rule/five-cars/car/C1/events", forged).wait();
+                rounds += 1;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        rounds
+    });
+    let out = deploy(dir.path(), port).output().unwrap();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let v = json_of(&out);
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{err}");
+    assert!(v["safety_violations"].as_array().unwrap().is_empty(), "{v}");
+    assert!(!err.contains("gave the plan up"), "{err}");
+    let logs = finish(procs);
+    let rounds = insider.join().unwrap();
+    assert!(rounds > 20, "the insider said {rounds} rounds");
+    for (name, log) in robot_names(dir.path()).iter().zip(&logs) {
+        if ["C4", "C5"].contains(&name.as_str()) {
+            assert!(
+                log.contains("unauthenticated frame") && log.contains("wait-and-leave frame"),
+                "{name} counted no forgery: {log}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_flood_of_controls_that_look_genuine_stops_no_plan() {
+    // While the paper's team drives, an attacker puts 20,000 controls a
+    // second for 8 s on the control key: aborts of the running plan in
+    // the running run, stamped later than anything, with a signature that
+    // is not the station's. A car checks what a frame says before its
+    // signature, and at most a budget of signatures a window, so its loop
+    // keeps its pace: no car fences itself, none is re-flashed, and the
+    // run is satisfied.
+    let dir = example("rule_city");
+    let port = free_port();
+    let (mission, plan) = hashes(dir.path());
+    let mut procs = Procs::default();
+    for name in robot_names(dir.path()) {
+        procs.0.push(car(dir.path(), &name, port));
+    }
+    let flood = std::thread::spawn(move || {
+        let session = attacker_session(port);
+        let statuses = session.declare_subscriber("rule/rule-city/car/*/status").wait().unwrap();
+        let control = session.declare_publisher("rule/rule-city/control").wait().unwrap();
+        let t0 = std::time::Instant::now();
+        let run = loop {
+            assert!(t0.elapsed() < Duration::from_secs(60), "no running car heard");
+            let Ok(Some(s)) = statuses.recv_timeout(Duration::from_millis(50)) else { continue };
+            let b = s.payload().to_bytes();
+            let body = auth::split(&b).ok().and_then(|(m, _)| Envelope::decode(m, mission).ok());
+            if let Some(Envelope { body: Body::Status(st), .. }) = body {
+                if st.run != 0 && st.plan == plan && st.phase == shared_proto::deploy::Phase::Moving
+                {
+                    break st.run;
+                }
+            }
+        };
+        let start = std::time::Instant::now();
+        let mut sent = 0u64;
+        while start.elapsed() < Duration::from_secs(8) {
+            // 200 frames every 10 ms.
+            for _ in 0..200 {
+                sent += 1;
+                let stamp = shared_proto::deploy::Stamp { run, seq: u64::MAX / 2 + sent };
+                let abort = shared_proto::deploy::Control::Abort { plan };
+                let mut f = Envelope { mission, body: Body::Control(stamp, abort) }.to_vec();
+                f.extend_from_slice(&[0x5a; auth::SIG_LEN]);
+                let _ = control.put(f).wait();
+            }
+            let due = start + Duration::from_millis(10) * u32::try_from(sent / 200).unwrap();
+            std::thread::sleep(due.saturating_duration_since(std::time::Instant::now()));
+        }
+        (sent, start.elapsed())
+    });
+    let out = deploy(dir.path(), port).output().unwrap();
+    let (sent, took) = flood.join().unwrap();
+    let v = json_of(&out);
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(sent as f64 / took.as_secs_f64() > 10_000.0, "{sent} frames in {took:?}");
+    assert_eq!(v["verdict"], "satisfied", "{v}\n{err}");
+    assert_eq!(v["reflashed"], serde_json::json!([]), "{v}\n{err}");
+    let logs = finish(procs);
+    for log in &logs {
+        assert!(!log.contains("stopped its plan") && !log.contains("no pass for"), "{log}");
+        assert!(log.contains("unauthenticated frame"), "{log}");
     }
 }

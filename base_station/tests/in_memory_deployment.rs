@@ -576,11 +576,11 @@ fn a_car_node_refuses_what_it_must_one_query_at_a_time() {
     // another boot key, or while another process of the name is up, or of
     // another robot's table, is refused; nothing unsigned is taken.
     let hello = node.on_query(T0, &d.hello_request(), false, None);
-    let boot = d.hello_answer(0, &[hello.clone()]).unwrap();
+    let boot = d.hello_answer(0, std::slice::from_ref(&hello)).unwrap();
     assert_eq!(boot, [5; 32]);
     // The same answer is no answer for robot 1, nor unsigned.
     assert!(matches!(
-        d.hello_answer(1, &[hello.clone()]),
+        d.hello_answer(1, std::slice::from_ref(&hello)),
         Err(rule_station::deployment::FlashOutcome::Unproven(1))
     ));
     let unsigned_hello = hello[..hello.len() - shared_proto::auth::SIG_LEN].to_vec();
@@ -608,7 +608,7 @@ fn a_car_node_refuses_what_it_must_one_query_at_a_time() {
     let reply = node.on_query(T0, &good, false, None);
     // Signed for this flash: as an answer to another flash it is unproven.
     assert!(matches!(
-        d.flash_answer(0, &boot, &wrong, &[reply.clone()], Duration::ZERO),
+        d.flash_answer(0, &boot, &wrong, std::slice::from_ref(&reply), Duration::ZERO),
         rule_station::deployment::FlashOutcome::Unproven(1)
     ));
     assert!(matches!(

@@ -58,7 +58,7 @@ impl StationKey {
 
     /// Signs `msg`.
     pub fn sign(&self, msg: &[u8]) -> [u8; SIG_LEN] {
-        self.0.sign(msg).to_bytes()
+        memo::signed(&self.0, &[b"station", msg], || self.0.sign(msg).to_bytes())
     }
 }
 
@@ -91,7 +91,9 @@ impl StationPublic {
     /// `true` when `sig` is the station's signature of `msg` (strict
     /// verification: no malleable or small-order signatures).
     pub fn verify(&self, msg: &[u8], sig: &[u8; SIG_LEN]) -> bool {
-        self.0.verify_strict(msg, &Signature::from_bytes(sig)).is_ok()
+        memo::verified(&self.0, &[b"station", msg, sig], || {
+            self.0.verify_strict(msg, &Signature::from_bytes(sig)).is_ok()
+        })
     }
 }
 
@@ -169,7 +171,8 @@ impl CarKey {
 
     /// Signs `msg` in `context`.
     pub fn sign(&self, context: Context<'_>, msg: &[u8]) -> [u8; SIG_LEN] {
-        self.0.sign(&context.digest(msg)).to_bytes()
+        let digest = context.digest(msg);
+        memo::signed(&self.0, &[b"car", &digest], || self.0.sign(&digest).to_bytes())
     }
 }
 
@@ -203,7 +206,94 @@ impl CarPublic {
 
     /// `true` when `sig` is this car's signature of `msg` in `context`.
     pub fn verify(&self, context: Context<'_>, msg: &[u8], sig: &[u8; SIG_LEN]) -> bool {
-        self.0.verify_strict(&context.digest(msg), &Signature::from_bytes(sig)).is_ok()
+        let digest = context.digest(msg);
+        memo::verified(&self.0, &[b"car", &digest, sig], || {
+            self.0.verify_strict(&digest, &Signature::from_bytes(sig)).is_ok()
+        })
+    }
+}
+
+/// A memo of signatures made and checked (with `std`): Ed25519 is
+/// deterministic, so the same key, message and signature always give the
+/// same answer, and the answer is remembered under the SHA-256 of all
+/// three. Copies of one frame (duplicates on the network, the station's
+/// relay, the model checks' millions of states) then cost one check. It
+/// holds at most [`memo::MAX`] answers of each kind, and starts afresh when
+/// full. Without `std` (the firmware) every call computes.
+mod memo {
+    #[cfg(feature = "std")]
+    use super::Sha256;
+    use super::{SIG_LEN, SigningKey, VerifyingKey};
+
+    /// The most answers remembered of each kind.
+    #[cfg(feature = "std")]
+    pub(super) const MAX: usize = 1 << 16;
+
+    #[cfg(feature = "std")]
+    fn id(key: &[u8; 32], parts: &[&[u8]]) -> [u8; 32] {
+        use sha2::Digest;
+        let mut h = Sha256::new();
+        h.update(key);
+        for p in parts {
+            h.update((p.len() as u64).to_le_bytes());
+            h.update(p);
+        }
+        h.finalize().into()
+    }
+
+    #[cfg(feature = "std")]
+    fn remembered<T: Copy>(
+        memo: &std::sync::Mutex<Option<std::collections::HashMap<[u8; 32], T>>>,
+        id: [u8; 32],
+        f: impl FnOnce() -> T,
+    ) -> T {
+        let known = memo.lock().ok().and_then(|m| m.as_ref().and_then(|m| m.get(&id).copied()));
+        if let Some(v) = known {
+            return v;
+        }
+        let v = f();
+        if let Ok(mut m) = memo.lock() {
+            let m = m.get_or_insert_with(Default::default);
+            if m.len() >= MAX {
+                m.clear();
+            }
+            m.insert(id, v);
+        }
+        v
+    }
+
+    /// Whether `key` verifies `parts` (its message and signature), by `f`.
+    pub(super) fn verified(key: &VerifyingKey, parts: &[&[u8]], f: impl FnOnce() -> bool) -> bool {
+        #[cfg(feature = "std")]
+        {
+            static MEMO: std::sync::Mutex<Option<std::collections::HashMap<[u8; 32], bool>>> =
+                std::sync::Mutex::new(None);
+            remembered(&MEMO, id(key.as_bytes(), parts), f)
+        }
+        #[cfg(not(feature = "std"))]
+        {
+            let _ = (key, parts);
+            f()
+        }
+    }
+
+    /// `key`'s signature of `parts`, by `f`.
+    pub(super) fn signed(
+        key: &SigningKey,
+        parts: &[&[u8]],
+        f: impl FnOnce() -> [u8; SIG_LEN],
+    ) -> [u8; SIG_LEN] {
+        #[cfg(feature = "std")]
+        {
+            type Memo = std::sync::Mutex<Option<std::collections::HashMap<[u8; 32], [u8; 64]>>>;
+            static MEMO: Memo = std::sync::Mutex::new(None);
+            remembered(&MEMO, id(key.verifying_key().as_bytes(), parts), f)
+        }
+        #[cfg(not(feature = "std"))]
+        {
+            let _ = (key, parts);
+            f()
+        }
     }
 }
 
@@ -341,7 +431,10 @@ mod test {
         let mut weak = [0u8; 32];
         weak[0] = 1;
         assert_eq!(CarPublic::from_bytes(&weak), None);
-        assert_eq!(open_car_signed(&frame[..3], &c1.public(), Context::Report), Err(AuthError::Truncated));
+        assert_eq!(
+            open_car_signed(&frame[..3], &c1.public(), Context::Report),
+            Err(AuthError::Truncated)
+        );
     }
 
     #[test]

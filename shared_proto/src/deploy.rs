@@ -575,7 +575,7 @@ mod test {
                 1, 3, 7, 1, 0xe8, 0x07, // Some(Resume { 3, 7, true, 1000,
                 0xc0, 0x3e, 5, //                       8000, 5 })
                 4, 0x52, 0x53, 0x54, 0x42, // table, length-prefixed
-                32, // the team's identity keys, length-prefixed
+                32,   // the team's identity keys, length-prefixed
                 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, //
                 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, //
             ]

@@ -72,6 +72,47 @@ pub const PRESENT_EVERY_US: u64 = 1_000_000;
 /// How long a car trusts the station's last [`Control::Present`].
 pub const PRESENT_FOR_US: u64 = 2_500_000;
 
+/// The window of the budgets of signature checks, in µs.
+pub const BUDGET_WINDOW_US: u64 = 100_000;
+
+/// How many signatures of the station (controls, lights) a car checks a
+/// window at most (2,000 a second; the station says a few a second).
+pub const STATION_CHECKS: u32 = 200;
+
+/// How many signatures of wait-and-leave frames a car checks a window at
+/// most (4,000 a second; each peer at a meeting says 5 a second).
+pub const SYNC_CHECKS: u32 = 400;
+
+/// A budget of work a window of time: a flood of frames that look
+/// genuine costs at most this many checks of a signature a window, so a
+/// pass of a loop stays short whatever arrives (what is past the budget
+/// is dropped and counted). Time is given, never read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Budget {
+    per_window: u32,
+    window_us: u64,
+    used: u32,
+}
+
+impl Budget {
+    /// A budget of `per_window` a [`BUDGET_WINDOW_US`].
+    pub const fn new(per_window: u32) -> Budget {
+        Budget { per_window, window_us: 0, used: 0 }
+    }
+
+    /// Spends one at `now_us`: `false` when this window's are spent.
+    pub fn spend(&mut self, now_us: u64) -> bool {
+        if now_us.saturating_sub(self.window_us) >= BUDGET_WINDOW_US || now_us < self.window_us {
+            (self.window_us, self.used) = (now_us, 0);
+        }
+        if self.used >= self.per_window {
+            return false;
+        }
+        self.used += 1;
+        true
+    }
+}
+
 /// A network failure, or a name that cannot be a key.
 #[derive(Debug)]
 pub struct NetError(pub String);
@@ -441,6 +482,10 @@ pub struct CarNode<'c> {
     unreported: u64,
     dropped_total: u64,
     dropped_said_us: Option<u64>,
+    /// What is left of this window's signature checks of the station's
+    /// frames and of the team's wait-and-leave frames.
+    station_checks: Budget,
+    sync_checks: Budget,
     out: VecDeque<NodeOutput>,
 }
 
@@ -456,6 +501,8 @@ impl Hash for CarNode<'_> {
         (self.last_control, sorted(&self.last_light), &self.holding, self.asked).hash(h);
         (self.idle_since_us, self.last_pass_us, self.unreported, self.dropped_total).hash(h);
         self.dropped_said_us.hash(h);
+        // The budgets are left out: they only matter under a flood of
+        // hundreds of frames a window, which no model check sends.
         self.out.hash(h);
     }
 }
@@ -506,6 +553,8 @@ impl<'c> CarNode<'c> {
             unreported: 0,
             dropped_total: 0,
             dropped_said_us: None,
+            station_checks: Budget::new(STATION_CHECKS),
+            sync_checks: Budget::new(SYNC_CHECKS),
             out: VecDeque::new(),
         };
         node.publish_status(now_us, true);
@@ -606,15 +655,36 @@ impl<'c> CarNode<'c> {
         }
     }
 
-    /// The message of a frame the station signed, or `None` (counted).
-    fn signed<'b>(&mut self, now_us: u64, bytes: &'b [u8], what: &str) -> Option<Envelope<'b>> {
-        let env = auth::open_signed(bytes, &self.cfg.station)
+    /// The message of a frame the station signed that is `wanted` (of the
+    /// key's kind, fresh), or `None` (counted). What the frame says is
+    /// checked before its signature, and signatures are checked within
+    /// the budget: a flood of frames costs a decoding each, and at most
+    /// [`STATION_CHECKS`] signature checks a [`BUDGET_WINDOW_US`], so a
+    /// pass of the car's loop stays short whatever arrives.
+    fn signed<'b>(
+        &mut self,
+        now_us: u64,
+        bytes: &'b [u8],
+        what: &str,
+        wanted: impl Fn(&Self, &Body<'_>) -> bool,
+    ) -> Option<Envelope<'b>> {
+        let env = auth::split(bytes)
             .ok()
-            .and_then(|m| Envelope::decode(m, self.cfg.mission).ok());
-        if env.is_none() {
+            .and_then(|(m, _)| Envelope::decode(m, self.cfg.mission).ok())
+            .filter(|env| wanted(self, &env.body));
+        let Some(env) = env else {
             self.drop_frame(now_us, what);
+            return None;
+        };
+        if !self.station_checks.spend(now_us) {
+            self.drop_frame(now_us, "past the budget of signature checks (a flood?)");
+            return None;
         }
-        env
+        if auth::open_signed(bytes, &self.cfg.station).is_err() {
+            self.drop_frame(now_us, what);
+            return None;
+        }
+        Some(env)
     }
 
     /// Answers one query on the car's table key (a hello or a flash) with
@@ -811,8 +881,7 @@ impl<'c> CarNode<'c> {
         let keys: Option<Vec<CarPublic>> =
             chunks.map(|c| CarPublic::from_bytes(c.try_into().ok()?)).collect();
         let keys = keys?;
-        (keys.get(usize::from(self.cfg.robot)) == Some(&self.cfg.identity.public()))
-            .then_some(keys)
+        (keys.get(usize::from(self.cfg.robot)) == Some(&self.cfg.identity.public())).then_some(keys)
     }
 
     /// A resume point is one the plan can reach: a step of the table, the
@@ -922,32 +991,33 @@ impl<'c> CarNode<'c> {
 
     /// `true` for a stamp of the plan's run, later than the last one taken
     /// on its key (`light`: an intersection's, else the control key's).
-    fn fresh(&mut self, stamp: Stamp, light: Option<u16>) -> bool {
+    fn fresh(&self, stamp: Stamp, light: Option<u16>) -> bool {
         let Some(k) = &self.keys else { return false };
-        if stamp.run != k.run {
-            return false;
-        }
         let last = match light {
-            Some(v) => self.last_light.entry(v).or_insert(0),
-            None => &mut self.last_control,
+            Some(v) => self.last_light.get(&v).copied().unwrap_or(0),
+            None => self.last_control,
         };
-        if stamp.seq <= *last {
-            return false;
+        stamp.run == k.run && stamp.seq > last
+    }
+
+    /// Takes a fresh stamp on its key: later ones only, from now on.
+    fn take(&mut self, stamp: Stamp, light: Option<u16>) {
+        match light {
+            Some(v) => *self.last_light.entry(v).or_insert(0) = stamp.seq,
+            None => self.last_control = stamp.seq,
         }
-        *last = stamp.seq;
-        true
     }
 
     /// A frame on a light key: taken if the station signed it for this
     /// run, later than the intersection's last.
     pub fn on_light(&mut self, now_us: u64, bytes: &[u8]) {
-        let Some(env) = self.signed(now_us, bytes, "on a light key") else { return };
-        match env.body {
-            Body::Light(stamp, Light { vertex, east_west }) if self.fresh(stamp, Some(vertex)) => {
-                self.lights.insert(vertex, east_west);
-                self.light_heard.insert(vertex, now_us);
-            }
-            _ => self.drop_frame(now_us, "a stale or misplaced light"),
+        let fresh_light = |n: &Self, b: &Body<'_>| matches!(b, Body::Light(stamp, l) if n.fresh(*stamp, Some(l.vertex)));
+        let what = "on a light key (unsigned, stale or misplaced)";
+        let Some(env) = self.signed(now_us, bytes, what, fresh_light) else { return };
+        if let Body::Light(stamp, Light { vertex, east_west }) = env.body {
+            self.take(stamp, Some(vertex));
+            self.lights.insert(vertex, east_west);
+            self.light_heard.insert(vertex, now_us);
         }
     }
 
@@ -955,15 +1025,12 @@ impl<'c> CarNode<'c> {
     /// station signed it for this run, later than the last, and (a start)
     /// with a time scale and light cycle cars accept.
     pub fn on_control(&mut self, now_us: u64, bytes: &[u8]) {
-        let Some(env) = self.signed(now_us, bytes, "on the control key") else { return };
-        let Body::Control(stamp, control) = env.body else {
-            self.drop_frame(now_us, "a non-control message on the control key");
-            return;
-        };
-        if !self.fresh(stamp, None) {
-            self.drop_frame(now_us, "a stale control (another run, or replayed)");
-            return;
-        }
+        let fresh_control =
+            |n: &Self, b: &Body<'_>| matches!(b, Body::Control(stamp, _) if n.fresh(*stamp, None));
+        let what = "on the control key (unsigned, stale or replayed)";
+        let Some(env) = self.signed(now_us, bytes, what, fresh_control) else { return };
+        let Body::Control(stamp, control) = env.body else { return };
+        self.take(stamp, None);
         match control {
             Control::Start { plan, time_scale_milli, light_cycle_ms, lights_since_us } => {
                 if !TIME_SCALE_MILLI.contains(&time_scale_milli)
@@ -1006,14 +1073,20 @@ impl<'c> CarNode<'c> {
     /// is checked, so a frame that names no peer, this car itself, or
     /// another plan costs no verification.
     pub fn on_sync(&mut self, now_us: u64, bytes: &[u8], plan: &Plan) -> Option<Vec<u8>> {
-        let frame = sync_sender(bytes, plan)
+        let key = sync_sender(bytes, plan)
             .filter(|&i| i != usize::from(self.cfg.robot))
-            .and_then(|i| plan.keys.identities.get(i))
-            .and_then(|key| {
-                auth::open_car_signed(bytes, key, Context::Sync { run: plan.keys.run }).ok()
-            });
+            .and_then(|i| plan.keys.identities.get(i));
+        let Some(key) = key else {
+            self.drop_frame(now_us, "a wait-and-leave frame (of no peer, or another plan)");
+            return None;
+        };
+        if !self.sync_checks.spend(now_us) {
+            self.drop_frame(now_us, "past the budget of signature checks (a flood?)");
+            return None;
+        }
+        let frame = auth::open_car_signed(bytes, key, Context::Sync { run: plan.keys.run }).ok();
         if frame.is_none() {
-            self.drop_frame(now_us, "a wait-and-leave frame");
+            self.drop_frame(now_us, "a wait-and-leave frame (not signed by its sender)");
         }
         frame.map(<[u8]>::to_vec)
     }

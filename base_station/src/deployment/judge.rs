@@ -37,7 +37,7 @@ use crate::mission::VertexKind;
 use crate::simulation::Verdict;
 use crate::synthesis::replan::Progress;
 use shared_proto::auth;
-use sim_hal::node::Keys;
+use sim_hal::node::{Budget, Keys};
 
 /// What the network delivered to the station.
 #[derive(Clone, Debug)]
@@ -176,6 +176,16 @@ pub struct Seen<'a> {
 /// How many events past a gap the judge holds for one car.
 const EARLY_MAX: usize = 1024;
 
+/// How many car signatures (status, events) the judge checks a budget
+/// window (`sim_hal::node::BUDGET_WINDOW_US`) at most: 10,000 a second,
+/// far above what a team of 64 says, and a bounded share of a core under
+/// a flood of frames that look genuine.
+const CAR_CHECKS: u32 = 1000;
+
+/// How many operator's replan requests it checks a window at most (the
+/// operator's tool says five).
+const REPLAN_CHECKS: u32 = 20;
+
 /// One service in the team's word.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 struct Service {
@@ -196,7 +206,15 @@ enum Asking {
     Hello,
     /// To take its table again, resuming here.
     Flash(Resume),
+    /// Nothing now: what answered did not prove it is the robot (an
+    /// impostor, or a car with another key); who it is is asked again at
+    /// this time (Unix µs) while a token is on the network.
+    Again(u64),
 }
+
+/// How long after an answer that did not prove who it is the station asks
+/// again, in µs.
+const ASK_AGAIN_US: u64 = 1_000_000;
 
 /// A car process's fence, as the station sees it.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -283,6 +301,11 @@ pub struct Judge<'d> {
     stage: Stage,
     cars: Vec<Watch>,
     dropped: u64,
+    /// What is left of this window's checks of car signatures, and of
+    /// operator's replan requests (a flood of frames that look genuine
+    /// costs at most these many checks a window).
+    checks: Budget,
+    replan_checks: Budget,
     out: VecDeque<Output>,
     /// When the run started (the start of the lights' cycle), Unix µs.
     t0_us: u64,
@@ -354,6 +377,8 @@ impl<'d> Judge<'d> {
             stage: Stage::Arming { until_us: now_us.saturating_add(wait) },
             cars: vec![Watch::default(); n],
             dropped: 0,
+            checks: Budget::new(CAR_CHECKS),
+            replan_checks: Budget::new(REPLAN_CHECKS),
             out: VecDeque::new(),
             t0_us: now_us,
             intersections,
@@ -587,6 +612,18 @@ impl<'d> Judge<'d> {
                     ),
                 );
             }
+            FlashOutcome::Unproven(n) => {
+                // Not the robot: it gets nothing, and the run goes on
+                // without it until the robot itself answers.
+                w.asking = Asking::Again(now_us.saturating_add(ASK_AGAIN_US));
+                self.log(
+                    now_us,
+                    format_args!(
+                        "{}: {n} answer(s) to the station, none signed by its identity key (an impostor?): nothing sent; asking again",
+                        self.name(i)
+                    ),
+                );
+            }
             other => {
                 let why = format!("{} restarted and its re-flash failed: {other:?}", self.name(i));
                 self.end_aborting(now_us, Verdict::Aborted, why, false);
@@ -599,21 +636,30 @@ impl<'d> Judge<'d> {
             return;
         }
         let d = self.d;
-        if d.run.get() == 0 {
-            // A separate monitor learns the run from a car's signed status
-            // of this plan.
-            if let Some((Envelope { body: Body::Status(st), .. }, who, run, _)) =
-                d.signed_by_car(bytes)
+        // Who the status says it is from is checked first, its signature
+        // (by that robot) last and within the budget: a flood costs a
+        // decoding a frame.
+        let claimed = match d.claimed(bytes) {
+            Some((Envelope { body: Body::Status(st), .. }, who, run, _))
+                if usize::from(who) == i =>
             {
-                if usize::from(who) == i && run != 0 && st.plan == d.plan {
-                    d.run.set(run);
-                }
+                Some((st, run))
             }
-        }
-        let tagged = match d.car_message(i, bytes) {
-            Some(Envelope { body: Body::Status(st), .. }) => Some(st),
             _ => None,
         };
+        let Some((st, run)) =
+            claimed.filter(|_| self.checks.spend(now_us) && d.signed_by_car(bytes).is_some())
+        else {
+            self.dropped += 1;
+            return;
+        };
+        if d.run.get() == 0 && run != 0 && st.plan == d.plan {
+            // A separate monitor learns the run from a car's status of
+            // this plan.
+            d.run.set(run);
+        }
+        // Of this run; else a status of before a flash, or of another run.
+        let tagged = (run == d.run.get()).then_some(st);
         if let Stage::Arming { .. } = self.stage {
             match tagged {
                 Some(st) => {
@@ -621,17 +667,13 @@ impl<'d> Judge<'d> {
                     self.cars[i].boot = Some(st.boot);
                 }
                 // Before a flash a car's status is a hint.
-                None => match d.signed_by_car(bytes) {
-                    Some((Envelope { body: Body::Status(st), .. }, who, ..))
-                        if usize::from(who) == i && st.phase == Phase::Unflashed =>
-                    {
-                        let w = &mut self.cars[i];
-                        if w.status.is_none_or(|s| s.phase == Phase::Unflashed) {
-                            w.status = Some(st);
-                        }
+                None if st.phase == Phase::Unflashed => {
+                    let w = &mut self.cars[i];
+                    if w.status.is_none_or(|s| s.phase == Phase::Unflashed) {
+                        w.status = Some(st);
                     }
-                    _ => self.dropped += 1,
-                },
+                }
+                None => self.dropped += 1,
             }
             return;
         }
@@ -643,14 +685,12 @@ impl<'d> Judge<'d> {
             Some(st) if self.cars[i].boot == Some(st.boot) => st,
             // An earlier process's (it goes quiet).
             Some(_) => return,
-            // A plain status: a restarted car, not yet re-flashed.
-            None => match Envelope::decode(bytes, d.mission_file) {
-                Ok(Envelope { body: Body::Status(st), .. }) if st.phase == Phase::Unflashed => st,
-                _ => {
-                    self.dropped += 1;
-                    return;
-                }
-            },
+            // A restarted car, not yet re-flashed.
+            None if st.phase == Phase::Unflashed => st,
+            None => {
+                self.dropped += 1;
+                return;
+            }
         };
         if st.phase != Phase::Unflashed {
             self.cars[i].status = Some(st);
@@ -721,14 +761,20 @@ impl<'d> Judge<'d> {
         if i >= self.cars.len() || !self.taking_events() {
             return;
         }
-        let ev: Event = match self.d.car_message(i, bytes) {
-            Some(Envelope { body: Body::Event(ev), .. }) => ev,
+        // What the event says is checked first, its signature last (and
+        // within the budget): a flood costs a decoding a frame.
+        let ev: Event = match self.d.claimed(bytes) {
+            Some((Envelope { body: Body::Event(ev), .. }, who, run, _))
+                if usize::from(who) == i && run == self.d.run.get() =>
+            {
+                ev
+            }
             _ => {
                 self.dropped += 1;
                 return;
             }
         };
-        let w = &mut self.cars[i];
+        let w = &self.cars[i];
         let next = w.next_seq();
         if w.boot != Some(ev.boot) || ev.seq < next || w.early.contains_key(&ev.seq) {
             // An earlier process's, or a replay (or a copy of one said
@@ -736,6 +782,11 @@ impl<'d> Judge<'d> {
             self.dropped += 1;
             return;
         }
+        if !self.checks.spend(now_us) || self.d.car_message(i, bytes).is_none() {
+            self.dropped += 1;
+            return;
+        }
+        let w = &mut self.cars[i];
         if ev.seq > next {
             // Events are missing before it: it waits for them.
             if w.early.len() < EARLY_MAX {
@@ -918,6 +969,15 @@ impl<'d> Judge<'d> {
     fn tick_running(&mut self, now_us: u64) {
         let d = self.d;
         self.chase_gaps(now_us);
+        for i in 0..self.cars.len() {
+            let w = &mut self.cars[i];
+            if matches!(w.asking, Asking::Again(t) if now_us >= t) {
+                w.asking = if w.alive { Asking::Hello } else { Asking::Nothing };
+                if w.alive {
+                    self.out.push_back(Output::Hello(i));
+                }
+            }
+        }
         // Start, repeated until every car has started (a put can precede a
         // subscriber's arrival); lights on change and every second.
         if self.cars.iter().any(|w| !w.started)
@@ -1002,21 +1062,28 @@ impl<'d> Judge<'d> {
     /// station signed it for this run and plan, later than the last.
     fn on_replan_request(&mut self, now_us: u64, bytes: &[u8]) {
         let d = self.d;
-        let req = auth::open_signed(bytes, &d.station.public())
+        // What the request says is checked before its signature (a flood
+        // of requests of another run, plan or an old stamp costs no
+        // verification), and only then the signature.
+        let req = auth::split(bytes)
             .ok()
-            .and_then(|m| Envelope::decode(m, d.mission_file).ok())
+            .and_then(|(m, _)| Envelope::decode(m, d.mission_file).ok())
             .and_then(|env| match env.body {
                 Body::Replan(stamp, req) => Some((stamp, req)),
                 _ => None,
             });
         let n = self.cars.len();
-        let Some((stamp, req)) = req.filter(|(stamp, req)| {
-            stamp.run == d.run.get()
-                && stamp.seq > self.last_request
-                && req.plan == d.plan
-                && req.drop.0 != 0
-                && (n >= 64 || req.drop.0 >> n == 0)
-        }) else {
+        let Some((stamp, req)) = req
+            .filter(|(stamp, req)| {
+                stamp.run == d.run.get()
+                    && stamp.seq > self.last_request
+                    && req.plan == d.plan
+                    && req.drop.0 != 0
+                    && (n >= 64 || req.drop.0 >> n == 0)
+            })
+            .filter(|_| self.replan_checks.spend(now_us))
+            .filter(|_| auth::open_signed(bytes, &d.station.public()).is_ok())
+        else {
             self.dropped += 1;
             return;
         };
@@ -1954,9 +2021,14 @@ mod tests {
         let earlier = event(&d, &mut stale, at, kind);
         let mut ghost = Car { robot: 9, ..cars[i] };
         let nine = event(&d, &mut ghost, at, kind);
-        for (robot, bytes) in
-            [(i, &forged), (i, &stranger), (1 - i, &wrong_key), (i, &earlier), (i, &nine), (i, &plain)]
-        {
+        for (robot, bytes) in [
+            (i, &forged),
+            (i, &stranger),
+            (1 - i, &wrong_key),
+            (i, &earlier),
+            (i, &nine),
+            (i, &plain),
+        ] {
             j.handle(at, Input::Event { robot, bytes });
         }
         assert_eq!(j.dropped(), 6);

@@ -502,11 +502,7 @@ impl WalModel {
                 // has not heard (a sender taken for another): presence is
                 // first-hand, so this is how a robot could believe an owner
                 // there that is not.
-                if missing == 0 {
-                    m
-                } else {
-                    Msg { sender: missing.trailing_zeros() as u8, ..m }
-                }
+                if missing == 0 { m } else { Msg { sender: missing.trailing_zeros() as u8, ..m } }
             }
             Some(Planted::ForgetReady) => Msg { ready: 0, ..m },
             Some(Planted::LeaveOnFirst) if s.heard & (1 << to) == 0 => {
