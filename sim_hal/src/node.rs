@@ -75,8 +75,9 @@ pub const PRESENT_FOR_US: u64 = 2_500_000;
 /// The window of the budgets of signature checks, in µs.
 pub const BUDGET_WINDOW_US: u64 = 100_000;
 
-/// How many signatures of the station (controls, lights) a car checks a
-/// window at most (2,000 a second; the station says a few a second).
+/// How many signatures of the station a car checks a window at most, on
+/// the control key and on the lights' keys each (2,000 a second; the
+/// station says a few a second).
 pub const STATION_CHECKS: u32 = 200;
 
 /// How many signatures of wait-and-leave frames a car checks a window at
@@ -483,8 +484,10 @@ pub struct CarNode<'c> {
     dropped_total: u64,
     dropped_said_us: Option<u64>,
     /// What is left of this window's signature checks of the station's
-    /// frames and of the team's wait-and-leave frames.
-    station_checks: Budget,
+    /// controls and lights, and of the team's wait-and-leave frames (a
+    /// flood on one key does not starve the others).
+    control_checks: Budget,
+    light_checks: Budget,
     sync_checks: Budget,
     out: VecDeque<NodeOutput>,
 }
@@ -553,7 +556,8 @@ impl<'c> CarNode<'c> {
             unreported: 0,
             dropped_total: 0,
             dropped_said_us: None,
-            station_checks: Budget::new(STATION_CHECKS),
+            control_checks: Budget::new(STATION_CHECKS),
+            light_checks: Budget::new(STATION_CHECKS),
             sync_checks: Budget::new(SYNC_CHECKS),
             out: VecDeque::new(),
         };
@@ -658,7 +662,8 @@ impl<'c> CarNode<'c> {
     /// The message of a frame the station signed that is `wanted` (of the
     /// key's kind, fresh), or `None` (counted). What the frame says is
     /// checked before its signature, and signatures are checked within
-    /// the budget: a flood of frames costs a decoding each, and at most
+    /// the budget of the key (`light`: the lights', else the control
+    /// key's): a flood of frames costs a decoding each, and at most
     /// [`STATION_CHECKS`] signature checks a [`BUDGET_WINDOW_US`], so a
     /// pass of the car's loop stays short whatever arrives.
     fn signed<'b>(
@@ -666,6 +671,7 @@ impl<'c> CarNode<'c> {
         now_us: u64,
         bytes: &'b [u8],
         what: &str,
+        light: bool,
         wanted: impl Fn(&Self, &Body<'_>) -> bool,
     ) -> Option<Envelope<'b>> {
         let env = auth::split(bytes)
@@ -676,7 +682,8 @@ impl<'c> CarNode<'c> {
             self.drop_frame(now_us, what);
             return None;
         };
-        if !self.station_checks.spend(now_us) {
+        let budget = if light { &mut self.light_checks } else { &mut self.control_checks };
+        if !budget.spend(now_us) {
             self.drop_frame(now_us, "past the budget of signature checks (a flood?)");
             return None;
         }
@@ -1013,7 +1020,7 @@ impl<'c> CarNode<'c> {
     pub fn on_light(&mut self, now_us: u64, bytes: &[u8]) {
         let fresh_light = |n: &Self, b: &Body<'_>| matches!(b, Body::Light(stamp, l) if n.fresh(*stamp, Some(l.vertex)));
         let what = "on a light key (unsigned, stale or misplaced)";
-        let Some(env) = self.signed(now_us, bytes, what, fresh_light) else { return };
+        let Some(env) = self.signed(now_us, bytes, what, true, fresh_light) else { return };
         if let Body::Light(stamp, Light { vertex, east_west }) = env.body {
             self.take(stamp, Some(vertex));
             self.lights.insert(vertex, east_west);
@@ -1028,7 +1035,7 @@ impl<'c> CarNode<'c> {
         let fresh_control =
             |n: &Self, b: &Body<'_>| matches!(b, Body::Control(stamp, _) if n.fresh(*stamp, None));
         let what = "on the control key (unsigned, stale or replayed)";
-        let Some(env) = self.signed(now_us, bytes, what, fresh_control) else { return };
+        let Some(env) = self.signed(now_us, bytes, what, false, fresh_control) else { return };
         let Body::Control(stamp, control) = env.body else { return };
         self.take(stamp, None);
         match control {
