@@ -45,18 +45,39 @@ pub fn key_path(dir: &Path, name: &str) -> PathBuf {
 
 /// Makes the team's certificates for `mission` in `dir`, valid for `days`
 /// days from now, naming `hosts`. Files there are kept unless `force`.
+/// The authority's key is written only to `ca_key` when given (outside
+/// `dir`, whose files go to the nodes): without it, it is forgotten once
+/// the certificates are signed, so no node's copy of `dir` can make more.
 ///
 /// # Errors
 /// A robot named as the station or the router, a host that cannot be in
-/// a certificate, files already there (without `force`), an unwritable
-/// directory.
+/// a certificate, files already there (without `force`), `ca_key` inside
+/// `dir`, an unwritable directory.
 pub fn generate(
     mission: &Mission,
     dir: &Path,
     hosts: &[String],
     days: u32,
     force: bool,
+    ca_key: Option<&Path>,
 ) -> Result<Written, InputError> {
+    if let Some(k) = ca_key {
+        let parent = k.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let same = |a: &Path, b: &Path| match (a.canonicalize(), b.canonicalize()) {
+            (Ok(a), Ok(b)) => a == b,
+            _ => a == b,
+        };
+        if same(parent, dir) {
+            return Err(InputError::flag(
+                "--ca-key",
+                format!(
+                    "{} is in {}, whose files go to every node: keep the authority's key elsewhere",
+                    k.display(),
+                    dir.display()
+                ),
+            ));
+        }
+    }
     for r in &mission.robots {
         if r.name == STATION_NAME || r.name == ROUTER_NAME || r.name == "ca" {
             return Err(InputError::file(
@@ -71,7 +92,8 @@ pub fn generate(
     let mut names = vec![STATION_NAME.to_owned(), ROUTER_NAME.to_owned()];
     names.extend(mission.robots.iter().map(|r| r.name.clone()));
     let ca_path = cert_path(dir, "ca");
-    let mut all = vec![ca_path.clone(), key_path(dir, "ca"), dir.join("zenohd.json5")];
+    let mut all = vec![ca_path.clone(), dir.join("zenohd.json5")];
+    all.extend(ca_key.map(Path::to_path_buf));
     for n in &names {
         all.extend([cert_path(dir, n), key_path(dir, n)]);
     }
@@ -90,7 +112,7 @@ pub fn generate(
         p.not_after = now + time::Duration::days(i64::from(days));
     };
 
-    let ca_key = KeyPair::generate().map_err(|e| bad(format!("cannot make a key: {e}")))?;
+    let ca_pair = KeyPair::generate().map_err(|e| bad(format!("cannot make a key: {e}")))?;
     let mut ca = CertificateParams::new(Vec::<String>::new())
         .map_err(|e| bad(format!("certificate authority: {e}")))?;
     ca.distinguished_name.push(DnType::CommonName, format!("rule-station CA of {}", mission.name));
@@ -98,10 +120,19 @@ pub fn generate(
     ca.key_usages = vec![KeyUsagePurpose::KeyCertSign, KeyUsagePurpose::CrlSign];
     validity(&mut ca);
     let ca_cert =
-        ca.self_signed(&ca_key).map_err(|e| bad(format!("certificate authority: {e}")))?;
+        ca.self_signed(&ca_pair).map_err(|e| bad(format!("certificate authority: {e}")))?;
     write_new(&ca_path, ca_cert.pem(), false)?;
-    write_new(&key_path(dir, "ca"), ca_key.serialize_pem(), true)?;
-    let issuer = Issuer::new(ca, ca_key);
+    // An authority's key of an earlier run of `certs` in the nodes' folder
+    // goes: the new certificates are not of it, and it must not travel.
+    let _ = std::fs::remove_file(key_path(dir, "ca"));
+    if let Some(k) = ca_key {
+        if let Some(p) = k.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(p)
+                .map_err(|e| InputError::file(p, format!("cannot create: {e}")))?;
+        }
+        write_new(k, ca_pair.serialize_pem(), true)?;
+    }
+    let issuer = Issuer::new(ca, ca_pair);
 
     let mut nodes = Vec::new();
     for name in names {

@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 
 use shared_proto::auth;
 use shared_proto::deploy::Resume;
+use shared_proto::table::PeerSet;
 use sim_hal::net::{NetError, now_us};
 use zenoh::Wait;
 use zenoh::query::ConsolidationMode;
@@ -19,8 +20,8 @@ pub use crate::deployment::{
     Verdict,
 };
 
-/// At most one wait-and-leave frame of a stuck meeting is passed on in
-/// this long ([`Judge::stuck_meetings`]).
+/// At most one wait-and-leave frame of each owner of a stuck meeting is
+/// passed on in this long ([`Judge::stuck_meetings`]).
 pub const RELAY_EVERY: Duration = Duration::from_millis(50);
 
 /// How a monitored run ended.
@@ -223,33 +224,38 @@ pub fn monitor(
     let control = session.declare_publisher(keys.control()).wait().map_err(zerr("control"))?;
     let robot_of = |key: &str| keys.car_of(key).and_then(|c| d.mission.robot(c));
     let mut judge = Judge::new(d, opts.clone(), now_us()).without(gone);
-    let mut relayed_at: HashMap<String, Instant> = HashMap::new();
+    let mut relayed_at: HashMap<(String, usize), Instant> = HashMap::new();
     loop {
         // Only the frames of a meeting where an owner waits on another
-        // that is there, and at most one a `RELAY_EVERY` for each: a frame
-        // carries what its sender heard, so a few are enough, and passing
-        // every frame on to every car is a frame per car pair per
-        // broadcast, which a team of 24 at one meeting on two cores did
-        // not keep up with. Only frames their sender signed for this run
-        // are passed on: a stranger's would take a genuine frame's turn.
-        let mut stuck: Option<Vec<String>> = None;
+        // that is there, of the owners it waits on (presence is
+        // first-hand: it needs their own frames), and at most one a
+        // `RELAY_EVERY` of each: passing every frame on to every car is a
+        // frame per car pair per broadcast, which a team of 24 at one
+        // meeting on two cores did not keep up with. Only frames their
+        // sender signed for this run are passed on: a stranger's would
+        // take a genuine frame's turn.
+        let mut stuck: Option<Vec<(String, PeerSet)>> = None;
         while let Ok(Some(s)) = sync.try_recv() {
             let stuck = stuck.get_or_insert_with(|| {
                 let now = judge.stuck_meetings();
-                relayed_at.retain(|k, _| now.contains(k));
+                relayed_at.retain(|(k, j), _| {
+                    now.iter().any(|(key, senders)| key == k && senders.contains(*j))
+                });
                 now
             });
             let key = s.key_expr().as_str();
-            if !stuck.iter().any(|k| k == key)
-                || relayed_at.get(key).is_some_and(|t| t.elapsed() < RELAY_EVERY)
-            {
+            let bytes = s.payload().to_bytes();
+            let Some(sender) = d.sync_sender(&bytes) else { continue };
+            let needed = stuck.iter().any(|(k, senders)| k == key && senders.contains(sender));
+            let turn = (key.to_owned(), sender);
+            if !needed || relayed_at.get(&turn).is_some_and(|t| t.elapsed() < RELAY_EVERY) {
                 continue;
             }
-            if !d.sync_is_signed(&s.payload().to_bytes()) {
+            if !d.sync_is_signed(&bytes) {
                 continue;
             }
             if let Some(relayed) = keys.relayed(key) {
-                relayed_at.insert(key.to_owned(), Instant::now());
+                relayed_at.insert(turn, Instant::now());
                 let _ = session.put(relayed, s.payload().clone()).wait();
             }
         }

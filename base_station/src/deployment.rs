@@ -185,15 +185,20 @@ impl Deployment {
         Some((env, who, run, boot))
     }
 
-    /// A wait-and-leave frame of this run, if the owner it names as its
-    /// sender signed it (the station passes on such frames only).
-    pub fn sync_is_signed(&self, bytes: &[u8]) -> bool {
-        let Some(sender) = auth::split(bytes)
+    /// The sender a signed wait-and-leave frame of this plan names, before
+    /// its signature is checked.
+    pub fn sync_sender(&self, bytes: &[u8]) -> Option<usize> {
+        auth::split(bytes)
             .ok()
             .and_then(|(frame, _)| shared_proto::sync::SyncMessage::decode(frame).ok())
             .filter(|m| m.mission == self.plan)
             .map(|m| usize::from(m.sender))
-        else {
+    }
+
+    /// A wait-and-leave frame of this run, if the owner it names as its
+    /// sender signed it (the station passes on such frames only).
+    pub fn sync_is_signed(&self, bytes: &[u8]) -> bool {
+        let Some(sender) = self.sync_sender(bytes) else {
             return false;
         };
         self.identities.get(sender).is_some_and(|key| {

@@ -89,7 +89,11 @@ fn read_kind(path: &Path, header: &str, flag: &str) -> Result<String, InputError
 }
 
 /// Refuses a secret that others than its owner may read.
-fn check_private(path: &Path, flag: &str) -> Result<(), InputError> {
+///
+/// # Errors
+/// A file readable by its group or by others (naming `flag`), or one that
+/// cannot be read.
+pub(crate) fn check_private(path: &Path, flag: &str) -> Result<(), InputError> {
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;

@@ -109,7 +109,7 @@ impl WebView {
                         .fallback(|| async { (axum::http::StatusCode::NOT_FOUND, "not found") })
                         .layer(axum::middleware::from_fn_with_state(state.clone(), named_here))
                         .with_state(state);
-                    let _ = axum::serve(listener, app).await;
+                    accept(listener, app).await;
                 });
             })
             .map_err(|e| WebError(format!("--web: {e}")))?;
@@ -162,16 +162,55 @@ impl WebView {
     }
 }
 
+/// How long a connection may take to send a request's headers: one
+/// that sends nothing is closed, so idle connections cannot pile up.
+pub const HEADER_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(5);
+
+/// Connections served at once at most (the event streams' bound, and
+/// room for the page and for refusals); one more is closed at once.
+pub const MAX_CONNECTIONS: usize = MAX_STREAMS + 16;
+
+/// Serves `app` on `listener`'s connections, each over HTTP/1.1 with
+/// [`HEADER_TIMEOUT`] to send its request's headers, at most
+/// [`MAX_CONNECTIONS`] at once.
+async fn accept(listener: tokio::net::TcpListener, app: Router) {
+    use hyper_util::rt::{TokioIo, TokioTimer};
+    let slots = std::sync::Arc::new(tokio::sync::Semaphore::new(MAX_CONNECTIONS));
+    loop {
+        let Ok((stream, _)) = listener.accept().await else { continue };
+        let Ok(slot) = slots.clone().try_acquire_owned() else {
+            drop(stream);
+            continue;
+        };
+        let service = hyper_util::service::TowerToHyperService::new(app.clone());
+        tokio::spawn(async move {
+            let _slot = slot;
+            let connection = hyper::server::conn::http1::Builder::new()
+                .timer(TokioTimer::new())
+                .header_read_timeout(HEADER_TIMEOUT)
+                .serve_connection(TokioIo::new(stream), service);
+            let _ = connection.await;
+        });
+    }
+}
+
 /// On loopback, a request must name this machine in its `Host`
 /// (`127.0.0.1`, `localhost` or `[::1]`, with the port): a page of another
 /// site that renamed itself to 127.0.0.1 (DNS rebinding) names its own
-/// host, and is refused (403). A request without `Host` (HTTP/1.0 tools)
-/// is served; on another address the user chose, every host is.
+/// host, and is refused (403), as is a request with more than one `Host`
+/// (every one would have to be checked, and servers differ on which
+/// counts). A request without `Host` (HTTP/1.0 tools) is served; on
+/// another address the user chose, every host is.
 async fn named_here(
     axum::extract::State(s): axum::extract::State<Shared>,
     req: axum::extract::Request,
     next: axum::middleware::Next,
 ) -> axum::response::Response {
+    let hosts = req.headers().get_all(axum::http::header::HOST).iter().count();
+    if s.loopback.is_some() && hosts > 1 {
+        let why = "the live view answers only requests with one Host";
+        return (axum::http::StatusCode::FORBIDDEN, why).into_response();
+    }
     if let (Some(port), Some(host)) = (s.loopback, req.headers().get(axum::http::header::HOST)) {
         let here = host.to_str().ok().and_then(|h| h.rsplit_once(':')).is_some_and(|(name, p)| {
             p.parse::<u16>().ok() == Some(port)
@@ -325,6 +364,20 @@ mod tests {
             assert!(open_as(addr, "/events", host).0.contains("403"), "{host}");
         }
         assert!(open_as(addr, "/", &format!("localhost:{}", addr.port())).0.contains("200"));
+        // A connection that never sends a request is closed after the
+        // header timeout (it does not hold a place for as long as it likes).
+        {
+            use std::io::Read;
+            let t0 = std::time::Instant::now();
+            let mut idle = std::net::TcpStream::connect(addr).unwrap();
+            idle.set_read_timeout(Some(HEADER_TIMEOUT * 3)).unwrap();
+            let mut rest = Vec::new();
+            let closed = idle.read_to_end(&mut rest).is_ok();
+            assert!(closed, "an idle connection stayed open {:?}", t0.elapsed());
+            assert!(t0.elapsed() >= HEADER_TIMEOUT / 2, "closed at once: {:?}", t0.elapsed());
+        }
+        // Two Host headers, the first of this machine: refused.
+        assert!(open_as(addr, "/", &format!("{addr}\r\nHost: evil.example:80")).0.contains("403"));
         web.send(&[serde_json::json!({"kind": "step", "t": 1.0})]);
         let mut streams: Vec<_> = (0..MAX_STREAMS).map(|_| open(addr, "/events")).collect();
         for (status, _) in &streams {

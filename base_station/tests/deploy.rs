@@ -320,7 +320,14 @@ fn run_team_in(dir: &Dir) {
     }
     let out = deploy(dir.path(), port).output().unwrap();
     let v = json_of(&out);
-    assert_eq!(v["verdict"], "satisfied", "{v}\n{}", String::from_utf8_lossy(&out.stderr));
+    if v["verdict"] != "satisfied" {
+        let cars: Vec<String> = procs.0.drain(..).map(Proc::kill_for_log).collect();
+        panic!(
+            "{v}\n{}\nthe cars said:\n{}",
+            String::from_utf8_lossy(&out.stderr),
+            cars.join("\n---\n")
+        );
+    }
     assert_eq!(v["accepted"], true);
     assert!(v["safety_violations"].as_array().unwrap().is_empty());
     assert!(!v["word"].as_array().unwrap().is_empty());

@@ -266,7 +266,8 @@ impl<'c> World<'c> {
                 }
                 NodeOutput::Sync { request, occurrence, bytes } => {
                     let key = self.d.keys.sync(&request, occurrence);
-                    let relay = stuck.contains(&key);
+                    // Of the senders an owner there waits on.
+                    let relay = stuck.iter().any(|(k, senders)| *k == key && senders.contains(i));
                     for (k, slot) in self.cars.iter_mut().enumerate() {
                         let Some(car) = slot else { continue };
                         if k == i || chance(&mut self.rng, self.faults.loss) {

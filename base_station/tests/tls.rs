@@ -216,6 +216,67 @@ fn tls_flags_and_endpoints_are_checked_before_anything_is_done() {
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(said), "{args:?}: {err}");
     }
+    // TLS files that are not what their flag says, cut short, or open to
+    // others: exit 2 naming the flag, before zenoh reads them; and key
+    // files of the wrong kind.
+    let key = std::fs::read_to_string(dir.0.join("tls/station.key")).unwrap();
+    let cut = &key[..key.len() / 2];
+    std::fs::write(dir.0.join("cut.key"), cut).unwrap();
+    let wrong_end = key.replace("END PRIVATE KEY", "END CERTIFICATE");
+    std::fs::write(dir.0.join("wrong.key"), wrong_end).unwrap();
+    std::fs::write(dir.0.join("open.key"), &key).unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    for f in ["cut.key", "wrong.key"] {
+        std::fs::set_permissions(dir.0.join(f), std::fs::Permissions::from_mode(0o600)).unwrap();
+    }
+    std::fs::set_permissions(dir.0.join("open.key"), std::fs::Permissions::from_mode(0o644))
+        .unwrap();
+    let tls_key = |k: &str| {
+        vec![
+            "monitor".to_owned(),
+            "out".into(),
+            "--tls-ca".into(),
+            "tls/ca.pem".into(),
+            "--tls-cert".into(),
+            "tls/station.pem".into(),
+            "--tls-key".into(),
+            k.into(),
+        ]
+    };
+    for (args, said) in [
+        (tls_key("cut.key"), "--tls-key: the PRIVATE KEY has no `-----END PRIVATE KEY-----`"),
+        (tls_key("wrong.key"), "--tls-key: the PRIVATE KEY has no `-----END PRIVATE KEY-----`"),
+        (
+            tls_key("tls/station.pem"),
+            "--tls-key: expects a PEM PRIVATE KEY, this file holds a CERTIFICATE",
+        ),
+        (tls_key("open.key"), "--tls-key: this secret key may be read by others (mode 0644)"),
+        (
+            vec!["monitor".into(), "out".into(), "--key".into(), "station.pub".into()],
+            "--key expects the station's secret key",
+        ),
+        (
+            vec!["monitor".into(), "out".into(), "--robots".into(), "station.pub".into()],
+            "--robots expects the enrolled robots' keys",
+        ),
+    ] {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = run(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(said), "{args:?}: {err}");
+    }
+    // The authority's key is not among the nodes' files: kept only where
+    // --ca-key says, outside --out.
+    assert!(!dir.0.join("tls/ca.key").exists(), "the CA's key is in the nodes' folder");
+    let o = run(&["certs", "mission.toml", "--out", "kept", "--ca-key", "kept/ca.key"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--ca-key"), "{o:?}");
+    let o = run(&["certs", "mission.toml", "--out", "kept", "--ca-key", "authority/ca.key"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mode = std::fs::metadata(dir.0.join("authority/ca.key")).unwrap().permissions().mode();
+    assert_eq!(mode & 0o777, 0o600);
+    assert!(!dir.0.join("kept/ca.key").exists());
     // certs refuses to overwrite, and a robot named like a node of its own.
     let o = run(&["certs", "mission.toml"]);
     assert_eq!(o.status.code(), Some(2));

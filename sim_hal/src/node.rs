@@ -1080,9 +1080,12 @@ impl<'c> CarNode<'c> {
     /// is checked, so a frame that names no peer, this car itself, or
     /// another plan costs no verification.
     pub fn on_sync(&mut self, now_us: u64, bytes: &[u8], plan: &Plan) -> Option<Vec<u8>> {
-        let key = sync_sender(bytes, plan)
-            .filter(|&i| i != usize::from(self.cfg.robot))
-            .and_then(|i| plan.keys.identities.get(i));
+        let sender = sync_sender(bytes, plan);
+        if sender == Some(usize::from(self.cfg.robot)) {
+            // Its own, passed on by the station: no news, no forgery.
+            return None;
+        }
+        let key = sender.and_then(|i| plan.keys.identities.get(i));
         let Some(key) = key else {
             self.drop_frame(now_us, "a wait-and-leave frame (of no peer, or another plan)");
             return None;

@@ -364,7 +364,7 @@ pub struct TlsArgs {
 pub struct CertsArgs {
     /// The mission: one certificate per robot, named as the robot.
     pub mission: PathBuf,
-    /// Where to write ca.pem, ca.key, station.pem, station.key, router.pem,
+    /// Where to write ca.pem, station.pem, station.key, router.pem,
     /// router.key and ROBOT.pem, ROBOT.key for each robot.
     #[arg(long, value_name = "DIR", default_value = "tls")]
     pub out: PathBuf,
@@ -379,6 +379,10 @@ pub struct CertsArgs {
     /// Replace certificates already there.
     #[arg(long)]
     pub force: bool,
+    /// Keep the certificate authority's key in FILE (outside --out, whose
+    /// files go to the nodes); without it the key is not kept.
+    #[arg(long, value_name = "FILE")]
+    pub ca_key: Option<PathBuf>,
 }
 
 /// `rule-station enroll M.toml [--out DIR] [--robot NAME]... [--force]`.

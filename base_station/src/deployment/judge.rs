@@ -306,6 +306,9 @@ pub struct Judge<'d> {
     /// costs at most these many checks a window).
     checks: Budget,
     replan_checks: Budget,
+    /// Frames dropped since the last line that said so, and when it was.
+    unreported: u64,
+    dropped_said_us: Option<u64>,
     out: VecDeque<Output>,
     /// When the run started (the start of the lights' cycle), Unix µs.
     t0_us: u64,
@@ -379,6 +382,8 @@ impl<'d> Judge<'d> {
             dropped: 0,
             checks: Budget::new(CAR_CHECKS),
             replan_checks: Budget::new(REPLAN_CHECKS),
+            unreported: 0,
+            dropped_said_us: None,
             out: VecDeque::new(),
             t0_us: now_us,
             intersections,
@@ -463,9 +468,12 @@ impl<'d> Judge<'d> {
     /// waits on another that says it is at the same meeting (their
     /// statuses: `Meeting` at that occurrence, the first waiting on the
     /// second): their own link may have dropped, so the station passes
-    /// their frames on (`deploy::monitor`). Empty while no meeting waits
-    /// on an owner that is there.
-    pub fn stuck_meetings(&self) -> Vec<String> {
+    /// their frames on (`deploy::monitor`): each meeting's sync key, with
+    /// the owners whose frames are to be passed on (those an owner there
+    /// waits on, and that are there themselves: presence is first-hand,
+    /// so it is their own frames that the waiting owner needs). Empty
+    /// while no meeting waits on an owner that is there.
+    pub fn stuck_meetings(&self) -> Vec<(String, PeerSet)> {
         let d = self.d;
         let at_meeting = |i: usize| -> Option<(u16, u16, PeerSet)> {
             let st = self.cars.get(i)?.status?;
@@ -479,17 +487,23 @@ impl<'d> Judge<'d> {
                 _ => None,
             }
         };
-        let mut out = Vec::new();
+        let mut out: Vec<(String, PeerSet)> = Vec::new();
         for i in 0..self.cars.len() {
             let Some((request, occurrence, waiting)) = at_meeting(i) else { continue };
-            let stuck = (0..self.cars.len().min(64)).any(|j| {
-                waiting.contains(j)
-                    && at_meeting(j).is_some_and(|(r, o, _)| (r, o) == (request, occurrence))
-            });
+            let needed = (0..self.cars.len().min(64))
+                .filter(|&j| {
+                    waiting.contains(j)
+                        && at_meeting(j).is_some_and(|(r, o, _)| (r, o) == (request, occurrence))
+                })
+                .fold(PeerSet::default(), PeerSet::with);
+            if needed.0 == 0 {
+                continue;
+            }
             let name = d.request_name(request);
             let key = d.keys.sync(&Keys::chunk(name, request), occurrence);
-            if stuck && !out.contains(&key) {
-                out.push(key);
+            match out.iter_mut().find(|(k, _)| *k == key) {
+                Some((_, senders)) => senders.0 |= needed.0,
+                None => out.push((key, needed)),
             }
         }
         out
@@ -631,6 +645,24 @@ impl<'d> Judge<'d> {
         }
     }
 
+    /// Counts a frame dropped (forged, replayed, a copy, of another run),
+    /// and says how many at most once a second, as the cars do (a flood
+    /// is one line a second, not one a frame).
+    fn drop_frame(&mut self, now_us: u64) {
+        self.dropped += 1;
+        self.unreported += 1;
+        if self.dropped_said_us.is_none_or(|t| now_us.saturating_sub(t) >= 1_000_000) {
+            let n = std::mem::take(&mut self.unreported);
+            self.dropped_said_us = Some(now_us);
+            self.log(
+                now_us,
+                format_args!(
+                    "dropped {n} frame(s) (not signed by their car, replayed, copies, or of another run)"
+                ),
+            );
+        }
+    }
+
     fn on_status(&mut self, now_us: u64, i: usize, bytes: &[u8]) {
         if i >= self.cars.len() {
             return;
@@ -650,7 +682,7 @@ impl<'d> Judge<'d> {
         let Some((st, run)) =
             claimed.filter(|_| self.checks.spend(now_us) && d.signed_by_car(bytes).is_some())
         else {
-            self.dropped += 1;
+            self.drop_frame(now_us);
             return;
         };
         if d.run.get() == 0 && run != 0 && st.plan == d.plan {
@@ -673,7 +705,7 @@ impl<'d> Judge<'d> {
                         w.status = Some(st);
                     }
                 }
-                None => self.dropped += 1,
+                None => self.drop_frame(now_us),
             }
             return;
         }
@@ -688,7 +720,7 @@ impl<'d> Judge<'d> {
             // A restarted car, not yet re-flashed.
             None if st.phase == Phase::Unflashed => st,
             None => {
-                self.dropped += 1;
+                self.drop_frame(now_us);
                 return;
             }
         };
@@ -770,7 +802,7 @@ impl<'d> Judge<'d> {
                 ev
             }
             _ => {
-                self.dropped += 1;
+                self.drop_frame(now_us);
                 return;
             }
         };
@@ -779,11 +811,11 @@ impl<'d> Judge<'d> {
         if w.boot != Some(ev.boot) || ev.seq < next || w.early.contains_key(&ev.seq) {
             // An earlier process's, or a replay (or a copy of one said
             // again).
-            self.dropped += 1;
+            self.drop_frame(now_us);
             return;
         }
         if !self.checks.spend(now_us) || self.d.car_message(i, bytes).is_none() {
-            self.dropped += 1;
+            self.drop_frame(now_us);
             return;
         }
         let w = &mut self.cars[i];
@@ -1084,7 +1116,7 @@ impl<'d> Judge<'d> {
             .filter(|_| self.replan_checks.spend(now_us))
             .filter(|_| auth::open_signed(bytes, &d.station.public()).is_ok())
         else {
-            self.dropped += 1;
+            self.drop_frame(now_us);
             return;
         };
         self.last_request = stamp.seq;
@@ -1955,7 +1987,7 @@ mod tests {
         // C2 is there too and C1 still waits for it: their frames are
         // passed on, for as long as that lasts.
         j.handle(T0 + 2, Input::Status { robot: 1, bytes: &at(1, Phase::Meeting, 0) });
-        assert_eq!(j.stuck_meetings(), vec![key]);
+        assert_eq!(j.stuck_meetings(), vec![(key, shared_proto::table::PeerSet(0b10))]);
         j.handle(T0 + 3, Input::Status { robot: 0, bytes: &at(0, Phase::Meeting, 0) });
         assert!(j.stuck_meetings().is_empty());
     }

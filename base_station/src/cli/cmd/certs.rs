@@ -19,13 +19,34 @@ pub fn run(args: &CertsArgs) -> Result<ExitCode, CliError> {
         } else {
             args.host.clone()
         };
-        let w = crate::certs::generate(&mission, &args.out, &hosts, args.days, args.force)?;
+        let w = crate::certs::generate(
+            &mission,
+            &args.out,
+            &hosts,
+            args.days,
+            args.force,
+            args.ca_key.as_deref(),
+        )?;
         println!(
-            "wrote the certificate authority {} (give it to every node: --tls-ca) and its key (keep it private)",
+            "wrote the certificate authority {} (give it to every node: --tls-ca)",
             w.ca.display()
         );
+        match &args.ca_key {
+            Some(k) => println!(
+                "wrote its key to {} (keep it there, private: it goes to no node)",
+                k.display()
+            ),
+            None => println!(
+                "its key is not kept (no node needs it; --ca-key FILE keeps it outside {})",
+                args.out.display()
+            ),
+        }
         for (name, cert, key) in &w.nodes {
-            println!("{name}: --tls-cert {} --tls-key {}", cert.display(), key.display());
+            println!(
+                "{name}: --tls-cert {} --tls-key {} (with ca.pem, to {name}'s machine only)",
+                cert.display(),
+                key.display()
+            );
         }
         println!(
             "router (zenohd -c {}): its certificate, the access rules, listening on the first IP address of --host",

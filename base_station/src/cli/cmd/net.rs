@@ -132,11 +132,69 @@ mod imp {
     /// # Errors
     /// As said.
     pub fn open_checked(endpoints: &Endpoints) -> Result<zenoh::Session, CliError> {
+        if let Some(sec) = &endpoints.security {
+            check_tls_files(&sec.tls)?;
+        }
         let c = sim_hal::net::config(endpoints).map_err(|e| {
             let flag = if endpoints.security.is_some() { "--tls-ca" } else { "--connect/--listen" };
             CliError::Input(InputError::flag(flag, e.0))
         })?;
         open_with(c, endpoints).map_err(|e| CliError::Failed(e.to_string()))
+    }
+
+    /// The TLS files, checked before zenoh reads them: each a PEM file of
+    /// its kind, whole (a `BEGIN` line with its `END`), the key one that
+    /// parses and that only its owner may read. Exit 2 naming the flag
+    /// and the file.
+    ///
+    /// # Errors
+    /// As said.
+    pub fn check_tls_files(tls: &Tls) -> Result<(), CliError> {
+        let pem = |path: &Path, flag: &str, label: &str| -> Result<String, InputError> {
+            if !path.exists() {
+                return Err(InputError::file(path, format!("no such file ({flag})")));
+            }
+            let text = crate::diagnostic::read_text(path)
+                .map_err(|e| InputError::file(path, format!("{flag}: {}", e.message())))?;
+            let begin = text.find("-----BEGIN ").and_then(|at| {
+                let rest = &text[at + 11..];
+                let end = rest.find("-----")?;
+                Some(rest[..end].to_owned())
+            });
+            match begin {
+                Some(kind) if kind.ends_with(label) => {
+                    if text.contains(&format!("-----END {kind}-----")) {
+                        Ok(text)
+                    } else {
+                        Err(InputError::file(
+                            path,
+                            format!(
+                                "{flag}: the {kind} has no `-----END {kind}-----` line (cut short?)"
+                            ),
+                        ))
+                    }
+                }
+                Some(kind) => Err(InputError::file(
+                    path,
+                    format!("{flag}: expects a PEM {label}, this file holds a {kind}"),
+                )),
+                None => Err(InputError::file(
+                    path,
+                    format!("{flag}: not a PEM file (no `-----BEGIN` line)"),
+                )),
+            }
+            .map_err(|e| {
+                e.with_help("make the team's files with `rule-station certs mission.toml`")
+            })
+        };
+        pem(&tls.ca, "--tls-ca", "CERTIFICATE")?;
+        pem(&tls.cert, "--tls-cert", "CERTIFICATE")?;
+        let key = pem(&tls.key, "--tls-key", "PRIVATE KEY")?;
+        rcgen::KeyPair::from_pem(&key).map_err(|e| {
+            InputError::file(&tls.key, format!("--tls-key: the private key does not parse: {e}"))
+        })?;
+        crate::keys::check_private(&tls.key, "--tls-key")?;
+        Ok(())
     }
 
     fn endpoints(d: &Deployment, net: &NetArgs) -> Endpoints {
