@@ -237,7 +237,7 @@ pub fn monitor(
         let mut stuck: Option<Vec<(String, PeerSet)>> = None;
         while let Ok(Some(s)) = sync.try_recv() {
             let stuck = stuck.get_or_insert_with(|| {
-                let now = judge.stuck_meetings();
+                let now = judge.stuck_meetings(now_us());
                 relayed_at.retain(|(k, j), _| {
                     now.iter().any(|(key, senders)| key == k && senders.contains(*j))
                 });

@@ -226,7 +226,7 @@ impl<'c> World<'c> {
             }
         }
         // The meetings whose frames the station passes on.
-        let stuck = if self.station_alive() { self.judge.stuck_meetings() } else { Vec::new() };
+        let stuck = if self.station_alive() { self.judge.stuck_meetings(now) } else { Vec::new() };
         let mut said: Vec<(usize, NodeOutput)> = Vec::new();
         for (i, slot) in self.cars.iter_mut().enumerate() {
             let Some(car) = slot else { continue };

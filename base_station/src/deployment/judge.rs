@@ -186,6 +186,12 @@ const CAR_CHECKS: u32 = 1000;
 /// operator's tool says five).
 const REPLAN_CHECKS: u32 = 20;
 
+/// How long an owner has been at its meeting, by its status, before the
+/// station passes its frames on to the owners there that still wait on it
+/// ([`Judge::stuck_meetings`]): five of its broadcasts, in simulated time
+/// (so `STUCK_AFTER_US / time scale` of the wall clock).
+pub const STUCK_AFTER_US: u64 = 1_000_000;
+
 /// One service in the team's word.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 struct Service {
@@ -306,6 +312,9 @@ pub struct Judge<'d> {
     /// costs at most these many checks a window).
     checks: Budget,
     replan_checks: Budget,
+    /// Per car: the meeting step its status last said it is at, and when
+    /// the station first heard so (Unix µs).
+    meeting_since: Vec<Option<(u16, u64)>>,
     /// Frames dropped since the last line that said so, and when it was.
     unreported: u64,
     dropped_said_us: Option<u64>,
@@ -352,7 +361,11 @@ impl Hash for Judge<'_> {
         (lights, self.seq, self.last_start_us, self.last_lights_us, &self.pending).hash(h);
         (&self.word, &self.reflashed, &self.unsafe_seen, &self.events).hash(h);
         (&self.gone, &self.losing, self.last_request, self.last_present).hash(h);
-        // The derivative follows from the word judged so far.
+        // The derivative follows from the word judged so far. Left out:
+        // the budgets and the drop lines' pace (they matter under floods,
+        // which the model checks send none of), and when each car said it
+        // came to its meeting (it only paces the passing on of frames of a
+        // stuck meeting, over links the model checks never lose).
         self.judged.hash(h);
     }
 }
@@ -382,6 +395,7 @@ impl<'d> Judge<'d> {
             dropped: 0,
             checks: Budget::new(CAR_CHECKS),
             replan_checks: Budget::new(REPLAN_CHECKS),
+            meeting_since: vec![None; n],
             unreported: 0,
             dropped_said_us: None,
             out: VecDeque::new(),
@@ -470,10 +484,12 @@ impl<'d> Judge<'d> {
     /// second): their own link may have dropped, so the station passes
     /// their frames on (`deploy::monitor`): each meeting's sync key, with
     /// the owners whose frames are to be passed on (those an owner there
-    /// waits on, and that are there themselves: presence is first-hand,
-    /// so it is their own frames that the waiting owner needs). Empty
-    /// while no meeting waits on an owner that is there.
-    pub fn stuck_meetings(&self) -> Vec<(String, PeerSet)> {
+    /// waits on, and that have been there themselves for [`STUCK_AFTER_US`]
+    /// at `now_us`: presence is first-hand, so it is their own frames that
+    /// the waiting owner needs, and a few broadcasts that did not get
+    /// through say that the owners' own link dropped). Empty while no
+    /// meeting waits on such an owner.
+    pub fn stuck_meetings(&self, now_us: u64) -> Vec<(String, PeerSet)> {
         let d = self.d;
         let at_meeting = |i: usize| -> Option<(u16, u16, PeerSet)> {
             let st = self.cars.get(i)?.status?;
@@ -490,9 +506,19 @@ impl<'d> Judge<'d> {
         let mut out: Vec<(String, PeerSet)> = Vec::new();
         for i in 0..self.cars.len() {
             let Some((request, occurrence, waiting)) = at_meeting(i) else { continue };
+            // In the run's time: simulated time runs `scale` times as fast.
+            let after = STUCK_AFTER_US * 1000 / u64::from(self.scale_milli.max(1));
+            let long_there = |j: usize| {
+                self.meeting_since
+                    .get(j)
+                    .copied()
+                    .flatten()
+                    .is_some_and(|(_, since)| now_us.saturating_sub(since) >= after)
+            };
             let needed = (0..self.cars.len().min(64))
                 .filter(|&j| {
                     waiting.contains(j)
+                        && long_there(j)
                         && at_meeting(j).is_some_and(|(r, o, _)| (r, o) == (request, occurrence))
                 })
                 .fold(PeerSet::default(), PeerSet::with);
@@ -726,6 +752,11 @@ impl<'d> Judge<'d> {
         };
         if st.phase != Phase::Unflashed {
             self.cars[i].status = Some(st);
+        }
+        // Waiting, serving or leaving: at the meeting place of that step.
+        let at_meeting = matches!(st.phase, Phase::Meeting | Phase::Serving).then_some(st.step);
+        if at_meeting != self.meeting_since[i].map(|(k, _)| k) {
+            self.meeting_since[i] = at_meeting.map(|k| (k, now_us));
         }
         let taking = self.taking_events();
         let w = &mut self.cars[i];
@@ -1983,13 +2014,15 @@ mod tests {
         // C1 waits for C2, which is still driving: nothing to pass on.
         j.handle(T0 + 1, Input::Status { robot: 0, bytes: &at(0, Phase::Meeting, 0b10) });
         j.handle(T0 + 1, Input::Status { robot: 1, bytes: &at(1, Phase::Moving, 0) });
-        assert!(j.stuck_meetings().is_empty());
-        // C2 is there too and C1 still waits for it: their frames are
-        // passed on, for as long as that lasts.
+        assert!(j.stuck_meetings(T0 + 1).is_empty());
+        // C2 is there too and C1 still waits for it: once C2 has been there
+        // a while, C2's frames are passed on, for as long as that lasts.
         j.handle(T0 + 2, Input::Status { robot: 1, bytes: &at(1, Phase::Meeting, 0) });
-        assert_eq!(j.stuck_meetings(), vec![(key, shared_proto::table::PeerSet(0b10))]);
-        j.handle(T0 + 3, Input::Status { robot: 0, bytes: &at(0, Phase::Meeting, 0) });
-        assert!(j.stuck_meetings().is_empty());
+        assert!(j.stuck_meetings(T0 + 3).is_empty(), "C2 has only just come");
+        let later = T0 + 2 + super::STUCK_AFTER_US * 1000 / u64::from(j.scale_milli);
+        assert_eq!(j.stuck_meetings(later), vec![(key, shared_proto::table::PeerSet(0b10))]);
+        j.handle(later, Input::Status { robot: 0, bytes: &at(0, Phase::Meeting, 0) });
+        assert!(j.stuck_meetings(later).is_empty());
     }
 
     #[test]
