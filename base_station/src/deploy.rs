@@ -199,10 +199,12 @@ pub fn monitor(
     let keys = &d.keys;
     let status = session
         .declare_subscriber(keys.every_car("status"))
+        .with(zenoh::handlers::FifoChannel::new(sim_hal::net::QUEUE))
         .wait()
         .map_err(zerr("status subscriber"))?;
     let events = session
         .declare_subscriber(keys.every_car("events"))
+        .with(zenoh::handlers::FifoChannel::new(sim_hal::net::QUEUE))
         .wait()
         .map_err(zerr("events subscriber"))?;
     let alive = session
@@ -211,20 +213,24 @@ pub fn monitor(
         .history(true)
         .wait()
         .map_err(zerr("liveliness subscriber"))?;
-    let requests =
-        session.declare_subscriber(keys.station()).wait().map_err(zerr("station subscriber"))?;
+    let requests = session
+        .declare_subscriber(keys.station())
+        .with(zenoh::handlers::FifoChannel::new(sim_hal::net::QUEUE))
+        .wait()
+        .map_err(zerr("station subscriber"))?;
     // The cars' wait-and-leave frames, passed on unchanged (they are
     // signed by their senders): a car whose link to a peer dropped still
     // hears it through the station.
     let sync = session
         .declare_subscriber(keys.every_sync())
+        .with(zenoh::handlers::FifoChannel::new(sim_hal::net::QUEUE))
         .allowed_origin(zenoh::sample::Locality::Remote)
         .wait()
         .map_err(zerr("sync subscriber"))?;
     let control = session.declare_publisher(keys.control()).wait().map_err(zerr("control"))?;
     let robot_of = |key: &str| keys.car_of(key).and_then(|c| d.mission.robot(c));
     let mut judge = Judge::new(d, opts.clone(), now_us()).without(gone);
-    let mut relayed_at: HashMap<(String, usize), Instant> = HashMap::new();
+    let mut relayed_at: HashMap<(usize, usize), Instant> = HashMap::new();
     loop {
         // Only the frames of a meeting where an owner waits on another
         // that is there, of the owners it waits on (presence is
@@ -234,29 +240,31 @@ pub fn monitor(
         // meeting on two cores did not keep up with. Only frames their
         // sender signed for this run are passed on: a stranger's would
         // take a genuine frame's turn.
-        let mut stuck: Option<Vec<(String, PeerSet)>> = None;
+        let mut stuck: Option<Vec<(String, usize, PeerSet)>> = None;
         while let Ok(Some(s)) = sync.try_recv() {
             let stuck = stuck.get_or_insert_with(|| {
-                let now = judge.stuck_meetings(now_us());
-                relayed_at.retain(|(k, j), _| {
-                    now.iter().any(|(key, senders)| key == k && senders.contains(*j))
+                let now = judge.stuck_meetings();
+                relayed_at.retain(|(to, from), _| {
+                    now.iter().any(|(_, i, senders)| i == to && senders.contains(*from))
                 });
                 now
             });
             let key = s.key_expr().as_str();
             let bytes = s.payload().to_bytes();
             let Some(sender) = d.sync_sender(&bytes) else { continue };
-            let needed = stuck.iter().any(|(k, senders)| k == key && senders.contains(sender));
-            let turn = (key.to_owned(), sender);
-            if !needed || relayed_at.get(&turn).is_some_and(|t| t.elapsed() < RELAY_EVERY) {
-                continue;
-            }
-            if !d.sync_is_signed(&bytes) {
-                continue;
-            }
-            if let Some(relayed) = keys.relayed(key) {
+            let mut signed = None;
+            for (_, to, _) in
+                stuck.iter().filter(|(k, _, senders)| k == key && senders.contains(sender))
+            {
+                let turn = (*to, sender);
+                if relayed_at.get(&turn).is_some_and(|t| t.elapsed() < RELAY_EVERY) {
+                    continue;
+                }
+                if !*signed.get_or_insert_with(|| d.sync_is_signed(&bytes)) {
+                    break;
+                }
                 relayed_at.insert(turn, Instant::now());
-                let _ = session.put(relayed, s.payload().clone()).wait();
+                let _ = session.put(keys.inbox(d.name(*to)), s.payload().clone()).wait();
             }
         }
         // What the network delivered, in the order the judge reads it:

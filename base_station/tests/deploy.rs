@@ -417,6 +417,9 @@ fn a_team_too_wide_for_a_task_dfa_deploys() {
         .unwrap();
     let said = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success() && said.contains("built on demand"), "{said}");
+    // A mesh of 25 peers on two cores: with zenoh's default queues (256
+    // frames) a slow pass of a loop closed links, and the judge never
+    // heard a car come (3 runs of 3 on 2026-12-24); see sim_hal::net::QUEUE.
     run_team_in(&dir);
 }
 

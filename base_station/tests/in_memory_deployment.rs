@@ -226,7 +226,7 @@ impl<'c> World<'c> {
             }
         }
         // The meetings whose frames the station passes on.
-        let stuck = if self.station_alive() { self.judge.stuck_meetings(now) } else { Vec::new() };
+        let stuck = if self.station_alive() { self.judge.stuck_meetings() } else { Vec::new() };
         let mut said: Vec<(usize, NodeOutput)> = Vec::new();
         for (i, slot) in self.cars.iter_mut().enumerate() {
             let Some(car) = slot else { continue };
@@ -266,8 +266,10 @@ impl<'c> World<'c> {
                 }
                 NodeOutput::Sync { request, occurrence, bytes } => {
                     let key = self.d.keys.sync(&request, occurrence);
-                    // Of the senders an owner there waits on.
-                    let relay = stuck.iter().any(|(k, senders)| *k == key && senders.contains(i));
+                    // Of the senders an owner there waits on, to it.
+                    let relay_to = |k: usize| {
+                        stuck.iter().any(|(m, to, from)| *m == key && *to == k && from.contains(i))
+                    };
                     for (k, slot) in self.cars.iter_mut().enumerate() {
                         let Some(car) = slot else { continue };
                         if k == i || chance(&mut self.rng, self.faults.loss) {
@@ -279,7 +281,8 @@ impl<'c> World<'c> {
                         // (`deploy::monitor`).
                         let direct =
                             !cut.is_some_and(|(a, b, _)| (i, k) == (a, b) || (i, k) == (b, a));
-                        let copies = usize::from(direct) + usize::from(relay) + usize::from(dup);
+                        let copies =
+                            usize::from(direct) + usize::from(relay_to(k)) + usize::from(dup);
                         for _ in 0..copies {
                             if let (Some(plan), Some(run)) = (car.plan, car.run.as_mut()) {
                                 if let Some(frame) = car.node.on_sync(now, &bytes, plan) {

@@ -380,6 +380,11 @@ pub struct CarStatus {
     /// that has seen an event numbered this or later holds a status older
     /// than what it knows (statuses and events travel apart).
     pub next_event: u32,
+    /// The peers this car's own links no longer reach (their liveliness
+    /// went from its view) while the station still sees them: their
+    /// wait-and-leave frames reach it only through the station, which
+    /// passes them on while it waits on them at a meeting.
+    pub cut_off: PeerSet,
 }
 
 /// Something a car did. A car process numbers the events of each run from
@@ -642,6 +647,7 @@ mod test {
                 steps: 9,
                 vertex: 11,
                 next_event: 6,
+                cut_off: PeerSet(0b100),
                 waiting_on: PeerSet(0b10),
             }),
             Body::Event(Event {

@@ -191,6 +191,16 @@ pub fn random_key() -> Result<[u8; 32], NetError> {
 
 type Fifo<T> = zenoh::handlers::FifoChannelHandler<T>;
 
+/// How many frames a subscription holds until its loop takes them. zenoh
+/// hands frames over from its own threads, which wait while a queue is
+/// full; a link that cannot take a `Block` message for 5 s is closed
+/// (`transport/link/tx/queue/congestion_control/block/wait_before_close`),
+/// and peers do not link again. So a queue must outlast any slow pass of
+/// its loop: a team of 24 on two cores, each car saying 100 frames a
+/// second at 20 times real time, filled zenoh's default 256 and lost
+/// links. Frames are small: this is a few MiB at most.
+pub const QUEUE: usize = 16_384;
+
 /// The zenoh side of one car process: its declarations.
 struct Wires<'s> {
     session: &'s zenoh::Session,
@@ -201,6 +211,8 @@ struct Wires<'s> {
     control: zenoh::pubsub::Subscriber<Fifo<zenoh::sample::Sample>>,
     lights: zenoh::pubsub::Subscriber<Fifo<zenoh::sample::Sample>>,
     sync: zenoh::pubsub::Subscriber<Fifo<zenoh::sample::Sample>>,
+    /// Frames of peers the station passes on to this car alone.
+    inbox: zenoh::pubsub::Subscriber<Fifo<zenoh::sample::Sample>>,
     status: zenoh::pubsub::Publisher<'s>,
     events: zenoh::pubsub::Publisher<'s>,
     alive: zenoh::pubsub::Subscriber<Fifo<zenoh::sample::Sample>>,
@@ -282,6 +294,7 @@ impl Wires<'_> {
     /// Keeps the queue of wait-and-leave frames short while no plan runs.
     fn drain_sync(&mut self) {
         while let Ok(Some(_)) = self.sync.try_recv() {}
+        while let Ok(Some(_)) = self.inbox.try_recv() {}
     }
 }
 
@@ -342,17 +355,25 @@ pub fn run_car(
             .map_err(zerr("table querier"))?,
         control: session
             .declare_subscriber(keys.control())
+            .with(zenoh::handlers::FifoChannel::new(QUEUE))
             .wait()
             .map_err(zerr("control subscriber"))?,
         lights: session
             .declare_subscriber(keys.lights())
+            .with(zenoh::handlers::FifoChannel::new(QUEUE))
             .wait()
             .map_err(zerr("light subscriber"))?,
         sync: session
             .declare_subscriber(keys.every_sync())
+            .with(zenoh::handlers::FifoChannel::new(QUEUE))
             .allowed_origin(Locality::Remote)
             .wait()
             .map_err(zerr("sync subscriber"))?,
+        inbox: session
+            .declare_subscriber(keys.inbox(&cfg.name))
+            .with(zenoh::handlers::FifoChannel::new(QUEUE))
+            .wait()
+            .map_err(zerr("inbox subscriber"))?,
         status: session
             .declare_publisher(keys.status(&cfg.name))
             .congestion_control(block)
@@ -409,7 +430,9 @@ pub fn run_car(
         let brain = board.as_deref_mut().and_then(|b| b.running());
         let mut run = PlanRun::start_on(&mut node, &plan, now_us(), brain)?;
         let exit = loop {
-            while let Ok(Some(s)) = w.sync.try_recv() {
+            let heard =
+                || w.sync.try_recv().ok().flatten().or_else(|| w.inbox.try_recv().ok().flatten());
+            while let Some(s) = heard() {
                 if let Some(frame) = node.on_sync(now_us(), &s.payload().to_bytes(), &plan) {
                     run.deliver(frame);
                 }
@@ -465,12 +488,12 @@ mod test {
         let k = Keys::new("rule-city").unwrap();
         assert_eq!(k.table("C1"), "rule/rule-city/car/C1/table");
         assert_eq!(k.sync("H1", 0), "rule/rule-city/sync/H1/0");
-        let passed_on = k.relayed(&k.sync("H1", 0)).unwrap();
-        assert_eq!(passed_on, "rule/rule-city/sync/H1/0/via-station");
-        assert!(passed_on.starts_with(k.every_sync().trim_end_matches("**")));
-        assert_eq!(k.relayed(&passed_on), None, "not passed on twice");
-        assert_eq!(k.relayed("rule/rule-city/control"), None);
-        assert_eq!(k.relayed("rule/other/sync/H1/0"), None);
+        let inbox = k.inbox("C1");
+        assert_eq!(inbox, "rule/rule-city/car/C1/sync");
+        assert!(
+            !inbox.starts_with(k.every_sync().trim_end_matches("**")),
+            "the team's frames are elsewhere"
+        );
         assert_eq!(k.every_car("status"), "rule/rule-city/car/*/status");
         assert_eq!(k.car_of("rule/rule-city/car/C2/alive"), Some("C2"));
         assert_eq!(k.car_of("rule/other/car/C2/alive"), None);

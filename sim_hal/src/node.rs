@@ -61,9 +61,6 @@ pub const EVENT_LOG: usize = 4096;
 /// How many event frames a car says again for one [`Control::Resend`].
 pub const RESEND_MAX: usize = 64;
 
-/// The last key chunk of a wait-and-leave frame the station passed on.
-const RELAYED: &str = "/via-station";
-
 /// How often the station says [`Control::Present`] while a plan runs, in
 /// its µs: a car takes a peer it lost as still there from the second
 /// `Present` naming it, at least this much later than the first.
@@ -215,15 +212,12 @@ impl Keys {
         format!("{}/sync/**", self.root)
     }
 
-    /// Where the station passes on a wait-and-leave frame a car put on
-    /// `key`: the same key and `/via-station` (under the cars' sync
-    /// subscription, so a car whose own link to a peer dropped still
-    /// hears it); `None` for a key that is not a car's sync key (one
-    /// already passed on is not passed on again).
-    pub fn relayed(&self, key: &str) -> Option<String> {
-        let rest = key.strip_prefix(&self.root)?.strip_prefix("/sync/")?;
-        // `<request>/<occurrence>`: one passed on has a chunk more.
-        (rest.split('/').count() == 2).then(|| format!("{key}{RELAYED}"))
+    /// Where the station passes on to car `car` a peer's wait-and-leave
+    /// frame that the car's own link to that peer no longer carries: its
+    /// inbox, which that car alone subscribes to (a frame passed on
+    /// reaches the one car that needs it, not the whole team).
+    pub fn inbox(&self, car: &str) -> String {
+        format!("{}/car/{car}/sync", self.root)
     }
 
     /// The station's own key: an operator's signed requests to the running
@@ -542,8 +536,10 @@ impl<'c> CarNode<'c> {
                 steps: 0,
                 vertex: cfg.world.cars.get(usize::from(cfg.robot)).map_or(0, |c| c.start),
                 waiting_on: PeerSet::default(),
-                // Filled in by `status()`, from the event count.
+                // Filled in by `status()`, from the event count and the
+                // station's `Present`.
                 next_event: 0,
+                cut_off: PeerSet::default(),
             },
             last_status_us: None,
             keys: None,
@@ -573,7 +569,15 @@ impl<'c> CarNode<'c> {
     /// The car's status as it last said it (or will say it), naming the
     /// events it follows.
     pub fn status(&self) -> CarStatus {
-        CarStatus { next_event: self.seq, ..self.status }
+        CarStatus { next_event: self.seq, cut_off: self.cut_off(), ..self.status }
+    }
+
+    /// The peers whose liveliness this car's own links lost but the
+    /// station vouches for (its last `Present`, whatever its age): their
+    /// frames reach this car only through the station.
+    fn cut_off(&self) -> PeerSet {
+        let Some((_, alive, _)) = self.present else { return PeerSet::default() };
+        PeerSet(self.absent.0 & alive.0)
     }
 
     /// Frames dropped as unauthenticated since the start.
@@ -1249,7 +1253,8 @@ impl<'c> CarNode<'c> {
     }
 
     /// Turns what the firmware reported into events and status, the
-    /// firmware being `at` after them; `true` if the status changed.
+    /// firmware being `at` after them; `true` if the status changed (of
+    /// whom it waits for at a meeting, only that it begins to wait).
     /// [`PlanRun`] calls it each pass; a model of the car's body may call it
     /// with reports of its own.
     pub fn firmware_said(&mut self, at_us: u64, reports: Vec<Report>, at: Progress) -> bool {
@@ -1317,7 +1322,12 @@ impl<'c> CarNode<'c> {
         if !at.waiting {
             self.status.waiting_on = PeerSet::default();
         }
-        self.status != before
+        // Whom it waits for at a meeting changes with every peer heard
+        // (presence is first-hand): that goes out with the next periodic
+        // status, not in a status of its own each time (24 owners at one
+        // meeting would say 23 each, all at once).
+        CarStatus { waiting_on: before.waiting_on, ..self.status } != before
+            || (self.status.waiting_on != before.waiting_on && before.waiting_on.0 == 0)
     }
 }
 

@@ -186,12 +186,6 @@ const CAR_CHECKS: u32 = 1000;
 /// operator's tool says five).
 const REPLAN_CHECKS: u32 = 20;
 
-/// How long an owner has been at its meeting, by its status, before the
-/// station passes its frames on to the owners there that still wait on it
-/// ([`Judge::stuck_meetings`]): five of its broadcasts, in simulated time
-/// (so `STUCK_AFTER_US / time scale` of the wall clock).
-pub const STUCK_AFTER_US: u64 = 1_000_000;
-
 /// One service in the team's word.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 struct Service {
@@ -312,9 +306,6 @@ pub struct Judge<'d> {
     /// costs at most these many checks a window).
     checks: Budget,
     replan_checks: Budget,
-    /// Per car: the meeting step its status last said it is at, and when
-    /// the station first heard so (Unix µs).
-    meeting_since: Vec<Option<(u16, u64)>>,
     /// Frames dropped since the last line that said so, and when it was.
     unreported: u64,
     dropped_said_us: Option<u64>,
@@ -363,9 +354,7 @@ impl Hash for Judge<'_> {
         (&self.gone, &self.losing, self.last_request, self.last_present).hash(h);
         // The derivative follows from the word judged so far. Left out:
         // the budgets and the drop lines' pace (they matter under floods,
-        // which the model checks send none of), and when each car said it
-        // came to its meeting (it only paces the passing on of frames of a
-        // stuck meeting, over links the model checks never lose).
+        // which the model checks send none of).
         self.judged.hash(h);
     }
 }
@@ -395,7 +384,6 @@ impl<'d> Judge<'d> {
             dropped: 0,
             checks: Budget::new(CAR_CHECKS),
             replan_checks: Budget::new(REPLAN_CHECKS),
-            meeting_since: vec![None; n],
             unreported: 0,
             dropped_said_us: None,
             out: VecDeque::new(),
@@ -478,47 +466,37 @@ impl<'d> Judge<'d> {
         }
     }
 
-    /// The wait-and-leave keys of the meetings where an owner says it
-    /// waits on another that says it is at the same meeting (their
-    /// statuses: `Meeting` at that occurrence, the first waiting on the
-    /// second): their own link may have dropped, so the station passes
-    /// their frames on (`deploy::monitor`): each meeting's sync key, with
-    /// the owners whose frames are to be passed on (those an owner there
-    /// waits on, and that have been there themselves for [`STUCK_AFTER_US`]
-    /// at `now_us`: presence is first-hand, so it is their own frames that
-    /// the waiting owner needs, and a few broadcasts that did not get
-    /// through say that the owners' own link dropped). Empty while no
-    /// meeting waits on such an owner.
-    pub fn stuck_meetings(&self, now_us: u64) -> Vec<(String, PeerSet)> {
+    /// The wait-and-leave keys of the meetings where an owner waits on
+    /// another that is there but that its own links no longer reach (its
+    /// status: `Meeting` at that occurrence, waiting on that owner, which
+    /// is among its `cut_off` peers; the other's status: at the same
+    /// meeting), each with the waiting owner and those it cannot hear: the
+    /// station passes their frames on to it (`deploy::monitor`), for
+    /// presence is first-hand and their own frames are what it needs. Only a link that dropped
+    /// costs a frame passed on. Empty while no owner waits on an owner
+    /// there that it cannot hear.
+    pub fn stuck_meetings(&self) -> Vec<(String, usize, PeerSet)> {
         let d = self.d;
-        let at_meeting = |i: usize| -> Option<(u16, u16, PeerSet)> {
+        let at_meeting = |i: usize| -> Option<(u16, u16, CarStatus)> {
             let st = self.cars.get(i)?.status?;
-            if st.phase != Phase::Meeting || st.plan != d.plan {
+            if !matches!(st.phase, Phase::Meeting | Phase::Serving) || st.plan != d.plan {
                 return None;
             }
             match d.steps.get(i)?.get(usize::from(st.step))?.action {
-                Action::WaitAndLeave { request, occurrence, .. } => {
-                    Some((request, occurrence, st.waiting_on))
-                }
+                Action::WaitAndLeave { request, occurrence, .. } => Some((request, occurrence, st)),
                 _ => None,
             }
         };
-        let mut out: Vec<(String, PeerSet)> = Vec::new();
+        let mut out: Vec<(String, usize, PeerSet)> = Vec::new();
         for i in 0..self.cars.len() {
-            let Some((request, occurrence, waiting)) = at_meeting(i) else { continue };
-            // In the run's time: simulated time runs `scale` times as fast.
-            let after = STUCK_AFTER_US * 1000 / u64::from(self.scale_milli.max(1));
-            let long_there = |j: usize| {
-                self.meeting_since
-                    .get(j)
-                    .copied()
-                    .flatten()
-                    .is_some_and(|(_, since)| now_us.saturating_sub(since) >= after)
-            };
+            let Some((request, occurrence, st)) = at_meeting(i) else { continue };
+            if st.phase != Phase::Meeting {
+                continue;
+            }
             let needed = (0..self.cars.len().min(64))
                 .filter(|&j| {
-                    waiting.contains(j)
-                        && long_there(j)
+                    st.waiting_on.contains(j)
+                        && st.cut_off.contains(j)
                         && at_meeting(j).is_some_and(|(r, o, _)| (r, o) == (request, occurrence))
                 })
                 .fold(PeerSet::default(), PeerSet::with);
@@ -527,10 +505,7 @@ impl<'d> Judge<'d> {
             }
             let name = d.request_name(request);
             let key = d.keys.sync(&Keys::chunk(name, request), occurrence);
-            match out.iter_mut().find(|(k, _)| *k == key) {
-                Some((_, senders)) => senders.0 |= needed.0,
-                None => out.push((key, needed)),
-            }
+            out.push((key, i, needed));
         }
         out
     }
@@ -752,11 +727,6 @@ impl<'d> Judge<'d> {
         };
         if st.phase != Phase::Unflashed {
             self.cars[i].status = Some(st);
-        }
-        // Waiting, serving or leaving: at the meeting place of that step.
-        let at_meeting = matches!(st.phase, Phase::Meeting | Phase::Serving).then_some(st.step);
-        if at_meeting != self.meeting_since[i].map(|(k, _)| k) {
-            self.meeting_since[i] = at_meeting.map(|k| (k, now_us));
         }
         let taking = self.taking_events();
         let w = &mut self.cars[i];
@@ -1666,6 +1636,7 @@ mod tests {
             vertex: 0,
             waiting_on: Default::default(),
             next_event: car.seq,
+            cut_off: Default::default(),
         };
         tagged(d, car, Body::Status(st))
     }
@@ -1993,7 +1964,7 @@ mod tests {
                 _ => None,
             })
             .expect("a meeting");
-        let at = |i: usize, phase: Phase, waiting: u64| {
+        let at = |i: usize, phase: Phase, waiting: u64, cut: u64| {
             let step = d.meeting_step(i, request, occurrence).expect("both own it") as u16;
             let st = CarStatus {
                 robot: i as u8,
@@ -2006,23 +1977,26 @@ mod tests {
                 vertex: 0,
                 waiting_on: shared_proto::table::PeerSet(waiting),
                 next_event: 0,
+                cut_off: shared_proto::table::PeerSet(cut),
             };
             tagged(&d, cars[i], Body::Status(st))
         };
         let key =
             d.keys.sync(&sim_hal::node::Keys::chunk(d.request_name(request), request), occurrence);
         // C1 waits for C2, which is still driving: nothing to pass on.
-        j.handle(T0 + 1, Input::Status { robot: 0, bytes: &at(0, Phase::Meeting, 0b10) });
-        j.handle(T0 + 1, Input::Status { robot: 1, bytes: &at(1, Phase::Moving, 0) });
-        assert!(j.stuck_meetings(T0 + 1).is_empty());
-        // C2 is there too and C1 still waits for it: once C2 has been there
-        // a while, C2's frames are passed on, for as long as that lasts.
-        j.handle(T0 + 2, Input::Status { robot: 1, bytes: &at(1, Phase::Meeting, 0) });
-        assert!(j.stuck_meetings(T0 + 3).is_empty(), "C2 has only just come");
-        let later = T0 + 2 + super::STUCK_AFTER_US * 1000 / u64::from(j.scale_milli);
-        assert_eq!(j.stuck_meetings(later), vec![(key, shared_proto::table::PeerSet(0b10))]);
-        j.handle(later, Input::Status { robot: 0, bytes: &at(0, Phase::Meeting, 0) });
-        assert!(j.stuck_meetings(later).is_empty());
+        j.handle(T0 + 1, Input::Status { robot: 0, bytes: &at(0, Phase::Meeting, 0b10, 0) });
+        j.handle(T0 + 1, Input::Status { robot: 1, bytes: &at(1, Phase::Moving, 0, 0) });
+        assert!(j.stuck_meetings().is_empty());
+        // C2 is there too and C1 still waits for it, but hears it: nothing
+        // to pass on (it will hear it directly).
+        j.handle(T0 + 2, Input::Status { robot: 1, bytes: &at(1, Phase::Meeting, 0, 0) });
+        assert!(j.stuck_meetings().is_empty());
+        // C1's own link to C2 dropped: C2's frames are passed on, for as
+        // long as C1 waits on it.
+        j.handle(T0 + 3, Input::Status { robot: 0, bytes: &at(0, Phase::Meeting, 0b10, 0b10) });
+        assert_eq!(j.stuck_meetings(), vec![(key, 0, shared_proto::table::PeerSet(0b10))]);
+        j.handle(T0 + 4, Input::Status { robot: 0, bytes: &at(0, Phase::Meeting, 0, 0b10) });
+        assert!(j.stuck_meetings().is_empty());
     }
 
     #[test]
@@ -2203,6 +2177,7 @@ mod tests {
                 vertex: 0,
                 waiting_on: Default::default(),
                 next_event: cars[frozen].seq,
+                cut_off: Default::default(),
             }),
         }
         .to_vec();
