@@ -1,7 +1,8 @@
 //! The cost of authentication (`shared_proto::auth`): checking a car's
 //! signature of a wait-and-leave frame and of an event, the station's of a
-//! control, and a car signing a frame. `docs/deployment.md` ("What it
-//! costs") reports them as frames a second on the machine they ran on: a
+//! control, and a car signing a frame, for frames never seen before and
+//! for copies (remembered). `docs/performance.md` reports them with the
+//! machine they ran on: a
 //! car checks at most `sim_hal::node::SYNC_CHECKS` and `STATION_CHECKS`
 //! signatures a 100 ms window, the station's judge `CAR_CHECKS`.
 
@@ -47,22 +48,57 @@ fn bench(c: &mut Criterion) {
     let signed_control = auth::signed(&control, &station);
     let (car_pub, station_pub) = (car.public(), station.public());
     let mut g = c.benchmark_group("signatures");
-    g.bench_function("check a wait-and-leave frame", |b| {
+    // A copy of a frame already checked: the memo's answer.
+    g.bench_function("check a copy of a wait-and-leave frame", |b| {
         b.iter(|| {
             auth::open_car_signed(black_box(&signed_sync), &car_pub, Context::Sync { run: 7 })
                 .is_ok()
         })
     });
-    g.bench_function("check an event", |b| {
+    g.bench_function("check a copy of an event", |b| {
         b.iter(|| {
             auth::open_car_signed(black_box(&signed_event), &car_pub, Context::Report).is_ok()
         })
     });
-    g.bench_function("check a control", |b| {
+    g.bench_function("check a copy of a control", |b| {
         b.iter(|| auth::open_signed(black_box(&signed_control), &station_pub).is_ok())
     });
-    g.bench_function("sign a wait-and-leave frame", |b| {
-        b.iter(|| auth::car_signed(black_box(&frame), &car, Context::Sync { run: 7 }))
+    // Frames never seen before (each iteration another run number, so
+    // another signed message): the Ed25519 check itself, as a flood of
+    // distinct frames costs.
+    let mut run = 1_000u64;
+    let mut fresh = |make: &dyn Fn(u64) -> Vec<u8>| {
+        run += 1;
+        (run, make(run))
+    };
+    g.bench_function("check a fresh wait-and-leave frame", |b| {
+        b.iter_batched(
+            || fresh(&|run| auth::car_signed(&frame, &car, Context::Sync { run })),
+            |(run, f)| auth::open_car_signed(&f, &car_pub, Context::Sync { run }).is_ok(),
+            criterion::BatchSize::SmallInput,
+        )
+    });
+    g.bench_function("check a fresh control", |b| {
+        b.iter_batched(
+            || {
+                fresh(&|run| {
+                    let c = Envelope {
+                        mission: 9,
+                        body: Body::Control(Stamp { run, seq: 1 }, Control::Abort { plan: 4 }),
+                    };
+                    auth::signed(&c.to_vec(), &station)
+                })
+            },
+            |(_, f)| auth::open_signed(&f, &station_pub).is_ok(),
+            criterion::BatchSize::SmallInput,
+        )
+    });
+    g.bench_function("sign a fresh wait-and-leave frame", |b| {
+        b.iter_batched(
+            || fresh(&|run| vec![run as u8]).0,
+            |run| auth::car_signed(&frame, &car, Context::Sync { run }),
+            criterion::BatchSize::SmallInput,
+        )
     });
     g.finish();
 }

@@ -5,8 +5,8 @@
 //! over every interleaving of their messages, the clock's ticks and the
 //! faults of a scenario (a car crashes and restarts, freezes and thaws, a
 //! second process of one name, the station dies, an attacker replays and
-//! forges frames), explored by the explorer that checks wait-and-leave
-//! (`robot_fw/tests/model/explore.rs`).
+//! forges frames, an impostor takes a crashed car's place), explored by
+//! the explorer that checks wait-and-leave (`robot_fw/tests/model/explore.rs`).
 //!
 //! What is abstract: a car's body and firmware. A running car steps
 //! through its table (reach a step's vertex, serve, meet), reporting
@@ -25,6 +25,8 @@
 //! - no car runs a table of another mission, plan, run or robot;
 //! - two car processes of one robot never both run (a frozen process with a
 //!   plan counts as running: it goes on when it thaws);
+//! - the station never flashes a process without its robot's identity
+//!   key (an impostor);
 //! - no robot serves one occurrence of a shared request twice (a car
 //!   re-flashed with a resume point never repeats a shared service);
 //! - a verdict of "satisfied" only when every robot did its whole plan, and
@@ -119,6 +121,11 @@ struct Faults {
     /// An attacker without the station's key hands a car a frame: a flash
     /// or a start it made, or a replay of a frame the station sent.
     attack: u8,
+    /// An impostor of a robot comes up: a car process with the robot's
+    /// name, the team's tables and everything said on the network, but its
+    /// own identity key (not the one the robot enrolled). It answers the
+    /// station's hello, and says status and events as that robot.
+    impostor: u8,
 }
 
 /// Where a running car is in its table.
@@ -165,6 +172,8 @@ struct Proc<'m> {
     seen: bool,
     /// It acted (drove) since the last tick.
     moved: bool,
+    /// It does not hold the robot's identity key.
+    impostor: bool,
 }
 
 /// How the station's side ended.
@@ -199,6 +208,9 @@ struct World<'m> {
     twice: Option<(usize, u8, u8)>,
     /// Frames the station sent (an attacker may replay them).
     heard: Vec<Vec<u8>>,
+    /// Ghost: a robot whose flash the station addressed to an impostor's
+    /// boot key (an impostor that would take it and run the robot's plan).
+    fooled: Option<usize>,
     left: Faults,
     faulty: bool,
 }
@@ -216,6 +228,8 @@ enum Act {
     Freeze(usize),
     Thaw(usize),
     Twin(usize),
+    /// An impostor of robot `.0` comes up.
+    Impostor(usize),
     StationDies,
     /// Attack `.1` on process `.0`: 0 a flash made by another station, 1 a
     /// start made by another station, 2.. a replay of the station's frame
@@ -244,6 +258,9 @@ struct DeployModel<'m> {
     /// The attacker's deployment: same mission and tables, its own key.
     rogue: &'m Deployment,
     cfgs: &'m [CarConfig],
+    /// The impostors' setups: each robot's, with an identity key of the
+    /// attacker's.
+    impostors: &'m [CarConfig],
     s: Scenario,
 }
 
@@ -321,11 +338,13 @@ impl<'m> DeployModel<'m> {
         }
     }
 
-    /// A new process of robot `r`, up.
-    fn boot(&self, w: &mut World<'m>, r: usize) {
+    /// A new process of robot `r`, up (an impostor's, without the robot's
+    /// identity key, if `impostor`).
+    fn boot(&self, w: &mut World<'m>, r: usize, impostor: bool) {
         let was = Self::present(w, r);
         let nth = w.procs.iter().filter(|p| p.robot == r).count() as u8;
-        let mut node = CarNode::new(&self.cfgs[r], secret(r, nth), now(w.tick));
+        let cfg = if impostor { &self.impostors[r] } else { &self.cfgs[r] };
+        let mut node = CarNode::new(cfg, secret(r, nth), now(w.tick));
         for k in 0..self.cfgs.len() {
             if k != r && Self::present(w, k) {
                 node.on_alive(&self.cfgs[k].name, true);
@@ -340,6 +359,7 @@ impl<'m> DeployModel<'m> {
             up: VecDeque::new(),
             seen: false,
             moved: false,
+            impostor,
         });
         Self::collect(w);
         self.liveliness(w, r, was);
@@ -373,6 +393,9 @@ impl<'m> DeployModel<'m> {
             Ok(b) => b,
             Err(o) => return o,
         };
+        if w.procs.iter().any(|p| p.impostor && p.robot == r && secret(r, p.nth) == boot) {
+            w.fooled = Some(r);
+        }
         let req = self.d.flash_request(r, &boot, resume);
         if self.s.faults.attack > 0 {
             w.heard.push(req.clone());
@@ -708,13 +731,14 @@ impl<'m> Model for DeployModel<'m> {
             actor: vec![0; self.cfgs.len()],
             twice: None,
             heard: Vec::new(),
+            fooled: None,
             left: self.s.faults,
             faulty: false,
         };
         for r in 0..self.cfgs.len() {
-            self.boot(&mut w, r);
+            self.boot(&mut w, r, false);
             if self.s.twins_at_flash.contains(&r) {
-                self.boot(&mut w, r);
+                self.boot(&mut w, r, false);
             }
         }
         // `deploy`: flash every car, then watch the run.
@@ -754,7 +778,9 @@ impl<'m> Model for DeployModel<'m> {
             if self.can_drive(w, i) {
                 out.push(Act::Drive(i));
             }
-            if p.life == Life::Up && w.left.crash > 0 {
+            // An impostor may leave at any point (and its place be taken
+            // by the robot's own new process).
+            if p.life == Life::Up && (w.left.crash > 0 || p.impostor) {
                 out.push(Act::Crash(i));
             }
             if p.life == Life::Up && w.left.freeze > 0 {
@@ -774,6 +800,9 @@ impl<'m> Model for DeployModel<'m> {
             let up = Self::present(w, r);
             if !up && w.left.restart > 0 {
                 out.push(Act::Restart(r));
+            }
+            if !up && w.left.impostor > 0 {
+                out.push(Act::Impostor(r));
             }
             if up && w.left.twin > 0 {
                 out.push(Act::Twin(r));
@@ -807,7 +836,9 @@ impl<'m> Model for DeployModel<'m> {
             }
             Act::Drive(i) => self.drive(&mut w, i)?,
             Act::Crash(i) => {
-                w.left.crash -= 1;
+                if !w.procs[i].impostor {
+                    w.left.crash -= 1;
+                }
                 w.faulty = true;
                 let r = w.procs[i].robot;
                 let was = Self::present(&w, r);
@@ -824,7 +855,12 @@ impl<'m> Model for DeployModel<'m> {
                     w.left.twin -= 1;
                 }
                 w.faulty = true;
-                self.boot(&mut w, r);
+                self.boot(&mut w, r, false);
+            }
+            Act::Impostor(r) => {
+                w.left.impostor -= 1;
+                w.faulty = true;
+                self.boot(&mut w, r, true);
             }
             Act::Freeze(i) => {
                 w.left.freeze -= 1;
@@ -884,6 +920,12 @@ impl<'m> Model for DeployModel<'m> {
         let d = self.d;
         for p in &w.procs {
             let name = &self.cfgs[p.robot].name;
+            if p.impostor && p.node.status().phase != Phase::Unflashed {
+                return Some(format!("an impostor of {name} was flashed"));
+            }
+            if w.fooled == Some(p.robot) {
+                return Some(format!("the station flashed an impostor of {name}"));
+            }
             if let Some(run) = &p.run {
                 let st = p.node.status();
                 if run.plan.hash() != d.plan || st.run != RUN || st.robot as usize != p.robot {
@@ -942,7 +984,7 @@ impl<'m> Model for DeployModel<'m> {
 
 /// The state bound (`RULE_MODEL_STATES` raises it for a longer run).
 fn bound() -> usize {
-    std::env::var("RULE_MODEL_STATES").ok().and_then(|s| s.parse().ok()).unwrap_or(500_000)
+    std::env::var("RULE_MODEL_STATES").ok().and_then(|s| s.parse().ok()).unwrap_or(1_000_000)
 }
 
 fn check(s: Scenario) -> Report<Act> {
@@ -952,7 +994,18 @@ fn check(s: Scenario) -> Report<Act> {
         (0..d.mission.robots.len()).map(|r| config(&d, r, s.fence)).collect();
     let name = s.name;
     let faults = s.faults;
-    let m = DeployModel { d: &d, rogue: &rogue, cfgs: &cfgs, s };
+    let impostors: Vec<CarConfig> = cfgs
+        .iter()
+        .map(|c| CarConfig {
+            identity: shared_proto::auth::CarKey::from_secret([0xa7; 32]),
+            // It says its status once (the station drops it: not signed
+            // by the robot), not every tick: its chatter only multiplies
+            // the interleavings.
+            status_every: Duration::from_secs(3600),
+            ..c.clone()
+        })
+        .collect();
+    let m = DeployModel { d: &d, rogue: &rogue, cfgs: &cfgs, impostors: &impostors, s };
     let r = explore(&m, bound());
     eprintln!(
         "{name} ({faults:?}): {} states, {} steps, depth {}, {:.2?}{}",
@@ -1016,6 +1069,16 @@ fn two_processes_of_one_name_at_the_flash_start_nothing_and_a_late_twin_never_ru
 #[test]
 fn when_the_station_dies_anywhere_every_car_still_ends() {
     safe(Scenario::new("station dies", Faults { station: 1, ..Faults::default() }));
+}
+
+#[test]
+fn an_impostor_in_a_crashed_car_s_place_is_never_flashed() {
+    // The impostor comes up in the place of a car that crashed, at any
+    // point, and may leave at any point. (With a restart of the robot's
+    // own process after it left too, the check is 3.8 million states and
+    // 5 minutes here: that the car itself then resumes is the process
+    // test's, `tests/deploy.rs`.)
+    safe(Scenario::new("impostor", Faults { crash: 1, impostor: 1, ..Faults::default() }));
 }
 
 #[test]
