@@ -5,7 +5,8 @@
 //! over every interleaving of their messages, the clock's ticks and the
 //! faults of a scenario (a car crashes and restarts, freezes and thaws, a
 //! second process of one name, the station dies, an attacker replays and
-//! forges frames, an impostor takes a crashed car's place), explored by
+//! forges frames, an impostor takes a crashed car's place, a stolen car
+//! speaks for the other), explored by
 //! the explorer that checks wait-and-leave (`robot_fw/tests/model/explore.rs`).
 //!
 //! What is abstract: a car's body and firmware. A running car steps
@@ -27,6 +28,8 @@
 //!   plan counts as running: it goes on when it thaws);
 //! - the station never flashes a process without its robot's identity
 //!   key (an impostor);
+//! - a stolen car's frames that speak for another car change nothing (a
+//!   run with no other fault is satisfied);
 //! - no robot serves one occurrence of a shared request twice (a car
 //!   re-flashed with a resume point never repeats a shared service);
 //! - a verdict of "satisfied" only when every robot did its whole plan, and
@@ -126,6 +129,12 @@ struct Faults {
     /// own identity key (not the one the robot enrolled). It answers the
     /// station's hello, and says status and events as that robot.
     impostor: u8,
+    /// C2's machine is stolen: with C2's identity key, the attacker hands
+    /// the station a frame that speaks for C1 (a give-up or a fenced
+    /// status of C1's running process, signed with C2's key, on C1's keys
+    /// or on C2's own). Not a fault of the run: the run must go on as if
+    /// the frame never came.
+    stolen: u8,
 }
 
 /// Where a running car is in its table.
@@ -230,6 +239,10 @@ enum Act {
     Twin(usize),
     /// An impostor of robot `.0` comes up.
     Impostor(usize),
+    /// Forgery `.0` of the stolen car C2 reaches the station: 0 C1's
+    /// give-up, 1 C1's fenced status, on C1's keys; 2 and 3 the same on
+    /// C2's own keys.
+    Stolen(usize),
     StationDies,
     /// Attack `.1` on process `.0`: 0 a flash made by another station, 1 a
     /// start made by another station, 2.. a replay of the station's frame
@@ -261,6 +274,8 @@ struct DeployModel<'m> {
     /// The impostors' setups: each robot's, with an identity key of the
     /// attacker's.
     impostors: &'m [CarConfig],
+    /// C2's identity key, as a thief of C2's machine holds it.
+    c2_key: auth::CarKey,
     s: Scenario,
 }
 
@@ -708,6 +723,31 @@ impl<'m> DeployModel<'m> {
     }
 }
 
+impl DeployModel<'_> {
+    /// The stolen car C2's forgery `k` (see [`Act::Stolen`]): the robot
+    /// whose keys it is put on, and the frame, about C1's latest process
+    /// (its run, boot and next event number, all said in the clear).
+    fn forgery(&self, w: &World<'_>, k: usize) -> Option<(usize, Vec<u8>)> {
+        let c1 = w.procs.iter().rev().find(|p| p.robot == 0)?;
+        let st = c1.node.status();
+        let body = if k % 2 == 0 {
+            Body::Event(shared_proto::deploy::Event {
+                robot: 0,
+                run: st.run,
+                boot: st.boot,
+                seq: st.next_event,
+                at_us: now(w.tick),
+                kind: shared_proto::deploy::EventKind::GaveUp { step: st.step },
+            })
+        } else {
+            Body::Status(shared_proto::deploy::CarStatus { phase: Phase::Fenced, ..st })
+        };
+        let plain = Envelope { mission: self.d.mission_file, body }.to_vec();
+        let frame = auth::car_signed(&plain, &self.c2_key, auth::Context::Report);
+        Some((if k < 2 { 0 } else { 1 }, frame))
+    }
+}
+
 fn is_flash(d: &Deployment, bytes: &[u8]) -> bool {
     auth::open_signed(bytes, &d.station.public())
         .ok()
@@ -811,6 +851,11 @@ impl<'m> Model for DeployModel<'m> {
         if station && w.left.station > 0 {
             out.push(Act::StationDies);
         }
+        if station && w.left.stolen > 0 {
+            for k in 0..4 {
+                out.push(Act::Stolen(k));
+            }
+        }
     }
 
     fn next(&self, w: &World<'m>, a: &Act) -> Option<World<'m>> {
@@ -856,6 +901,18 @@ impl<'m> Model for DeployModel<'m> {
                 }
                 w.faulty = true;
                 self.boot(&mut w, r, false);
+            }
+            Act::Stolen(k) => {
+                // The run goes on as if nothing came: `faulty` stays.
+                w.left.stolen -= 1;
+                let (on, frame) = self.forgery(&w, k)?;
+                let j = w.judge.as_mut()?;
+                if k % 2 == 0 {
+                    j.handle(t, Input::Event { robot: on, bytes: &frame });
+                } else {
+                    j.handle(t, Input::Status { robot: on, bytes: &frame });
+                }
+                self.station_says(&mut w);
             }
             Act::Impostor(r) => {
                 w.left.impostor -= 1;
@@ -1005,7 +1062,8 @@ fn check(s: Scenario) -> Report<Act> {
             ..c.clone()
         })
         .collect();
-    let m = DeployModel { d: &d, rogue: &rogue, cfgs: &cfgs, impostors: &impostors, s };
+    let c2_key = common::identity(&d.mission, 1);
+    let m = DeployModel { d: &d, rogue: &rogue, cfgs: &cfgs, impostors: &impostors, c2_key, s };
     let r = explore(&m, bound());
     eprintln!(
         "{name} ({faults:?}): {} states, {} steps, depth {}, {:.2?}{}",
@@ -1079,6 +1137,14 @@ fn an_impostor_in_a_crashed_car_s_place_is_never_flashed() {
     // 5 minutes here: that the car itself then resumes is the process
     // test's, `tests/deploy.rs`.)
     safe(Scenario::new("impostor", Faults { crash: 1, impostor: 1, ..Faults::default() }));
+}
+
+#[test]
+fn a_stolen_car_cannot_speak_for_the_other() {
+    // Two forgeries of the stolen C2 at any points: the run is judged as
+    // if they never came (satisfied: no fault of the run), with C1 never
+    // taken for given up or fenced.
+    holds(Scenario::new("stolen car", Faults { stolen: 2, ..Faults::default() }));
 }
 
 #[test]
