@@ -592,6 +592,28 @@ fn a_car_node_refuses_what_it_must_one_query_at_a_time() {
         d.hello_answer(0, &[unsigned_hello, hello.clone()]),
         Ok(b) if b == [5; 32]
     ));
+    // An impostor: a process of C1's name signing with a key of its own.
+    // Alone it is unproven; beside the car it neither hides it nor counts
+    // as a second process of the name. Two processes that both prove they
+    // are C1 are two.
+    let impostor_cfg =
+        CarConfig { identity: shared_proto::auth::CarKey::from_secret([0x66; 32]), ..cfg.clone() };
+    let impostor =
+        CarNode::new(&impostor_cfg, [6; 32], T0).on_query(T0, &d.hello_request(), false, None);
+    assert!(matches!(
+        d.hello_answer(0, std::slice::from_ref(&impostor)),
+        Err(rule_station::deployment::FlashOutcome::Unproven(1))
+    ));
+    assert!(matches!(
+        d.hello_answer(0, &[impostor.clone(), hello.clone()]),
+        Ok(b) if b == [5; 32]
+    ));
+    let twin = CarNode::new(&cfg, [8; 32], T0).on_query(T0, &d.hello_request(), false, None);
+    assert!(matches!(
+        d.hello_answer(0, &[hello.clone(), twin, impostor]),
+        Err(rule_station::deployment::FlashOutcome::Duplicate(2))
+    ));
+    assert!(matches!(d.hello_answer(0, &[]), Err(rule_station::deployment::FlashOutcome::Timeout)));
     let foreign = d.flash_request(0, &[7; 32], None);
     assert_eq!(refusal(&node.on_query(T0, &foreign, false, None)), Refusal::NotThisProcess);
     let good = d.flash_request(0, &boot, None);
@@ -649,6 +671,66 @@ fn a_car_node_refuses_what_it_must_one_query_at_a_time() {
     let before = node.dropped();
     node.on_control(T0 + 4, &start);
     assert_eq!(node.dropped(), before + 1);
+}
+
+#[test]
+fn a_flood_of_well_formed_controls_costs_a_car_at_most_its_budget_of_checks_a_window() {
+    use shared_proto::deploy::{Body, Control, Envelope, Stamp};
+    use sim_hal::node::{BUDGET_WINDOW_US, STATION_CHECKS};
+    let d = deployment("rule_city");
+    let cfgs = configs(&d);
+    let mut nodes: Vec<CarNode<'_>> =
+        cfgs.iter().enumerate().map(|(i, c)| CarNode::new(c, [i as u8 + 1; 32], T0)).collect();
+    let mut j = Judge::new(&d, MonitorOptions::default(), T0);
+    for (i, n) in nodes.iter_mut().enumerate() {
+        let hello = n.on_query(T0, &d.hello_request(), false, None);
+        let boot = d.hello_answer(i, &[hello]).unwrap();
+        n.on_query(T0, &d.flash_request(i, &boot, None), false, None);
+        while let Some(o) = n.poll_output() {
+            if let NodeOutput::Status(b) = o {
+                j.handle(T0, Input::Status { robot: i, bytes: &b });
+            }
+        }
+    }
+    j.tick(T0 + 1);
+    let outs: Vec<Output> = std::iter::from_fn(|| j.poll_output()).collect();
+    let start = outs
+        .iter()
+        .find_map(|o| if let Output::Control(b) = o { Some(b.clone()) } else { None })
+        .expect("the judge starts the armed team");
+    let light = outs
+        .iter()
+        .find_map(|o| if let Output::Light { bytes, .. } = o { Some(bytes.clone()) } else { None })
+        .expect("the judge lights the city");
+    // Controls that pass every cheap check (this mission, this run, ever
+    // later stamps) but are signed with another key: each costs a check.
+    let rogue = shared_proto::auth::StationKey::from_secret([0x42; 32]);
+    let forged = |seq: u64| {
+        let c = Control::Abort { plan: d.plan };
+        let env = Envelope {
+            mission: d.mission_file,
+            body: Body::Control(Stamp { run: d.run.get(), seq }, c),
+        };
+        shared_proto::auth::signed(&env.to_vec(), &rogue)
+    };
+    let t = T0 + 10 * BUDGET_WINDOW_US;
+    let car = &mut nodes[0];
+    let before = car.dropped();
+    for k in 0..u64::from(STATION_CHECKS) {
+        car.on_control(t, &forged(1_000_000 + k));
+    }
+    assert_eq!(car.dropped(), before + u64::from(STATION_CHECKS));
+    // The window's checks are spent: the genuine start is dropped too
+    // (unchecked), and the station says it again.
+    car.on_control(t + 1, &start);
+    assert!(matches!(car.poll_idle(t + 1), Idle::Waiting));
+    assert_eq!(car.dropped(), before + u64::from(STATION_CHECKS) + 1);
+    // The lights have a budget of their own: a light is still taken.
+    car.on_light(t + 2, &light);
+    assert_eq!(car.dropped(), before + u64::from(STATION_CHECKS) + 1, "the light was dropped");
+    // The next window, the start said again is taken.
+    car.on_control(t + BUDGET_WINDOW_US, &start);
+    assert!(matches!(car.poll_idle(t + BUDGET_WINDOW_US), Idle::Run(_)));
 }
 
 #[test]
