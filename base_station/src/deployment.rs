@@ -9,7 +9,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use shared_proto::auth::{self, CarPublic, Context, StationKey};
-use shared_proto::deploy::{Body, Envelope, FlashReply, Refusal, Resume};
+use shared_proto::deploy::{Body, Envelope, EventKind, FlashReply, Refusal, Resume};
 use shared_proto::table::{Step, StrategyTable};
 use sim_hal::node::Keys;
 
@@ -231,6 +231,30 @@ impl Deployment {
 
     pub(crate) fn vertex_name(&self, v: u16) -> &str {
         self.mission.city.vertices().nth(usize::from(v)).map_or("?", |v| self.mission.city.name(v))
+    }
+
+    /// Whether everything car `robot`'s event names exists: its step in
+    /// the robot's table (a start or a give-up may name the end of it),
+    /// its vertex in the city, its request in the mission. The judge
+    /// checks it at the boundary: a car (a broken one, or a stolen one
+    /// that signs what it likes) cannot make the station index past what
+    /// it holds.
+    pub(crate) fn event_fits(&self, robot: usize, kind: &EventKind) -> bool {
+        let steps = self.steps.get(robot).map_or(0, Vec::len);
+        let step = |s: u16| usize::from(s) < steps;
+        let vertex = |v: u16| usize::from(v) < self.mission.city.len();
+        let request = |r: u16| usize::from(r) < self.mission.alphabet.len();
+        match *kind {
+            EventKind::Started { step: s } | EventKind::GaveUp { step: s } => {
+                usize::from(s) <= steps
+            }
+            EventKind::Reached { step: s, vertex: v }
+            | EventKind::StepTimeout { step: s, vertex: v } => step(s) && vertex(v),
+            EventKind::ServiceStart { request: r, .. } | EventKind::ServiceEnd { request: r } => {
+                request(r)
+            }
+            EventKind::Done | EventKind::Aborted => true,
+        }
     }
 
     pub(crate) fn request_name(&self, r: u16) -> &str {

@@ -267,6 +267,9 @@ struct Watch {
     asking: Asking,
     /// The last progress line shown.
     shown: Option<String>,
+    /// It said an event that names what its table or the mission does
+    /// not hold (said once in the log; each is counted as dropped).
+    nonsense: bool,
 }
 
 impl Watch {
@@ -904,8 +907,26 @@ impl<'d> Judge<'d> {
     /// Takes car `i`'s next event, in its order.
     fn take_event(&mut self, now_us: u64, i: usize, ev: Event) {
         let stopping = matches!(self.stage, Stage::Stopping { .. });
+        let fits = self.d.event_fits(i, &ev.kind);
         let w = &mut self.cars[i];
         w.last_seq = Some(ev.seq);
+        if !fits {
+            // Its number is taken (asking for it again would bring the
+            // same), what it says is not.
+            self.dropped += 1;
+            if !std::mem::replace(&mut w.nonsense, true) {
+                self.log(
+                    now_us,
+                    format_args!(
+                        "{}'s event #{} names what its table or the mission does not hold ({:?}): dropped, as any such event of it",
+                        self.name(i),
+                        ev.seq,
+                        ev.kind
+                    ),
+                );
+            }
+            return;
+        }
         self.events.push((i, ev.at_us, ev.kind));
         match ev.kind {
             EventKind::Started { .. } => {
@@ -1831,6 +1852,51 @@ mod tests {
         assert_eq!(r.verdict, Verdict::Satisfied, "{r:?}");
         assert!(r.accepted && !r.word.is_empty() && r.safety_violations.is_empty());
         assert_eq!(r.dropped, 0);
+    }
+
+    #[test]
+    fn events_naming_what_the_mission_does_not_hold_are_dropped_and_the_run_goes_on() {
+        // A car that signs what it likes (broken, or stolen): its events
+        // name a vertex past the city, a request past the mission, a step
+        // past its table. The station must not index with them (a vertex
+        // was taken as it came and named later, which panicked): each is
+        // counted, the first said, and the run is judged on the rest.
+        let d = deployment();
+        let mut cars = team(&d);
+        let mut j = started(&d, &cars);
+        let steps = d.steps[0].len() as u16;
+        let vertices = d.mission.city.len() as u16;
+        let requests = d.mission.alphabet.len() as u16;
+        let mut events = schedule(&d, T0);
+        let first = events.iter().position(|e| e.0 == 0 && e.1 > T0).unwrap();
+        let at = events[first].1;
+        // Said in this order (each goes in before the last).
+        for kind in [
+            EventKind::GaveUp { step: steps + 1 },
+            EventKind::Started { step: u16::MAX },
+            EventKind::Reached { step: 0, vertex: vertices },
+            EventKind::Reached { step: steps, vertex: 0 },
+            EventKind::ServiceStart { request: requests, occurrence: None },
+            EventKind::ServiceStart { request: u16::MAX, occurrence: Some(u16::MAX) },
+            EventKind::ServiceEnd { request: requests },
+            EventKind::StepTimeout { step: 0, vertex: u16::MAX },
+        ] {
+            events.insert(first, (0, at, kind));
+        }
+        let outs = feed(&d, &mut j, &mut cars, &events);
+        let r = report(&outs).expect("a verdict");
+        assert_eq!(r.verdict, Verdict::Satisfied, "{r:?}");
+        assert_eq!(r.dropped, 8, "{r:?}");
+        let said: Vec<&String> = outs
+            .iter()
+            .filter_map(|o| match o {
+                Output::Log(l) if l.contains("does not hold") => Some(l),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(said.len(), 1, "{said:?}");
+        assert!(said[0].contains(d.name(0)), "{said:?}");
+        assert!(resends(&d, &outs).is_empty(), "their numbers were taken: nothing is missing");
     }
 
     /// The resends the judge asked for: (robot, first number).
