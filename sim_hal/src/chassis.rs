@@ -1,6 +1,6 @@
 //! One car's body: where it is on the city graph, how it drives a segment at
 //! its speed, and the sensor interrupts its motion raises. The whole-team
-//! simulator ([`crate::world`]) and the car process ([`crate::net`]) both
+//! simulator ([`crate::world`]) and the car process (`sim_hal::net`, feature `zenoh`) both
 //! drive their cars with it; obstacles between cars are the world's business.
 
 use std::collections::VecDeque;

@@ -22,7 +22,7 @@
 //!    intersection back to it (a loop) points away from the city's middle.
 //!
 //! When the mission places none of the skeleton, the force layout starts
-//! from the graph's own shape, by pivot MDS ([`pivot_mds`]: road
+//! from the graph's own shape, by pivot MDS (`pivot_mds`: road
 //! distances to a few spread pivots, projected on their two main axes), so
 //! a grid city starts as a grid and is not folded; otherwise the unplaced
 //! nodes start on a circle around the placed ones. A skeleton of more than

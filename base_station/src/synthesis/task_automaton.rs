@@ -2,7 +2,7 @@
 //! ([`crate::automata::derive`]), and what the expression proves about it
 //! ([`certify`]): whether it is trace-closed ([`Terms::trace_closed`]), and
 //! how wide its shuffles are, which decides whether the explicit automata
-//! are cheap enough to build ([`applies`]).
+//! are cheap enough to build ([`shape`], [`Shape::wide`]).
 
 use crate::automata::derive::{TermId, Terms};
 use crate::automata::regex::{Ast, NodeKind};

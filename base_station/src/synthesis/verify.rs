@@ -182,7 +182,7 @@ impl<'a> TraceWalk<'a> {
 
 /// Decides [`TraceVerdict`] for `word` against term `root` of `terms`.
 ///
-/// A depth-first search of the trace's members ([`TraceWalk`]) with the
+/// A depth-first search of the trace's members (`TraceWalk`) with the
 /// task's derivative. A member leaving the task is found as soon as a
 /// derivative is empty, so refuting is cheap. Proving is cut short by the
 /// certificate ([`Terms::trace_closed`]): at every state the rest of the
