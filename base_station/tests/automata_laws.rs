@@ -300,21 +300,6 @@ proptest! {
     }
 
     #[test]
-    fn the_expression_certificate_of_trace_closedness_is_sound(
-        text in regex_text(3),
-        robots in 2usize..=3,
-        bits in proptest::collection::vec(any::<u8>(), 3),
-    ) {
-        let alpha = alphabet(3);
-        let ast = parse(&text, &alpha).unwrap();
-        let dist = distribution(3, robots, &bits);
-        if certify(&ast, &dist).trace_closed {
-            let dfa = task_dfa(&text, &alpha);
-            prop_assert!(check_trace_closed(&dfa, &dist).is_ok(), "certified {} is not closed", text);
-        }
-    }
-
-    #[test]
     fn trace_closedness_agrees_with_swapping(
         text in regex_text(3),
         robots in 2usize..=3,
@@ -350,6 +335,39 @@ proptest! {
             }
         }
     }
+}
+
+#[path = "../../tests/src/counted.rs"]
+mod counted;
+
+#[test]
+fn the_expression_certificate_of_trace_closedness_is_sound() {
+    // Only a task the certificate says is closed is checked (it is sound,
+    // not complete): a certificate that never said so would check nothing,
+    // so at least half of the cases must be certified (171 of 194 were).
+    let strategy = (regex_text(3), 2usize..=3, proptest::collection::vec(any::<u8>(), 3));
+    counted::counted(
+        file!(),
+        "the certificate of trace-closedness is sound",
+        192,
+        96,
+        strategy,
+        |(text, robots, bits)| {
+            let alpha = alphabet(3);
+            let ast = parse(&text, &alpha).unwrap();
+            let dist = distribution(3, robots, &bits);
+            let certified = certify(&ast, &dist).trace_closed;
+            if certified {
+                let dfa = task_dfa(&text, &alpha);
+                prop_assert!(
+                    check_trace_closed(&dfa, &dist).is_ok(),
+                    "certified {} is not closed",
+                    text
+                );
+            }
+            Ok(certified)
+        },
+    );
 }
 
 #[test]

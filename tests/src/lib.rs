@@ -2,6 +2,8 @@
 //! examples, and brute-force oracles for plans.
 #![allow(missing_docs)]
 
+pub mod counted;
+
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 

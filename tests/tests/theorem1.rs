@@ -200,33 +200,53 @@ fn check_theorem_1(
     Ok(())
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig::with_cases(rule_tests::cases(500)))]
+// Each property says whether a case checked something (`Ok(false)`: a
+// construction past its bound, a search that gave up); a run passes only
+// if at least the share below of its cases did (`rule_tests::counted`;
+// the counts of a run are in docs/testing.md).
+const CASES: u32 = 500;
 
-    #[test]
-    fn theorem_1_and_completeness(spec in spec()) {
-        theorem_1_and_completeness_of(&spec)?;
-    }
+/// At least this many of `cases` must check something: 3 in 5.
+fn most(cases: u32) -> u32 {
+    cases * 3 / 5
+}
 
-    #[test]
-    fn theorem_1_and_completeness_for_formulas(spec in spec_with(formula_text())) {
-        theorem_1_and_completeness_of(&spec)?;
-    }
+fn run<S>(name: &str, strategy: S, property: impl Fn(S::Value) -> Result<bool, TestCaseError>)
+where
+    S: Strategy,
+    S::Value: std::fmt::Debug,
+{
+    let cases = rule_tests::cases(CASES);
+    rule_tests::counted::counted(file!(), name, cases, most(cases), strategy, property);
+}
 
-    #[test]
-    fn on_demand_synthesis_agrees_with_the_explicit_one_for_formulas(spec in spec_with(formula_text())) {
-        on_demand_agrees_with_explicit(&spec)?;
-    }
+#[test]
+fn theorem_1_and_completeness() {
+    run("theorem 1 and completeness", spec(), |s| theorem_1_and_completeness_of(&s));
+}
 
-    #[test]
-    fn on_demand_synthesis_agrees_with_the_explicit_one(spec in spec()) {
-        on_demand_agrees_with_explicit(&spec)?;
-    }
+#[test]
+fn theorem_1_and_completeness_for_formulas() {
+    run("theorem 1 and completeness, formulas", spec_with(formula_text()), |s| {
+        theorem_1_and_completeness_of(&s)
+    });
+}
 
-    #[test]
-    fn the_lazy_implementable_automata_are_the_explicit_ones(spec in spec()) {
-        lazy_implementable_agrees(&spec)?;
-    }
+#[test]
+fn on_demand_synthesis_agrees_with_the_explicit_one_for_formulas() {
+    run("on demand = explicit, formulas", spec_with(formula_text()), |s| {
+        on_demand_agrees_with_explicit(&s)
+    });
+}
+
+#[test]
+fn on_demand_synthesis_agrees_with_the_explicit_one() {
+    run("on demand = explicit", spec(), |s| on_demand_agrees_with_explicit(&s));
+}
+
+#[test]
+fn the_lazy_implementable_automata_are_the_explicit_ones() {
+    run("lazy A_i^E = explicit A_i^E", spec(), |s| lazy_implementable_agrees(&s));
 }
 
 /// Every robot's A_i^E built on demand (over its A_i by derivatives on
@@ -234,7 +254,7 @@ proptest! {
 /// (A_i projected, P_i built whole, determinized, minimized) accepts, and
 /// what the brute force says: a word of A_i the robot can serve in order
 /// through the city.
-fn lazy_implementable_agrees(spec: &Spec) -> Result<(), TestCaseError> {
+fn lazy_implementable_agrees(spec: &Spec) -> Result<bool, TestCaseError> {
     use rule_station::synthesis::local;
     let toml = mission_toml(spec);
     let mission = Mission::parse(std::path::Path::new("random.toml"), toml.clone())
@@ -244,7 +264,8 @@ fn lazy_implementable_agrees(spec: &Spec) -> Result<(), TestCaseError> {
         local::projections(&mission, &task, 100_000),
         local::local_tasks(&mission, &task, 100_000),
     ) else {
-        return Ok(());
+        // Past the construction's bound: nothing to compare.
+        return Ok(false);
     };
     for ((i, a_i), lazy_a) in projected.iter().enumerate().zip(lazies) {
         let explicit =
@@ -289,10 +310,12 @@ fn lazy_implementable_agrees(spec: &Spec) -> Result<(), TestCaseError> {
         }
         prop_assert_eq!(lazy.is_empty(100_000) == Some(true), explicit.is_empty());
     }
-    Ok(())
+    Ok(true)
 }
 
-fn theorem_1_and_completeness_of(spec: &Spec) -> Result<(), TestCaseError> {
+/// Checked: plans judged by Theorem 1, or "no plan" confirmed by brute
+/// force (not: a search that hit its bound).
+fn theorem_1_and_completeness_of(spec: &Spec) -> Result<bool, TestCaseError> {
     let toml = mission_toml(spec);
     let mission = Mission::parse(std::path::Path::new("random.toml"), toml.clone())
         .unwrap_or_else(|e| panic!("{e}\n{toml}"));
@@ -307,6 +330,7 @@ fn theorem_1_and_completeness_of(spec: &Spec) -> Result<(), TestCaseError> {
     if s.status == Status::Ok {
         prop_assert!(s.method.is_some());
         check_theorem_1(spec, &toml, &mission, &s)?;
+        Ok(true)
     } else {
         prop_assert!(s.reason.is_some());
         let bounded = s.search.is_some_and(|r| r.words_checked >= 100_000);
@@ -322,11 +346,13 @@ fn theorem_1_and_completeness_of(spec: &Spec) -> Result<(), TestCaseError> {
                 toml
             );
         }
+        Ok(!bounded)
     }
-    Ok(())
 }
 
-fn on_demand_agrees_with_explicit(spec: &Spec) -> Result<(), TestCaseError> {
+/// Checked: both constructions decided (neither's search gave up), so
+/// their answers were compared.
+fn on_demand_agrees_with_explicit(spec: &Spec) -> Result<bool, TestCaseError> {
     // The on-demand pipeline forced on small tasks, against the paper's
     // steps literally (eager minimal DFAs): the same answer where
     // neither was bounded; its plans judged by the independent oracle
@@ -383,5 +409,5 @@ fn on_demand_agrees_with_explicit(spec: &Spec) -> Result<(), TestCaseError> {
         }
         Status::NoSolutionFound => prop_assert!(lazy.reason.is_some()),
     }
-    Ok(())
+    Ok(decided(&lazy) && decided(&explicit))
 }
