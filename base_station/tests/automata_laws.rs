@@ -265,6 +265,17 @@ proptest! {
             let expected = parts.iter().zip(dist.parts()).all(|(d, p)| d.accepts(&restrict(&w, p)));
             prop_assert_eq!(product.accepts(&w), expected, "{:?}", w);
         }
+        // The floor that refuses a product before it is built is a floor:
+        // never above the states the product has (so a limit the product
+        // fits in is never refused by it).
+        if !product.start().is_dead() {
+            let floor = rule_station::automata::product::reachable_floor(&refs);
+            prop_assert!(floor < product.state_count(), "floor {} of {} states", floor, product.state_count());
+            let fits = product.state_count();
+            prop_assert!(
+                rule_station::automata::product::synchronous_product_with_limit(&refs, fits).is_ok()
+            );
+        }
     }
 
     #[test]
@@ -368,6 +379,28 @@ fn the_expression_certificate_of_trace_closedness_is_sound() {
             Ok(certified)
         },
     );
+}
+
+#[test]
+fn a_product_of_components_that_share_nothing_is_refused_before_it_is_built() {
+    // 64 robots of one request each, none shared: 2^64 tuples. The floor
+    // says so (it saturates), so the product is refused at once, not after
+    // building a million states (seen: 2.9 s and 715 MB in a 64-robot
+    // strict order, before the on-demand search answered in 5 ms).
+    use rule_station::automata::product::{reachable_floor, synchronous_product_with_limit};
+    let parts: Vec<Dfa> =
+        (0..64).map(|i| Dfa::word(SymbolSet::new(64, [sym(i)]), &[sym(i)])).collect();
+    let refs: Vec<&Dfa> = parts.iter().collect();
+    assert_eq!(reachable_floor(&refs), usize::MAX);
+    assert_eq!(reachable_floor(&refs[..10]), 1 << 10);
+    assert!(synchronous_product_with_limit(&refs, 1_000_000).is_err());
+    // Sharing a symbol, two components count 1; the others still multiply.
+    let shared = Dfa::word(SymbolSet::new(64, [sym(0)]), &[sym(0)]);
+    let mut with_shared = refs[..10].to_vec();
+    with_shared.push(&shared);
+    assert_eq!(reachable_floor(&with_shared), 1 << 9);
+    let product = synchronous_product_with_limit(&with_shared, 1 << 12).unwrap();
+    assert!(product.state_count() > 1 << 9);
 }
 
 #[test]

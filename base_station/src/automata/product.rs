@@ -73,6 +73,8 @@ pub fn synchronous_product_with_limit(dfas: &[&Dfa], limit: usize) -> Result<Dfa
 
     // Memory: a row of the table and a tuple per state.
     let limit = super::state_budget(limit, alphabet.len() + dfas.len());
+    let too_large =
+        || ProductError::TooLarge(super::TooLarge { stage: super::Stage::Product, limit });
     let mut builder = DfaBuilder::new(alphabet.clone());
     let mut index: HashMap<Box<[StateId]>, StateId> = HashMap::new();
     let mut tuples: Vec<Box<[StateId]>> = vec![Box::new([])];
@@ -86,6 +88,11 @@ pub fn synchronous_product_with_limit(dfas: &[&Dfa], limit: usize) -> Result<Dfa
         tuples.push(start_tuple);
         s
     };
+    // A product that is sure to pass the limit is refused before it is
+    // built (64 robots of 2 states each that share no request: 2^64).
+    if start != StateId::DEAD && reachable_floor(dfas) > limit {
+        return Err(too_large());
+    }
     let mut next = Vec::with_capacity(dfas.len());
     let mut i = 1;
     while i < tuples.len() {
@@ -106,10 +113,7 @@ pub fn synchronous_product_with_limit(dfas: &[&Dfa], limit: usize) -> Result<Dfa
                 Some(&to) => to,
                 None => {
                     if builder.len() >= limit {
-                        return Err(ProductError::TooLarge(super::TooLarge {
-                            stage: super::Stage::Product,
-                            limit,
-                        }));
+                        return Err(too_large());
                     }
                     let acc = dfas.iter().zip(next.iter()).all(|(d, &q)| d.is_accepting(q));
                     let to = builder.add_state(acc);
@@ -124,6 +128,52 @@ pub fn synchronous_product_with_limit(dfas: &[&Dfa], limit: usize) -> Result<Dfa
         i += 1;
     }
     Ok(builder.build(start))
+}
+
+/// A floor on the states (the dead one not counted) of the synchronous
+/// product of `dfas` whose initial tuple is not dead, from the components
+/// alone: one that shares no symbol with another moves on its own, so each
+/// of its reachable states, with any of the other such components' and the
+/// others' initial states, is a reachable tuple. The product of their
+/// reachable state counts, saturating; 1 when every component shares a
+/// symbol. [`synchronous_product_with_limit`] refuses a product whose floor
+/// passes its limit before it builds anything.
+pub fn reachable_floor(dfas: &[&Dfa]) -> usize {
+    let universe = dfas.first().map_or(0, |d| d.alphabet().universe());
+    let mut owners = vec![0u32; universe];
+    for d in dfas {
+        for s in d.alphabet().symbols() {
+            if let Some(n) = owners.get_mut(s.index()) {
+                *n += 1;
+            }
+        }
+    }
+    dfas.iter()
+        .filter(|d| d.alphabet().symbols().iter().all(|s| owners.get(s.index()) == Some(&1)))
+        .map(|d| reachable_states(d))
+        .fold(1usize, usize::saturating_mul)
+}
+
+/// The states of `d` reachable from its start, the dead state not counted.
+fn reachable_states(d: &Dfa) -> usize {
+    if d.start().is_dead() {
+        return 0;
+    }
+    let columns = d.alphabet().len();
+    let mut seen = vec![false; d.state_count() + 1];
+    let mut stack = vec![d.start()];
+    seen[d.start().index()] = true;
+    let mut n = 0;
+    while let Some(q) = stack.pop() {
+        n += 1;
+        for c in 0..columns {
+            let r = d.next_by_column(q, c);
+            if !r.is_dead() && !std::mem::replace(&mut seen[r.index()], true) {
+                stack.push(r);
+            }
+        }
+    }
+    n
 }
 
 /// The product A x B of two automata over the same alphabet: L(A) ∩ L(B).
