@@ -116,10 +116,37 @@ fn hello(
     timeout: Duration,
     t0: Instant,
 ) -> Result<Result<[u8; 32], FlashOutcome>, NetError> {
-    let Some(hellos) = ask(d, session, robot, d.hello_request(), timeout, t0)? else {
+    let Some(hellos) = ask_again(d, session, robot, d.hello_request(), timeout, t0)? else {
         return Ok(Err(FlashOutcome::Timeout));
     };
     Ok(d.hello_answer(robot, &hellos))
+}
+
+/// How many times a hello or a flash is asked when no answer came: a link
+/// that dropped while the query or its answer was on it loses them
+/// (zenoh-link-tls 1.10.2 drops TLS links under load; "Links that drop"
+/// in docs/deployment.md), and the car, there all along, answers the next.
+pub const ASKS: usize = 3;
+
+/// [`ask`], again while nothing answers, up to [`ASKS`] times (each within
+/// `timeout`). Asking twice is harmless: a hello has no effect, and a car
+/// armed with a flash takes the same flash again.
+fn ask_again(
+    d: &Deployment,
+    session: &zenoh::Session,
+    robot: usize,
+    payload: Vec<u8>,
+    timeout: Duration,
+    t0: Instant,
+) -> Result<Option<Vec<Vec<u8>>>, NetError> {
+    let mut since = t0;
+    for _ in 1..ASKS {
+        match ask(d, session, robot, payload.clone(), timeout, since)? {
+            Some(answers) if answers.is_empty() => since = Instant::now(),
+            got => return Ok(got),
+        }
+    }
+    ask(d, session, robot, payload, timeout, since)
 }
 
 /// Flashes robot `robot`'s table, with a resume point for a car that
@@ -143,7 +170,7 @@ pub fn flash_one(
         Err(outcome) => return Ok(outcome),
     };
     let payload = d.flash_request(robot, &boot, resume);
-    let Some(replies) = ask(d, session, robot, payload.clone(), timeout, t0)? else {
+    let Some(replies) = ask_again(d, session, robot, payload.clone(), timeout, t0)? else {
         return Ok(FlashOutcome::Timeout);
     };
     Ok(d.flash_answer(robot, &boot, &payload, &replies, t0.elapsed()))

@@ -262,6 +262,53 @@ impl Deployment {
     }
 }
 
+/// A signed answer of a car that is not one to what it was asked.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Misanswer {
+    /// It says it is robot `said` of the mission, not robot `asked`.
+    OtherRobot {
+        /// The robot it says it is.
+        said: u8,
+        /// The robot asked.
+        asked: usize,
+    },
+    /// It says it loaded another plan.
+    OtherPlan(u64),
+    /// It answered with another kind of message.
+    OtherMessage,
+    /// Its answer does not decode.
+    Unreadable(shared_proto::deploy::DecodeError),
+}
+
+impl std::fmt::Display for Misanswer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Misanswer::OtherRobot { said, asked } => {
+                write!(f, "it says it is robot {said} of the mission, not robot {asked}")
+            }
+            Misanswer::OtherPlan(plan) => write!(f, "it loaded another plan ({plan:016x})"),
+            Misanswer::OtherMessage => f.write_str("it answered with something else than asked"),
+            Misanswer::Unreadable(e) => write!(f, "its answer is unreadable: {e}"),
+        }
+    }
+}
+
+impl std::fmt::Display for FlashOutcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            FlashOutcome::Accepted { steps, .. } => write!(f, "it took its table ({steps} steps)"),
+            FlashOutcome::Refused(r) => write!(f, "it refused its table: {r}"),
+            FlashOutcome::Misanswered(m) => m.fmt(f),
+            FlashOutcome::Missing => f.write_str("it is not on the network"),
+            FlashOutcome::Timeout => f.write_str("it did not answer in time"),
+            FlashOutcome::Unproven(n) => {
+                write!(f, "{n} answer(s), none signed by its robot's identity key")
+            }
+            FlashOutcome::Duplicate(n) => write!(f, "{n} car processes run as this robot"),
+        }
+    }
+}
+
 /// What one car said to its flash.
 #[derive(Clone, Debug, PartialEq)]
 pub enum FlashOutcome {
@@ -274,8 +321,11 @@ pub enum FlashOutcome {
         /// The boot key id of the car process that took it.
         boot: u64,
     },
-    /// It refused it.
-    Refused(String),
+    /// It refused it, saying why.
+    Refused(Refusal),
+    /// Its answer, signed by the robot, is not an answer to this hello or
+    /// flash of this plan.
+    Misanswered(Misanswer),
     /// No car process of that name is on the network.
     Missing,
     /// It did not answer in time.
@@ -374,14 +424,17 @@ impl Deployment {
             Ok(Envelope { body: Body::HelloReply(h), .. }) if usize::from(h.robot) == robot => {
                 Ok(h.boot)
             }
-            Ok(Envelope { body: Body::HelloReply(h), .. }) => Err(FlashOutcome::Refused(format!(
-                "it says it is robot {} of the mission, not robot {robot}",
-                h.robot
-            ))),
-            Ok(Envelope { body: Body::FlashReply(FlashReply::Refused(r)), .. }) => {
-                Err(FlashOutcome::Refused(r.to_string()))
+            Ok(Envelope { body: Body::HelloReply(h), .. }) => {
+                Err(FlashOutcome::Misanswered(Misanswer::OtherRobot {
+                    said: h.robot,
+                    asked: robot,
+                }))
             }
-            _ => Err(FlashOutcome::Refused("its answer to the hello is unreadable".into())),
+            Ok(Envelope { body: Body::FlashReply(FlashReply::Refused(r)), .. }) => {
+                Err(FlashOutcome::Refused(r))
+            }
+            Ok(_) => Err(FlashOutcome::Misanswered(Misanswer::OtherMessage)),
+            Err(e) => Err(FlashOutcome::Misanswered(Misanswer::Unreadable(e))),
         }
     }
 
@@ -413,7 +466,9 @@ impl Deployment {
         elapsed: Duration,
     ) -> FlashOutcome {
         let Ok((_, flash_sig)) = auth::split(request) else {
-            return FlashOutcome::Refused("the flash is not signed".into());
+            // Not a signed flash of the station's: no answer can be one
+            // to it.
+            return FlashOutcome::Unproven(answers.len());
         };
         let key = self.identities.get(robot);
         let signed: Vec<&[u8]> = answers
@@ -439,19 +494,17 @@ impl Deployment {
                 FlashOutcome::Accepted { steps, elapsed, boot: auth::boot_id(boot) }
             }
             Ok(Envelope { body: Body::FlashReply(FlashReply::Accepted { plan, .. }), .. }) => {
-                FlashOutcome::Refused(format!("it loaded another plan ({plan:016x})"))
+                FlashOutcome::Misanswered(Misanswer::OtherPlan(plan))
             }
             Ok(Envelope {
                 body: Body::FlashReply(FlashReply::Refused(Refusal::DuplicateName)),
                 ..
             }) => FlashOutcome::Duplicate(2),
             Ok(Envelope { body: Body::FlashReply(FlashReply::Refused(r)), .. }) => {
-                FlashOutcome::Refused(r.to_string())
+                FlashOutcome::Refused(r)
             }
-            Ok(_) => {
-                FlashOutcome::Refused("it answered with something else than a flash reply".into())
-            }
-            Err(e) => FlashOutcome::Refused(format!("its answer is unreadable: {e}")),
+            Ok(_) => FlashOutcome::Misanswered(Misanswer::OtherMessage),
+            Err(e) => FlashOutcome::Misanswered(Misanswer::Unreadable(e)),
         }
     }
 }

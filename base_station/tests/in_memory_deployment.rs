@@ -642,6 +642,14 @@ fn a_car_node_refuses_what_it_must_one_query_at_a_time() {
         rule_station::deployment::FlashOutcome::Accepted { .. }
     ));
     assert_eq!(node.status().phase, Phase::Armed);
+    // The same flash asked again (its answer was lost on a link that
+    // dropped) is taken again: the station may ask up to three times.
+    let again = node.on_query(T0, &good, false, None);
+    assert!(matches!(
+        d.flash_answer(0, &boot, &good, &[again], Duration::ZERO),
+        rule_station::deployment::FlashOutcome::Accepted { .. }
+    ));
+    assert_eq!(node.status().phase, Phase::Armed);
     let mut j = Judge::new(&d, MonitorOptions::default(), T0);
     // The judge's own start (and lights) for this plan, and its abort.
     let cfg1 = common::car_config(&d, 1);

@@ -46,6 +46,10 @@ fn tls_flags(ca: &str, cert: &str) -> Vec<String> {
 /// `rule-car --name NAME` over TLS with certificate `cert` (a path
 /// without its extension) of authority `ca`.
 fn car(dir: &Path, name: &str, port: u16, ca: &str, cert: &str) -> Proc {
+    car_with(dir, name, port, ca, cert, &[])
+}
+
+fn car_with(dir: &Path, name: &str, port: u16, ca: &str, cert: &str, more: &[&str]) -> Proc {
     Proc::spawn(
         Command::new(CAR)
             .current_dir(dir)
@@ -53,6 +57,7 @@ fn car(dir: &Path, name: &str, port: u16, ca: &str, cert: &str) -> Proc {
             .args(["--connect", &format!("tls/127.0.0.1:{port}")])
             .args(["--idle-timeout", "60", "--run-timeout", "90"])
             .args(tls_flags(ca, cert))
+            .args(more)
             .stdout(Stdio::null()),
     )
 }
@@ -307,9 +312,16 @@ fn a_router_from_the_generated_zenohd_configuration_carries_the_team() {
     let file = dir.0.join("tls/zenohd-test.json5");
     std::fs::write(&file, text).unwrap();
     let _router = zenoh::open(zenoh::Config::from_file(&file).unwrap()).wait().unwrap();
+    // The cars are the router's clients (`--via-router`), as at a site: as
+    // peers of each other and of the station too, a TLS link between a car
+    // and the station that dropped (zenoh-link-tls 1.10.2, "Links that
+    // drop" in docs/deployment.md) took that car from the station's view
+    // for good, the router carrying neither its token nor its frames
+    // again (one CI run of 2026-12-24, under load).
     let mut procs = Procs::default();
     for n in ["C1", "C2"] {
-        procs.0.push(car(&dir.0, n, port, "tls/ca.pem", &format!("tls/{n}")));
+        let cert = format!("tls/{n}");
+        procs.0.push(car_with(&dir.0, n, port, "tls/ca.pem", &cert, &["--via-router"]));
     }
     let out = Command::new(STATION)
         .current_dir(&dir.0)

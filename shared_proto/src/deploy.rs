@@ -277,6 +277,18 @@ pub enum Control {
         /// The robots whose car process is on the network.
         alive: crate::table::PeerSet,
     },
+    /// The station holds every event of the car up to its final one: a
+    /// car whose plan ended says its status until it hears this (or its
+    /// linger's bound passes), so that events lost on the way are asked
+    /// for again while it is still there to say them. Other cars ignore it.
+    Heard {
+        /// The plan the car ran.
+        plan: u64,
+        /// The car, by robot index.
+        robot: u8,
+        /// The number of the first event the station has not taken.
+        next: u32,
+    },
 }
 
 /// The time scales a car accepts, in thousandths: 0.001 to 1000 times the

@@ -462,9 +462,18 @@ pub fn run_car(
             w.flush(&mut node, log);
             continue;
         }
-        // Linger: the final status stays on the network a moment.
-        let until = now_us().saturating_add(u64::try_from(cfg.linger.as_micros()).unwrap_or(0));
-        while now_us() < until {
+        // Linger: the final status stays on the network a moment; and a
+        // car that did its plan stays on until the station says it holds
+        // every event (one lost on the way is asked for again while the
+        // car is still there to say it), within a bound: a station that is
+        // gone says nothing. (A plan aborted or given up ended the run:
+        // the station has judged it.)
+        let us = |d: std::time::Duration| u64::try_from(d.as_micros()).unwrap_or(u64::MAX);
+        let start = now_us();
+        let until = start.saturating_add(us(cfg.linger));
+        let at_most = start.saturating_add(us(crate::node::LINGER_MAX));
+        let waits = exit == CarExit::Done;
+        while now_us() < until || (waits && !node.all_heard() && now_us() < at_most) {
             w.pump(&mut node, None, board.as_deref_mut().and_then(|b| b.running()), log);
             w.drain_sync();
             node.publish_status(now_us(), false);

@@ -69,6 +69,11 @@ pub const PRESENT_EVERY_US: u64 = 1_000_000;
 /// How long a car trusts the station's last [`Control::Present`].
 pub const PRESENT_FOR_US: u64 = 2_500_000;
 
+/// The longest a car whose plan ended waits for the station to say it
+/// holds every event of the run ([`Control::Heard`]) before it goes on
+/// (or exits, `--once`): a station that is gone says nothing.
+pub const LINGER_MAX: WallDuration = WallDuration::from_secs(5);
+
 /// The window of the budgets of signature checks, in µs.
 pub const BUDGET_WINDOW_US: u64 = 100_000;
 
@@ -276,7 +281,9 @@ pub struct CarConfig {
     /// Give a plan up after this long, in wall time.
     pub run_limit: Option<WallDuration>,
     /// After a plan ends, keep publishing the final status this long before
-    /// the next plan (or the exit), so watchers see it.
+    /// the next plan (or the exit), so watchers see it; and on, up to
+    /// [`LINGER_MAX`] after a plan done, until the station says it holds
+    /// every event of the run ([`CarNode::all_heard`]).
     pub linger: WallDuration,
     /// With no signed light from the station for this long, the car follows
     /// the lights' rule on its own ([`light_east_west`], from the start's
@@ -456,6 +463,9 @@ pub struct CarNode<'c> {
     seq: u32,
     /// The run `seq` counts in.
     seq_run: u64,
+    /// The station's last [`Control::Heard`] of this car: the run and the
+    /// first event number it has not taken.
+    heard: Option<(u64, u32)>,
     /// The frames of this run's events, the first numbered `sent_from`
     /// (the last [`EVENT_LOG`]), to say again when the station asks.
     sent: VecDeque<Vec<u8>>,
@@ -494,7 +504,7 @@ impl Hash for CarNode<'_> {
         (self.boot, self.absent, lights, sorted(&self.light_heard), self.light_rule).hash(h);
         (self.present, &self.vouch_from).hash(h);
         (self.seq, self.status, self.last_status_us, self.keys.as_ref().map(|k| k.run)).hash(h);
-        (self.seq_run, &self.sent, self.sent_from).hash(h);
+        (self.seq_run, self.heard, &self.sent, self.sent_from).hash(h);
         (self.last_control, sorted(&self.last_light), &self.holding, self.asked).hash(h);
         (self.idle_since_us, self.last_pass_us, self.unreported, self.dropped_total).hash(h);
         self.dropped_said_us.hash(h);
@@ -524,6 +534,7 @@ impl<'c> CarNode<'c> {
             pos: layout(&cfg.world).into_iter().collect(),
             seq: 0,
             seq_run: 0,
+            heard: None,
             sent: VecDeque::new(),
             sent_from: 0,
             status: CarStatus {
@@ -1075,7 +1086,19 @@ impl<'c> CarNode<'c> {
                     self.on_present(now_us, stamp.seq, alive);
                 }
             }
+            Control::Heard { plan, robot, next } => {
+                if robot == self.cfg.robot && plan == self.status.plan {
+                    self.heard = Some((stamp.run, next));
+                }
+            }
         }
+    }
+
+    /// Whether the station has said it holds every event this car said in
+    /// its run ([`Control::Heard`]): a car whose plan ended lingers until
+    /// then (within its bound), to say again what was lost on the way.
+    pub fn all_heard(&self) -> bool {
+        self.heard.is_some_and(|(run, next)| run == self.seq_run && next >= self.seq)
     }
 
     /// A frame on a sync key: its wait-and-leave frame if its sender, a

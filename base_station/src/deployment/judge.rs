@@ -643,7 +643,7 @@ impl<'d> Judge<'d> {
                 );
             }
             other => {
-                let why = format!("{} restarted and its re-flash failed: {other:?}", self.name(i));
+                let why = format!("{} restarted and its re-flash failed: {other}", self.name(i));
                 self.end_aborting(now_us, Verdict::Aborted, why, false);
             }
         }
@@ -737,6 +737,9 @@ impl<'d> Judge<'d> {
             w.named = w.named.max(st.next_event);
             if w.next_seq() < w.named {
                 self.note_gap(now_us, i);
+            } else if matches!(st.phase, Phase::Done | Phase::Aborted) {
+                // Its plan ended and nothing of it is missing: it may go.
+                self.say_heard(now_us, i);
             }
         }
         if matches!(self.stage, Stage::Stopping { .. })
@@ -831,12 +834,18 @@ impl<'d> Judge<'d> {
             self.note_gap(now_us, i);
             return;
         }
+        let last =
+            matches!(ev.kind, EventKind::Done | EventKind::Aborted | EventKind::GaveUp { .. });
         self.take_event(now_us, i, ev);
         // The events it held that now follow.
         self.take_held(now_us, i);
         let w = &mut self.cars[i];
         if w.early.is_empty() && w.next_seq() >= w.named {
             w.gap = None;
+            if last || w.done {
+                // Its last word, with nothing missing before it.
+                self.say_heard(now_us, i);
+            }
         }
     }
 
@@ -848,6 +857,17 @@ impl<'d> Judge<'d> {
             self.cars[i].gap = Some((now_us, 0));
             self.ask_again(now_us, i);
         }
+    }
+
+    /// Tells car `i` that every event it said up to its next one is here
+    /// ([`Control::Heard`]): a car whose plan ended lingers until it hears
+    /// it, to say again what the station asks for.
+    fn say_heard(&mut self, now_us: u64, i: usize) {
+        let d = self.d;
+        let Ok(robot) = u8::try_from(i) else { return };
+        let heard = Control::Heard { plan: d.plan, robot, next: self.cars[i].next_seq() };
+        let stamp = self.stamp(now_us);
+        self.out.push_back(Output::Control(d.signed(Body::Control(stamp, heard))));
     }
 
     fn ask_again(&mut self, now_us: u64, i: usize) {
@@ -1979,6 +1999,52 @@ mod tests {
             outs.extend(now);
         }
         (outs, asked)
+    }
+
+    /// The `Heard` controls the judge said: (robot, next event number).
+    fn heards(d: &Deployment, outs: &[Output]) -> Vec<(u8, u32)> {
+        let public = d.station.public();
+        outs.iter()
+            .filter_map(|o| match o {
+                Output::Control(b) => {
+                    let inner = auth::open_signed(b, &public).expect("signed by the station");
+                    match Envelope::decode(inner, d.mission_file).expect("decodes").body {
+                        Body::Control(_, Control::Heard { plan, robot, next }) => {
+                            assert_eq!(plan, d.plan);
+                            Some((robot, next))
+                        }
+                        _ => None,
+                    }
+                }
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_car_whose_plan_is_done_is_told_when_every_event_of_it_is_here() {
+        // A `--once` car lingers until it hears this: its last events,
+        // lost on the way (a link that dropped), are asked for again while
+        // it is still there to say them.
+        let d = deployment();
+        let said = said(&d);
+        let count = |i: usize| said.iter().filter(|e| e.0 == i).count() as u32;
+        let (outs, _) = lossy_run(&d, &said, |_, _| false, true);
+        let mut heard = heards(&d, &outs);
+        heard.sort();
+        assert_eq!(heard, vec![(0, count(0)), (1, count(1))], "each car once, at its Done");
+        // The car's events before its Done are lost: no `Heard` until the
+        // resend brings them; then it says every number.
+        let last = |i: usize| count(i) - 1;
+        let lost = |i: usize, seq: u32| i == 1 && (last(1) - 3..last(1)).contains(&seq);
+        let (outs, asked) = lossy_run(&d, &said, lost, true);
+        assert_eq!(asked, vec![(1, last(1) - 3)]);
+        let heard = heards(&d, &outs);
+        assert!(heard.contains(&(1, count(1))), "{heard:?}");
+        assert!(heard.iter().all(|&(r, n)| r != 1 || n == count(1)), "never short: {heard:?}");
+        // Unanswered, the car is never told it may go.
+        let (outs, _) = lossy_run(&d, &said, lost, false);
+        assert!(heards(&d, &outs).iter().all(|&(r, _)| r != 1), "{:?}", heards(&d, &outs));
     }
 
     #[test]

@@ -266,6 +266,10 @@ mod imp {
                     refused = true;
                     failures.push(format!("car {name} refused its table: {why}"));
                 }
+                FlashOutcome::Misanswered(why) => {
+                    refused = true;
+                    failures.push(format!("car {name} refused its table: {why}"));
+                }
                 FlashOutcome::Missing => failures.push(format!(
                     "car {name} is not on the network (no liveliness token at {} within {:.1} s): is `rule-car --name {name}` running and connected to this station?",
                     d.keys.alive(name),
