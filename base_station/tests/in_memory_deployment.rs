@@ -681,15 +681,12 @@ fn a_car_node_refuses_what_it_must_one_query_at_a_time() {
     assert_eq!(node.dropped(), before + 1);
 }
 
-#[test]
-fn a_flood_of_well_formed_controls_costs_a_car_at_most_its_budget_of_checks_a_window() {
-    use shared_proto::deploy::{Body, Control, Envelope, Stamp};
-    use sim_hal::node::{BUDGET_WINDOW_US, STATION_CHECKS};
-    let d = deployment("rule_city");
-    let cfgs = configs(&d);
+/// One car node per robot, each flashed with its table, and a judge that
+/// heard them armed.
+fn armed<'d>(d: &'d Deployment, cfgs: &'d [CarConfig]) -> (Vec<CarNode<'d>>, Judge<'d>) {
     let mut nodes: Vec<CarNode<'_>> =
         cfgs.iter().enumerate().map(|(i, c)| CarNode::new(c, [i as u8 + 1; 32], T0)).collect();
-    let mut j = Judge::new(&d, MonitorOptions::default(), T0);
+    let mut j = Judge::new(d, MonitorOptions::default(), T0);
     for (i, n) in nodes.iter_mut().enumerate() {
         let hello = n.on_query(T0, &d.hello_request(), false, None);
         let boot = d.hello_answer(i, &[hello]).unwrap();
@@ -700,6 +697,16 @@ fn a_flood_of_well_formed_controls_costs_a_car_at_most_its_budget_of_checks_a_wi
             }
         }
     }
+    (nodes, j)
+}
+
+#[test]
+fn a_flood_of_well_formed_controls_costs_a_car_at_most_its_budget_of_checks_a_window() {
+    use shared_proto::deploy::{Body, Control, Envelope, Stamp};
+    use sim_hal::node::{BUDGET_WINDOW_US, STATION_CHECKS};
+    let d = deployment("rule_city");
+    let cfgs = configs(&d);
+    let (mut nodes, mut j) = armed(&d, &cfgs);
     j.tick(T0 + 1);
     let outs: Vec<Output> = std::iter::from_fn(|| j.poll_output()).collect();
     let start = outs
@@ -781,19 +788,7 @@ fn a_start_heard_longer_ago_than_the_fence_is_dropped_and_a_fresh_one_is_taken()
     // hearing the start and acting on it may have missed the run's abort.
     let d = deployment("rule_city");
     let cfgs = configs(&d);
-    let mut nodes: Vec<CarNode<'_>> =
-        cfgs.iter().enumerate().map(|(i, c)| CarNode::new(c, [i as u8 + 1; 32], T0)).collect();
-    let mut j = Judge::new(&d, MonitorOptions::default(), T0);
-    for (i, n) in nodes.iter_mut().enumerate() {
-        let hello = n.on_query(T0, &d.hello_request(), false, None);
-        let boot = d.hello_answer(i, &[hello]).unwrap();
-        n.on_query(T0, &d.flash_request(i, &boot, None), false, None);
-        while let Some(o) = n.poll_output() {
-            if let NodeOutput::Status(b) = o {
-                j.handle(T0, Input::Status { robot: i, bytes: &b });
-            }
-        }
-    }
+    let (mut nodes, mut j) = armed(&d, &cfgs);
     // The starts among the controls (the station also says who is on the
     // network).
     let public = d.station.public();

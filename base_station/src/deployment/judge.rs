@@ -1919,20 +1919,31 @@ mod tests {
         assert!(resends(&d, &outs).is_empty(), "their numbers were taken: nothing is missing");
     }
 
-    /// The resends the judge asked for: (robot, first number).
-    fn resends(d: &Deployment, outs: &[Output]) -> Vec<(u8, u32)> {
+    /// The controls the judge said, each checked signed by the station.
+    fn controls(d: &Deployment, outs: &[Output]) -> Vec<Control> {
         let public = d.station.public();
         outs.iter()
             .filter_map(|o| match o {
                 Output::Control(b) => {
                     let inner = auth::open_signed(b, &public).expect("signed by the station");
                     match Envelope::decode(inner, d.mission_file).expect("decodes").body {
-                        Body::Control(_, Control::Resend { plan, robot, from }) => {
-                            assert_eq!(plan, d.plan);
-                            Some((robot, from))
-                        }
+                        Body::Control(_, c) => Some(c),
                         _ => None,
                     }
+                }
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// The resends the judge asked for: (robot, first number).
+    fn resends(d: &Deployment, outs: &[Output]) -> Vec<(u8, u32)> {
+        controls(d, outs)
+            .into_iter()
+            .filter_map(|c| match c {
+                Control::Resend { plan, robot, from } => {
+                    assert_eq!(plan, d.plan);
+                    Some((robot, from))
                 }
                 _ => None,
             })
@@ -2003,18 +2014,12 @@ mod tests {
 
     /// The `Heard` controls the judge said: (robot, next event number).
     fn heards(d: &Deployment, outs: &[Output]) -> Vec<(u8, u32)> {
-        let public = d.station.public();
-        outs.iter()
-            .filter_map(|o| match o {
-                Output::Control(b) => {
-                    let inner = auth::open_signed(b, &public).expect("signed by the station");
-                    match Envelope::decode(inner, d.mission_file).expect("decodes").body {
-                        Body::Control(_, Control::Heard { plan, robot, next }) => {
-                            assert_eq!(plan, d.plan);
-                            Some((robot, next))
-                        }
-                        _ => None,
-                    }
+        controls(d, outs)
+            .into_iter()
+            .filter_map(|c| match c {
+                Control::Heard { plan, robot, next } => {
+                    assert_eq!(plan, d.plan);
+                    Some((robot, next))
                 }
                 _ => None,
             })
