@@ -69,8 +69,18 @@ pub fn await_cars(
     Ok((0..alive.len()).filter(|&i| !alive[i]).collect())
 }
 
+/// How many times a hello or a flash is asked when no answer came: a link
+/// that dropped while the query or its answer was on it loses them
+/// (zenoh-link-tls 1.10.2 drops TLS links under load; "Links that drop"
+/// in docs/deployment.md), and the car, there all along, answers the next.
+pub const ASKS: usize = 3;
+
 /// Every answer to one query on robot `robot`'s table key: two car
 /// processes of one name answer on one key, and must not pass for one car.
+/// Asked again while nothing answers, up to [`ASKS`] times, each within
+/// `timeout` (the first counted from `t0`). Asking twice is harmless: a
+/// hello has no effect, and a car armed with a flash takes the same flash
+/// again. `None`: no car's table key was there to ask.
 fn ask(
     d: &Deployment,
     session: &zenoh::Session,
@@ -85,21 +95,31 @@ fn ask(
         .timeout(timeout)
         .wait()
         .map_err(|e| NetError(format!("flash querier: {e}")))?;
-    // A car's queryable reaches the station a moment after its liveliness
-    // token: wait until the query has somewhere to go.
-    while !querier.matching_status().wait().is_ok_and(|m| m.matching()) {
-        if t0.elapsed() >= timeout {
-            return Ok(None);
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    let replies =
-        querier.get().payload(payload).wait().map_err(|e| NetError(format!("flash query: {e}")))?;
+    let mut since = t0;
     let mut out = Vec::new();
-    while let Ok(reply) = replies.recv() {
-        if let Ok(sample) = reply.result() {
-            out.push(sample.payload().to_bytes().into_owned());
+    for _ in 0..ASKS {
+        // A car's queryable reaches the station a moment after its
+        // liveliness token: wait until the query has somewhere to go.
+        while !querier.matching_status().wait().is_ok_and(|m| m.matching()) {
+            if since.elapsed() >= timeout {
+                return Ok(None);
+            }
+            std::thread::sleep(Duration::from_millis(1));
         }
+        let replies = querier
+            .get()
+            .payload(payload.clone())
+            .wait()
+            .map_err(|e| NetError(format!("flash query: {e}")))?;
+        while let Ok(reply) = replies.recv() {
+            if let Ok(sample) = reply.result() {
+                out.push(sample.payload().to_bytes().into_owned());
+            }
+        }
+        if !out.is_empty() {
+            break;
+        }
+        since = Instant::now();
     }
     Ok(Some(out))
 }
@@ -116,37 +136,10 @@ fn hello(
     timeout: Duration,
     t0: Instant,
 ) -> Result<Result<[u8; 32], FlashOutcome>, NetError> {
-    let Some(hellos) = ask_again(d, session, robot, d.hello_request(), timeout, t0)? else {
+    let Some(hellos) = ask(d, session, robot, d.hello_request(), timeout, t0)? else {
         return Ok(Err(FlashOutcome::Timeout));
     };
     Ok(d.hello_answer(robot, &hellos))
-}
-
-/// How many times a hello or a flash is asked when no answer came: a link
-/// that dropped while the query or its answer was on it loses them
-/// (zenoh-link-tls 1.10.2 drops TLS links under load; "Links that drop"
-/// in docs/deployment.md), and the car, there all along, answers the next.
-pub const ASKS: usize = 3;
-
-/// [`ask`], again while nothing answers, up to [`ASKS`] times (each within
-/// `timeout`). Asking twice is harmless: a hello has no effect, and a car
-/// armed with a flash takes the same flash again.
-fn ask_again(
-    d: &Deployment,
-    session: &zenoh::Session,
-    robot: usize,
-    payload: Vec<u8>,
-    timeout: Duration,
-    t0: Instant,
-) -> Result<Option<Vec<Vec<u8>>>, NetError> {
-    let mut since = t0;
-    for _ in 1..ASKS {
-        match ask(d, session, robot, payload.clone(), timeout, since)? {
-            Some(answers) if answers.is_empty() => since = Instant::now(),
-            got => return Ok(got),
-        }
-    }
-    ask(d, session, robot, payload, timeout, since)
 }
 
 /// Flashes robot `robot`'s table, with a resume point for a car that
@@ -170,7 +163,7 @@ pub fn flash_one(
         Err(outcome) => return Ok(outcome),
     };
     let payload = d.flash_request(robot, &boot, resume);
-    let Some(replies) = ask_again(d, session, robot, payload.clone(), timeout, t0)? else {
+    let Some(replies) = ask(d, session, robot, payload.clone(), timeout, t0)? else {
         return Ok(FlashOutcome::Timeout);
     };
     Ok(d.flash_answer(robot, &boot, &payload, &replies, t0.elapsed()))
@@ -226,12 +219,12 @@ pub fn monitor(
     let keys = &d.keys;
     let status = session
         .declare_subscriber(keys.every_car("status"))
-        .with(zenoh::handlers::FifoChannel::new(sim_hal::net::QUEUE))
+        .with(sim_hal::net::queue())
         .wait()
         .map_err(zerr("status subscriber"))?;
     let events = session
         .declare_subscriber(keys.every_car("events"))
-        .with(zenoh::handlers::FifoChannel::new(sim_hal::net::QUEUE))
+        .with(sim_hal::net::queue())
         .wait()
         .map_err(zerr("events subscriber"))?;
     let alive = session
@@ -242,7 +235,7 @@ pub fn monitor(
         .map_err(zerr("liveliness subscriber"))?;
     let requests = session
         .declare_subscriber(keys.station())
-        .with(zenoh::handlers::FifoChannel::new(sim_hal::net::QUEUE))
+        .with(sim_hal::net::queue())
         .wait()
         .map_err(zerr("station subscriber"))?;
     // The cars' wait-and-leave frames, passed on unchanged (they are
@@ -250,7 +243,7 @@ pub fn monitor(
     // hears it through the station.
     let sync = session
         .declare_subscriber(keys.every_sync())
-        .with(zenoh::handlers::FifoChannel::new(sim_hal::net::QUEUE))
+        .with(sim_hal::net::queue())
         .allowed_origin(zenoh::sample::Locality::Remote)
         .wait()
         .map_err(zerr("sync subscriber"))?;
@@ -401,7 +394,7 @@ pub fn ask_replan(
             continue;
         };
         let bytes = s.payload().to_bytes();
-        let Some((Envelope { body: Body::Status(st), .. }, ..)) = d.claimed(&bytes) else {
+        let Some((Envelope { body: Body::Status(st), .. }, who, run, _)) = d.claimed(&bytes) else {
             continue;
         };
         if st.plan == 0
@@ -409,7 +402,7 @@ pub fn ask_replan(
         {
             continue;
         }
-        if let Some((_, _, run, _)) = d.signed_by_car(&bytes) {
+        if d.signed_by(usize::from(who), &bytes) {
             break (run, st.plan);
         }
     };

@@ -161,38 +161,18 @@ impl Deployment {
         Some((env, who, run, boot))
     }
 
-    /// A car's frame (status, event) of robot `robot`, if that robot
-    /// signed it, of run `run`: the message, else `None`.
-    pub(crate) fn car_message_of<'b>(
-        &self,
-        run: u64,
-        robot: usize,
-        bytes: &'b [u8],
-    ) -> Option<Envelope<'b>> {
-        let (env, who, claimed_run, _) = self.signed_by_car(bytes)?;
-        (usize::from(who) == robot && claimed_run == run).then_some(env)
-    }
-
-    /// A car's frame (status, event), if the robot it claims to be from
-    /// signed it: the message and its claims (robot, run, boot id).
-    pub(crate) fn signed_by_car<'b>(
-        &self,
-        bytes: &'b [u8],
-    ) -> Option<(Envelope<'b>, u8, u64, u64)> {
-        let (env, who, run, boot) = self.claimed(bytes)?;
-        let key = self.identities.get(usize::from(who))?;
-        auth::open_car_signed(bytes, key, Context::Report).ok()?;
-        Some((env, who, run, boot))
+    /// Whether robot `robot` signed the car frame (status, event) `bytes`:
+    /// the check after [`Deployment::claimed`], whose robot it is given.
+    pub(crate) fn signed_by(&self, robot: usize, bytes: &[u8]) -> bool {
+        self.identities
+            .get(robot)
+            .is_some_and(|key| auth::open_car_signed(bytes, key, Context::Report).is_ok())
     }
 
     /// The sender a signed wait-and-leave frame of this plan names, before
     /// its signature is checked.
     pub fn sync_sender(&self, bytes: &[u8]) -> Option<usize> {
-        auth::split(bytes)
-            .ok()
-            .and_then(|(frame, _)| shared_proto::sync::SyncMessage::decode(frame).ok())
-            .filter(|m| m.mission == self.plan)
-            .map(|m| usize::from(m.sender))
+        sim_hal::node::sync_sender(bytes, self.plan)
     }
 
     /// A wait-and-leave frame of this run, if the owner it names as its
@@ -204,11 +184,6 @@ impl Deployment {
         self.identities.get(sender).is_some_and(|key| {
             auth::open_car_signed(bytes, key, Context::Sync { run: self.run.get() }).is_ok()
         })
-    }
-
-    /// [`Deployment::car_message_of`] in the deployment's run.
-    pub(crate) fn car_message<'b>(&self, robot: usize, bytes: &'b [u8]) -> Option<Envelope<'b>> {
-        self.car_message_of(self.run.get(), robot, bytes)
     }
 
     /// The step of robot `robot`'s table where it meets for `occurrence` of

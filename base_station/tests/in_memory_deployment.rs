@@ -681,6 +681,25 @@ fn a_car_node_refuses_what_it_must_one_query_at_a_time() {
     assert_eq!(node.dropped(), before + 1);
 }
 
+#[test]
+fn a_car_whose_plan_is_done_lingers_until_the_station_holds_its_events_within_a_bound() {
+    use sim_hal::node::{CarExit, LINGER_MAX};
+    let d = deployment("rule_city");
+    let cfgs = configs(&d);
+    let (nodes, _) = armed(&d, &cfgs);
+    let node = &nodes[0];
+    assert!(!node.all_heard(), "the station has said nothing yet");
+    let us = |w: Duration| u64::try_from(w.as_micros()).unwrap();
+    let (linger, most) = (us(cfgs[0].linger), us(LINGER_MAX));
+    assert!(linger < most);
+    // Nothing heard from the station: a car that did its plan stays up to
+    // the bound; one whose plan was aborted only its linger.
+    assert!(node.lingers(T0 + most - 1, T0, CarExit::Done));
+    assert!(!node.lingers(T0 + most, T0, CarExit::Done));
+    assert!(node.lingers(T0 + linger - 1, T0, CarExit::Aborted));
+    assert!(!node.lingers(T0 + linger, T0, CarExit::Aborted));
+}
+
 /// One car node per robot, each flashed with its table, and a judge that
 /// heard them armed.
 fn armed<'d>(d: &'d Deployment, cfgs: &'d [CarConfig]) -> (Vec<CarNode<'d>>, Judge<'d>) {

@@ -201,6 +201,11 @@ type Fifo<T> = zenoh::handlers::FifoChannelHandler<T>;
 /// links. Frames are small: this is a few MiB at most.
 pub const QUEUE: usize = 16_384;
 
+/// The handler of every subscription a loop drains: a queue of [`QUEUE`].
+pub fn queue() -> zenoh::handlers::FifoChannel {
+    zenoh::handlers::FifoChannel::new(QUEUE)
+}
+
 /// The zenoh side of one car process: its declarations.
 struct Wires<'s> {
     session: &'s zenoh::Session,
@@ -355,23 +360,23 @@ pub fn run_car(
             .map_err(zerr("table querier"))?,
         control: session
             .declare_subscriber(keys.control())
-            .with(zenoh::handlers::FifoChannel::new(QUEUE))
+            .with(queue())
             .wait()
             .map_err(zerr("control subscriber"))?,
         lights: session
             .declare_subscriber(keys.lights())
-            .with(zenoh::handlers::FifoChannel::new(QUEUE))
+            .with(queue())
             .wait()
             .map_err(zerr("light subscriber"))?,
         sync: session
             .declare_subscriber(keys.every_sync())
-            .with(zenoh::handlers::FifoChannel::new(QUEUE))
+            .with(queue())
             .allowed_origin(Locality::Remote)
             .wait()
             .map_err(zerr("sync subscriber"))?,
         inbox: session
             .declare_subscriber(keys.inbox(&cfg.name))
-            .with(zenoh::handlers::FifoChannel::new(QUEUE))
+            .with(queue())
             .wait()
             .map_err(zerr("inbox subscriber"))?,
         status: session
@@ -462,18 +467,11 @@ pub fn run_car(
             w.flush(&mut node, log);
             continue;
         }
-        // Linger: the final status stays on the network a moment; and a
-        // car that did its plan stays on until the station says it holds
-        // every event (one lost on the way is asked for again while the
-        // car is still there to say it), within a bound: a station that is
-        // gone says nothing. (A plan aborted or given up ended the run:
-        // the station has judged it.)
-        let us = |d: std::time::Duration| u64::try_from(d.as_micros()).unwrap_or(u64::MAX);
-        let start = now_us();
-        let until = start.saturating_add(us(cfg.linger));
-        let at_most = start.saturating_add(us(crate::node::LINGER_MAX));
-        let waits = exit == CarExit::Done;
-        while now_us() < until || (waits && !node.all_heard() && now_us() < at_most) {
+        // Linger ([`CarNode::lingers`]): the final status stays on the
+        // network a moment, and a car that did its plan stays until the
+        // station holds every event of it.
+        let ended = now_us();
+        while node.lingers(now_us(), ended, exit) {
             w.pump(&mut node, None, board.as_deref_mut().and_then(|b| b.running()), log);
             w.drain_sync();
             node.publish_status(now_us(), false);

@@ -44,13 +44,14 @@ use crate::spec::{Kind, WorldSpec};
 use crate::world::layout;
 use shared_proto::link::FlashError;
 
-/// The sender of a signed wait-and-leave frame of `plan`, read without
-/// checking its signature: `None` for a frame that does not decode, or is
-/// of another plan.
-fn sync_sender(bytes: &[u8], plan: &Plan) -> Option<usize> {
+/// The sender of a signed wait-and-leave frame of plan `plan` (its hash),
+/// read without checking its signature: `None` for a frame that does not
+/// decode, or is of another plan. The cars and the station's relay read it
+/// so.
+pub fn sync_sender(bytes: &[u8], plan: u64) -> Option<usize> {
     let (frame, _) = auth::split(bytes).ok()?;
     let m = SyncMessage::decode(frame).ok()?;
-    (m.mission == plan.plan).then_some(usize::from(m.sender))
+    (m.mission == plan).then_some(usize::from(m.sender))
 }
 
 /// How many of its run's latest event frames a car keeps to say again
@@ -1101,13 +1102,28 @@ impl<'c> CarNode<'c> {
         self.heard.is_some_and(|(run, next)| run == self.seq_run && next >= self.seq)
     }
 
+    /// Whether a car whose plan ended at `ended_us` with `exit` still
+    /// lingers at `now_us`: its final status stays on the network for
+    /// [`CarConfig::linger`]; a car that did its plan stays on until the
+    /// station says it holds every event of it ([`CarNode::all_heard`]: one
+    /// lost on the way is asked for again while the car is still there to
+    /// say it), at most [`LINGER_MAX`] (a station that is gone says
+    /// nothing). A plan aborted or given up ended the run: the station has
+    /// judged it.
+    pub fn lingers(&self, now_us: u64, ended_us: u64, exit: CarExit) -> bool {
+        let us = |d: WallDuration| u64::try_from(d.as_micros()).unwrap_or(u64::MAX);
+        let since = now_us.saturating_sub(ended_us);
+        since < us(self.cfg.linger)
+            || (exit == CarExit::Done && !self.all_heard() && since < us(LINGER_MAX))
+    }
+
     /// A frame on a sync key: its wait-and-leave frame if its sender, a
     /// peer of the team, signed it for `plan`'s run, else `None`
     /// (counted). The sender is read from the frame before its signature
     /// is checked, so a frame that names no peer, this car itself, or
     /// another plan costs no verification.
     pub fn on_sync(&mut self, now_us: u64, bytes: &[u8], plan: &Plan) -> Option<Vec<u8>> {
-        let sender = sync_sender(bytes, plan);
+        let sender = sync_sender(bytes, plan.plan);
         if sender == Some(usize::from(self.cfg.robot)) {
             // Its own, passed on by the station: no news, no forgery.
             return None;

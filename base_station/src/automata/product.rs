@@ -154,26 +154,15 @@ pub fn reachable_floor(dfas: &[&Dfa]) -> usize {
         .fold(1usize, usize::saturating_mul)
 }
 
-/// The states of `d` reachable from its start, the dead state not counted.
+/// The states of `d` reachable from its start ([`Dfa::access_tree`]), the
+/// dead state not counted.
 fn reachable_states(d: &Dfa) -> usize {
     if d.start().is_dead() {
         return 0;
     }
-    let columns = d.alphabet().len();
-    let mut seen = vec![false; d.state_count() + 1];
-    let mut stack = vec![d.start()];
-    seen[d.start().index()] = true;
-    let mut n = 0;
-    while let Some(q) = stack.pop() {
-        n += 1;
-        for c in 0..columns {
-            let r = d.next_by_column(q, c);
-            if !r.is_dead() && !std::mem::replace(&mut seen[r.index()], true) {
-                stack.push(r);
-            }
-        }
-    }
-    n
+    let tree = d.access_tree();
+    let reached = |q: StateId| q == d.start() || tree[q.index()].is_some();
+    d.states().filter(|&q| !q.is_dead() && reached(q)).count()
 }
 
 /// The product A x B of two automata over the same alphabet: L(A) ∩ L(B).

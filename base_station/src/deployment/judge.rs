@@ -684,7 +684,7 @@ impl<'d> Judge<'d> {
             _ => None,
         };
         let Some((st, run)) =
-            claimed.filter(|_| self.checks.spend(now_us) && d.signed_by_car(bytes).is_some())
+            claimed.filter(|_| self.checks.spend(now_us) && d.signed_by(i, bytes))
         else {
             self.drop_frame(now_us);
             return;
@@ -821,7 +821,7 @@ impl<'d> Judge<'d> {
             self.drop_frame(now_us);
             return;
         }
-        if !self.checks.spend(now_us) || self.d.car_message(i, bytes).is_none() {
+        if !self.checks.spend(now_us) || !self.d.signed_by(i, bytes) {
             self.drop_frame(now_us);
             return;
         }
