@@ -9,7 +9,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use shared_proto::auth::{self, CarPublic, Context, StationKey};
-use shared_proto::deploy::{Body, Envelope, EventKind, FlashReply, Refusal, Resume};
+use shared_proto::deploy::{Body, Envelope, FlashReply, Refusal, Resume};
 use shared_proto::table::{Step, StrategyTable};
 use sim_hal::node::Keys;
 
@@ -20,11 +20,11 @@ use crate::mission::Mission;
 use crate::synthesis::strategy::{mission_file_hash, plan_hash};
 use crate::task::Task;
 
-pub use crate::simulation::Verdict;
-
 mod judge;
+pub mod verdict;
 pub mod view;
 pub use judge::{Input, Judge, MonitorReport, Output, Replanning, Seen};
+pub use verdict::Verdict;
 
 /// A compiled mission, ready to be flashed: the tables and what the
 /// station needs to watch them run.
@@ -186,18 +186,10 @@ impl Deployment {
         })
     }
 
-    /// The step of robot `robot`'s table where it meets for `occurrence` of
-    /// shared request `request`.
-    pub(crate) fn meeting_step(
-        &self,
-        robot: usize,
-        request: u16,
-        occurrence: u16,
-    ) -> Option<usize> {
-        self.steps.get(robot)?.iter().position(|st| {
-            matches!(st.action, shared_proto::table::Action::WaitAndLeave { request: r, occurrence: o, .. }
-                if r == request && o == occurrence)
-        })
+    /// What a run of this deployment is judged by: its mission, its task
+    /// and its tables' steps.
+    pub fn rules(&self) -> verdict::Rules<'_> {
+        verdict::Rules { mission: &self.mission, task: &self.task, steps: &self.steps }
     }
 
     pub(crate) fn name(&self, robot: usize) -> &str {
@@ -206,30 +198,6 @@ impl Deployment {
 
     pub(crate) fn vertex_name(&self, v: u16) -> &str {
         self.mission.city.vertices().nth(usize::from(v)).map_or("?", |v| self.mission.city.name(v))
-    }
-
-    /// Whether everything car `robot`'s event names exists: its step in
-    /// the robot's table (a start or a give-up may name the end of it),
-    /// its vertex in the city, its request in the mission. The judge
-    /// checks it at the boundary: a car (a broken one, or a stolen one
-    /// that signs what it likes) cannot make the station index past what
-    /// it holds.
-    pub(crate) fn event_fits(&self, robot: usize, kind: &EventKind) -> bool {
-        let steps = self.steps.get(robot).map_or(0, Vec::len);
-        let step = |s: u16| usize::from(s) < steps;
-        let vertex = |v: u16| usize::from(v) < self.mission.city.len();
-        let request = |r: u16| usize::from(r) < self.mission.alphabet.len();
-        match *kind {
-            EventKind::Started { step: s } | EventKind::GaveUp { step: s } => {
-                usize::from(s) <= steps
-            }
-            EventKind::Reached { step: s, vertex: v }
-            | EventKind::StepTimeout { step: s, vertex: v } => step(s) && vertex(v),
-            EventKind::ServiceStart { request: r, .. } | EventKind::ServiceEnd { request: r } => {
-                request(r)
-            }
-            EventKind::Done | EventKind::Aborted => true,
-        }
     }
 
     pub(crate) fn request_name(&self, r: u16) -> &str {

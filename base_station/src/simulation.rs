@@ -3,7 +3,11 @@
 
 use sim_hal::{CarSpec, Kind, Outcome, SimReport, VertexSpec, WorldSpec};
 
+use shared_proto::table::Step;
+
 use crate::automata::Symbol;
+use crate::automata::regex::Ast;
+use crate::deployment::verdict::{Finding, Referee, Ripe, Rules};
 use crate::mission::{Mission, VertexKind};
 use crate::synthesis::Synthesis;
 
@@ -80,81 +84,98 @@ fn city_edges(city: &crate::mission::City) -> Vec<(u16, u16)> {
         .collect()
 }
 
-/// The judgement of a run, simulated or deployed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Verdict {
-    /// Every car finished, no shared request was serviced early, and the
-    /// task accepts the team's word.
-    Satisfied,
-    /// Every car finished, but the word is rejected or a shared request was
-    /// serviced before all its owners were there.
-    Violated,
-    /// The team stopped making progress.
-    Deadlock,
-    /// The time limit passed.
-    Timeout,
-    /// The station aborted a deployed run (a car restarted where the plan
-    /// cannot be resumed, or refused its re-flash).
-    Aborted,
-}
-
-impl Verdict {
-    /// The verdict's name, as the JSON and every summary spell it.
-    pub fn name(self) -> &'static str {
-        match self {
-            Verdict::Satisfied => "satisfied",
-            Verdict::Violated => "violated",
-            Verdict::Deadlock => "deadlock",
-            Verdict::Timeout => "timeout",
-            Verdict::Aborted => "aborted",
-        }
-    }
-}
-
-impl std::fmt::Display for Verdict {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
+pub use crate::deployment::verdict::Verdict;
 
 /// The replay page of `report`'s run (`sim --html`, [`sim_hal::replay`]):
-/// the run under `title` with its verdict, and the task's state along the
-/// team's word.
+/// the run under `title` with its judgement `j` ([`judge`]).
 pub fn replay_page(
     mission: &Mission,
-    s: &Synthesis,
     spec: &WorldSpec,
     report: &SimReport,
+    j: &Judgement,
     title: &str,
 ) -> String {
-    let (verdict, accepted) = judge(report, s);
-    let word: Vec<Symbol> =
-        report.word.iter().filter_map(|&r| Symbol::new(usize::from(r))).collect();
-    let states = s.task_states(&word, &mission.alphabet);
     let notes = notes(mission);
     let judgement = sim_hal::replay::Judgement {
         title,
-        verdict: verdict.name(),
-        accepted,
-        states: &states,
+        verdict: j.verdict.name(),
+        accepted: j.accepted,
+        word: &j.word,
+        states: &j.states,
+        violations: &j.violations,
         notes: &notes,
     };
     sim_hal::replay::page(spec, &edges(mission), report, &judgement)
 }
 
-/// The verdict of a run and whether the task accepts its word.
-pub fn judge(report: &SimReport, s: &Synthesis) -> (Verdict, bool) {
-    let word: Vec<Symbol> =
-        report.word.iter().filter_map(|&r| Symbol::new(usize::from(r))).collect();
-    let accepted = s.accepts(&word);
-    let verdict = match report.outcome {
-        Outcome::Completed if accepted && report.safety_violations.is_empty() => Verdict::Satisfied,
-        Outcome::Completed => Verdict::Violated,
-        Outcome::Deadlock => Verdict::Deadlock,
-        Outcome::Timeout => Verdict::Timeout,
+/// The judgement of a simulated run ([`judge`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Judgement {
+    /// The verdict.
+    pub verdict: Verdict,
+    /// Why, in words.
+    pub reason: String,
+    /// Whether the task accepts the team's word.
+    pub accepted: bool,
+    /// The team's word: when each letter was served (its service started,
+    /// in simulated seconds) and which request; a shared request once per
+    /// occurrence, at its first owner's start.
+    pub word: Vec<(f64, u16)>,
+    /// The task's state after each prefix of the word, the empty one
+    /// first, named by what is left of the task, and whether it accepts
+    /// there.
+    pub states: Vec<(String, bool)>,
+    /// The shared services that were unsafe (none in a correct run).
+    pub violations: Vec<sim_hal::replay::Violation>,
+}
+
+impl Judgement {
+    /// The word's letters.
+    pub fn symbols(&self) -> Vec<Symbol> {
+        self.word.iter().filter_map(|&(_, r)| Symbol::new(usize::from(r))).collect()
+    }
+}
+
+/// The judgement of `report`'s run of `s`'s tables for `task`, by the
+/// verdict machine a deployed run is judged by
+/// ([`crate::deployment::verdict`]), from the simulator's event log. An
+/// unsafe shared service, or a word that left the task, is a violation
+/// however the run ended; else a run that completed is satisfied when the
+/// task accepts its word, and one that did not is a deadlock or a timeout.
+pub fn judge(mission: &Mission, task: &Ast, s: &Synthesis, report: &SimReport) -> Judgement {
+    let steps: Vec<Vec<Step>> = s.robots.iter().map(|p| p.steps.clone()).collect();
+    let mut referee = Referee::new(Rules { mission, task, steps: &steps });
+    for e in &report.events {
+        referee.take(e.car, e.seq, e.at_us, e.kind);
+    }
+    referee.settle(Ripe::All);
+    let finding = referee.finding();
+    let (verdict, reason) = match (finding, report.outcome) {
+        (Some(f @ (Finding::Unsafe(_) | Finding::LeftTask(_))), _) => {
+            (Verdict::Violated, f.text(&referee))
+        }
+        (Some(f), Outcome::Completed) => (f.verdict(), f.text(&referee)),
+        (None, Outcome::Completed) => (Verdict::Violated, "a car did not say it finished".into()),
+        (_, Outcome::Deadlock) => (Verdict::Deadlock, "the team stopped making progress".into()),
+        (_, Outcome::Timeout) => (Verdict::Timeout, "the time limit passed".into()),
     };
-    (verdict, accepted)
+    let word: Vec<(f64, u16)> =
+        referee.word().iter().map(|l| (l.at_us as f64 / 1e6, l.request)).collect();
+    let states = (0..=referee.judged()).map(|k| referee.state_after(k)).collect();
+    let violations = referee
+        .violations()
+        .iter()
+        .map(|v| {
+            let l = v.letter();
+            sim_hal::replay::Violation {
+                t: l.at_us as f64 / 1e6,
+                car: l.robot,
+                vertex: l.vertex,
+                what: v.text(referee.rules()),
+            }
+        })
+        .collect();
+    Judgement { verdict, reason, accepted: referee.accepted(), word, states, violations }
 }
 
 /// The requests where they occur, with who serves them (the owners, or
@@ -205,4 +226,73 @@ pub fn owners(mission: &Mission, sym: crate::automata::Symbol) -> String {
     let names: Vec<&str> =
         mission.distribution.owners(sym).iter().map(|&i| mission.robots[i].name.as_str()).collect();
     names.join(", ")
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use shared_proto::deploy::EventKind;
+    use shared_proto::table::Action;
+    use sim_hal::{Outcome, SimConfig, simulate};
+
+    use super::{Verdict, judge, world_spec};
+    use crate::mission::Mission;
+    use crate::task::Task;
+
+    /// The paper's case run in the simulator is judged from its event log
+    /// by the verdict machine; the same log with C1's part of the first
+    /// meeting moved before C2's arrival is a violation naming them, even
+    /// in a run that then stopped (the simulator's own rule, and a
+    /// deadlock's verdict, once hid it).
+    #[test]
+    fn a_simulated_run_is_judged_by_its_events() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/rule_city");
+        let mission = Mission::load(&dir.join("mission.toml")).expect("mission");
+        let path = dir.join("task.re");
+        let task = Task::for_mission(&path, Task::read(&path).expect("task"), &mission)
+            .expect("task parses");
+        let s = crate::synthesis::synthesize(&mission, &task, &Default::default()).expect("plans");
+        let mut report = simulate(&world_spec(&mission, &s), &SimConfig::default()).expect("a run");
+        let j = judge(&mission, &task.ast, &s, &report);
+        assert_eq!(j.verdict, Verdict::Satisfied, "{}", j.reason);
+        assert_eq!(j.reason, "every car finished and the task accepts the word");
+        assert!(j.violations.is_empty());
+        assert_eq!(j.states.len(), j.word.len() + 1);
+        assert_eq!(j.states.last().map(|s| s.1), Some(true));
+        // C2's arrival at its H1 meeting, and C1's start of H1 just before.
+        let meets = |car: usize, step: u16| {
+            matches!(s.robots[car].steps[usize::from(step)].action, Action::WaitAndLeave { .. })
+        };
+        let c2_there = report
+            .events
+            .iter()
+            .find(|e| {
+                e.car == 1 && matches!(e.kind, EventKind::Reached { step, .. } if meets(1, step))
+            })
+            .map(|e| e.at_us)
+            .expect("C2 meets");
+        let h1 = mission.alphabet.lookup("H1").expect("H1").index() as u16;
+        for e in report.events.iter_mut().filter(|e| e.car == 0) {
+            if e.kind == (EventKind::ServiceStart { request: h1, occurrence: Some(0) }) {
+                e.at_us = c2_there - 1;
+            }
+        }
+        report.outcome = Outcome::Deadlock;
+        let j = judge(&mission, &task.ast, &s, &report);
+        assert_eq!(j.verdict, Verdict::Violated);
+        assert!(
+            j.reason.starts_with("C1 serviced H1 (occurrence 1) before C2 was there"),
+            "{}",
+            j.reason
+        );
+        assert_eq!(j.violations.len(), 1);
+        assert_eq!(j.violations[0].car, 0);
+        assert_eq!(
+            mission.city.name(
+                mission.city.vertices().nth(usize::from(j.violations[0].vertex)).expect("a vertex")
+            ),
+            "P4"
+        );
+    }
 }

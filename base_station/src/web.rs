@@ -310,9 +310,9 @@ impl Live {
         self.server.send(&[self.view.reflash(d, robot, resume, now_us)]);
     }
 
-    /// The next run of a replan, deployment `d`.
-    pub fn next_run(&mut self, d: &crate::deployment::Deployment) {
-        self.view.next_run(d);
+    /// The next run of a replan.
+    pub fn next_run(&mut self) {
+        self.view.next_run();
     }
 
     /// The deployment ended with `report` (its runs together): the pages

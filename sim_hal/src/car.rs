@@ -7,6 +7,7 @@ use std::convert::Infallible;
 use robot_fw::Sensor;
 use robot_fw::hal::{Clock, Drive, ErrorType, Radio, Sensors, Service};
 use robot_fw::time::Instant;
+use shared_proto::deploy::EventKind;
 use shared_proto::table::Primitive;
 
 /// A command the firmware gave to the car's drive.
@@ -31,6 +32,26 @@ pub enum Report {
     Waiting(u16, u16, u64),
     /// A fault the firmware detected.
     Fault(robot_fw::Fault),
+}
+
+impl Report {
+    /// The event of a run this report is, if it is one: what a car node
+    /// says of it to the station ([`crate::node::CarNode::firmware_said`])
+    /// and what the simulator logs ([`crate::SimReport::events`]), so both
+    /// are judged by the same rules.
+    pub fn event(&self) -> Option<EventKind> {
+        match *self {
+            Report::Progress(step, vertex) => Some(EventKind::Reached { step, vertex }),
+            Report::Begin(request, occurrence) => {
+                Some(EventKind::ServiceStart { request, occurrence })
+            }
+            Report::End(request) => Some(EventKind::ServiceEnd { request }),
+            Report::Fault(robot_fw::Fault::StepTimeout { step, vertex }) => {
+                Some(EventKind::StepTimeout { step, vertex })
+            }
+            Report::Waiting(..) | Report::Fault(_) => None,
+        }
+    }
 }
 
 /// The hardware of one simulated car, as the firmware sees it: interrupts

@@ -29,7 +29,7 @@ pub mod svg;
 pub mod world;
 
 pub use spec::{CarSpec, Kind, SimConfig, VertexSpec, WorldSpec};
-pub use world::{Hil, Outcome, QemuReport, SimError, SimReport, simulate, simulate_hil};
+pub use world::{CarEvent, Hil, Outcome, QemuReport, SimError, SimReport, simulate, simulate_hil};
 
 /// Microseconds since the Unix epoch (the deployment's clock: stamps,
 /// events, the live view).

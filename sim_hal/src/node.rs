@@ -1311,11 +1311,13 @@ impl<'c> CarNode<'c> {
             names.join(", ")
         };
         for r in reports {
+            if let Some(kind) = r.event() {
+                self.event(at_us, kind);
+            }
             match r {
                 Report::Progress(step, vertex) => {
                     self.log(Level::Info, format!("step {step}: at {}", vertex_name(vertex)));
                     self.status.vertex = vertex;
-                    self.event(at_us, EventKind::Reached { step, vertex });
                 }
                 Report::Begin(request, occurrence) => {
                     let what = match occurrence {
@@ -1328,11 +1330,9 @@ impl<'c> CarNode<'c> {
                         None => format!("serving {}", request_name(request)),
                     };
                     self.log(Level::Info, what);
-                    self.event(at_us, EventKind::ServiceStart { request, occurrence });
                 }
                 Report::End(request) => {
                     self.log(Level::Debug, format!("served {}", request_name(request)));
-                    self.event(at_us, EventKind::ServiceEnd { request });
                 }
                 Report::Waiting(request, occurrence, missing) => {
                     if missing != 0 && self.status.waiting_on != PeerSet(missing) {
@@ -1351,7 +1351,6 @@ impl<'c> CarNode<'c> {
                         Level::Warn,
                         format!("step {step} (to vertex {vertex}) overran its timeout"),
                     );
-                    self.event(at_us, EventKind::StepTimeout { step, vertex });
                 }
                 Report::Fault(f) => self.log(Level::Warn, format!("firmware fault: {f:?}")),
             }

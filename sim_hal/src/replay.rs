@@ -27,12 +27,30 @@ pub struct Judgement<'a> {
     pub verdict: &'a str,
     /// Whether the task accepts the team's word.
     pub accepted: bool,
-    /// The task's state after each prefix of the report's word, the empty
-    /// one first, and whether it accepts there.
+    /// The team's word: when each letter was served (simulated seconds)
+    /// and which request.
+    pub word: &'a [(f64, u16)],
+    /// The task's state after each prefix of the word, the empty one
+    /// first, and whether it accepts there.
     pub states: &'a [(String, bool)],
+    /// The shared services that were unsafe.
+    pub violations: &'a [Violation],
     /// The requests where they occur and the `avoid` sets, drawn on the
     /// map as on the city's picture.
     pub notes: &'a CityNotes,
+}
+
+/// A service of a shared request that was unsafe, as the page marks it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Violation {
+    /// Simulated seconds.
+    pub t: f64,
+    /// The car that started the service.
+    pub car: usize,
+    /// Where.
+    pub vertex: u16,
+    /// What happened, in words.
+    pub what: String,
 }
 
 /// The replay page of `report`'s run in `spec`'s city (directed edges
@@ -49,8 +67,7 @@ pub fn live_page(spec: &WorldSpec, edges: &[(u16, u16)], j: &Judgement) -> Strin
     use crate::world::{CarReport, Lights, Outcome};
     let report = SimReport {
         outcome: Outcome::Completed,
-        word: Vec::new(),
-        word_at: Vec::new(),
+        events: Vec::new(),
         makespan: 0.0,
         cars: spec
             .cars
@@ -67,7 +84,6 @@ pub fn live_page(spec: &WorldSpec, edges: &[(u16, u16)], j: &Judgement) -> Strin
             .collect(),
         messages: crate::radio::MessageStats::default(),
         bad_frames: 0,
-        safety_violations: Vec::new(),
         positions: crate::layout::layout(spec).iter().map(|p| [p.x, p.y]).collect(),
         radio: Vec::new(),
         lights: Lights::default(),
@@ -191,12 +207,11 @@ fn run_json(
         })
         .collect();
     let states = |k: usize| j.states.get(k).cloned().unwrap_or_else(|| ("?".into(), false));
-    let word: Vec<Value> = report
+    let word: Vec<Value> = j
         .word
         .iter()
-        .zip(&report.word_at)
         .enumerate()
-        .map(|(k, (&r, &t))| {
+        .map(|(k, &(t, r))| {
             let (state, accepting) = states(k + 1);
             json!({"t": round(t), "request": rname(r), "state": state, "accepting": accepting})
         })
@@ -233,7 +248,7 @@ fn run_json(
         "word": word,
         "initial": {"state": state0, "accepting": accepting0},
         "marks": marks,
-        "faults": faults(spec, report),
+        "faults": faults(spec, report, j),
         "radio": report.radio.iter().map(|&(t, s)| json!([
             round(t), s.sent, s.delivered, s.lost, s.duplicated, s.out_of_range
         ])).collect::<Vec<_>>(),
@@ -286,7 +301,7 @@ fn steps(spec: &WorldSpec, table: &[u8], names: &[&str]) -> Vec<Value> {
 /// What went wrong, where and when: the firmware's faults, the safety
 /// violations, and a deadlock or time-out at the end of the run (at each
 /// car that was not done).
-fn faults(spec: &WorldSpec, report: &SimReport) -> Vec<Value> {
+fn faults(spec: &WorldSpec, report: &SimReport, j: &Judgement) -> Vec<Value> {
     let vname = |v: u16| spec.vertices.get(usize::from(v)).map_or("?", |v| v.name.as_str());
     let mut out = Vec::new();
     for c in &report.cars {
@@ -304,7 +319,7 @@ fn faults(spec: &WorldSpec, report: &SimReport) -> Vec<Value> {
             }));
         }
     }
-    for v in &report.safety_violations {
+    for v in j.violations {
         out.push(json!({
             "t": round(v.t), "kind": "violation",
             "car": report.cars.get(v.car).map_or("?", |c| c.name.as_str()),

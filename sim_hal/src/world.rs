@@ -19,6 +19,7 @@ use rand_chacha::rand_core::SeedableRng;
 use robot_fw::run::run_once;
 use robot_fw::time::Instant;
 use robot_fw::{Executor, Input, Sensor};
+use shared_proto::deploy::EventKind;
 use shared_proto::table::TableError;
 
 use crate::car::{CarIo, Report};
@@ -103,24 +104,19 @@ impl Lights {
     }
 }
 
-/// A service of a shared request that started before every owner was at
-/// the meeting place.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Violation {
-    /// Simulated seconds.
-    pub t: f64,
-    /// The car that started the service.
+/// One event of a car's run, as a car node would say it to the station
+/// ([`crate::car::Report::event`]): the simulator's log, which the run is
+/// judged by.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CarEvent {
+    /// The car.
     pub car: usize,
-    /// Where.
-    pub vertex: u16,
-    /// What happened, in words.
-    pub what: String,
-}
-
-impl std::fmt::Display for Violation {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.what)
-    }
+    /// Its number among the car's events, from 0.
+    pub seq: u32,
+    /// When, in simulated microseconds.
+    pub at_us: u64,
+    /// What happened.
+    pub kind: EventKind,
 }
 
 /// What one car did.
@@ -147,12 +143,9 @@ pub struct CarReport {
 pub struct SimReport {
     /// How it ended.
     pub outcome: Outcome,
-    /// The team's service word, by request index: services by start time, a
-    /// shared request once per occurrence (when its first owner starts).
-    pub word: Vec<u16>,
-    /// When each letter of `word` was served (its service started), in
-    /// simulated seconds.
-    pub word_at: Vec<f64>,
+    /// Every car's events, in the order they happened (each car's in its
+    /// own order): what the run is judged by.
+    pub events: Vec<CarEvent>,
     /// When the last car was done (or the run ended), in simulated seconds.
     pub makespan: f64,
     /// Per car.
@@ -161,9 +154,6 @@ pub struct SimReport {
     pub messages: MessageStats,
     /// Radio frames the firmware refused (bad CRC, malformed).
     pub bad_frames: u64,
-    /// Services of a shared request that started before every owner was
-    /// at the meeting place: must be empty.
-    pub safety_violations: Vec<Violation>,
     /// Vertex positions used, for drawing.
     pub positions: Vec<[f64; 2]>,
     /// The radio's counts over time: a sample whenever they changed, at
@@ -331,10 +321,7 @@ pub fn simulate_hil(
     let mut bad_frames = 0u64;
     let mut qemu_bad = 0u64;
     let mut arrivals: HashMap<(u16, u16, usize), (u16, u64)> = HashMap::new();
-    let mut word: Vec<(u64, u64, u16)> = Vec::new();
-    let mut seen_occurrence: HashMap<(u16, u16), ()> = HashMap::new();
-    let mut violations = Vec::new();
-    let mut seq = 0u64;
+    let mut events = Log::new(cars.len());
     let tick = config.tick.total_millis().max(1);
     let limit = config.time_limit.total_millis();
     let stall = config.stall.total_millis();
@@ -347,6 +334,9 @@ pub fn simulate_hil(
             }
             Firmware::Qemu(q) => q.start()?,
         }
+    }
+    for i in 0..cars.len() {
+        events.push(i, 0, EventKind::Started { step: 0 });
     }
     let outcome = loop {
         // 1. Radio frames due.
@@ -410,15 +400,14 @@ pub fn simulate_hil(
                     q.is_done()
                 }
             };
-            if done && car.report.done_at.is_none() {
-                car.report.done_at = Some(now as f64 / 1000.0);
-                last_activity = now;
-            }
             for cmd in std::mem::take(&mut car.io.commands) {
                 car.body.command(cmd, &pos);
             }
             for r in std::mem::take(&mut car.io.reports) {
                 let t = now as f64 / 1000.0;
+                if let Some(kind) = r.event() {
+                    events.push(i, now, kind);
+                }
                 match r {
                     Report::Progress(step, v) => {
                         car.report.vertices.push((v, t));
@@ -429,37 +418,6 @@ pub fn simulate_hil(
                     }
                     Report::Begin(req, occ) => {
                         last_activity = now;
-                        if let Some(k) = occ {
-                            for &q in
-                                spec.owners.get(usize::from(req)).map_or(&[][..], Vec::as_slice)
-                            {
-                                match arrivals.get(&(req, k, q)) {
-                                    Some(&(v, at)) if v == car.body.at && at <= now => {}
-                                    _ => violations.push(Violation {
-                                        t,
-                                        car: i,
-                                        vertex: car.body.at,
-                                        what: format!(
-                                            "{} serviced {} (occurrence {}) at {:.2}s before {} was there",
-                                            car.report.name,
-                                            spec.requests
-                                                .get(usize::from(req))
-                                                .map_or("?", String::as_str),
-                                            k + 1,
-                                            t,
-                                            spec.cars[q].name
-                                        ),
-                                    }),
-                                }
-                            }
-                            if seen_occurrence.insert((req, k), ()).is_none() {
-                                seq += 1;
-                                word.push((now, seq, req));
-                            }
-                        } else {
-                            seq += 1;
-                            word.push((now, seq, req));
-                        }
                         let waiting_since = occ
                             .and_then(|k| arrivals.get(&(req, k, i)))
                             .map(|&(_, at)| at as f64 / 1000.0);
@@ -482,6 +440,11 @@ pub fn simulate_hil(
                         }
                     }
                 }
+            }
+            if done && car.report.done_at.is_none() {
+                car.report.done_at = Some(now as f64 / 1000.0);
+                last_activity = now;
+                events.push(i, now, EventKind::Done);
             }
         }
         // 5. The air: frames sent at a communication vertex reach the cars
@@ -559,26 +522,43 @@ pub fn simulate_hil(
     if radio.last().map_or(MessageStats::default(), |&(_, s)| s) != air.stats {
         radio.push((now as f64 / 1000.0, air.stats));
     }
-    word.sort_unstable();
     let makespan = match outcome {
         Outcome::Completed => cars.iter().filter_map(|c| c.report.done_at).fold(0.0, f64::max),
         Outcome::Deadlock | Outcome::Timeout => now as f64 / 1000.0,
     };
     Ok(SimReport {
         outcome,
-        word_at: word.iter().map(|&(t, _, _)| t as f64 / 1000.0).collect(),
-        word: word.into_iter().map(|(_, _, r)| r).collect(),
+        events: events.events,
         makespan,
         cars: cars.into_iter().map(|c| c.report).collect(),
         messages: air.stats,
         bad_frames,
-        safety_violations: violations,
         positions: pos.iter().map(|p| [p.x, p.y]).collect(),
         radio,
         lights,
         losses,
         qemu,
     })
+}
+
+/// The run's event log as it grows: each car's events numbered in its
+/// order.
+struct Log {
+    events: Vec<CarEvent>,
+    next: Vec<u32>,
+}
+
+impl Log {
+    fn new(cars: usize) -> Log {
+        Log { events: Vec::new(), next: vec![0; cars] }
+    }
+
+    /// Car `car`'s next event, at `now_ms` (simulated).
+    fn push(&mut self, car: usize, now_ms: u64, kind: EventKind) {
+        let seq = self.next[car];
+        self.next[car] += 1;
+        self.events.push(CarEvent { car, seq, at_us: now_ms.saturating_mul(1000), kind });
+    }
 }
 
 /// Adds the car's moment at `now_ms` to `track` if anything of it changed

@@ -291,3 +291,132 @@ impl F {
         !w.is_empty() && self.holds(&w, 0)
     }
 }
+
+/// What a simulated run did, read off the simulator's event log by a
+/// second construction, independent of the verdict machine
+/// (`rule_station::deployment::verdict`) and of the synthesizer's
+/// automata: the oracle its judgement is compared with.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RunOracle {
+    /// The team's word: every service start in time order (ties by car), a
+    /// shared request's occurrence once, at its first start.
+    pub word: Vec<Symbol>,
+    /// The starts of a shared service at which some owner had not yet
+    /// arrived at its meeting step for that occurrence.
+    pub early: usize,
+    /// Whether every car said it was done.
+    pub all_done: bool,
+}
+
+/// The [`RunOracle`] of `events`, the plans' tables being `tables` (one
+/// per robot, its step's actions read from the encoded table).
+pub fn run_oracle(
+    mission: &Mission,
+    tables: &[Vec<u8>],
+    events: &[sim_hal::CarEvent],
+) -> RunOracle {
+    use shared_proto::deploy::EventKind;
+    use shared_proto::table::{Action, StrategyTable};
+    // Where each robot meets for each (request, occurrence): the step.
+    let mut meets = std::collections::BTreeMap::new();
+    for (robot, bytes) in tables.iter().enumerate() {
+        let t = StrategyTable::from_bytes(bytes).expect("a compiled table");
+        for (k, st) in t.steps().enumerate() {
+            if let Action::WaitAndLeave { request, occurrence, .. } = st.action {
+                meets.insert((robot, request, occurrence), k);
+            }
+        }
+    }
+    let mut starts: Vec<(u64, usize, u16, Option<u16>)> = Vec::new();
+    let mut early = 0;
+    for e in events {
+        let EventKind::ServiceStart { request, occurrence } = e.kind else { continue };
+        starts.push((e.at_us, e.car, request, occurrence));
+        let Some(occ) = occurrence else { continue };
+        let sym = Symbol::new(usize::from(request)).expect("a request");
+        for &o in mission.distribution.owners(sym) {
+            let step = meets.get(&(o, request, occ)).copied();
+            let arrived = events.iter().any(|a| {
+                a.car == o
+                    && a.at_us <= e.at_us
+                    && matches!(a.kind, EventKind::Reached { step: s, .. } if Some(usize::from(s)) == step)
+            });
+            if !arrived {
+                early += 1;
+            }
+        }
+    }
+    starts.sort();
+    let mut once = BTreeSet::new();
+    let word = starts
+        .into_iter()
+        .filter(|&(_, _, r, occ)| occ.is_none_or(|k| once.insert((r, k))))
+        .map(|(_, _, r, _)| Symbol::new(usize::from(r)).expect("a request"))
+        .collect();
+    let done: BTreeSet<usize> =
+        events.iter().filter(|e| e.kind == EventKind::Done).map(|e| e.car).collect();
+    RunOracle { word, early, all_done: done.len() == mission.robots.len() }
+}
+
+/// Whether the task `task` of `mission` accepts `word`, by its Thompson
+/// NFA (not the synthesizer's automata, not the derivatives).
+///
+/// # Panics
+/// When the NFA is past its bound (see [`nfa_accepts_within`]).
+pub fn nfa_accepts(mission: &Mission, task: &Task, word: &[Symbol]) -> bool {
+    nfa_accepts_within(mission, task, word).expect("a task's NFA within its bound")
+}
+
+/// [`nfa_accepts`], `None` when the task's NFA is past its state bound (a
+/// shuffle of many robots' requests: its NFA is their product).
+pub fn nfa_accepts_within(mission: &Mission, task: &Task, word: &[Symbol]) -> Option<bool> {
+    let nfa = rule_station::automata::Nfa::thompson(&task.ast, mission.alphabet.full_set()).ok()?;
+    Some(nfa.accepts(word))
+}
+
+/// The judgement of `report`'s simulated run of `s`'s plans for `task`
+/// (`rule_station::simulation::judge`), checked against the oracle: the
+/// same word, unsafe services exactly when the oracle finds early ones,
+/// acceptance as the task's NFA says (where the NFA is within its bound:
+/// a shuffle of many robots' requests is not, and then acceptance is the
+/// machine's), and the verdict that follows from them.
+///
+/// # Panics
+/// When the judgement and the oracle disagree.
+pub fn judged(
+    mission: &Mission,
+    task: &Task,
+    s: &rule_station::synthesis::Synthesis,
+    report: &sim_hal::SimReport,
+) -> rule_station::simulation::Judgement {
+    use rule_station::simulation::Verdict;
+    let j = rule_station::simulation::judge(mission, &task.ast, s, report);
+    let tables: Vec<Vec<u8>> = s.robots.iter().map(|p| p.table.clone()).collect();
+    let o = run_oracle(mission, &tables, &report.events);
+    assert_eq!(j.symbols(), o.word, "the judged word is the log's");
+    assert_eq!(j.violations.is_empty(), o.early == 0, "{:?}", j.violations);
+    let accepted = nfa_accepts_within(mission, task, &o.word).unwrap_or(j.accepted);
+    assert_eq!(j.accepted, accepted, "acceptance of {:?}", o.word);
+    let outcome = match report.outcome {
+        sim_hal::Outcome::Completed => Verdict::Satisfied,
+        sim_hal::Outcome::Deadlock => Verdict::Deadlock,
+        sim_hal::Outcome::Timeout => Verdict::Timeout,
+    };
+    match (o.early, outcome) {
+        (1.., _) => assert_eq!(j.verdict, Verdict::Violated, "{}", j.reason),
+        (0, Verdict::Satisfied) => {
+            assert!(o.all_done, "a completed run whose cars did not all say done");
+            let expected = if accepted { Verdict::Satisfied } else { Verdict::Violated };
+            assert_eq!(j.verdict, expected, "{}", j.reason);
+        }
+        // A run that stopped: its own verdict, or a violation when its word
+        // already left the task (then the task cannot accept it).
+        (0, stopped) => assert!(
+            j.verdict == stopped || (j.verdict == Verdict::Violated && !accepted),
+            "{:?}: {}",
+            j.verdict,
+            j.reason
+        ),
+    }
+    j
+}

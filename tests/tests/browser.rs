@@ -18,7 +18,7 @@ use std::time::Duration;
 
 use fantoccini::{Client, ClientBuilder};
 use rule_station::mission::Mission;
-use rule_station::simulation::{replay_page, world_spec};
+use rule_station::simulation::{Judgement, replay_page, world_spec};
 use rule_station::synthesis::{Config, Status, Synthesis, synthesize};
 use rule_station::task::Task;
 use rule_tests::load_example;
@@ -199,33 +199,33 @@ fn plan(mission: &Mission, task: &Task) -> Synthesis {
     s
 }
 
-/// The requests of `report`'s word served by time `t`, by name.
-fn word_by(mission: &Mission, report: &SimReport, t: f64) -> String {
+/// The requests of a run's word (judged `j`) served by time `t`, by name.
+fn word_by(mission: &Mission, j: &Judgement, t: f64) -> String {
     let names = mission.alphabet.names();
-    let served: Vec<&str> = report
+    let served: Vec<&str> = j
         .word
         .iter()
-        .zip(&report.word_at)
-        .filter(|&(_, &at)| at <= t)
-        .map(|(&r, _)| names[usize::from(r)].as_str())
+        .filter(|&&(at, _)| at <= t)
+        .map(|&(_, r)| names[usize::from(r)].as_str())
         .collect();
     served.join(" ")
 }
 
-/// The paper's case, planned and simulated with `config`.
-fn paper_run(config: &SimConfig) -> (Mission, Synthesis, sim_hal::WorldSpec, SimReport) {
+/// The paper's case, planned and simulated with `config`, and judged.
+fn paper_run(config: &SimConfig) -> (Mission, sim_hal::WorldSpec, SimReport, Judgement) {
     let (mission, task) = load_example("rule_city");
     let s = plan(&mission, &task);
     let spec = world_spec(&mission, &s);
     let report = simulate(&spec, config).unwrap();
-    (mission, s, spec, report)
+    let j = rule_tests::judged(&mission, &task, &s, &report);
+    (mission, spec, report, j)
 }
 
 #[test]
 fn the_paper_case_replays_in_a_browser_as_it_ran() {
     run(async {
-        let (mission, s, spec, report) = paper_run(&SimConfig { seed: 1, ..SimConfig::default() });
-        let page = replay_page(&mission, &s, &spec, &report, "rule-city: the paper's case");
+        let (mission, spec, report, j) = paper_run(&SimConfig { seed: 1, ..SimConfig::default() });
+        let page = replay_page(&mission, &spec, &report, &j, "rule-city: the paper's case");
         let b = Browser::start("paper").await;
         b.open("rule_city", &page, "").await;
         let name = |v: u16| mission.city.vertices().nth(usize::from(v)).unwrap();
@@ -258,7 +258,7 @@ fn the_paper_case_replays_in_a_browser_as_it_ran() {
         }
         assert_eq!(mission.city.name(name(served[0].vertex)), "P4", "the report's meeting place");
         assert!(during["meetings"].as_array().unwrap().contains(&json!("H1@P4")), "{during}");
-        assert_eq!(during["word"], word_by(&mission, &report, mid), "{during}");
+        assert_eq!(during["word"], word_by(&mission, &j, mid), "{during}");
         // The README's picture (docs/img/replay.png is a copy).
         b.screenshot("replay-rule_city-meeting").await;
         // Played through: the word is the report's, the task accepts it.
@@ -266,7 +266,7 @@ fn the_paper_case_replays_in_a_browser_as_it_ran() {
             b.play_through(report.makespan / 4.0, Duration::from_secs(120)).await;
         let done = b.shown().await;
         assert_eq!(done["ended"], "true");
-        assert_eq!(done["word"], word_by(&mission, &report, f64::MAX), "{done}");
+        assert_eq!(done["word"], word_by(&mission, &j, f64::MAX), "{done}");
         assert_eq!(done["verdict"], "satisfied");
         assert_eq!(done["accepting"], "true");
         assert_eq!(done["faults"], json!([]));
@@ -296,10 +296,10 @@ fn the_paper_case_replays_in_a_browser_as_it_ran() {
 fn a_deadlocked_run_shows_its_faults_on_the_map() {
     run(async {
         // A deaf radio: nobody ever hears the others at a meeting.
-        let (mission, s, spec, report) =
+        let (mission, spec, report, j) =
             paper_run(&SimConfig { seed: 1, loss: 1.0, ..SimConfig::default() });
         assert_eq!(report.outcome, sim_hal::Outcome::Deadlock);
-        let page = replay_page(&mission, &s, &spec, &report, "rule-city with a deaf radio");
+        let page = replay_page(&mission, &spec, &report, &j, "rule-city with a deaf radio");
         let b = Browser::start("deadlock").await;
         b.open("rule_city-deadlock", &page, "").await;
         assert_eq!(b.at(0.0).await["lost"], 0);
@@ -354,7 +354,8 @@ fn a_64_car_run_plays_through() {
         let s = plan(&mission, &task);
         let spec = world_spec(&mission, &s);
         let report = simulate(&spec, &SimConfig { seed: 1, ..SimConfig::default() }).unwrap();
-        let page = replay_page(&mission, &s, &spec, &report, "64 cars");
+        let j = rule_tests::judged(&mission, &task, &s, &report);
+        let page = replay_page(&mission, &spec, &report, &j, "64 cars");
         let b = Browser::start("64").await;
         b.open("joined-64", &page, "").await;
         let seconds = 8.0;
@@ -362,7 +363,7 @@ fn a_64_car_run_plays_through() {
             b.play_through(report.makespan / seconds, Duration::from_secs(120)).await;
         let done = b.shown().await;
         assert_eq!(done["cars"].as_array().unwrap().len(), 64);
-        assert_eq!(done["word"], word_by(&mission, &report, f64::MAX));
+        assert_eq!(done["word"], word_by(&mission, &j, f64::MAX));
         assert_eq!(done["verdict"], "satisfied");
         assert!(frames > 10, "{frames} frames");
         let shot = b.screenshot("replay-joined-64").await;
@@ -382,7 +383,7 @@ fn a_64_car_run_plays_through() {
 /// order of time.
 fn told(
     mission: &Mission,
-    s: &Synthesis,
+    j: &Judgement,
     report: &SimReport,
     down: (&str, f64, f64),
 ) -> Vec<Value> {
@@ -406,13 +407,8 @@ fn told(
         }
         out.push(json!({"kind": "done", "car": c.name, "t": c.done_at.unwrap()}));
     }
-    let word: Vec<rule_station::automata::Symbol> = report
-        .word
-        .iter()
-        .map(|&r| rule_station::automata::Symbol::new(usize::from(r)).unwrap())
-        .collect();
-    let states = s.task_states(&word, &mission.alphabet);
-    for (k, (&r, &t)) in report.word.iter().zip(&report.word_at).enumerate() {
+    let states = &j.states;
+    for (k, &(t, r)) in j.word.iter().enumerate() {
         out.push(json!({"kind": "word", "t": t, "request": names[usize::from(r)],
             "state": states[k + 1].0, "accepting": states[k + 1].1}));
     }
@@ -439,17 +435,18 @@ fn told(
 #[test]
 fn the_live_view_follows_a_run_over_loopback() {
     run(async {
-        let (mission, s, spec, report) = paper_run(&SimConfig { seed: 1, ..SimConfig::default() });
-        let states = s.task_states(&[], &mission.alphabet);
+        let (mission, spec, report, j) = paper_run(&SimConfig { seed: 1, ..SimConfig::default() });
         let notes = rule_station::simulation::notes(&mission);
-        let j = sim_hal::replay::Judgement {
+        let live = sim_hal::replay::Judgement {
             title: "rule-city, live",
             verdict: "",
             accepted: false,
-            states: &states,
+            word: &[],
+            states: &j.states[..1],
+            violations: &[],
             notes: &notes,
         };
-        let page = sim_hal::replay::live_page(&spec, &spec.edges, &j);
+        let page = sim_hal::replay::live_page(&spec, &spec.edges, &live);
         let server =
             rule_station::web::WebView::serve("127.0.0.1:0".parse().unwrap(), page).unwrap();
         let b = Browser::start("live").await;
@@ -464,7 +461,7 @@ fn the_live_view_follows_a_run_over_loopback() {
         for (car, robot) in at0["cars"].as_array().unwrap().iter().zip(&mission.robots) {
             assert_eq!(car["vertex"], mission.city.name(robot.start), "{at0}");
         }
-        let events = told(&mission, &s, &report, ("C2", 50.0, 70.0));
+        let events = told(&mission, &j, &report, ("C2", 50.0, 70.0));
         let batch = |from: f64, to: f64| -> Vec<Value> {
             events
                 .iter()
@@ -488,7 +485,7 @@ fn the_live_view_follows_a_run_over_loopback() {
             .expect("C2 shown down");
         let during = b.shown().await;
         assert!(during["faultRows"].as_u64().unwrap() >= 1, "{during}");
-        assert_eq!(during["word"], word_by(&mission, &report, 60.0), "{during}");
+        assert_eq!(during["word"], word_by(&mission, &j, 60.0), "{during}");
         assert_eq!(during["verdict"], Value::Null);
         b.screenshot("live-rule_city-down").await;
         // The rest, and the end.
@@ -501,7 +498,7 @@ fn the_live_view_follows_a_run_over_loopback() {
             .await
             .expect("the run's end");
         let done = b.shown().await;
-        assert_eq!(done["word"], word_by(&mission, &report, f64::MAX), "{done}");
+        assert_eq!(done["word"], word_by(&mission, &j, f64::MAX), "{done}");
         assert_eq!(done["verdict"], "satisfied");
         assert_eq!(done["accepting"], "true");
         assert!(done["meetings"].as_array().unwrap().contains(&json!("H1@P4")), "{done}");

@@ -2,7 +2,7 @@
 
 use rule_station::automata::trace::check_trace_closed;
 use rule_station::synthesis::{Config, Method, Status, synthesize};
-use rule_tests::{assert_ms_plan, interleavings, load_example, ms_names};
+use rule_tests::{assert_ms_plan, interleavings, judged, load_example, ms_names, nfa_accepts};
 use shared_proto::table::{Action, StrategyTable};
 
 #[test]
@@ -48,7 +48,7 @@ fn paper_plans() {
     let team = interleavings(&mission, &services);
     assert!(!team.is_empty());
     for w in &team {
-        assert!(s.accepts(w), "{}", mission.alphabet.format_word(w));
+        assert!(nfa_accepts(&mission, &task, w), "{}", mission.alphabet.format_word(w));
     }
     assert_eq!(team.len(), 4, "L1/L2 and L1/L3 interleave freely");
 
@@ -106,7 +106,7 @@ fn the_paper_task_as_a_formula_gives_the_same_plans() {
         &sim_hal::SimConfig { loss: 0.2, ..Default::default() },
     )
     .unwrap();
-    let (verdict, _) = rule_station::simulation::judge(&report, &f);
-    assert_eq!(verdict, rule_station::simulation::Verdict::Satisfied);
-    assert!(!report.word.is_empty());
+    let j = judged(&mission, &formula, &f, &report);
+    assert_eq!(j.verdict, rule_station::simulation::Verdict::Satisfied);
+    assert!(!j.word.is_empty());
 }

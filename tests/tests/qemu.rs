@@ -7,9 +7,9 @@
 
 use std::path::PathBuf;
 
-use rule_station::simulation::{Verdict, judge, world_spec};
+use rule_station::simulation::{Verdict, world_spec};
 use rule_station::synthesis::{Config, synthesize};
-use rule_tests::load_example;
+use rule_tests::{judged, load_example};
 use shared_proto::link::{
     self, Down, FlashError, FlashHeader, LINK_VERSION, MAX_CHUNK, MAX_FRAME, SLOT_HEADER, Slot,
     SlotState,
@@ -35,10 +35,10 @@ fn paper_case_study_with_c1_on_the_emulated_board() {
     let config = SimConfig { seed: 3, loss: 0.2, dup: 0.1, ..SimConfig::default() };
     let report = simulate_hil(&spec, &config, Some(&Hil { car: 0, options: options() })).unwrap();
     assert_eq!(report.outcome, Outcome::Completed);
-    assert!(report.safety_violations.is_empty(), "{:?}", report.safety_violations);
-    let (verdict, accepted) = judge(&report, &s);
-    assert!(accepted);
-    assert_eq!(verdict, Verdict::Satisfied);
+    let j = judged(&mission, &task, &s, &report);
+    assert!(j.violations.is_empty(), "{:?}", j.violations);
+    assert!(j.accepted);
+    assert_eq!(j.verdict, Verdict::Satisfied);
     let served: Vec<usize> =
         report.cars[0].services.iter().map(|x| usize::from(x.request)).collect();
     let planned: Vec<usize> = s.robots[0].service_plan.iter().map(|x| x.index()).collect();
@@ -49,7 +49,8 @@ fn paper_case_study_with_c1_on_the_emulated_board() {
     assert!(q.stack_peak > 0 && q.stack_peak < 8 * 1024, "stack peak {} bytes", q.stack_peak);
     // The same run on the host gives the same services: the firmware is the same code.
     let host = sim_hal::simulate(&spec, &config).unwrap();
-    assert_eq!(host.word, report.word);
+    let words = |r: &sim_hal::SimReport| judged(&mission, &task, &s, r).symbols();
+    assert_eq!(words(&host), j.symbols());
 }
 
 fn slot(robot: u8, mission: u64, table: &[u8]) -> Vec<u8> {

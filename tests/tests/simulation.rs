@@ -4,28 +4,29 @@
 
 use proptest::prelude::*;
 use robot_fw::time::Duration;
-use rule_station::simulation::{Verdict, judge, world_spec};
+use rule_station::simulation::{Verdict, world_spec};
 use rule_station::synthesis::motion::motion_plan;
 use rule_station::synthesis::{Config, Synthesis, synthesize};
-use rule_tests::load_example;
+use rule_station::task::Task;
+use rule_tests::{judged, load_example};
 use sim_hal::{Outcome, SimConfig, SimError, simulate};
 
-fn compiled(example: &str) -> (rule_station::mission::Mission, Synthesis) {
+fn compiled(example: &str) -> (rule_station::mission::Mission, Task, Synthesis) {
     let (mission, task) = load_example(example);
     let s = synthesize(&mission, &task, &Config::default()).unwrap();
-    (mission, s)
+    (mission, task, s)
 }
 
 /// Runs `example` and checks everything a run must satisfy.
 fn run_and_check(example: &str, config: &SimConfig) -> Result<(), TestCaseError> {
-    let (mission, s) = compiled(example);
+    let (mission, task, s) = compiled(example);
     let spec = world_spec(&mission, &s);
     let report = simulate(&spec, config).unwrap();
-    let (verdict, accepted) = judge(&report, &s);
+    let j = judged(&mission, &task, &s, &report);
     prop_assert_eq!(report.outcome, Outcome::Completed, "{:?}", config);
-    prop_assert!(report.safety_violations.is_empty(), "{:?}", report.safety_violations);
-    prop_assert!(accepted, "word {:?} rejected", report.word);
-    prop_assert_eq!(verdict, Verdict::Satisfied);
+    prop_assert!(j.violations.is_empty(), "{:?}", j.violations);
+    prop_assert!(j.accepted, "word {:?} rejected", j.word);
+    prop_assert_eq!(j.verdict, Verdict::Satisfied);
     for (car, plan) in report.cars.iter().zip(&s.robots) {
         // Each car served its service plan, in order, where it occurs...
         let served: Vec<usize> = car.services.iter().map(|x| usize::from(x.request)).collect();
@@ -57,7 +58,7 @@ fn five_cars_satisfy_their_task() {
 
 #[test]
 fn a_corrupt_table_is_refused() {
-    let (mission, s) = compiled("rule_city");
+    let (mission, _, s) = compiled("rule_city");
     let mut spec = world_spec(&mission, &s);
     spec.cars[1].table[25] ^= 0x10;
     match simulate(&spec, &SimConfig::default()) {
@@ -84,15 +85,14 @@ fn a_corrupt_table_is_refused() {
 #[test]
 fn a_missing_peer_is_a_deadlock() {
     // C2 never leaves its start: C1 waits at P4 for H1 forever.
-    let (mission, s) = compiled("rule_city");
+    let (mission, task, s) = compiled("rule_city");
     let mut spec = world_spec(&mission, &s);
     let mut alone = spec.clone();
     alone.cars.truncate(1);
     let config = SimConfig { stall: Duration::from_secs(60), ..SimConfig::default() };
     let report = simulate(&alone, &config).unwrap();
     assert_eq!(report.outcome, Outcome::Deadlock);
-    let (verdict, _) = judge(&report, &s);
-    assert_eq!(verdict, Verdict::Deadlock);
+    assert_eq!(judged(&mission, &task, &s, &report).verdict, Verdict::Deadlock);
     assert!(report.cars[0].services.is_empty(), "C1 never serviced H1 alone");
     // A radio that loses everything also deadlocks, and never services early.
     spec.cars.truncate(2);
@@ -100,12 +100,12 @@ fn a_missing_peer_is_a_deadlock() {
     let report = simulate(&spec, &deaf).unwrap();
     assert_eq!(report.outcome, Outcome::Deadlock);
     assert!(report.cars.iter().all(|c| c.services.is_empty()));
-    assert!(report.safety_violations.is_empty());
+    assert!(judged(&mission, &task, &s, &report).violations.is_empty());
 }
 
 #[test]
 fn runs_are_deterministic_from_the_seed() {
-    let (mission, s) = compiled("rule_city");
+    let (mission, _, s) = compiled("rule_city");
     let spec = world_spec(&mission, &s);
     let config = SimConfig {
         seed: 9,

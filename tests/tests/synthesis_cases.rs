@@ -6,7 +6,7 @@ use std::path::Path;
 use rule_station::mission::Mission;
 use rule_station::synthesis::{Config, Construction, Method, Status, Synthesis, synthesize};
 use rule_station::task::Task;
-use rule_tests::{example, interleavings};
+use rule_tests::{example, interleavings, judged, nfa_accepts};
 
 fn run(mission_src: &str, task: &str) -> (Mission, Synthesis) {
     let mission = Mission::parse(Path::new("m.toml"), mission_src.to_owned()).unwrap();
@@ -68,7 +68,9 @@ fn exact_search_finds_what_ag_misses() {
     let report = s.search.unwrap();
     assert!(!report.bounded);
     let plans: Vec<_> = s.robots.iter().map(|p| p.service_plan.clone()).collect();
-    assert!(interleavings(&m, &plans).iter().all(|w| s.accepts(w)));
+    let t =
+        Task::parse(Path::new("t.re"), "a b + b a + a b b + a a b".into(), &m.alphabet).unwrap();
+    assert!(interleavings(&m, &plans).iter().all(|w| nfa_accepts(&m, &t, w)));
 }
 
 #[test]
@@ -235,17 +237,19 @@ fn the_makespan_estimate_counts_waiting() {
 fn independent_parts_are_synthesized_apart() {
     // C1 owns L1 and L4, C2 owns L2 and L3: the two chains share no robot.
     let (m, s) = run(&paper_mission(), "(L1 L4) & (L2 L3)");
+    let t = Task::parse(Path::new("t.re"), "(L1 L4) & (L2 L3)".into(), &m.alphabet).unwrap();
+    let accepts = |w: &[rule_station::automata::Symbol]| nfa_accepts(&m, &t, w);
     assert_eq!(s.status, Status::Ok, "{:?}", s.reason);
     let texts: Vec<&str> = s.parts().iter().map(|p| p.task.as_str()).collect();
     assert_eq!(texts, ["((L1 L4))", "((L2 L3))"]);
     assert!(s.parts().iter().all(|p| p.global.is_some()));
     assert_eq!(services(&m, &s), ["L1 L4", "L2 L3"]);
     let w = |t: &str| t.split(' ').map(|n| m.alphabet.lookup(n).unwrap()).collect::<Vec<_>>();
-    assert!(s.accepts(&w("L2 L1 L4 L3")));
-    assert!(s.accepts(s.word.as_ref().unwrap()));
-    assert!(!s.accepts(&w("L4 L1 L2 L3")));
-    assert!(!s.accepts(&w("L1 L4 L2")));
-    assert!(!s.accepts(&w("L1 L4 L2 L3 L5")));
+    assert!(accepts(&w("L2 L1 L4 L3")));
+    assert!(accepts(s.word.as_ref().unwrap()));
+    assert!(!accepts(&w("L4 L1 L2 L3")));
+    assert!(!accepts(&w("L1 L4 L2")));
+    assert!(!accepts(&w("L1 L4 L2 L3 L5")));
     // The tables carry the whole task's plan hash, and the team's words
     // are the task's.
     for (i, p) in s.robots.iter().enumerate() {
@@ -255,7 +259,7 @@ fn independent_parts_are_synthesized_apart() {
     let plans: Vec<_> = s.robots.iter().map(|p| p.service_plan.clone()).collect();
     let team = interleavings(&m, &plans);
     assert_eq!(team.len(), 6);
-    assert!(team.iter().all(|w| s.accepts(w)));
+    assert!(team.iter().all(|w| accepts(w)));
     // A shared request joins the parts: no decomposition.
     let (_, s) = run(&paper_mission(), "(L1 H1) & (L2 H1)");
     assert!(s.parts().is_empty());
@@ -275,12 +279,16 @@ fn thirty_two_robots_tied_by_shared_requests_are_synthesized_on_the_fly() {
     assert!(s.automata.global.is_none(), "A was built");
     let word = s.word.clone().unwrap();
     assert_eq!(word.len(), 32 * 2 + 2);
-    assert!(s.accepts(&word));
+    assert!(rule_station::deployment::verdict::TaskTrack::accepts(&t.ast, &word));
     // The team carries it out in the simulator.
     let spec = rule_station::simulation::world_spec(&m, &s);
     let report = sim_hal::simulate(&spec, &sim_hal::SimConfig::default()).unwrap();
-    let (verdict, _) = rule_station::simulation::judge(&report, &s);
-    assert_eq!(verdict, rule_station::simulation::Verdict::Satisfied, "{:?}", report.outcome);
+    assert_eq!(
+        judged(&m, &t, &s, &report).verdict,
+        rule_station::simulation::Verdict::Satisfied,
+        "{:?}",
+        report.outcome
+    );
 }
 
 #[test]
@@ -351,14 +359,18 @@ fn a_wide_choice_is_synthesized_on_demand() {
     // Theorem 1 against the whole task's DFA (2^14 states: buildable here).
     assert!(team_inside_task(&m, &t, &s));
     let word = s.word.clone().unwrap();
-    assert!(s.accepts(&word));
+    assert!(nfa_accepts(&m, &t, &word));
     let report = sim_hal::simulate(
         &rule_station::simulation::world_spec(&m, &s),
         &sim_hal::SimConfig::default(),
     )
     .unwrap();
-    let (verdict, _) = rule_station::simulation::judge(&report, &s);
-    assert_eq!(verdict, rule_station::simulation::Verdict::Satisfied, "{:?}", report.outcome);
+    assert_eq!(
+        judged(&m, &t, &s, &report).verdict,
+        rule_station::simulation::Verdict::Satisfied,
+        "{:?}",
+        report.outcome
+    );
     // With 32 robots the task's DFA is out of reach; the search built on
     // demand is not.
     let g = mission(Family::Untraceable, 32, 2, grid_for(300), 3);
@@ -367,7 +379,10 @@ fn a_wide_choice_is_synthesized_on_demand() {
     let s = synthesize(&m, &t, &Config::default()).unwrap();
     assert_eq!(s.status, Status::Ok, "{:?}", s.reason);
     assert!(s.search.unwrap().states < 1000, "{:?}", s.search);
-    assert!(s.accepts(s.word.as_ref().unwrap()));
+    assert!(rule_station::deployment::verdict::TaskTrack::accepts(
+        &t.ast,
+        s.word.as_ref().unwrap()
+    ));
 }
 
 #[test]

@@ -180,22 +180,20 @@ fn check_theorem_1(
     prop_assert!(!team.is_empty(), "deadlock for {}\n{}", spec.task, toml);
     for w in &team {
         prop_assert!(accepts.accepts(w), "team word {:?} rejected by {}\n{}", w, spec.task, toml);
-        prop_assert!(s.accepts(w));
     }
     let config = sim_hal::SimConfig { seed: spec.extra[0].into(), loss: 0.2, ..Default::default() };
     let report =
         sim_hal::simulate(&rule_station::simulation::world_spec(mission, s), &config).unwrap();
-    let (verdict, _) = rule_station::simulation::judge(&report, s);
+    let j = rule_tests::judged(mission, &spec.parse(mission), s, &report);
     prop_assert_eq!(
-        verdict,
+        j.verdict,
         rule_station::simulation::Verdict::Satisfied,
         "{:?}\n{}\n{}",
         report,
         spec.task,
         toml
     );
-    let observed: Vec<Symbol> =
-        report.word.iter().map(|&r| Symbol::new(usize::from(r)).unwrap()).collect();
+    let observed: Vec<Symbol> = j.symbols();
     prop_assert!(team.contains(&observed), "{:?} not among the team's words", observed);
     Ok(())
 }

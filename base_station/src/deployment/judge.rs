@@ -30,11 +30,10 @@ use shared_proto::deploy::{
 };
 use shared_proto::table::{Action, PeerSet};
 
+use super::Verdict;
+use super::verdict::{Finding, Referee, Ripe};
 use super::{Deployment, FlashOutcome, MonitorOptions};
-use crate::automata::Symbol;
-use crate::automata::derive::{TermId, Terms};
 use crate::mission::VertexKind;
-use crate::simulation::Verdict;
 use crate::synthesis::replan::Progress;
 use shared_proto::auth;
 use sim_hal::node::{Budget, Keys};
@@ -158,19 +157,14 @@ pub struct MonitorReport {
 }
 
 /// What a judge has seen of its run ([`Judge::seen`]).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct Seen<'a> {
-    /// Every event believed, in the order believed: robot, the car's time
-    /// of it (Unix µs), what.
-    pub events: &'a [(usize, u64, EventKind)],
     /// The lights as last published: intersection, east-west green.
     pub lights: Vec<(u16, bool)>,
-    /// Each robot: when its liveliness token was gone, from and to (Unix
-    /// µs, `u64::MAX` while it is still gone), in order.
-    pub down: Vec<Vec<(u64, u64)>>,
-    /// The team's word judged so far: when each request was served (the
-    /// first owner's start, for a shared one), and which.
-    pub word: Vec<(u64, u16)>,
+    /// What it believes of the run: every event believed, in the order
+    /// believed; each robot's down periods; the team's word and the task's
+    /// state along it.
+    pub referee: &'a Referee<'a>,
 }
 
 /// How many events past a gap the judge holds for one car.
@@ -185,17 +179,6 @@ const CAR_CHECKS: u32 = 1000;
 /// How many operator's replan requests it checks a window at most (the
 /// operator's tool says five).
 const REPLAN_CHECKS: u32 = 20;
-
-/// One service in the team's word.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
-struct Service {
-    at_us: u64,
-    robot: usize,
-    step: u16,
-    request: u16,
-    occurrence: Option<u16>,
-    seq: u32,
-}
 
 /// What the judge asked a car about, and waits for.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -248,22 +231,12 @@ struct Watch {
     named: u32,
     /// Since when events are missing, and when they were last asked for.
     gap: Option<(u64, u64)>,
-    /// The last step reached, and its vertex (kept across restarts: the
-    /// resume point of any number of crashes).
-    reached: Option<(u16, u16)>,
-    /// A service ended after `reached`.
-    ended: bool,
     started: bool,
-    done: bool,
-    /// Liveliness gone, not yet back.
-    lost: bool,
     /// Whether its process stopped the plan by itself (its fence).
     fence: Fence,
     /// It stopped its plan for a replan (its `Aborted` event, or a final
     /// status, came).
     halted: bool,
-    /// When the car was down (liveliness gone), in Unix microseconds.
-    down: Vec<(u64, u64)>,
     asking: Asking,
     /// The last progress line shown.
     shown: Option<String>,
@@ -326,17 +299,10 @@ pub struct Judge<'d> {
     /// The car processes last said to be on the network
     /// (`Control::Present`).
     last_present: Option<PeerSet>,
-    pending: Vec<Service>,
-    word: Vec<Service>,
     reflashed: Vec<String>,
-    /// Shared services found unsafe.
-    unsafe_seen: Vec<String>,
-    /// Every believed event: robot, time, what.
-    events: Vec<(usize, u64, EventKind)>,
-    /// The task's derivative by the word judged so far.
-    terms: Terms,
-    state: TermId,
-    judged: usize,
+    /// What it believes of the run, and its verdict: the word, the task's
+    /// state, each car's progress and down periods.
+    referee: Referee<'d>,
     /// Robots lost for good before this run (a replan's): they have no
     /// part in it.
     gone: Vec<bool>,
@@ -352,13 +318,11 @@ impl Hash for Judge<'_> {
         let lights: BTreeMap<u16, bool> = self.light_state.iter().map(|(&k, &v)| (k, v)).collect();
         (self.d.run.get(), self.stage, &self.cars, self.dropped, self.out.len(), self.t0_us)
             .hash(h);
-        (lights, self.seq, self.last_start_us, self.last_lights_us, &self.pending).hash(h);
-        (&self.word, &self.reflashed, &self.unsafe_seen, &self.events).hash(h);
+        (lights, self.seq, self.last_start_us, self.last_lights_us).hash(h);
+        (&self.referee, &self.reflashed).hash(h);
+        // Left out: the budgets and the drop lines' pace (they matter
+        // under floods, which the model checks send none of).
         (&self.gone, &self.losing, self.last_request, self.last_present).hash(h);
-        // The derivative follows from the word judged so far. Left out:
-        // the budgets and the drop lines' pace (they matter under floods,
-        // which the model checks send none of).
-        self.judged.hash(h);
     }
 }
 
@@ -378,7 +342,6 @@ impl<'d> Judge<'d> {
             .collect();
         let cycle_ms = u64::try_from(opts.light_cycle.as_millis()).unwrap_or(u64::MAX);
         let scale_milli = (opts.time_scale * 1000.0).round().clamp(1.0, 1_000_000.0) as u32;
-        let (terms, state) = crate::synthesis::task_automaton::terms_of(&d.task);
         let wait = u64::try_from(opts.wait.as_micros()).unwrap_or(u64::MAX);
         Judge {
             d,
@@ -399,14 +362,8 @@ impl<'d> Judge<'d> {
             last_start_us: None,
             last_lights_us: None,
             last_present: None,
-            pending: Vec::new(),
-            word: Vec::new(),
             reflashed: Vec::new(),
-            unsafe_seen: Vec::new(),
-            events: Vec::new(),
-            terms,
-            state,
-            judged: 0,
+            referee: Referee::new(d.rules()),
             gone: vec![false; n],
             losing: vec![false; n],
             why_losing: String::new(),
@@ -421,7 +378,7 @@ impl<'d> Judge<'d> {
         for (i, w) in self.cars.iter_mut().enumerate() {
             if gone.get(i).copied().unwrap_or(false) {
                 self.gone[i] = true;
-                w.done = true;
+                self.referee.excuse(i);
                 w.started = true;
             }
         }
@@ -447,10 +404,8 @@ impl<'d> Judge<'d> {
     /// ([`crate::deployment::view`]).
     pub fn seen(&self) -> Seen<'_> {
         Seen {
-            events: &self.events,
             lights: self.light_state.iter().map(|(&v, &ew)| (v, ew)).collect(),
-            down: self.cars.iter().map(|w| w.down.clone()).collect(),
-            word: self.word.iter().map(|s| (s.at_us, s.request)).collect(),
+            referee: &self.referee,
         }
     }
 
@@ -548,26 +503,23 @@ impl<'d> Judge<'d> {
     fn on_alive(&mut self, now_us: u64, i: usize, present: bool) {
         let Some(w) = self.cars.get_mut(i) else { return };
         w.alive = present;
-        if self.stage != Stage::Running || w.done {
+        if self.stage != Stage::Running || self.referee.done(i) {
             return;
         }
-        if !present && w.started && !w.lost {
-            w.lost = true;
-            w.down.push((now_us, u64::MAX));
-            let at = w.reached.map_or("its start".to_owned(), |(k, v)| {
+        let lost = self.referee.is_down(i);
+        if !present && w.started && !lost {
+            self.referee.went_down(i, now_us);
+            let at = self.referee.reached(i).map_or("its start".to_owned(), |(k, v)| {
                 format!("step {k} ({})", self.d.vertex_name(v))
             });
             self.log(
                 now_us,
                 format_args!("{} LOST (liveliness token gone) after {at}", self.name(i)),
             );
-        } else if present && w.lost {
+        } else if present && lost {
             // Back: the same process (it was frozen or cut off), or a new
             // one that needs its plan again. Down time ends now.
-            w.lost = false;
-            if let Some(last) = w.down.last_mut() {
-                last.1 = now_us;
-            }
+            self.referee.came_up(i, now_us);
             if w.asking == Asking::Nothing {
                 w.asking = Asking::Hello;
                 self.out.push_back(Output::Hello(i));
@@ -751,7 +703,11 @@ impl<'d> Judge<'d> {
         // been lost while its links came back; its status says it again,
         // tagged, every period).
         let w = &mut self.cars[i];
-        if st.phase == Phase::Fenced && w.boot == Some(st.boot) && w.started && !w.done {
+        if st.phase == Phase::Fenced
+            && w.boot == Some(st.boot)
+            && w.started
+            && !self.referee.done(i)
+        {
             self.on_stopped(now_us, i);
         } else if w.fence == Fence::Reflashed && st.phase != Phase::Fenced {
             w.fence = Fence::Clear;
@@ -759,7 +715,7 @@ impl<'d> Judge<'d> {
         let line = progress_line(d, i, &st);
         // A car that finished and then dropped its table (`--once`) has
         // nothing more to say about this run.
-        let after_done = self.cars[i].done && st.phase == Phase::Unflashed;
+        let after_done = self.referee.done(i) && st.phase == Phase::Unflashed;
         if !after_done && self.cars[i].shown.as_ref() != Some(&line) {
             self.log(now_us, &line);
             self.cars[i].shown = Some(line);
@@ -842,7 +798,7 @@ impl<'d> Judge<'d> {
         let w = &mut self.cars[i];
         if w.early.is_empty() && w.next_seq() >= w.named {
             w.gap = None;
-            if last || w.done {
+            if last || self.referee.done(i) {
                 // Its last word, with nothing missing before it.
                 self.say_heard(now_us, i);
             }
@@ -927,7 +883,7 @@ impl<'d> Judge<'d> {
     /// Takes car `i`'s next event, in its order.
     fn take_event(&mut self, now_us: u64, i: usize, ev: Event) {
         let stopping = matches!(self.stage, Stage::Stopping { .. });
-        let fits = self.d.event_fits(i, &ev.kind);
+        let fits = self.referee.take(i, ev.seq, ev.at_us, ev.kind);
         let w = &mut self.cars[i];
         w.last_seq = Some(ev.seq);
         if !fits {
@@ -947,7 +903,6 @@ impl<'d> Judge<'d> {
             }
             return;
         }
-        self.events.push((i, ev.at_us, ev.kind));
         match ev.kind {
             EventKind::Started { .. } => {
                 w.started = true;
@@ -957,22 +912,6 @@ impl<'d> Judge<'d> {
                     w.fence = Fence::Clear;
                 }
             }
-            EventKind::Reached { step, vertex } => {
-                w.reached = Some((step, vertex));
-                w.ended = false;
-            }
-            EventKind::ServiceStart { request, occurrence } => {
-                let step = w.reached.map_or(0, |r| r.0);
-                self.pending.push(Service {
-                    at_us: ev.at_us,
-                    robot: i,
-                    step,
-                    request,
-                    occurrence,
-                    seq: ev.seq,
-                });
-            }
-            EventKind::ServiceEnd { .. } => w.ended = true,
             EventKind::StepTimeout { step, vertex } => {
                 let v = self.d.vertex_name(vertex);
                 self.log(
@@ -980,7 +919,6 @@ impl<'d> Judge<'d> {
                     format_args!("{} step {step} to {v} overran its timeout", self.name(i)),
                 );
             }
-            EventKind::Done => w.done = true,
             EventKind::GaveUp { step } => {
                 let why = format!(
                     "{} gave the plan up at step {step} (its run timeout; event #{} of {})",
@@ -994,8 +932,13 @@ impl<'d> Judge<'d> {
             EventKind::Aborted if stopping => w.halted = true,
             // Before the station's abort, a car aborts only when it fences
             // itself: it is to be flashed again, from its progress.
-            EventKind::Aborted if !w.done => self.on_stopped(now_us, i),
-            EventKind::Aborted => {}
+            EventKind::Aborted if !self.referee.done(i) => self.on_stopped(now_us, i),
+            // What the referee took alone.
+            EventKind::Aborted
+            | EventKind::Reached { .. }
+            | EventKind::ServiceStart { .. }
+            | EventKind::ServiceEnd { .. }
+            | EventKind::Done => {}
         }
     }
 
@@ -1111,12 +1054,11 @@ impl<'d> Judge<'d> {
         let grace_us = u64::try_from(grace.as_micros()).unwrap_or(u64::MAX);
         let lost: Vec<usize> = (0..self.cars.len())
             .filter(|&i| {
-                let w = &self.cars[i];
-                w.lost
-                    && !w.done
-                    && w.down
-                        .last()
-                        .is_some_and(|&(from, _)| now_us.saturating_sub(from) >= grace_us)
+                !self.referee.done(i)
+                    && self
+                        .referee
+                        .down_since(i)
+                        .is_some_and(|from| now_us.saturating_sub(from) >= grace_us)
             })
             .collect();
         if lost.is_empty() {
@@ -1209,13 +1151,14 @@ impl<'d> Judge<'d> {
         let running: Vec<usize> = (0..self.cars.len())
             .filter(|&i| {
                 let w = &self.cars[i];
-                let stopped = self.gone[i] || w.done || w.halted || w.lost;
+                let stopped =
+                    self.gone[i] || self.referee.done(i) || w.halted || self.referee.is_down(i);
                 !stopped && (w.alive || !self.losing[i])
             })
             .collect();
         let down: Vec<usize> = (0..self.cars.len())
             .filter(|&i| {
-                !self.gone[i] && !self.losing[i] && !self.cars[i].done && self.cars[i].lost
+                !self.gone[i] && !self.losing[i] && !self.referee.done(i) && self.referee.is_down(i)
             })
             .collect();
         if running.is_empty() && down.is_empty() {
@@ -1245,11 +1188,13 @@ impl<'d> Judge<'d> {
     /// who is lost, for the replan.
     fn finish_replan(&mut self, now_us: u64) {
         let d = self.d;
-        let served = self.served_so_far();
-        let at = self
-            .cars
-            .iter()
-            .map(|w| w.reached.map(|(_, v)| crate::mission::Vertex::from_usize(usize::from(v))))
+        let served = self.referee.served_so_far();
+        let at = (0..self.cars.len())
+            .map(|i| {
+                self.referee
+                    .reached(i)
+                    .map(|(_, v)| crate::mission::Vertex::from_usize(usize::from(v)))
+            })
             .collect();
         // A car process that is not on the network (lost, or one that
         // ended after its plan) cannot take a new table.
@@ -1263,7 +1208,7 @@ impl<'d> Judge<'d> {
             reason: why.clone(),
             word: served.iter().map(|&s| d.mission.alphabet.name(s).to_owned()).collect(),
             accepted: false,
-            safety_violations: std::mem::take(&mut self.unsafe_seen),
+            safety_violations: self.referee.violation_texts(),
             reflashed: std::mem::take(&mut self.reflashed),
             lost: self.gone_names(),
             dropped: self.dropped,
@@ -1273,105 +1218,35 @@ impl<'d> Judge<'d> {
         self.out.push_back(Output::Replan(Box::new(Replanning { progress, why, report })));
     }
 
-    /// The services done so far, in the order they began: a car's service
-    /// is done when the car ended it or moved past its step, and a shared
-    /// one when every owner's part is done (one under way when the team
-    /// stopped, or with a car that was lost, is not).
-    fn served_so_far(&self) -> Vec<Symbol> {
-        let d = self.d;
-        let part_done = |robot: usize, step: usize| {
-            let w = &self.cars[robot];
-            w.reached
-                .is_some_and(|(k, _)| usize::from(k) > step || (usize::from(k) == step && w.ended))
-        };
-        let mut all: Vec<Service> = self.word.iter().chain(&self.pending).copied().collect();
-        all.sort();
-        let mut seen: Vec<(u16, u16)> = Vec::new();
-        let mut out = Vec::new();
-        for s in all {
-            let Some(sym) = Symbol::new(usize::from(s.request)) else { continue };
-            let done = match s.occurrence {
-                None => part_done(s.robot, usize::from(s.step)),
-                Some(occ) => {
-                    if seen.contains(&(s.request, occ)) {
-                        continue;
-                    }
-                    seen.push((s.request, occ));
-                    d.mission.distribution.owners(sym).iter().all(|&o| {
-                        d.meeting_step(o, s.request, occ).is_some_and(|k| part_done(o, k))
-                    })
-                }
-            };
-            if done {
-                out.push(sym);
-            }
-        }
-        out
-    }
-
     /// The word, as it grows; each shared service checked once ripe; the
     /// verdict when everyone is done; the run's time limit.
     fn judge_word(&mut self, now_us: u64) {
         let d = self.d;
         let hold = u64::try_from(self.opts.hold_back.as_micros()).unwrap_or(u64::MAX);
-        // A shared service waits, past the hold, until every owner's own
-        // events have caught up with it (its reports of that meeting travel
-        // on its own key and may come later than a peer's); never longer
-        // than the patience, after which what is missing is missing.
-        let patience = hold.saturating_mul(25);
-        let everyone_done = self.cars.iter().all(|w| w.done);
         // While a car's events are missing, one of them may be a service
         // earlier than any pending, or an owner's arrival: nothing ripens
         // until they come or the judge gives them up
-        // ([`Judge::chase_gaps`]).
-        let gaps = self.cars.iter().any(|w| w.gap.is_some());
-        self.pending.sort();
-        let ripe = self
-            .pending
-            .iter()
-            .take_while(|s| {
-                !gaps
-                    && (everyone_done
-                        || (s.at_us.saturating_add(hold) <= now_us && self.owners_caught_up(s))
-                        || s.at_us.saturating_add(patience) <= now_us)
-            })
-            .count();
-        for s in self.pending.drain(..ripe).collect::<Vec<_>>() {
-            let dup = s.occurrence.is_some()
-                && self.word.iter().any(|w| w.request == s.request && w.occurrence == s.occurrence);
-            if let Some(v) = self.unsafe_service(&s).into_iter().next() {
-                let why = format!("{v} (event #{} of {})", s.seq, self.name(s.robot));
-                self.unsafe_seen.push(why.clone());
+        // ([`Judge::chase_gaps`]). A shared service waits, past the hold,
+        // until every owner's own events have caught up with it (its
+        // reports of that meeting travel on its own key and may come later
+        // than a peer's); never longer than the patience, after which
+        // what is missing is missing.
+        if self.cars.iter().all(|w| w.gap.is_none()) {
+            let patience_us = hold.saturating_mul(25);
+            self.referee.settle(Ripe::After { now_us, hold_us: hold, patience_us });
+        }
+        match self.referee.finding() {
+            Some(f @ (Finding::Unsafe(_) | Finding::LeftTask(_))) => {
+                let why = f.text(&self.referee);
                 self.end_aborting(now_us, Verdict::Violated, why, true);
                 return;
             }
-            if !dup {
-                self.word.push(s);
+            Some(f @ (Finding::Accepted | Finding::Rejected)) => {
+                let why = f.text(&self.referee);
+                self.end(now_us, f.verdict(), why);
+                return;
             }
-        }
-        self.derive_word();
-        if self.terms.is_empty_language(self.state) {
-            let names: Vec<&str> = self.word.iter().map(|s| d.request_name(s.request)).collect();
-            let last = self.word.last().map_or(String::new(), |s| {
-                format!(
-                    " ({} serving {}, event #{})",
-                    d.name(s.robot),
-                    d.request_name(s.request),
-                    s.seq
-                )
-            });
-            let why = format!("the team's word {} left the task's language{last}", names.join(" "));
-            self.end_aborting(now_us, Verdict::Violated, why, true);
-            return;
-        }
-        if everyone_done && self.pending.is_empty() {
-            let (verdict, why) = if self.terms.nullable(self.state) {
-                (Verdict::Satisfied, "every car finished and the task accepts the word")
-            } else {
-                (Verdict::Violated, "every car finished but the task rejects the word")
-            };
-            self.end(now_us, verdict, why.to_owned());
-            return;
+            None => {}
         }
         let limit = u64::try_from(self.opts.timeout.as_micros()).unwrap_or(u64::MAX);
         if now_us.saturating_sub(self.t0_us) >= limit {
@@ -1379,9 +1254,9 @@ impl<'d> Judge<'d> {
                 .cars
                 .iter()
                 .enumerate()
-                .filter(|(_, w)| !w.done)
+                .filter(|&(i, _)| !self.referee.done(i))
                 .map(|(i, w)| match w.status {
-                    _ if w.lost => format!("{} is down", d.name(i)),
+                    _ if self.referee.is_down(i) => format!("{} is down", d.name(i)),
                     Some(st) => progress_line(d, i, &st),
                     None => format!("{} has sent no status", d.name(i)),
                 })
@@ -1425,24 +1300,12 @@ impl<'d> Judge<'d> {
             .collect()
     }
 
-    /// The task's derivative by the whole word, from where it was judged.
-    fn derive_word(&mut self) {
-        for k in self.judged..self.word.len() {
-            if let Some(a) = Symbol::new(usize::from(self.word[k].request)) {
-                self.state = self.terms.derive(self.state, a);
-            }
-        }
-        self.judged = self.word.len();
-    }
-
     fn end(&mut self, now_us: u64, verdict: Verdict, reason: String) {
-        let d = self.d;
-        self.derive_word();
         let report = MonitorReport {
             verdict,
-            accepted: self.terms.nullable(self.state),
-            word: self.word.iter().map(|s| d.request_name(s.request).to_owned()).collect(),
-            safety_violations: std::mem::take(&mut self.unsafe_seen),
+            accepted: self.referee.accepted(),
+            word: self.referee.word_names(),
+            safety_violations: self.referee.violation_texts(),
             reason,
             reflashed: std::mem::take(&mut self.reflashed),
             lost: self.gone_names(),
@@ -1458,7 +1321,6 @@ impl<'d> Judge<'d> {
     /// word.
     fn resume_point(&mut self, i: usize) -> Result<Resume, String> {
         let d = self.d;
-        let w = &self.cars[i];
         let start = d.mission.robots[i].start.to_u16();
         // With the run's time scale and lights, as in its start.
         let (time_scale_milli, light_cycle_ms, lights_since_us) =
@@ -1471,28 +1333,25 @@ impl<'d> Judge<'d> {
             light_cycle_ms,
             lights_since_us,
         };
-        let Some((k, v)) = w.reached else { return Ok(at(0, start, false)) };
+        let Some((k, v)) = self.referee.reached(i) else { return Ok(at(0, start, false)) };
         let next = at(k.saturating_add(1), v, false);
         let again = at(k, v, true);
         match d.steps[i].get(usize::from(k)).map(|s| s.action) {
             None | Some(Action::None) => Ok(next),
-            Some(Action::Serve { .. } | Action::WaitAndLeave { .. }) if w.ended => Ok(next),
+            Some(Action::Serve { .. } | Action::WaitAndLeave { .. }) if self.referee.ended(i) => {
+                Ok(next)
+            }
             Some(Action::Serve { .. }) => {
                 // The interrupted service is done again from the start.
-                self.pending.retain(|s| !(s.robot == i && s.step == k));
-                self.word.retain(|s| !(s.robot == i && s.step == k));
-                // The word is judged again from its start.
-                let (terms, state) = crate::synthesis::task_automaton::terms_of(&d.task);
-                (self.terms, self.state, self.judged) = (terms, state, 0);
+                self.referee.redo_service(i, k);
                 Ok(again)
             }
             Some(Action::WaitAndLeave { request, occurrence, .. }) => {
                 let begun: Vec<&str> = self
-                    .pending
-                    .iter()
-                    .chain(self.word.iter())
-                    .filter(|s| s.request == request && s.occurrence == Some(occurrence))
-                    .map(|s| d.name(s.robot))
+                    .referee
+                    .begun(request, occurrence)
+                    .into_iter()
+                    .map(|r| d.name(r))
                     .collect();
                 if begun.is_empty() {
                     Ok(again)
@@ -1507,74 +1366,6 @@ impl<'d> Judge<'d> {
                 }
             }
         }
-    }
-
-    /// Whether every other owner of shared service `s` has said what it
-    /// did up to `s`: its own start of that occurrence, or any event
-    /// stamped later (a car's events arrive in order), or it is done or
-    /// lost. A private service has nobody to wait for.
-    fn owners_caught_up(&self, s: &Service) -> bool {
-        let Some(occ) = s.occurrence else { return true };
-        let Some(sym) = Symbol::new(usize::from(s.request)) else { return true };
-        self.d.mission.distribution.owners(sym).iter().all(|&o| {
-            o == s.robot
-                || self.cars[o].done
-                || self.cars[o].lost
-                || self.events.iter().any(|&(r, at, e)| {
-                    r == o
-                        && (at > s.at_us
-                            || matches!(e, EventKind::ServiceStart { request, occurrence }
-                                if request == s.request && occurrence == Some(occ)))
-                })
-        })
-    }
-
-    /// Why one shared service was unsafe: an owner had not reached its
-    /// meeting step for that occurrence when it began, or was down. Empty
-    /// when safe (and for a private service).
-    fn unsafe_service(&self, s: &Service) -> Vec<String> {
-        let d = self.d;
-        let Some(occ) = s.occurrence else { return Vec::new() };
-        let Some(sym) = Symbol::new(usize::from(s.request)) else { return Vec::new() };
-        let mut out = Vec::new();
-        for &o in d.mission.distribution.owners(sym) {
-            let Some(k) = d.meeting_step(o, s.request, occ) else { continue };
-            let there = self.events.iter().any(|&(r, at, e)| {
-                r == o
-                    && at <= s.at_us
-                    && matches!(e, EventKind::Reached { step, .. } if usize::from(step) == k)
-            });
-            let what = format!(
-                "{} serviced {} (occurrence {})",
-                d.name(s.robot),
-                d.request_name(s.request),
-                occ + 1
-            );
-            if !there {
-                out.push(format!("{what} before {} was there", d.name(o)));
-            }
-            // Down as the station saw it (its token gone), unless it began
-            // its part of this service in that time: then it was only cut
-            // off from the station (a crashed or frozen process says
-            // nothing while it is down).
-            let serving_then = |from: u64, to: u64| {
-                self.events.iter().any(|&(r, at, e)| {
-                    r == o
-                        && from <= at
-                        && at < to
-                        && matches!(e, EventKind::ServiceStart { request, occurrence }
-                            if request == s.request && occurrence == Some(occ))
-                })
-            };
-            if self.cars[o]
-                .down
-                .iter()
-                .any(|&(from, to)| from <= s.at_us && s.at_us < to && !serving_then(from, to))
-            {
-                out.push(format!("{what} while {} was down", d.name(o)));
-            }
-        }
-        out
     }
 }
 
@@ -1611,7 +1402,6 @@ mod tests {
     //! owner is there), signed as the cars sign them, fed at the times they
     //! happen; faults inserted where a scenario puts them.
 
-    use std::collections::HashMap;
     use std::path::Path;
     use std::time::Duration;
 
@@ -1705,49 +1495,7 @@ mod tests {
     /// serves in 0.5 s, and a meeting's service starts when its last owner
     /// arrives. Sorted by time.
     fn schedule(d: &Deployment, start: u64) -> Vec<(usize, u64, EventKind)> {
-        let n = d.steps.len();
-        let mut t = vec![start; n];
-        let mut k = vec![0usize; n];
-        let mut waiting = vec![false; n];
-        let mut arrived: HashMap<(u16, u16), Vec<(usize, u64)>> = HashMap::new();
-        let mut out: Vec<(usize, u64, EventKind)> =
-            (0..n).map(|i| (i, start, EventKind::Started { step: 0 })).collect();
-        while let Some(i) =
-            (0..n).filter(|&i| k[i] < d.steps[i].len() && !waiting[i]).min_by_key(|&i| t[i])
-        {
-            let st = d.steps[i][k[i]];
-            t[i] += 1_000_000;
-            out.push((i, t[i], EventKind::Reached { step: k[i] as u16, vertex: st.vertex }));
-            match st.action {
-                Action::None => k[i] += 1,
-                Action::Serve { request } => {
-                    out.push((i, t[i], EventKind::ServiceStart { request, occurrence: None }));
-                    t[i] += 500_000;
-                    out.push((i, t[i], EventKind::ServiceEnd { request }));
-                    k[i] += 1;
-                }
-                Action::WaitAndLeave { request, occurrence, peers } => {
-                    let here = arrived.entry((request, occurrence)).or_default();
-                    here.push((i, t[i]));
-                    waiting[i] = true;
-                    if here.len() == (0..n).filter(|&r| peers.contains(r)).count() + 1 {
-                        let at = here.iter().map(|h| h.1).max().unwrap_or(0);
-                        for &(r, _) in here.iter() {
-                            let occurrence = Some(occurrence);
-                            out.push((r, at, EventKind::ServiceStart { request, occurrence }));
-                            out.push((r, at + 500_000, EventKind::ServiceEnd { request }));
-                            t[r] = at + 500_000;
-                            k[r] += 1;
-                            waiting[r] = false;
-                        }
-                    }
-                }
-            }
-        }
-        assert!(!waiting.contains(&true), "the plans deadlock in the schedule");
-        out.extend((0..n).map(|i| (i, t[i], EventKind::Done)));
-        out.sort_by_key(|e| e.1);
-        out
+        crate::deployment::verdict::tests::schedule(&d.steps, start)
     }
 
     /// A judge with every car armed and the run started at `T0`.
@@ -2102,7 +1850,7 @@ mod tests {
             })
             .expect("a meeting");
         let at = |i: usize, phase: Phase, waiting: u64, cut: u64| {
-            let step = d.meeting_step(i, request, occurrence).expect("both own it") as u16;
+            let step = d.rules().meeting_step(i, request, occurrence).expect("both own it") as u16;
             let st = CarStatus {
                 robot: i as u8,
                 run: d.run.get(),

@@ -18,9 +18,8 @@ use std::collections::HashMap;
 use serde_json::{Value, json};
 use shared_proto::deploy::{EventKind, Resume};
 
+use super::verdict::TaskTrack;
 use super::{Deployment, MonitorReport, Seen};
-use crate::automata::Symbol;
-use crate::automata::derive::{TermId, Terms};
 
 /// What the page was last told.
 #[derive(Debug)]
@@ -33,8 +32,8 @@ pub struct LiveView {
     /// Each car: how many of its down periods' starts and ends were told.
     down: Vec<(usize, usize)>,
     word: usize,
-    terms: Terms,
-    state: TermId,
+    /// The task at the start of the run (the page's first state).
+    start: (String, bool),
     /// Each car's last vertex.
     at: Vec<u16>,
 }
@@ -43,24 +42,21 @@ impl LiveView {
     /// A view of deployment `d`'s run from `t0_us` (Unix µs), nothing told
     /// yet.
     pub fn new(d: &Deployment, t0_us: u64) -> LiveView {
-        let (terms, state) = crate::synthesis::task_automaton::terms_of(&d.task);
         LiveView {
             t0_us,
             events: 0,
             lights: HashMap::new(),
             down: vec![(0, 0); d.mission.robots.len()],
             word: 0,
-            terms,
-            state,
+            start: TaskTrack::new(&d.task).state_after(0, &d.mission.alphabet),
             at: d.mission.robots.iter().map(|r| r.start.to_u16()).collect(),
         }
     }
 
-    /// The next run of a replan, deployment `d` (its residual task, its
-    /// judge's events from the first): the view goes on from where it is.
-    pub fn next_run(&mut self, d: &Deployment) {
-        let (terms, state) = crate::synthesis::task_automaton::terms_of(&d.task);
-        (self.terms, self.state, self.events, self.word) = (terms, state, 0, 0);
+    /// The next run of a replan (its residual task, its judge's events
+    /// from the first): the view goes on from where it is.
+    pub fn next_run(&mut self) {
+        (self.events, self.word) = (0, 0);
     }
 
     /// The page: the mission's city and team, no run yet, in live mode
@@ -71,20 +67,17 @@ impl LiveView {
             car.table = table.clone();
         }
         let notes = crate::simulation::notes(&d.mission);
-        let initial = self.state_name(d, self.state);
-        let states = [(initial, self.terms.nullable(self.state))];
+        let states = [self.start.clone()];
         let j = sim_hal::replay::Judgement {
             title,
             verdict: "",
             accepted: false,
+            word: &[],
             states: &states,
+            violations: &[],
             notes: &notes,
         };
         sim_hal::replay::live_page(&spec, &spec.edges, &j)
-    }
-
-    fn state_name(&self, d: &Deployment, q: TermId) -> String {
-        crate::synthesis::task_automaton::residual_text(&self.terms, q, &d.mission.alphabet)
     }
 
     fn secs(&self, at_us: u64) -> f64 {
@@ -96,7 +89,8 @@ impl LiveView {
     pub fn update(&mut self, d: &Deployment, seen: &Seen<'_>, now_us: u64) -> Vec<Value> {
         let car = |i: usize| d.name(i).to_owned();
         let mut out = Vec::new();
-        for &(i, at_us, kind) in seen.events.iter().skip(self.events) {
+        let referee = seen.referee;
+        for &(i, at_us, kind) in referee.events().iter().skip(self.events) {
             let t = self.secs(at_us);
             let name = car(i);
             let e = match kind {
@@ -132,7 +126,7 @@ impl LiveView {
             };
             out.push(e);
         }
-        self.events = seen.events.len();
+        self.events = referee.events().len();
         let now = self.secs(now_us);
         for &(v, ew) in &seen.lights {
             if self.lights.insert(v, ew) != Some(ew) {
@@ -141,7 +135,7 @@ impl LiveView {
             }
         }
         let t0 = self.t0_us;
-        for (i, periods) in seen.down.iter().enumerate() {
+        for (i, periods) in referee.down().iter().enumerate() {
             let vertex = d.vertex_name(self.at.get(i).copied().unwrap_or(0));
             let Some((downs, ups)) = self.down.get_mut(i) else { continue };
             // Every period's start and end once, the end once it came.
@@ -158,16 +152,15 @@ impl LiveView {
                 }
             }
         }
-        for &(at_us, request) in seen.word.iter().skip(self.word) {
-            if let Some(a) = Symbol::new(usize::from(request)) {
-                self.state = self.terms.derive(self.state, a);
-            }
-            out.push(json!({"kind": "word", "t": self.secs(at_us),
-                            "request": d.request_name(request),
-                            "state": self.state_name(d, self.state),
-                            "accepting": self.terms.nullable(self.state)}));
+        // The letters whose task state the judge followed, each with it.
+        let judged = referee.judged();
+        for (k, l) in referee.word().iter().enumerate().take(judged).skip(self.word) {
+            let (state, accepting) = referee.state_after(k + 1);
+            out.push(json!({"kind": "word", "t": self.secs(l.at_us),
+                            "request": d.request_name(l.request),
+                            "state": state, "accepting": accepting}));
         }
-        self.word = seen.word.len();
+        self.word = self.word.max(judged);
         out.push(json!({"kind": "clock", "t": now}));
         out
     }

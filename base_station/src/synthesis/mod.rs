@@ -373,53 +373,6 @@ impl Synthesis {
             allocation: allocation::Mode::None,
         }
     }
-
-    /// `true` when the task accepts `word`: by derivatives of the task
-    /// when it has no DFA ([`Synthesis::lazy_task`]), else by its DFA.
-    pub fn accepts(&self, word: &[Symbol]) -> bool {
-        if let Some(ast) = &self.lazy_task {
-            return task_automaton::accepts(ast, word);
-        }
-        self.automata.global.as_ref().is_some_and(|g| g.accepts(word))
-    }
-
-    /// The task's state after each prefix of `word`, the empty one first,
-    /// and whether it accepts there: the minimal DFA's state (`q3`), or for
-    /// a task run by derivatives the residual task, what is left of it
-    /// (`L5 & H1`; `ε` once it is done, `∅` once it cannot be). A state
-    /// after a word the task rejects for good is `∅`.
-    pub fn task_states(
-        &self,
-        word: &[Symbol],
-        alphabet: &crate::automata::Alphabet,
-    ) -> Vec<(String, bool)> {
-        if let Some(ast) = &self.lazy_task {
-            let (mut terms, mut q) = task_automaton::terms_of(ast);
-            let mut out = Vec::with_capacity(word.len() + 1);
-            for k in 0..=word.len() {
-                if k > 0 {
-                    q = terms.derive(q, word[k - 1]);
-                }
-                out.push((task_automaton::residual_text(&terms, q, alphabet), terms.nullable(q)));
-            }
-            return out;
-        }
-        let Some(g) = self.automata.global.as_ref() else {
-            return vec![("?".to_owned(), false); word.len() + 1];
-        };
-        let mut q = Some(g.start());
-        (0..=word.len())
-            .map(|k| {
-                if k > 0 {
-                    q = q.and_then(|s| g.run_from(s, &word[k - 1..k]));
-                }
-                match q.filter(|s| !s.is_dead()) {
-                    Some(s) => (format!("q{}", s.index()), g.is_accepting(s)),
-                    None => ("∅".to_owned(), false),
-                }
-            })
-            .collect()
-    }
 }
 
 /// A synthesis that could not run to an answer.

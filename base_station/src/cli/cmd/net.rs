@@ -367,7 +367,7 @@ mod imp {
                     out(&format!("cannot finish the task: {why}; parking the others"));
                     flash_without(&park, s, net, &progress.lost)?;
                     if let Some(w) = web.as_mut() {
-                        w.next_run(&park);
+                        w.next_run();
                     }
                     let parked =
                         match monitor(&park, s, &opts, &progress.lost, &mut out, web.as_mut())
@@ -399,7 +399,7 @@ mod imp {
             };
             flash_without(&next, s, net, &progress.lost)?;
             if let Some(w) = web.as_mut() {
-                w.next_run(&next);
+                w.next_run();
             }
             owned = Some(next);
         };
@@ -411,7 +411,7 @@ mod imp {
             // judged against what was left of the task.
             let last = before.last().map_or(Verdict::Aborted, |r| r.verdict);
             report.verdict = last;
-            report.accepted = crate::synthesis::task_automaton::accepts(
+            report.accepted = crate::deployment::verdict::TaskTrack::accepts(
                 &d.task,
                 &report
                     .word

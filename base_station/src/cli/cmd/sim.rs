@@ -52,7 +52,7 @@ pub fn compile_plans(
 /// # Errors
 /// Bad input (exit 2) or a failure to compile or simulate (exit 1).
 pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
-    let (mission, _task, s, mission_path) =
+    let (mission, task, s, mission_path) =
         match compile_plans(&args.task, args.mission.as_deref(), "simulate") {
             Ok(x) => x,
             Err(e) => {
@@ -89,7 +89,8 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
     };
     let report =
         simulate_hil(&spec, &config, hil.as_ref()).map_err(|e| CliError::Failed(e.to_string()))?;
-    let (verdict, accepted) = judge(&report, &s);
+    let judgement = judge(&mission, &task.ast, &s, &report);
+    let (verdict, accepted) = (judgement.verdict, judgement.accepted);
     let title = format!(
         "{}: {}, {} cars, {}, makespan {:.1} s",
         mission.name,
@@ -105,14 +106,14 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
         )?;
     }
     if let Some(path) = &args.html {
-        let page = crate::simulation::replay_page(&mission, &s, &spec, &report, &title);
+        let page = crate::simulation::replay_page(&mission, &spec, &report, &judgement, &title);
         crate::cli::write_file(path, &page)?;
     }
     let name = |v: u16| {
         mission.city.vertices().nth(usize::from(v)).map_or("?", |v| mission.city.name(v)).to_owned()
     };
     let req = |r: u16| mission.alphabet.names().get(usize::from(r)).cloned().unwrap_or_default();
-    let word: Vec<String> = report.word.iter().map(|&r| req(r)).collect();
+    let word: Vec<String> = judgement.word.iter().map(|&(_, r)| req(r)).collect();
     if args.json {
         let cars: Vec<_> = report
             .cars
@@ -147,7 +148,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
                 "out_of_range": report.messages.out_of_range,
                 "refused": report.bad_frames,
             },
-            "safety_violations": report.safety_violations.iter().map(ToString::to_string).collect::<Vec<_>>(),
+            "safety_violations": judgement.violations.iter().map(|v| v.what.clone()).collect::<Vec<_>>(),
             "qemu": report.qemu.map(|q| json!({
                 "car": mission.robots[q.car].name,
                 "stack_peak_bytes": q.stack_peak,
@@ -160,7 +161,7 @@ pub fn run(args: &SimArgs) -> Result<ExitCode, CliError> {
         });
         println!("{j}");
     } else {
-        print!("{}", summary(&args.task, &mission, &report, verdict, accepted, &word, &name, &req));
+        print!("{}", summary(&args.task, &mission, &report, &judgement, &word, &name, &req));
     }
     Ok(if verdict == Verdict::Satisfied { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }
@@ -198,8 +199,7 @@ fn summary(
     task: &Path,
     mission: &Mission,
     report: &sim_hal::SimReport,
-    verdict: Verdict,
-    accepted: bool,
+    judgement: &crate::simulation::Judgement,
     word: &[String],
     name: &dyn Fn(u16) -> String,
     req: &dyn Fn(u16) -> String,
@@ -215,11 +215,8 @@ fn summary(
     let _ = writeln!(
         t,
         "verdict: {} (word {} by the task)",
-        serde_json::to_value(verdict)
-            .ok()
-            .and_then(|v| v.as_str().map(str::to_owned))
-            .unwrap_or_default(),
-        if accepted { "accepted" } else { "rejected" }
+        judgement.verdict,
+        if judgement.accepted { "accepted" } else { "rejected" }
     );
     let _ = writeln!(t, "team word: {}", word.join(" "));
     let _ = writeln!(t, "makespan: {:.1} s simulated", report.makespan);
@@ -245,8 +242,8 @@ fn summary(
             );
         }
     }
-    for v in &report.safety_violations {
-        let _ = writeln!(t, "SAFETY VIOLATION: {v}");
+    for v in &judgement.violations {
+        let _ = writeln!(t, "SAFETY VIOLATION: {}", v.what);
     }
     for c in &report.cars {
         let _ = writeln!(
