@@ -154,6 +154,7 @@ pub fn flash_one(
     d: &Deployment,
     session: &zenoh::Session,
     robot: usize,
+    run: u64,
     resume: Option<Resume>,
     timeout: Duration,
 ) -> Result<FlashOutcome, NetError> {
@@ -162,7 +163,7 @@ pub fn flash_one(
         Ok(boot) => boot,
         Err(outcome) => return Ok(outcome),
     };
-    let payload = d.flash_request(robot, &boot, resume);
+    let payload = d.flash_request(robot, run, &boot, resume);
     let Some(replies) = ask(d, session, robot, payload.clone(), timeout, t0)? else {
         return Ok(FlashOutcome::Timeout);
     };
@@ -177,21 +178,22 @@ pub fn flash_one(
 /// # Errors
 /// A zenoh failure.
 pub fn flash_team(
-    d: &Deployment,
+    d: &mut Deployment,
     session: &zenoh::Session,
     wait: Duration,
     timeout: Duration,
     gone: &[bool],
 ) -> Result<Vec<FlashOutcome>, NetError> {
     let r = sim_hal::net::random_key()?;
-    d.run.set(u64::from_le_bytes([r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]]).max(1));
+    d.run = u64::from_le_bytes([r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]]).max(1);
+    let d = &*d;
     let missing = await_cars(d, session, wait, gone)?;
     let mut out = Vec::new();
     for i in 0..d.mission.robots.len() {
         if gone.get(i).copied().unwrap_or(false) || missing.contains(&i) {
             out.push(FlashOutcome::Missing);
         } else {
-            out.push(flash_one(d, session, i, None, timeout)?);
+            out.push(flash_one(d, session, i, d.run, None, timeout)?);
         }
     }
     Ok(out)
@@ -280,7 +282,7 @@ pub fn monitor(
                 if relayed_at.get(&turn).is_some_and(|t| t.elapsed() < RELAY_EVERY) {
                     continue;
                 }
-                if !*signed.get_or_insert_with(|| d.sync_is_signed(&bytes)) {
+                if !*signed.get_or_insert_with(|| d.sync_is_signed(&bytes, judge.run())) {
                     break;
                 }
                 relayed_at.insert(turn, Instant::now());
@@ -339,7 +341,9 @@ pub fn monitor(
                     if let Some(w) = web.as_deref() {
                         w.reflash(d, robot, &resume, now_us());
                     }
-                    let outcome = flash_one(d, session, robot, Some(resume), opts.flash_timeout)?;
+                    let run = judge.run();
+                    let outcome =
+                        flash_one(d, session, robot, run, Some(resume), opts.flash_timeout)?;
                     judge.handle(now_us(), Input::Flashed { robot, outcome });
                 }
                 Output::NotReady(why) => return Err(NetError(why)),

@@ -4,7 +4,6 @@
 //! judge of a run (`judge`, sans-IO). `crate::deploy` (feature `zenoh`)
 //! carries all of it over zenoh; tests and model checks drive it directly.
 
-use std::cell::Cell;
 use std::path::Path;
 use std::time::Duration;
 
@@ -56,9 +55,10 @@ pub struct Deployment {
     /// Each robot's public identity key, in robot order: a car's frames
     /// are believed under its own key only.
     pub identities: Vec<CarPublic>,
-    /// The run: fresh for each flash of the team (`flash_team` draws it); a
-    /// separate `monitor` learns it from the cars' authenticated status.
-    pub run: Cell<u64>,
+    /// The run: fresh for each flash of the team (`flash_team` draws it),
+    /// 0 until then; the judge of a separate `monitor` learns it from the
+    /// cars' authenticated status ([`Judge::run`](judge::Judge::run)).
+    pub run: u64,
 }
 
 impl Deployment {
@@ -128,7 +128,7 @@ impl Deployment {
             station: creds.station,
             enrolled: creds.enrolled,
             identities,
-            run: Cell::new(0),
+            run: 0,
         })
     }
 
@@ -177,13 +177,13 @@ impl Deployment {
 
     /// A wait-and-leave frame of this run, if the owner it names as its
     /// sender signed it (the station passes on such frames only).
-    pub fn sync_is_signed(&self, bytes: &[u8]) -> bool {
+    pub fn sync_is_signed(&self, bytes: &[u8], run: u64) -> bool {
         let Some(sender) = self.sync_sender(bytes) else {
             return false;
         };
-        self.identities.get(sender).is_some_and(|key| {
-            auth::open_car_signed(bytes, key, Context::Sync { run: self.run.get() }).is_ok()
-        })
+        self.identities
+            .get(sender)
+            .is_some_and(|key| auth::open_car_signed(bytes, key, Context::Sync { run }).is_ok())
     }
 
     /// What a run of this deployment is judged by: its mission, its task
@@ -381,14 +381,20 @@ impl Deployment {
         }
     }
 
-    /// The signed flash of robot `robot`'s table (with a resume point for
-    /// a car that restarted mid-run) for the car process of boot key
-    /// `boot`, with the team's identity keys.
-    pub fn flash_request(&self, robot: usize, boot: &[u8; 32], resume: Option<Resume>) -> Vec<u8> {
+    /// The signed flash of robot `robot`'s table in run `run` (with a
+    /// resume point for a car that restarted mid-run) for the car process
+    /// of boot key `boot`, with the team's identity keys.
+    pub fn flash_request(
+        &self,
+        robot: usize,
+        run: u64,
+        boot: &[u8; 32],
+        resume: Option<Resume>,
+    ) -> Vec<u8> {
         let identities: Vec<u8> = self.identities.iter().flat_map(|k| k.to_bytes()).collect();
         self.signed(Body::Flash {
             robot: robot as u8,
-            run: self.run.get(),
+            run,
             boot: *boot,
             resume,
             table: &self.tables[robot],

@@ -230,15 +230,11 @@ pub fn owners(mission: &Mission, sym: crate::automata::Symbol) -> String {
 
 #[cfg(test)]
 mod tests {
-    use std::path::Path;
-
     use shared_proto::deploy::EventKind;
     use shared_proto::table::Action;
     use sim_hal::{Outcome, SimConfig, simulate};
 
     use super::{Verdict, judge, world_spec};
-    use crate::mission::Mission;
-    use crate::task::Task;
 
     /// The paper's case run in the simulator is judged from its event log
     /// by the verdict machine; the same log with C1's part of the first
@@ -247,12 +243,7 @@ mod tests {
     /// deadlock's verdict, once hid it).
     #[test]
     fn a_simulated_run_is_judged_by_its_events() {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/rule_city");
-        let mission = Mission::load(&dir.join("mission.toml")).expect("mission");
-        let path = dir.join("task.re");
-        let task = Task::for_mission(&path, Task::read(&path).expect("task"), &mission)
-            .expect("task parses");
-        let s = crate::synthesis::synthesize(&mission, &task, &Default::default()).expect("plans");
+        let (mission, task, s) = crate::deployment::verdict::tests::paper_case();
         let mut report = simulate(&world_spec(&mission, &s), &SimConfig::default()).expect("a run");
         let j = judge(&mission, &task.ast, &s, &report);
         assert_eq!(j.verdict, Verdict::Satisfied, "{}", j.reason);

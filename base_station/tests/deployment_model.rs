@@ -83,8 +83,8 @@ fn deployment(task: &str, station: [u8; 32]) -> Deployment {
     let s = rule_station::synthesis::synthesize(&mission, &task, &Default::default()).unwrap();
     let tables = s.robots.iter().map(|p| p.table.clone()).collect();
     let creds = common::credentials(&mission, station);
-    let d = Deployment::new(mission, &task, tables, &dir, creds).unwrap();
-    d.run.set(RUN);
+    let mut d = Deployment::new(mission, &task, tables, &dir, creds).unwrap();
+    d.run = RUN;
     d
 }
 
@@ -411,7 +411,7 @@ impl<'m> DeployModel<'m> {
         if w.procs.iter().any(|p| p.impostor && p.robot == r && secret(r, p.nth) == boot) {
             w.fooled = Some(r);
         }
-        let req = self.d.flash_request(r, &boot, resume);
+        let req = self.d.flash_request(r, self.d.run, &boot, resume);
         if self.s.faults.attack > 0 {
             w.heard.push(req.clone());
         }
@@ -703,7 +703,10 @@ impl<'m> DeployModel<'m> {
                     None,
                 );
                 let boot = self.rogue.hello_answer(w.procs[p].robot, &[answer]).ok()?;
-                Some((true, self.rogue.flash_request(w.procs[p].robot, &boot, None)))
+                Some((
+                    true,
+                    self.rogue.flash_request(w.procs[p].robot, self.rogue.run, &boot, None),
+                ))
             }
             1 => {
                 let start = Control::Start {

@@ -38,8 +38,8 @@ fn deployment_of(example: &str, task: &str) -> Deployment {
     let s = rule_station::synthesis::synthesize(&mission, &task, &Default::default()).unwrap();
     let tables = s.robots.iter().map(|p| p.table.clone()).collect();
     let creds = common::credentials(&mission, [3; 32]);
-    let d = Deployment::new(mission, &task, tables, &dir, creds).unwrap();
-    d.run.set(0x0b5e_55ed);
+    let mut d = Deployment::new(mission, &task, tables, &dir, creds).unwrap();
+    d.run = 0x0b5e_55ed;
     d
 }
 
@@ -180,7 +180,7 @@ impl<'c> World<'c> {
             Ok(b) => b,
             Err(o) => return o,
         };
-        let flash = self.d.flash_request(i, &boot, resume);
+        let flash = self.d.flash_request(i, self.d.run, &boot, resume);
         let reply = car.node.on_query(now, &flash, false, None);
         self.d.flash_answer(i, &boot, &flash, &[reply], Duration::ZERO)
     }
@@ -350,8 +350,9 @@ impl<'c> World<'c> {
                 deployment
             }
         };
+        let mut d = d;
+        d.run = self.first.run + self.stopped.len() as u64;
         let d: &'static Deployment = Box::leak(Box::new(d));
-        d.run.set(self.first.run.get() + self.stopped.len() as u64);
         self.d = d;
         for i in 0..self.cars.len() {
             if !self.progress.lost[i] {
@@ -535,7 +536,7 @@ fn a_wait_and_leave_frame_is_believed_under_its_sender_s_own_key_only() {
         ready: shared_proto::table::PeerSet(0),
     };
     let bytes = |m: SyncMessage| m.encode(&mut [0u8; SyncMessage::MAX_LEN]).unwrap().to_vec();
-    let run = d.run.get();
+    let run = d.run;
     let (c1, c2) = (common::identity(&d.mission, 0), common::identity(&d.mission, 1));
     let sync = |run| Context::Sync { run };
     let forged = [
@@ -614,9 +615,9 @@ fn a_car_node_refuses_what_it_must_one_query_at_a_time() {
         Err(rule_station::deployment::FlashOutcome::Duplicate(2))
     ));
     assert!(matches!(d.hello_answer(0, &[]), Err(rule_station::deployment::FlashOutcome::Timeout)));
-    let foreign = d.flash_request(0, &[7; 32], None);
+    let foreign = d.flash_request(0, d.run, &[7; 32], None);
     assert_eq!(refusal(&node.on_query(T0, &foreign, false, None)), Refusal::NotThisProcess);
-    let good = d.flash_request(0, &boot, None);
+    let good = d.flash_request(0, d.run, &boot, None);
     assert_eq!(refusal(&node.on_query(T0, &good, true, None)), Refusal::DuplicateName);
     assert_eq!(
         refusal(&node.on_query(T0, &good, false, Some((9, 3)))),
@@ -626,7 +627,7 @@ fn a_car_node_refuses_what_it_must_one_query_at_a_time() {
     unsigned[10] ^= 1;
     assert_eq!(refusal(&node.on_query(T0, &unsigned, false, None)), Refusal::Unauthenticated);
     assert_eq!(node.dropped(), 1);
-    let wrong = d.flash_request(1, &boot, None);
+    let wrong = d.flash_request(1, d.run, &boot, None);
     assert!(matches!(refusal(&node.on_query(T0, &wrong, false, None)), Refusal::WrongRobot { .. }));
     assert_eq!(node.status().phase, Phase::Unflashed);
     // The good flash arms it; a start of another plan, or an unsigned
@@ -656,7 +657,7 @@ fn a_car_node_refuses_what_it_must_one_query_at_a_time() {
     let mut peer = CarNode::new(&cfg1, [9; 32], T0);
     let hello = peer.on_query(T0, &d.hello_request(), false, None);
     let peer_boot = d.hello_answer(1, &[hello]).unwrap();
-    peer.on_query(T0, &d.flash_request(1, &peer_boot, None), false, None);
+    peer.on_query(T0, &d.flash_request(1, d.run, &peer_boot, None), false, None);
     for (i, n) in [&mut node, &mut peer].into_iter().enumerate() {
         while let Some(o) = n.poll_output() {
             if let NodeOutput::Status(b) = o {
@@ -709,7 +710,7 @@ fn armed<'d>(d: &'d Deployment, cfgs: &'d [CarConfig]) -> (Vec<CarNode<'d>>, Jud
     for (i, n) in nodes.iter_mut().enumerate() {
         let hello = n.on_query(T0, &d.hello_request(), false, None);
         let boot = d.hello_answer(i, &[hello]).unwrap();
-        n.on_query(T0, &d.flash_request(i, &boot, None), false, None);
+        n.on_query(T0, &d.flash_request(i, d.run, &boot, None), false, None);
         while let Some(o) = n.poll_output() {
             if let NodeOutput::Status(b) = o {
                 j.handle(T0, Input::Status { robot: i, bytes: &b });
@@ -741,10 +742,8 @@ fn a_flood_of_well_formed_controls_costs_a_car_at_most_its_budget_of_checks_a_wi
     let rogue = shared_proto::auth::StationKey::from_secret([0x42; 32]);
     let forged = |seq: u64| {
         let c = Control::Abort { plan: d.plan };
-        let env = Envelope {
-            mission: d.mission_file,
-            body: Body::Control(Stamp { run: d.run.get(), seq }, c),
-        };
+        let env =
+            Envelope { mission: d.mission_file, body: Body::Control(Stamp { run: d.run, seq }, c) };
         shared_proto::auth::signed(&env.to_vec(), &rogue)
     };
     let t = T0 + 10 * BUDGET_WINDOW_US;
@@ -974,7 +973,7 @@ fn only_a_replan_request_the_station_signed_for_this_run_is_taken() {
             common::credentials(&d.mission, [9; 32]),
         )
         .unwrap();
-        other.replan_request(d.run.get(), T0 + 1, d.plan, c5)
+        other.replan_request(d.run, T0 + 1, d.plan, c5)
     };
     let mut w = World::new(&d, &cfgs, Faults::default(), 11);
     for _ in 0..50 {
@@ -984,12 +983,12 @@ fn only_a_replan_request_the_station_signed_for_this_run_is_taken() {
     w.judge.handle(w.now, Input::Replan { bytes: &forged });
     assert_eq!(w.judge.dropped(), before + 1, "a forged request is dropped");
     // A request for another plan, or replayed, is dropped too.
-    let stale = d.replan_request(d.run.get(), w.now, d.plan ^ 1, c5);
+    let stale = d.replan_request(d.run, w.now, d.plan ^ 1, c5);
     w.judge.handle(w.now, Input::Replan { bytes: &stale });
     assert_eq!(w.judge.dropped(), before + 2);
     // The station's own request is taken, once: the same frame again is
     // a replay.
-    let ok = d.replan_request(d.run.get(), w.now, d.plan, c5);
+    let ok = d.replan_request(d.run, w.now, d.plan, c5);
     w.judge.handle(w.now, Input::Replan { bytes: &ok });
     let taken = w.judge.dropped();
     w.judge.handle(w.now, Input::Replan { bytes: &ok });

@@ -19,7 +19,7 @@
 //!     └──────────── forget_plan (after the linger) ◄──────── finish ◄──────┘ on_control: Abort
 //! ```
 
-use std::collections::{BTreeMap, HashMap, VecDeque};
+use std::collections::{BTreeMap, VecDeque};
 use std::fmt;
 use std::hash::{Hash, Hasher};
 use std::time::Duration as WallDuration;
@@ -453,9 +453,9 @@ pub struct CarNode<'c> {
     /// a refresh later: the first may have been said before the station
     /// saw it go too).
     vouch_from: Vec<Option<u64>>,
-    lights: HashMap<u16, bool>,
+    lights: BTreeMap<u16, bool>,
     /// When each intersection's light last came from the station, Unix µs.
-    light_heard: HashMap<u16, u64>,
+    light_heard: BTreeMap<u16, u64>,
     /// The lights' rule of the running plan: cycle (simulated ms), its
     /// wall-clock start (µs) and the time scale (thousandths).
     light_rule: Option<(u64, u64, u64)>,
@@ -477,7 +477,7 @@ pub struct CarNode<'c> {
     keys: Option<PlanKeys>,
     /// The last stamp taken on the control key, and per intersection.
     last_control: u64,
-    last_light: HashMap<u16, u64>,
+    last_light: BTreeMap<u16, u64>,
     holding: Holding,
     asked: Option<Asked>,
     /// When the node began to wait for a plan, Unix µs.
@@ -499,14 +499,11 @@ pub struct CarNode<'c> {
 
 impl Hash for CarNode<'_> {
     fn hash<H: Hasher>(&self, h: &mut H) {
-        let sorted =
-            |m: &HashMap<u16, u64>| m.iter().map(|(&k, &v)| (k, v)).collect::<BTreeMap<_, _>>();
-        let lights: BTreeMap<u16, bool> = self.lights.iter().map(|(&k, &v)| (k, v)).collect();
-        (self.boot, self.absent, lights, sorted(&self.light_heard), self.light_rule).hash(h);
+        (self.boot, self.absent, &self.lights, &self.light_heard, self.light_rule).hash(h);
         (self.present, &self.vouch_from).hash(h);
         (self.seq, self.status, self.last_status_us, self.keys.as_ref().map(|k| k.run)).hash(h);
         (self.seq_run, self.heard, &self.sent, self.sent_from).hash(h);
-        (self.last_control, sorted(&self.last_light), &self.holding, self.asked).hash(h);
+        (self.last_control, &self.last_light, &self.holding, self.asked).hash(h);
         (self.idle_since_us, self.last_pass_us, self.unreported, self.dropped_total).hash(h);
         self.dropped_said_us.hash(h);
         // The budgets are left out: they only matter under a flood of
@@ -529,8 +526,8 @@ impl<'c> CarNode<'c> {
             ),
             present: None,
             vouch_from: vec![None; cfg.world.cars.len().min(64)],
-            lights: HashMap::new(),
-            light_heard: HashMap::new(),
+            lights: BTreeMap::new(),
+            light_heard: BTreeMap::new(),
             light_rule: None,
             pos: layout(&cfg.world).into_iter().collect(),
             seq: 0,
@@ -556,7 +553,7 @@ impl<'c> CarNode<'c> {
             last_status_us: None,
             keys: None,
             last_control: 0,
-            last_light: HashMap::new(),
+            last_light: BTreeMap::new(),
             holding: Holding::Nothing,
             asked: None,
             idle_since_us: now_us,

@@ -15,13 +15,16 @@
 //! What it believes: only car frames signed by the car's own identity key,
 //! of the run and of the car's current process (boot), each event once and
 //! in increasing number.
-//! What it judges: the team's word by derivatives of the task as services
-//! ripen, each shared service's safety as it ripens, a car down exactly
-//! while its liveliness token is gone (a frozen car that comes back is the
-//! same process; a restarted one is re-flashed from the progress it
-//! reported, kept across any number of crashes), a car that gave up.
+//! What it judges it hands to the run's verdict machine
+//! ([`super::verdict::Referee`], the simulator's too): the events it
+//! believes, each car down exactly while its liveliness token is gone (a
+//! frozen car that comes back is the same process; a restarted one is
+//! re-flashed from the progress it reported, kept across any number of
+//! crashes), and when services ripen (held back until the other owners'
+//! reports had time to come). Its own are the transport, the re-flashes,
+//! the stages, a car that gave up and the time limit.
 
-use std::collections::{BTreeMap, HashMap, VecDeque};
+use std::collections::{BTreeMap, VecDeque};
 use std::fmt::Write as _;
 use std::hash::{Hash, Hasher};
 
@@ -290,7 +293,7 @@ pub struct Judge<'d> {
     t0_us: u64,
     /// The intersections: vertex and key chunk.
     intersections: Vec<(u16, String)>,
-    light_state: HashMap<u16, bool>,
+    light_state: BTreeMap<u16, bool>,
     cycle_ms: u64,
     scale_milli: u32,
     seq: u64,
@@ -311,14 +314,16 @@ pub struct Judge<'d> {
     why_losing: String,
     /// The last stamp taken on the station's key.
     last_request: u64,
+    /// The run judged: the deployment's, or (a separate `monitor`'s, whose
+    /// deployment's run is 0) learnt from the first status tagged with a
+    /// car key of it.
+    run: u64,
 }
 
 impl Hash for Judge<'_> {
     fn hash<H: Hasher>(&self, h: &mut H) {
-        let lights: BTreeMap<u16, bool> = self.light_state.iter().map(|(&k, &v)| (k, v)).collect();
-        (self.d.run.get(), self.stage, &self.cars, self.dropped, self.out.len(), self.t0_us)
-            .hash(h);
-        (lights, self.seq, self.last_start_us, self.last_lights_us).hash(h);
+        (self.run, self.stage, &self.cars, self.dropped, self.out.len(), self.t0_us).hash(h);
+        (&self.light_state, self.seq, self.last_start_us, self.last_lights_us).hash(h);
         (&self.referee, &self.reflashed).hash(h);
         // Left out: the budgets and the drop lines' pace (they matter
         // under floods, which the model checks send none of).
@@ -355,7 +360,7 @@ impl<'d> Judge<'d> {
             out: VecDeque::new(),
             t0_us: now_us,
             intersections,
-            light_state: HashMap::new(),
+            light_state: BTreeMap::new(),
             cycle_ms: cycle_ms.clamp(100, 3_600_000),
             scale_milli,
             seq: 0,
@@ -368,6 +373,7 @@ impl<'d> Judge<'d> {
             losing: vec![false; n],
             why_losing: String::new(),
             last_request: 0,
+            run: d.run,
             opts,
         }
     }
@@ -393,6 +399,11 @@ impl<'d> Judge<'d> {
     /// Whether the judge has ended (a verdict, or the team not ready).
     pub fn is_done(&self) -> bool {
         self.stage == Stage::Ended
+    }
+
+    /// The run it judges (see [`Deployment::run`]).
+    pub fn run(&self) -> u64 {
+        self.run
     }
 
     /// Frames dropped so far as unauthenticated.
@@ -497,7 +508,7 @@ impl<'d> Judge<'d> {
     /// still stamps later than an earlier one.
     fn stamp(&mut self, now_us: u64) -> Stamp {
         self.seq = (self.seq + 1).max(now_us);
-        Stamp { run: self.d.run.get(), seq: self.seq }
+        Stamp { run: self.run, seq: self.seq }
     }
 
     fn on_alive(&mut self, now_us: u64, i: usize, present: bool) {
@@ -641,13 +652,13 @@ impl<'d> Judge<'d> {
             self.drop_frame(now_us);
             return;
         };
-        if d.run.get() == 0 && run != 0 && st.plan == d.plan {
+        if self.run == 0 && run != 0 && st.plan == d.plan {
             // A separate monitor learns the run from a car's status of
             // this plan.
-            d.run.set(run);
+            self.run = run;
         }
         // Of this run; else a status of before a flash, or of another run.
-        let tagged = (run == d.run.get()).then_some(st);
+        let tagged = (run == self.run).then_some(st);
         if let Stage::Arming { .. } = self.stage {
             match tagged {
                 Some(st) => {
@@ -760,7 +771,7 @@ impl<'d> Judge<'d> {
         // within the budget): a flood costs a decoding a frame.
         let ev: Event = match self.d.claimed(bytes) {
             Some((Envelope { body: Body::Event(ev), .. }, who, run, _))
-                if usize::from(who) == i && run == self.d.run.get() =>
+                if usize::from(who) == i && run == self.run =>
             {
                 ev
             }
@@ -1091,7 +1102,7 @@ impl<'d> Judge<'d> {
         let n = self.cars.len();
         let Some((stamp, req)) = req
             .filter(|(stamp, req)| {
-                stamp.run == d.run.get()
+                stamp.run == self.run
                     && stamp.seq > self.last_request
                     && req.plan == d.plan
                     && req.drop.0 != 0
@@ -1427,8 +1438,8 @@ mod tests {
         let s = crate::synthesis::synthesize(&mission, &task, &Default::default()).expect("plans");
         let tables = s.robots.iter().map(|p| p.table.clone()).collect();
         let (creds, _) = Credentials::from_seed(&mission, 7);
-        let d = Deployment::new(mission, &task, tables, &dir, creds).expect("deployment");
-        d.run.set(RUN);
+        let mut d = Deployment::new(mission, &task, tables, &dir, creds).expect("deployment");
+        d.run = RUN;
         d
     }
 
@@ -1458,7 +1469,7 @@ mod tests {
     fn status(d: &Deployment, car: Car, phase: Phase) -> Vec<u8> {
         let st = CarStatus {
             robot: car.robot,
-            run: d.run.get(),
+            run: d.run,
             boot: car.boot,
             plan: d.plan,
             phase,
@@ -1473,8 +1484,7 @@ mod tests {
     }
 
     fn event(d: &Deployment, car: &mut Car, at_us: u64, kind: EventKind) -> Vec<u8> {
-        let ev =
-            Event { robot: car.robot, run: d.run.get(), boot: car.boot, seq: car.seq, at_us, kind };
+        let ev = Event { robot: car.robot, run: d.run, boot: car.boot, seq: car.seq, at_us, kind };
         car.seq += 1;
         tagged(d, *car, Body::Event(ev))
     }
@@ -1853,7 +1863,7 @@ mod tests {
             let step = d.rules().meeting_step(i, request, occurrence).expect("both own it") as u16;
             let st = CarStatus {
                 robot: i as u8,
-                run: d.run.get(),
+                run: d.run,
                 boot: cars[i].boot,
                 plan: d.plan,
                 phase,

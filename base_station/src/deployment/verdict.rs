@@ -789,14 +789,21 @@ pub(crate) mod tests {
         out
     }
 
-    /// The paper's mission, its task and its tables' steps.
-    fn paper() -> (Mission, Ast, Vec<Vec<Step>>) {
+    /// The paper's case (`examples/rule_city`): its mission, task and
+    /// plans.
+    pub(crate) fn paper_case() -> (Mission, Task, crate::synthesis::Synthesis) {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/rule_city");
         let mission = Mission::load(&dir.join("mission.toml")).expect("mission");
         let path = dir.join("task.re");
         let task = Task::for_mission(&path, Task::read(&path).expect("task"), &mission)
             .expect("task parses");
         let s = crate::synthesis::synthesize(&mission, &task, &Default::default()).expect("plans");
+        (mission, task, s)
+    }
+
+    /// The paper's mission, its task and its tables' steps.
+    fn paper() -> (Mission, Ast, Vec<Vec<Step>>) {
+        let (mission, task, s) = paper_case();
         let steps = s.robots.iter().map(|p| p.steps.clone()).collect();
         (mission, task.ast, steps)
     }

@@ -13,7 +13,7 @@
 //! (with the resume point), `word` (a letter of the team's word with the
 //! task's state after it), `clock` (time passes) and `end` (the verdict).
 
-use std::collections::HashMap;
+use std::collections::BTreeMap;
 
 use serde_json::{Value, json};
 use shared_proto::deploy::{EventKind, Resume};
@@ -28,7 +28,7 @@ pub struct LiveView {
     /// go on from it).
     t0_us: u64,
     events: usize,
-    lights: HashMap<u16, bool>,
+    lights: BTreeMap<u16, bool>,
     /// Each car: how many of its down periods' starts and ends were told.
     down: Vec<(usize, usize)>,
     word: usize,
@@ -45,7 +45,7 @@ impl LiveView {
         LiveView {
             t0_us,
             events: 0,
-            lights: HashMap::new(),
+            lights: BTreeMap::new(),
             down: vec![(0, 0); d.mission.robots.len()],
             word: 0,
             start: TaskTrack::new(&d.task).state_after(0, &d.mission.alphabet),

@@ -36,9 +36,9 @@ pub fn run(args: &DeployArgs) -> Result<ExitCode, CliError> {
             s.method.map_or("?".to_owned(), |m| m.to_string()),
             out.display()
         ));
-        let d = crate::deploy::Deployment::new(mission, &task, tables, &out, creds)?;
+        let mut d = crate::deploy::Deployment::new(mission, &task, tables, &out, creds)?;
         let session = net::session(&d, &args.net)?;
-        net::flash(&d, &session, &args.net)?;
+        net::flash(&mut d, &session, &args.net)?;
         net::run(&d, &session, &args.net, &args.run)
     }
     #[cfg(not(feature = "zenoh"))]

@@ -43,14 +43,14 @@ fn flash_network(args: &FlashArgs) -> Result<ExitCode, CliError> {
     #[cfg(feature = "zenoh")]
     {
         use super::net;
-        let d = net::deployment(
+        let mut d = net::deployment(
             &args.outdir,
             args.mission.as_deref(),
             args.task.as_deref(),
             &args.net,
         )?;
         let s = net::session(&d, &args.net)?;
-        net::flash(&d, &s, &args.net)?;
+        net::flash(&mut d, &s, &args.net)?;
         Ok(ExitCode::SUCCESS)
     }
     #[cfg(not(feature = "zenoh"))]

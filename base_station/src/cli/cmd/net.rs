@@ -214,7 +214,7 @@ mod imp {
     ///
     /// # Errors
     /// A car missing, refusing or not answering (named).
-    pub fn flash(d: &Deployment, s: &zenoh::Session, net: &NetArgs) -> Result<(), CliError> {
+    pub fn flash(d: &mut Deployment, s: &zenoh::Session, net: &NetArgs) -> Result<(), CliError> {
         flash_without(d, s, net, &[])
     }
 
@@ -224,7 +224,7 @@ mod imp {
     /// # Errors
     /// As for [`flash`].
     fn flash_without(
-        d: &Deployment,
+        d: &mut Deployment,
         s: &zenoh::Session,
         net: &NetArgs,
         gone: &[bool],
@@ -252,6 +252,7 @@ mod imp {
         ));
         let outcomes = crate::deploy::flash_team(d, s, wait, timeout, gone)
             .map_err(|e| CliError::Failed(e.to_string()))?;
+        let d = &*d;
         let mut failures = Vec::new();
         let mut refused = false;
         for (i, o) in outcomes.iter().enumerate().filter(|(i, _)| !gone_at(*i)) {
@@ -355,7 +356,7 @@ mod imp {
             };
             before.push(r.report.clone());
             let config = crate::synthesis::Config::default();
-            let next = match d
+            let mut next = match d
                 .next_run(&mut progress, &r.progress, &config)
                 .map_err(|e| failed(&e))?
             {
@@ -363,9 +364,9 @@ mod imp {
                     out(&line);
                     deployment
                 }
-                NextRun::Park { deployment: park, why } => {
+                NextRun::Park { deployment: mut park, why } => {
                     out(&format!("cannot finish the task: {why}; parking the others"));
-                    flash_without(&park, s, net, &progress.lost)?;
+                    flash_without(&mut park, s, net, &progress.lost)?;
                     if let Some(w) = web.as_mut() {
                         w.next_run();
                     }
@@ -397,7 +398,7 @@ mod imp {
                     return finish(&report, json);
                 }
             };
-            flash_without(&next, s, net, &progress.lost)?;
+            flash_without(&mut next, s, net, &progress.lost)?;
             if let Some(w) = web.as_mut() {
                 w.next_run();
             }
