@@ -260,7 +260,7 @@ fn a_car_whose_board_refuses_a_flash_refuses_it_with_the_board_s_reason() {
     let flash = |node: &mut CarNode<'_>, board: &mut QemuCar| {
         let hello = node.on_query(0, &d.hello_request(), false, None);
         let boot = d.hello_answer(0, &[hello]).unwrap();
-        let request = d.flash_request(0, &boot, None);
+        let request = d.flash_request(0, d.run, &boot, None);
         let reply = node.on_query_with(0, &request, false, None, Some(board));
         let (plain, _) = shared_proto::auth::split(&reply).expect("a signed answer");
         match Envelope::decode(plain, d.mission_file).map(|e| e.body) {
