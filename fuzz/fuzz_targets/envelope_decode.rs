@@ -1,0 +1,6 @@
+//! `rule_fuzz::envelope_decode` (see `fuzz/src/lib.rs`) under libFuzzer.
+#![no_main]
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+    let _ = rule_fuzz::envelope_decode(data);
+});
