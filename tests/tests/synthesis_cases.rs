@@ -509,3 +509,54 @@ fn a_plan_outside_a_g_is_found_by_the_exact_search_that_follows() {
         assert_eq!(services(&m, &s), ["a", "ε", "ε"]);
     }
 }
+
+/// `s` is shared by A and B, who can reach none of each other's places
+/// (there are no roads): a word with `s` is implementable for each robot
+/// alone but its meeting cannot be arranged; `y` is A's alone.
+const UNMEETABLE: &str = r#"
+[city.vertices]
+V0 = { kind = "region" }
+V1 = { kind = "region" }
+[requests]
+s = ["V0", "V1"]
+y = "V0"
+[[robot]]
+name = "A"
+start = "V0"
+serves = ["s", "y"]
+[[robot]]
+name = "B"
+start = "V1"
+serves = ["s"]
+"#;
+
+/// `--candidates` counts the sets of service plans the objective compared,
+/// the same on both constructions: a word whose meeting cannot be arranged
+/// is no candidate (the explicit search once counted it, and stopped one
+/// plan set early). The reasons for no plan are the same words too.
+#[test]
+fn both_constructions_count_the_same_candidates_and_give_the_same_reasons() {
+    let mission = Mission::parse(Path::new("m.toml"), UNMEETABLE.to_owned()).unwrap();
+    for (text, plans) in [("s + y", 1), ("s + y + y y", 2), ("s", 0)] {
+        let task = Task::parse(Path::new("t.re"), text.to_owned(), &mission.alphabet).unwrap();
+        let mut outs = Vec::new();
+        for construction in [Construction::Explicit, Construction::OnDemand] {
+            let config = Config { construction, candidates: 2, ..Config::default() };
+            let s = synthesize(&mission, &task, &config).unwrap();
+            assert_eq!(s.compared, plans, "{text}, {construction:?}: {:?}", s.reason);
+            if plans == 0 {
+                assert_ne!(s.status, Status::Ok);
+                let reason = s.reason.clone().unwrap();
+                assert!(reason.contains("cannot meet at a common location of s"), "{reason}");
+            } else {
+                assert_eq!(m_word(&mission, &s), "y", "{text}, {construction:?}");
+            }
+            outs.push((s.status, s.compared));
+        }
+        assert_eq!(outs[0], outs[1], "{text}");
+    }
+}
+
+fn m_word(m: &Mission, s: &Synthesis) -> String {
+    m.alphabet.format_word(s.word.as_ref().unwrap())
+}

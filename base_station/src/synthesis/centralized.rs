@@ -17,7 +17,7 @@
 
 use super::{
     Automata, Clock, Config, Method, Objective, Status, Synthesis, SynthesisError, estimate,
-    finish, plans, strategy, trace_class_inside,
+    finish, plans, strategy, trace_class,
 };
 use crate::task::Task;
 use std::collections::HashMap;
@@ -143,16 +143,15 @@ pub fn synthesize_centralized(
     clock.lap("global_dfa");
     let not_a = global.complement();
     let mut failed = Ok(());
-    let run =
-        search(mission, &global, DEFAULT_LIMIT, config.progress, |w| {
-            match trace_class_inside(mission, &not_a, w) {
-                Ok(inside) => inside,
-                Err(e) => {
-                    failed = Err(e);
-                    true
-                }
+    let run = search(mission, &global, DEFAULT_LIMIT, config.progress, |w| {
+        match trace_class(mission, &not_a, w) {
+            Ok(t) => t == super::candidates::Trace::Inside,
+            Err(e) => {
+                failed = Err(e);
+                true
             }
-        });
+        }
+    });
     failed?;
     clock.lap("centralized_search");
     let automata = Automata {

@@ -4,15 +4,19 @@
 
 use super::*;
 
-/// `true` when the whole trace class of `w` is in L(A): every interleaving
-/// the team can produce from the plans w|Sigma_i is accepted.
-pub(super) fn trace_class_inside(
+/// Whether the whole trace class of `w` is in L(A) (`global_not` is its
+/// complement): every interleaving the team can produce from the plans
+/// w|Sigma_i is accepted, or the shortest one that is not.
+pub(super) fn trace_class(
     mission: &Mission,
     global_not: &Dfa,
     w: &[Symbol],
-) -> Result<bool, ProductError> {
+) -> Result<candidates::Trace, ProductError> {
     let team = team_language(mission, &local_words(&mission.distribution, w))?;
-    Ok(intersection(&team, global_not)?.is_empty())
+    Ok(match intersection(&team, global_not)?.shortest_word() {
+        None => candidates::Trace::Inside,
+        Some(member) => candidates::Trace::Leaves(member),
+    })
 }
 
 /// Visits the accepted words of `dfa` in order of length (then symbol
@@ -194,53 +198,32 @@ pub(super) fn synthesize_explicit(
         return Ok(out);
     }
     // Words in order of length; the first whose shared requests' meetings
-    // can be arranged gives the plans. With one location per request that
-    // is always the first word.
+    // can be arranged gives the plans (with one location per request that
+    // is always the first word); with an objective, up to `candidates`
+    // sets of service plans are compared ([`candidates::Candidates`]).
     let not_a = global.complement();
-    let mut meeting_failure = None;
-    // With an objective, go on after the first word: compare up to
-    // `candidates` distinct sets of service plans (interleavings of one
-    // trace give the same plans and are skipped cheaply).
-    let mut seen: std::collections::HashSet<Vec<Vec<Symbol>>> = std::collections::HashSet::new();
-    let mut best: Option<(Quality, Vec<Symbol>, Vec<PlanOut>, Method)> = None;
-    let mut first: Option<(Quality, Vec<Symbol>)> = None;
+    let mut found = candidates::Candidates::default();
     let mut bounded = false;
     let mut checked = (0usize, 0usize);
-    for (candidates, method) in attempts {
+    let mut method_found = None;
+    for (words, method) in attempts {
         // A_G's words are all plans: look at least as deep as its shortest one.
         let depth = match method {
             Method::ExactSearch | Method::Centralized => config.search_depth,
             Method::TraceClosed | Method::Ag => {
-                config.search_depth.max(candidates.shortest_word().map_or(0, |w| w.len()))
+                config.search_depth.max(words.shortest_word().map_or(0, |w| w.len()))
             }
         };
         let search_config = Config { search_depth: depth, ..*config };
         let (_, report) =
-            search_words(&candidates, dist, &search_config, |w| -> Result<_, SynthesisError> {
-                if !seen.insert(local_words(dist, w)) {
-                    return Ok(None);
-                }
-                if method == Method::ExactSearch && !trace_class_inside(mission, &not_a, w)? {
-                    return Ok(None);
-                }
-                match plans(mission, w) {
-                    Ok(p) => {
-                        let q = estimate(mission, w, &p, config);
-                        first.get_or_insert_with(|| (q, w.to_vec()));
-                        let improves =
-                            best.as_ref().is_none_or(|(b, ..)| better(config.objective, &q, b));
-                        if improves {
-                            best = Some((q, w.to_vec(), p, method));
-                        }
-                        let enough =
-                            config.objective == Objective::Any || seen.len() >= config.candidates;
-                        Ok(enough.then_some(()))
-                    }
-                    Err(reason) => {
-                        meeting_failure = Some(reason);
-                        Ok(None)
-                    }
-                }
+            search_words(&words, dist, &search_config, |w| -> Result<_, SynthesisError> {
+                // A_G's words keep their traces inside L(A) by construction.
+                let trace = |w: &[Symbol]| match method {
+                    Method::ExactSearch => trace_class(mission, &not_a, w),
+                    _ => Ok(candidates::Trace::Inside),
+                };
+                let visit = found.judge(mission, config, w, trace)?;
+                Ok((visit == search::Visit::Stop).then_some(()))
             })?;
         bounded |= report.bounded;
         checked = (checked.0 + report.words_checked, checked.1.max(report.depth_reached));
@@ -248,22 +231,16 @@ pub(super) fn synthesize_explicit(
         if method == Method::ExactSearch {
             out.search = Some(report);
         }
-        if best.is_some() {
+        if found.found_any() {
+            method_found = Some(method);
             break;
         }
     }
-    out.compared = seen.len();
-    let found = best.map(|(q, w, p, method)| {
-        out.quality = Some(q);
-        if let Some((fq, fw)) = first.take().filter(|(_, fw)| *fw != w) {
-            out.baseline = Some((fq, fw));
-        }
-        (w, p, method)
-    });
+    out.compared = found.compared();
     clock.lap("word");
     out.automata.product = Some(product);
     out.automata.ag = Some(ag);
-    let Some((word, ms, method)) = found else {
+    let (Some(f), Some(method)) = (found.found(), method_found) else {
         out.status = if bounded { Status::NoSolutionFound } else { Status::NoSolutionExists };
         let limit = if bounded {
             format!(
@@ -273,19 +250,13 @@ pub(super) fn synthesize_explicit(
         } else {
             format!("all {} words were checked", checked.0)
         };
-        out.reason = Some(match (&meeting_failure, &out.trace_witness) {
-            (Some(m), _) => format!("{m}; no other word works either ({limit})"),
-            (None, Some(w)) => format!(
-                "the task is not trace-closed ({} accepted, {} not) and no trace-closed part of it is \
-                 implementable; {limit}",
-                mission.alphabet.format_word(&w.word),
-                mission.alphabet.format_word(&w.swapped)
-            ),
-            (None, None) => format!("no implementable word of the task was found; {limit}"),
-        });
+        out.reason = Some(found.reason(mission, out.trace_witness.as_ref(), trace_closed, &limit));
         out.timings = clock.timings;
         return Ok(out);
     };
+    out.quality = Some(f.quality);
+    out.baseline = f.baseline;
+    let (word, ms) = (f.word, f.plans);
     finish(mission, &mut out, word, ms, method)?;
     clock.lap("plans_and_tables");
     out.timings = clock.timings;

@@ -26,6 +26,7 @@
 //! fixed, and the next word is tried when the meetings cannot be arranged.
 
 pub mod allocation;
+mod candidates;
 pub mod centralized;
 pub mod explain;
 mod explicit;
@@ -53,7 +54,7 @@ use crate::automata::{
 use crate::mission::{Mission, Vertex};
 use crate::task::Task;
 pub use centralized::synthesize_centralized;
-use explicit::{synthesize_explicit, trace_class_inside};
+use explicit::{synthesize_explicit, trace_class};
 use motion::MsEntry;
 use on_demand::synthesize_on_demand;
 use parts::{decompose, synthesize_parts};

@@ -81,45 +81,23 @@ pub(super) fn synthesize_on_demand(
     let max_depth =
         if closed { usize::MAX } else { config.search_depth.max(mission.alphabet.len() + 1) };
     let limits = Limits { max_states: config.max_states, max_depth, progress: config.progress };
-    let mut f = Judged::default();
+    let mut f = candidates::Candidates::default();
     // A word is a solution when its whole trace is in L(A): given when the
     // task is proven trace-closed, checked otherwise.
-    let mut judge = |f: &mut Judged, w: &[Symbol]| -> Visit {
-        if !f.seen_locals.insert(local_words(dist, w)) {
-            return Visit::Continue;
-        }
-        if !closed {
-            match verify::trace_inside(&mut check_terms, check_root, dist, w) {
-                verify::TraceVerdict::Inside => {}
-                verify::TraceVerdict::Leaves(cex) => {
-                    f.refuted.get_or_insert_with(|| (w.to_vec(), cex));
-                    return Visit::Continue;
-                }
-                verify::TraceVerdict::Undecided => {
-                    f.undecided += 1;
-                    return Visit::Continue;
-                }
+    let mut judge = |f: &mut candidates::Candidates, w: &[Symbol]| -> Visit {
+        let trace = |w: &[Symbol]| -> Result<candidates::Trace, std::convert::Infallible> {
+            if closed {
+                return Ok(candidates::Trace::Inside);
             }
-        }
-        match plans(mission, w) {
-            Ok(p) => {
-                let q = estimate(mission, w, &p, config);
-                f.compared += 1;
-                f.first.get_or_insert_with(|| (q, w.to_vec()));
-                if f.best.as_ref().is_none_or(|(b, ..)| better(config.objective, &q, b)) {
-                    f.best = Some((q, w.to_vec(), p));
-                }
-                // After the first plans, the objective looks at more
-                // solutions within this many further states.
-                let enough = f.first_only
-                    || config.objective == Objective::Any
-                    || f.compared >= config.candidates;
-                if enough { Visit::Stop } else { Visit::Continue }
-            }
-            Err(why) => {
-                f.meeting_failure = Some(why);
-                Visit::Continue
-            }
+            Ok(match verify::trace_inside(&mut check_terms, check_root, dist, w) {
+                verify::TraceVerdict::Inside => candidates::Trace::Inside,
+                verify::TraceVerdict::Leaves(cex) => candidates::Trace::Leaves(cex),
+                verify::TraceVerdict::Undecided => candidates::Trace::Undecided,
+            })
+        };
+        match f.judge(mission, config, w, trace) {
+            Ok(v) => v,
+            Err(never) => match never {},
         }
     };
     // First merging states: complete when the task is proven trace-closed;
@@ -130,14 +108,14 @@ pub(super) fn synthesize_on_demand(
     let mut outcome =
         search::search(&mut space, &mut terms, root, Mode::Closed, limits, |w| judge(&mut f, w));
     let (mut words, mut states) = (outcome.words, outcome.states);
-    if !closed && f.best.is_none() {
+    if !closed && !f.found_any() {
         outcome =
             search::search(&mut space, &mut terms, root, Mode::Exact, limits, |w| judge(&mut f, w));
         (words, states) = (words + outcome.words, states + outcome.states);
     }
     f.first_only = false;
     let more = config.objective != Objective::Any && config.candidates > 1;
-    if f.best.is_some() && more {
+    if f.found_any() && more {
         // The objective: more solutions, other plans. Merged states would
         // hide them (two plans may reach one state), so this search merges
         // only prefixes of one trace, within a few times the first
@@ -145,18 +123,18 @@ pub(super) fn synthesize_on_demand(
         let cap = states.saturating_mul(4).max(states + 10_000).min(limits.max_states);
         // As deep as the explicit path compares words: the search depth, or
         // the first plans' length when longer.
-        let first_len = f.first.as_ref().map_or(0, |(_, w)| w.len());
+        let first_len = f.first_len();
         let depth = config.search_depth.max(first_len).min(limits.max_depth);
         let limits = Limits { max_states: cap, max_depth: depth, ..limits };
         let o =
             search::search(&mut space, &mut terms, root, Mode::Exact, limits, |w| judge(&mut f, w));
         (words, states) = (words + o.words, states + o.states);
-    } else if closed && f.best.is_none() && f.meeting_failure.is_some() {
+    } else if closed && !f.found_any() && f.has_meeting_failure() {
         // Merged states hide words whose meetings may work where the first
         // ones' did not: search again, merging only prefixes of one trace
         // (meetings depend on the trace alone).
         let limits = Limits { max_depth: config.search_depth, ..limits };
-        f.seen_locals.clear();
+        f.forget_seen();
         outcome =
             search::search(&mut space, &mut terms, root, Mode::Exact, limits, |w| judge(&mut f, w));
         (words, states) = (words + outcome.words, states + outcome.states);
@@ -173,7 +151,7 @@ pub(super) fn synthesize_on_demand(
     drop(space);
     let mut out = unsolved(task, projected, implementable, true, hash, config);
     out.trace_closed = closed.then_some(true);
-    out.compared = f.compared;
+    out.compared = f.compared();
     out.search = Some(SearchReport {
         words_checked: words,
         depth_reached: outcome.depth,
@@ -182,8 +160,8 @@ pub(super) fn synthesize_on_demand(
         bounded: outcome.bounded,
     });
     clock.lap("word");
-    let Judged { best, first, meeting_failure, refuted, undecided, .. } = f;
-    let Some((q, word, ms)) = best else {
+    let undecided = f.undecided();
+    let Some(found) = f.found() else {
         let certain = outcome.exhausted && undecided == 0;
         out.status = if certain { Status::NoSolutionExists } else { Status::NoSolutionFound };
         if task_automaton::certainly_empty(&task.ast, &mut terms, root, &all) {
@@ -206,32 +184,14 @@ pub(super) fn synthesize_on_demand(
         } else {
             format!("all {} states of the reduced product were examined", outcome.states)
         };
-        out.reason = Some(match (&meeting_failure, &refuted) {
-            (Some(m), _) => format!("{m}; no other word works either ({limit})"),
-            (None, Some((w, cex))) => format!(
-                "the team can carry out words of the task such as {}, but the task rejects {}, the \
-                 same services in another order, which the robots cannot rule out (the order of \
-                 requests that no robot serves both of is not theirs to keep); {limit}",
-                mission.alphabet.format_word(w),
-                mission.alphabet.format_word(cex)
-            ),
-            (None, None) if closed => {
-                format!("no word of the task can be carried out by the team; {limit}")
-            }
-            (None, None) => format!(
-                "no word of the task that the team can carry out keeps every order of its \
-                 independent services inside the task; {limit}"
-            ),
-        });
+        out.reason = Some(f.reason(mission, None, closed, &limit));
         out.timings = clock.timings;
         return Ok(out);
     };
-    out.quality = Some(q);
-    if let Some((fq, fw)) = first.filter(|(_, fw)| *fw != word) {
-        out.baseline = Some((fq, fw));
-    }
+    out.quality = Some(found.quality);
+    out.baseline = found.baseline;
     let method = if closed { Method::TraceClosed } else { Method::ExactSearch };
-    finish(mission, &mut out, word, ms, method)?;
+    finish(mission, &mut out, found.word, found.plans, method)?;
     clock.lap("plans_and_tables");
     out.timings = clock.timings;
     Ok(out)
@@ -260,20 +220,4 @@ fn unsolved(
     out.lazy_task = Some(task.ast.clone());
     out.provenance = Provenance::OnDemand;
     out
-}
-
-/// What the on-demand search's words gave.
-#[derive(Default)]
-pub(super) struct Judged {
-    seen_locals: std::collections::HashSet<Vec<Vec<Symbol>>>,
-    best: Option<(Quality, Vec<Symbol>, Vec<PlanOut>)>,
-    first: Option<(Quality, Vec<Symbol>)>,
-    meeting_failure: Option<String>,
-    /// A word of the product whose trace leaves the task, and the member
-    /// that does.
-    refuted: Option<(Vec<Symbol>, Vec<Symbol>)>,
-    undecided: usize,
-    compared: usize,
-    /// Stop at the first plans.
-    first_only: bool,
 }
