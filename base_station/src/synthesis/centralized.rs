@@ -163,8 +163,7 @@ pub fn synthesize_centralized(
         ag: None,
     };
     let hash = strategy::plan_hash(&mission.source, &task.source);
-    let mut out = Synthesis::unsolved(automata, hash, Objective::Any);
-    out.status = Status::NoSolutionFound;
+    let mut out = Synthesis::unsolved(Status::NoSolutionFound, automata, hash, Objective::Any);
     out.provenance = super::Provenance::Centralized { states: run.states };
     let Some(word) = run.word else {
         out.status = if run.bounded { Status::NoSolutionFound } else { Status::NoSolutionExists };

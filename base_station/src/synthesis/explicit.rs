@@ -138,8 +138,10 @@ pub(super) fn synthesize_explicit(
         product: None,
         ag: None,
     };
-    let mut out = Synthesis::unsolved(automata, hash, config.objective);
+    let mut out = Synthesis::unsolved(Status::NoSolutionFound, automata, hash, config.objective);
     if product.is_empty() {
+        // Certain: the team can carry out no word at all.
+        out.status = Status::NoSolutionExists;
         let empty_task = out.automata.global.as_ref().is_some_and(Dfa::is_empty);
         out.reason = Some(explain::why_none(mission, task, empty_task, &out.automata));
         out.automata.product = Some(product);
@@ -180,6 +182,7 @@ pub(super) fn synthesize_explicit(
     }
     if attempts.is_empty() {
         // Trace-closed: the method is complete, so no plan exists.
+        out.status = Status::NoSolutionExists;
         let shortest = global.shortest_word().unwrap_or_default();
         let why = (0..mission.robots.len())
             .find_map(|i| {

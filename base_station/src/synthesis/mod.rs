@@ -350,11 +350,13 @@ pub struct Part {
 }
 
 impl Synthesis {
-    /// A synthesis with no plan yet (status "no solution exists"), its
-    /// automata so far, its tables' plan hash and its objective.
-    fn unsolved(automata: Automata, plan_hash: u64, objective: Objective) -> Self {
+    /// A synthesis with no plan yet, `status` saying what is known so far
+    /// (a construction claims "no solution exists" only where it proved
+    /// it), with its automata so far, its tables' plan hash and its
+    /// objective.
+    fn unsolved(status: Status, automata: Automata, plan_hash: u64, objective: Objective) -> Self {
         Synthesis {
-            status: Status::NoSolutionExists,
+            status,
             reason: None,
             method: None,
             trace_closed: None,

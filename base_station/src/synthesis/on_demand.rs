@@ -61,6 +61,7 @@ pub(super) fn synthesize_on_demand(
             .map_err(|e| too_large("implementable automaton A_i^E", e))?;
         clock.lap("implementable");
         let mut out = unsolved(task, projected, implementable, false, hash, config);
+        out.status = Status::NoSolutionExists;
         let empty_task = task_automaton::certainly_empty(&task.ast, &mut terms, root, &all);
         out.reason = Some(explain::why_none(mission, task, empty_task, &out.automata));
         out.timings = clock.timings;
@@ -216,7 +217,7 @@ fn unsolved(
         product: None,
         ag: None,
     };
-    let mut out = Synthesis::unsolved(automata, hash, config.objective);
+    let mut out = Synthesis::unsolved(Status::NoSolutionFound, automata, hash, config.objective);
     out.lazy_task = Some(task.ast.clone());
     out.provenance = Provenance::OnDemand;
     out

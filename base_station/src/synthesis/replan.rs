@@ -328,7 +328,10 @@ pub fn replan(
     let r = match left {
         Left::Impossible(needs) => {
             let hash = strategy::plan_hash(&mission.source, &task.source);
-            let mut s = Synthesis::unsolved(empty_automata(mission), hash, config.objective);
+            // Certain: a request only the lost robots could serve is left.
+            let status = Status::NoSolutionExists;
+            let mut s =
+                Synthesis::unsolved(status, empty_automata(mission), hash, config.objective);
             s.reason = Some(unservable(mission, progress, &needs));
             return Ok(Ok(Replan { residual: None, synthesis: s }));
         }
