@@ -219,41 +219,71 @@ pub fn monitor(
 ) -> Result<Ended, NetError> {
     let zerr = |what: &'static str| move |e: zenoh::Error| NetError(format!("{what}: {e}"));
     let keys = &d.keys;
-    let status = session
+    // Everything the network delivers goes into one bounded queue, which
+    // the loop sleeps on until the judge's next deadline (Judge::poll_at).
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Delivered>(sim_hal::net::QUEUE);
+    let into = |kind: fn(zenoh::sample::Sample) -> Delivered| {
+        let tx = tx.clone();
+        move |s: zenoh::sample::Sample| {
+            let _ = tx.send(kind(s));
+        }
+    };
+    let _status = session
         .declare_subscriber(keys.every_car("status"))
-        .with(sim_hal::net::queue())
+        .callback(into(Delivered::Status))
         .wait()
         .map_err(zerr("status subscriber"))?;
-    let events = session
+    let _events = session
         .declare_subscriber(keys.every_car("events"))
-        .with(sim_hal::net::queue())
+        .callback(into(Delivered::Event))
         .wait()
         .map_err(zerr("events subscriber"))?;
-    let alive = session
+    let _alive = session
         .liveliness()
         .declare_subscriber(keys.every_car("alive"))
         .history(true)
+        .callback(into(Delivered::Alive))
         .wait()
         .map_err(zerr("liveliness subscriber"))?;
-    let requests = session
+    let _requests = session
         .declare_subscriber(keys.station())
-        .with(sim_hal::net::queue())
+        .callback(into(Delivered::Request))
         .wait()
         .map_err(zerr("station subscriber"))?;
     // The cars' wait-and-leave frames, passed on unchanged (they are
     // signed by their senders): a car whose link to a peer dropped still
     // hears it through the station.
-    let sync = session
+    let _sync = session
         .declare_subscriber(keys.every_sync())
-        .with(sim_hal::net::queue())
+        .callback(into(Delivered::Sync))
         .allowed_origin(zenoh::sample::Locality::Remote)
         .wait()
         .map_err(zerr("sync subscriber"))?;
+    drop(tx);
     let control = session.declare_publisher(keys.control()).wait().map_err(zerr("control"))?;
     let robot_of = |key: &str| keys.car_of(key).and_then(|c| d.mission.robot(c));
     let mut judge = Judge::new(d, opts.clone(), now_us()).without(gone);
     let mut relayed_at: HashMap<(usize, usize), Instant> = HashMap::new();
+    let mut batch: Vec<Delivered> = Vec::new();
     loop {
+        // Asleep until the judge's next deadline or the network's next
+        // delivery (at most IDLE: the live view's clock), then everything
+        // delivered so far.
+        let now = now_us();
+        let due = judge.poll_at(now).unwrap_or(now);
+        let sleep = Duration::from_micros(due.saturating_sub(now)).min(IDLE);
+        batch.clear();
+        match rx.recv_timeout(sleep) {
+            Ok(first) => batch.push(first),
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                return Err(NetError("the station's subscriptions closed".into()));
+            }
+        }
+        while batch.len() < sim_hal::net::QUEUE {
+            let Ok(more) = rx.try_recv() else { break };
+            batch.push(more);
+        }
         // Only the frames of a meeting where an owner waits on another
         // that is there, of the owners it waits on (presence is
         // first-hand: it needs their own frames), and at most one a
@@ -263,7 +293,7 @@ pub fn monitor(
         // sender signed for this run are passed on: a stranger's would
         // take a genuine frame's turn.
         let mut stuck: Option<Vec<(String, usize, PeerSet)>> = None;
-        while let Ok(Some(s)) = sync.try_recv() {
+        for s in batch.iter().filter_map(Delivered::sync) {
             let stuck = stuck.get_or_insert_with(|| {
                 let now = judge.stuck_meetings();
                 relayed_at.retain(|(to, from), _| {
@@ -290,27 +320,24 @@ pub fn monitor(
             }
         }
         // What the network delivered, in the order the judge reads it:
-        // liveliness first (a car down), then events, then status.
-        while let Ok(Some(s)) = alive.try_recv() {
-            if let Some(robot) = robot_of(s.key_expr().as_str()) {
-                let present = s.kind() == SampleKind::Put;
-                judge.handle(now_us(), Input::Alive { robot, present });
-            }
-        }
-        for (sub, is_event) in [(&events, true), (&status, false)] {
-            while let Ok(Some(s)) = sub.try_recv() {
-                let Some(robot) = robot_of(s.key_expr().as_str()) else { continue };
+        // liveliness first (a car down), then events, then status, then
+        // the operator's requests.
+        for rank in 0..4 {
+            for delivered in batch.iter().filter(|x| x.rank() == rank) {
+                let s = delivered.sample();
                 let bytes = s.payload().to_bytes();
-                let input = if is_event {
-                    Input::Event { robot, bytes: &bytes }
-                } else {
-                    Input::Status { robot, bytes: &bytes }
+                let robot = robot_of(s.key_expr().as_str());
+                let input = match (delivered, robot) {
+                    (Delivered::Alive(s), Some(robot)) => {
+                        Input::Alive { robot, present: s.kind() == SampleKind::Put }
+                    }
+                    (Delivered::Event(_), Some(robot)) => Input::Event { robot, bytes: &bytes },
+                    (Delivered::Status(_), Some(robot)) => Input::Status { robot, bytes: &bytes },
+                    (Delivered::Request(_), _) => Input::Replan { bytes: &bytes },
+                    _ => continue,
                 };
                 judge.handle(now_us(), input);
             }
-        }
-        while let Ok(Some(s)) = requests.try_recv() {
-            judge.handle(now_us(), Input::Replan { bytes: &s.payload().to_bytes() });
         }
         judge.tick(now_us());
         if let Some(w) = web.as_deref_mut() {
@@ -361,7 +388,51 @@ pub fn monitor(
                 }
             }
         }
-        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+/// The longest the station's loop sleeps with nothing to do: the live
+/// view's clock moves at least this often.
+const IDLE: Duration = Duration::from_millis(50);
+
+/// A sample the network delivered to the station, by subscription.
+enum Delivered {
+    Alive(zenoh::sample::Sample),
+    Event(zenoh::sample::Sample),
+    Status(zenoh::sample::Sample),
+    Request(zenoh::sample::Sample),
+    Sync(zenoh::sample::Sample),
+}
+
+impl Delivered {
+    fn sample(&self) -> &zenoh::sample::Sample {
+        match self {
+            Delivered::Alive(s)
+            | Delivered::Event(s)
+            | Delivered::Status(s)
+            | Delivered::Request(s)
+            | Delivered::Sync(s) => s,
+        }
+    }
+
+    /// A wait-and-leave frame, to pass on.
+    fn sync(&self) -> Option<&zenoh::sample::Sample> {
+        match self {
+            Delivered::Sync(s) => Some(s),
+            _ => None,
+        }
+    }
+
+    /// In which turn the judge reads it: liveliness, events, status,
+    /// requests (a wait-and-leave frame is not the judge's).
+    fn rank(&self) -> u8 {
+        match self {
+            Delivered::Alive(_) => 0,
+            Delivered::Event(_) => 1,
+            Delivered::Status(_) => 2,
+            Delivered::Request(_) => 3,
+            Delivered::Sync(_) => u8::MAX,
+        }
     }
 }
 

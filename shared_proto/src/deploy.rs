@@ -304,8 +304,20 @@ pub const LIGHT_CYCLE_MS: core::ops::RangeInclusive<u32> = 100..=3_600_000;
 /// intersection has its own phase; each axis is green half of the cycle.
 pub fn light_east_west(vertex: u16, sim_ms: u64, cycle_ms: u64) -> bool {
     let cycle = cycle_ms.max(2);
-    let phase = (u64::from(vertex).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 20) % cycle;
-    (sim_ms.wrapping_add(phase)) % cycle < cycle / 2
+    (sim_ms.wrapping_add(light_phase(vertex, cycle))) % cycle < cycle / 2
+}
+
+/// How many simulated milliseconds after `sim_ms` the light of `vertex`
+/// next changes ([`light_east_west`]), at least 1.
+pub fn light_changes_in(vertex: u16, sim_ms: u64, cycle_ms: u64) -> u64 {
+    let cycle = cycle_ms.max(2);
+    let (half, x) = (cycle / 2, sim_ms.wrapping_add(light_phase(vertex, cycle)) % cycle);
+    if x < half { half - x } else { cycle - x }
+}
+
+/// Where in its cycle the light of `vertex` starts.
+fn light_phase(vertex: u16, cycle: u64) -> u64 {
+    (u64::from(vertex).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 20) % cycle
 }
 
 /// The lights of one intersection.
@@ -554,6 +566,21 @@ impl<'a> Envelope<'a> {
 #[cfg(test)]
 mod test {
     use super::*;
+
+    /// The next change of a light, against stepping its colour one
+    /// simulated millisecond at a time.
+    #[test]
+    fn a_light_changes_when_light_changes_in_says() {
+        for (v, cycle) in [(0u16, 2u64), (3, 60_000), (17, 7), (250, 1000), (9, 3)] {
+            for t in (0..3 * cycle).step_by((cycle / 50).max(1) as usize) {
+                let k = light_changes_in(v, t, cycle);
+                let now = light_east_west(v, t, cycle);
+                assert!(k >= 1);
+                assert!((1..k).all(|d| light_east_west(v, t + d, cycle) == now), "{v} {t} {cycle}");
+                assert_ne!(light_east_west(v, t + k, cycle), now, "{v} {t} {cycle}: {k}");
+            }
+        }
+    }
 
     fn flash(table: &[u8]) -> Envelope<'_> {
         Envelope {

@@ -401,6 +401,75 @@ impl<'d> Judge<'d> {
         self.stage == Stage::Ended
     }
 
+    /// When, at the latest, the judge next needs [`Judge::tick`] if
+    /// nothing arrives (Unix µs; `None` once it has ended): now when it
+    /// has something to say; else the earliest of the end of the wait for
+    /// the team, the next start or lights to repeat, the next change of a
+    /// light, a gap to chase, a car to ask again, a service to ripen, a
+    /// car past its grace and the run's time limit. A driver sleeps until
+    /// then or until the network delivers something, as
+    /// `robot_fw::Executor::poll_at` lets a board's run loop sleep.
+    pub fn poll_at(&self, now_us: u64) -> Option<u64> {
+        if !self.out.is_empty() {
+            return Some(now_us);
+        }
+        let us = |d: std::time::Duration| u64::try_from(d.as_micros()).unwrap_or(u64::MAX);
+        let hold = us(self.opts.hold_back);
+        let patience = hold.saturating_mul(25);
+        let gaps =
+            self.cars.iter().filter_map(|w| w.gap).map(|(since, asked)| {
+                asked.saturating_add(hold).min(since.saturating_add(patience))
+            });
+        match self.stage {
+            Stage::Ended => None,
+            Stage::Arming { until_us } => Some(until_us),
+            Stage::Stopping { until_us } => gaps.chain([until_us]).min(),
+            Stage::Running => {
+                let mut at = self.t0_us.saturating_add(us(self.opts.timeout));
+                let mut soon = |t: u64| at = at.min(t);
+                if self.cars.iter().any(|w| !w.started) {
+                    soon(self.last_start_us.map_or(now_us, |t| t.saturating_add(200_000)));
+                }
+                soon(self.last_lights_us.map_or(now_us, |t| t.saturating_add(1_000_000)));
+                if let Some(t) = self.next_light_change(now_us) {
+                    soon(t);
+                }
+                gaps.for_each(&mut soon);
+                for w in &self.cars {
+                    if let Asking::Again(t) = w.asking {
+                        soon(t);
+                    }
+                }
+                if let Some(t) = self.referee.ripens_at(now_us, hold, patience) {
+                    soon(t);
+                }
+                if let Some(grace) = self.opts.grace {
+                    (0..self.cars.len())
+                        .filter(|&i| !self.referee.done(i))
+                        .filter_map(|i| self.referee.down_since(i))
+                        .for_each(|from| soon(from.saturating_add(us(grace))));
+                }
+                Some(at)
+            }
+        }
+    }
+
+    /// When the first intersection's light next changes, after `now_us`:
+    /// the first time [`Judge::tick`] reads the simulated millisecond at
+    /// which it changes (as `tick_running` reads the time).
+    fn next_light_change(&self, now_us: u64) -> Option<u64> {
+        let scale = self.opts.time_scale.max(1e-9);
+        let sim_ms = (now_us.saturating_sub(self.t0_us) as f64 / 1000.0 * scale) as u64;
+        let to_change = self
+            .intersections
+            .iter()
+            .map(|&(v, _)| shared_proto::deploy::light_changes_in(v, sim_ms, self.cycle_ms))
+            .min()?;
+        let at_sim_ms = sim_ms.saturating_add(to_change) as f64;
+        let at = self.t0_us.saturating_add((at_sim_ms * 1000.0 / scale).ceil() as u64);
+        Some(at.max(now_us.saturating_add(1)))
+    }
+
     /// The run it judges (see [`Deployment::run`]).
     pub fn run(&self) -> u64 {
         self.run
@@ -1618,6 +1687,52 @@ mod tests {
         assert!(starts >= 1, "the start is repeated until the cars start");
         assert!(presents >= 1, "who is on the network, said again each second");
         assert!(outs.iter().any(|o| matches!(o, Output::Light { .. })));
+    }
+
+    /// A judge woken only when it asks ([`Judge::poll_at`]) or when an
+    /// event comes judges the run as one ticked all the time: satisfied,
+    /// with every light change and start said; and ticked halfway to
+    /// when it asked, it says nothing.
+    #[test]
+    fn a_judge_woken_only_when_it_asks_judges_the_run_alike_and_is_quiet_before() {
+        let d = deployment();
+        let mut cars = team(&d);
+        let mut j = started(&d, &cars);
+        let events = schedule(&d, T0);
+        let (mut now, mut k, mut wakes) = (T0, 0, 0);
+        let mut outs = Vec::new();
+        while !j.is_done() {
+            let due = j.poll_at(now).expect("it runs");
+            assert!(due >= now, "{due} before {now}");
+            if due >= now + 2 {
+                let mut early = j.clone();
+                early.tick(now + (due - now) / 2);
+                let said = drain(&mut early);
+                assert!(said.is_empty(), "at {}: {said:?}", now + (due - now) / 2);
+            }
+            match events.get(k) {
+                Some(&(i, at, kind)) if at <= due => {
+                    now = now.max(at);
+                    let bytes = event(&d, &mut cars[i], at, kind);
+                    j.handle(now, Input::Event { robot: i, bytes: &bytes });
+                    k += 1;
+                }
+                _ => {
+                    now = due;
+                    wakes += 1;
+                }
+            }
+            j.tick(now);
+            outs.extend(drain(&mut j));
+            assert!(wakes < 100_000, "woken {wakes} times");
+        }
+        let r = report(&outs).expect("a verdict");
+        assert_eq!(r.verdict, Verdict::Satisfied, "{r:?}");
+        // The lights changed as the time went: each intersection said
+        // both colours, through wake-ups the judge asked for.
+        let lights = outs.iter().filter(|o| matches!(o, Output::Light { .. })).count();
+        assert!(lights > 20, "{lights} light frames in {wakes} wake-ups");
+        assert!(wakes > 10, "{wakes}");
     }
 
     #[test]

@@ -561,6 +561,17 @@ impl<'a> Referee<'a> {
         !self.pending.is_empty()
     }
 
+    /// When the first pending letter may next ripen under
+    /// [`Ripe::After`] with `hold_us` and `patience_us`, at `now_us`: its
+    /// hold's end, or past it its patience's (other owners' events that
+    /// let it ripen sooner are inputs, not time). `None` with nothing
+    /// pending.
+    pub fn ripens_at(&self, now_us: u64, hold_us: u64, patience_us: u64) -> Option<u64> {
+        let first = self.pending.iter().min()?;
+        let hold = first.at_us.saturating_add(hold_us);
+        Some(if hold > now_us { hold } else { first.at_us.saturating_add(patience_us) })
+    }
+
     /// Settles the letters that are ripe, in order of their start: each
     /// shared one is checked for safety (its violations kept), each joins
     /// the word once (a shared occurrence at its first owner's start). The
