@@ -682,6 +682,71 @@ fn a_car_node_refuses_what_it_must_one_query_at_a_time() {
     assert_eq!(node.dropped(), before + 1);
 }
 
+/// A car whose brain is a board answers nothing to a flash it accepts
+/// until its driver says what the board did with the table (the node does
+/// no IO; the board's link is the driver's): the board's refusal or its
+/// silence is the car's refusal, and only a table the board took arms it.
+#[test]
+fn a_board_car_s_flash_is_answered_from_what_its_board_said() {
+    use shared_proto::deploy::{Body, Envelope, FlashReply, Refusal};
+    use shared_proto::link::FlashError;
+    use sim_hal::node::Answer;
+    use sim_hal::qemu::{FlashStats, QemuError};
+    let d = deployment("rule_city");
+    let cfg = common::car_config(&d, 0);
+    let mut node = CarNode::new(&cfg, [5; 32], T0);
+    let reply_of = |bytes: &[u8]| match Envelope::decode(
+        shared_proto::auth::split(bytes).unwrap().0,
+        d.mission_file,
+    )
+    .unwrap()
+    .body
+    {
+        Body::FlashReply(r) => r,
+        other => panic!("not a flash reply: {other:?}"),
+    };
+    // A hello is answered at once, board or not.
+    let Answer::Reply(hello) = node.answer(T0, &d.hello_request(), false, None, true) else {
+        panic!("a hello waits for nothing");
+    };
+    let boot = d.hello_answer(0, &[hello]).unwrap();
+    let good = d.flash_request(0, d.run, &boot, None);
+    let to_board = |node: &mut CarNode<'_>| match node.answer(T0, &good, false, None, true) {
+        Answer::ToBoard(f) => {
+            assert_eq!((f.robot(), f.mission()), (0, d.mission_file));
+            assert_eq!(f.table(), &d.tables[0][..]);
+            f
+        }
+        Answer::Reply(r) => panic!("answered before its board took the table: {:?}", reply_of(&r)),
+    };
+    // The board refuses it (provisioned for another mission file): so
+    // does the car, and it stays unflashed.
+    let f = to_board(&mut node);
+    let refused = Err(QemuError::Flash(FlashError::ForeignMission { mine: 1, sent: 2 }));
+    let r = reply_of(&node.board_took(T0, *f, refused));
+    assert!(matches!(r, FlashReply::Refused(Refusal::Board(FlashError::ForeignMission { .. }))));
+    assert_eq!(node.status().phase, Phase::Unflashed);
+    // The board does not answer: a storage refusal.
+    let f = to_board(&mut node);
+    let silent = Err(QemuError::Link("no answer".into()));
+    let r = reply_of(&node.board_took(T0, *f, silent));
+    assert_eq!(r, FlashReply::Refused(Refusal::Board(FlashError::Storage)));
+    assert_eq!(node.status().phase, Phase::Unflashed);
+    // It takes it: the car accepts, signed for this flash, and is armed.
+    let f = to_board(&mut node);
+    let took = Ok(FlashStats { frames: 6, bytes: 300, wall_us: 1_000 });
+    let reply = node.board_took(T0, *f, took);
+    assert!(matches!(reply_of(&reply), FlashReply::Accepted { .. }));
+    assert!(matches!(
+        d.flash_answer(0, &boot, &good, &[reply], Duration::ZERO),
+        rule_station::deployment::FlashOutcome::Accepted { .. }
+    ));
+    assert_eq!(node.status().phase, Phase::Armed);
+    // A refused flash never goes to the board.
+    let wrong = d.flash_request(1, d.run, &boot, None);
+    assert!(matches!(node.answer(T0, &wrong, false, None, true), Answer::Reply(_)));
+}
+
 #[test]
 fn a_car_whose_plan_is_done_lingers_until_the_station_holds_its_events_within_a_bound() {
     use sim_hal::node::{CarExit, LINGER_MAX};

@@ -241,7 +241,18 @@ impl Wires<'_> {
         while let Ok(Some(query)) = self.flashes.try_recv() {
             let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
             let twin = self.twins.matching_status().wait().is_ok_and(|m| m.matching());
-            let reply = node.on_query_with(now_us(), &bytes, twin, running, board.as_deref_mut());
+            let reply = match node.answer(now_us(), &bytes, twin, running, board.is_some()) {
+                crate::node::Answer::Reply(reply) => reply,
+                crate::node::Answer::ToBoard(f) => {
+                    let took = match board.as_deref_mut() {
+                        Some(b) => {
+                            b.flash(f.robot(), f.mission(), f.table(), crate::qemu::DEFAULT_CHUNK)
+                        }
+                        None => Err(crate::qemu::QemuError::Link("this car has no board".into())),
+                    };
+                    node.board_took(now_us(), *f, took)
+                }
+            };
             if let Err(e) = query.reply(query.key_expr().clone(), reply).wait() {
                 log(Level::Warn, &format!("cannot answer on the table key: {e}"));
             }

@@ -4,8 +4,10 @@
 //! plan's keys and stamps, the lights, the team's liveliness, the status
 //! and events it says); [`PlanRun`] runs one accepted plan on the
 //! simulated body with the `robot-fw` executor, or with the firmware on
-//! the car's board behind its link (`sim_hal::qemu`), which
-//! [`CarNode::on_query_with`] flashes with every table the car accepts.
+//! the car's board behind its link (`sim_hal::qemu`): a table the car
+//! accepts for its board comes out of [`CarNode::answer`] as
+//! [`Answer::ToBoard`], the driver flashes it, and
+//! [`CarNode::board_took`] says the car's reply from what the board said.
 //! They are fed bytes that arrived (table queries, controls, lights, wait-and-leave frames,
 //! liveliness changes) and the wall clock in Unix microseconds, and queue
 //! what to say ([`NodeOutput`]). `sim_hal::net::run_car` (feature `zenoh`)
@@ -39,7 +41,7 @@ use shared_proto::table::{PeerSet, StrategyTable, TableError};
 
 use crate::car::{CarIo, Report};
 use crate::chassis::{Chassis, green_for_axis};
-use crate::qemu::{DEFAULT_CHUNK, QemuCar, QemuError, timings};
+use crate::qemu::{QemuCar, QemuError, timings};
 use crate::spec::{Kind, WorldSpec};
 use crate::world::layout;
 use shared_proto::link::FlashError;
@@ -361,6 +363,45 @@ struct PlanKeys {
     /// The team's identity keys, in robot order, from the flash: a peer's
     /// wait-and-leave frames are believed under its own key only.
     identities: Vec<CarPublic>,
+}
+
+/// What a car answers a query on its table key ([`CarNode::answer`]).
+#[derive(Debug)]
+pub enum Answer {
+    /// These bytes.
+    Reply(Vec<u8>),
+    /// Nothing yet: the car accepted a table its board must take first.
+    /// The driver flashes it ([`BoardFlash::table`]) and hands what the
+    /// board said to [`CarNode::board_took`], which gives the reply.
+    ToBoard(Box<BoardFlash>),
+}
+
+/// A table the car accepted, for its board to take ([`Answer::ToBoard`]).
+#[derive(Debug)]
+pub struct BoardFlash {
+    reply: FlashReply,
+    plan: Plan,
+    /// The station's signature of the flash (the reply names it).
+    sig: [u8; auth::SIG_LEN],
+    robot: u8,
+    mission: u64,
+}
+
+impl BoardFlash {
+    /// The table to flash.
+    pub fn table(&self) -> &[u8] {
+        &self.plan.table
+    }
+
+    /// The robot the board is to take it for.
+    pub fn robot(&self) -> u8 {
+        self.robot
+    }
+
+    /// The mission file it was compiled from.
+    pub fn mission(&self) -> u64 {
+        self.mission
+    }
 }
 
 /// A plan accepted by a flash.
@@ -708,11 +749,8 @@ impl<'c> CarNode<'c> {
     }
 
     /// Answers one query on the car's table key (a hello or a flash) with
-    /// the bytes of its reply. `twin`: another car process of this name
-    /// has a table queryable on the network (a flash is then refused).
-    /// `running`: the plan and step the car runs (a flash is then refused
-    /// as busy). An accepted flash is held: armed, or, with a resume
-    /// point, to run at once ([`CarNode::poll_idle`]).
+    /// the bytes of its reply, for a car whose brain is this process (see
+    /// [`CarNode::answer`]).
     pub fn on_query(
         &mut self,
         now_us: u64,
@@ -720,20 +758,32 @@ impl<'c> CarNode<'c> {
         twin: bool,
         running: Option<(u64, u16)>,
     ) -> Vec<u8> {
-        self.on_query_with(now_us, bytes, twin, running, None)
+        match self.answer(now_us, bytes, twin, running, false) {
+            Answer::Reply(bytes) => bytes,
+            Answer::ToBoard(f) => {
+                let none = QemuError::Link("this car has no board".into());
+                self.board_took(now_us, *f, Err(none))
+            }
+        }
     }
 
-    /// [`CarNode::on_query`] for a car whose brain is a board: a flash
-    /// the car accepts is flashed over the board's link, and the board's
-    /// refusal (or silence) is the car's.
-    pub fn on_query_with(
+    /// What the car answers one query on its table key (a hello or a
+    /// flash). `twin`: another car process of this name has a table
+    /// queryable on the network (a flash is then refused). `running`: the
+    /// plan and step the car runs (a flash is then refused as busy).
+    /// `board`: the car's brain is a board: a table the car accepts is
+    /// [`Answer::ToBoard`], to flash over the board's link before the car
+    /// says anything ([`CarNode::board_took`]). An accepted flash is held:
+    /// armed, or, with a resume point, to run at once
+    /// ([`CarNode::poll_idle`]).
+    pub fn answer(
         &mut self,
         now_us: u64,
         bytes: &[u8],
         twin: bool,
         running: Option<(u64, u16)>,
-        board: Option<&mut QemuCar>,
-    ) -> Vec<u8> {
+        board: bool,
+    ) -> Answer {
         // One verification of the signature. Whatever does not decode as
         // this mission's is dropped and counted; a signed flash of another
         // mission file is refused by name.
@@ -741,7 +791,7 @@ impl<'c> CarNode<'c> {
             .map(|m| Envelope::decode(m, self.cfg.mission));
         // What the car's answer is about: the hello, or this flash (its
         // station signature, which names the run, the process and the table).
-        let flash_sig = auth::split(bytes).map_or([0; auth::SIG_LEN], |(_, s)| *s);
+        let sig = auth::split(bytes).map_or([0; auth::SIG_LEN], |(_, s)| *s);
         if !matches!(env, Ok(Ok(_))) {
             self.drop_frame(now_us, "on the table key");
         }
@@ -758,37 +808,63 @@ impl<'c> CarNode<'c> {
                 // Signed: the robot's identity names this process's boot key.
                 let hello = HelloReply { robot: self.cfg.robot, boot: self.boot };
                 let plain = self.envelope(Body::HelloReply(hello)).to_vec();
-                return auth::car_signed(&plain, &self.cfg.identity, Context::Hello);
+                return Answer::Reply(auth::car_signed(&plain, &self.cfg.identity, Context::Hello));
             }
             Ok(env) => self.judge_flash(env, twin, running),
         };
-        let (reply, plan) = match (reply, plan, board) {
-            (FlashReply::Accepted { .. }, Some(p), Some(board)) => {
-                match board.flash(self.cfg.robot, self.cfg.mission, &p.table, DEFAULT_CHUNK) {
-                    Ok(stats) => {
-                        self.log(
-                            Level::Info,
-                            format!(
-                                "the board took the table over its link: {} frames, {} bytes, {:.1} ms",
-                                stats.frames,
-                                stats.bytes,
-                                stats.wall_us as f64 / 1000.0
-                            ),
-                        );
-                        (reply, Some(p))
-                    }
-                    Err(QemuError::Flash(e)) => (FlashReply::Refused(Refusal::Board(e)), None),
-                    Err(e) => {
-                        self.log(Level::Warn, format!("the board does not answer: {e}"));
-                        (FlashReply::Refused(Refusal::Board(FlashError::Storage)), None)
-                    }
-                }
+        match (reply, plan) {
+            (FlashReply::Accepted { .. }, Some(plan)) if board => {
+                let (robot, mission) = (self.cfg.robot, self.cfg.mission);
+                Answer::ToBoard(Box::new(BoardFlash { reply, plan, sig, robot, mission }))
             }
-            (reply, plan, _) => (reply, plan),
+            (reply, plan) => Answer::Reply(self.reply_to_flash(now_us, reply, plan, &sig)),
+        }
+    }
+
+    /// The car's reply to flash `f` its board was asked to take, from
+    /// what the board's link said (`QemuCar::flash`): the board's refusal,
+    /// or its silence, is the car's.
+    pub fn board_took(
+        &mut self,
+        now_us: u64,
+        f: BoardFlash,
+        board: Result<crate::qemu::FlashStats, QemuError>,
+    ) -> Vec<u8> {
+        let BoardFlash { reply, plan, sig, .. } = f;
+        let (reply, plan) = match board {
+            Ok(stats) => {
+                self.log(
+                    Level::Info,
+                    format!(
+                        "the board took the table over its link: {} frames, {} bytes, {:.1} ms",
+                        stats.frames,
+                        stats.bytes,
+                        stats.wall_us as f64 / 1000.0
+                    ),
+                );
+                (reply, Some(plan))
+            }
+            Err(QemuError::Flash(e)) => (FlashReply::Refused(Refusal::Board(e)), None),
+            Err(e) => {
+                self.log(Level::Warn, format!("the board does not answer: {e}"));
+                (FlashReply::Refused(Refusal::Board(FlashError::Storage)), None)
+            }
         };
+        self.reply_to_flash(now_us, reply, plan, &sig)
+    }
+
+    /// The signed reply to the flash of station signature `sig`, holding
+    /// the plan it accepts.
+    fn reply_to_flash(
+        &mut self,
+        now_us: u64,
+        reply: FlashReply,
+        plan: Option<Plan>,
+        sig: &[u8; auth::SIG_LEN],
+    ) -> Vec<u8> {
         let plain = self.envelope(Body::FlashReply(reply)).to_vec();
         // Signed for this very flash: an acceptance names what it accepts.
-        let out = auth::car_signed(&plain, &self.cfg.identity, Context::Flash(&flash_sig));
+        let out = auth::car_signed(&plain, &self.cfg.identity, Context::Flash(sig));
         match (reply, plan) {
             (FlashReply::Accepted { plan: hash, steps }, Some(p)) => {
                 self.log(Level::Info, format!("flashed: plan {hash:016x}, {steps} steps"));
@@ -1427,7 +1503,7 @@ impl<'p> PlanRun<'p> {
     }
 
     /// [`PlanRun::start`], on the car's `board` when it has one (flashed
-    /// with the plan's table by [`CarNode::on_query_with`]).
+    /// with the plan's table by the driver, [`Answer::ToBoard`]).
     ///
     /// # Errors
     /// A table accepted at the flash that does not load (a bug), or a

@@ -248,7 +248,8 @@ fn a_flash_costs_what_its_frames_say_and_little_stack() {
 fn a_car_whose_board_refuses_a_flash_refuses_it_with_the_board_s_reason() {
     use rule_station::deployment::Deployment;
     use shared_proto::deploy::{Body, Envelope, FlashReply, Phase, Refusal};
-    use sim_hal::node::CarNode;
+    use sim_hal::node::{Answer, CarNode};
+    use sim_hal::qemu::DEFAULT_CHUNK;
     let (mission, task) = load_example("rule_city");
     let s = synthesize(&mission, &task, &Config::default()).unwrap();
     let tables = s.robots.iter().map(|p| p.table.clone()).collect();
@@ -261,7 +262,15 @@ fn a_car_whose_board_refuses_a_flash_refuses_it_with_the_board_s_reason() {
         let hello = node.on_query(0, &d.hello_request(), false, None);
         let boot = d.hello_answer(0, &[hello]).unwrap();
         let request = d.flash_request(0, d.run, &boot, None);
-        let reply = node.on_query_with(0, &request, false, None, Some(board));
+        let reply = match node.answer(0, &request, false, None, true) {
+            Answer::ToBoard(f) => {
+                let took = board.flash(f.robot(), f.mission(), f.table(), DEFAULT_CHUNK);
+                node.board_took(0, *f, took)
+            }
+            Answer::Reply(reply) => {
+                panic!("the car said {reply:?} before its board took the table")
+            }
+        };
         let (plain, _) = shared_proto::auth::split(&reply).expect("a signed answer");
         match Envelope::decode(plain, d.mission_file).map(|e| e.body) {
             Ok(Body::FlashReply(r)) => r,
