@@ -259,159 +259,204 @@ pub fn monitor(
         .allowed_origin(zenoh::sample::Locality::Remote)
         .wait()
         .map_err(zerr("sync subscriber"))?;
-    drop(tx);
     let control = session.declare_publisher(keys.control()).wait().map_err(zerr("control"))?;
     let robot_of = |key: &str| keys.car_of(key).and_then(|c| d.mission.robot(c));
     let mut judge = Judge::new(d, opts.clone(), now_us()).without(gone);
     let mut relayed_at: HashMap<(usize, usize), Instant> = HashMap::new();
     let mut batch: Vec<Delivered> = Vec::new();
-    loop {
-        // Asleep until the judge's next deadline or the network's next
-        // delivery (at most IDLE: the live view's clock), then everything
-        // delivered so far.
-        let now = now_us();
-        let due = judge.poll_at(now).unwrap_or(now);
-        let sleep = Duration::from_micros(due.saturating_sub(now)).min(IDLE);
-        batch.clear();
-        match rx.recv_timeout(sleep) {
-            Ok(first) => batch.push(first),
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
-            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
-                return Err(NetError("the station's subscriptions closed".into()));
+    // What a car being re-flashed said meanwhile, by robot.
+    let mut flashing: HashMap<usize, Vec<Delivered>> = HashMap::new();
+    // A hello or a re-flash asks a car and waits for its answer (up to
+    // ASKS times the flash timeout): each runs on a thread of its own and
+    // its answer comes back through the queue, so the lights, the start
+    // and every other car's frames go on meanwhile.
+    std::thread::scope(|asks| {
+        loop {
+            // Asleep until the judge's next deadline or the network's next
+            // delivery (at most IDLE: the live view's clock), then everything
+            // delivered so far.
+            let now = now_us();
+            let due = judge.poll_at(now).unwrap_or(now);
+            let sleep = Duration::from_micros(due.saturating_sub(now)).min(IDLE);
+            batch.clear();
+            match rx.recv_timeout(sleep) {
+                Ok(first) => batch.push(first),
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                    return Err(NetError("the station's queue closed".into()));
+                }
             }
-        }
-        while batch.len() < sim_hal::net::QUEUE {
-            let Ok(more) = rx.try_recv() else { break };
-            batch.push(more);
-        }
-        // Only the frames of a meeting where an owner waits on another
-        // that is there, of the owners it waits on (presence is
-        // first-hand: it needs their own frames), and at most one a
-        // `RELAY_EVERY` of each: passing every frame on to every car is a
-        // frame per car pair per broadcast, which a team of 24 at one
-        // meeting on two cores did not keep up with. Only frames their
-        // sender signed for this run are passed on: a stranger's would
-        // take a genuine frame's turn.
-        let mut stuck: Option<Vec<(String, usize, PeerSet)>> = None;
-        for s in batch.iter().filter_map(Delivered::sync) {
-            let stuck = stuck.get_or_insert_with(|| {
-                let now = judge.stuck_meetings();
-                relayed_at.retain(|(to, from), _| {
-                    now.iter().any(|(_, i, senders)| i == to && senders.contains(*from))
+            while batch.len() < sim_hal::net::QUEUE {
+                let Ok(more) = rx.try_recv() else { break };
+                batch.push(more);
+            }
+            // Only the frames of a meeting where an owner waits on another
+            // that is there, of the owners it waits on (presence is
+            // first-hand: it needs their own frames), and at most one a
+            // `RELAY_EVERY` of each: passing every frame on to every car is a
+            // frame per car pair per broadcast, which a team of 24 at one
+            // meeting on two cores did not keep up with. Only frames their
+            // sender signed for this run are passed on: a stranger's would
+            // take a genuine frame's turn.
+            let mut stuck: Option<Vec<(String, usize, PeerSet)>> = None;
+            for s in batch.iter().filter_map(Delivered::sync) {
+                let stuck = stuck.get_or_insert_with(|| {
+                    let now = judge.stuck_meetings();
+                    relayed_at.retain(|(to, from), _| {
+                        now.iter().any(|(_, i, senders)| i == to && senders.contains(*from))
+                    });
+                    now
                 });
-                now
-            });
-            let key = s.key_expr().as_str();
-            let bytes = s.payload().to_bytes();
-            let Some(sender) = d.sync_sender(&bytes) else { continue };
-            let mut signed = None;
-            for (_, to, _) in
-                stuck.iter().filter(|(k, _, senders)| k == key && senders.contains(sender))
-            {
-                let turn = (*to, sender);
-                if relayed_at.get(&turn).is_some_and(|t| t.elapsed() < RELAY_EVERY) {
+                let key = s.key_expr().as_str();
+                let bytes = s.payload().to_bytes();
+                let Some(sender) = d.sync_sender(&bytes) else { continue };
+                let mut signed = None;
+                for (_, to, _) in
+                    stuck.iter().filter(|(k, _, senders)| k == key && senders.contains(sender))
+                {
+                    let turn = (*to, sender);
+                    if relayed_at.get(&turn).is_some_and(|t| t.elapsed() < RELAY_EVERY) {
+                        continue;
+                    }
+                    if !*signed.get_or_insert_with(|| d.sync_is_signed(&bytes, judge.run())) {
+                        break;
+                    }
+                    relayed_at.insert(turn, Instant::now());
+                    let _ = session.put(keys.inbox(d.name(*to)), s.payload().clone()).wait();
+                }
+            }
+            // What the network delivered, in the order the judge reads it:
+            // liveliness first (a car down), then events, then status, then
+            // the operator's requests.
+            // The cars' answers to the station's own questions come last. What
+            // a car being re-flashed says waits for the flash's answer (its new
+            // process's first events are of the boot the answer names), as
+            // when the station waited for it.
+            batch.sort_by_key(Delivered::rank);
+            let mut queue: std::collections::VecDeque<Delivered> = batch.drain(..).collect();
+            while let Some(delivered) = queue.pop_front() {
+                let of = delivered.sample().and_then(|s| robot_of(s.key_expr().as_str()));
+                if let Some(held) = of.and_then(|r| flashing.get_mut(&r)) {
+                    held.push(delivered);
                     continue;
                 }
-                if !*signed.get_or_insert_with(|| d.sync_is_signed(&bytes, judge.run())) {
-                    break;
-                }
-                relayed_at.insert(turn, Instant::now());
-                let _ = session.put(keys.inbox(d.name(*to)), s.payload().clone()).wait();
-            }
-        }
-        // What the network delivered, in the order the judge reads it:
-        // liveliness first (a car down), then events, then status, then
-        // the operator's requests.
-        for rank in 0..4 {
-            for delivered in batch.iter().filter(|x| x.rank() == rank) {
-                let s = delivered.sample();
+                let rank = delivered.rank();
+                let s = match delivered {
+                    Delivered::Hello(robot, answer) => {
+                        judge.handle(now_us(), Input::Hello { robot, boot: answer? });
+                        continue;
+                    }
+                    Delivered::Flashed(robot, answer) => {
+                        judge.handle(now_us(), Input::Flashed { robot, outcome: answer? });
+                        for held in flashing.remove(&robot).unwrap_or_default().into_iter().rev() {
+                            queue.push_front(held);
+                        }
+                        continue;
+                    }
+                    Delivered::Sync(_) => continue,
+                    Delivered::Alive(s)
+                    | Delivered::Event(s)
+                    | Delivered::Status(s)
+                    | Delivered::Request(s) => s,
+                };
                 let bytes = s.payload().to_bytes();
-                let robot = robot_of(s.key_expr().as_str());
-                let input = match (delivered, robot) {
-                    (Delivered::Alive(s), Some(robot)) => {
+                let input = match (rank, of) {
+                    (0, Some(robot)) => {
                         Input::Alive { robot, present: s.kind() == SampleKind::Put }
                     }
-                    (Delivered::Event(_), Some(robot)) => Input::Event { robot, bytes: &bytes },
-                    (Delivered::Status(_), Some(robot)) => Input::Status { robot, bytes: &bytes },
-                    (Delivered::Request(_), _) => Input::Replan { bytes: &bytes },
+                    (1, Some(robot)) => Input::Event { robot, bytes: &bytes },
+                    (2, Some(robot)) => Input::Status { robot, bytes: &bytes },
+                    (3, _) => Input::Replan { bytes: &bytes },
                     _ => continue,
                 };
                 judge.handle(now_us(), input);
             }
-        }
-        judge.tick(now_us());
-        if let Some(w) = web.as_deref_mut() {
-            w.observe(d, &judge, now_us(), false);
-        }
-        while let Some(o) = judge.poll_output() {
-            match o {
-                Output::Log(line) => out(&line),
-                Output::Control(bytes) => {
-                    let _ = control.put(bytes).wait();
-                }
-                Output::Light { chunk, bytes } => {
-                    let _ = session.put(keys.light(&chunk), bytes).wait();
-                }
-                Output::Abort(frames) => {
-                    for bytes in frames {
+            judge.tick(now_us());
+            if let Some(w) = web.as_deref_mut() {
+                w.observe(d, &judge, now_us(), false);
+            }
+            while let Some(o) = judge.poll_output() {
+                match o {
+                    Output::Log(line) => out(&line),
+                    Output::Control(bytes) => {
                         let _ = control.put(bytes).wait();
-                        std::thread::sleep(Duration::from_millis(20));
                     }
-                }
-                Output::Hello(robot) => {
-                    let boot = hello(d, session, robot, opts.flash_timeout, Instant::now())?
-                        .ok()
-                        .map(|b| auth::boot_id(&b));
-                    judge.handle(now_us(), Input::Hello { robot, boot });
-                }
-                Output::Reflash(robot, resume) => {
-                    if let Some(w) = web.as_deref() {
-                        w.reflash(d, robot, &resume, now_us());
+                    Output::Light { chunk, bytes } => {
+                        let _ = session.put(keys.light(&chunk), bytes).wait();
                     }
-                    let run = judge.run();
-                    let outcome =
-                        flash_one(d, session, robot, run, Some(resume), opts.flash_timeout)?;
-                    judge.handle(now_us(), Input::Flashed { robot, outcome });
-                }
-                Output::NotReady(why) => return Err(NetError(why)),
-                Output::End(report) => {
-                    if let Some(w) = web.as_deref_mut() {
-                        w.observe(d, &judge, now_us(), true);
+                    Output::Abort(frames) => {
+                        for bytes in frames {
+                            let _ = control.put(bytes).wait();
+                            std::thread::sleep(Duration::from_millis(20));
+                        }
                     }
-                    return Ok(Ended::Report(report));
-                }
-                Output::Replan(r) => {
-                    if let Some(w) = web.as_deref_mut() {
-                        w.observe(d, &judge, now_us(), true);
+                    Output::Hello(robot) => {
+                        let (tx, timeout) = (tx.clone(), opts.flash_timeout);
+                        asks.spawn(move || {
+                            let answer = hello(d, session, robot, timeout, Instant::now())
+                                .map(|r| r.ok().map(|b| auth::boot_id(&b)));
+                            let _ = tx.send(Delivered::Hello(robot, answer));
+                        });
                     }
-                    return Ok(Ended::Replan(r));
+                    Output::Reflash(robot, resume) => {
+                        if let Some(w) = web.as_deref() {
+                            w.reflash(d, robot, &resume, now_us());
+                        }
+                        let (tx, timeout, run) = (tx.clone(), opts.flash_timeout, judge.run());
+                        flashing.insert(robot, Vec::new());
+                        asks.spawn(move || {
+                            let answer = flash_one(d, session, robot, run, Some(resume), timeout);
+                            let _ = tx.send(Delivered::Flashed(robot, answer));
+                        });
+                    }
+                    Output::NotReady(why) => return Err(NetError(why)),
+                    Output::End(report) => {
+                        if let Some(w) = web.as_deref_mut() {
+                            w.observe(d, &judge, now_us(), true);
+                        }
+                        return Ok(Ended::Report(report));
+                    }
+                    Output::Replan(r) => {
+                        if let Some(w) = web.as_deref_mut() {
+                            w.observe(d, &judge, now_us(), true);
+                        }
+                        return Ok(Ended::Replan(r));
+                    }
                 }
             }
         }
-    }
+    })
 }
 
 /// The longest the station's loop sleeps with nothing to do: the live
 /// view's clock moves at least this often.
 const IDLE: Duration = Duration::from_millis(50);
 
-/// A sample the network delivered to the station, by subscription.
+/// What came to the station: a sample, by subscription, or a car's
+/// answer to the station's own question.
 enum Delivered {
     Alive(zenoh::sample::Sample),
     Event(zenoh::sample::Sample),
     Status(zenoh::sample::Sample),
     Request(zenoh::sample::Sample),
     Sync(zenoh::sample::Sample),
+    /// Robot's answer to a hello: its process's boot key id, if one proved
+    /// it is the robot.
+    Hello(usize, Result<Option<u64>, NetError>),
+    /// Robot's answer to its re-flash.
+    Flashed(usize, Result<FlashOutcome, NetError>),
 }
 
 impl Delivered {
-    fn sample(&self) -> &zenoh::sample::Sample {
+    /// The sample, for what the network delivered.
+    fn sample(&self) -> Option<&zenoh::sample::Sample> {
         match self {
             Delivered::Alive(s)
             | Delivered::Event(s)
             | Delivered::Status(s)
             | Delivered::Request(s)
-            | Delivered::Sync(s) => s,
+            | Delivered::Sync(s) => Some(s),
+            Delivered::Hello(..) | Delivered::Flashed(..) => None,
         }
     }
 
@@ -424,13 +469,14 @@ impl Delivered {
     }
 
     /// In which turn the judge reads it: liveliness, events, status,
-    /// requests (a wait-and-leave frame is not the judge's).
+    /// requests, answers (a wait-and-leave frame is not the judge's).
     fn rank(&self) -> u8 {
         match self {
             Delivered::Alive(_) => 0,
             Delivered::Event(_) => 1,
             Delivered::Status(_) => 2,
             Delivered::Request(_) => 3,
+            Delivered::Hello(..) | Delivered::Flashed(..) => 4,
             Delivered::Sync(_) => u8::MAX,
         }
     }
