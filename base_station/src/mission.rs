@@ -695,29 +695,130 @@ impl Mission {
         Mission::parse(path, src)
     }
 
-    /// Validates the mission text `src`, read from `path`.
+    /// Validates the mission text `src`, read from `path`: the city, the
+    /// requests as declared, the robots, the symbols they serve (a copy per
+    /// team of a request by capability) and their distribution, and where
+    /// robots communicate.
     ///
     /// # Errors
     /// As for [`Mission::load`].
     pub fn parse(path: &Path, src: String) -> Result<Mission, InputError> {
         let raw: RawFull = toml::from_str(&src).map_err(|e| toml_error(path, &src, &e))?;
-        let at = |span: Range<usize>, msg: String, label: &str| {
-            InputError::at(path, &src, span, msg, label, None)
-        };
-
+        let f = Source { path, src: &src };
         let city = parse_city(path, &src, raw.city)?;
-        let vertex = |s: &Spanned<String>, what: &str| {
-            city.lookup(s.get_ref()).ok_or_else(|| {
-                at(
-                    s.span(),
-                    format!("{what} names unknown vertex `{}`", s.get_ref()),
-                    "not a vertex of the city",
-                )
-            })
+        let declared = f.declared_requests(&city, raw.requests)?;
+        let (mut robots, fixed) = f.robots(&city, raw.robot.unwrap_or_default(), &declared)?;
+        let served = f.symbols(declared, &mut robots, &fixed)?;
+        let Served { alphabet, locations, requests, spans } = served;
+        let parts: Vec<SymbolSet> = robots.iter().map(|r| r.serves.clone()).collect();
+        let distribution = match Distribution::new(alphabet.len(), parts) {
+            Ok(d) => d,
+            Err(DistributionError::Uncovered(s)) => {
+                return Err(f
+                    .at(
+                        spans[requests.origin(s).index()].0.clone(),
+                        format!("request `{}` is served by no robot", alphabet.name(s)),
+                        "declared here",
+                    )
+                    .with_help("add it to the `serves` list of a robot that can do it")
+                    .with_places(locations[s.index()].iter().map(|&v| city.name(v).to_owned())));
+            }
+            Err(e) => return Err(InputError::file(path, e.to_string())),
         };
+        let shared =
+            Shared { alphabet: &alphabet, distribution: &distribution, requests: &requests };
+        let comm = f.communication(&city, raw.comm.as_ref(), shared, &locations, &spans)?;
+        let name = raw.name.unwrap_or_else(|| {
+            path.file_stem().map_or_else(|| "mission".into(), |s| s.to_string_lossy().into_owned())
+        });
+        Ok(Mission {
+            name,
+            path: path.to_owned(),
+            source: src,
+            alphabet,
+            requests,
+            city,
+            locations,
+            robots,
+            comm,
+            distribution,
+        })
+    }
 
-        // Requests and their locations.
-        let Some(requests) = raw.requests else {
+    /// The vertices where request `sym` occurs.
+    pub fn locations(&self, sym: Symbol) -> &[Vertex] {
+        &self.locations[sym.index()]
+    }
+
+    /// `true` when request `sym` occurs at `v` ((v, sym) in |=).
+    pub fn occurs_at(&self, sym: Symbol, v: Vertex) -> bool {
+        self.locations[sym.index()].contains(&v)
+    }
+
+    /// The robot called `name`.
+    pub fn robot(&self, name: &str) -> Option<usize> {
+        self.robots.iter().position(|r| r.name == name)
+    }
+}
+
+/// A mission file's text and where it was read, for located errors.
+struct Source<'s> {
+    path: &'s Path,
+    src: &'s str,
+}
+
+/// The requests as declared under `[requests]`: their names, where each
+/// occurs and the capability that serves it (`None`: fixed owners), and
+/// the spans of each one's name and value.
+struct Declared {
+    names: Alphabet,
+    requests: Vec<(Vec<Vertex>, Option<Capability>)>,
+    spans: Vec<(Range<usize>, Range<usize>)>,
+}
+
+/// The symbols robots serve ([`Source::symbols`]): each declared request
+/// with fixed owners, and one copy per team of a capability request, with
+/// where each occurs; the declared requests, and their spans.
+struct Served {
+    alphabet: Alphabet,
+    locations: Vec<Vec<Vertex>>,
+    requests: Requests,
+    spans: Vec<(Range<usize>, Range<usize>)>,
+}
+
+/// What decides which requests are shared.
+#[derive(Clone, Copy)]
+struct Shared<'m> {
+    alphabet: &'m Alphabet,
+    distribution: &'m Distribution,
+    requests: &'m Requests,
+}
+
+impl Source<'_> {
+    fn at(&self, span: Range<usize>, msg: String, label: &str) -> InputError {
+        InputError::at(self.path, self.src, span, msg, label, None)
+    }
+
+    /// The vertex `s` names, `what` saying where it was named.
+    fn vertex(&self, city: &City, s: &Spanned<String>, what: &str) -> Result<Vertex, InputError> {
+        city.lookup(s.get_ref()).ok_or_else(|| {
+            self.at(
+                s.span(),
+                format!("{what} names unknown vertex `{}`", s.get_ref()),
+                "not a vertex of the city",
+            )
+        })
+    }
+
+    /// The requests and their locations.
+    fn declared_requests(
+        &self,
+        city: &City,
+        requests: Option<Spanned<IndexMap<Spanned<String>, Spanned<toml::Value>>>>,
+    ) -> Result<Declared, InputError> {
+        let (path, src, at) =
+            (self.path, self.src, |span, msg, label: &str| self.at(span, msg, label));
+        let Some(requests) = requests else {
             return Err(InputError::file(path, "the mission has no [requests] table")
                 .with_help("declare every request under [requests], e.g. `L1 = \"P1\"`"));
         };
@@ -735,7 +836,7 @@ impl Mission {
             names
                 .push(name.get_ref().clone())
                 .map_err(|e| at(name.span(), e.to_string(), "not a valid request name"))?;
-            let raw = raw_request(path, &src, name.get_ref(), value)?;
+            let raw = raw_request(path, src, name.get_ref(), value)?;
             let vertex_names = raw.at.names();
             if vertex_names.is_empty() {
                 return Err(at(
@@ -761,8 +862,19 @@ impl Mission {
             request_spans.push((name.span(), value.span()));
         }
 
-        // Robots.
-        let raw_robots = raw.robot.unwrap_or_default();
+        Ok(Declared { names, requests: declared, spans: request_spans })
+    }
+
+    /// The robots, and per robot the declared requests it serves by name.
+    fn robots(
+        &self,
+        city: &City,
+        raw_robots: Vec<Spanned<RawRobot>>,
+        d: &Declared,
+    ) -> Result<(Vec<Robot>, Vec<Vec<Symbol>>), InputError> {
+        let (path, at) = (self.path, |span, msg, label: &str| self.at(span, msg, label));
+        let (names, declared) = (&d.names, &d.requests);
+        let vertex = |s: &Spanned<String>, what: &str| self.vertex(city, s, what);
         if raw_robots.is_empty() {
             return Err(InputError::file(path, "the mission has no robots").with_help(
                 "add a [[robot]] with a name, a start vertex and the requests it serves",
@@ -869,8 +981,20 @@ impl Mission {
             });
         }
 
-        // The symbols robots serve: each declared request with fixed
-        // owners, and one copy per team of a capability request.
+        Ok((robots, fixed))
+    }
+
+    /// The symbols robots serve: each declared request with fixed
+    /// owners, and one copy per team of a capability request; each robot's
+    /// `serves` set.
+    fn symbols(
+        &self,
+        d: Declared,
+        robots: &mut [Robot],
+        fixed: &[Vec<Symbol>],
+    ) -> Result<Served, InputError> {
+        let at = |span, msg, label: &str| self.at(span, msg, label);
+        let Declared { names, requests: declared, spans: request_spans } = d;
         let mut alphabet = Alphabet::default();
         let mut locations = Vec::new();
         let mut copies = Vec::new();
@@ -962,24 +1086,24 @@ impl Mission {
             );
         }
         let requests = Requests { names, copies, by, origin };
-        let parts: Vec<SymbolSet> = robots.iter().map(|r| r.serves.clone()).collect();
-        let distribution = match Distribution::new(alphabet.len(), parts) {
-            Ok(d) => d,
-            Err(DistributionError::Uncovered(s)) => {
-                return Err(at(
-                    request_spans[requests.origin(s).index()].0.clone(),
-                    format!("request `{}` is served by no robot", alphabet.name(s)),
-                    "declared here",
-                )
-                .with_help("add it to the `serves` list of a robot that can do it")
-                .with_places(locations[s.index()].iter().map(|&v| city.name(v).to_owned())));
-            }
-            Err(e) => return Err(InputError::file(path, e.to_string())),
-        };
+        Ok(Served { alphabet, locations, requests, spans: request_spans })
+    }
 
-        // Communication.
+    /// Where robots communicate: `[comm] at`, or by default the locations
+    /// of shared requests; every shared request must occur only there.
+    fn communication(
+        &self,
+        city: &City,
+        raw_comm: Option<&RawComm>,
+        shared: Shared<'_>,
+        locations: &[Vec<Vertex>],
+        request_spans: &[(Range<usize>, Range<usize>)],
+    ) -> Result<Vec<bool>, InputError> {
+        let at = |span, msg, label: &str| self.at(span, msg, label);
+        let vertex = |s: &Spanned<String>, what: &str| self.vertex(city, s, what);
+        let Shared { alphabet, distribution, requests } = shared;
         let mut comm = vec![false; city.len()];
-        match &raw.comm {
+        match raw_comm {
             Some(c) => {
                 for v in &c.at {
                     comm[vertex(v, "[comm] at")?.index()] = true;
@@ -1009,36 +1133,7 @@ impl Mission {
             }
         }
 
-        let name = raw.name.unwrap_or_else(|| {
-            path.file_stem().map_or_else(|| "mission".into(), |s| s.to_string_lossy().into_owned())
-        });
-        Ok(Mission {
-            name,
-            path: path.to_owned(),
-            source: src,
-            alphabet,
-            requests,
-            city,
-            locations,
-            robots,
-            comm,
-            distribution,
-        })
-    }
-
-    /// The vertices where request `sym` occurs.
-    pub fn locations(&self, sym: Symbol) -> &[Vertex] {
-        &self.locations[sym.index()]
-    }
-
-    /// `true` when request `sym` occurs at `v` ((v, sym) in |=).
-    pub fn occurs_at(&self, sym: Symbol, v: Vertex) -> bool {
-        self.locations[sym.index()].contains(&v)
-    }
-
-    /// The robot called `name`.
-    pub fn robot(&self, name: &str) -> Option<usize> {
-        self.robots.iter().position(|r| r.name == name)
+        Ok(comm)
     }
 }
 
