@@ -263,102 +263,178 @@ pub fn simulate_hil(
     config: &SimConfig,
     hil: Option<&Hil>,
 ) -> Result<SimReport, SimError> {
-    let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-    let pos = layout(spec);
-    let n = spec.vertices.len();
-    let mut execs: Vec<Firmware<'_>> = Vec::new();
-    for (i, c) in spec.cars.iter().enumerate() {
-        if let Some(h) = hil.filter(|h| h.car == i) {
-            // A board that knows only whose it is; its table goes over
-            // the link, as a car's would (the simulator has no mission
-            // file: its hash is 0 on both sides).
-            let owner = crate::qemu::owner(spec, i as u8, 0);
-            let mut car = QemuCar::launch(&h.options, Boot::Identity(owner), &c.name)?;
-            car.flash(i as u8, 0, &c.table, DEFAULT_CHUNK)?;
-            car.configure(timings(&config.executor))?;
-            execs.push(Firmware::Qemu(Box::new(car)));
-            continue;
-        }
-        let e = Executor::new(&c.table, spec.plan_hash, i as u8, config.executor)
-            .map_err(|error| SimError::Refused { car: c.name.clone(), error })?;
-        execs.push(Firmware::Host(e));
-    }
-    let mut cars: Vec<Car> = Vec::new();
-    for c in &spec.cars {
-        if usize::from(c.start) >= n {
-            return Err(SimError::BadStart(c.name.clone()));
-        }
-        let speed = config.speed.0 + unit(&mut rng) * (config.speed.1 - config.speed.0).max(0.0);
-        cars.push(Car {
-            io: CarIo::default(),
-            body: Chassis::new(c.start, speed),
-            blocked: false,
-            report: CarReport {
-                name: c.name.clone(),
-                vertices: Vec::new(),
-                services: Vec::new(),
-                done_at: None,
-                faults: Vec::new(),
-                speed,
-                track: Vec::new(),
-            },
-        });
-    }
-    let cycle = config.light_cycle.total_millis().max(2);
-    let lights = Lights {
-        cycle_ms: cycle,
-        phase_ms: (0..n).map(|_| (unit(&mut rng) * cycle as f64) as u64).collect(),
-    };
-    let green_for = |v: u16, from: u16, t: u64| -> bool {
-        green_for_axis(&pos, v, from, lights.east_west_green(v, t))
-    };
-    let mut radio: Vec<(f64, MessageStats)> = Vec::new();
-    let mut losses: Vec<(f64, u16, u64)> = Vec::new();
-    // The emulated car's step, as its progress reports tell it.
-    let mut board_step: Vec<Option<u16>> = vec![None; cars.len()];
-
-    let mut air = Air::default();
-    let mut bad_frames = 0u64;
-    let mut qemu_bad = 0u64;
-    let mut arrivals: HashMap<(u16, u16, usize), (u16, u64)> = HashMap::new();
-    let mut events = Log::new(cars.len());
+    let mut w = World::new(spec, config, hil)?;
+    w.start()?;
     let tick = config.tick.total_millis().max(1);
     let limit = config.time_limit.total_millis();
     let stall = config.stall.total_millis();
-    let mut last_activity = 0u64;
     let mut now = 0u64;
-    for e in &mut execs {
-        match e {
-            Firmware::Host(e) => {
-                let _ = e.handle(Input::Start, Instant::ZERO);
-            }
-            Firmware::Qemu(q) => q.start()?,
-        }
-    }
-    for i in 0..cars.len() {
-        events.push(i, 0, EventKind::Started { step: 0 });
-    }
     let outcome = loop {
-        // 1. Radio frames due.
-        while let Some((r, frame)) = air.due(now) {
-            cars[r].io.inbox.push_back(frame);
+        w.deliver(now);
+        w.advance(now, tick);
+        w.obstacles();
+        w.run_firmware(now)?;
+        w.broadcast(now);
+        w.record(now);
+        if w.cars.iter().all(|c| c.report.done_at.is_some()) {
+            break Outcome::Completed;
         }
-        // 2. Motion and the sensors it raises.
-        let kinds = |v: u16| spec.vertices[usize::from(v)].kind;
-        for car in &mut cars {
-            let moved = car.body.advance(
-                now,
-                tick,
-                kinds,
-                config.park.total_millis(),
-                green_for,
-                &mut car.io.sensors,
-            );
-            if moved {
-                last_activity = now;
+        if now.saturating_sub(w.last_activity) >= stall {
+            break Outcome::Deadlock;
+        }
+        if now >= limit {
+            break Outcome::Timeout;
+        }
+        now += tick;
+    };
+    w.finish(outcome, now)
+}
+
+/// The simulated city while a run goes on: the cars' bodies and
+/// firmware, the air between them, the lights, and what the report will
+/// hold.
+struct World<'s> {
+    spec: &'s WorldSpec,
+    config: &'s SimConfig,
+    rng: ChaCha8Rng,
+    pos: Vec<nalgebra::Point2<f64>>,
+    lights: Lights,
+    cars: Vec<Car>,
+    execs: Vec<Firmware<'s>>,
+    air: Air,
+    /// Radio frames the host firmware refused, and the board's.
+    bad_frames: u64,
+    qemu_bad: u64,
+    /// When each car arrived at each meeting: (request, occurrence,
+    /// car) to (vertex, ms).
+    arrivals: HashMap<(u16, u16, usize), (u16, u64)>,
+    events: Log,
+    /// The radio's counts over time, and its losses.
+    radio: Vec<(f64, MessageStats)>,
+    losses: Vec<(f64, u16, u64)>,
+    /// The emulated car's step, as its progress reports tell it.
+    board_step: Vec<Option<u16>>,
+    /// When anything last moved or was served (ms).
+    last_activity: u64,
+}
+
+impl<'s> World<'s> {
+    /// The city of `spec` with its cars at their starts, their firmware
+    /// loaded (one on the emulated board with `hil`).
+    fn new(
+        spec: &'s WorldSpec,
+        config: &'s SimConfig,
+        hil: Option<&Hil>,
+    ) -> Result<Self, SimError> {
+        let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+        let pos = layout(spec);
+        let n = spec.vertices.len();
+        let mut execs: Vec<Firmware<'_>> = Vec::new();
+        for (i, c) in spec.cars.iter().enumerate() {
+            if let Some(h) = hil.filter(|h| h.car == i) {
+                // A board that knows only whose it is; its table goes over
+                // the link, as a car's would (the simulator has no mission
+                // file: its hash is 0 on both sides).
+                let owner = crate::qemu::owner(spec, i as u8, 0);
+                let mut car = QemuCar::launch(&h.options, Boot::Identity(owner), &c.name)?;
+                car.flash(i as u8, 0, &c.table, DEFAULT_CHUNK)?;
+                car.configure(timings(&config.executor))?;
+                execs.push(Firmware::Qemu(Box::new(car)));
+                continue;
+            }
+            let e = Executor::new(&c.table, spec.plan_hash, i as u8, config.executor)
+                .map_err(|error| SimError::Refused { car: c.name.clone(), error })?;
+            execs.push(Firmware::Host(e));
+        }
+        let mut cars: Vec<Car> = Vec::new();
+        for c in &spec.cars {
+            if usize::from(c.start) >= n {
+                return Err(SimError::BadStart(c.name.clone()));
+            }
+            let speed =
+                config.speed.0 + unit(&mut rng) * (config.speed.1 - config.speed.0).max(0.0);
+            cars.push(Car {
+                io: CarIo::default(),
+                body: Chassis::new(c.start, speed),
+                blocked: false,
+                report: CarReport {
+                    name: c.name.clone(),
+                    vertices: Vec::new(),
+                    services: Vec::new(),
+                    done_at: None,
+                    faults: Vec::new(),
+                    speed,
+                    track: Vec::new(),
+                },
+            });
+        }
+        let cycle = config.light_cycle.total_millis().max(2);
+        let lights = Lights {
+            cycle_ms: cycle,
+            phase_ms: (0..n).map(|_| (unit(&mut rng) * cycle as f64) as u64).collect(),
+        };
+        let n_cars = cars.len();
+        Ok(World {
+            spec,
+            config,
+            rng,
+            pos,
+            lights,
+            cars,
+            execs,
+            air: Air::default(),
+            bad_frames: 0,
+            qemu_bad: 0,
+            arrivals: HashMap::new(),
+            events: Log::new(n_cars),
+            radio: Vec::new(),
+            losses: Vec::new(),
+            board_step: vec![None; n_cars],
+            last_activity: 0,
+        })
+    }
+
+    /// Every car's firmware starts its plan at time 0.
+    fn start(&mut self) -> Result<(), SimError> {
+        for e in &mut self.execs {
+            match e {
+                Firmware::Host(e) => {
+                    let _ = e.handle(Input::Start, Instant::ZERO);
+                }
+                Firmware::Qemu(q) => q.start()?,
             }
         }
-        // 3. Obstacles: a car too close behind another on the same segment.
+        for i in 0..self.cars.len() {
+            self.events.push(i, 0, EventKind::Started { step: 0 });
+        }
+        Ok(())
+    }
+
+    /// Radio frames due at `now` reach their cars.
+    fn deliver(&mut self, now: u64) {
+        while let Some((r, frame)) = self.air.due(now) {
+            self.cars[r].io.inbox.push_back(frame);
+        }
+    }
+
+    /// Motion for one tick, and the sensors it raises.
+    fn advance(&mut self, now: u64, tick: u64) {
+        let (spec, pos, lights) = (self.spec, &self.pos, &self.lights);
+        let kinds = |v: u16| spec.vertices[usize::from(v)].kind;
+        let green_for = |v: u16, from: u16, t: u64| -> bool {
+            green_for_axis(pos, v, from, lights.east_west_green(v, t))
+        };
+        let park = self.config.park.total_millis();
+        for car in &mut self.cars {
+            if car.body.advance(now, tick, kinds, park, green_for, &mut car.io.sensors) {
+                self.last_activity = now;
+            }
+        }
+    }
+
+    /// Obstacles: a car too close behind another on the same segment.
+    fn obstacles(&mut self) {
+        let (cars, config) = (&mut self.cars, self.config);
         let mut on_edge: HashMap<(u16, u16), Vec<usize>> = HashMap::new();
         for (i, car) in cars.iter().enumerate() {
             if let Some(t) = car.body.target {
@@ -385,23 +461,39 @@ pub fn simulate_hil(
                 car.io.sensors.push_back(Sensor::Clear);
             }
         }
-        // 4. The firmware of every car.
+    }
+
+    /// The firmware of every car, one pass at `now`: its commands to the
+    /// body, its reports to the log and the report.
+    fn run_firmware(&mut self, now: u64) -> Result<(), SimError> {
+        let World {
+            cars,
+            execs,
+            pos,
+            events,
+            arrivals,
+            board_step,
+            bad_frames,
+            qemu_bad,
+            last_activity,
+            ..
+        } = self;
         for (i, (car, exec)) in cars.iter_mut().zip(execs.iter_mut()).enumerate() {
             car.io.now = Instant::from_millis(now);
             let done = match exec {
                 Firmware::Host(exec) => {
                     let Ok(pass) = run_once(exec, &mut car.io);
-                    bad_frames += u64::from(pass.bad_frames);
+                    *bad_frames += u64::from(pass.bad_frames);
                     pass.done
                 }
                 Firmware::Qemu(q) => {
                     let refused = q.tick(&mut car.io)?;
-                    qemu_bad = u64::from(refused);
+                    *qemu_bad = u64::from(refused);
                     q.is_done()
                 }
             };
             for cmd in std::mem::take(&mut car.io.commands) {
-                car.body.command(cmd, &pos);
+                car.body.command(cmd, pos);
             }
             for r in std::mem::take(&mut car.io.reports) {
                 let t = now as f64 / 1000.0;
@@ -417,7 +509,7 @@ pub fn simulate_hil(
                         arrivals.entry((req, occ, i)).or_insert((car.body.at, now));
                     }
                     Report::Begin(req, occ) => {
-                        last_activity = now;
+                        *last_activity = now;
                         let waiting_since = occ
                             .and_then(|k| arrivals.get(&(req, k, i)))
                             .map(|&(_, at)| at as f64 / 1000.0);
@@ -432,7 +524,7 @@ pub fn simulate_hil(
                     }
                     Report::Fault(f) => car.report.faults.push((t, f)),
                     Report::End(req) => {
-                        last_activity = now;
+                        *last_activity = now;
                         if let Some(s) =
                             car.report.services.iter_mut().rev().find(|s| s.request == req)
                         {
@@ -443,12 +535,17 @@ pub fn simulate_hil(
             }
             if done && car.report.done_at.is_none() {
                 car.report.done_at = Some(now as f64 / 1000.0);
-                last_activity = now;
+                *last_activity = now;
                 events.push(i, now, EventKind::Done);
             }
         }
-        // 5. The air: frames sent at a communication vertex reach the cars
-        //    standing at the same vertex.
+        Ok(())
+    }
+
+    /// The air: frames sent at a communication vertex reach the cars
+    /// standing at the same vertex.
+    fn broadcast(&mut self, now: u64) {
+        let World { spec, config, cars, air, rng, losses, .. } = self;
         for i in 0..cars.len() {
             let frames = std::mem::take(&mut cars[i].io.outbox);
             if frames.is_empty() {
@@ -466,7 +563,7 @@ pub fn simulate_hil(
                 }
                 let lost = air.stats.lost;
                 air.broadcast(
-                    &mut rng,
+                    rng,
                     now,
                     &f,
                     &receivers,
@@ -479,8 +576,12 @@ pub fn simulate_hil(
                 }
             }
         }
-        // 6. The replay's record: each car's moment, the radio's counts.
-        for (i, (car, exec)) in cars.iter_mut().zip(&execs).enumerate() {
+    }
+
+    /// The replay's record: each car's moment, the radio's counts.
+    fn record(&mut self, now: u64) {
+        let World { cars, execs, board_step, radio, air, .. } = self;
+        for (i, (car, exec)) in cars.iter_mut().zip(execs.iter()).enumerate() {
             let (phase, step, seen) = match exec {
                 Firmware::Host(e) => firmware_state(e.state()),
                 Firmware::Qemu(_) => ("board", board_step[i], 0),
@@ -492,53 +593,60 @@ pub fn simulate_hil(
         if !quiet && air.stats != last {
             radio.push((now as f64 / 1000.0, air.stats));
         }
-        if cars.iter().all(|c| c.report.done_at.is_some()) {
-            break Outcome::Completed;
-        }
-        if now.saturating_sub(last_activity) >= stall {
-            break Outcome::Deadlock;
-        }
-        if now >= limit {
-            break Outcome::Timeout;
-        }
-        now += tick;
-    };
-    let mut qemu = None;
-    for (i, e) in execs.iter_mut().enumerate() {
-        if let Firmware::Qemu(q) = e {
-            q.shutdown()?;
-            let (stack_peak, stack_size, passes) = q.memory.unwrap_or((0, 0, 0));
-            qemu = Some(QemuReport {
-                car: i,
-                stack_peak,
-                stack_size,
-                frames: q.frames,
-                passes,
-                flash: q.flash_stats,
-            });
-        }
     }
-    bad_frames += qemu_bad;
-    if radio.last().map_or(MessageStats::default(), |&(_, s)| s) != air.stats {
-        radio.push((now as f64 / 1000.0, air.stats));
+
+    /// The report of the run that ended with `outcome` at `now`.
+    fn finish(self, outcome: Outcome, now: u64) -> Result<SimReport, SimError> {
+        let World {
+            mut execs,
+            mut bad_frames,
+            qemu_bad,
+            mut radio,
+            air,
+            cars,
+            events,
+            pos,
+            lights,
+            losses,
+            ..
+        } = self;
+        let mut qemu = None;
+        for (i, e) in execs.iter_mut().enumerate() {
+            if let Firmware::Qemu(q) = e {
+                q.shutdown()?;
+                let (stack_peak, stack_size, passes) = q.memory.unwrap_or((0, 0, 0));
+                qemu = Some(QemuReport {
+                    car: i,
+                    stack_peak,
+                    stack_size,
+                    frames: q.frames,
+                    passes,
+                    flash: q.flash_stats,
+                });
+            }
+        }
+        bad_frames += qemu_bad;
+        if radio.last().map_or(MessageStats::default(), |&(_, s)| s) != air.stats {
+            radio.push((now as f64 / 1000.0, air.stats));
+        }
+        let makespan = match outcome {
+            Outcome::Completed => cars.iter().filter_map(|c| c.report.done_at).fold(0.0, f64::max),
+            Outcome::Deadlock | Outcome::Timeout => now as f64 / 1000.0,
+        };
+        Ok(SimReport {
+            outcome,
+            events: events.events,
+            makespan,
+            cars: cars.into_iter().map(|c| c.report).collect(),
+            messages: air.stats,
+            bad_frames,
+            positions: pos.iter().map(|p| [p.x, p.y]).collect(),
+            radio,
+            lights,
+            losses,
+            qemu,
+        })
     }
-    let makespan = match outcome {
-        Outcome::Completed => cars.iter().filter_map(|c| c.report.done_at).fold(0.0, f64::max),
-        Outcome::Deadlock | Outcome::Timeout => now as f64 / 1000.0,
-    };
-    Ok(SimReport {
-        outcome,
-        events: events.events,
-        makespan,
-        cars: cars.into_iter().map(|c| c.report).collect(),
-        messages: air.stats,
-        bad_frames,
-        positions: pos.iter().map(|p| [p.x, p.y]).collect(),
-        radio,
-        lights,
-        losses,
-        qemu,
-    })
 }
 
 /// The run's event log as it grows: each car's events numbered in its
