@@ -19,7 +19,7 @@ use core::fmt;
 
 use serde::{Deserialize, Serialize};
 
-use crate::table::{CRC, CRC_LEN, PeerSet, TableError};
+use crate::table::{PeerSet, TableError};
 
 /// One deployment message, with the mission file it belongs to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -522,17 +522,7 @@ impl<'a> Envelope<'a> {
     /// # Panics
     /// Never, on any input.
     pub fn decode(bytes: &'a [u8], mission: u64) -> Result<Envelope<'a>, DecodeError> {
-        if bytes.len() <= CRC_LEN {
-            return Err(DecodeError::Truncated);
-        }
-        let (body, crc) = bytes.split_at(bytes.len() - CRC_LEN);
-        if CRC.checksum(body).to_le_bytes() != [crc[0], crc[1], crc[2], crc[3]] {
-            return Err(DecodeError::BadCrc);
-        }
-        let env = match postcard::take_from_bytes::<Envelope<'a>>(body) {
-            Ok((m, [])) => m,
-            _ => return Err(DecodeError::Malformed),
-        };
+        let env: Envelope<'a> = crate::sealed::unseal(bytes).map_err(DecodeError::from)?;
         if env.mission != mission {
             return Err(DecodeError::ForeignMission { expected: mission, found: env.mission });
         }
@@ -544,28 +534,30 @@ impl<'a> Envelope<'a> {
     /// # Errors
     /// `buf` is too short.
     pub fn encode<'b>(&self, buf: &'b mut [u8]) -> Result<&'b [u8], DecodeError> {
-        let room = buf.len().saturating_sub(CRC_LEN);
-        let n =
-            postcard::to_slice(self, &mut buf[..room]).map_err(|_| DecodeError::Truncated)?.len();
-        let crc = CRC.checksum(&buf[..n]);
-        buf[n..n + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
-        Ok(&buf[..n + CRC_LEN])
+        crate::sealed::seal(self, buf).map_err(DecodeError::from)
     }
 
     /// Encodes the message into a new vector.
     #[cfg(feature = "alloc")]
     pub fn to_vec(&self) -> alloc::vec::Vec<u8> {
-        // postcard into a Vec cannot fail for these types.
-        let mut v = postcard::to_allocvec(self).unwrap_or_default();
-        let crc = CRC.checksum(&v);
-        v.extend_from_slice(&crc.to_le_bytes());
-        v
+        crate::sealed::seal_vec(self)
+    }
+}
+
+impl From<crate::sealed::Unsealed> for DecodeError {
+    fn from(e: crate::sealed::Unsealed) -> Self {
+        match e {
+            crate::sealed::Unsealed::Truncated => DecodeError::Truncated,
+            crate::sealed::Unsealed::BadCrc => DecodeError::BadCrc,
+            crate::sealed::Unsealed::Malformed => DecodeError::Malformed,
+        }
     }
 }
 
 #[cfg(test)]
 mod test {
     use super::*;
+    use crate::table::CRC;
 
     /// The next change of a light, against stepping its colour one
     /// simulated millisecond at a time.

@@ -23,6 +23,7 @@ extern crate alloc;
 pub mod auth;
 pub mod deploy;
 pub mod link;
+mod sealed;
 pub mod sync;
 pub mod table;
 

@@ -10,7 +10,7 @@ use core::fmt;
 
 use serde::{Deserialize, Serialize};
 
-use crate::table::{CRC, PeerSet};
+use crate::table::PeerSet;
 
 /// One broadcast of the wait-and-leave protocol.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -63,12 +63,7 @@ impl SyncMessage {
     /// # Errors
     /// `buf` is shorter than needed ([`SyncMessage::MAX_LEN`] always suffices).
     pub fn encode<'b>(&self, buf: &'b mut [u8]) -> Result<&'b [u8], MessageError> {
-        let room = buf.len().saturating_sub(4);
-        let n =
-            postcard::to_slice(self, &mut buf[..room]).map_err(|_| MessageError::Truncated)?.len();
-        let crc = CRC.checksum(&buf[..n]);
-        buf[n..n + 4].copy_from_slice(&crc.to_le_bytes());
-        Ok(&buf[..n + 4])
+        crate::sealed::seal(self, buf).map_err(MessageError::from)
     }
 
     /// Decodes a message.
@@ -79,16 +74,16 @@ impl SyncMessage {
     /// # Panics
     /// Never, on any input.
     pub fn decode(bytes: &[u8]) -> Result<SyncMessage, MessageError> {
-        if bytes.len() < 5 {
-            return Err(MessageError::Truncated);
-        }
-        let (body, crc) = bytes.split_at(bytes.len() - 4);
-        if CRC.checksum(body).to_le_bytes() != [crc[0], crc[1], crc[2], crc[3]] {
-            return Err(MessageError::BadCrc);
-        }
-        match postcard::take_from_bytes::<SyncMessage>(body) {
-            Ok((m, [])) => Ok(m),
-            _ => Err(MessageError::Malformed),
+        crate::sealed::unseal(bytes).map_err(MessageError::from)
+    }
+}
+
+impl From<crate::sealed::Unsealed> for MessageError {
+    fn from(e: crate::sealed::Unsealed) -> Self {
+        match e {
+            crate::sealed::Unsealed::Truncated => MessageError::Truncated,
+            crate::sealed::Unsealed::BadCrc => MessageError::BadCrc,
+            crate::sealed::Unsealed::Malformed => MessageError::Malformed,
         }
     }
 }
@@ -96,6 +91,7 @@ impl SyncMessage {
 #[cfg(test)]
 mod test {
     use super::*;
+    use crate::table::CRC;
 
     fn msg() -> SyncMessage {
         SyncMessage {
