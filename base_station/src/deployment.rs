@@ -489,13 +489,14 @@ impl Deployment {
     /// them.
     ///
     /// # Errors
-    /// A synthesis or table failure, in words.
+    /// What is left of the task cannot be written down, the synthesis of
+    /// it or of the parking fails, or a table it makes is refused.
     pub fn next_run(
         &self,
         progress: &mut crate::synthesis::replan::Progress,
         stopped: &crate::synthesis::replan::Progress,
         config: &crate::synthesis::Config,
-    ) -> Result<NextRun, String> {
+    ) -> Result<NextRun, NextRunError> {
         use crate::synthesis::replan::{park, replan};
         progress.served.extend_from_slice(&stopped.served);
         for i in 0..progress.at.len() {
@@ -505,9 +506,7 @@ impl Deployment {
             progress.lost[i] |= stopped.lost.get(i).copied().unwrap_or(false);
         }
         let task = Task { source: self.task_source.clone(), ast: self.task.clone() };
-        let rp = replan(&self.mission, &task, progress, config)
-            .map_err(|e| e.to_string())?
-            .map_err(|e| e.to_string())?;
+        let rp = replan(&self.mission, &task, progress, config)??;
         let origin = self.mission.path.clone();
         match (&rp.residual, rp.synthesis.status) {
             (Some(res), crate::synthesis::Status::Ok) => {
@@ -530,19 +529,31 @@ impl Deployment {
                     tables,
                     &origin,
                     self.credentials(),
-                )
-                .map_err(|e| e.to_string())?;
+                )?;
                 Ok(NextRun::Plans { deployment, line })
             }
             _ => {
                 let why = rp.synthesis.reason.clone().unwrap_or_else(|| "no plan".into());
-                let (m, t, tables) = park(&self.mission, progress).map_err(|e| e.to_string())?;
-                let deployment = Deployment::new(m, &t, tables, &origin, self.credentials())
-                    .map_err(|e| e.to_string())?;
+                let (m, t, tables) = park(&self.mission, progress)?;
+                let deployment = Deployment::new(m, &t, tables, &origin, self.credentials())?;
                 Ok(NextRun::Park { deployment, why })
             }
         }
     }
+}
+
+/// Why the run after a replan could not be made ([`Deployment::next_run`]).
+#[derive(Debug, thiserror::Error)]
+pub enum NextRunError {
+    /// What is left of the task cannot be written down.
+    #[error("{0}")]
+    Residual(#[from] crate::synthesis::replan::ResidualError),
+    /// The synthesis of what is left, or of the parking, failed.
+    #[error("{0}")]
+    Synthesis(#[from] crate::synthesis::SynthesisError),
+    /// A table it made was refused (a bug: please report).
+    #[error("{0}")]
+    Table(#[from] InputError),
 }
 
 /// Knobs of the station's judge (and of `deploy::monitor`).
