@@ -43,15 +43,7 @@ pub fn table_decode(data: &[u8]) -> bool {
             Executor::new(bytes, h.plan_hash, h.robot, Config::default()).expect("validated above");
         let mut now = 0;
         let _ = e.handle(Input::Start, Instant::from_millis(now));
-        let sensors = [
-            Sensor::AtIntersection,
-            Sensor::GreenLight,
-            Sensor::OnRoad,
-            Sensor::AtLot,
-            Sensor::Parked,
-            Sensor::Arrived,
-        ];
-        for s in sensors.iter().cycle().take(64) {
+        for s in Sensor::ALL.iter().cycle().take(64) {
             now += 500;
             let _ = e.handle(Input::Sensor(*s), Instant::from_millis(now));
             let _ = e.handle(Input::Tick, Instant::from_millis(now));
