@@ -382,9 +382,28 @@ impl Synthesis {
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 #[non_exhaustive]
 pub enum SynthesisError {
-    /// An automaton exceeded its size limit.
+    /// An automaton of the whole task exceeded its size limit.
+    #[error("{0} (raise --max-states, or build on demand: --construction on-demand)")]
+    TooLarge(crate::automata::TooLarge),
+    /// A product of automata exceeded its size limit.
     #[error("{0}")]
-    TooLarge(String),
+    Product(ProductError),
+    /// What is left of a task after a run, written as an expression,
+    /// passed the size limit (a replan).
+    #[error("{0}")]
+    Residual(replan::ResidualError),
+    /// One robot's automaton exceeded its size limit.
+    #[error(
+        "robot {robot}'s {automaton}: {error} (raise --max-states; it grows with the task's length, not with the team)"
+    )]
+    RobotTooLarge {
+        /// The robot.
+        robot: String,
+        /// Which of its automata.
+        automaton: RobotAutomaton,
+        /// The limit it passed.
+        error: crate::automata::TooLarge,
+    },
     /// A synthesized plan failed its own verification (a bug: please report).
     #[error("internal error, a synthesized plan failed verification: {0}")]
     Unverified(String),
@@ -398,17 +417,49 @@ pub enum SynthesisError {
     },
 }
 
+impl SynthesisError {
+    /// Whether a construction passed its size limit (another construction,
+    /// or a smaller search, may still answer).
+    pub fn is_too_large(&self) -> bool {
+        matches!(
+            self,
+            SynthesisError::TooLarge(_)
+                | SynthesisError::Product(_)
+                | SynthesisError::RobotTooLarge { .. }
+                | SynthesisError::Residual(_)
+        )
+    }
+}
+
+/// A robot's automaton that can pass its size limit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RobotAutomaton {
+    /// A_i: the task with the other robots' requests erased.
+    Local,
+    /// A_i^E: what the robot can carry out of it in the city.
+    Implementable,
+}
+
+impl std::fmt::Display for RobotAutomaton {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            RobotAutomaton::Local => {
+                "local automaton A_i (the task with the other robots' requests erased)"
+            }
+            RobotAutomaton::Implementable => "implementable automaton A_i^E",
+        })
+    }
+}
+
 impl From<crate::automata::TooLarge> for SynthesisError {
     fn from(e: crate::automata::TooLarge) -> Self {
-        SynthesisError::TooLarge(format!(
-            "{e} (raise --max-states, or build on demand: --construction on-demand)"
-        ))
+        SynthesisError::TooLarge(e)
     }
 }
 
 impl From<ProductError> for SynthesisError {
     fn from(e: ProductError) -> Self {
-        SynthesisError::TooLarge(e.to_string())
+        SynthesisError::Product(e)
     }
 }
 
@@ -482,7 +533,7 @@ pub fn synthesize(
             return Ok(s);
         }
         Ok(s) => s.reason.unwrap_or_default(),
-        Err(SynthesisError::TooLarge(why)) => why,
+        Err(e) if e.is_too_large() => e.to_string(),
         Err(e) => return Err(e),
     };
     let fixed = Task {
@@ -538,7 +589,8 @@ fn synthesize_whole(
         Construction::Auto if shallow => {
             let started = Instant::now();
             match synthesize_explicit(mission, task, config, hash) {
-                Err(SynthesisError::TooLarge(why)) => {
+                Err(e) if e.is_too_large() => {
+                    let why = e.to_string();
                     let attempt = started.elapsed();
                     let mut s = synthesize_on_demand(mission, task, config, hash)?;
                     s.timings.insert(0, ("explicit_attempt", attempt));

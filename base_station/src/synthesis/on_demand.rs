@@ -23,14 +23,11 @@ pub(super) fn synthesize_on_demand(
     let dist = &mission.distribution;
     // Per robot, so never exponential in the team, and within --max-states
     // like every other step (a long task makes long local automata).
-    let too_large = |what: &str, (i, e): (usize, crate::automata::TooLarge)| {
-        let robot = mission.robots.get(i).map_or("?", |r| r.name.as_str());
-        SynthesisError::TooLarge(format!(
-            "robot {robot}'s {what}: {e} (raise --max-states; it grows with the task's length, not with the team)"
-        ))
+    let too_large = |automaton, (i, error): (usize, crate::automata::TooLarge)| {
+        let robot = mission.robots.get(i).map_or("?", |r| r.name.as_str()).to_owned();
+        SynthesisError::RobotTooLarge { robot, automaton, error }
     };
-    let a_too_large =
-        |e| too_large("local automaton A_i (the task with the other robots' requests erased)", e);
+    let a_too_large = |e| too_large(RobotAutomaton::Local, e);
     // A_i and A_i^E on demand: only the states the search reaches are built.
     let locals = local::local_tasks(mission, task, config.max_states).map_err(a_too_large)?;
     clock.lap("projections");
@@ -58,7 +55,7 @@ pub(super) fn synthesize_on_demand(
         let projected =
             local::projections(mission, task, config.max_states).map_err(a_too_large)?;
         let implementable = local::implementable(mission, &projected, config.max_states)
-            .map_err(|e| too_large("implementable automaton A_i^E", e))?;
+            .map_err(|e| too_large(RobotAutomaton::Implementable, e))?;
         clock.lap("implementable");
         let mut out = unsolved(task, projected, implementable, false, hash, config);
         out.status = Status::NoSolutionExists;

@@ -321,7 +321,7 @@ pub fn replan(
     let left = match residual(mission, task, progress, config.max_states) {
         Ok(l) => l,
         Err(ResidualError::TooLarge(n)) => {
-            return Err(SynthesisError::TooLarge(ResidualError::TooLarge(n).to_string()));
+            return Err(SynthesisError::Residual(ResidualError::TooLarge(n)));
         }
         Err(e) => return Ok(Err(e)),
     };
