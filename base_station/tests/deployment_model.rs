@@ -58,7 +58,7 @@ use shared_proto::auth;
 use shared_proto::deploy::{Body, Control, Envelope, Phase, Stamp};
 use shared_proto::table::{Action, PeerSet, Step};
 use sim_hal::car::Report as Said;
-use sim_hal::node::{CarConfig, CarExit, CarNode, Idle, NodeOutput, Plan, Progress};
+use sim_hal::node::{CarConfig, CarExit, CarNode, FirmwareAt, Idle, NodeOutput, Plan};
 
 const T0: u64 = 1_800_000_000_000_000;
 /// One tick of the model's clock, in wall microseconds.
@@ -668,8 +668,11 @@ impl<'m> DeployModel<'m> {
             At::Serving => Phase::Serving,
         };
         let p = &mut w.procs[i];
-        let changed =
-            p.node.firmware_said(t, said, Progress { step: k, phase, waiting: at == At::Waiting });
+        let changed = p.node.firmware_said(
+            t,
+            said,
+            FirmwareAt { step: k, phase, waiting: at == At::Waiting },
+        );
         if next_at.is_none() && last {
             p.node.finish(t, CarExit::Done);
             w.finished.push(r);

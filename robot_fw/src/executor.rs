@@ -22,6 +22,7 @@
 
 use core::fmt;
 
+use shared_proto::deploy::Phase;
 use shared_proto::sync::SyncMessage;
 use shared_proto::table::{
     Action, Interrupts, PeerSet, Primitive, Step, Steps, StrategyTable, TableError,
@@ -224,12 +225,12 @@ pub struct Meeting {
     /// The last message from a peer not known to be ready (linger base).
     pub last_news: Instant,
     /// Where the meeting is.
-    pub phase: Phase,
+    pub phase: MeetingPhase,
 }
 
 /// The phases of a meeting.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Phase {
+pub enum MeetingPhase {
     /// Waiting for every owner.
     Waiting,
     /// Everyone is there: servicing until the given time.
@@ -281,9 +282,9 @@ impl State {
             State::Moving { .. } => "moving",
             State::Serving { .. } => "serving",
             State::Meeting { meeting, .. } => match meeting.phase {
-                Phase::Waiting => "waiting",
-                Phase::Servicing(_) => "servicing-shared",
-                Phase::Leaving => "leaving",
+                MeetingPhase::Waiting => "waiting",
+                MeetingPhase::Servicing(_) => "servicing-shared",
+                MeetingPhase::Leaving => "leaving",
             },
             State::Done => "done",
         }
@@ -302,16 +303,15 @@ impl State {
     /// Where the state is, as a car reports it: its step (0 before the
     /// start, `u16::MAX` once done), its phase, and whether it waits at a
     /// meeting for peers.
-    pub const fn progress(&self) -> (u16, shared_proto::deploy::Phase, bool) {
-        use shared_proto::deploy::Phase as P;
+    pub const fn progress(&self) -> (u16, Phase, bool) {
         match self {
-            State::Ready => (0, P::Moving, false),
-            State::Moving { step, .. } => (*step, P::Moving, false),
-            State::Serving { step, .. } => (*step, P::Serving, false),
+            State::Ready => (0, Phase::Moving, false),
+            State::Moving { step, .. } => (*step, Phase::Moving, false),
+            State::Serving { step, .. } => (*step, Phase::Serving, false),
             State::Meeting { step, meeting } => {
-                (*step, P::Meeting, matches!(meeting.phase, Phase::Waiting))
+                (*step, Phase::Meeting, matches!(meeting.phase, MeetingPhase::Waiting))
             }
-            State::Done => (u16::MAX, P::Done, false),
+            State::Done => (u16::MAX, Phase::Done, false),
         }
     }
 }
@@ -425,9 +425,9 @@ impl<'t> Executor<'t> {
             State::Serving { until, .. } => Some(until),
             State::Meeting { meeting, .. } => {
                 let phase = match meeting.phase {
-                    Phase::Waiting => meeting.next_broadcast,
-                    Phase::Servicing(end) => end,
-                    Phase::Leaving => meeting.last_news.saturating_add(self.config.linger),
+                    MeetingPhase::Waiting => meeting.next_broadcast,
+                    MeetingPhase::Servicing(end) => end,
+                    MeetingPhase::Leaving => meeting.last_news.saturating_add(self.config.linger),
                 };
                 Some(if phase < meeting.next_broadcast { phase } else { meeting.next_broadcast })
             }
@@ -604,7 +604,7 @@ impl<'t> Executor<'t> {
                     ready: PeerSet::default(),
                     next_broadcast: now,
                     last_news: now,
-                    phase: Phase::Waiting,
+                    phase: MeetingPhase::Waiting,
                 };
                 push(out, Output::Waiting { request, occurrence, missing: peers });
                 self.set_state(State::Meeting { step: k, meeting });
@@ -651,7 +651,7 @@ impl<'t> Executor<'t> {
         if !msg.ready.contains(sender) {
             m.last_news = now;
         }
-        if m.present != before && m.phase == Phase::Waiting {
+        if m.present != before && m.phase == MeetingPhase::Waiting {
             push(
                 out,
                 Output::Waiting {
@@ -677,11 +677,11 @@ impl<'t> Executor<'t> {
     /// Moves a meeting on when its condition holds.
     fn advance_meeting(&mut self, step: u16, mut m: Meeting, now: Instant, out: &mut Outputs) {
         match m.phase {
-            Phase::Waiting => {
+            MeetingPhase::Waiting => {
                 // Safety: service only once every owner is known to be there.
                 if m.present == m.owners && m.owners.0 & self.absent.0 == 0 {
                     m.ready = m.ready.with(self.me());
-                    m.phase = Phase::Servicing(now.saturating_add(self.config.service));
+                    m.phase = MeetingPhase::Servicing(now.saturating_add(self.config.service));
                     push(
                         out,
                         Output::ServiceStart { request: m.request, occurrence: Some(m.occurrence) },
@@ -691,16 +691,16 @@ impl<'t> Executor<'t> {
                     self.set_state(State::Meeting { step, meeting: m });
                 }
             }
-            Phase::Servicing(end) => {
+            MeetingPhase::Servicing(end) => {
                 if now >= end {
                     push(out, Output::ServiceEnd { request: m.request });
-                    m.phase = Phase::Leaving;
+                    m.phase = MeetingPhase::Leaving;
                     m.last_news = now;
                     self.set_state(State::Meeting { step, meeting: m });
                     self.advance_meeting(step, m, now, out);
                 }
             }
-            Phase::Leaving => {
+            MeetingPhase::Leaving => {
                 let everyone_ready = m.ready == m.owners;
                 let quiet = now.saturating_since(m.last_news) >= self.config.linger;
                 if everyone_ready || quiet {
@@ -1068,7 +1068,7 @@ mod test {
         );
         assert!(matches!(
             e.state(),
-            State::Meeting { meeting: Meeting { phase: Phase::Waiting, .. }, .. }
+            State::Meeting { meeting: Meeting { phase: MeetingPhase::Waiting, .. }, .. }
         ));
         assert_eq!(
             send(&mut e, Input::Radio(msg(2, 0b100, 0)), 10_002),
@@ -1113,7 +1113,7 @@ mod test {
         assert!(matches!(
             e.state(),
             State::Meeting {
-                meeting: Meeting { phase: Phase::Waiting, present: PeerSet(1), .. },
+                meeting: Meeting { phase: MeetingPhase::Waiting, present: PeerSet(1), .. },
                 ..
             }
         ));
@@ -1142,7 +1142,7 @@ mod test {
         assert!(out.contains(&Output::ServiceEnd { request: 1 }), "{out:?}");
         assert!(matches!(
             e.state(),
-            State::Meeting { meeting: Meeting { phase: Phase::Leaving, .. }, .. }
+            State::Meeting { meeting: Meeting { phase: MeetingPhase::Leaving, .. }, .. }
         ));
         e
     }

@@ -52,7 +52,7 @@ pub fn search(
     progress: bool,
     mut accept: impl FnMut(&[Symbol]) -> bool,
 ) -> CentralizedRun {
-    let mut shown = super::progress::Progress::new("centralized search", progress);
+    let mut shown = super::progress::Spinner::new("centralized search", progress);
     let mut popped = 0usize;
     let city = &mission.city;
     let starts: Box<[Vertex]> = mission.robots.iter().map(|r| r.start).collect();

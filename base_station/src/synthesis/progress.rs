@@ -21,18 +21,18 @@ fn spinner() -> ProgressBar {
 
 /// The progress of one search.
 #[derive(Debug)]
-pub struct Progress {
+pub struct Spinner {
     what: &'static str,
     enabled: bool,
     started: Instant,
     bar: Option<ProgressBar>,
 }
 
-impl Progress {
+impl Spinner {
     /// Progress of the search `what`, drawn when `enabled` and standard
     /// error is a terminal.
     pub fn new(what: &'static str, enabled: bool) -> Self {
-        Progress { what, enabled, started: Instant::now(), bar: None }
+        Spinner { what, enabled, started: Instant::now(), bar: None }
     }
 
     /// `states` built so far; cheap enough to call every few thousand.
@@ -51,7 +51,7 @@ impl Progress {
     }
 }
 
-impl Drop for Progress {
+impl Drop for Spinner {
     fn drop(&mut self) {
         if let Some(bar) = self.bar.take() {
             bar.finish_and_clear();

@@ -330,7 +330,7 @@ pub fn search(
     // Memory: each node holds a state per robot, twice (node and seen set).
     let node_limit = state_budget(limits.max_states, 2 * (start_len + 1));
     let mut queue: VecDeque<u32> = VecDeque::from([0]);
-    let mut progress = super::progress::Progress::new("on-demand search", limits.progress);
+    let mut progress = super::progress::Spinner::new("on-demand search", limits.progress);
     while let Some(n) = queue.pop_front() {
         if n % 4096 == 0 {
             progress.tick(nodes.len());

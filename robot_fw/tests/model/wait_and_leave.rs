@@ -27,7 +27,7 @@
 use std::collections::BTreeSet;
 use std::hash::{Hash, Hasher};
 
-use robot_fw::executor::{Phase, State};
+use robot_fw::executor::{MeetingPhase, State};
 use robot_fw::time::{Duration, Instant};
 use robot_fw::{Config, Executor, Input, Output};
 use shared_proto::sync::SyncMessage;
@@ -530,7 +530,9 @@ impl WalModel {
         };
         match (b, a) {
             (Some(x), Some(y)) if same(&x, &y) => {
-                if !matches!(x.phase, Phase::Leaving) && matches!(y.phase, Phase::Leaving) {
+                if !matches!(x.phase, MeetingPhase::Leaving)
+                    && matches!(y.phase, MeetingPhase::Leaving)
+                {
                     s.news[r] = now;
                 }
             }
@@ -574,7 +576,7 @@ impl WalModel {
             // While it waits, its last report of whom it waits for is
             // current (the station shows it).
             let missing = m.owners.0 & !m.present.0;
-            if matches!(m.phase, Phase::Waiting) && s.reported[r] != Some(missing) {
+            if matches!(m.phase, MeetingPhase::Waiting) && s.reported[r] != Some(missing) {
                 return Some(format!(
                     "robot {r} waits for {missing:#b} at request {} occurrence {}, but last reported {:?}",
                     m.request, m.occurrence, s.reported[r]
@@ -613,9 +615,9 @@ impl WalModel {
             State::Serving { step, .. } => (3u8, step).hash(&mut h),
             State::Meeting { step, meeting: m } => {
                 let phase = match m.phase {
-                    Phase::Waiting => 0u8,
-                    Phase::Servicing(_) => 1,
-                    Phase::Leaving => 2,
+                    MeetingPhase::Waiting => 0u8,
+                    MeetingPhase::Servicing(_) => 1,
+                    MeetingPhase::Leaving => 2,
                 };
                 (4u8, step, phase, m.present.0.count_ones(), m.ready.0.count_ones()).hash(&mut h);
             }
@@ -648,19 +650,19 @@ impl WalModel {
                 State::Meeting { step, meeting: m } => {
                     // The linger's base matters only while leaving.
                     let phase = match m.phase {
-                        Phase::Waiting => (0u8, 0),
-                        Phase::Servicing(end) => (1, rel(end, now)),
-                        Phase::Leaving => (2, since(m.last_news, now, LINGER)),
+                        MeetingPhase::Waiting => (0u8, 0),
+                        MeetingPhase::Servicing(end) => (1, rel(end, now)),
+                        MeetingPhase::Leaving => (2, since(m.last_news, now, LINGER)),
                     };
                     // The ghost news matters only while leaving (it is set
                     // when leaving begins).
-                    if matches!(m.phase, Phase::Leaving) {
+                    if matches!(m.phase, MeetingPhase::Leaving) {
                         now.total_millis().saturating_sub(s.news[i]).min(LINGER).hash(&mut h);
                     }
-                    if matches!(m.phase, Phase::Servicing(_)) {
+                    if matches!(m.phase, MeetingPhase::Servicing(_)) {
                         now.total_millis().saturating_sub(s.began[i]).min(SERVICE).hash(&mut h);
                     }
-                    if matches!(m.phase, Phase::Waiting) {
+                    if matches!(m.phase, MeetingPhase::Waiting) {
                         s.reported[i].map(|b| remap(b, p)).hash(&mut h);
                     }
                     let sets = (remap(m.present.0, p), remap(m.ready.0, p));

@@ -566,4 +566,4 @@ mod run;
 
 pub use flash::{Answer, BoardFlash};
 pub use keys::{Keys, check_chunk};
-pub use run::{PlanRun, Progress};
+pub use run::{FirmwareAt, PlanRun};

@@ -72,7 +72,7 @@ impl<'c> CarNode<'c> {
     /// whom it waits for at a meeting, only that it begins to wait).
     /// [`PlanRun`] calls it each pass; a model of the car's body may call it
     /// with reports of its own.
-    pub fn firmware_said(&mut self, at_us: u64, reports: Vec<Report>, at: Progress) -> bool {
+    pub fn firmware_said(&mut self, at_us: u64, reports: Vec<Report>, at: FirmwareAt) -> bool {
         let before = self.status;
         let world = &self.cfg.world;
         let vertex_name =

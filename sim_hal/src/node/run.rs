@@ -158,13 +158,13 @@ enum Brain<'p> {
 }
 
 impl Brain<'_> {
-    fn progress(&self) -> Progress {
+    fn progress(&self) -> FirmwareAt {
         match self {
-            Brain::Host(e) => Progress::of(e.state()),
+            Brain::Host(e) => FirmwareAt::of(e.state()),
             Brain::Board { board, from, .. } => board
                 .at
-                .map_or(Progress { step: *from, phase: Phase::Moving, waiting: false }, |a| {
-                    Progress { step: a.step, phase: a.phase, waiting: a.waiting }
+                .map_or(FirmwareAt { step: *from, phase: Phase::Moving, waiting: false }, |a| {
+                    FirmwareAt { step: a.step, phase: a.phase, waiting: a.waiting }
                 }),
         }
     }
@@ -359,7 +359,7 @@ impl PlanRun<'_> {
 /// Where the firmware is, as the status says it: its step, the phase, and
 /// whether it waits at a meeting (else the status names nobody it waits for).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Progress {
+pub struct FirmwareAt {
     /// The step (`u16::MAX` once done).
     pub step: u16,
     /// The phase.
@@ -368,10 +368,10 @@ pub struct Progress {
     pub waiting: bool,
 }
 
-impl Progress {
+impl FirmwareAt {
     /// Where an executor in `state` is.
-    pub fn of(state: State) -> Progress {
+    pub fn of(state: State) -> FirmwareAt {
         let (step, phase, waiting) = state.progress();
-        Progress { step, phase, waiting }
+        FirmwareAt { step, phase, waiting }
     }
 }
