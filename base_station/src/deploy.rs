@@ -263,7 +263,7 @@ pub fn monitor(
     let robot_of = |key: &str| keys.car_of(key).and_then(|c| d.mission.robot(c));
     let mut judge = Judge::new(d, opts.clone(), now_us()).without(gone);
     let mut relayed_at: HashMap<(usize, usize), Instant> = HashMap::new();
-    let mut batch: Vec<Delivered> = Vec::new();
+    let mut batch: std::collections::VecDeque<Delivered> = std::collections::VecDeque::new();
     // What a car being re-flashed said meanwhile, by robot.
     let mut flashing: HashMap<usize, Vec<Delivered>> = HashMap::new();
     // A hello or a re-flash asks a car and waits for its answer (up to
@@ -278,9 +278,8 @@ pub fn monitor(
             let now = now_us();
             let due = judge.poll_at(now).unwrap_or(now);
             let sleep = Duration::from_micros(due.saturating_sub(now)).min(IDLE);
-            batch.clear();
             match rx.recv_timeout(sleep) {
-                Ok(first) => batch.push(first),
+                Ok(first) => batch.push_back(first),
                 Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
                 Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
                     return Err(NetError("the station's queue closed".into()));
@@ -288,7 +287,7 @@ pub fn monitor(
             }
             while batch.len() < sim_hal::net::QUEUE {
                 let Ok(more) = rx.try_recv() else { break };
-                batch.push(more);
+                batch.push_back(more);
             }
             // Only the frames of a meeting where an owner waits on another
             // that is there, of the owners it waits on (presence is
@@ -327,49 +326,46 @@ pub fn monitor(
             }
             // What the network delivered, in the order the judge reads it:
             // liveliness first (a car down), then events, then status, then
-            // the operator's requests.
-            // The cars' answers to the station's own questions come last. What
-            // a car being re-flashed says waits for the flash's answer (its new
-            // process's first events are of the boot the answer names), as
-            // when the station waited for it.
-            batch.sort_by_key(Delivered::rank);
-            let mut queue: std::collections::VecDeque<Delivered> = batch.drain(..).collect();
-            while let Some(delivered) = queue.pop_front() {
+            // the operator's requests, then the cars' answers to the
+            // station's own questions. What a car being re-flashed says
+            // waits for the flash's answer (its new process's first events
+            // are of the boot the answer names), as when the station waited
+            // for it.
+            batch.make_contiguous().sort_by_key(Delivered::rank);
+            while let Some(delivered) = batch.pop_front() {
                 let of = delivered.sample().and_then(|s| robot_of(s.key_expr().as_str()));
                 if let Some(held) = of.and_then(|r| flashing.get_mut(&r)) {
                     held.push(delivered);
                     continue;
                 }
-                let rank = delivered.rank();
-                let s = match delivered {
-                    Delivered::Hello(robot, answer) => {
-                        judge.handle(now_us(), Input::Hello { robot, boot: answer? });
-                        continue;
+                let now = now_us();
+                match (delivered, of) {
+                    (Delivered::Hello(robot, answer), _) => {
+                        judge.handle(now, Input::Hello { robot, boot: answer? });
                     }
-                    Delivered::Flashed(robot, answer) => {
-                        judge.handle(now_us(), Input::Flashed { robot, outcome: answer? });
+                    (Delivered::Flashed(robot, answer), _) => {
+                        judge.handle(now, Input::Flashed { robot, outcome: answer? });
                         for held in flashing.remove(&robot).unwrap_or_default().into_iter().rev() {
-                            queue.push_front(held);
+                            batch.push_front(held);
                         }
-                        continue;
                     }
-                    Delivered::Sync(_) => continue,
-                    Delivered::Alive(s)
-                    | Delivered::Event(s)
-                    | Delivered::Status(s)
-                    | Delivered::Request(s) => s,
-                };
-                let bytes = s.payload().to_bytes();
-                let input = match (rank, of) {
-                    (0, Some(robot)) => {
-                        Input::Alive { robot, present: s.kind() == SampleKind::Put }
+                    (Delivered::Alive(s), Some(robot)) => {
+                        let present = s.kind() == SampleKind::Put;
+                        judge.handle(now, Input::Alive { robot, present });
                     }
-                    (1, Some(robot)) => Input::Event { robot, bytes: &bytes },
-                    (2, Some(robot)) => Input::Status { robot, bytes: &bytes },
-                    (3, _) => Input::Replan { bytes: &bytes },
-                    _ => continue,
-                };
-                judge.handle(now_us(), input);
+                    (Delivered::Event(s), Some(robot)) => {
+                        judge.handle(now, Input::Event { robot, bytes: &s.payload().to_bytes() });
+                    }
+                    (Delivered::Status(s), Some(robot)) => {
+                        judge.handle(now, Input::Status { robot, bytes: &s.payload().to_bytes() });
+                    }
+                    (Delivered::Request(s), _) => {
+                        judge.handle(now, Input::Replan { bytes: &s.payload().to_bytes() });
+                    }
+                    // Not a robot of the mission, or a frame to relay only.
+                    (Delivered::Alive(_) | Delivered::Event(_) | Delivered::Status(_), None)
+                    | (Delivered::Sync(_), _) => {}
+                }
             }
             judge.tick(now_us());
             if let Some(w) = web.as_deref_mut() {

@@ -193,7 +193,7 @@ impl Deployment {
     }
 
     pub(crate) fn name(&self, robot: usize) -> &str {
-        self.mission.robots.get(robot).map_or("?", |r| r.name.as_str())
+        self.rules().name(robot)
     }
 
     pub(crate) fn vertex_name(&self, v: u16) -> &str {
@@ -201,7 +201,7 @@ impl Deployment {
     }
 
     pub(crate) fn request_name(&self, r: u16) -> &str {
-        self.mission.alphabet.names().get(usize::from(r)).map_or("?", String::as_str)
+        self.rules().request_name(r)
     }
 }
 

@@ -969,7 +969,7 @@ fn a_lost_lifter_s_part_goes_to_another_lifter(d: &Deployment) {
     let word = w.whole_word();
     let a = &d.mission.alphabet;
     assert!(
-        rule_station::synthesis::task_automaton::accepts(&d.task, &word),
+        rule_station::deployment::verdict::TaskTrack::accepts(&d.task, &word),
         "the whole word {} is not in the task",
         a.format_word(&word)
     );
@@ -1104,5 +1104,5 @@ fn a_shared_service_under_way_with_the_lost_car_is_not_counted_and_is_served_aga
     let h3s: Vec<&str> = word.iter().map(|&s| a.name(s)).filter(|n| n.starts_with("H3")).collect();
     assert_eq!(h3s.len(), 1, "{h3s:?}");
     assert!(!h3s[0].contains("C5"), "{h3s:?}");
-    assert!(rule_station::synthesis::task_automaton::accepts(&d.task, &word), "{log}");
+    assert!(rule_station::deployment::verdict::TaskTrack::accepts(&d.task, &word), "{log}");
 }

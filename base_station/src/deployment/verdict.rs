@@ -273,11 +273,10 @@ impl TaskTrack {
         TaskTrack { terms, states: vec![q] }
     }
 
-    /// `true` when the task accepts `word`.
+    /// `true` when the task accepts `word` (by derivatives).
     pub fn accepts(task: &Ast, word: &[Symbol]) -> bool {
-        let mut t = TaskTrack::new(task);
-        word.iter().for_each(|&a| t.push(a));
-        t.accepting()
+        let (mut terms, q) = crate::synthesis::task_automaton::terms_of(task);
+        terms.accepts(q, word)
     }
 
     /// The state after one more letter.

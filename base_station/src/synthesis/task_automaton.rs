@@ -122,12 +122,6 @@ pub fn residual_text(terms: &Terms, q: TermId, alphabet: &crate::automata::Alpha
     }
 }
 
-/// `true` when `word` is in the task's language (by derivatives).
-pub fn accepts(ast: &Ast, word: &[Symbol]) -> bool {
-    let (mut terms, t) = terms_of(ast);
-    terms.accepts(t, word)
-}
-
 #[cfg(test)]
 mod test {
     use super::*;
